@@ -1,0 +1,30 @@
+"""Default UDP ports of PROTOCOL.md; every one configurable, all shiftable by an offset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+
+@dataclass(frozen=True, slots=True)
+class Ports:
+    """Who listens where (PROTOCOL.md, Ports)."""
+
+    joystick: int = 9010  # ground station: JOYSTICK
+    vehicle: int = 9020  # simulator: WRENCH, CINPUTS, SIMCTL
+    manipulator: int = 9021  # simulator: MINPUTS, EEFORCE
+    telemetry: int = 9030  # ground station: POSE, OMEGA
+    mstate: int = 9031  # ground station: MSTATE
+    waypoints: int = 9032  # supervisor: WAYPOINTS
+    image: int = 9040  # operator console: IMAGE fragments
+
+    def with_offset(self, offset: int) -> Ports:
+        """Every port plus `offset`, so several set-ups run side by side."""
+        shifted = {f.name: getattr(self, f.name) + offset for f in fields(self)}
+        for name, port in shifted.items():
+            if not 0 < port < 65536:
+                raise ValueError(f"port {name} + offset {offset} = {port} is outside 1..65535")
+        return replace(self, **shifted)
+
+
+DEFAULT_PORTS = Ports()
+DEFAULT_HOST = "127.0.0.1"

@@ -1,0 +1,52 @@
+"""Shared CLI helpers: one red error line and a non-zero exit, never a traceback."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import click
+
+from airobots.errors import AirobotsError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def fail(message: str, code: int = 1) -> None:
+    """Print one red error line to stderr and exit with `code`."""
+    click.secho(f"error: {message}", fg="red", err=True)
+    sys.exit(code)
+
+
+def handle_errors(func: F) -> F:
+    """Turn AirobotsError and OSError into one error line and exit 1."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except AirobotsError as err:
+            fail(str(err), 1)
+        except OSError as err:
+            fail(f"{err.strerror or err}: {err.filename}" if err.filename else str(err), 1)
+        except KeyboardInterrupt:
+            sys.exit(130)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def parse_host_port(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """'HOST:PORT', ':PORT' or 'PORT' -> (host, port); raises click.BadParameter."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep:
+        host, port_text = default_host, text
+    host = host.strip("[]") or default_host
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise click.BadParameter(f"expected HOST:PORT, got {text!r}") from None
+    if not 0 < port < 65536:
+        raise click.BadParameter(f"port must be 1..65535, got {port}")
+    return host, port

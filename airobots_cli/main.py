@@ -1,0 +1,53 @@
+"""Entry point of the `airobots` command.
+
+Subcommands load lazily, so `airobots decode` does not import PyBullet or Rerun.
+Each lives in its own module as a click command named `command`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import click
+
+from airobots import PROTOCOL_VERSION, __version__
+
+# name -> module under airobots_cli that defines `command`
+COMMANDS: dict[str, tuple[str, str]] = {
+    "decode": ("packet_cmds", "Decode datagrams given as hex."),
+    "encode": ("packet_cmds", "Build one packet from fields in physical units."),
+    "send": ("packet_cmds", "Send crafted packets to HOST:PORT."),
+    "listen": ("packet_cmds", "Print every datagram arriving on ports."),
+}
+
+_ATTRS = {"decode": "decode", "encode": "encode", "send": "send", "listen": "listen"}
+
+
+class LazyGroup(click.Group):
+    """A group whose subcommands are imported only when used."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in COMMANDS:
+            return None
+        module_name, _ = COMMANDS[cmd_name]
+        module = importlib.import_module(f"airobots_cli.{module_name}")
+        attr = _ATTRS.get(cmd_name, "command")
+        cmd: Any = getattr(module, attr)
+        return cmd  # type: ignore[no-any-return]
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup)
+@click.version_option(
+    __version__, prog_name="airobots", message=f"%(prog)s %(version)s (protocol {PROTOCOL_VERSION})"
+)
+def cli() -> None:
+    """AIRobots aerial service robot: simulate, fly, record, replay, check."""

@@ -1,0 +1,108 @@
+"""decode / encode / send / listen as a user runs them, send and listen over real loopback UDP."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from airobots.codecs import Wrench, decode
+from airobots.net import free_udp_port
+
+AIROBOTS = [sys.executable, "-m", "airobots_cli"]
+
+
+def run(*args: str, timeout: float = 30) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*AIROBOTS, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_version_and_help() -> None:
+    out = run("--version")
+    assert out.returncode == 0 and "airobots 0.1.0" in out.stdout
+    helped = run("--help")
+    assert helped.returncode == 0
+    for name in ("decode", "encode", "send", "listen"):
+        assert name in helped.stdout
+
+
+def test_encode_decode_round_trip() -> None:
+    out = run("encode", "WRENCH", "fz=-17.6", "buttons=8", "--timestamp", "1.5")
+    assert out.returncode == 0
+    packet = decode(bytes.fromhex(out.stdout.strip()))
+    assert packet == Wrench(0, 0, -17.6, 0, 0, 0, 8, 15000)
+    shown = run("decode", out.stdout.strip())
+    assert shown.returncode == 0
+    assert (
+        "WRENCH" in shown.stdout and "fz_n=-17.6 N" in shown.stdout and "1.5000 s" in shown.stdout
+    )
+
+
+def test_encode_errors_exit_2() -> None:
+    unknown = run("encode", "WRENCH", "fq=1")
+    assert unknown.returncode == 2 and "no field 'fq'" in unknown.stderr
+    assert "Traceback" not in unknown.stderr
+    out_of_range = run("encode", "JOYSTICK", "axis_a=2000")
+    assert out_of_range.returncode == 2 and "0..1024" in out_of_range.stderr
+    bad_type = run("encode", "NOPE")
+    assert bad_type.returncode == 2
+
+
+def test_decode_file_json_and_rejections(tmp_path: Path) -> None:
+    good = Wrench(1, 2, 3, 0, 0, 0, 0, 0).pack().hex()
+    lines = tmp_path / "datagrams.txt"
+    lines.write_text(f"# a comment\n{good}\n0102\nzz\n")
+    out = run("decode", "--file", str(lines), "--json")
+    assert out.returncode == 1
+    rows = [json.loads(line) for line in out.stdout.splitlines()]
+    assert rows[0]["ok"] and rows[0]["type"] == "WRENCH" and rows[0]["fields"]["fy_n"] == 2
+    assert [r.get("reason") for r in rows[1:]] == ["short", "not_hex"]
+    missing = run("decode", "--file", str(tmp_path / "nope.txt"))
+    assert missing.returncode == 2 and "no such file" in missing.stderr
+
+
+@pytest.mark.slow
+def test_send_and_listen_over_loopback() -> None:
+    port = free_udp_port()
+    listener = subprocess.Popen(
+        [*AIROBOTS, "listen", str(port), "--json", "--duration", "4"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(1.0)  # let it bind
+        sent = run(
+            "send",
+            f"127.0.0.1:{port}",
+            "WRENCH",
+            "fz=-17.6",
+            "buttons=8",
+            "--count",
+            "20",
+            "--rate",
+            "100",
+        )
+        assert sent.returncode == 0, sent.stderr
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+            raw.sendto(b"\x05\x00\x01", ("127.0.0.1", port))
+            bad_crc = bytearray(Wrench(0, 0, 0, 0, 0, 0, 0, 0).pack())
+            bad_crc[-4] ^= 1
+            raw.sendto(bytes(bad_crc), ("127.0.0.1", port))
+        stdout, _stderr = listener.communicate(timeout=20)
+    finally:
+        listener.kill()
+    rows = [json.loads(line) for line in stdout.splitlines()]
+    packets = [r for r in rows if r.get("ok")]
+    assert len(packets) == 20
+    assert all(r["type"] == "WRENCH" and r["fields"]["fz_n"] == -17.6 for r in packets)
+    stamps = [r["fields"]["timestamp"] for r in packets]
+    assert stamps == sorted(stamps)
+    summary = rows[-1]["summary"]
+    assert summary["types"]["WRENCH"]["count"] == 20
+    assert 50 < summary["types"]["WRENCH"]["rate_hz"] < 200
+    assert summary["rejected"] == {"bad_crc": 1, "short": 1}

@@ -1,0 +1,200 @@
+"""The one place that converts between frames of reference.
+
+Control law and wire: world NED (x north, y east, z down), body FRD (x
+forward, y right, z down). Simulator (PyBullet): world NWU (z up), body FLU.
+`ROT_MATRIX = diag(1, -1, -1)` maps NED <-> NWU and FRD <-> FLU; it is its
+own inverse, so every pair of conversions below is the same sign flip.
+
+Attitude: ZYX Euler angles (yaw about z, then pitch about the new y, then
+roll about the newest x), `R = Rz(yaw) Ry(pitch) Rx(roll)`, which maps body
+vectors to world vectors (`v_world = R @ v_body`). Quaternions are
+`(x, y, z, w)` as PyBullet orders them, unit norm, and describe the same
+body-to-world rotation. The body-to-world rotation in control-law frames is
+`R_ned_frd = M @ R_nwu_flu @ M` with `M = ROT_MATRIX`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+ROT_MATRIX: FloatArray = np.diag([1.0, -1.0, -1.0])
+ROT_MATRIX.setflags(write=False)
+
+_FLIP = np.array([1.0, -1.0, -1.0])
+
+
+def _flip(v: ArrayLike) -> FloatArray:
+    arr = np.asarray(v, dtype=np.float64)
+    if arr.shape[-1:] != (3,):
+        raise ValueError(f"expected a 3-vector or an (N, 3) array, got shape {arr.shape}")
+    return arr * _FLIP
+
+
+def ned_to_nwu(v: ArrayLike) -> FloatArray:
+    """World vector(s) NED -> NWU; `v` is (3,) or (N, 3), any unit."""
+    return _flip(v)
+
+
+def nwu_to_ned(v: ArrayLike) -> FloatArray:
+    """World vector(s) NWU -> NED; `v` is (3,) or (N, 3), any unit."""
+    return _flip(v)
+
+
+def frd_to_flu(v: ArrayLike) -> FloatArray:
+    """Body vector(s) FRD -> FLU; `v` is (3,) or (N, 3), any unit."""
+    return _flip(v)
+
+
+def flu_to_frd(v: ArrayLike) -> FloatArray:
+    """Body vector(s) FLU -> FRD; `v` is (3,) or (N, 3), any unit."""
+    return _flip(v)
+
+
+def wrap_angle(angle_rad: ArrayLike) -> FloatArray:
+    """Wrap angle(s) in rad into [-pi, pi)."""
+    a = np.asarray(angle_rad, dtype=np.float64)
+    return np.asarray((a + math.pi) % (2.0 * math.pi) - math.pi, dtype=np.float64)
+
+
+def wrap_angle_float(angle_rad: float) -> float:
+    """Wrap one angle in rad into [-pi, pi), as a Python float."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def euler_zyx_to_matrix(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray:
+    """Body-to-world rotation matrix (3, 3) from ZYX Euler angles in rad.
+
+    Arguments are in the order roll, pitch, yaw (as `Pose` lists them); the
+    rotation is applied yaw first: `R = Rz(yaw) @ Ry(pitch) @ Rx(roll)`.
+    """
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def matrix_to_euler_zyx(rot: ArrayLike) -> tuple[float, float, float]:
+    """ZYX Euler angles `(roll, pitch, yaw)` in rad from a body-to-world matrix.
+
+    Pitch is in [-pi/2, pi/2], roll and yaw in [-pi, pi]. At gimbal lock
+    (pitch = +-pi/2) roll is set to 0 and the whole rotation about z goes to yaw.
+    """
+    r = np.asarray(rot, dtype=np.float64)
+    sp = -float(r[2, 0])
+    sp = max(-1.0, min(1.0, sp))
+    pitch = math.asin(sp)
+    if abs(sp) < 1.0 - 1e-12:
+        roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
+        yaw = math.atan2(float(r[1, 0]), float(r[0, 0]))
+    else:
+        roll = 0.0
+        # with cos(pitch) = 0, r[0,1] = -sin(yaw -+ roll), r[1,1] = cos(yaw -+ roll)
+        yaw = math.atan2(-float(r[0, 1]), float(r[1, 1]))
+    return roll, pitch, yaw
+
+
+def quat_xyzw_to_matrix(q_xyzw: Sequence[float] | ArrayLike) -> FloatArray:
+    """Rotation matrix (3, 3) from a quaternion `(x, y, z, w)`; normalised first."""
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    n = float(np.linalg.norm(q))
+    if q.shape != (4,) or n == 0.0:
+        raise ValueError(f"expected a non-zero quaternion (x, y, z, w), got {q!r}")
+    x, y, z, w = q / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def matrix_to_quat_xyzw(rot: ArrayLike) -> tuple[float, float, float, float]:
+    """Unit quaternion `(x, y, z, w)` from a rotation matrix, with w >= 0.
+
+    Shepperd's method: divide by the largest of the four diagonal
+    combinations, which keeps the result accurate near 180 deg rotations.
+    """
+    r = np.asarray(rot, dtype=np.float64)
+    tr = float(r[0, 0] + r[1, 1] + r[2, 2])
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w = 0.25 * s
+        x = (r[2, 1] - r[1, 2]) / s
+        y = (r[0, 2] - r[2, 0]) / s
+        z = (r[1, 0] - r[0, 1]) / s
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        w = (r[2, 1] - r[1, 2]) / s
+        x = 0.25 * s
+        y = (r[0, 1] + r[1, 0]) / s
+        z = (r[0, 2] + r[2, 0]) / s
+    elif r[1, 1] > r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        w = (r[0, 2] - r[2, 0]) / s
+        x = (r[0, 1] + r[1, 0]) / s
+        y = 0.25 * s
+        z = (r[1, 2] + r[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        w = (r[1, 0] - r[0, 1]) / s
+        x = (r[0, 2] + r[2, 0]) / s
+        y = (r[1, 2] + r[2, 1]) / s
+        z = 0.25 * s
+    q = np.array([x, y, z, w], dtype=np.float64)
+    q /= np.linalg.norm(q)
+    if q[3] < 0.0:
+        q = -q
+    return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+
+
+def euler_zyx_to_quat_xyzw(
+    roll_rad: float, pitch_rad: float, yaw_rad: float
+) -> tuple[float, float, float, float]:
+    """Quaternion `(x, y, z, w)` of the ZYX Euler angles in rad (same frames)."""
+    return matrix_to_quat_xyzw(euler_zyx_to_matrix(roll_rad, pitch_rad, yaw_rad))
+
+
+def quat_xyzw_to_euler_zyx(q_xyzw: Sequence[float] | ArrayLike) -> tuple[float, float, float]:
+    """ZYX Euler angles `(roll, pitch, yaw)` in rad of a quaternion (same frames)."""
+    return matrix_to_euler_zyx(quat_xyzw_to_matrix(q_xyzw))
+
+
+def r_ned_frd_from_r_nwu_flu(r_nwu_flu: ArrayLike) -> FloatArray:
+    """Body-to-world rotation in NED/FRD from the one in NWU/FLU: `M R M`."""
+    return np.asarray(ROT_MATRIX @ np.asarray(r_nwu_flu, dtype=np.float64) @ ROT_MATRIX)
+
+
+def r_nwu_flu_from_r_ned_frd(r_ned_frd: ArrayLike) -> FloatArray:
+    """Body-to-world rotation in NWU/FLU from the one in NED/FRD: `M R M`."""
+    return np.asarray(ROT_MATRIX @ np.asarray(r_ned_frd, dtype=np.float64) @ ROT_MATRIX)
+
+
+def attitude_ned_from_nwu_quat(
+    q_xyzw_nwu_flu: Sequence[float] | ArrayLike,
+) -> tuple[float, float, float]:
+    """Wire attitude `(roll, pitch, yaw)` in rad (NED/FRD, ZYX) from the
+    simulator's body quaternion `(x, y, z, w)` (FLU body in NWU world)."""
+    r = r_ned_frd_from_r_nwu_flu(quat_xyzw_to_matrix(q_xyzw_nwu_flu))
+    return matrix_to_euler_zyx(r)
+
+
+def nwu_quat_from_attitude_ned(
+    roll_rad: float, pitch_rad: float, yaw_rad: float
+) -> tuple[float, float, float, float]:
+    """Simulator body quaternion `(x, y, z, w)` (FLU in NWU) from the wire
+    attitude `(roll, pitch, yaw)` in rad (NED/FRD, ZYX)."""
+    r = r_nwu_flu_from_r_ned_frd(euler_zyx_to_matrix(roll_rad, pitch_rad, yaw_rad))
+    return matrix_to_quat_xyzw(r)

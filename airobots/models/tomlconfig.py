@@ -1,0 +1,268 @@
+"""TOML files <-> frozen dataclasses, shared by the vehicle and scene files.
+
+A file is merged key by key over the shipped default (tables merge, arrays
+of tables replace the default's list) and then built into typed frozen
+dataclasses. Every field declares its unit and constraints with `spec`;
+unknown keys, wrong types or shapes and out-of-range values are a
+`ConfigError` that names the dotted key and the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+from airobots.errors import ConfigError
+
+T = TypeVar("T")
+
+
+class Invalid(ConfigError):
+    """Raised by a dataclass's `__post_init__`: `key` (relative) and what is wrong.
+
+    The loader re-raises it with the full dotted key and the file's name.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"'{key}' {message}")
+        self.key = key
+        self.message = message
+
+
+def spec(
+    doc: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    n: int | None = None,
+    choices: tuple[Any, ...] | None = None,
+    default: Any = dataclasses.MISSING,
+) -> Any:
+    """A dataclass field with its unit/doc and constraints.
+
+    `gt`/`ge`/`le` bound numbers (every element of a vector); `n` fixes a
+    vector's length; `choices` lists the allowed values.
+    """
+    meta = {"doc": doc, "gt": gt, "ge": ge, "le": le, "n": n, "choices": choices}
+    if default is dataclasses.MISSING:
+        return dataclasses.field(metadata=meta)
+    if isinstance(default, list | dict):
+        raise TypeError("mutable default")
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file; unreadable or malformed files are a ConfigError."""
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError as err:
+        raise ConfigError(f"no such file: {path}") from err
+    except OSError as err:
+        raise ConfigError(f"cannot read {path}: {err}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path} is not valid TOML: {err}") from err
+
+
+def deep_merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    """`top` over `base`: tables merge recursively, anything else replaces."""
+    out: dict[str, Any] = dict(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def undot(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """Turn `{"body.mass_kg": 2.0}` into `{"body": {"mass_kg": 2.0}}` (nested keys stay)."""
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        parts = key.split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {key!r} crosses a non-table value")
+        leaf = parts[-1]
+        if isinstance(value, Mapping):
+            value = undot(value)
+        if isinstance(node.get(leaf), dict) and isinstance(value, dict):
+            node[leaf] = deep_merge(node[leaf], value)
+        else:
+            node[leaf] = value
+    return out
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, list):
+        return f"an array of length {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def _check_number(x: float, meta: Mapping[str, Any], key: str, source: str) -> None:
+    if not math.isfinite(x):
+        raise ConfigError(f"'{key}' in {source} must be finite, got {x!r}")
+    if meta.get("gt") is not None and not x > meta["gt"]:
+        raise ConfigError(f"'{key}' in {source} must be > {meta['gt']}, got {x!r}")
+    if meta.get("ge") is not None and not x >= meta["ge"]:
+        raise ConfigError(f"'{key}' in {source} must be >= {meta['ge']}, got {x!r}")
+    if meta.get("le") is not None and not x <= meta["le"]:
+        raise ConfigError(f"'{key}' in {source} must be <= {meta['le']}, got {x!r}")
+
+
+def _scalar(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str) -> Any:
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"'{key}' in {source} must be a number, got {_type_name(value)}")
+        out: Any = float(value)
+        _check_number(out, meta, key, source)
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"'{key}' in {source} must be an integer, got {_type_name(value)}")
+        out = value
+        _check_number(float(out), meta, key, source)
+    elif tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"'{key}' in {source} must be true or false, got {_type_name(value)}")
+        out = value
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"'{key}' in {source} must be a string, got {_type_name(value)}")
+        out = value
+    else:  # pragma: no cover - a schema bug, not a user error
+        raise TypeError(f"unsupported field type {tp!r} for {key}")
+    if meta.get("choices") is not None and out not in meta["choices"]:
+        allowed = ", ".join(repr(c) for c in meta["choices"])
+        raise ConfigError(f"'{key}' in {source} must be one of {allowed}, got {out!r}")
+    return out
+
+
+def _value(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str) -> Any:
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"'{key}' in {source} must be a table, got {_type_name(value)}")
+        return build(tp, value, source, key)
+    origin = typing.get_origin(tp)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        elem = args[0]
+        n = meta.get("n") if args[-1] is Ellipsis else len(args)
+        if not isinstance(value, list):
+            raise ConfigError(f"'{key}' in {source} must be an array, got {_type_name(value)}")
+        if n is not None and len(value) != n:
+            raise ConfigError(f"'{key}' in {source} must have {n} elements, got {len(value)}")
+        if dataclasses.is_dataclass(elem):
+            return tuple(
+                _value(elem, item, meta, f"{key}[{i}]", source) for i, item in enumerate(value)
+            )
+        return tuple(
+            _scalar(elem, item, meta, f"{key}[{i}]", source) for i, item in enumerate(value)
+        )
+    if origin in (types.UnionType, typing.Union):  # pragma: no cover - not used by schemas
+        raise TypeError(f"unions are not supported ({key})")
+    return _scalar(tp, value, meta, key, source)
+
+
+def build(cls: type[T], data: Mapping[str, Any], source: str, where: str = "") -> T:
+    """Build dataclass `cls` from a TOML table; `where` is the dotted path so far.
+
+    Missing keys take the field's default, or are an error if it has none.
+    """
+    if not dataclasses.is_dataclass(cls):  # pragma: no cover - schema bug
+        raise TypeError(f"{cls!r} is not a dataclass")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for key in data:
+        if key not in fields:
+            kind = "table" if isinstance(data[key], Mapping) else "key"
+            raise ConfigError(f"unknown {kind} '{_join(where, key)}' in {source}")
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        key = _join(where, name)
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"missing key '{key}' in {source}")
+            continue
+        kwargs[name] = _value(hints[name], data[name], f.metadata, key, source)
+    try:
+        return cls(**kwargs)
+    except Invalid as err:
+        raise ConfigError(f"'{_join(where, err.key)}' in {source} {err.message}") from err
+
+
+# --- writing ---------------------------------------------------------------
+
+
+def _toml_scalar(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_scalar(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def _is_table(value: Any) -> bool:
+    return dataclasses.is_dataclass(value) and not isinstance(value, type)
+
+
+def _is_table_array(value: Any) -> bool:
+    return isinstance(value, tuple) and len(value) > 0 and all(_is_table(v) for v in value)
+
+
+def _emit(obj: Any, where: str, lines: list[str], array: bool = False) -> None:
+    fields = [f for f in dataclasses.fields(obj) if f.init]
+    if where:
+        lines.append("")
+        lines.append(f"[[{where}]]" if array else f"[{where}]")
+    nested: list[tuple[str, Any]] = []
+    for f in fields:
+        value = getattr(obj, f.name)
+        if _is_table(value) or _is_table_array(value):
+            nested.append((f.name, value))
+            continue
+        doc = f.metadata.get("doc", "")
+        text = f"{f.name} = {_toml_scalar(value)}"
+        lines.append(f"{text}  # {doc}" if doc else text)
+    for name, value in nested:
+        if _is_table(value):
+            _emit(value, _join(where, name), lines)
+        else:
+            for item in value:
+                _emit(item, _join(where, name), lines, array=True)
+
+
+def to_toml(obj: Any, header: str = "") -> str:
+    """The TOML text of a dataclass tree (fields in declaration order, docs as comments)."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    _emit(obj, "", lines)
+    return "\n".join(lines).lstrip("\n") + "\n"

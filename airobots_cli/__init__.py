@@ -1,0 +1,1 @@
+"""The `airobots` command line: parse, wire, print; no logic."""

@@ -85,7 +85,7 @@ def decode_rows(
         positions = np.arange(len(rows))
     rows = np.ascontiguousarray(rows, dtype=np.uint8)
     word = np.dtype("<u2") if cls.WIDTH == 16 else np.dtype("<i4")
-    ints = rows.view(word).reshape(len(rows), -1)
+    ints = rows.view(word).reshape(len(rows), cls.SIZE // word.itemsize)
     fields_ = ints[:, 2:-1]
     good = (ints[:, 0] == cls.SIZE) & (ints[:, 1] == int(cls.TYPE))
     crc = ints[:, -1].astype(np.int64) & (0xFFFF if cls.WIDTH == 16 else 0xFFFFFFFF)

@@ -77,3 +77,11 @@ def test_vector_crc_matches_scalar() -> None:
     for length in (43, 40, 1):
         crcs = crc16_rows(rows[:, :length])
         assert [int(c) for c in crcs] == [crc16(r[:length].tobytes()) for r in rows]
+
+
+def test_batch_with_nothing_of_the_right_size() -> None:
+    empty = decode_batch(PacketType.WRENCH, [])
+    assert len(empty) == 0 and empty.rejected == {}
+    none_fit = decode_batch(PacketType.WRENCH, [b"12", Joystick(512, 512, 512, 512, 0, 0).pack()])
+    assert len(none_fit) == 0 and none_fit.rejected == {"short": 1, "unknown_type": 1}
+    assert none_fit.records.dtype.names is not None and "fz_n" in none_fit.records.dtype.names

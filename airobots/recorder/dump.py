@@ -1,0 +1,124 @@
+"""`airobots dump`: a packet-level listing of a log, in arrival order, one line a packet."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from airobots.codecs import decode
+from airobots.codecs.text import format_packet, packet_to_json
+from airobots.errors import LogError, PacketError
+from airobots.recorder import layout
+from airobots.recorder.reader import Datagram, FlightLog
+
+FORMATS = ("text", "json", "csv")
+CSV_COLUMNS = (
+    "t_s",
+    "time_ns",
+    "direction",
+    "type",
+    "size",
+    "src",
+    "dst",
+    "valid",
+    "reason",
+    "fields",
+    "hex",
+)
+
+
+@dataclass(frozen=True)
+class DumpFilter:
+    """Which datagrams to list. Times in s from the start of the log."""
+
+    types: tuple[str, ...] | None = None
+    direction: str | None = None
+    start_s: float | None = None
+    end_s: float | None = None
+    bad_only: bool = False
+
+    def __post_init__(self) -> None:
+        if self.direction is not None and self.direction not in layout.DIRECTIONS:
+            raise LogError(f"direction must be 'in' or 'out', got {self.direction!r}")
+
+
+def select(log: FlightLog, flt: DumpFilter) -> Iterator[Datagram]:
+    """The datagrams of `log` that pass `flt`, in arrival order."""
+    start_ns = None if flt.start_s is None else log.start_ns + round(flt.start_s * 1e9)
+    end_ns = None if flt.end_s is None else log.start_ns + round(flt.end_s * 1e9) + 1
+    for dg in log.datagrams(flt.types, flt.direction, start_ns, end_ns):
+        if flt.bad_only and dg.valid:
+            continue
+        yield dg
+
+
+def _addr(a: tuple[str, int]) -> str:
+    host, port = a
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+
+
+def row(dg: Datagram, t0_ns: int, with_hex: bool) -> dict[str, Any]:
+    """One datagram as a flat dict (decoded fields when valid)."""
+    fields: Any = None
+    text = ""
+    if dg.valid:
+        try:
+            packet = decode(dg.data)
+            fields = packet_to_json(packet)["fields"]
+            text = format_packet(packet).split(" ", 1)[1] if " " in format_packet(packet) else ""
+        except PacketError as err:  # recorded valid by another codec version
+            text = f"now rejected: {err.reason}"
+    out: dict[str, Any] = {
+        "t_s": (dg.receive_time_ns - t0_ns) / 1e9,
+        "time_ns": dg.receive_time_ns,
+        "direction": dg.direction,
+        "type": dg.packet_type,
+        "size": len(dg.data),
+        "src": _addr(dg.src),
+        "dst": _addr(dg.dst),
+        "valid": dg.valid,
+        "reason": dg.reject_reason,
+        "fields": fields,
+        "_text": text,
+    }
+    if with_hex:
+        out["hex"] = dg.data.hex()
+    return out
+
+
+def format_rows(rows: Iterable[dict[str, Any]], fmt: str, with_hex: bool) -> Iterator[str]:
+    """Lines of text, JSON objects or CSV (with a header line)."""
+    if fmt not in FORMATS:
+        raise LogError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if fmt == "csv":
+        cols = [c for c in CSV_COLUMNS if with_hex or c != "hex"]
+        yield ",".join(cols)
+        for r in rows:
+            buf = io.StringIO()
+            values = dict(r)
+            values["fields"] = (
+                json.dumps(r["fields"], separators=(",", ":")) if r["fields"] is not None else ""
+            )
+            csv.writer(buf, lineterminator="").writerow([values.get(c, "") for c in cols])
+            yield buf.getvalue()
+        return
+    for r in rows:
+        if fmt == "json":
+            yield json.dumps(
+                {k: v for k, v in r.items() if not k.startswith("_")}, separators=(",", ":")
+            )
+            continue
+        status = "ok" if r["valid"] else f"REJECTED {r['reason']}"
+        line = (
+            f"{r['t_s']:12.6f} {r['direction']:<3} {r['type']:<9} {r['size']:5d} B "
+            f"{r['src']} -> {r['dst']} {status}"
+        )
+        if r["_text"]:
+            line += f" {r['_text']}"
+        if with_hex:
+            line += f" hex={r['hex']}"
+        yield line

@@ -1,0 +1,108 @@
+"""`airobots import`: captures and foreign logs into flight MCAP files, by file extension.
+
+`IMPORTERS` maps a lower-case extension (with the dot) to a function
+`(source path, recorder) -> ImportReport` that feeds the recorder. The
+recorder owns the output file; `import_file` opens and closes it. Other
+layers add their formats here (the viewers add .ulg and .csv).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from airobots.errors import LogError
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig, default_metadata
+
+
+@dataclass
+class ImportReport:
+    """What an importer read and what it skipped."""
+
+    source: str
+    format: str
+    frames_read: int = 0  # link-layer frames, log rows, ...
+    datagrams: int = 0  # handed to the recorder
+    skipped: dict[str, int] = field(default_factory=dict)  # reason -> count
+    first_ns: int | None = None
+    last_ns: int | None = None
+
+    def skip(self, reason: str, n: int = 1) -> None:
+        """Count something not imported."""
+        self.skipped[reason] = self.skipped.get(reason, 0) + n
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready report."""
+        return {
+            "source": self.source,
+            "format": self.format,
+            "frames_read": self.frames_read,
+            "datagrams": self.datagrams,
+            "skipped": dict(self.skipped),
+            "first_ns": self.first_ns,
+            "last_ns": self.last_ns,
+        }
+
+
+Importer = Callable[[Path, FlightRecorder], ImportReport]
+
+
+def _pcap(path: Path, recorder: FlightRecorder) -> ImportReport:
+    from airobots.recorder.importers.pcap import import_pcap
+
+    return import_pcap(path, recorder)
+
+
+def _ulog(path: Path, recorder: FlightRecorder) -> ImportReport:
+    from airobots.recorder.importers.ulog import import_ulog
+
+    return import_ulog(path, recorder)
+
+
+def _optitrack(path: Path, recorder: FlightRecorder) -> ImportReport:
+    from airobots.recorder.importers.optitrack import import_optitrack
+
+    return import_optitrack(path, recorder)
+
+
+# extension -> importer; the viewers layer registers ".ulg" and ".csv"
+IMPORTERS: dict[str, Importer] = {
+    ".pcap": _pcap,
+    ".pcapng": _pcap,
+    ".cap": _pcap,
+    ".ulg": _ulog,
+    ".csv": _optitrack,
+}
+
+
+def import_file(
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    config: RecorderConfig | None = None,
+    attachments: list[str] | None = None,
+) -> tuple[ImportReport, FlightRecorder]:
+    """Import `source` into the MCAP file `output` with the importer of its extension."""
+    src = Path(source)
+    ext = src.suffix.lower()
+    importer = IMPORTERS.get(ext)
+    if importer is None:
+        known = ", ".join(sorted(IMPORTERS))
+        raise LogError(
+            f"cannot import {src.name}: unknown extension {ext or '(none)'}; known: {known}"
+        )
+    if not src.is_file():
+        raise LogError(f"cannot import {src}: no such file")
+    recorder = FlightRecorder(
+        output,
+        config,
+        metadata=default_metadata("import", {"source_file": str(src), "source_format": ext[1:]}),
+        attachments=attachments or [],
+    )
+    try:
+        report = importer(src, recorder)
+    finally:
+        recorder.close()
+    return report, recorder

@@ -1,0 +1,173 @@
+"""Rebuild a complete, indexed MCAP file from a truncated or damaged one.
+
+The broken file is read record by record from the start (the `mcap` stream
+reader, chunk CRCs checked) up to the first record that is cut off or fails
+its CRC; everything before it is written again with a fresh summary. The
+report says what was kept and what was lost.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+from airobots.errors import LogError
+from airobots.recorder.mcap_out import MAGIC, ChunkPolicy, McapSink
+
+
+@dataclass
+class RecoverReport:
+    """What `recover` kept and lost. Times in ns, sizes in bytes."""
+
+    source_bytes: int = 0
+    good_bytes: int = 0  # prefix of the source that was readable
+    complete: bool = False  # the source had its footer: nothing was lost
+    messages: int = 0
+    chunks: int = 0
+    metadata: int = 0
+    attachments: int = 0
+    by_topic: dict[str, int] = field(default_factory=dict)
+    first_ns: int | None = None
+    last_ns: int | None = None
+    lost_chunk_start_ns: int | None = None  # time range of a chunk cut off at the end
+    lost_chunk_end_ns: int | None = None
+    stopped_by: str = ""
+
+    @property
+    def lost_bytes(self) -> int:
+        """Bytes of the source after the readable prefix."""
+        return self.source_bytes - self.good_bytes
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready report."""
+        return {
+            "source_bytes": self.source_bytes,
+            "good_bytes": self.good_bytes,
+            "lost_bytes": self.lost_bytes,
+            "complete": self.complete,
+            "messages": self.messages,
+            "chunks": self.chunks,
+            "metadata": self.metadata,
+            "attachments": self.attachments,
+            "by_topic": dict(self.by_topic),
+            "first_ns": self.first_ns,
+            "last_ns": self.last_ns,
+            "lost_chunk_start_ns": self.lost_chunk_start_ns,
+            "lost_chunk_end_ns": self.lost_chunk_end_ns,
+            "stopped_by": self.stopped_by,
+        }
+
+
+def _peek_cut_chunk(path: Path, offset: int, report: RecoverReport) -> None:
+    """If a chunk record starts at `offset`, note the time range of the messages it held."""
+    with open(path, "rb") as f:
+        f.seek(offset)
+        head = f.read(1 + 8 + 16)
+    if len(head) == 25 and head[0] == Opcode.CHUNK:
+        start, end = struct.unpack_from("<QQ", head, 9)
+        report.lost_chunk_start_ns, report.lost_chunk_end_ns = start, end
+
+
+def recover(
+    src: str | os.PathLike[str], dst: str | os.PathLike[str], compression: str = "zstd"
+) -> RecoverReport:
+    """Copy every readable record of `src` into a new, indexed MCAP file `dst`."""
+    src_path, dst_path = Path(src), Path(dst)
+    if src_path.resolve() == dst_path.resolve():
+        raise LogError("recover writes a new file: give an output path other than the input")
+    try:
+        size = src_path.stat().st_size
+        f = open(src_path, "rb")  # noqa: SIM115
+    except OSError as err:
+        raise LogError(f"cannot read {src_path}: {err.strerror or err}") from err
+    report = RecoverReport(source_bytes=size)
+    with f:
+        if f.read(len(MAGIC)) != MAGIC:
+            raise LogError(f"{src_path} is not an MCAP file (no magic at the start)")
+        f.seek(0)
+        sink = McapSink(dst_path, compression=compression, policy=ChunkPolicy(fsync=False))
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        topics: dict[int, str] = {}
+        report.good_bytes = len(MAGIC)
+
+        def add_schema(rec: Schema) -> None:
+            if rec.id not in schema_ids:
+                schema_ids[rec.id] = sink.add_schema(rec.name, rec.encoding, rec.data)
+
+        def add_channel(rec: Channel) -> None:
+            if rec.id not in channel_ids:
+                channel_ids[rec.id] = sink.add_channel(
+                    rec.topic, schema_ids.get(rec.schema_id, 0), rec.message_encoding, rec.metadata
+                )
+                topics[rec.id] = rec.topic
+
+        def add_message(rec: Message) -> None:
+            cid = channel_ids.get(rec.channel_id)
+            if cid is None:
+                return  # a message whose channel record was lost cannot be decoded
+            sink.add_message(cid, rec.log_time, rec.data, rec.publish_time)
+            topic = topics[rec.channel_id]
+            report.by_topic[topic] = report.by_topic.get(topic, 0) + 1
+            report.messages += 1
+            if report.first_ns is None or rec.log_time < report.first_ns:
+                report.first_ns = rec.log_time
+            if report.last_ns is None or rec.log_time > report.last_ns:
+                report.last_ns = rec.log_time
+
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=True)
+        records = reader.records
+        try:
+            while True:
+                try:
+                    rec = next(records)
+                except StopIteration:
+                    break
+                if isinstance(rec, Chunk):
+                    inner = breakup_chunk(rec, validate_crc=True)
+                    for item in inner:
+                        if isinstance(item, Schema):
+                            add_schema(item)
+                        elif isinstance(item, Channel):
+                            add_channel(item)
+                        elif isinstance(item, Message):
+                            add_message(item)
+                    report.chunks += 1
+                elif isinstance(rec, Schema):
+                    add_schema(rec)
+                elif isinstance(rec, Channel):
+                    add_channel(rec)
+                elif isinstance(rec, Message):
+                    add_message(rec)
+                elif isinstance(rec, Metadata):
+                    sink.add_metadata(rec.name, rec.metadata)
+                    report.metadata += 1
+                elif isinstance(rec, Attachment):
+                    sink.add_attachment(
+                        rec.name, rec.media_type, rec.data, rec.log_time, rec.create_time
+                    )
+                    report.attachments += 1
+                elif isinstance(rec, DataEnd):
+                    report.good_bytes = size  # the summary after it is rebuilt anyway
+                    report.complete = True
+                    report.stopped_by = "end of data"
+                    break
+                elif isinstance(rec, Footer):
+                    break
+                report.good_bytes = f.tell()
+        except Exception as err:  # whatever a torn record raises: EndOfFile, struct.error, CRC
+            report.stopped_by = f"{type(err).__name__}: {err}".rstrip(": ")
+        finally:
+            sink.close()
+    if not report.complete:
+        _peek_cut_chunk(src_path, report.good_bytes, report)
+        if not report.stopped_by:
+            report.stopped_by = "end of file"
+    return report

@@ -1,0 +1,364 @@
+"""Flight logs: record, import, recover, info, dump."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from airobots_cli.common import handle_errors, parse_host_port
+
+_RELAY = re.compile(r"^(?P<listen>.+):(?P<host>\[[^\]]+\]|[^:\[\]]+):(?P<port>\d+)$")
+
+
+def parse_relay(text: str) -> tuple[tuple[str, int], tuple[str, int]]:
+    """'LISTEN:HOST:PORT' (LISTEN is PORT or HOST:PORT) -> (listen address, target address)."""
+    m = _RELAY.match(text.strip())
+    if not m:
+        raise click.BadParameter(f"expected LISTEN:HOST:PORT, got {text!r}")
+    listen = parse_host_port(m["listen"])
+    target = parse_host_port(f"{m['host']}:{m['port']}")
+    return listen, target
+
+
+def _config(
+    image_format: str,
+    compression: str,
+    include: tuple[str, ...],
+    exclude: tuple[str, ...],
+    split_size_mb: float | None,
+    split_duration_s: float | None,
+    raw_only: bool,
+) -> Any:
+    from airobots.recorder.flight_recorder import RecorderConfig
+
+    return RecorderConfig(
+        compression=compression,
+        image_format=image_format,
+        include=include,
+        exclude=exclude,
+        split_bytes=None if split_size_mb is None else int(split_size_mb * 1e6),
+        split_duration_ns=None if split_duration_s is None else int(split_duration_s * 1e9),
+        decoded=not raw_only,
+    )
+
+
+def recording_options(func: Any) -> Any:
+    """The options every command that writes a log shares."""
+    options = [
+        click.option(
+            "--image-format",
+            type=click.Choice(["raw", "png", "jpeg"]),
+            default="raw",
+            show_default=True,
+            help="camera frames as foxglove.RawImage or CompressedImage",
+        ),
+        click.option(
+            "--compression",
+            type=click.Choice(["zstd", "lz4", "none"]),
+            default="zstd",
+            show_default=True,
+            help="MCAP chunk compression",
+        ),
+        click.option(
+            "--include", multiple=True, metavar="GLOB", help="record only matching topics"
+        ),
+        click.option("--exclude", multiple=True, metavar="GLOB", help="skip matching topics"),
+        click.option(
+            "--split-size",
+            "split_size_mb",
+            type=float,
+            metavar="MB",
+            help="start a new numbered file after this many MB",
+        ),
+        click.option(
+            "--split-duration",
+            "split_duration_s",
+            type=float,
+            metavar="S",
+            help="start a new numbered file after this many seconds",
+        ),
+        click.option("--raw-only", is_flag=True, help="raw channels only, no decoded ones"),
+        click.option(
+            "--attach",
+            multiple=True,
+            type=click.Path(exists=True, dir_okay=False),
+            help="vehicle, scene or mission file to store in the log",
+        ),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _stdout_closed() -> None:
+    """The reader of our output went away (`| head`): stop quietly."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    sys.exit(0)
+
+
+def _print_summary(
+    stats: dict[str, Any], as_json: bool, extra: dict[str, Any] | None = None
+) -> None:
+    if as_json:
+        click.echo(json.dumps({**stats, **(extra or {})}))
+        return
+    rejected = ", ".join(f"{k}={v}" for k, v in sorted(stats["rejected"].items())) or "none"
+    files = ", ".join(stats["files"])
+    click.echo(
+        f"recorded {stats['datagrams']} datagrams ({stats['bytes']} B, "
+        f"{stats['duration_s']:.3f} s) into {files}"
+    )
+    click.echo(
+        f"rejected: {rejected}; frames: {stats['frames']} complete, "
+        f"{stats['frames_dropped']} dropped, {stats['frames_incomplete']} incomplete; "
+        f"events: {stats['events']}"
+    )
+
+
+@click.command("record")
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write"
+)
+@click.option(
+    "--listen", multiple=True, metavar="[HOST:]PORT", help="UDP port to listen on (repeatable)"
+)
+@click.option(
+    "--relay",
+    multiple=True,
+    metavar="LISTEN:HOST:PORT",
+    help="bind LISTEN, forward to HOST:PORT, relay replies back (repeatable)",
+)
+@click.option("--duration", type=float, metavar="S", help="stop after S seconds")
+@click.option("--json", "as_json", is_flag=True, help="print the summary as JSON")
+@recording_options
+@handle_errors
+def record(
+    output: str,
+    listen: tuple[str, ...],
+    relay: tuple[str, ...],
+    duration: float | None,
+    as_json: bool,
+    image_format: str,
+    compression: str,
+    include: tuple[str, ...],
+    exclude: tuple[str, ...],
+    split_size_mb: float | None,
+    split_duration_s: float | None,
+    raw_only: bool,
+    attach: tuple[str, ...],
+) -> None:
+    """Record UDP traffic to MCAP: listen on ports, or sit between two hosts as a relay.
+
+    SIGINT or SIGTERM close the file cleanly and print a summary.
+    """
+    from airobots.recorder.capture import RelaySpec, UdpCapture
+    from airobots.recorder.flight_recorder import FlightRecorder, default_metadata
+
+    listen_addrs = [parse_host_port(p) for p in listen]
+    relays = [RelaySpec(*parse_relay(r)) for r in relay]
+    if not listen_addrs and not relays:
+        raise click.UsageError("give at least one --listen PORT or --relay LISTEN:HOST:PORT")
+    mode = "relay" if relays else "listen"
+    recorder = FlightRecorder(
+        output,
+        _config(
+            image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
+        ),
+        metadata=default_metadata(mode),
+        attachments=attach,
+    )
+    try:
+        capture = UdpCapture(recorder, listen_addrs, relays)
+    except BaseException:
+        recorder.close()
+        raise
+    previous = {
+        s: signal.signal(s, lambda *_: capture.stop()) for s in (signal.SIGINT, signal.SIGTERM)
+    }
+    bound = ", ".join(f"{h}:{p}" for h, p in capture.bound)
+    click.echo(f"recording {mode} on {bound} into {output} (Ctrl-C to stop)", err=True)
+    try:
+        capture.run(duration)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        capture.close()
+        stats = recorder.close()
+    _print_summary(stats.as_dict(), as_json, {"capture": vars(capture.stats)})
+    if not as_json:
+        c = capture.stats
+        click.echo(
+            f"capture: {c.received} received, {c.forwarded} forwarded, {c.replies} replies, "
+            f"{c.kernel_drops} dropped by the kernel, {c.send_errors} send errors"
+        )
+
+
+@click.command("import")
+@click.argument("source", type=click.Path(exists=True, dir_okay=False))
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write"
+)
+@click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
+@click.option(
+    "--port", "ports", multiple=True, type=int, help="keep only datagrams from or to this port"
+)
+@recording_options
+@handle_errors
+def import_(
+    source: str,
+    output: str,
+    as_json: bool,
+    ports: tuple[int, ...],
+    image_format: str,
+    compression: str,
+    include: tuple[str, ...],
+    exclude: tuple[str, ...],
+    split_size_mb: float | None,
+    split_duration_s: float | None,
+    raw_only: bool,
+    attach: tuple[str, ...],
+) -> None:
+    """Import a capture (.pcap, .pcapng) or a foreign log into a flight MCAP file."""
+    from airobots.recorder.importers import import_file
+
+    config = _config(
+        image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
+    )
+    report, recorder = import_file(
+        source, output, dataclasses.replace(config, ports=frozenset(ports)), list(attach)
+    )
+    if as_json:
+        click.echo(json.dumps({"import": report.as_dict(), **recorder.stats.as_dict()}))
+        return
+    skipped = ", ".join(f"{k}={v}" for k, v in sorted(report.skipped.items())) or "nothing"
+    click.echo(f"read {report.frames_read} frames of {Path(source).name}; skipped {skipped}")
+    _print_summary(recorder.stats.as_dict(), False)
+
+
+@click.command("recover")
+@click.argument("broken", type=click.Path(exists=True, dir_okay=False))
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="repaired MCAP file"
+)
+@click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
+@handle_errors
+def recover(broken: str, output: str, as_json: bool) -> None:
+    """Rebuild a complete, indexed MCAP file from a truncated one; say what was lost."""
+    from airobots.recorder.recover import recover as do_recover
+
+    report = do_recover(broken, output)
+    if as_json:
+        click.echo(json.dumps(report.as_dict()))
+        return
+    if report.complete:
+        click.echo(f"{broken} was complete: {report.messages} messages copied into {output}")
+        return
+    span = ""
+    if report.first_ns is not None and report.last_ns is not None:
+        span = f", {(report.last_ns - report.first_ns) / 1e9:.3f} s"
+    click.echo(
+        f"recovered {report.messages} messages in {report.chunks} chunks{span} into {output}"
+    )
+    lost = f"lost the last {report.lost_bytes} B of {report.source_bytes} B ({report.stopped_by})"
+    if report.lost_chunk_start_ns is not None and report.last_ns is not None:
+        cut = report.lost_chunk_end_ns or report.lost_chunk_start_ns
+        lost += (
+            f"; a cut chunk held {max(0, cut - report.lost_chunk_start_ns) / 1e9:.3f} s of messages"
+        )
+    click.echo(lost)
+
+
+@click.command("info")
+@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="print as JSON")
+@handle_errors
+def info(file: str, as_json: bool) -> None:
+    """Duration, per-channel counts and rates, gaps, rejections, frames, metadata."""
+    from airobots.recorder.loginfo import log_info
+    from airobots.recorder.reader import open_log
+
+    with open_log(file) as log:
+        result = log_info(log)
+    try:
+        _print_info(result, as_json)
+    except BrokenPipeError:
+        _stdout_closed()
+
+
+def _print_info(result: Any, as_json: bool) -> None:
+    if as_json:
+        click.echo(json.dumps(result.as_dict()))
+        return
+    click.echo(
+        f"{result.path}: {result.duration_s:.3f} s, {result.messages} messages, "
+        f"{result.datagrams} datagrams"
+    )
+    click.echo(
+        f"{'topic':<28} {'schema':<30} {'count':>8} {'min Hz':>8} {'mean Hz':>8} {'max Hz':>8} gaps"
+    )
+    for c in result.channels:
+        click.echo(
+            f"{c.topic:<28} {c.schema:<30} {c.count:>8} {c.rate_min_hz:>8.1f} "
+            f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {len(c.gaps)}"
+        )
+        for start, length in c.gaps[:5]:
+            click.echo(f"    gap at {start:.3f} s for {length:.3f} s")
+    rejected = ", ".join(f"{k}={v}" for k, v in sorted(result.rejections.items())) or "none"
+    click.echo(f"rejections: {rejected}")
+    click.echo(f"frames: {result.frames_complete} complete, {result.frames_incomplete} incomplete")
+    for name, meta in result.metadata.items():
+        click.echo(f"metadata {name}:")
+        for k, v in sorted(meta.items()):
+            click.echo(f"    {k}: {v}")
+    for name, size in result.attachments.items():
+        click.echo(f"attachment {name}: {size} B")
+
+
+@click.command("dump")
+@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.option(
+    "--type", "types", metavar="T,...", help="packet types, comma-separated (e.g. WRENCH,POSE)"
+)
+@click.option(
+    "--direction", type=click.Choice(["in", "out"]), help="to (in) or from (out) the vehicle"
+)
+@click.option("--start", type=float, metavar="S", help="from S seconds after the log starts")
+@click.option("--end", type=float, metavar="S", help="up to S seconds after the log starts")
+@click.option(
+    "--format", "fmt", type=click.Choice(["text", "json", "csv"]), default="text", show_default=True
+)
+@click.option("--bad-only", is_flag=True, help="only rejected datagrams")
+@click.option("--hex", "with_hex", is_flag=True, help="add the datagram bytes in hex")
+@handle_errors
+def dump(
+    file: str,
+    types: str | None,
+    direction: str | None,
+    start: float | None,
+    end: float | None,
+    fmt: str,
+    bad_only: bool,
+    with_hex: bool,
+) -> None:
+    """List the packets of a log in arrival order, one line a packet."""
+    from airobots.recorder.dump import DumpFilter, format_rows, row, select
+    from airobots.recorder.reader import open_log
+
+    type_list = tuple(t.strip().upper() for t in types.split(",") if t.strip()) if types else None
+    flt = DumpFilter(type_list, direction, start, end, bad_only)
+    with open_log(file) as log:
+        rows = (row(dg, log.start_ns, with_hex) for dg in select(log, flt))
+        try:
+            for line in format_rows(rows, fmt, with_hex):
+                click.echo(line)
+        except BrokenPipeError:
+            _stdout_closed()

@@ -1,0 +1,53 @@
+"""The PyBullet simulator of the DFMAV and its delta manipulator, on the AIRobots UDP protocol.
+
+In-process API:
+
+- `Simulator(vehicle, scene, SimOptions())`: the world; `apply(packet)`,
+  `step(command=None) -> Telemetry`, `reset()`, `listeners` (per-period hooks
+  `f(time_ns, simulator)`), handles `client`, `body_id`, `LINKS`.
+- `SimServer(simulator, ServerOptions(...), packet_tap=None, log=None)`: the
+  UDP loop in real time or lockstep; `run()` or `start()` / `stop()` / `join()`,
+  `stats()`. `packet_tap(direction, data, src, dst, time_ns)` sees every
+  datagram in ('in') and out ('out').
+
+See `airobots.sim.simulator` and `airobots.sim.server` for the details.
+"""
+
+from airobots.sim.body import LINKS, BodyIndices
+from airobots.sim.endpoints import Address, PacketTap, SimEndpoints
+from airobots.sim.manipulator import EeCommand
+from airobots.sim.server import ServerOptions, SimServer, SimStats
+from airobots.sim.simulator import (
+    ENGINE_OFF,
+    PERIOD_NS,
+    ButtonListener,
+    EeState,
+    SimOptions,
+    Simulator,
+    StepListener,
+    Telemetry,
+    VehicleCommand,
+    VehicleState,
+)
+
+__all__ = [
+    "ENGINE_OFF",
+    "LINKS",
+    "PERIOD_NS",
+    "Address",
+    "BodyIndices",
+    "ButtonListener",
+    "EeCommand",
+    "EeState",
+    "PacketTap",
+    "ServerOptions",
+    "SimEndpoints",
+    "SimOptions",
+    "SimServer",
+    "SimStats",
+    "Simulator",
+    "StepListener",
+    "Telemetry",
+    "VehicleCommand",
+    "VehicleState",
+]

@@ -1,0 +1,370 @@
+"""The simulator on the network: the UDP loop in real time or in lockstep (PROTOCOL.md, Timing).
+
+Library API::
+
+    options = ServerOptions(ports=DEFAULT_PORTS.with_offset(100), lockstep=True)
+    server = SimServer(simulator, options,
+                       packet_tap=recorder.tap)      # tap(direction, data, src, dst, time_ns)
+    thread = server.start()                          # or server.run() in this thread
+    ...
+    server.stop(); thread.join(); print(server.stats().as_dict()); server.close()
+
+Real time: steps on absolute deadlines `start + k * period / rtf` of the
+monotonic clock (no drift), holds the last command between packets, and after
+`watchdog_ns` (0.5 s) without a vehicle command turns the engine off and logs
+it. A step that starts more than `late_threshold_ns` after its deadline is
+late; the slowest step's compute time is kept.
+
+Lockstep: each accepted WRENCH or CINPUTS advances exactly one period, after
+which POSE, OMEGA and MSTATE of that step are sent; nothing is sent before the
+client's first vehicle command. Manipulator packets only
+replace the held manipulator command; the manipulator channel is drained
+before every step, so a client that sends MINPUTS/EEFORCE before its WRENCH
+gets the same result every time.
+
+Both: SIMCTL pause / resume / reset / step N / real-time factor; WAYPOINTS
+every 2 s of simulated time and whenever the list changes; `duration_ns`
+counts simulated time.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from airobots.codecs import (
+    DEFAULT_HOST,
+    DEFAULT_PORTS,
+    CInputs,
+    Ports,
+    SimCommand,
+    SimCtl,
+    Waypoints,
+    Wrench,
+    ticks_from_ns,
+)
+from airobots.errors import AirobotsError, SimError
+from airobots.sim.endpoints import PacketTap, Received, SimEndpoints
+from airobots.sim.simulator import Simulator
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True, slots=True)
+class ServerOptions:
+    """Network and pacing options of `SimServer`; integer ns."""
+
+    ports: Ports = DEFAULT_PORTS
+    listen_host: str = DEFAULT_HOST
+    gs_host: str = DEFAULT_HOST
+    allow_from: tuple[str, ...] = ()
+    lockstep: bool = False
+    realtime_factor: float = 1.0
+    duration_ns: int | None = None  # simulated time; None = until stop()
+    watchdog_ns: int = 500_000_000
+    waypoints_period_ns: int = 2_000_000_000
+    late_threshold_ns: int = 1_000_000
+
+    def __post_init__(self) -> None:
+        if not (self.realtime_factor > 0.0 and math.isfinite(self.realtime_factor)):
+            raise SimError(f"the real-time factor must be > 0, got {self.realtime_factor}")
+
+
+@dataclass(frozen=True, slots=True)
+class SimStats:
+    """What the server counted; `as_dict()` is the `--stats-json` content."""
+
+    received: dict[str, int]
+    rejected: dict[str, int]
+    sent: dict[str, int]
+    send_errors: int
+    steps: int
+    late_steps: int
+    worst_step_ns: int
+    sim_time_ns: int
+    wall_time_ns: int
+    watchdog_trips: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict (times in s and ms)."""
+        return {
+            "received": self.received,
+            "rejected": self.rejected,
+            "rejected_total": sum(self.rejected.values()),
+            "sent": self.sent,
+            "send_errors": self.send_errors,
+            "steps": self.steps,
+            "late_steps": self.late_steps,
+            "worst_step_ms": self.worst_step_ns / 1e6,
+            "sim_time_s": self.sim_time_ns / 1e9,
+            "wall_time_s": self.wall_time_ns / 1e9,
+            "watchdog_trips": self.watchdog_trips,
+        }
+
+
+@dataclass
+class _LoopState:
+    paused: bool = False
+    rtf: float = 1.0
+    late_steps: int = 0
+    worst_step_ns: int = 0
+    watchdog_trips: int = 0
+    watchdog_tripped: bool = False
+    last_command_ns: int = 0
+    waypoints_sent_version: int = -1
+    waypoints_sent_ns: int = -(1 << 62)
+    rtf_changed: bool = False
+    events: list[str] = field(default_factory=list)
+
+
+class SimServer:
+    """Runs a `Simulator` on the AIRobots UDP protocol."""
+
+    def __init__(
+        self,
+        simulator: Simulator,
+        options: ServerOptions | None = None,
+        packet_tap: PacketTap | None = None,
+        log: Log | None = None,
+    ) -> None:
+        self.sim = simulator
+        self.options = options or ServerOptions()
+        o = self.options
+        self.endpoints = SimEndpoints(o.ports, o.listen_host, o.gs_host, o.allow_from, packet_tap)
+        self._log = log or (lambda line: None)
+        self._stop = threading.Event()
+        self._state = _LoopState(rtf=o.realtime_factor)
+        self._started_ns = 0
+        self._finished_ns = 0
+        self._thread: threading.Thread | None = None
+
+    # -- control -----------------------------------------------------------
+
+    def start(self) -> threading.Thread:
+        """Run the loop in a daemon thread; returns it."""
+        self._thread = threading.Thread(target=self.run, name="airobots-sim", daemon=True)
+        self._thread.start()
+        return self._thread
+
+    def stop(self) -> None:
+        """Ask the loop to end (safe from a signal handler or another thread)."""
+        self._stop.set()
+
+    def join(self, timeout_s: float | None = None) -> None:
+        """Wait for the loop thread started by `start()`."""
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+
+    def close(self) -> None:
+        """Close the sockets (the simulator stays the caller's)."""
+        self.endpoints.close()
+
+    @property
+    def paused(self) -> bool:
+        """True while SIMCTL pause holds the simulation."""
+        return self._state.paused
+
+    def stats(self) -> SimStats:
+        """The counters so far."""
+        e = self.endpoints
+        s = self._state
+        end = self._finished_ns or time.monotonic_ns()
+        return SimStats(
+            received=dict(sorted(e.received.items())),
+            rejected=e.rejected.as_dict(),
+            sent=dict(sorted(e.sent.items())),
+            send_errors=e.send_errors,
+            steps=self.sim.steps,
+            late_steps=s.late_steps,
+            worst_step_ns=s.worst_step_ns,
+            sim_time_ns=self.sim.time_ns,
+            wall_time_ns=end - self._started_ns if self._started_ns else 0,
+            watchdog_trips=s.watchdog_trips,
+        )
+
+    def run(self) -> SimStats:
+        """Serve until `stop()` or the duration; returns the counters."""
+        self._started_ns = time.monotonic_ns()
+        self._log(
+            f"simulator {'lockstep' if self.options.lockstep else 'real time'} on "
+            f"{self.options.listen_host}:{self.options.ports.vehicle}"
+            f"/{self.options.ports.manipulator}, "
+            f"telemetry to {self.endpoints.gs_host}:{self.options.ports.telemetry}"
+        )
+        try:
+            if self.options.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        finally:
+            self._finished_ns = time.monotonic_ns()
+        return self.stats()
+
+    # -- shared ------------------------------------------------------------
+
+    def _done(self) -> bool:
+        d = self.options.duration_ns
+        return self._stop.is_set() or (d is not None and self.sim.time_ns >= d)
+
+    def _emit(self, line: str) -> None:
+        self._log(f"[t={self.sim.time_ns / 1e9:.2f} s] {line}")
+
+    def _step_and_send(self) -> None:
+        t0 = time.monotonic_ns()
+        tel = self.sim.step()
+        e = self.endpoints
+        e.send(tel.pose, e.telemetry_dst)
+        e.send(tel.omega, e.telemetry_dst)
+        if self.sim.has_manipulator:
+            e.send(tel.mstate, e.mstate_dst)
+        self._maybe_send_waypoints()
+        dt = time.monotonic_ns() - t0
+        if dt > self._state.worst_step_ns:
+            self._state.worst_step_ns = dt
+
+    def _maybe_send_waypoints(self) -> None:
+        s = self._state
+        now = self.sim.time_ns
+        if (
+            self.sim.waypoints_version != s.waypoints_sent_version
+            or now - s.waypoints_sent_ns >= self.options.waypoints_period_ns
+        ):
+            pkt = Waypoints(self.sim.waypoints, ticks_from_ns(now, 32))
+            self.endpoints.send(pkt, self.endpoints.waypoints_dst)
+            s.waypoints_sent_version = self.sim.waypoints_version
+            s.waypoints_sent_ns = now
+
+    def _apply(self, rec: Received) -> None:
+        try:
+            events = self.sim.apply(rec.packet)
+        except AirobotsError as err:
+            # e.g. MINPUTS at a delta singularity: the packet is dropped, the loop goes on
+            self.endpoints.rejected.add("unusable")
+            self._emit(f"{rec.packet.TYPE.name} ignored: {err}")
+            return
+        for event in events:
+            self._emit(event)
+
+    def _simctl(self, ctl: SimCtl) -> None:
+        s = self._state
+        cmd = ctl.command
+        if cmd == SimCommand.PAUSE:
+            s.paused = True
+            self._emit("paused")
+        elif cmd == SimCommand.RESUME:
+            s.paused = False
+            s.rtf_changed = True  # re-anchor the real-time schedule
+            self._emit("resumed")
+        elif cmd == SimCommand.RESET:
+            self.sim.reset()
+            self._emit("reset to the initial state")
+        elif cmd == SimCommand.STEP:
+            for _ in range(ctl.arg):
+                self._step_and_send()
+        elif cmd == SimCommand.SET_RTF:
+            if ctl.arg == 0:
+                self.endpoints.rejected.add("out_of_range")
+                self._emit("SIMCTL real-time factor 0 ignored")
+                return
+            s.rtf = ctl.arg / 1000.0
+            s.rtf_changed = True
+            self._emit(f"real-time factor {s.rtf:g}")
+
+    def _drain_manipulator(self) -> None:
+        for rec in self.endpoints.drain_manipulator():
+            self._apply(rec)
+
+    # -- lockstep ----------------------------------------------------------
+
+    def _run_lockstep(self) -> None:
+        socks = list(self.endpoints.sockets)
+        e = self.endpoints
+        while not self._done():
+            ready, _, _ = select.select(socks, [], [], 0.05)
+            if not ready:
+                continue
+            while not self._done():
+                rec = e.recv_vehicle()
+                if rec is False:
+                    break
+                if rec is None or isinstance(rec, bool):
+                    continue
+                pkt = rec.packet
+                if isinstance(pkt, SimCtl):
+                    self._drain_manipulator()
+                    self._simctl(pkt)
+                    continue
+                self._drain_manipulator()
+                self._apply(rec)
+                if not self._state.paused and isinstance(pkt, Wrench | CInputs):
+                    self._step_and_send()
+            self._drain_manipulator()
+
+    # -- real time ---------------------------------------------------------
+
+    def _handle_realtime_input(self, now_ns: int) -> None:
+        e = self.endpoints
+        self._drain_manipulator()
+        while True:
+            rec = e.recv_vehicle()
+            if rec is False:
+                return
+            if rec is None or isinstance(rec, bool):
+                continue
+            if isinstance(rec.packet, SimCtl):
+                self._simctl(rec.packet)
+                continue
+            self._apply(rec)
+            s = self._state
+            s.last_command_ns = now_ns
+            if s.watchdog_tripped:
+                s.watchdog_tripped = False
+                self._emit("vehicle commands again")
+
+    def _watchdog(self, now_ns: int) -> None:
+        s = self._state
+        if not s.watchdog_tripped and now_ns - s.last_command_ns > self.options.watchdog_ns:
+            s.watchdog_tripped = True
+            s.watchdog_trips += 1
+            self.sim.engine_off()
+            self._emit(
+                f"watchdog: no vehicle command for {self.options.watchdog_ns / 1e9:g} s, engine off"
+            )
+
+    def _run_realtime(self) -> None:
+        s = self._state
+        socks = list(self.endpoints.sockets)
+        period_ns = self.sim.options.period_ns
+        clock = time.monotonic_ns
+        base_ns = clock()
+        s.last_command_ns = base_ns
+        k = 1
+        deadline = base_ns + round(period_ns / s.rtf)
+        while not self._done():
+            now = clock()
+            if now < deadline:
+                ready, _, _ = select.select(socks, [], [], (deadline - now) / 1e9)
+                if ready:
+                    self._handle_realtime_input(clock())
+                continue
+            self._handle_realtime_input(now)
+            self._watchdog(now)
+            if not s.paused:
+                if now - deadline > self.options.late_threshold_ns:
+                    s.late_steps += 1
+                self._step_and_send()
+            if s.rtf_changed:
+                s.rtf_changed = False
+                base_ns, k = deadline, 0
+            k += 1
+            deadline = base_ns + round(k * period_ns / s.rtf)
+            behind = clock() - deadline
+            if behind > 10 * period_ns / s.rtf:
+                # hopelessly behind (a stall): re-anchor rather than burst through the backlog
+                base_ns, k = clock(), 1
+                deadline = base_ns + round(period_ns / s.rtf)

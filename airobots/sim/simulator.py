@@ -1,0 +1,530 @@
+"""The simulator core: one PyBullet world, stepped one 10 ms control period at a time.
+
+Library API (used in-process by `airobots demo`, the recorder and the tests)::
+
+    sim = Simulator(load_vehicle(), load_scene(), SimOptions())
+    sim.apply(Wrench(...))          # or CInputs, EEForce, MInputs: held until replaced
+    telemetry = sim.step()          # one period; telemetry.pose / .omega / .mstate are packets
+    sim.reset()                     # back to the initial state (PyBullet rebuilt from scratch)
+    sim.listeners.append(f)         # f(time_ns, sim) after every period (cameras hook here)
+    sim.button_listeners.append(g)  # g(Button) -> event line or None, on every press edge
+    sim.close()
+
+`step(command)` applies an optional packet first, then steps. Time is the
+simulator's own integer-ns clock; nothing here reads the wall clock, so the
+same inputs give the same outputs bit for bit.
+
+Integration: each period is split into ticks of `tick_ns` (1 ms) at which the
+held vehicle wrench and the manipulator forces are re-applied and the force
+sensor's spring is re-evaluated; each tick runs `physics_substeps` PyBullet
+steps (4, so physics at 4 kHz). Bullet integrates semi-implicitly, whose
+position error under a constant acceleration a is a t dt / 2: at 0.25 ms a
+half-second free fall is within 0.7 mm of z0 + g t^2 / 2.
+
+Frames: the PyBullet world is NWU (z up) and the body FLU; the wire is NED
+and FRD. Every conversion goes through `airobots.models.frames`.
+
+Handles for cameras and tools: `client` (the BulletClient), `body_id`,
+`LINKS` (link indices: -1 vehicle, `LINKS.sensor` the end-effector tip),
+`scene_body_ids`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from airobots.codecs import (
+    Button,
+    ButtonEdges,
+    CInputs,
+    EEForce,
+    MInputs,
+    MState,
+    Omega,
+    Packet,
+    Pose,
+    Waypoint,
+    Wrench,
+    ticks_from_ns,
+)
+from airobots.errors import SimError
+from airobots.models import aero, frames
+from airobots.models.scene import Scene
+from airobots.models.vehicle import VehicleParams
+from airobots.sim.body import ALL_JOINTS, LINKS, BodyFiles, EeGeometry, load_body
+from airobots.sim.manipulator import ZERO_EE_COMMAND, EeCommand, ManipulatorModel
+from airobots.sim.sensors import Gyro
+from airobots.sim.world import build_scene
+
+Vec3 = tuple[float, float, float]
+PERIOD_NS = 10_000_000  # PROTOCOL.md: control and telemetry at 100 Hz
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SimOptions:
+    """How the world is stepped; integer ns."""
+
+    period_ns: int = PERIOD_NS  # one control period (one POSE)
+    tick_ns: int = 1_000_000  # forces re-applied, sensor spring re-evaluated
+    physics_substeps: int = 4  # PyBullet steps per tick
+    fixed_base: bool = False  # test stand: the vehicle is held in place
+    manipulator: bool = True  # False: the bare vehicle, a single rigid body
+    gui: bool = False  # PyBullet's own window instead of DIRECT
+
+    def __post_init__(self) -> None:
+        if self.tick_ns <= 0 or self.period_ns % self.tick_ns:
+            raise SimError(f"tick_ns {self.tick_ns} must divide period_ns {self.period_ns}")
+        if self.physics_substeps < 1:
+            raise SimError(f"physics_substeps must be >= 1, got {self.physics_substeps}")
+
+    @property
+    def ticks_per_period(self) -> int:
+        """Ticks in one control period."""
+        return self.period_ns // self.tick_ns
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleCommand:
+    """Held vehicle wrench at the centre of mass, body FRD (N, N m)."""
+
+    force_frd_n: Vec3 = ZERO3
+    torque_frd_nm: Vec3 = ZERO3
+
+
+ENGINE_OFF = VehicleCommand()
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """True vehicle state in wire frames: NED world, FRD body, ZYX Euler."""
+
+    position_ned_m: Vec3
+    velocity_ned_m_s: Vec3
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    rate_frd_rad_s: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class EeState:
+    """End-effector state relative to the manipulator base (FRD axes) and its measured force."""
+
+    position_base_m: Vec3
+    velocity_base_m_s: Vec3
+    yaw_rad: float  # about the tool axis
+    force_base_n: Vec3  # what the end-effector exerts on what it touches
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """One period's output: the three packets and the true states they came from."""
+
+    time_ns: int
+    pose: Pose
+    omega: Omega
+    mstate: MState
+    vehicle: VehicleState
+    ee: EeState
+
+
+StepListener = Callable[[int, "Simulator"], None]
+# called with every button press edge; may return an event line for the log
+ButtonListener = Callable[[Button], str | None]
+
+
+@dataclass
+class _Held:
+    vehicle: VehicleCommand = ENGINE_OFF
+    ee: EeCommand = ZERO_EE_COMMAND
+    waypoints: list[Waypoint] = field(default_factory=list)
+
+
+def _rotate_t(m: tuple[float, ...], v: Vec3) -> Vec3:
+    """m^T @ v."""
+    return (
+        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
+        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
+    )
+
+
+def _flip(v: Vec3) -> Vec3:
+    # the sign flip of frames.ROT_MATRIX, inlined on the hot path (see frames.ned_to_nwu)
+    return (v[0], -v[1], -v[2])
+
+
+class Simulator:
+    """The DFMAV and its manipulator in a PyBullet world built from a scene."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        scene: Scene,
+        options: SimOptions | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.scene = scene
+        self.options = options or SimOptions()
+        self.manipulator = ManipulatorModel(vehicle.manipulator)
+        self.ee_geometry = EeGeometry.from_params(vehicle)
+        self.has_manipulator = self.options.manipulator
+        self._files = BodyFiles(vehicle, self.ee_geometry, self.has_manipulator)
+        self.gyro = Gyro(vehicle.gyro, self.options.period_ns)
+        self.listeners: list[StepListener] = []
+        self.button_listeners: list[ButtonListener] = []
+        self.time_ns = 0
+        self.steps = 0
+        self.waypoints_version = 0  # bumped on every change of the waypoint list
+        self._held = _Held()
+        self._buttons = ButtonEdges()
+        self._next_waypoint_id = 1
+        mode = pb.GUI if self.options.gui else pb.DIRECT
+        self.client = BulletClient(connection_mode=mode)
+        self.body_id = -1
+        self.scene_body_ids: dict[str, int] = {}
+        start = vehicle.start_position_ned_m
+        self._start_pos_ned: Vec3 = start
+        self._start_yaw_rad = vehicle.start.yaw_rad
+        self._build(start, self._start_yaw_rad, landed=vehicle.start.landed)
+
+    # -- world -------------------------------------------------------------
+
+    def _build(self, position_ned_m: Vec3, yaw_rad: float, landed: bool) -> None:
+        """(Re)create the whole PyBullet world: the only way to a bit-identical restart.
+
+        A landed vehicle is raised by the hulls' collision margin, which
+        Bullet adds around convex shapes, so that it starts resting on its feet.
+        """
+        c = self.client
+        c.resetSimulation()
+        o = self.options
+        c.setPhysicsEngineParameter(
+            fixedTimeStep=o.tick_ns * 1e-9,
+            numSubSteps=o.physics_substeps,
+            deterministicOverlappingPairs=1,
+        )
+        g = self.scene.gravity_m_s2
+        c.setGravity(0.0, 0.0, -g)
+        self.scene_body_ids = build_scene(c, self.scene)
+        pos_nwu = frames.ned_to_nwu(position_ned_m)
+        quat = frames.nwu_quat_from_attitude_ned(0.0, 0.0, yaw_rad)
+        self.body_id = load_body(
+            c,
+            self._files,
+            self.vehicle,
+            (float(pos_nwu[0]), float(pos_nwu[1]), float(pos_nwu[2])),
+            quat,
+            self.options.fixed_base,
+        )
+        if landed:
+            margin_m = c.getDynamicsInfo(self.body_id, -1)[11]
+            lifted = (float(pos_nwu[0]), float(pos_nwu[1]), float(pos_nwu[2]) + margin_m)
+            c.resetBasePositionAndOrientation(self.body_id, lifted, quat)
+        self.gyro.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state: world rebuilt, commands zeroed, waypoints cleared.
+
+        The simulation clock keeps running, so wire timestamps stay monotonic.
+        """
+        self._held = _Held()
+        self._buttons.reset()
+        self._next_waypoint_id = 1
+        self.waypoints_version += 1
+        self._build(self._start_pos_ned, self._start_yaw_rad, landed=self.vehicle.start.landed)
+
+    def landing_reset(self) -> None:
+        """Put the vehicle back on the floor below where it is, level, at rest, same heading."""
+        state = self.vehicle_state()
+        x, y, _ = state.position_ned_m
+        z = -self.vehicle.body.landed_com_height_m
+        self._held.vehicle = ENGINE_OFF
+        self._held.ee = ZERO_EE_COMMAND
+        self._build((x, y, z), state.yaw_rad, landed=True)
+
+    def set_state(
+        self,
+        position_ned_m: Vec3,
+        roll_rad: float,
+        pitch_rad: float,
+        yaw_rad: float,
+        velocity_ned_m_s: Vec3 = ZERO3,
+        rate_frd_rad_s: Vec3 = ZERO3,
+    ) -> None:
+        """Put the vehicle at a state (NED world, FRD body rates, rad/s); held commands stay.
+
+        For open-loop model checks: a measured state of a real flight, then the
+        recorded commands. The manipulator joints keep their state.
+        """
+        pos_nwu = frames.ned_to_nwu(position_ned_m)
+        quat = frames.nwu_quat_from_attitude_ned(roll_rad, pitch_rad, yaw_rad)
+        c = self.client
+        c.resetBasePositionAndOrientation(
+            self.body_id, (float(pos_nwu[0]), float(pos_nwu[1]), float(pos_nwu[2])), quat
+        )
+        r_nwu_flu = np.asarray(c.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        ang_nwu = r_nwu_flu @ frames.frd_to_flu(rate_frd_rad_s)
+        vel_nwu = frames.ned_to_nwu(velocity_ned_m_s)
+        c.resetBaseVelocity(
+            self.body_id,
+            (float(vel_nwu[0]), float(vel_nwu[1]), float(vel_nwu[2])),
+            (float(ang_nwu[0]), float(ang_nwu[1]), float(ang_nwu[2])),
+        )
+
+    def close(self) -> None:
+        """Disconnect PyBullet and delete the generated files."""
+        with contextlib.suppress(pb.error):
+            self.client.disconnect()
+        self._files.close()
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- commands ----------------------------------------------------------
+
+    @property
+    def vehicle_command(self) -> VehicleCommand:
+        """The held vehicle wrench."""
+        return self._held.vehicle
+
+    @property
+    def ee_command(self) -> EeCommand:
+        """The held manipulator command."""
+        return self._held.ee
+
+    @property
+    def waypoints(self) -> tuple[Waypoint, ...]:
+        """Waypoints dropped so far (button 66)."""
+        return tuple(self._held.waypoints)
+
+    def command_wrench(self, force_frd_n: Vec3, torque_frd_nm: Vec3) -> None:
+        """Hold a body wrench (FRD, N and N m) at the centre of mass."""
+        self._held.vehicle = VehicleCommand(
+            (float(force_frd_n[0]), float(force_frd_n[1]), float(force_frd_n[2])),
+            (float(torque_frd_nm[0]), float(torque_frd_nm[1]), float(torque_frd_nm[2])),
+        )
+
+    def command_servos(self, servos: tuple[int, ...]) -> None:
+        """Hold the wrench of CINPUTS counts, through the aerodynamic model (seed eqs. (2)-(3))."""
+        force, torque = aero.cinputs_wrench(servos, self.vehicle)
+        self.command_wrench(
+            (float(force[0]), float(force[1]), float(force[2])),
+            (float(torque[0]), float(torque[1]), float(torque[2])),
+        )
+
+    def engine_off(self) -> None:
+        """Zero wrench: the fan is stopped."""
+        self._held.vehicle = ENGINE_OFF
+
+    def command_ee_force(self, force_base_n: Vec3, tau_tool_nm: float = 0.0) -> None:
+        """Hold an end-effector force (N, manipulator base frame) and wrist torque (N m)."""
+        self._held.ee = self.manipulator.from_ee_force(force_base_n, tau_tool_nm)
+
+    def command_joint_torques(self, tau_nm: tuple[float, float, float, float]) -> None:
+        """Hold the force of joint torques (N m): `F = (J^T)^-1 tau` at the current position."""
+        pos = self.ee_state().position_base_m
+        self._held.ee = self.manipulator.from_joint_torques(tau_nm, pos)
+
+    def apply(self, packet: Packet) -> list[str]:
+        """Take one command packet (WRENCH, CINPUTS, EEFORCE, MINPUTS); returns event lines.
+
+        WRENCH buttons act on their press edge: global reset (32), landing
+        reset (48), drop waypoint (66). Other packet types are a SimError.
+        """
+        events: list[str] = []
+        if isinstance(packet, Wrench):
+            self.command_wrench(
+                (packet.fx_n, packet.fy_n, packet.fz_n),
+                (packet.tau_x_nm, packet.tau_y_nm, packet.tau_z_nm),
+            )
+            action = self._buttons.update(packet.buttons)
+            if action is not None:
+                events.extend(self._button(action))
+        elif isinstance(packet, CInputs):
+            self.command_servos(packet.servos)
+        elif isinstance(packet, EEForce | MInputs) and not self.has_manipulator:
+            pass  # a vehicle without its manipulator ignores the manipulator channel
+        elif isinstance(packet, EEForce):
+            self.command_ee_force((packet.fx_n, packet.fy_n, packet.fz_n), packet.tau_z_nm)
+        elif isinstance(packet, MInputs):
+            self.command_joint_torques(
+                (packet.tau1_nm, packet.tau2_nm, packet.tau3_nm, packet.tau4_nm)
+            )
+        else:
+            raise SimError(
+                "the simulator takes WRENCH, CINPUTS, EEFORCE or MINPUTS, "
+                f"got {type(packet).__name__}"
+            )
+        return events
+
+    def _button(self, action: Button) -> list[str]:
+        events = [line for f in self.button_listeners if (line := f(action)) is not None]
+        return events + self._sim_button(action)
+
+    def _sim_button(self, action: Button) -> list[str]:
+        if action == Button.GLOBAL_RESET:
+            self.reset()
+            return ["global reset"]
+        if action == Button.LANDING_RESET:
+            self.landing_reset()
+            return ["landing reset"]
+        if action == Button.DROP_WAYPOINT:
+            s = self.vehicle_state()
+            x, y, z = s.position_ned_m
+            wp = Waypoint(self._next_waypoint_id, x, y, z, s.yaw_rad, 0.0)
+            self._next_waypoint_id += 1
+            self._held.waypoints.append(wp)
+            self.waypoints_version += 1
+            return [f"waypoint {wp.id} dropped at ({x:.3f}, {y:.3f}, {z:.3f}) m NED"]
+        return []
+
+    # -- stepping ----------------------------------------------------------
+
+    def step(self, command: Packet | None = None) -> Telemetry:
+        """Apply `command` (if any), advance one control period, return its telemetry."""
+        if command is not None:
+            self.apply(command)
+        c = self.client
+        body = self.body_id
+        held = self._held
+        f_frd = held.vehicle.force_frd_n
+        t_frd = held.vehicle.torque_frd_nm
+        f_flu = _flip(f_frd)
+        t_flu = _flip(t_frd)
+        wrench_on = any(f_frd) or any(t_frd)
+        ee = held.ee
+        # prismatic joint axes follow the FRD axes of the manipulator base (see body.py)
+        joint_forces = [
+            ee.force_base_n[0],
+            ee.force_base_n[1],
+            ee.force_base_n[2],
+            ee.tau_tool_nm,
+            0.0,
+        ]
+        k_s = self.vehicle.manipulator.sensor_stiffness_n_m
+        c_s = self.vehicle.manipulator.sensor_damping_n_s_m
+        sensor = LINKS.sensor
+        # bound once: BulletClient builds a new partial on every attribute access
+        apply_force = c.applyExternalForce
+        apply_torque = c.applyExternalTorque
+        get_joint = c.getJointState
+        set_joints = c.setJointMotorControlArray
+        step = c.stepSimulation
+        torque_mode = pb.TORQUE_CONTROL
+        # LINK_FRAME: PyBullet turns the body-frame wrench into world axes at every tick
+        link_frame = pb.LINK_FRAME
+        manipulator = self.has_manipulator
+        for _ in range(self.options.ticks_per_period):
+            if wrench_on:
+                apply_force(body, -1, f_flu, ZERO3, link_frame)
+                apply_torque(body, -1, t_flu, link_frame)
+            if manipulator:
+                d, d_rate = get_joint(body, sensor)[:2]
+                joint_forces[4] = -k_s * d - c_s * d_rate
+                set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces)
+            step()
+        self.time_ns += self.options.period_ns
+        self.steps += 1
+        telemetry = self.telemetry()
+        for listener in self.listeners:
+            listener(self.time_ns, self)
+        return telemetry
+
+    # -- state -------------------------------------------------------------
+
+    def vehicle_state(self) -> VehicleState:
+        """The true vehicle state now, in wire frames."""
+        c = self.client
+        pos, quat = c.getBasePositionAndOrientation(self.body_id)
+        vel, ang = c.getBaseVelocity(self.body_id)
+        m = c.getMatrixFromQuaternion(quat)
+        roll, pitch, yaw = frames.attitude_ned_from_nwu_quat(quat)
+        return VehicleState(
+            position_ned_m=_flip(pos),
+            velocity_ned_m_s=_flip(vel),
+            roll_rad=roll,
+            pitch_rad=pitch,
+            yaw_rad=yaw,
+            rate_frd_rad_s=_flip(_rotate_t(m, ang)),
+        )
+
+    def ee_state(self) -> EeState:
+        """The end-effector relative to the manipulator base, and the sensor's measured force."""
+        home = self.ee_geometry.home_base_m
+        if not self.has_manipulator:
+            return EeState(home, ZERO3, 0.0, ZERO3)
+        states = self.client.getJointStates(self.body_id, ALL_JOINTS)
+        d, d_rate = states[4][0], states[4][1]
+        force = self.manipulator.sensor_force_n(d, d_rate)
+        return EeState(
+            position_base_m=(
+                home[0] + states[0][0],
+                home[1] + states[1][0],
+                home[2] + states[2][0],
+            ),
+            velocity_base_m_s=(states[0][1], states[1][1], states[2][1]),
+            yaw_rad=states[3][0],
+            force_base_n=(force, 0.0, 0.0),
+        )
+
+    def telemetry(self) -> Telemetry:
+        """POSE, OMEGA and MSTATE of the current state, stamped with the simulation time."""
+        v = self.vehicle_state()
+        e = self.ee_state()
+        ts32 = ticks_from_ns(self.time_ns, 32)
+        x, y, z = v.position_ned_m
+        pose = Pose(x, y, z, v.roll_rad, v.pitch_rad, v.yaw_rad, ts32)
+        measured = self.gyro.sample(np.asarray(v.rate_frd_rad_s))
+        omega = self.gyro.omega_packet(measured, ticks_from_ns(self.time_ns, 16))
+        px, py, pz = e.position_base_m
+        fx, fy, fz = e.force_base_n
+        mstate = MState(px, py, pz, e.yaw_rad, fx, fy, fz, ts32)
+        return Telemetry(self.time_ns, pose, omega, mstate, v, e)
+
+    def contact_normal_force_n(self, link: int = LINKS.sensor) -> float:
+        """Sum of PyBullet's contact normal forces (N) on a link of the vehicle body.
+
+        PyBullet reports a contact impulse divided by the whole `stepSimulation`
+        time (one tick), while the impulse acted over one of its substeps: the
+        force is the report times `physics_substeps`.
+        """
+        points = self.client.getContactPoints(bodyA=self.body_id, linkIndexA=link)
+        return float(sum(p[9] for p in points)) * self.options.physics_substeps
+
+    def total_linear_momentum_nwu(self) -> Vec3:
+        """Linear momentum (N s, world NWU) of the vehicle and every manipulator link."""
+        c = self.client
+        mass = c.getDynamicsInfo(self.body_id, -1)[0]
+        vel = c.getBaseVelocity(self.body_id)[0]
+        total = [mass * vel[0], mass * vel[1], mass * vel[2]]
+        for j in range(c.getNumJoints(self.body_id)):
+            m_j = c.getDynamicsInfo(self.body_id, j)[0]
+            v_j = c.getLinkState(self.body_id, j, computeLinkVelocity=1)[6]
+            for k in range(3):
+                total[k] += m_j * v_j[k]
+        return (total[0], total[1], total[2])
+
+
+__all__ = [
+    "ENGINE_OFF",
+    "PERIOD_NS",
+    "ButtonListener",
+    "EeState",
+    "SimOptions",
+    "Simulator",
+    "StepListener",
+    "Telemetry",
+    "VehicleCommand",
+    "VehicleState",
+]

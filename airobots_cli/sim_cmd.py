@@ -1,0 +1,234 @@
+"""`airobots sim`: the PyBullet DFMAV simulator on the AIRobots UDP protocol."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import click
+
+from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
+from airobots.errors import SimError
+from airobots_cli.common import handle_errors
+
+
+def _format_counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+
+
+def print_stats(stats: dict[str, object]) -> None:
+    """The stop summary: packets in, rejected, out, steps and timing."""
+    echo = click.echo
+    echo(f"received: {_format_counts(stats['received'])}", err=True)  # type: ignore[arg-type]
+    echo(f"rejected: {_format_counts(stats['rejected'])}", err=True)  # type: ignore[arg-type]
+    echo(f"sent:     {_format_counts(stats['sent'])}", err=True)  # type: ignore[arg-type]
+    echo(
+        f"steps {stats['steps']}, simulated {stats['sim_time_s']:.2f} s "
+        f"in {stats['wall_time_s']:.2f} s, "
+        f"late steps {stats['late_steps']}, worst step {stats['worst_step_ms']:.3f} ms, "
+        f"watchdog trips {stats['watchdog_trips']}",
+        err=True,
+    )
+
+
+def _start_cameras(
+    sim: Any,
+    port: int,
+    host: str,
+    lockstep: bool,
+    renderer: str,
+    render_in: str,
+    log: Callable[[str], None],
+) -> Any:
+    """The cameras (airobots.sim.render_stream), hooked into the simulator's steps and buttons."""
+    from airobots.sim.render_stream import CameraStreamOptions, attach_cameras
+
+    options = CameraStreamOptions(
+        host=host, port=port, renderer=renderer, render_in=render_in, lockstep=lockstep
+    )
+    return attach_cameras(sim, options, log)
+
+
+@click.command()
+@click.option(
+    "--vehicle",
+    "vehicle_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Vehicle TOML (merged over the default DFMAV).",
+)
+@click.option(
+    "--scene",
+    "scene_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Scene TOML (merged over the default arena).",
+)
+@click.option(
+    "--lockstep", is_flag=True, help="Step one period per WRENCH/CINPUTS instead of real time."
+)
+@click.option(
+    "--realtime-factor",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Simulated seconds per wall second (real-time mode).",
+)
+@click.option("--duration", type=float, default=None, help="Stop after S simulated seconds.")
+@click.option(
+    "--port-offset",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Add N to every port of PROTOCOL.md.",
+)
+@click.option(
+    "--gs-host",
+    default=DEFAULT_HOST,
+    show_default=True,
+    help="Ground-station host: telemetry goes there; commands are taken from it.",
+)
+@click.option("--listen-host", default=DEFAULT_HOST, show_default=True, help="Address to bind.")
+@click.option(
+    "--allow-from", multiple=True, help="Another host allowed to send commands (repeatable)."
+)
+@click.option(
+    "--stats-json",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the counters as JSON on stop.",
+)
+@click.option("--gui", is_flag=True, help="Open PyBullet's window.")
+@click.option("--fixed-base", is_flag=True, help="Test stand: hold the vehicle in place.")
+@click.option("--no-manipulator", is_flag=True, help="The bare vehicle, without its delta arm.")
+@click.option(
+    "--physics-hz",
+    type=int,
+    default=4000,
+    show_default=True,
+    help="PyBullet step rate, a multiple of 1000 (1000 is faster, less exact).",
+)
+@click.option("--print-vehicle", is_flag=True, help="Print the effective vehicle file and exit.")
+@click.option(
+    "--record",
+    "record_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Record every datagram, raw and decoded, into this MCAP file.",
+)
+@click.option(
+    "--cameras",
+    is_flag=True,
+    help="Render the stereo pair and the operator view; IMAGE frames to the ground station's 9040.",
+)
+@click.option(
+    "--renderer",
+    type=click.Choice(["auto", "tiny", "egl"]),
+    default="auto",
+    show_default=True,
+    help="Camera renderer: EGL on hardware OpenGL, else TinyRenderer.",
+)
+@click.option(
+    "--render-in",
+    type=click.Choice(["auto", "inline", "process"]),
+    default="auto",
+    show_default=True,
+    help="Render in the step (lockstep default) or in worker processes (real-time default).",
+)
+@handle_errors
+def command(
+    vehicle_file: Path | None,
+    scene_file: Path | None,
+    lockstep: bool,
+    realtime_factor: float,
+    duration: float | None,
+    port_offset: int,
+    gs_host: str,
+    listen_host: str,
+    allow_from: tuple[str, ...],
+    stats_json: Path | None,
+    gui: bool,
+    fixed_base: bool,
+    no_manipulator: bool,
+    physics_hz: int,
+    print_vehicle: bool,
+    record_file: Path | None = None,
+    cameras: bool = False,
+    renderer: str = "auto",
+    render_in: str = "auto",
+) -> None:
+    """Run the simulator: WRENCH/CINPUTS/SIMCTL on 9020, MINPUTS/EEFORCE on 9021;
+    POSE+OMEGA to 9030, MSTATE to 9031, WAYPOINTS to 9032 of the ground station."""
+    from airobots.models.scene import load_scene
+    from airobots.models.vehicle import load_vehicle, vehicle_to_toml
+
+    vehicle = load_vehicle(vehicle_file)
+    if print_vehicle:
+        click.echo(vehicle_to_toml(vehicle), nl=False)
+        return
+    if physics_hz < 1000 or physics_hz % 1000:
+        raise SimError(f"--physics-hz must be a multiple of 1000, got {physics_hz}")
+    from airobots.sim import ServerOptions, SimOptions, SimServer, Simulator
+
+    scene = load_scene(scene_file)
+    try:
+        ports = DEFAULT_PORTS.with_offset(port_offset)
+    except ValueError as err:
+        raise SimError(str(err)) from err
+    options = ServerOptions(
+        ports=ports,
+        listen_host=listen_host,
+        gs_host=gs_host,
+        allow_from=allow_from,
+        lockstep=lockstep,
+        realtime_factor=realtime_factor,
+        duration_ns=None if duration is None else round(duration * 1e9),
+    )
+    sim = Simulator(
+        vehicle,
+        scene,
+        SimOptions(
+            physics_substeps=physics_hz // 1000,
+            fixed_base=fixed_base,
+            manipulator=not no_manipulator,
+            gui=gui,
+        ),
+    )
+    recorder = None
+    log = lambda line: click.echo(line, err=True)  # noqa: E731
+    if record_file is not None:
+        from airobots.recorder.sim_recording import sim_log, sim_recorder
+
+        recorder = sim_recorder(record_file, vehicle, vehicle_to_toml(vehicle), scene_file)
+        log = sim_log(recorder, log)
+    try:
+        server = SimServer(sim, options, log=log, packet_tap=recorder)
+        streamer = None
+        try:
+            if cameras:
+                streamer = _start_cameras(
+                    sim, ports.image, gs_host, lockstep, renderer, render_in, log
+                )
+
+            def on_signal(signum: int, frame: FrameType | None) -> None:
+                server.stop()
+
+            signal.signal(signal.SIGINT, on_signal)
+            signal.signal(signal.SIGTERM, on_signal)
+            stats = server.run().as_dict()
+        finally:
+            server.close()
+            if streamer is not None:
+                for line in streamer.stats().lines():
+                    log(line)
+                streamer.close()
+    finally:
+        sim.close()
+        if recorder is not None:
+            rec_stats = recorder.close().as_dict()
+            click.echo(f"recorded {rec_stats['datagrams']} datagrams into {record_file}", err=True)
+    print_stats(stats)
+    if stats_json is not None:
+        stats_json.write_text(json.dumps(stats, indent=2) + "\n")
+    sys.stdout.flush()

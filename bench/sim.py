@@ -1,0 +1,268 @@
+"""Simulator speed figures (issue 3/4 goals); prints medians and ratios, asserts nothing.
+
+1. Lockstep: a hover client over loopback UDP drives `airobots sim --lockstep`
+   (a separate process): simulated time per wall time (goal 50x or more), and
+   the command-to-telemetry latency, WRENCH sent -> POSE received (goal p50
+   under 0.5 ms).
+2. Real time: `airobots sim` at 100 Hz for `--seconds` (default 30): POSE
+   period jitter |dt - 10 ms| p50 / p99 / max at the client (goal p99 < 1 ms).
+3. In-process steps per second, free flight beside the end-effector in
+   sliding contact with the mockup wall.
+
+Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 4000]`
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import random
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+from airobots.codecs import DEFAULT_PORTS, Ports, Pose, Wrench, decode
+from airobots.models.scene import load_scene
+from airobots.models.vehicle import load_vehicle
+from airobots.sim import SimOptions, Simulator
+
+G = 9.81
+
+
+class Hover:
+    """PID hover 1 m above the start, from POSE alone: height -> thrust, position -> tilt,
+    attitude -> torque (the integrators take up the manipulator's weight ahead of the CoM)."""
+
+    def __init__(self, mass_kg: float) -> None:
+        self.mass_kg = mass_kg
+        self.last: Pose | None = None
+        self.integral = [0.0, 0.0]
+
+    def command(self, pose: Pose, ts: int) -> Wrench:
+        """Body wrench for the next period (FRD)."""
+        dt = 0.01
+        prev = self.last or pose
+        self.last = pose
+        vx, vy, vz = (
+            (a - b) / dt
+            for a, b in zip(
+                (pose.x_m, pose.y_m, pose.z_m), (prev.x_m, prev.y_m, prev.z_m), strict=True
+            )
+        )
+        p, q, r = (
+            (a - b) / dt
+            for a, b in zip(
+                (pose.roll_rad, pose.pitch_rad, pose.yaw_rad),
+                (prev.roll_rad, prev.pitch_rad, prev.yaw_rad),
+                strict=True,
+            )
+        )
+        pitch_ref = max(-0.2, min(0.2, 0.3 * pose.x_m + 0.4 * vx))
+        roll_ref = max(-0.2, min(0.2, -(0.3 * pose.y_m + 0.4 * vy)))
+        e_roll, e_pitch = roll_ref - pose.roll_rad, pitch_ref - pose.pitch_rad
+        self.integral[0] += e_roll * dt
+        self.integral[1] += e_pitch * dt
+        tau_x = 2.0 * e_roll - 0.3 * p + 3.0 * self.integral[0]
+        tau_y = 2.0 * e_pitch - 0.3 * q + 3.0 * self.integral[1]
+        tau_z = -0.2 * pose.yaw_rad - 0.05 * r
+        tilt = math.cos(pose.roll_rad) * math.cos(pose.pitch_rad)
+        thrust = self.mass_kg * (G + 4.0 * (pose.z_m + 1.0) + 3.0 * vz) / max(0.5, tilt)
+        fz = -max(0.0, min(30.0, thrust))
+        return Wrench(0.0, 0.0, fz, tau_x, tau_y, tau_z, 0, ts % (1 << 32))
+
+
+def free_offset() -> int:
+    """A port offset whose PROTOCOL.md ports are free."""
+    for _ in range(200):
+        offset = random.randrange(20000, 50000, 50)
+        p = DEFAULT_PORTS.with_offset(offset)
+        socks = []
+        try:
+            for port in (p.vehicle, p.manipulator, p.telemetry, p.mstate, p.waypoints):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return offset
+    raise RuntimeError("no free ports")
+
+
+def start_sim(offset: int, extra: list[str]) -> subprocess.Popen[bytes]:
+    """`airobots sim` in its own process."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "airobots_cli", "sim", "--port-offset", str(offset), *extra],
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def telemetry_socket(ports: Ports) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    s.bind(("127.0.0.1", ports.telemetry))
+    return s
+
+
+def next_pose(sock: socket.socket) -> Pose:
+    while True:
+        pkt = decode(sock.recv(65536))
+        if isinstance(pkt, Pose):
+            return pkt
+
+
+def bench_lockstep(steps: int, physics_hz: int) -> None:
+    offset = free_offset()
+    ports = DEFAULT_PORTS.with_offset(offset)
+    rx = telemetry_socket(ports)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dst = ("127.0.0.1", ports.vehicle)
+    proc = start_sim(offset, ["--lockstep", "--physics-hz", str(physics_hz)])
+    params = load_vehicle()
+    hover = Hover(params.body.mass_kg + params.manipulator.ee_mass_kg)
+    try:
+        rx.settimeout(0.2)
+        first = None
+        for _ in range(200):  # until the simulator has bound its ports
+            tx.sendto(Wrench(0, 0, 0, 0, 0, 0, 0, 0).pack(), dst)
+            try:
+                first = next_pose(rx)
+                break
+            except TimeoutError:
+                continue
+        if first is None:
+            raise RuntimeError("the simulator did not answer")
+        rx.settimeout(5.0)
+        pose = first
+        latencies = []
+        t0 = time.perf_counter()
+        for k in range(steps):
+            data = hover.command(pose, k).pack()
+            sent = time.perf_counter()
+            tx.sendto(data, dst)
+            pose = next_pose(rx)
+            latencies.append(time.perf_counter() - sent)
+        wall = time.perf_counter() - t0
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        rx.close()
+        tx.close()
+    sim_s = steps * 0.01
+    lat = sorted(latencies)
+    print(
+        f"lockstep, hover client over UDP ({physics_hz} Hz physics): {steps} steps, "
+        f"{sim_s:.1f} s simulated in {wall:.2f} s wall = {sim_s / wall:.1f}x real time "
+        "(goal >= 50x)"
+    )
+    print(
+        "  command-to-telemetry latency (WRENCH sent -> POSE received): "
+        f"p50 {lat[len(lat) // 2] * 1e3:.3f} ms, p99 {lat[int(0.99 * len(lat))] * 1e3:.3f} ms "
+        f"(goal p50 < 0.5 ms); hover z at end {pose.z_m:.3f} m"
+    )
+
+
+def bench_realtime(seconds: float, physics_hz: int) -> None:
+    offset = free_offset()
+    ports = DEFAULT_PORTS.with_offset(offset)
+    rx = telemetry_socket(ports)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dst = ("127.0.0.1", ports.vehicle)
+    proc = start_sim(offset, ["--physics-hz", str(physics_hz)])
+    params = load_vehicle()
+    hover = Hover(params.body.mass_kg + params.manipulator.ee_mass_kg)
+    arrivals = []
+    try:
+        rx.settimeout(20.0)
+        pose = next_pose(rx)
+        end = time.perf_counter() + seconds
+        k = 0
+        while time.perf_counter() < end:
+            pose = next_pose(rx)
+            arrivals.append(time.perf_counter())
+            k += 1
+            tx.sendto(hover.command(pose, k).pack(), dst)  # keeps the watchdog quiet
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        rx.close()
+        tx.close()
+    jitter = sorted(abs((b - a) - 0.01) for a, b in itertools.pairwise(arrivals))
+    n = len(jitter)
+    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+    print(
+        f"real time, {seconds:.0f} s: {len(arrivals)} POSE at {rate:.2f} Hz; "
+        "period jitter |dt - 10 ms| "
+        f"p50 {jitter[n // 2] * 1e3:.3f} ms, p99 {jitter[int(0.99 * n)] * 1e3:.3f} ms, "
+        f"max {jitter[-1] * 1e3:.3f} ms (goal p99 < 1 ms)"
+    )
+
+
+def bench_contact(steps: int, physics_hz: int) -> None:
+    opts = SimOptions(physics_substeps=physics_hz // 1000)
+    free = Simulator(
+        load_vehicle(overrides={"start.landed": False, "start.position_ned_m": [0.0, 0.0, -1.2]}),
+        load_scene(overrides={"gravity_m_s2": 0.0}),
+        opts,
+    )
+    # on the test stand, the tool pressed on a wall 2 cm ahead of it and slid sideways
+    wall = {"name": "stand_wall", "size_m": [0.1, 1.0, 1.0], "center_ned_m": [0.432, 0.0, -0.5]}
+    stand = Simulator(
+        load_vehicle(), load_scene(overrides={"box": [wall]}), replace(opts, fixed_base=True)
+    )
+    results = {}
+    for name, sim in (("free flight", free), ("sliding contact", stand)):
+        try:
+            if name == "sliding contact":
+                sim.command_ee_force((2.0, 0.0, 0.0))
+            for _ in range(50):
+                sim.step()
+            contact_steps = 0
+            lateral = []
+            t0 = time.perf_counter()
+            for k in range(steps):
+                if name == "sliding contact" and k % 20 == 0:
+                    sim.command_ee_force((2.0, 0.8 if (k // 20) % 2 else -0.8, 0.0))
+                tel = sim.step()
+                lateral.append(tel.ee.position_base_m[1])
+                contact_steps += sim.contact_normal_force_n() > 0.0
+            wall_s = time.perf_counter() - t0
+        finally:
+            sim.close()
+        results[name] = steps / wall_s
+        extra = ""
+        if name == "sliding contact":
+            extra = (
+                f", in contact {100 * contact_steps / steps:.0f} % of steps, tool slid over "
+                f"{1e3 * (max(lateral) - min(lateral)):.0f} mm"
+            )
+        print(
+            f"in-process {name}: {steps / wall_s:.0f} steps/s "
+            f"({steps / wall_s / 100:.1f}x real time){extra}"
+        )
+    print(
+        "  sliding contact / free flight = "
+        f"{results['sliding contact'] / results['free flight']:.2f}"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seconds", type=float, default=30.0, help="real-time run length")
+    parser.add_argument("--steps", type=int, default=3000, help="lockstep and in-process steps")
+    parser.add_argument("--physics-hz", type=int, default=4000)
+    args = parser.parse_args()
+    bench_lockstep(args.steps, args.physics_hz)
+    bench_contact(args.steps // 3, args.physics_hz)
+    bench_realtime(args.seconds, args.physics_hz)
+
+
+if __name__ == "__main__":
+    main()

@@ -211,6 +211,10 @@ def record(
 @click.option(
     "--port", "ports", multiple=True, type=int, help="keep only datagrams from or to this port"
 )
+@click.option("--rigid-body", help="OptiTrack CSV: the rigid body to import (default: the one)")
+@click.option(
+    "--up-axis", type=click.Choice(["y", "z"]), help="OptiTrack CSV: Motive's up axis (default y)"
+)
 @recording_options
 @handle_errors
 def import_(
@@ -218,6 +222,8 @@ def import_(
     output: str,
     as_json: bool,
     ports: tuple[int, ...],
+    rigid_body: str | None,
+    up_axis: str | None,
     image_format: str,
     compression: str,
     include: tuple[str, ...],
@@ -233,8 +239,9 @@ def import_(
     config = _config(
         image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
     )
+    options = {k: v for k, v in (("rigid_body", rigid_body), ("up_axis", up_axis)) if v}
     report, recorder = import_file(
-        source, output, dataclasses.replace(config, ports=frozenset(ports)), list(attach)
+        source, output, dataclasses.replace(config, ports=frozenset(ports)), list(attach), options
     )
     if as_json:
         click.echo(json.dumps({"import": report.as_dict(), **recorder.stats.as_dict()}))

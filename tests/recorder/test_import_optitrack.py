@@ -141,3 +141,20 @@ def test_malformed_exports(tmp_path: Path, text: str, match: str) -> None:
     bad.write_text(text, encoding="utf-8")
     with pytest.raises(LogError, match=match):
         read_take(bad)
+
+
+def test_cli_picks_the_rigid_body(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from airobots_cli.main import cli
+
+    take = tmp_path / "two.csv"
+    write_take(take, [(0.0, _quat_about_y(0.0), (0.0, 1000.0, 0.0))], bodies=("dfmav", "wall"))
+    out = tmp_path / "two.mcap"
+    runner = CliRunner()
+    res = runner.invoke(cli, ["import", str(take), "-o", str(out)])
+    assert res.exit_code == 1 and "choose one" in res.output
+    res = runner.invoke(cli, ["import", str(take), "-o", str(out), "--rigid-body", "wall"])
+    assert res.exit_code == 0, res.output
+    _, poses = _poses(out)
+    assert poses[0][:3] == pytest.approx((0.0, 0.0, -1.0), abs=1e-6)

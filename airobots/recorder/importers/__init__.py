@@ -47,25 +47,32 @@ class ImportReport:
         }
 
 
-Importer = Callable[[Path, FlightRecorder], ImportReport]
+Importer = Callable[..., ImportReport]  # (source path, recorder, **options)
 
 
-def _pcap(path: Path, recorder: FlightRecorder) -> ImportReport:
+def _no_options(options: dict[str, Any], fmt: str) -> None:
+    if options:
+        raise LogError(f"{', '.join(sorted(options))}: not an option of {fmt} imports")
+
+
+def _pcap(path: Path, recorder: FlightRecorder, **options: Any) -> ImportReport:
     from airobots.recorder.importers.pcap import import_pcap
 
+    _no_options(options, "capture")
     return import_pcap(path, recorder)
 
 
-def _ulog(path: Path, recorder: FlightRecorder) -> ImportReport:
+def _ulog(path: Path, recorder: FlightRecorder, **options: Any) -> ImportReport:
     from airobots.recorder.importers.ulog import import_ulog
 
+    _no_options(options, "ULog")
     return import_ulog(path, recorder)
 
 
-def _optitrack(path: Path, recorder: FlightRecorder) -> ImportReport:
+def _optitrack(path: Path, recorder: FlightRecorder, **options: Any) -> ImportReport:
     from airobots.recorder.importers.optitrack import import_optitrack
 
-    return import_optitrack(path, recorder)
+    return import_optitrack(path, recorder, **options)
 
 
 # extension -> importer; the viewers layer registers ".ulg" and ".csv"
@@ -83,8 +90,10 @@ def import_file(
     output: str | os.PathLike[str],
     config: RecorderConfig | None = None,
     attachments: list[str] | None = None,
+    options: dict[str, Any] | None = None,
 ) -> tuple[ImportReport, FlightRecorder]:
-    """Import `source` into the MCAP file `output` with the importer of its extension."""
+    """Import `source` into the MCAP file `output` with the importer of its extension;
+    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis)."""
     src = Path(source)
     ext = src.suffix.lower()
     importer = IMPORTERS.get(ext)
@@ -102,7 +111,7 @@ def import_file(
         attachments=attachments or [],
     )
     try:
-        report = importer(src, recorder)
+        report = importer(src, recorder, **(options or {}))
     finally:
         recorder.close()
     return report, recorder

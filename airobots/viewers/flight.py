@@ -1,0 +1,442 @@
+"""One flight log read into arrays, in a single pass over the MCAP file.
+
+The recorder's chunks mix every channel, so each read of a topic decompresses
+the whole file; replaying a long flight with stereo frames therefore reads
+everything once: raw datagrams (decoded in bulk by `decode_batch`), the
+assembled camera images, the events, and the attachments.
+
+Two clocks per sample: `time_ns`, the MCAP log time (receive time), and
+`sim_ns`, the packet's own Timestamp unwrapped (the sender's clock; in a
+simulated flight, simulation time).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
+from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
+from airobots.errors import AirobotsError, PacketError, ViewerError
+from airobots.models.vehicle import VehicleParams, load_vehicle
+from airobots.recorder import layout, schemas
+from airobots.recorder.reader import Event
+from airobots.viewers.mcap_scan import (
+    Summary,
+    open_mapped,
+    proto_fields,
+    read_summary,
+    scan_chunks,
+)
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+
+# packet types decoded in bulk (IMAGE comes from the assembled camera topics)
+BULK_TYPES = tuple(
+    p for p in PacketType if p not in (PacketType.IMAGE, PacketType.WAYPOINTS, PacketType.SIMCTL)
+)
+_IMAGE_SCHEMAS = ("foxglove.RawImage", "foxglove.CompressedImage")
+_BITS_16 = {PacketType.JOYSTICK, PacketType.CINPUTS, PacketType.OMEGA, PacketType.MINPUTS}
+
+
+@dataclass(frozen=True)
+class Channel:
+    """All valid packets of one type and direction, in log-time order."""
+
+    ptype: PacketType
+    time_ns: IntArray  # log (receive) time
+    sim_ns: IntArray  # the packet's Timestamp, unwrapped, in ns
+    records: np.ndarray  # structured, airobots.codecs.record_dtype(ptype)
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+
+@dataclass(frozen=True)
+class Images:
+    """The frames of one camera: raw RGBA8 or compressed (PNG/JPEG) bytes."""
+
+    camera: str
+    time_ns: IntArray
+    sim_ns: IntArray  # log time plus the sim offset of the latest POSE before the frame
+    width: int
+    height: int
+    encoding: str  # 'rgba8', 'png' or 'jpeg'
+    data: list[bytes]  # empty when the frames went to an image sink
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+
+@dataclass(frozen=True)
+class WaypointList:
+    """The released waypoints as last sent (NED, m, rad, s) and when."""
+
+    time_ns: int
+    ids: tuple[int, ...]
+    pos_ned_m: FloatArray  # (K, 3)
+    yaw_rad: FloatArray
+    hold_s: FloatArray
+
+
+@dataclass(frozen=True)
+class Flight:
+    """A flight log's contents as arrays; `channels` keyed by (type, direction)."""
+
+    path: Path
+    start_ns: int
+    end_ns: int
+    channels: dict[tuple[PacketType, str], Channel]
+    images: dict[str, Images]
+    events: list[Event]
+    waypoint_lists: list[WaypointList]
+    attachments: dict[str, bytes]
+    metadata: dict[str, dict[str, str]]
+    topic_counts: dict[str, int] = field(default_factory=dict)
+
+    def channel(self, ptype: PacketType, direction: str | None = None) -> Channel | None:
+        """The packets of one type (nominal direction unless given), None if absent."""
+        d = direction or layout.NOMINAL_DIRECTION[ptype]
+        return self.channels.get((ptype, d))
+
+    @property
+    def duration_s(self) -> float:
+        """From the first to the last message kept, in s."""
+        return (self.end_ns - self.start_ns) / 1e9
+
+    @property
+    def first_pose_sim_ns(self) -> int:
+        """Sim time of the first POSE, the origin of plan times; 0 without POSE samples."""
+        pose = self.channel(PacketType.POSE)
+        return int(pose.sim_ns[0]) if pose is not None and len(pose) else 0
+
+    def vehicle(self) -> VehicleParams:
+        """The vehicle file attached to the log (a *.toml with [body]), else the default."""
+        for name, data in self.attachments.items():
+            if not name.endswith(".toml"):
+                continue
+            try:
+                table = tomllib.loads(data.decode("utf-8"))
+            except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+                continue
+            if "body" in table and "manipulator" in table:
+                try:
+                    return load_vehicle(None, table)
+                except AirobotsError:
+                    break
+        return load_vehicle(None)
+
+
+def unwrap_ticks(ticks: npt.ArrayLike, bits: int) -> IntArray:
+    """Wire timestamps (ticks of 1e-4 s, wrapped at `bits`) in arrival order -> ns, monotonic
+    across wraps (a step back by more than half the range is a wrap)."""
+    t = np.asarray(ticks, dtype=np.int64)
+    if not t.size:
+        return t
+    span = 1 << bits
+    steps = np.diff(t)
+    wraps = np.concatenate([[0], np.cumsum(steps < -(span // 2))])
+    return (t + wraps * span) * TICK_NS
+
+
+def _align_epoch(sim_ns: IntArray, time_ns: IntArray, ref: Channel | None, bits: int) -> IntArray:
+    """Shift a 16-bit series by whole wrap periods to sit next to the 32-bit reference clock."""
+    if ref is None or not len(ref) or not len(sim_ns) or bits != 16:
+        return sim_ns
+    period = (1 << 16) * TICK_NS
+    offset = int(np.median(ref.sim_ns - ref.time_ns))  # sim clock minus log clock
+    expected = int(time_ns[0]) + offset
+    k = round((expected - int(sim_ns[0])) / period)
+    return sim_ns + k * period
+
+
+ImageSink = Callable[["Frame"], None]
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera image as the log holds it, with both clocks (ns)."""
+
+    camera: str
+    time_ns: int
+    sim_ns: int
+    width: int  # 0 for compressed images
+    height: int
+    encoding: str  # 'rgba8', 'png' or 'jpeg'
+    data: bytes | memoryview
+
+
+class _SimOffset:
+    """Sim minus log time (ns) of the latest POSE, for samples without a Timestamp of their
+    own (images); the log's POSE timestamps are unwrapped in the order they come."""
+
+    def __init__(self) -> None:
+        self._unwrap = TimestampUnwrapper(32)
+        self.offset_ns = 0
+
+    def update(self, time_ns: int, datagram: bytes) -> None:
+        try:
+            packet = decode(datagram)
+        except PacketError:
+            return
+        if isinstance(packet, Pose):
+            self.offset_ns = self._unwrap.unwrap_ns(packet.timestamp) - time_ns
+
+
+_RAW_CLASS: Any = None
+
+
+def _raw_data(payload: memoryview) -> bytes:
+    """The datagram of a serialized airobots.RawDatagram. The recorder writes `data`
+    (field 1) first, so it is sliced out; other layouts get a full parse. Validity needs
+    no reading: decode_batch rejects what the recorder marked invalid by the same rules."""
+    if len(payload) > 2 and payload[0] == 0x0A and payload[1] < 0x80:
+        return bytes(payload[2 : 2 + payload[1]])
+    global _RAW_CLASS
+    if _RAW_CLASS is None:
+        _RAW_CLASS = schemas.message_class(schemas.RAW_DATAGRAM)
+    msg = _RAW_CLASS()
+    msg.ParseFromString(payload)
+    return bytes(msg.data)
+
+
+def load_flight(
+    path: str | os.PathLike[str],
+    start_s: float | None = None,
+    end_s: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    image_sink: ImageSink | None = None,
+    images: bool = True,
+) -> Flight:
+    """Read a flight log (MCAP) into arrays; `start_s`/`end_s` crop it (s from the log start).
+
+    `progress(n, total)` is called after each MCAP chunk with n = 1 and the log's chunk
+    count. With `image_sink`, camera frames go to it as they are read
+    (so that a long flight's images never sit in memory) and `Flight.images` keeps
+    only their times; with `images` false they are not read at all.
+    """
+    mm = open_mapped(path)
+    try:
+        summary = read_summary(mm, str(path))
+        return _load(Path(path), mm, summary, start_s, end_s, progress, image_sink, images)
+    finally:
+        mm.close()
+
+
+def camera_names(path: str | os.PathLike[str]) -> list[str]:
+    """The cameras whose images a log holds, sorted."""
+    mm = open_mapped(path)
+    try:
+        summary = read_summary(mm, str(path))
+    finally:
+        mm.close()
+    return sorted(
+        {
+            topic.split("/")[2]
+            for topic, schema in summary.channels.values()
+            if topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS
+        }
+    )
+
+
+def _load(
+    path: Path,
+    mm: Any,
+    summary: Summary,
+    start_s: float | None,
+    end_s: float | None,
+    progress: Callable[[int, int], None] | None,
+    image_sink: ImageSink | None,
+    images: bool,
+) -> Flight:
+    start = summary.start_ns + round(start_s * 1e9) if start_s is not None else None
+    end = summary.start_ns + round(end_s * 1e9) if end_s is not None else None
+    if start is not None and end is not None and end < start:
+        raise ViewerError(f"--end ({end_s} s) is before --start ({start_s} s)")
+    # one pass over the chunks: raw datagrams (IMAGE aside), assembled images, events
+    routes: dict[int, tuple[str, str]] = {}
+    kinds: dict[int, tuple[str, str]] = {}
+    for cid, (topic, schema) in summary.channels.items():
+        parsed = layout.parse_raw_topic(topic)
+        if parsed is not None and parsed[1] != PacketType.IMAGE.name:
+            routes[cid] = (parsed[1], parsed[0])
+        elif topic == layout.TOPIC_EVENTS:
+            kinds[cid] = ("", "event")
+        elif images and topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS:
+            kinds[cid] = (topic.split("/")[2], schema)
+    by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]] = {
+        r: ([], []) for r in routes.values()
+    }
+    pose_cids = {c for c, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
+    sim_offset = _SimOffset()
+    frames: dict[str, dict[str, Any]] = {}
+    events: list[Event] = []
+    last: int | None = None
+    for chunk in scan_chunks(mm, summary, set(routes) | set(kinds), start, end):
+        # POSE first: the images of this chunk take their sim offset from its last pose
+        for cid in sorted(chunk, key=lambda c: c not in pose_cids):
+            times, payloads = chunk[cid]
+            last = times[-1] if last is None else max(last, times[-1])
+            route = routes.get(cid)
+            if route is not None:
+                entry = by_route[route]
+                entry[0].extend(times)
+                entry[1].extend(_raw_data(p) for p in payloads)
+                if cid in pose_cids:
+                    sim_offset.update(times[-1], entry[1][-1])
+                continue
+            camera, schema = kinds[cid]
+            if schema == "event":
+                for t, p in zip(times, payloads, strict=True):
+                    msg: Any = schemas.decode_message("foxglove.Log", bytes(p))
+                    events.append(Event(t, int(msg.level), msg.name, msg.message))
+                continue
+            for t, p in zip(times, payloads, strict=True):
+                frame = _frame(camera, t, t + sim_offset.offset_ns, schema, p)
+                _add_frame(frames, frame, image_sink)
+        if progress is not None:
+            progress(1, len(summary.chunks))
+    channels, waypoint_lists = _decode_routes(by_route)
+    kept = {
+        name: Images(
+            name,
+            np.asarray(f["t"], dtype=np.int64),
+            np.asarray(f["sim"], dtype=np.int64),
+            f["w"],
+            f["h"],
+            f["enc"],
+            f["data"],
+        )
+        for name, f in frames.items()
+    }
+    counts = {
+        topic: summary.channel_counts.get(cid, 0) for cid, (topic, _) in summary.channels.items()
+    }
+    return Flight(
+        path=path,
+        start_ns=start if start is not None else summary.start_ns,
+        end_ns=end if end is not None else (last if last is not None else summary.end_ns),
+        channels=channels,
+        images=kept,
+        events=events,
+        waypoint_lists=waypoint_lists,
+        attachments=dict(summary.attachments),
+        metadata=dict(summary.metadata),
+        topic_counts=counts,
+    )
+
+
+def _frame(camera: str, t: int, sim: int, schema: str, payload: memoryview) -> Frame:
+    """A foxglove.RawImage (width 2, height 3, encoding 4, data 6) or CompressedImage
+    (data 2, format 3) as a Frame; the pixels stay a view into the chunk until batched."""
+    f = proto_fields(payload)
+
+    def text(n: int) -> str:
+        v = f.get(n, b"")
+        return bytes(v).decode() if isinstance(v, memoryview) else ""
+
+    def blob(n: int) -> memoryview:
+        v = f.get(n)
+        return v if isinstance(v, memoryview) else memoryview(b"")
+
+    if schema == "foxglove.RawImage":
+        w, h = f.get(2, 0), f.get(3, 0)
+        return Frame(
+            camera,
+            t,
+            sim,
+            int(w) if isinstance(w, int) else 0,
+            int(h) if isinstance(h, int) else 0,
+            text(4),
+            blob(6),
+        )
+    return Frame(camera, t, sim, 0, 0, text(3), blob(2))
+
+
+def _add_frame(frames: dict[str, dict[str, Any]], frame: Frame, sink: ImageSink | None) -> None:
+    """Keep a frame (its times only when a sink takes the pixels)."""
+    f = frames.setdefault(
+        frame.camera,
+        {
+            "t": [],
+            "sim": [],
+            "data": [],
+            "w": frame.width,
+            "h": frame.height,
+            "enc": frame.encoding,
+        },
+    )
+    if (frame.width, frame.height, frame.encoding) != (f["w"], f["h"], f["enc"]):
+        return  # one camera changing size mid-flight: keep the first format
+    f["t"].append(frame.time_ns)
+    f["sim"].append(frame.sim_ns)
+    if sink is not None:
+        sink(frame)
+    else:
+        f["data"].append(bytes(frame.data))
+
+
+def _decode_routes(
+    by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]],
+) -> tuple[dict[tuple[PacketType, str], Channel], list[WaypointList]]:
+    channels: dict[tuple[PacketType, str], Channel] = {}
+    waypoint_lists: list[WaypointList] = []
+    for (type_name, direction), (times, data) in by_route.items():
+        if type_name not in PacketType.__members__:
+            continue
+        ptype = PacketType[type_name]
+        if ptype == PacketType.WAYPOINTS:
+            waypoint_lists.extend(_waypoint_lists(times, data))
+            continue
+        if ptype not in BULK_TYPES:
+            continue
+        batch = decode_batch(ptype, data)
+        t = np.asarray(times, dtype=np.int64)[batch.index]
+        order = np.argsort(t, kind="stable")
+        records = batch.records[order]
+        bits = 16 if ptype in _BITS_16 else 32
+        sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
+        channels[(ptype, direction)] = Channel(ptype, t[order], sim, records)
+    ref = channels.get((PacketType.POSE, layout.OUT))
+    for key, ch in list(channels.items()):
+        if ch.ptype in _BITS_16:
+            channels[key] = Channel(
+                ch.ptype, ch.time_ns, _align_epoch(ch.sim_ns, ch.time_ns, ref, 16), ch.records
+            )
+    waypoint_lists.sort(key=lambda w: w.time_ns)
+    return channels, waypoint_lists
+
+
+def _waypoint_lists(times: list[int], data: list[bytes]) -> list[WaypointList]:
+    out = []
+    previous: tuple[Any, ...] | None = None
+    for t, d in zip(times, data, strict=True):
+        try:
+            packet = decode(d)
+        except PacketError:
+            continue
+        if not isinstance(packet, Waypoints):
+            continue
+        key = tuple((w.id, w.x_m, w.y_m, w.z_m, w.yaw_rad, w.hold_s) for w in packet.waypoints)
+        if key == previous:  # re-sent every 2 s unchanged
+            continue
+        previous = key
+        wps = packet.waypoints
+        out.append(
+            WaypointList(
+                t,
+                tuple(w.id for w in wps),
+                np.array([[w.x_m, w.y_m, w.z_m] for w in wps], dtype=np.float64).reshape(-1, 3),
+                np.array([w.yaw_rad for w in wps], dtype=np.float64),
+                np.array([w.hold_s for w in wps], dtype=np.float64),
+            )
+        )
+    return out

@@ -1,0 +1,376 @@
+"""A fast pass over the chunks of an indexed MCAP file: (channel, log time, payload) of the
+messages of some channels.
+
+The `mcap` library builds a Python object per record and merges chunks on a
+heap, about 60 us a message; a 10-minute flight holds over a million records.
+This reads the summary section itself (channels, chunk index, statistics,
+attachments, metadata: the `mcap` library takes a second for the 6,000
+chunk indexes of a 10-minute flight), decompresses the chunks one by one
+(threads were slower: memory bandwidth, not the CPU, bounds zstd here) and
+walks the records with one struct call each, so a flight is read in seconds.
+Messages come in file order, which the recorder writes in log-time order.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from airobots.errors import LogError
+
+_CHUNK_HEAD = struct.Struct("<QQQI")  # message start, end, uncompressed size, crc
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_RECORD = struct.Struct("<BQ")  # opcode, length
+_MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+_INDEX_PAIR = struct.Struct("<HQ")
+_LENGTH_BYTES = np.arange(1, 9)  # a record's u64 length follows its opcode
+MAGIC = b"\x89MCAP0\r\n"
+OP_FOOTER = 0x02
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_CHUNK = 0x06
+OP_MESSAGE_INDEX = 0x07
+OP_CHUNK_INDEX = 0x08
+OP_ATTACHMENT = 0x09
+OP_METADATA = 0x0C
+OP_ATTACHMENT_INDEX = 0x0A
+OP_STATISTICS = 0x0B
+OP_METADATA_INDEX = 0x0D
+
+
+def _decompressor(name: str) -> Callable[[bytes, int], bytes]:
+    if name == "zstd":
+        import zstandard
+
+        def zstd(data: bytes, size: int) -> bytes:
+            # a fresh context per call: contexts are not thread-safe
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+
+        return zstd
+    if name == "lz4":
+        import lz4.frame
+
+        return lambda data, size: lz4.frame.decompress(data)
+    if name == "":
+        return lambda data, size: data
+    raise LogError(f"unsupported MCAP chunk compression {name!r}")
+
+
+def _chunk_records(raw: bytes) -> bytes:
+    """The decompressed records of one chunk record (opcode and length included)."""
+    pos = 9
+    _, _, size, _ = _CHUNK_HEAD.unpack_from(raw, pos)
+    pos += _CHUNK_HEAD.size
+    (name_len,) = _U32.unpack_from(raw, pos)
+    pos += 4
+    compression = raw[pos : pos + name_len].decode()
+    pos += name_len
+    (length,) = _U64.unpack_from(raw, pos)
+    pos += 8
+    return _decompressor(compression)(raw[pos : pos + length], size)
+
+
+@dataclass(frozen=True)
+class ChunkRef:
+    """Where one chunk lies and what time span its messages cover (ns)."""
+
+    start_ns: int
+    end_ns: int
+    offset: int
+    length: int
+    channels: frozenset[int]
+    index_offsets: dict[int, int]  # channel -> file offset of its MessageIndex record
+
+
+@dataclass(frozen=True)
+class Summary:
+    """An MCAP file's summary section: channels, chunks, statistics, attachments, metadata."""
+
+    channels: dict[int, tuple[str, str]]  # id -> (topic, schema name)
+    chunks: list[ChunkRef]
+    message_count: int
+    start_ns: int
+    end_ns: int
+    channel_counts: dict[int, int]
+    attachments: dict[str, bytes]
+    metadata: dict[str, dict[str, str]]
+
+
+class _Cursor:
+    """Little-endian reads from a buffer, MCAP's string and map encodings."""
+
+    def __init__(self, buf: bytes | mmap.mmap, pos: int) -> None:
+        self.buf, self.pos = buf, pos
+
+    def u16(self) -> int:
+        (v,) = _U16.unpack_from(self.buf, self.pos)
+        self.pos += 2
+        return int(v)
+
+    def u32(self) -> int:
+        (v,) = _U32.unpack_from(self.buf, self.pos)
+        self.pos += 4
+        return int(v)
+
+    def u64(self) -> int:
+        (v,) = _U64.unpack_from(self.buf, self.pos)
+        self.pos += 8
+        return int(v)
+
+    def text(self) -> str:
+        n = self.u32()
+        out = bytes(self.buf[self.pos : self.pos + n]).decode("utf-8")
+        self.pos += n
+        return out
+
+    def blob(self, n: int) -> bytes:
+        out = bytes(self.buf[self.pos : self.pos + n])
+        self.pos += n
+        return out
+
+
+def read_summary(mm: mmap.mmap, name: str) -> Summary:
+    """Parse the summary section of an MCAP file mapped in memory; LogError if it has none."""
+    size = len(mm)
+    footer_at = size - 8 - 29
+    if size < 8 + 29 + 8 or bytes(mm[size - 8 :]) != MAGIC or mm[footer_at] != OP_FOOTER:
+        raise LogError(f"{name} is not a complete MCAP file (no footer); try `airobots recover`")
+    footer = _Cursor(mm, footer_at + 9)
+    summary_start, offsets_start = footer.u64(), footer.u64()
+    if summary_start == 0:
+        raise LogError(f"{name} has no summary section; try `airobots recover`")
+    end = offsets_start or footer_at
+    schemas: dict[int, str] = {}
+    raw_channels: dict[int, tuple[str, int]] = {}
+    chunks: list[ChunkRef] = []
+    attachment_at: list[int] = []
+    metadata_at: list[int] = []
+    count, start_ns, end_ns = 0, 0, 0
+    n_attachments = n_metadata = 0
+    counts: dict[int, int] = {}
+    pos = summary_start
+    while pos < end:
+        opcode, length = _RECORD.unpack_from(mm, pos)
+        c = _Cursor(mm, pos + 9)
+        if opcode == OP_SCHEMA:
+            sid = c.u16()
+            schemas[sid] = c.text()
+        elif opcode == OP_CHANNEL:
+            cid, sid = c.u16(), c.u16()
+            raw_channels[cid] = (c.text(), sid)
+        elif opcode == OP_CHUNK_INDEX:
+            t0, t1, offset, chunk_len = c.u64(), c.u64(), c.u64(), c.u64()
+            map_len = c.u32()
+            # (u16 channel, u64 offset) pairs, unpacked in C
+            index_offsets = dict(_INDEX_PAIR.iter_unpack(mm[c.pos : c.pos + map_len]))
+            chunks.append(
+                ChunkRef(t0, t1, offset, chunk_len, frozenset(index_offsets), index_offsets)
+            )
+        elif opcode == OP_ATTACHMENT_INDEX:
+            attachment_at.append(c.u64())
+        elif opcode == OP_METADATA_INDEX:
+            metadata_at.append(c.u64())
+        elif opcode == OP_STATISTICS:
+            count = c.u64()
+            c.pos += 2 + 4  # schema and channel counts
+            n_attachments, n_metadata = c.u32(), c.u32()
+            c.pos += 4  # chunk count
+            start_ns, end_ns = c.u64(), c.u64()
+            map_end = c.u32() + c.pos
+            while c.pos < map_end:
+                cid = c.u16()
+                counts[cid] = c.u64()
+        pos += 9 + length
+    missing_chunks = not chunks and count > 0
+    if missing_chunks or len(attachment_at) < n_attachments or len(metadata_at) < n_metadata:
+        # written without some summary indexes: find those records by walking the data
+        _linear(mm, summary_start, chunks if missing_chunks else [], attachment_at, metadata_at)
+    attachments = {}
+    for at in attachment_at:
+        c = _Cursor(mm, at + 9)
+        c.pos += 16  # log and create times
+        att_name, _ = c.text(), c.text()
+        attachments[att_name] = c.blob(c.u64())
+    metadata = {}
+    for at in metadata_at:
+        c = _Cursor(mm, at + 9)
+        meta_name = c.text()
+        map_end = c.u32() + c.pos
+        pairs = {}
+        while c.pos < map_end:
+            key = c.text()
+            pairs[key] = c.text()
+        metadata[meta_name] = pairs
+    channels = {cid: (topic, schemas.get(sid, "")) for cid, (topic, sid) in raw_channels.items()}
+    chunks.sort(key=lambda ch: ch.offset)
+    return Summary(channels, chunks, count, start_ns, end_ns, counts, attachments, metadata)
+
+
+def _linear(
+    mm: mmap.mmap,
+    data_end: int,
+    chunks: list[ChunkRef],
+    attachments: list[int],
+    metadata: list[int],
+) -> None:
+    """Chunks, attachments and metadata of the data section, by walking its records."""
+    pos = len(MAGIC)
+    seen_attachments, seen_metadata = set(attachments), set(metadata)
+    while pos < data_end:
+        opcode, length = _RECORD.unpack_from(mm, pos)
+        if opcode == OP_CHUNK:
+            t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(), {}))
+        elif opcode == OP_ATTACHMENT and pos not in seen_attachments:
+            attachments.append(pos)
+        elif opcode == OP_METADATA and pos not in seen_metadata:
+            metadata.append(pos)
+        pos += 9 + length
+
+
+def open_mapped(path: str | os.PathLike[str]) -> mmap.mmap:
+    """The file mapped read-only; LogError if it cannot be opened."""
+    try:
+        with open(path, "rb") as f:
+            if os.fstat(f.fileno()).st_size == 0:
+                raise LogError(f"{path} is empty")
+            return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    except OSError as err:
+        raise LogError(f"cannot open {path}: {err.strerror or err}") from err
+
+
+ChunkMessages = dict[int, tuple[list[int], list[memoryview]]]
+
+
+def scan_chunks(
+    mm: mmap.mmap,
+    summary: Summary,
+    channel_ids: set[int],
+    start_ns: int | None = None,
+    end_ns: int | None = None,
+) -> Iterator[ChunkMessages]:
+    """Per chunk, in file order: channel id -> (log times ns, payloads) of the messages of
+    `channel_ids` with start_ns <= log time < end_ns, in the chunk's order."""
+    lo = start_ns if start_ns is not None else 0
+    hi = end_ns if end_ns is not None else 1 << 64
+    refs = [
+        ref
+        for ref in summary.chunks
+        if ref.end_ns >= lo
+        and ref.start_ns < hi
+        and (not ref.channels or channel_ids & ref.channels)
+    ]
+
+    def decompress(ref: ChunkRef) -> bytes:
+        raw = mm[ref.offset : ref.offset + ref.length]
+        if raw[0] != OP_CHUNK:
+            raise LogError(f"no chunk record at offset {ref.offset}")
+        return _chunk_records(raw)
+
+    for ref in refs:
+        yield _messages(mm, ref, decompress(ref), channel_ids, lo, hi)
+
+
+def _messages(
+    mm: mmap.mmap, ref: ChunkRef, records: bytes, channel_ids: set[int], lo: int, hi: int
+) -> ChunkMessages:
+    wanted = channel_ids & ref.channels
+    if wanted and all(mm[ref.index_offsets[c]] == OP_MESSAGE_INDEX for c in wanted):
+        return _indexed(mm, ref, records, wanted, lo, hi)
+    return _walk(records, channel_ids, lo, hi)
+
+
+def _indexed(
+    mm: mmap.mmap, ref: ChunkRef, records: bytes, wanted: set[int], lo: int, hi: int
+) -> ChunkMessages:
+    """The messages of `wanted` channels through the chunk's message indexes: numpy reads
+    each index's (log time, offset) pairs, so unwanted records are never visited."""
+    out: ChunkMessages = {}
+    data = np.frombuffer(records, dtype=np.uint8)
+    view = memoryview(records)
+    for cid in wanted:
+        at = ref.index_offsets[cid]
+        (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
+        pairs = np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 9 + 6)
+        pairs = pairs.reshape(-1, 2)
+        times, offsets = pairs[:, 0], pairs[:, 1].astype(np.int64)
+        keep = (times >= lo) & (times < hi)
+        times, offsets = times[keep], offsets[keep]
+        if not len(times):
+            continue
+        order = np.argsort(offsets, kind="stable")  # file order, as a walk would give
+        times, offsets = times[order], offsets[order]
+        lengths = data[offsets[:, None] + _LENGTH_BYTES].view("<u8").ravel().astype(np.int64)
+        starts = (offsets + 9 + 22).tolist()
+        ends = (offsets + 9 + lengths).tolist()
+        out[cid] = (
+            [int(t) for t in times.tolist()],
+            [view[a:b] for a, b in zip(starts, ends, strict=True)],
+        )
+    return out
+
+
+def _walk(records: bytes, channel_ids: set[int], lo: int, hi: int) -> ChunkMessages:
+    out: ChunkMessages = {}
+    view = memoryview(records)
+    unpack_record = _RECORD.unpack_from
+    unpack_message = _MESSAGE.unpack_from
+    pos, n = 0, len(records)
+    while pos < n:
+        opcode, length = unpack_record(records, pos)
+        body = pos + 9
+        if opcode == OP_MESSAGE:
+            cid, _, log_time, _ = unpack_message(records, body)
+            if cid in channel_ids and lo <= log_time < hi:
+                entry = out.get(cid)
+                if entry is None:
+                    entry = out[cid] = ([], [])
+                entry[0].append(log_time)
+                entry[1].append(view[body + 22 : body + length])
+        pos = body + length
+    return out
+
+
+def _varint(buf: memoryview, pos: int) -> tuple[int, int]:
+    value = shift = 0
+    while True:
+        b = buf[pos]
+        pos += 1
+        value |= (b & 0x7F) << shift
+        if b < 0x80:
+            return value, pos
+        shift += 7
+
+
+def proto_fields(buf: memoryview) -> dict[int, int | memoryview]:
+    """Top-level fields of a protobuf message: number -> varint or fixed value, or a view of
+    the bytes of a length-delimited one (last occurrence wins). Images are read this way so
+    their pixels are not copied by a full parse."""
+    out: dict[int, int | memoryview] = {}
+    pos, n = 0, len(buf)
+    while pos < n:
+        key, pos = _varint(buf, pos)
+        number, wire = key >> 3, key & 7
+        if wire == 0:
+            out[number], pos = _varint(buf, pos)
+        elif wire == 1:
+            out[number] = int.from_bytes(buf[pos : pos + 8], "little")
+            pos += 8
+        elif wire == 2:
+            length, pos = _varint(buf, pos)
+            out[number] = buf[pos : pos + length]
+            pos += length
+        elif wire == 5:
+            out[number] = int.from_bytes(buf[pos : pos + 4], "little")
+            pos += 4
+        else:
+            raise LogError(f"unsupported protobuf wire type {wire}")
+    return out

@@ -1,0 +1,655 @@
+"""A flight log into a Rerun recording laid out for the DFMAV, bulk data through send_columns.
+
+Two timelines: `sim_time` (each packet's own Timestamp, unwrapped: the
+simulation clock in a simulated flight; things without a Timestamp, such as
+events and images, are mapped onto it through the POSE samples) and
+`log_time` (the MCAP log time; a timestamp when it is wall time, a duration
+from boot for imported real flights).
+
+Entities (the 3D world is the log's z-up NWU world, the body FLU):
+  /world/scene/{floor,arena,boxes}      the scene file's floor, arena walls and boxes
+  /world/vehicle                        pose over time; body model below it
+  /world/vehicle/end_effector           the tool tip (MSTATE), /ee_force the measured force
+  /world/trajectory/flown               the flown path
+  /world/plan/{path,waypoints,setpoint} planned path, labelled waypoints, timed setpoint
+  /camera/<name>                        camera images
+  /plots/<channel>/...                  time series
+  /events                               text log
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import rerun as rr
+import rerun.blueprint as rrb
+
+from airobots.codecs import PacketType
+from airobots.errors import AirobotsError, ViewerError
+from airobots.models.scene import Scene, arena_wall_boxes, load_scene
+from airobots.models.vehicle import VehicleParams
+from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
+from airobots.viewers.compare import compare_flight
+from airobots.viewers.flight import Channel, Flight, Frame, Images, camera_names, load_flight
+from airobots.viewers.plan import Plan
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+APPLICATION_ID = "airobots"
+FORCE_ARROW_M_PER_N = 0.05  # contact force arrows: 5 cm per newton
+IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
+WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
+_SCENE_KEYS = {"floor", "arena", "box", "mesh", "urdf", "gravity_m_s2"}
+_BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
+_LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
+
+
+@dataclass
+class ReplayStats:
+    """Rows sent per entity on the timelines (static data not counted)."""
+
+    rows: dict[str, int] = field(default_factory=dict)
+
+    def add(self, entity: str, n: int) -> None:
+        """Count `n` rows sent to `entity`."""
+        self.rows[entity] = self.rows.get(entity, 0) + n
+
+
+def ned_to_zup(pos_ned_m: npt.ArrayLike) -> FloatArray:
+    """(N, 3) NED positions (m) -> the log's z-up NWU world (m)."""
+    p = np.asarray(pos_ned_m, dtype=np.float64).reshape(-1, 3)
+    return np.stack([p[:, 0], -p[:, 1], -p[:, 2]], axis=-1)
+
+
+class _Clock:
+    """Maps log times onto sim time through the POSE samples (sim minus log offset)."""
+
+    def __init__(self, pose: Channel | None, wall: bool | None) -> None:
+        self._pose = pose if pose is not None and len(pose) else None
+        self.wall = wall  # None: decided by each batch's first time
+
+    @classmethod
+    def of(cls, flight: Flight) -> _Clock:
+        """The clock of a loaded flight."""
+        return cls(flight.channel(PacketType.POSE), flight.start_ns >= WALL_CLOCK_NS)
+
+    @classmethod
+    def empty(cls) -> _Clock:
+        """A clock for samples that bring their own sim times."""
+        return cls(None, None)
+
+    def sim_of(self, log_ns: IntArray) -> IntArray:
+        """Sim time (ns) at log times (ns); the log time itself without POSE samples."""
+        t = np.asarray(log_ns, dtype=np.int64)
+        if self._pose is None:
+            return t
+        offset = self._pose.sim_ns - self._pose.time_ns
+        base = int(self._pose.time_ns[0])
+        x = (t - base).astype(np.float64)
+        xp = (self._pose.time_ns - base).astype(np.float64)
+        return t + np.round(np.interp(x, xp, offset.astype(np.float64))).astype(np.int64)
+
+    def log_of(self, sim_ns: IntArray) -> IntArray:
+        """Log time (ns) at sim times (ns), the inverse of `sim_of`."""
+        t = np.asarray(sim_ns, dtype=np.int64)
+        if self._pose is None:
+            return t
+        offset = self._pose.sim_ns - self._pose.time_ns
+        base = int(self._pose.sim_ns[0])
+        x = (t - base).astype(np.float64)
+        xp = (self._pose.sim_ns - base).astype(np.float64)
+        return t - np.round(np.interp(x, xp, offset.astype(np.float64))).astype(np.int64)
+
+    def indexes(self, log_ns: IntArray, sim_ns: IntArray | None = None) -> list[rr.TimeColumn]:
+        """The two time columns of a batch of samples."""
+        t = np.asarray(log_ns, dtype=np.int64)
+        sim = self.sim_of(t) if sim_ns is None else np.asarray(sim_ns, dtype=np.int64)
+        wall = self.wall if self.wall is not None else bool(len(t) and t[0] >= WALL_CLOCK_NS)
+        log_col = (
+            rr.TimeColumn("log_time", timestamp=t.astype("datetime64[ns]"))
+            if wall
+            else rr.TimeColumn("log_time", duration=t.astype("timedelta64[ns]"))
+        )
+        return [rr.TimeColumn("sim_time", duration=sim.astype("timedelta64[ns]")), log_col]
+
+
+class _Sender:
+    """send_columns with row counting."""
+
+    def __init__(self, rec: rr.RecordingStream, clock: _Clock, stats: ReplayStats) -> None:
+        self.rec, self.clock, self.stats = rec, clock, stats
+
+    def columns(
+        self,
+        entity: str,
+        log_ns: IntArray,
+        columns: Any,
+        sim_ns: IntArray | None = None,
+    ) -> None:
+        if not len(log_ns):
+            return
+        self.rec.send_columns(entity, indexes=self.clock.indexes(log_ns, sim_ns), columns=columns)
+        self.stats.add(entity, len(log_ns))
+
+    def scalars(
+        self,
+        entity: str,
+        ch_log: IntArray,
+        ch_sim: IntArray | None,
+        values: FloatArray,
+        names: list[str],
+    ) -> None:
+        """A (N, k) block of scalars as k series of one plot entity."""
+        if not len(ch_log):
+            return
+        v = np.asarray(values, dtype=np.float64).reshape(len(ch_log), -1)
+        k = v.shape[1]
+        self.rec.log(entity, rr.SeriesLines(names=names), static=True)
+        cols = rr.Scalars.columns(scalars=v.reshape(-1)).partition([k] * len(ch_log))
+        self.columns(entity, ch_log, cols, ch_sim)
+
+
+def _stack(records: np.ndarray, names: list[str]) -> FloatArray:
+    return np.stack([np.asarray(records[n], dtype=np.float64) for n in names], axis=-1)
+
+
+def _scene(flight: Flight) -> Scene:
+    """The scene file attached to the log (a *.toml with scene tables), else the default."""
+    for name, data in flight.attachments.items():
+        if not name.endswith(".toml"):
+            continue
+        try:
+            table = tomllib.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+            continue
+        if table.keys() & _SCENE_KEYS and not table.keys() & {"body", "step"}:
+            try:
+                return load_scene(None, table)
+            except AirobotsError:
+                break
+    return load_scene(None)
+
+
+def _log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    lx, ly, _ = scene.arena.size_m
+    cx, cy = scene.arena.center_ne_m
+    rec.log(
+        "/world/scene/floor",
+        rr.Boxes3D(
+            centers=[[cx, -cy, -0.005]],
+            half_sizes=[[lx / 2 + 1.0, ly / 2 + 1.0, 0.005]],
+            colors=[[150, 150, 150, 255]],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    for entity, boxes, alpha in (
+        ("/world/scene/arena", arena_wall_boxes(scene.arena), 40),
+        ("/world/scene/boxes", scene.box, 200),
+    ):
+        if not boxes:
+            continue
+        centers = ned_to_zup([b.center_ned_m for b in boxes])
+        halves = np.array([b.size_m for b in boxes], dtype=np.float64) / 2
+        # yaw about NED down is the negative yaw about z up
+        quats = quat_xyzw_from_euler_zyx(
+            np.zeros(len(boxes)), np.zeros(len(boxes)), -np.array([b.yaw_rad for b in boxes])
+        )
+        colors = [[int(255 * c) for c in b.rgba[:3]] + [alpha] for b in boxes]
+        rec.log(
+            entity,
+            rr.Boxes3D(
+                centers=centers,
+                half_sizes=halves,
+                quaternions=quats,
+                colors=colors,
+                labels=[b.name for b in boxes],
+                show_labels=False,
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+
+
+def _log_body(rec: rr.RecordingStream, vehicle: VehicleParams) -> tuple[float, float, float]:
+    """A body model under /world/vehicle; returns the manipulator base offset (FLU, m)."""
+    body = vehicle.body
+    top, bottom = -body.hull_top_z_frd_m, -body.hull_bottom_z_frd_m  # FLU heights
+    rec.log(
+        "/world/vehicle/body",
+        rr.Cylinders3D(
+            lengths=[abs(top - bottom)],
+            radii=[body.hull_radius_m],
+            centers=[[0.0, 0.0, (top + bottom) / 2]],
+            colors=[[60, 110, 200, 160]],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    m = vehicle.manipulator.mount_frd_m
+    base_flu = (m[0], -m[1], -m[2])
+    rec.log(
+        "/world/vehicle/axes",
+        rr.Arrows3D(
+            vectors=[[0.25, 0, 0], [0, 0.25, 0], [0, 0, 0.25]],
+            colors=[[255, 0, 0], [0, 255, 0], [0, 0, 255]],
+        ),
+        static=True,
+    )
+    rec.log(
+        "/world/vehicle/manipulator_base",
+        rr.Points3D([base_flu], radii=[vehicle.manipulator.base_radius_m], colors=[[90, 90, 90]]),
+        static=True,
+    )
+    return base_flu
+
+
+def _log_pose(s: _Sender, pose: Channel) -> FloatArray:
+    r = pose.records
+    pos, quat = pose_zup_from_ned(
+        r["x_m"], r["y_m"], r["z_m"], r["roll_rad"], r["pitch_rad"], r["yaw_rad"]
+    )
+    s.columns(
+        "/world/vehicle",
+        pose.time_ns,
+        rr.Transform3D.columns(translation=pos, quaternion=quat),
+        pose.sim_ns,
+    )
+    s.rec.log(
+        "/world/trajectory/flown",
+        rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),
+        static=True,
+    )
+    s.scalars(
+        "/plots/pose/position",
+        pose.time_ns,
+        pose.sim_ns,
+        _stack(r, ["x_m", "y_m", "z_m"]),
+        ["north (m)", "east (m)", "down (m)"],
+    )
+    s.scalars(
+        "/plots/pose/attitude",
+        pose.time_ns,
+        pose.sim_ns,
+        _stack(r, ["roll_rad", "pitch_rad", "yaw_rad"]),
+        ["roll (rad)", "pitch (rad)", "yaw (rad)"],
+    )
+    return np.asarray(pos)
+
+
+def _log_mstate(s: _Sender, ms: Channel, base_flu: tuple[float, float, float]) -> None:
+    r = ms.records
+    pos, quat = ee_pose_flu(r["px_m"], r["py_m"], r["pz_m"], r["yaw_rad"], base_flu)
+    s.columns(
+        "/world/vehicle/end_effector",
+        ms.time_ns,
+        rr.Transform3D.columns(translation=pos, quaternion=quat),
+        ms.sim_ns,
+    )
+    s.rec.log(
+        "/world/vehicle/end_effector/tip",
+        rr.Points3D([[0.0, 0.0, 0.0]], radii=[0.015], colors=[[255, 160, 0]]),
+        static=True,
+    )
+    force_flu = np.stack([r["fx_n"], -r["fy_n"], -r["fz_n"]], axis=-1).astype(np.float64)
+    s.columns(
+        "/world/vehicle/ee_force",
+        ms.time_ns,
+        rr.Arrows3D.columns(origins=pos, vectors=force_flu * FORCE_ARROW_M_PER_N),
+        ms.sim_ns,
+    )
+    s.rec.log(
+        "/world/vehicle/ee_force", rr.Arrows3D.from_fields(colors=[[230, 30, 30]]), static=True
+    )
+    force = _stack(r, ["fx_n", "fy_n", "fz_n"])
+    s.scalars(
+        "/plots/mstate/force",
+        ms.time_ns,
+        ms.sim_ns,
+        np.hstack([force, np.linalg.norm(force, axis=1, keepdims=True)]),
+        ["fx (N)", "fy (N)", "fz (N)", "|F| (N)"],
+    )
+    s.scalars(
+        "/plots/mstate/position",
+        ms.time_ns,
+        ms.sim_ns,
+        _stack(r, ["px_m", "py_m", "pz_m"]),
+        ["px (m)", "py (m)", "pz (m)"],
+    )
+
+
+def _log_commands(s: _Sender, flight: Flight, omega_fs_rad_s: float) -> None:
+    def ch(ptype: PacketType) -> Channel | None:
+        c = flight.channel(ptype)
+        return c if c is not None and len(c) else None
+
+    if (w := ch(PacketType.WRENCH)) is not None:
+        r = w.records
+        s.scalars(
+            "/plots/wrench/force",
+            w.time_ns,
+            w.sim_ns,
+            _stack(r, ["fx_n", "fy_n", "fz_n"]),
+            ["fx (N)", "fy (N)", "fz (N)"],
+        )
+        s.scalars(
+            "/plots/wrench/torque",
+            w.time_ns,
+            w.sim_ns,
+            _stack(r, ["tau_x_nm", "tau_y_nm", "tau_z_nm"]),
+            ["tau x (N m)", "tau y (N m)", "tau z (N m)"],
+        )
+    if (c := ch(PacketType.CINPUTS)) is not None:
+        names = [f"servo{i}" for i in range(1, 10)]
+        s.scalars("/plots/cinputs", c.time_ns, c.sim_ns, _stack(c.records, names), names)
+    if (j := ch(PacketType.JOYSTICK)) is not None:
+        axes = ["axis_a", "axis_b", "axis_c", "axis_d"]
+        s.scalars("/plots/joystick/axes", j.time_ns, j.sim_ns, _stack(j.records, axes), axes)
+        s.scalars(
+            "/plots/joystick/buttons",
+            j.time_ns,
+            j.sim_ns,
+            _stack(j.records, ["buttons"]),
+            ["buttons"],
+        )
+    if (o := ch(PacketType.OMEGA)) is not None:
+        rate = (_stack(o.records, ["vx", "vy", "vz"]) - 512.0) * omega_fs_rad_s / 512.0
+        s.scalars(
+            "/plots/omega", o.time_ns, o.sim_ns, rate, ["p (rad/s)", "q (rad/s)", "r (rad/s)"]
+        )
+    if (m := ch(PacketType.MINPUTS)) is not None:
+        names = ["tau1_nm", "tau2_nm", "tau3_nm", "tau4_nm"]
+        s.scalars("/plots/minputs", m.time_ns, m.sim_ns, _stack(m.records, names), names)
+    if (e := ch(PacketType.EEFORCE)) is not None:
+        names = ["fx_n", "fy_n", "fz_n", "tau_z_nm"]
+        s.scalars("/plots/eeforce", e.time_ns, e.sim_ns, _stack(e.records, names), names)
+
+
+def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
+    rec = s.rec
+    if plan.attitude_time_ns is not None and plan.attitude_rad is not None:
+        s.scalars(
+            "/plots/pose/attitude_planned",
+            s.clock.log_of(plan.attitude_time_ns),
+            plan.attitude_time_ns,
+            plan.attitude_rad,
+            ["roll sp (rad)", "pitch sp (rad)", "yaw sp (rad)"],
+        )
+    if not plan.has_path:
+        return
+    rec.log(
+        "/world/plan/path",
+        rr.LineStrips3D([ned_to_zup(plan.pos_ned_m)], colors=[[255, 140, 0]], radii=[0.008]),
+        static=True,
+    )
+    if len(plan.waypoints_ned_m):
+        rec.log(
+            "/world/plan/waypoints",
+            rr.Points3D(
+                ned_to_zup(plan.waypoints_ned_m),
+                labels=list(plan.waypoint_labels),
+                radii=[0.04],
+                colors=[[255, 60, 60]],
+            ),
+            static=True,
+        )
+    if plan.time_ns is not None:
+        s.columns(
+            "/world/plan/setpoint",
+            s.clock.log_of(plan.time_ns),
+            rr.Points3D.columns(positions=ned_to_zup(plan.pos_ned_m)),
+            plan.time_ns,
+        )
+        rec.log("/world/plan/setpoint", rr.Points3D.from_fields(radii=[0.03]), static=True)
+    if flight.channel(PacketType.POSE) is None:
+        return
+    _, series = compare_flight(flight, plan)
+    s.scalars(
+        "/plots/error/cross_track",
+        series.log_ns,
+        series.time_ns,
+        series.cross_track_m,
+        ["cross-track (m)"],
+    )
+    if len(series.timed_time_ns):
+        s.scalars(
+            "/plots/error/time_aligned",
+            s.clock.log_of(series.timed_time_ns),
+            series.timed_time_ns,
+            series.timed_error_m,
+            ["time-aligned (m)"],
+        )
+
+
+def _batches(n: int, size: int) -> Iterator[slice]:
+    for start in range(0, n, size):
+        yield slice(start, min(n, start + size))
+
+
+def _blobs(data: Sequence[bytes | memoryview]) -> pa.Array:
+    """Byte strings as one Arrow list<uint8> array: a single copy, no per-frame conversion."""
+    values = pa.array(np.frombuffer(b"".join(data), dtype=np.uint8))
+    offsets = np.zeros(len(data) + 1, dtype=np.int32)
+    np.cumsum([len(d) for d in data], out=offsets[1:])
+    return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
+
+
+def _send_images(
+    s: _Sender,
+    camera: str,
+    encoding: str,
+    size: tuple[int, int],
+    times: IntArray,
+    sims: IntArray,
+    data: Sequence[bytes | memoryview],
+    first: bool,
+) -> None:
+    """One batch of a camera's frames; `first` also logs the camera's static format."""
+    entity = f"/camera/{camera}"
+    if encoding == "rgba8":
+        if first:
+            fmt = rr.components.ImageFormat(
+                width=size[0], height=size[1], color_model="RGBA", channel_datatype="U8"
+            )
+            s.rec.log(entity, rr.Image.from_fields(format=fmt), static=True)
+        s.columns(entity, times, rr.Image.columns(buffer=_blobs(data)), sims)
+    else:
+        if first:
+            media = "image/png" if encoding == "png" else "image/jpeg"
+            s.rec.log(entity, rr.EncodedImage.from_fields(media_type=media), static=True)
+        s.columns(entity, times, rr.EncodedImage.columns(blob=_blobs(data)), sims)
+
+
+def _log_images(s: _Sender, images: Images) -> None:
+    for k, sl in enumerate(_batches(len(images), IMAGE_BATCH)):
+        _send_images(
+            s,
+            images.camera,
+            images.encoding,
+            (images.width, images.height),
+            images.time_ns[sl],
+            images.sim_ns[sl],
+            images.data[sl],
+            k == 0,
+        )
+
+
+class _ImageStream:
+    """Takes frames as the log is read and sends them IMAGE_BATCH at a time."""
+
+    def __init__(self, s: _Sender) -> None:
+        self.s = s
+        self._batches: dict[str, list[Frame]] = {}
+        self._started: set[str] = set()
+
+    def __call__(self, frame: Frame) -> None:
+        batch = self._batches.setdefault(frame.camera, [])
+        batch.append(frame)
+        if len(batch) >= IMAGE_BATCH:
+            self._send(frame.camera)
+
+    def _send(self, camera: str) -> None:
+        batch = self._batches.pop(camera, [])
+        if not batch:
+            return
+        f0 = batch[0]
+        _send_images(
+            self.s,
+            camera,
+            f0.encoding,
+            (f0.width, f0.height),
+            np.array([f.time_ns for f in batch], dtype=np.int64),
+            np.array([f.sim_ns for f in batch], dtype=np.int64),
+            [f.data for f in batch],
+            camera not in self._started,
+        )
+        self._started.add(camera)
+
+    def flush(self) -> None:
+        """Send what is left."""
+        for camera in list(self._batches):
+            self._send(camera)
+
+
+def _log_events(s: _Sender, flight: Flight) -> None:
+    if not flight.events:
+        return
+    t = np.array([e.time_ns for e in flight.events], dtype=np.int64)
+    text = [f"[{e.name}] {e.message}" for e in flight.events]
+    levels = [_LEVELS.get(e.level, "INFO") for e in flight.events]
+    s.columns("/events", t, rr.TextLog.columns(text=text, level=levels))
+
+
+def blueprint(cameras: list[str]) -> rrb.Blueprint:
+    """The default layout: 3D view and cameras on the left, plots and events on the right."""
+    cams = [rrb.Spatial2DView(origin=f"/camera/{name}", name=name) for name in sorted(cameras)]
+    left: list[Any] = [rrb.Spatial3DView(origin="/world", name="3D")]
+    if cams:
+        left.append(rrb.Horizontal(*cams))
+    plots = [
+        rrb.TimeSeriesView(origin="/plots/error", name="position error"),
+        rrb.TimeSeriesView(origin="/plots/pose", name="pose"),
+        rrb.TimeSeriesView(origin="/plots/mstate", name="MSTATE"),
+        rrb.TimeSeriesView(origin="/plots/wrench", name="WRENCH"),
+        rrb.TimeSeriesView(origin="/plots/cinputs", name="CINPUTS"),
+        rrb.TimeSeriesView(origin="/plots/joystick", name="JOYSTICK"),
+        rrb.TimeSeriesView(origin="/plots/omega", name="OMEGA"),
+        rrb.TimeSeriesView(origin="/plots/minputs", name="MINPUTS"),
+    ]
+    right = rrb.Vertical(
+        rrb.Tabs(*plots[:3]),
+        rrb.Tabs(*plots[3:]),
+        rrb.TextLogView(origin="/events", name="events"),
+        row_shares=[2, 2, 1],
+    )
+    root = rrb.Horizontal(
+        rrb.Vertical(*left, row_shares=[3, 1][: len(left)]),
+        right,
+        column_shares=[3, 2],
+    )
+    return rrb.Blueprint(root, rrb.TimePanel(timeline="sim_time"), collapse_panels=True)
+
+
+def log_flight(
+    rec: rr.RecordingStream, flight: Flight, plan: Plan | None, stats: ReplayStats | None = None
+) -> ReplayStats:
+    """Send a whole flight into `rec` (a recording already connected to its sink); images
+    kept in `flight` too (a streamed flight has sent them already)."""
+    stats = stats or ReplayStats()
+    s = _Sender(rec, _Clock.of(flight), stats)
+    vehicle = flight.vehicle()
+    _log_scene(rec, _scene(flight))
+    base_flu = _log_body(rec, vehicle)
+    pose = flight.channel(PacketType.POSE)
+    if pose is not None and len(pose):
+        _log_pose(s, pose)
+    ms = flight.channel(PacketType.MSTATE)
+    if ms is not None and len(ms):
+        _log_mstate(s, ms, base_flu)
+    _log_commands(s, flight, vehicle.gyro.omega_fs_rad_s)
+    if plan is not None:
+        _log_plan(s, flight, plan)
+    for images in flight.images.values():
+        if images.data:
+            _log_images(s, images)
+    _log_events(s, flight)
+    return stats
+
+
+def stream_log(
+    rec: rr.RecordingStream,
+    log: str | os.PathLike[str],
+    planned: str | os.PathLike[str] | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[Flight, Plan | None, ReplayStats]:
+    """Read a log into `rec` (connected to its sink): images streamed as they are read, so
+    a long flight's frames never sit in memory at once, then everything else."""
+    from airobots.viewers.plan import load_plan
+
+    stats = ReplayStats()
+    # images carry their own sim times, so they need no clock from the whole flight
+    stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
+    flight = load_flight(log, start_s, end_s, progress, image_sink=stream)
+    stream.flush()
+    plan = load_plan(flight, planned)
+    log_flight(rec, flight, plan, stats)
+    rec.flush()
+    return flight, plan, stats
+
+
+def replay_file(
+    log: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    planned: str | os.PathLike[str] | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[Flight, Plan | None, ReplayStats]:
+    """A flight log into an .rrd file with the default blueprint."""
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
+    try:
+        rec.save(os.fspath(out), default_blueprint=blueprint(camera_names(log)))
+    except Exception as err:  # the bindings raise plain exceptions for I/O failures
+        raise ViewerError(f"cannot write {out}: {err}") from err
+    result = stream_log(rec, log, planned, start_s, end_s, progress)
+    rec.disconnect()
+    if not Path(out).is_file():
+        raise ViewerError(f"Rerun did not write {out}")
+    return result
+
+
+def replay_live(
+    log: str | os.PathLike[str],
+    mode: str,
+    port: int = 9876,
+    planned: str | os.PathLike[str] | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[rr.RecordingStream, tuple[Flight, Plan | None, ReplayStats], str]:
+    """Send a flight log to a spawned viewer (`spawn`) or serve it on 127.0.0.1:`port`
+    (`serve`, loopback only). Returns the stream (keep it alive while serving), what
+    `stream_log` returns, and where it went."""
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
+    bp = blueprint(camera_names(log))
+    if mode == "spawn":
+        rec.spawn(default_blueprint=bp)
+        where = "a new Rerun viewer"
+    elif mode == "serve":
+        sink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=port)
+        rec.set_sinks(sink, default_blueprint=bp)
+        where = sink.uri
+    else:
+        raise ViewerError(f"replay mode must be spawn or serve, got {mode!r}")
+    return rec, stream_log(rec, log, planned, start_s, end_s, progress), where

@@ -1,0 +1,157 @@
+"""`airobots replay` and `airobots compare`: flights into Rerun, planned against flown."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import click
+
+from airobots_cli.common import handle_errors
+
+if TYPE_CHECKING:
+    from airobots.viewers.flight import Flight
+    from airobots.viewers.plan import Plan
+
+LOG = click.Path(exists=True, dir_okay=False)
+PLANNED_HELP = "plan: a mission .toml, a CSV of t,x,y,z[,yaw] (NED), or another .mcap log"
+
+
+@contextmanager
+def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | None]:
+    """A tqdm bar on stderr (off when quiet or not a terminal)."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(desc=what, unit="chunk", file=sys.stderr, leave=False)
+
+    def step(n: int, total: int) -> None:
+        if bar.total != total:
+            bar.total = total
+        bar.update(n)
+
+    try:
+        yield step
+    finally:
+        bar.close()
+
+
+def _load(
+    log: str, planned: str | None, start: float | None, end: float | None, quiet: bool
+) -> tuple[Flight, Plan | None]:
+    from airobots.viewers.flight import load_flight
+    from airobots.viewers.plan import load_plan
+
+    with _progress(quiet, f"reading {Path(log).name}") as progress:
+        flight = load_flight(log, start, end, progress, images=False)
+    return flight, load_plan(flight, planned)
+
+
+@click.command("replay")
+@click.argument("log", type=LOG)
+@click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
+@click.option("--save", "save", type=click.Path(dir_okay=False), help="write OUT.rrd (default)")
+@click.option("--spawn", is_flag=True, help="open a Rerun viewer and stream into it")
+@click.option("--serve", is_flag=True, help="serve the recording on 127.0.0.1 until Ctrl-C")
+@click.option("--port", type=int, default=9876, show_default=True, help="gRPC port of --serve")
+@click.option("--start", type=float, help="skip the first S seconds of the log")
+@click.option("--end", type=float, help="stop at S seconds from the log's start")
+@click.option("-q", "--quiet", is_flag=True, help="no progress bar")
+@handle_errors
+def command(
+    log: str,
+    planned: str | None,
+    save: str | None,
+    spawn: bool,
+    serve: bool,
+    port: int,
+    start: float | None,
+    end: float | None,
+    quiet: bool,
+) -> None:
+    """Turn a flight log (recorded, simulated or imported) into a Rerun recording."""
+    if sum((save is not None, spawn, serve)) > 1:
+        raise click.UsageError("give one of --save, --spawn and --serve")
+    from airobots.viewers.replay import replay_file, replay_live
+
+    t0 = time.perf_counter()
+    if spawn or serve:
+        mode = "spawn" if spawn else "serve"
+        with _progress(quiet, f"replaying {Path(log).name}") as progress:
+            rec, (flight, plan, stats), where = replay_live(
+                log, mode, port, planned, start, end, progress
+            )
+        plan_text = plan.source if plan is not None else "no plan"
+        rows = sum(stats.rows.values())
+        click.echo(f"sent {rows} rows of {Path(log).name} ({plan_text}) to {where}")
+        if serve:
+            click.echo("serving on 127.0.0.1; Ctrl-C to stop", err=True)
+            try:
+                while True:
+                    time.sleep(1.0)
+            except KeyboardInterrupt:
+                pass
+        rec.disconnect()
+        return
+    out = save or str(Path(log).with_suffix(".rrd"))
+    with _progress(quiet, f"replaying {Path(log).name}") as progress:
+        flight, plan, stats = replay_file(log, out, planned, start, end, progress)
+    plan_text = plan.source if plan is not None else "no plan"
+    rows = sum(stats.rows.values())
+    click.echo(
+        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.duration_s:.2f} s "
+        f"of flight ({plan_text}) in {time.perf_counter() - t0:.2f} s"
+    )
+
+
+@click.command("compare")
+@click.argument("log", type=LOG)
+@click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
+@click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
+@click.option("--plot", type=click.Path(dir_okay=False), help="write a figure (PNG) here")
+@click.option("--max-error", type=float, help="exit 1 when the largest error passes METRES")
+@click.option("-q", "--quiet", is_flag=True, help="no progress bar")
+@handle_errors
+def compare(
+    log: str,
+    planned: str | None,
+    as_json: bool,
+    plot: str | None,
+    max_error: float | None,
+    quiet: bool,
+) -> None:
+    """Planned against flown: position error, waypoints, path length, contact force."""
+    from airobots.errors import ViewerError
+    from airobots.viewers.compare import compare_flight, format_table
+
+    flight, plan = _load(log, planned, None, None, quiet)
+    report, series = compare_flight(flight, plan)
+    if as_json:
+        click.echo(json.dumps(report.as_dict(), indent=2))
+    else:
+        click.echo(format_table(report))
+    if plot is not None:
+        if plan is None or not plan.has_path:
+            raise ViewerError("--plot needs a planned path; give one with --planned")
+        from airobots.viewers.plot import plot_comparison
+
+        plot_comparison(report, series, plan, plot)
+        if not as_json:
+            click.echo(f"figure: {plot}")
+    if max_error is not None:
+        if report.error_kind == "none":
+            raise ViewerError("--max-error needs a planned path; give one with --planned")
+        if report.error_m > max_error:
+            click.secho(
+                f"FAIL: largest {report.error_kind} error {report.error_m:.3f} m > {max_error:g} m",
+                fg="red",
+                err=True,
+            )
+            sys.exit(1)

@@ -1,0 +1,485 @@
+"""The ground station's logic, one control period at a time, without sockets.
+
+`StationCore.step(telemetry, pilot)` takes one period's POSE (and OMEGA and
+MSTATE when they came) and the pilot's buttons and stick rates, runs the mode
+machine, makes the references (sticks in free flight, climb in take-off,
+descent in landing, the mission in automatic mode), runs the flight and tool
+controllers and returns the packets to send: WRENCH or CINPUTS for the
+vehicle, EEFORCE or MINPUTS for the manipulator. `airobots.control.udp`
+puts it on the network; tests drive it directly.
+
+Feed-forward into the position loop: the tool's push (its reaction acts on
+the vehicle at the tool, so its force and moment), smoothed; while the tool
+presses, a PI from the tool's place on its axis to extra push, so the vehicle
+keeps the tool mid-travel; with CINPUTS, the vanes' side force that comes with
+every torque (aero.py), smoothed, so the slow part of it is not fought by tilt.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from airobots.codecs.packets import CInputs, EEForce, MInputs, MState, Omega, Pose, Wrench
+from airobots.codecs.timestamps import TimestampUnwrapper, ticks_from_ns
+from airobots.control.flight import (
+    GRAVITY_M_S2,
+    BodyCommand,
+    FlightController,
+    FloatArray,
+    Reference,
+    VehicleState,
+    vee,
+)
+from airobots.control.gains import Gains
+from airobots.control.modes import Action, FlightMode, ModeMachine, Transition
+from airobots.control.sequencer import (
+    ACCEL_M_S2,
+    Sequencer,
+    Setpoint,
+    ToolStatus,
+    expand_mission,
+    planned_path,
+    trapezoid,
+    trapezoid_duration,
+)
+from airobots.control.sticks import CENTRED, StickRates
+from airobots.control.tool import ToolCommand, ToolController, ToolGoal, ToolReading
+from airobots.errors import ControlError
+from airobots.models import aero, delta
+from airobots.models.frames import euler_zyx_to_matrix, wrap_angle_float
+from airobots.models.mission import Mission
+from airobots.models.vehicle import VehicleParams
+
+PERIOD_NS = 10_000_000
+PUSH_SMOOTHING_S = 0.15  # time constant of the tool-push feed-forward
+SIDE_FORCE_SMOOTHING_S = 0.3  # time constant of the vanes' side-force feed-back (CINPUTS)
+MINPUTS_MAX_NM = 3.2767  # MINPUTS: (j - 32768) * 1e-4 N m, j in 0..65535
+
+
+class VehicleOutput(enum.Enum):
+    """What the ground station sends the vehicle."""
+
+    WRENCH = "wrench"
+    CINPUTS = "cinputs"
+
+
+class ToolOutput(enum.Enum):
+    """What the ground station sends the manipulator."""
+
+    EEFORCE = "eeforce"
+    MINPUTS = "minputs"
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """One control period's telemetry (OMEGA and MSTATE may be missing)."""
+
+    pose: Pose
+    omega: Omega | None = None
+    mstate: MState | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class PilotInput:
+    """What the pilot (a joypad or the mission pilot) asks for this period."""
+
+    buttons: int = 0
+    rates: StickRates = CENTRED
+
+
+@dataclass(frozen=True, slots=True)
+class StationConfig:
+    """Output kinds and the take-off and landing profile."""
+
+    vehicle_output: VehicleOutput = VehicleOutput.WRENCH
+    tool_output: ToolOutput = ToolOutput.EEFORCE
+    takeoff_altitude_m: float = 1.0
+    climb_speed_mps: float = 0.4
+    descent_speed_mps: float = 0.3
+    period_ns: int = PERIOD_NS
+
+
+@dataclass(frozen=True, slots=True)
+class StationStep:
+    """Everything one period decided: the packets to send and why."""
+
+    time_ns: int
+    vehicle_packet: Wrench | CInputs
+    tool_packet: EEForce | MInputs
+    mode: FlightMode
+    phase: str
+    reference: Reference
+    state: VehicleState
+    body: BodyCommand
+    tool: ToolCommand
+    transition: Transition | None
+    takeoff_done: bool
+    mission_done: bool
+
+
+class VerticalProfile:
+    """A climb or descent along z (NED, m) at a trapezoidal speed profile."""
+
+    def __init__(self, start_z_m: float, target_z_m: float, speed_mps: float) -> None:
+        self.start_z_m, self.target_z_m, self.speed_mps = start_z_m, target_z_m, speed_mps
+        self.elapsed_s = 0.0
+
+    def advance(self, dt_s: float) -> tuple[float, float, float]:
+        """Move on by `dt_s`; returns (z m, vz m/s, az m/s^2), NED."""
+        self.elapsed_s += dt_s
+        span = self.target_z_m - self.start_z_m
+        s, v, a = trapezoid(abs(span), self.speed_mps, ACCEL_M_S2, self.elapsed_s)
+        if s >= abs(span):
+            return self.target_z_m, 0.0, 0.0
+        sign = 1.0 if span >= 0 else -1.0
+        return self.start_z_m + sign * s, sign * v, sign * a
+
+    @property
+    def done(self) -> bool:
+        """True once the profile has reached its target."""
+        span = abs(self.target_z_m - self.start_z_m)
+        return self.elapsed_s >= trapezoid_duration(span, self.speed_mps, ACCEL_M_S2)
+
+
+class StationCore:
+    """Modes, references and controllers; one `step` per control period."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        gains: Gains,
+        mission: Mission | None = None,
+        config: StationConfig | None = None,
+    ) -> None:
+        if config is None:
+            config = StationConfig()
+            if mission is not None:
+                config = StationConfig(
+                    takeoff_altitude_m=mission.takeoff_altitude_m,
+                    climb_speed_mps=mission.climb_speed_mps,
+                    descent_speed_mps=mission.descent_speed_mps,
+                )
+        self.vehicle = vehicle
+        self.gains = gains
+        self.mission = mission
+        self.config = config
+        self.flight = FlightController(
+            gains.position,
+            gains.attitude,
+            vehicle.body.mass_kg,
+            vehicle.body.inertia_kg_m2,
+            vehicle.aero.thrust_max_n,
+        )
+        self.tool = ToolController(gains.manipulator, vehicle.manipulator)
+        self.geometry = delta.DeltaGeometry.from_params(vehicle.manipulator)
+        m = vehicle.manipulator
+        tip = (
+            np.asarray(m.mount_frd_m) + np.asarray(m.home_base_m) + np.array([m.ee_radius_m, 0, 0])
+        )
+        self.tool_tip_frd_m: FloatArray = tip
+        self.mount_frd_m = np.asarray(m.mount_frd_m, dtype=np.float64)
+        segments = expand_mission(mission, tip, gains.manipulator.approach_gap_m) if mission else []
+        self.sequencer = Sequencer(segments)
+        self.modes = ModeMachine()
+        self._pose_clock = TimestampUnwrapper(32)
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self.modes.reset()
+        self.flight.reset()
+        self.tool.reset()
+        self.gyro_bias_rad_s = np.zeros(3)
+        self.ref_pos_ned_m: FloatArray | None = None
+        self.ref_yaw_rad = 0.0
+        self.ref_vel_ned_mps = np.zeros(3)
+        self.ground_z_ned_m: float | None = None
+        self.home_ned_m: FloatArray | None = None
+        self._last_pos: FloatArray | None = None
+        self._last_rot: FloatArray | None = None
+        self._last_time_ns: int | None = None
+        self._touchdown_s = 0.0
+        self._takeoff_target_z: float | None = None
+        self._vertical: VerticalProfile | None = None
+        m = self.vehicle.manipulator
+        # start from the tool's weight, which the vehicle carries from the first period
+        self._push_base_n = np.array([0.0, 0.0, -m.ee_mass_kg * GRAVITY_M_S2])
+        self._side_force_frd_n = np.zeros(3)
+        self._centre_integral_n = 0.0
+        self._dt_s = self.config.period_ns / 1e9
+        self._mission_started = False
+        self._gyro_raw: FloatArray = np.zeros(3)
+        self._last_tool_reading = ToolReading(
+            np.asarray(self.vehicle.manipulator.home_base_m, dtype=np.float64), np.zeros(3), 0.0
+        )
+
+    # --- estimation -------------------------------------------------------
+
+    def _estimate(self, tel: Telemetry, time_ns: int) -> tuple[VehicleState, float]:
+        p = tel.pose
+        pos = np.array([p.x_m, p.y_m, p.z_m])
+        rot = euler_zyx_to_matrix(p.roll_rad, p.pitch_rad, p.yaw_rad)
+        dt = self.config.period_ns / 1e9
+        if self._last_time_ns is not None and time_ns > self._last_time_ns:
+            dt = (time_ns - self._last_time_ns) / 1e9
+        vel = np.zeros(3) if self._last_pos is None else (pos - self._last_pos) / dt
+        if tel.omega is not None:
+            scale = self.vehicle.gyro.omega_fs_rad_s / 512.0
+            raw = np.array([tel.omega.vx - 512, tel.omega.vy - 512, tel.omega.vz - 512]) * scale
+            self._gyro_raw = raw
+            omega = raw - self.gyro_bias_rad_s
+        elif self._last_rot is not None:
+            omega = vee(self._last_rot.T @ rot - rot.T @ self._last_rot) / (2.0 * dt)
+            self._gyro_raw = omega
+        else:
+            omega = np.zeros(3)
+            self._gyro_raw = omega
+        self._last_pos, self._last_rot, self._last_time_ns = pos, rot, time_ns
+        return VehicleState(pos, vel, rot, omega), dt
+
+    def _tool_reading(self, tel: Telemetry) -> ToolReading:
+        if tel.mstate is None:
+            return ToolReading(np.asarray(self.vehicle.manipulator.home_base_m), np.zeros(3), 0.0)
+        m = tel.mstate
+        return ToolReading(
+            np.array([m.px_m, m.py_m, m.pz_m]), np.array([m.fx_n, m.fy_n, m.fz_n]), m.yaw_rad
+        )
+
+    # --- modes and references -------------------------------------------
+
+    def _hold_here(self, state: VehicleState, yaw: float) -> None:
+        self.ref_pos_ned_m = state.pos_ned_m.copy()
+        self.ref_yaw_rad = yaw
+        self.ref_vel_ned_mps = np.zeros(3)
+
+    def _apply(self, transition: Transition | None, state: VehicleState, yaw: float) -> None:
+        if transition is None:
+            return
+        for action in transition.actions:
+            if action is Action.GLOBAL_RESET:
+                clock = self._pose_clock
+                self._reset_state()
+                self._pose_clock = clock
+                self._hold_here(state, yaw)
+            elif action in (Action.RESET_REFERENCES, Action.HOLD_HERE):
+                self._hold_here(state, yaw)
+            elif action is Action.IMU_RESET:
+                self.gyro_bias_rad_s = np.asarray(self._gyro_raw).copy()
+            elif action is Action.START_TAKE_OFF:
+                self._hold_here(state, yaw)
+                self.ground_z_ned_m = float(state.pos_ned_m[2])
+                if self.home_ned_m is None:
+                    self.home_ned_m = state.pos_ned_m.copy()
+                self._takeoff_target_z = self.ground_z_ned_m - self.config.takeoff_altitude_m
+                self._vertical = VerticalProfile(
+                    self.ground_z_ned_m, self._takeoff_target_z, self.config.climb_speed_mps
+                )
+                self.flight.reset()
+            elif action is Action.START_LANDING and self.ground_z_ned_m is not None:
+                assert self.ref_pos_ned_m is not None
+                self._vertical = VerticalProfile(
+                    float(self.ref_pos_ned_m[2]), self.ground_z_ned_m, self.config.descent_speed_mps
+                )
+        if transition.after is FlightMode.IDLE and transition.before is FlightMode.ENGINE_OFF:
+            self.ground_z_ned_m = float(state.pos_ned_m[2])
+        if transition.after is FlightMode.AUTO and self.mission is not None:
+            assert self.ref_pos_ned_m is not None
+            if not self._mission_started:
+                self.sequencer.restart(self.ref_pos_ned_m, self.ref_yaw_rad)
+                self._mission_started = True
+            else:
+                self.sequencer.resume(self.ref_pos_ned_m, self.ref_yaw_rad)
+
+    def _touched_down(self, state: VehicleState, dt: float) -> bool:
+        if self.modes.mode is not FlightMode.LANDING or self.ground_z_ned_m is None:
+            self._touchdown_s = 0.0
+            return False
+        g = self.gains.ground
+        assert self.ref_pos_ned_m is not None
+        down = (
+            self._vertical is not None
+            and self._vertical.done
+            and abs(state.pos_ned_m[2] - self.ground_z_ned_m) < g.touchdown_height_m
+            and abs(state.vel_ned_mps[2]) < g.touchdown_speed_mps
+        )
+        self._touchdown_s = self._touchdown_s + dt if down else 0.0
+        return self._touchdown_s >= g.touchdown_time_s
+
+    def _references(self, state: VehicleState, pilot: PilotInput, dt: float) -> Setpoint:
+        mode = self.modes.mode
+        assert self.ref_pos_ned_m is not None
+        hold = ToolGoal.HOME
+        if mode in (FlightMode.TAKE_OFF, FlightMode.LANDING) and self._vertical is not None:
+            z, vz, az = self._vertical.advance(dt)
+            self.ref_pos_ned_m[2] = z
+            self.ref_vel_ned_mps = np.array([0.0, 0.0, vz])
+            ref = Reference(
+                self.ref_pos_ned_m.copy(),
+                self.ref_vel_ned_mps.copy(),
+                np.array([0, 0, az]),
+                self.ref_yaw_rad,
+            )
+            return Setpoint(ref, hold, 0.0, mode.value.replace("_", " "))
+        if mode is FlightMode.AUTO and self.sequencer.segments:
+            reading = self._last_tool_reading
+            status = ToolStatus(self.tool.in_contact, float(reading.force_base_n[0]))
+            sp = self.sequencer.update(dt, status)
+            self.ref_pos_ned_m = sp.reference.pos_ned_m.copy()
+            self.ref_yaw_rad = sp.reference.yaw_rad
+            self.ref_vel_ned_mps = sp.reference.vel_ned_mps.copy()
+            return sp
+        if mode in (FlightMode.FREE_FLIGHT, FlightMode.AUTO):
+            vel = np.asarray(pilot.rates.velocity_ned_mps(self.ref_yaw_rad))
+            self.ref_pos_ned_m = self.ref_pos_ned_m + vel * dt
+            self.ref_yaw_rad = wrap_angle_float(self.ref_yaw_rad + pilot.rates.yaw_rate_rad_s * dt)
+            self.ref_vel_ned_mps = vel
+            return Setpoint(self._ref(), hold, 0.0, mode.value.replace("_", " "))
+        # on the ground: the references follow the vehicle
+        self.ref_vel_ned_mps = np.zeros(3)
+        return Setpoint(self._ref(), hold, 0.0, mode.value.replace("_", " "))
+
+    def _centring_force_n(self, pressing: bool, dt: float) -> float:
+        """Extra forward push (N, along the tool axis) that keeps the tool mid-way along
+        its travel while it presses: the tool's position on its axis measures how far
+        the vehicle is from the wall, so this is a PI on that distance through the push
+        (the position loop alone is too soft for the tool's few centimetres of travel)."""
+        m = self.vehicle.manipulator
+        g = self.gains.manipulator
+        if not pressing:
+            # unwind once the tool is home
+            step = min(abs(self._centre_integral_n), g.centring_unwind_n_s * dt)
+            self._centre_integral_n -= step if self._centre_integral_n > 0 else -step
+            return self._centre_integral_n
+        middle = 0.5 * (m.workspace_x_min_m + m.workspace_x_max_m)
+        error = float(self._last_tool_reading.pos_base_m[0]) - middle  # > 0: too far off
+        limit = g.centring_limit_n
+        self._centre_integral_n = min(
+            max(self._centre_integral_n + g.centring_integral_n_m_s * error * dt, -limit), limit
+        )
+        return min(max(self._centre_integral_n + g.centring_stiffness_n_m * error, -limit), limit)
+
+    def _ref(self) -> Reference:
+        assert self.ref_pos_ned_m is not None
+        return Reference(
+            self.ref_pos_ned_m.copy(), self.ref_vel_ned_mps.copy(), np.zeros(3), self.ref_yaw_rad
+        )
+
+    # --- one period -------------------------------------------------------
+
+    def step(self, tel: Telemetry, pilot: PilotInput) -> StationStep:
+        """One control period: telemetry and pilot input in, packets out."""
+        time_ns = self._pose_clock.unwrap_ns(tel.pose.timestamp)
+        state, dt = self._estimate(tel, time_ns)
+        self._dt_s = dt
+        yaw = tel.pose.yaw_rad
+        if self.ref_pos_ned_m is None:
+            self._hold_here(state, yaw)
+        self._last_tool_reading = self._tool_reading(tel)
+        transition = self.modes.update(pilot.buttons, self._touched_down(state, dt))
+        self._apply(transition, state, yaw)
+        mode = self.modes.mode
+        if not mode.airborne:
+            self._hold_here(state, yaw)
+            self.flight.reset()
+        setpoint = self._references(state, pilot, dt)
+        rot = state.rot_ned_frd
+        gravity_base = rot.T @ np.array([0.0, 0.0, GRAVITY_M_S2])
+        tool_cmd = self.tool.update(
+            self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
+        )
+        if mode.airborne:
+            # the tool's push comes back on the vehicle, at the tool: make that force
+            # and its moment about the CoM on top of the rest. Smoothed: the tool's
+            # own fast PD transients average out, and fed through the vanes (which
+            # make a side force with every torque) they would shake the vehicle.
+            self._push_base_n += (dt / (dt + PUSH_SMOOTHING_S)) * (
+                tool_cmd.force_base_n - self._push_base_n
+            )
+            pressing = setpoint.tool_goal is ToolGoal.PRESS and tool_cmd.in_contact
+            centring = np.array([self._centring_force_n(pressing, dt), 0.0, 0.0])
+            push_ned = rot @ (self._push_base_n + centring - self._side_force_frd_n)
+            lever_frd = self.mount_frd_m + self._last_tool_reading.pos_base_m
+            moment_frd = np.cross(lever_frd, self._push_base_n)
+            body = self.flight.update(state, setpoint.reference, dt, push_ned, moment_frd)
+        else:
+            idle = self.gains.ground.idle_thrust_fraction if mode.engine_on else 0.0
+            body = BodyCommand(idle * self.vehicle.hover_thrust_n, np.zeros(3), np.eye(3))
+        ticks = ticks_from_ns(time_ns, 32)
+        vehicle_packet = self._vehicle_packet(body, pilot.buttons, ticks)
+        tool_packet = self._tool_packet(tool_cmd, ticks)
+        takeoff_done = (
+            mode is FlightMode.TAKE_OFF
+            and self._takeoff_target_z is not None
+            and self.ref_pos_ned_m is not None
+            and self._vertical is not None
+            and self._vertical.done
+            and abs(state.pos_ned_m[2] - self._takeoff_target_z)
+            < self.gains.ground.takeoff_tolerance_m
+            and abs(state.vel_ned_mps[2]) < 0.1
+        )
+        return StationStep(
+            time_ns,
+            vehicle_packet,
+            tool_packet,
+            mode,
+            setpoint.phase,
+            setpoint.reference,
+            state,
+            body,
+            tool_cmd,
+            transition,
+            bool(takeoff_done),
+            self.sequencer.done and self._mission_started,
+        )
+
+    def _vehicle_packet(self, body: BodyCommand, buttons: int, ticks: int) -> Wrench | CInputs:
+        if self.config.vehicle_output is VehicleOutput.WRENCH:
+            f = body.force_frd_n
+            t = body.torque_frd_nm
+            return Wrench(
+                float(f[0]),
+                float(f[1]),
+                float(f[2]),
+                float(t[0]),
+                float(t[1]),
+                float(t[2]),
+                buttons,
+                ticks,
+            )
+        thrust, alphas = aero.allocate(body.force_frd_n, body.torque_frd_nm, self.vehicle)
+        servos = aero.inputs_to_servos(thrust, alphas, self.vehicle)
+        # the vanes' side force that comes with the torque (aero.py): expected, slowly
+        # varying part fed back into the position loop next period
+        force, _ = aero.cinputs_wrench(servos, self.vehicle)
+        side = np.array([force[0], force[1], 0.0])
+        self._side_force_frd_n += (self._dt_s / (self._dt_s + SIDE_FORCE_SMOOTHING_S)) * (
+            side - self._side_force_frd_n
+        )
+        return CInputs.from_servos(servos, ticks & 0xFFFF)
+
+    def _tool_packet(self, cmd: ToolCommand, ticks: int) -> EEForce | MInputs:
+        f = cmd.force_base_n
+        if self.config.tool_output is ToolOutput.EEFORCE:
+            return EEForce(float(f[0]), float(f[1]), float(f[2]), cmd.tau_tool_nm, ticks)
+        p = delta.clamp_to_workspace(self._last_tool_reading.pos_base_m, self.geometry)
+        try:
+            q = delta.inverse_kinematics(p, self.geometry)
+            tau = delta.torques_from_force(q, f, self.geometry)
+        except delta.DeltaSingularError as err:
+            raise ControlError(f"cannot map the tool force to joint torques: {err}") from err
+        tau = np.clip(tau, -MINPUTS_MAX_NM, MINPUTS_MAX_NM)
+        tau4 = float(np.clip(cmd.tau_tool_nm, -MINPUTS_MAX_NM, MINPUTS_MAX_NM))
+        return MInputs(float(tau[0]), float(tau[1]), float(tau[2]), tau4, ticks & 0xFFFF)
+
+    def planned_path_ned_m(self) -> FloatArray:
+        """The mission's planned CoM path (N, 3), NED, m, from where the take-off started."""
+        if self.mission is None:
+            return np.zeros((0, 3))
+        home = self.home_ned_m
+        if home is None:
+            home = np.asarray(self.vehicle.start_position_ned_m, dtype=np.float64)
+        return planned_path(
+            self.sequencer.segments, home, self.config.takeoff_altitude_m, self.mission.land
+        )

@@ -1,0 +1,365 @@
+"""The ground station on the AIRobots UDP protocol.
+
+Listens on the joystick port (JOYSTICK), the telemetry port (POSE, OMEGA) and
+the MSTATE port; sends the manipulator command (EEFORCE or MINPUTS) and then
+the vehicle command (WRENCH or CINPUTS) to the simulator or the vehicle. It
+runs "on telemetry": each POSE, together with the OMEGA and MSTATE of the
+same step, is one control period, in real time and in lockstep alike. In
+lockstep the simulator waits for a vehicle command before its first step, so
+`kick()` sends one (engine off).
+
+Library API::
+
+    gs = GroundStation(core, GroundStationOptions(ports=Ports().with_offset(100)),
+                       pilot=MissionPilot())     # or no pilot: buttons from JOYSTICK
+    gs.kick()                                    # lockstep only
+    stats = gs.run()                             # until the pilot is done, the duration or stop()
+    gs.close()
+
+`on_step(step, telemetry)` (optional) sees every period, for logs and tests.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from airobots.codecs import (
+    DEFAULT_HOST,
+    DEFAULT_PORTS,
+    EEForce,
+    Joystick,
+    MState,
+    Omega,
+    Packet,
+    Ports,
+    Pose,
+    RejectCounter,
+    Wrench,
+    decode,
+)
+from airobots.control.pilot import MissionPilot
+from airobots.control.station import PilotInput, StationCore, StationStep, Telemetry
+from airobots.control.sticks import CENTRED, rates_from_joystick
+from airobots.errors import ControlError, PacketError
+
+Address = tuple[str, int]
+StepHook = Callable[[StationStep, Telemetry], None]
+Log = Callable[[str], None]
+MAX_DATAGRAM = 65536
+SOCKET_BUFFER_BYTES = 1 << 20
+KICK_RETRY_NS = 500_000_000  # lockstep: resend the first command this often until telemetry
+FIRST_TELEMETRY_TIMEOUT_NS = 30_000_000_000  # a starting simulator gets this long
+
+
+@dataclass(frozen=True, slots=True)
+class GroundStationOptions:
+    """Network options; times in ns."""
+
+    ports: Ports = DEFAULT_PORTS
+    sim_host: str = DEFAULT_HOST
+    listen_host: str = DEFAULT_HOST
+    # how long after a POSE to wait for the OMEGA and MSTATE of the same step;
+    # None: 1 s in lockstep (they always come), 3 ms in real time (a third of a period)
+    companion_wait_ns: int | None = None
+    # no telemetry for this long ends `run` with a ControlError
+    telemetry_timeout_ns: int = 5_000_000_000
+    # joystick silence after which sticks read centred and buttons released
+    joystick_timeout_ns: int = 500_000_000
+    duration_ns: int | None = None  # of telemetry time; None = until the pilot or stop()
+
+
+@dataclass(frozen=True, slots=True)
+class GroundStationStats:
+    """What the ground station counted."""
+
+    received: dict[str, int]
+    rejected: dict[str, int]
+    sent: dict[str, int]
+    steps: int
+    missing_omega: int
+    missing_mstate: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict."""
+        return {
+            "received": self.received,
+            "rejected": self.rejected,
+            "sent": self.sent,
+            "steps": self.steps,
+            "missing_omega": self.missing_omega,
+            "missing_mstate": self.missing_mstate,
+        }
+
+
+def free_port_offset(start: int = 1000, stop: int = 50000, step: int = 100) -> int:
+    """An offset at which every PROTOCOL.md port is free on 127.0.0.1 now (tests, demo).
+
+    Tries offsets from a pseudo-random start so parallel runs rarely collide.
+    """
+    import random
+
+    span = (stop - start) // step
+    first = random.randrange(span)
+    for i in range(span):
+        offset = start + ((first + i) % span) * step
+        ports = DEFAULT_PORTS.with_offset(offset)
+        held: list[socket.socket] = []
+        try:
+            for name in ("joystick", "vehicle", "manipulator", "telemetry", "mstate", "waypoints"):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                held.append(sock)
+                sock.bind((DEFAULT_HOST, getattr(ports, name)))
+        except OSError:
+            continue
+        finally:
+            for sock in held:
+                sock.close()
+        return offset
+    raise ControlError(f"no free port offset in {start}..{stop}")
+
+
+class GroundStation:
+    """Sockets, the control loop on telemetry, and the counters."""
+
+    def __init__(
+        self,
+        core: StationCore,
+        options: GroundStationOptions | None = None,
+        pilot: MissionPilot | None = None,
+        on_step: StepHook | None = None,
+        log: Log | None = None,
+    ) -> None:
+        self.core = core
+        self.options = options or GroundStationOptions()
+        self.pilot = pilot
+        self.on_step = on_step
+        self._log = log or (lambda line: None)
+        o = self.options
+        self._joystick_sock = self._bind(o.ports.joystick, "joystick")
+        self._telemetry_sock = self._bind(o.ports.telemetry, "telemetry")
+        self._mstate_sock = self._bind(o.ports.mstate, "mstate")
+        self._send_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.vehicle_dst: Address = (o.sim_host, o.ports.vehicle)
+        self.manipulator_dst: Address = (o.sim_host, o.ports.manipulator)
+        self.received: Counter[str] = Counter()
+        self.sent: Counter[str] = Counter()
+        self.rejected = RejectCounter()
+        self.steps = 0
+        self.missing_omega = 0
+        self.missing_mstate = 0
+        self.last_step: StationStep | None = None
+        self._joystick: Joystick | None = None
+        self._joystick_ns = 0
+        self._pending_pose: Pose | None = None
+        self._omegas: dict[int, Omega] = {}
+        self._mstates: dict[int, MState] = {}
+        self._stop = threading.Event()
+        self._start_ns: int | None = None
+        self._kicked_ns = 0
+        self._lockstep_joystick = False  # lockstep: the last JOYSTICK holds however old
+
+    def _bind(self, port: int, name: str) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, SOCKET_BUFFER_BYTES)
+            sock.bind((self.options.listen_host, port))
+        except OSError as err:
+            sock.close()
+            raise ControlError(
+                f"cannot listen for {name} on {self.options.listen_host}:{port}: {err.strerror}"
+            ) from err
+        sock.setblocking(False)
+        return sock
+
+    def close(self) -> None:
+        """Close every socket."""
+        for sock in (self._joystick_sock, self._telemetry_sock, self._mstate_sock, self._send_sock):
+            sock.close()
+
+    def stop(self) -> None:
+        """Ask `run` to end (safe from another thread or a signal handler)."""
+        self._stop.set()
+
+    def stats(self) -> GroundStationStats:
+        """The counters so far."""
+        return GroundStationStats(
+            dict(sorted(self.received.items())),
+            self.rejected.as_dict(),
+            dict(sorted(self.sent.items())),
+            self.steps,
+            self.missing_omega,
+            self.missing_mstate,
+        )
+
+    # --- sending ----------------------------------------------------------
+
+    def _send(self, packet: Packet, dst: Address) -> None:
+        self._send_sock.sendto(packet.pack(), dst)
+        self.sent[packet.TYPE.name] += 1
+
+    def kick(self) -> None:
+        """Send one engine-off WRENCH, so a lockstep simulator takes its first step."""
+        self._send(EEForce(0.0, 0.0, 0.0, 0.0, 0), self.manipulator_dst)
+        self._send(Wrench(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0), self.vehicle_dst)
+        self._kicked_ns = time.monotonic_ns()
+
+    # --- receiving --------------------------------------------------------
+
+    def _decode(self, data: bytes, expected: tuple[type[Packet], ...]) -> Packet | None:
+        try:
+            packet = decode(data)
+        except PacketError as err:
+            self.rejected.add(err.reason)
+            return None
+        if not isinstance(packet, expected):
+            self.rejected.add("wrong_channel")
+            return None
+        self.received[packet.TYPE.name] += 1
+        return packet
+
+    def _drain(self, sock: socket.socket, expected: tuple[type[Packet], ...]) -> list[Packet]:
+        packets: list[Packet] = []
+        while True:
+            try:
+                data = sock.recv(MAX_DATAGRAM)
+            except BlockingIOError:
+                return packets
+            except OSError:  # e.g. ICMP port unreachable echoed on Linux
+                return packets
+            packet = self._decode(data, expected)
+            if packet is not None:
+                packets.append(packet)
+
+    def _take_joystick(self) -> None:
+        for packet in self._drain(self._joystick_sock, (Joystick,)):
+            assert isinstance(packet, Joystick)
+            self._joystick = packet
+            self._joystick_ns = time.monotonic_ns()
+
+    def _take_telemetry(self) -> None:
+        for packet in self._drain(self._telemetry_sock, (Pose, Omega)):
+            if isinstance(packet, Pose):
+                if self._pending_pose is not None:
+                    self._run_period()  # a newer POSE: the last one's companions are not coming
+                self._pending_pose = packet
+            elif isinstance(packet, Omega):
+                self._omegas[packet.timestamp] = packet
+        for packet in self._drain(self._mstate_sock, (MState,)):
+            assert isinstance(packet, MState)
+            self._mstates[packet.timestamp] = packet
+
+    def _complete(self) -> bool:
+        pose = self._pending_pose
+        return (
+            pose is not None
+            and (pose.timestamp & 0xFFFF) in self._omegas
+            and pose.timestamp in self._mstates
+        )
+
+    # --- the control period ----------------------------------------------
+
+    def _pilot_input(self) -> PilotInput:
+        if self.pilot is not None:
+            return self.pilot.update(self.last_step)
+        joy = self._joystick
+        if joy is None:
+            return PilotInput(0, CENTRED)
+        silent = time.monotonic_ns() - self._joystick_ns > self.options.joystick_timeout_ns
+        if silent and not self._lockstep_joystick:
+            return PilotInput(0, CENTRED)
+        return PilotInput(joy.buttons, rates_from_joystick(joy, self.core.gains.sticks))
+
+    def _run_period(self) -> None:
+        pose = self._pending_pose
+        assert pose is not None
+        self._pending_pose = None
+        omega = self._omegas.pop(pose.timestamp & 0xFFFF, None)
+        mstate = self._mstates.pop(pose.timestamp, None)
+        self.missing_omega += omega is None
+        self.missing_mstate += mstate is None
+        # anything older than this step will not be used
+        self._omegas.clear()
+        self._mstates.clear()
+        telemetry = Telemetry(pose, omega, mstate)
+        self._take_joystick()
+        step = self.core.step(telemetry, self._pilot_input())
+        self._send(step.tool_packet, self.manipulator_dst)
+        self._send(step.vehicle_packet, self.vehicle_dst)
+        self.steps += 1
+        if step.transition is not None:
+            tr = step.transition
+            self._log(
+                f"[t={step.time_ns / 1e9:.2f} s] {tr.before.value} -> {tr.after.value}"
+                f" (buttons {tr.button})"
+            )
+        self.last_step = step
+        if self._start_ns is None:
+            self._start_ns = step.time_ns
+        if self.on_step is not None:
+            self.on_step(step, telemetry)
+
+    def _done(self) -> bool:
+        if self._stop.is_set():
+            return True
+        if self.pilot is not None and self.pilot.done:
+            return True
+        d = self.options.duration_ns
+        last = self.last_step
+        return (
+            d is not None
+            and last is not None
+            and self._start_ns is not None
+            and (last.time_ns - self._start_ns >= d)
+        )
+
+    def run(self, lockstep: bool = False) -> GroundStationStats:
+        """Serve until the pilot is done, the duration has passed or `stop()`; returns counters.
+
+        `lockstep`: the last JOYSTICK holds until the next (no silence timeout),
+        since telemetry time is not wall time.
+        """
+        self._lockstep_joystick = lockstep
+        socks = [self._telemetry_sock, self._mstate_sock, self._joystick_sock]
+        o = self.options
+        last_telemetry_ns = time.monotonic_ns()
+        companion_wait_ns = o.companion_wait_ns
+        if companion_wait_ns is None:
+            companion_wait_ns = 1_000_000_000 if lockstep else 3_000_000
+        while not self._done():
+            wait_s = 0.05
+            if self._pending_pose is not None:
+                wait_s = companion_wait_ns / 1e9
+            ready, _, _ = select.select(socks, [], [], wait_s)
+            now = time.monotonic_ns()
+            if self._joystick_sock in ready:
+                self._take_joystick()
+            if self._telemetry_sock in ready or self._mstate_sock in ready:
+                self._take_telemetry()
+                last_telemetry_ns = now
+            if self._pending_pose is not None and (self._complete() or not ready):
+                self._run_period()
+            if self.steps == 0:
+                # nothing yet: the simulator may still be starting, and a lockstep one
+                # needs a command to take its first step, so knock again
+                if lockstep and now - self._kicked_ns > KICK_RETRY_NS:
+                    self.kick()
+                if now - last_telemetry_ns > FIRST_TELEMETRY_TIMEOUT_NS:
+                    raise ControlError(
+                        f"no telemetry on {o.listen_host}:{o.ports.telemetry} within "
+                        f"{FIRST_TELEMETRY_TIMEOUT_NS / 1e9:g} s (is the simulator running, "
+                        f"and sending to this host?)"
+                    )
+            elif now - last_telemetry_ns > o.telemetry_timeout_ns:
+                raise ControlError(
+                    f"no telemetry on {o.listen_host}:{o.ports.telemetry} for "
+                    f"{o.telemetry_timeout_ns / 1e9:g} s (is the simulator running, "
+                    f"and sending to this host?)"
+                )
+        return self.stats()

@@ -1,0 +1,219 @@
+"""`airobots gs`, `airobots joystick` and `airobots demo`: parse, wire, print."""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+from typing import Any
+
+import click
+
+from airobots.codecs import DEFAULT_PORTS
+from airobots.control.setup import make_station
+from airobots_cli.common import handle_errors, parse_host_port
+
+OUTPUTS = click.Choice(["wrench", "cinputs"])
+TOOL_OUTPUTS = click.Choice(["eeforce", "minputs"])
+
+
+def _stop_on_signals(stop: Any) -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop())
+
+
+@click.command("gs")
+@click.option(
+    "--mission",
+    "mission_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Mission TOML flown in automatic mode (button 1 held).",
+)
+@click.option(
+    "--output",
+    type=OUTPUTS,
+    default="wrench",
+    show_default=True,
+    help="Vehicle command: the resultant wrench, or servo inputs through allocation.",
+)
+@click.option(
+    "--tool-output",
+    type=TOOL_OUTPUTS,
+    default="eeforce",
+    show_default=True,
+    help="Manipulator command: end-effector force, or joint torques J^T F.",
+)
+@click.option(
+    "--port-offset", type=int, default=0, show_default=True, help="Added to every PROTOCOL.md port."
+)
+@click.option(
+    "--sim-host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Where the simulator (or vehicle) listens.",
+)
+@click.option(
+    "--listen-host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Address the ground station binds.",
+)
+@click.option("--vehicle", "vehicle_file", type=click.Path(dir_okay=False), default=None)
+@click.option(
+    "--gains",
+    "gains_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Controller gains TOML over the default.",
+)
+@click.option(
+    "--autopilot",
+    is_flag=True,
+    help="Press the buttons for the mission (no joypad needed): start, take off, "
+    "automatic mode, land, stop.",
+)
+@click.option(
+    "--lockstep",
+    is_flag=True,
+    help="The simulator runs in lockstep: send the first command to start it.",
+)
+@click.option("--duration", type=float, default=None, help="Stop after S s of telemetry.")
+@handle_errors
+def command(
+    mission_file: str | None,
+    output: str,
+    tool_output: str,
+    port_offset: int,
+    sim_host: str,
+    listen_host: str,
+    vehicle_file: str | None,
+    gains_file: str | None,
+    autopilot: bool,
+    lockstep: bool,
+    duration: float | None,
+) -> None:
+    """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
+    from airobots.control.pilot import MissionPilot
+    from airobots.control.udp import GroundStation, GroundStationOptions
+
+    core, mission = make_station(
+        vehicle_file, gains_file, mission_file, output, tool_output, mission_default=autopilot
+    )
+    ports = DEFAULT_PORTS.with_offset(port_offset)
+    options = GroundStationOptions(
+        ports=ports,
+        sim_host=sim_host,
+        listen_host=listen_host,
+        duration_ns=None if duration is None else int(duration * 1e9),
+    )
+    pilot = MissionPilot(land=mission.land) if autopilot and mission is not None else None
+    gs = GroundStation(core, options, pilot=pilot, log=click.echo)
+    _stop_on_signals(gs.stop)
+    click.echo(
+        f"ground station on {listen_host}: joystick {ports.joystick}, telemetry "
+        f"{ports.telemetry}/{ports.mstate}; commands ({output}, {tool_output}) to "
+        f"{sim_host}:{ports.vehicle}/{ports.manipulator}"
+        + (f"; mission {mission.name}" if mission else "")
+    )
+    try:
+        if lockstep:
+            gs.kick()
+        stats = gs.run(lockstep=lockstep)
+    finally:
+        gs.close()
+    click.echo(json.dumps(stats.as_dict()))
+
+
+@click.command("joystick")
+@click.option("--list", "list_only", is_flag=True, help="List the gamepads SDL2 sees, and exit.")
+@click.option("--device", type=int, default=0, show_default=True, help="SDL joystick index.")
+@click.option(
+    "--gs",
+    "gs_address",
+    default="127.0.0.1:9010",
+    show_default=True,
+    help="Ground station HOST:PORT to send JOYSTICK to.",
+)
+@click.option(
+    "--mapping",
+    "mapping_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Axis and button mapping TOML (default: airobots/data/joystick/gamepad.toml).",
+)
+@click.option("--duration", type=float, default=None, help="Stop after S s.")
+@handle_errors
+def joystick(
+    list_only: bool, device: int, gs_address: str, mapping_file: str | None, duration: float | None
+) -> None:
+    """Read a USB gamepad (SDL2) and send JOYSTICK at 100 Hz."""
+    from airobots.control.gamepad import list_devices, load_mapping, open_device, stream_joystick
+
+    if list_only:
+        devices = list_devices()
+        if not devices:
+            click.echo("no joystick found")
+        for d in devices:
+            click.echo(f"{d.index}: {d.name} ({d.axes} axes, {d.buttons} buttons, guid {d.guid})")
+        return
+    mapping = load_mapping(mapping_file)
+    dest = parse_host_port(gs_address)
+    info, read = open_device(device)
+    click.echo(f"{info.name}: JOYSTICK at 100 Hz to {dest[0]}:{dest[1]} (Ctrl-C stops)")
+    try:
+        sent = stream_joystick(read, mapping, dest, duration)
+    except KeyboardInterrupt:
+        return
+    click.echo(f"sent {sent} JOYSTICK packets")
+
+
+def print_summary(r: dict[str, Any]) -> None:
+    """The demo summary, one figure a line."""
+    f = r["slide_force"]
+    errors = r["waypoint_errors_m"]
+    reached = sum(1 for e in errors if e <= 0.05)
+    click.echo(
+        f"{r['mission']} mission flown ({r['output']}, {r['tool_output']}, {r['mode']}) in "
+        f"{r['wall_time_s']:.1f} s wall for {r['sim_time_s']:.1f} s simulated"
+    )
+    click.echo(f"  flight time                        {r['flight_time_s']:.1f} s")
+    click.echo(f"  largest distance from planned path {r['max_path_deviation_m'] * 100:.1f} cm")
+    click.echo(
+        f"  waypoints within 5 cm              {reached}/{len(errors)} (closest: "
+        + ", ".join(f"{e * 100:.1f}" for e in errors)
+        + " cm)"
+    )
+    click.echo(
+        f"  contact force while sliding        {f['mean_n']:.3f} N mean, {f['std_n']:.3f} N std "
+        f"(min {f['min_n']:.2f} N, {f['lost_samples']} of {f['samples']} samples off the wall)"
+    )
+    for name, path in r["outputs"].items():
+        click.echo(f"  {name:<34} {path}")
+    for note in r["notes"]:
+        click.echo(f"  note: {note}")
+
+
+@click.command("demo")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default="out/demo",
+    show_default=True,
+    help="Directory for the log, the Rerun recording and the summary.",
+)
+@click.option("--output", type=OUTPUTS, default="wrench", show_default=True)
+@click.option("--tool-output", type=TOOL_OUTPUTS, default="eeforce", show_default=True)
+@click.option("--realtime", is_flag=True, help="Fly in real time instead of lockstep.")
+@click.option("--gui", is_flag=True, help="Show PyBullet's window.")
+@click.option("--no-replay", is_flag=True, help="Skip writing the Rerun recording.")
+@handle_errors
+def demo(
+    out_dir: str, output: str, tool_output: str, realtime: bool, gui: bool, no_replay: bool
+) -> None:
+    """Fly the default inspection mission end to end: simulator, ground station, recorder."""
+    from airobots.flows.demo import fly_demo
+
+    result = fly_demo(Path(out_dir), output, tool_output, realtime, gui, replay=not no_replay)
+    print_summary(result)

@@ -19,9 +19,28 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "encode": ("packet_cmds", "Build one packet from fields in physical units."),
     "send": ("packet_cmds", "Send crafted packets to HOST:PORT."),
     "listen": ("packet_cmds", "Print every datagram arriving on ports."),
+    "sim": ("sim_cmd", "Run the PyBullet simulator on the UDP protocol (real time or lockstep)."),
+    "record": ("record_cmds", "Record UDP traffic (listen or relay) into MCAP."),
+    "import": ("record_cmds", "Import a pcap/pcapng capture (or foreign log) into MCAP."),
+    "recover": ("record_cmds", "Rebuild an indexed MCAP file from a truncated one."),
+    "info": ("record_cmds", "Duration, channels, rates, gaps and rejections of a log."),
+    "dump": ("record_cmds", "List a log's packets in arrival order."),
+    "replay": ("replay_cmds", "A flight log into a Rerun recording (.rrd, viewer or server)."),
+    "compare": ("replay_cmds", "Planned against flown: errors, waypoints, contact force."),
+    "check": ("check_cmds", "Re-fly logs in a fresh simulator and compare (golden logs)."),
+    "diff": ("check_cmds", "Per channel and field, what differs between two logs."),
+    "view": ("view_cmd", "Receive camera frames (IMAGE): save PNGs, print fps and lost frames."),
+    "gs": ("gs_cmds", "Ground station: joypad or mission in, vehicle and tool commands out."),
+    "joystick": ("gs_cmds", "Read a USB gamepad (SDL2) and send JOYSTICK at 100 Hz."),
+    "demo": ("gs_cmds", "Fly the default inspection mission end to end and print a summary."),
 }
 
 _ATTRS = {"decode": "decode", "encode": "encode", "send": "send", "listen": "listen"}
+_ATTRS.update(record="record", recover="recover", info="info", dump="dump")
+_ATTRS["import"] = "import_"
+_ATTRS["compare"] = "compare"
+_ATTRS["diff"] = "diff"
+_ATTRS.update(joystick="joystick", demo="demo")
 
 
 class LazyGroup(click.Group):
@@ -37,7 +56,7 @@ class LazyGroup(click.Group):
         module = importlib.import_module(f"airobots_cli.{module_name}")
         attr = _ATTRS.get(cmd_name, "command")
         cmd: Any = getattr(module, attr)
-        return cmd  # type: ignore[no-any-return]
+        return cmd  # type: ignore[no-any-return,unused-ignore]
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]

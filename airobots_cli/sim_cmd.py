@@ -44,12 +44,18 @@ def _start_cameras(
     renderer: str,
     render_in: str,
     log: Callable[[str], None],
+    tap: Any = None,
 ) -> Any:
     """The cameras (airobots.sim.render_stream), hooked into the simulator's steps and buttons."""
     from airobots.sim.render_stream import CameraStreamOptions, attach_cameras
 
     options = CameraStreamOptions(
-        host=host, port=port, renderer=renderer, render_in=render_in, lockstep=lockstep
+        host=host,
+        port=port,
+        renderer=renderer,
+        render_in=render_in,
+        lockstep=lockstep,
+        tap=tap,
     )
     return attach_cameras(sim, options, log)
 
@@ -106,9 +112,9 @@ def _start_cameras(
 @click.option(
     "--physics-hz",
     type=int,
-    default=4000,
+    default=500,
     show_default=True,
-    help="PyBullet step rate, a multiple of 1000 (1000 is faster, less exact).",
+    help="PyBullet step rate, a multiple of the 500 Hz tick (higher is slower, finer).",
 )
 @click.option("--print-vehicle", is_flag=True, help="Print the effective vehicle file and exit.")
 @click.option(
@@ -167,9 +173,9 @@ def command(
     if print_vehicle:
         click.echo(vehicle_to_toml(vehicle), nl=False)
         return
-    if physics_hz < 1000 or physics_hz % 1000:
-        raise SimError(f"--physics-hz must be a multiple of 1000, got {physics_hz}")
     from airobots.sim import ServerOptions, SimOptions, SimServer, Simulator
+
+    physics_substeps = SimOptions.substeps_for_hz(physics_hz)
 
     scene = load_scene(scene_file)
     try:
@@ -189,7 +195,7 @@ def command(
         vehicle,
         scene,
         SimOptions(
-            physics_substeps=physics_hz // 1000,
+            physics_substeps=physics_substeps,
             fixed_base=fixed_base,
             manipulator=not no_manipulator,
             gui=gui,
@@ -201,6 +207,9 @@ def command(
         from airobots.recorder.sim_recording import sim_log, sim_recorder
 
         recorder = sim_recorder(record_file, vehicle, vehicle_to_toml(vehicle), scene_file)
+        from airobots.flows.flightfiles import attach_sim_options  # `airobots check` steps alike
+
+        attach_sim_options(recorder, sim.options)
         log = sim_log(recorder, log)
     try:
         server = SimServer(sim, options, log=log, packet_tap=recorder)
@@ -208,7 +217,7 @@ def command(
         try:
             if cameras:
                 streamer = _start_cameras(
-                    sim, ports.image, gs_host, lockstep, renderer, render_in, log
+                    sim, ports.image, gs_host, lockstep, renderer, render_in, log, recorder
                 )
 
             def on_signal(signum: int, frame: FrameType | None) -> None:

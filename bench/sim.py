@@ -9,7 +9,7 @@
 3. In-process steps per second, free flight beside the end-effector in
    sliding contact with the mockup wall.
 
-Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 4000]`
+Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 500]`
 """
 
 from __future__ import annotations
@@ -17,14 +17,17 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import os
 import random
 import socket
+import statistics
+import struct
 import subprocess
 import sys
 import time
 from dataclasses import replace
 
-from airobots.codecs import DEFAULT_PORTS, Ports, Pose, Wrench, decode
+from airobots.codecs import DEFAULT_PORTS, PacketType, Ports, Pose, Wrench, decode, peek_type
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
 from airobots.sim import SimOptions, Simulator
@@ -102,21 +105,80 @@ def start_sim(offset: int, extra: list[str]) -> subprocess.Popen[bytes]:
     )
 
 
-def telemetry_socket(ports: Ports) -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-    s.bind(("127.0.0.1", ports.telemetry))
-    return s
+class GroundPorts:
+    """The ground station's three listening ports, as a real one binds them.
+
+    POSE and OMEGA are read; MSTATE and WAYPOINTS are drained. Leaving those
+    ports closed would make every MSTATE send on loopback answer with an
+    ICMP port-unreachable, a cost the simulator never pays beside a real
+    ground station.
+    """
+
+    def __init__(self, ports: Ports) -> None:
+        self.socks = []
+        for port in (ports.telemetry, ports.mstate, ports.waypoints):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            s.bind(("127.0.0.1", port))
+            self.socks.append(s)
+        self.telemetry = self.socks[0]
+        self.received = 0
+        for s in self.socks[1:]:
+            s.setblocking(False)
+
+    def settimeout(self, timeout_s: float) -> None:
+        self.telemetry.settimeout(timeout_s)
+
+    def drain_others(self) -> None:
+        for s in self.socks[1:]:
+            try:
+                while True:
+                    s.recv(65536)
+            except BlockingIOError:
+                pass
+
+    def close(self) -> None:
+        for s in self.socks:
+            s.close()
 
 
-def next_pose(sock: socket.socket) -> Pose:
+def telemetry_socket(ports: Ports) -> GroundPorts:
+    """The ground station's listening sockets."""
+    return GroundPorts(ports)
+
+
+def next_pose(ground: GroundPorts) -> Pose:
+    """The next POSE on the telemetry port (OMEGA skipped unread; the others drained now
+    and then: a full buffer only drops datagrams, which costs the sender nothing)."""
     while True:
-        pkt = decode(sock.recv(65536))
-        if isinstance(pkt, Pose):
-            return pkt
+        data = ground.telemetry.recv(65536)
+        if peek_type(data) == PacketType.POSE:
+            ground.received += 1
+            if ground.received % 64 == 0:
+                ground.drain_others()
+            return Pose.unpack(data)
 
 
-def bench_lockstep(steps: int, physics_hz: int) -> None:
+SO_TIMESTAMPNS = 35  # Linux (asm-generic/socket.h); the socket module does not export it
+
+
+def kernel_arrival_s(sock: socket.socket) -> tuple[bytes, float | None]:
+    """One datagram and the kernel's receive time (s, CLOCK_REALTIME), if it gave one.
+
+    The kernel stamps the datagram when it reaches the socket, so a client
+    descheduled on a loaded machine does not add its own delay to the
+    simulator's jitter.
+    """
+    data, anc, _, _ = sock.recvmsg(65536, 64)
+    for level, kind, raw in anc:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 16:
+            sec, nsec = struct.unpack("qq", raw[:16])
+            return data, sec + nsec * 1e-9
+    return data, None
+
+
+def _lockstep_once(steps: int, physics_hz: int) -> tuple[float, list[float], float, float]:
+    """One lockstep run: (speed x real time, latencies s, final hover z m, median step s)."""
     offset = free_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     rx = telemetry_socket(ports)
@@ -141,50 +203,85 @@ def bench_lockstep(steps: int, physics_hz: int) -> None:
         pose = first
         latencies = []
         t0 = time.perf_counter()
+        marks = [t0]
         for k in range(steps):
             data = hover.command(pose, k).pack()
             sent = time.perf_counter()
             tx.sendto(data, dst)
             pose = next_pose(rx)
-            latencies.append(time.perf_counter() - sent)
-        wall = time.perf_counter() - t0
+            marks.append(time.perf_counter())
+            latencies.append(marks[-1] - sent)
+        wall = marks[-1] - t0
     finally:
         proc.terminate()
         proc.wait(10)
         rx.close()
         tx.close()
-    sim_s = steps * 0.01
-    lat = sorted(latencies)
+    step_s = statistics.median(b - a for a, b in itertools.pairwise(marks))
+    return steps * 0.01 / wall, latencies, pose.z_m, step_s
+
+
+def bench_lockstep(steps: int, physics_hz: int, repeats: int = 3) -> None:
+    """Lockstep speed and command-to-telemetry latency, medians over `repeats` runs."""
+    runs = [_lockstep_once(steps, physics_hz) for _ in range(repeats)]
+    speeds = [r[0] for r in runs]
+    p50s = [statistics.median(r[1]) for r in runs]
+    p99s = [sorted(r[1])[int(0.99 * len(r[1]))] for r in runs]
+    step_s = statistics.median(r[3] for r in runs)
     print(
-        f"lockstep, hover client over UDP ({physics_hz} Hz physics): {steps} steps, "
-        f"{sim_s:.1f} s simulated in {wall:.2f} s wall = {sim_s / wall:.1f}x real time "
-        "(goal >= 50x)"
+        f"lockstep, hover client over UDP ({physics_hz} Hz physics), {repeats} x {steps} steps: "
+        f"median {statistics.median(speeds):.1f}x real time "
+        f"(runs {', '.join(f'{v:.1f}' for v in speeds)}; goal >= 50x)"
     )
     print(
         "  command-to-telemetry latency (WRENCH sent -> POSE received): "
-        f"p50 {lat[len(lat) // 2] * 1e3:.3f} ms, p99 {lat[int(0.99 * len(lat))] * 1e3:.3f} ms "
-        f"(goal p50 < 0.5 ms); hover z at end {pose.z_m:.3f} m"
+        f"p50 {statistics.median(p50s) * 1e3:.3f} ms (runs "
+        f"{', '.join(f'{v * 1e3:.3f}' for v in p50s)}; goal < 0.5 ms), "
+        f"p99 {statistics.median(p99s) * 1e3:.3f} ms; hover z at end {runs[-1][2]:.3f} m"
+    )
+    print(
+        f"  median client step (command to command) {step_s * 1e3:.3f} ms = "
+        f"{0.01 / step_s:.1f}x: the speed when no other process takes the CPU"
+    )
+
+
+def _jitter_line(label: str, stamps: list[float]) -> str:
+    jitter = sorted(abs((b - a) - 0.01) for a, b in itertools.pairwise(stamps))
+    n = len(jitter)
+    return (
+        f"{label}: p50 {jitter[n // 2] * 1e3:.3f} ms, p99 {jitter[int(0.99 * n)] * 1e3:.3f} ms, "
+        f"max {jitter[-1] * 1e3:.3f} ms"
     )
 
 
 def bench_realtime(seconds: float, physics_hz: int) -> None:
+    """POSE period jitter |dt - 10 ms| of `airobots sim` in real time with a hover client."""
     offset = free_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     rx = telemetry_socket(ports)
+    rx.telemetry.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dst = ("127.0.0.1", ports.vehicle)
     proc = start_sim(offset, ["--physics-hz", str(physics_hz)])
     params = load_vehicle()
     hover = Hover(params.body.mass_kg + params.manipulator.ee_mass_kg)
-    arrivals = []
+    arrivals: list[float] = []
+    kernel: list[float] = []
     try:
         rx.settimeout(20.0)
         pose = next_pose(rx)
         end = time.perf_counter() + seconds
         k = 0
         while time.perf_counter() < end:
-            pose = next_pose(rx)
+            data, stamp = kernel_arrival_s(rx.telemetry)
+            pkt = decode(data)
+            if not isinstance(pkt, Pose):
+                continue
+            rx.drain_others()
+            pose = pkt
             arrivals.append(time.perf_counter())
+            if stamp is not None:
+                kernel.append(stamp)
             k += 1
             tx.sendto(hover.command(pose, k).pack(), dst)  # keeps the watchdog quiet
     finally:
@@ -192,19 +289,18 @@ def bench_realtime(seconds: float, physics_hz: int) -> None:
         proc.wait(10)
         rx.close()
         tx.close()
-    jitter = sorted(abs((b - a) - 0.01) for a, b in itertools.pairwise(arrivals))
-    n = len(jitter)
     rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
     print(
         f"real time, {seconds:.0f} s: {len(arrivals)} POSE at {rate:.2f} Hz; "
-        "period jitter |dt - 10 ms| "
-        f"p50 {jitter[n // 2] * 1e3:.3f} ms, p99 {jitter[int(0.99 * n)] * 1e3:.3f} ms, "
-        f"max {jitter[-1] * 1e3:.3f} ms (goal p99 < 1 ms)"
+        "period jitter |dt - 10 ms| (goal p99 < 1 ms)"
     )
+    if len(kernel) == len(arrivals):
+        print("  " + _jitter_line("at the socket (kernel receive stamps)", kernel))
+    print("  " + _jitter_line("in the client (its own wake-ups included)", arrivals))
 
 
 def bench_contact(steps: int, physics_hz: int) -> None:
-    opts = SimOptions(physics_substeps=physics_hz // 1000)
+    opts = SimOptions(physics_substeps=SimOptions.substeps_for_hz(physics_hz))
     free = Simulator(
         load_vehicle(overrides={"start.landed": False, "start.position_ned_m": [0.0, 0.0, -1.2]}),
         load_scene(overrides={"gravity_m_s2": 0.0}),
@@ -251,17 +347,26 @@ def bench_contact(steps: int, physics_hz: int) -> None:
     )
 
 
+def load() -> str:
+    """The 1, 5 and 15 min load averages."""
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--seconds", type=float, default=30.0, help="real-time run length")
     parser.add_argument("--steps", type=int, default=3000, help="lockstep and in-process steps")
-    parser.add_argument("--physics-hz", type=int, default=4000)
+    parser.add_argument("--repeats", type=int, default=3, help="lockstep runs (medians)")
+    parser.add_argument("--physics-hz", type=int, default=500)
     args = parser.parse_args()
-    bench_lockstep(args.steps, args.physics_hz)
+    print(f"start: {load()}")
+    bench_lockstep(args.steps, args.physics_hz, args.repeats)
     bench_contact(args.steps // 3, args.physics_hz)
     bench_realtime(args.seconds, args.physics_hz)
+    print(f"end: {load()}")
 
 
 if __name__ == "__main__":

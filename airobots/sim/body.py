@@ -12,7 +12,17 @@ the way the seed modelled the delta robot:
 The three prismatic joints move along the manipulator base axes (parallel to
 FRD), so a joint value is the end-effector's displacement from its home
 position along that FRD axis, and their limits are a box inside the
-workspace cylinder of `[manipulator]`. A force on such a joint acts on the
+workspace cylinder of `[manipulator]`. The lateral (y, z) and tool-yaw
+limits are soft end stops (`JointStops`: one-sided spring-dampers the
+simulator adds to the joint forces at every tick), not Bullet's joint-limit
+constraints: an engaged Bullet limit is a constraint row in every solver
+iteration, and an idle arm rests on its z stop under gravity (on y too when
+the vehicle rolls), which made three engaged limits cost 40 % of the whole
+step (8300 -> 5000 steps/s in free flight). The approach axis (x) and the
+sensor travel keep Bullet's limits: they take the vehicle's whole mass when
+it flies into a wall, which a stop tuned for the 0.05 kg end-effector cannot
+stop without bouncing (damping ratio 0.1 on 1.8 kg); Bullet's limit
+constraint is inelastic. A force on such a joint acts on the
 end-effector and, equal and opposite, on the vehicle: internal forces, so
 pushing on a wall pushes the vehicle back and momentum is conserved.
 
@@ -44,12 +54,21 @@ from airobots.models.vehicle import VehicleParams
 
 CARRIAGE_MASS_FRACTION = 0.002  # token mass of each carriage link, a share of ee_mass_kg
 CARRIAGE_INERTIA_KG_M2 = 1e-9
-DISC_MASS_FRACTION = (
-    0.5  # the sensor's two discs share ee_mass_kg; keeps its explicit damper stable at 1 ms
-)
+# the sensor's two discs share ee_mass_kg: the largest reduced mass (0.0125 kg) for its spring,
+# omega = sqrt(k / m) = 490 rad/s, so the 2 ms tick is half the explicit limit 2 / omega
+DISC_MASS_FRACTION = 0.5
 DISC_THICKNESS_M = 0.004  # each of the two sensor discs
 SENSOR_TRAVEL_M = 0.01  # mechanical stop of the sensor spring, each way
 TOOL_YAW_LIMIT_RAD = math.pi  # the tool turns half a turn either way about its axis
+# Soft end stops. Their springs are explicit at the tick h (2 ms), stable for
+# k h^2 / m < 4 with the moving mass m; their dampers, like the sensor's, are
+# Bullet velocity motors, stable at any step (see simulator.step).
+# Carriages y, z (0.05 kg): 0.8; the end-effector's 0.5 N weight rests 0.05 mm into the z stop.
+STOP_STIFFNESS_N_M = 10_000.0
+STOP_DAMPING_N_S_M = 30.0  # damping ratio 0.7 on the end-effector
+# tool yaw, platform + discs ~8e-6 kg m^2 about the tool axis: 1.0 (0.5 N m -> 0.25 rad)
+YAW_STOP_STIFFNESS_NM_RAD = 2.0
+YAW_STOP_DAMPING_NM_S_RAD = 0.004
 # a smooth (PTFE-like) tool tip; Bullet multiplies it with the surface's friction
 TIP_FRICTION = 0.5
 
@@ -68,6 +87,31 @@ class BodyIndices:
 
 LINKS = BodyIndices()
 ALL_JOINTS = (LINKS.carriage_x, LINKS.carriage_y, LINKS.carriage_z, LINKS.platform, LINKS.sensor)
+
+
+@dataclass(frozen=True, slots=True)
+class JointStops:
+    """Soft end stops of the joints in `ALL_JOINTS` order (joint coordinates, m or rad).
+
+    Past a stop, a spring pushes back (N or N m) and a damper (N s/m or
+    N m s/rad) brakes the joint. A joint with a Bullet limit instead has
+    infinite bounds here.
+    """
+
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    stiffness: tuple[float, ...]  # N/m or N m/rad
+    damping: tuple[float, ...]  # N s/m or N m s/rad
+
+    def spring(self, joint: int, position: float) -> float:
+        """The stop's spring alone (N or N m) at a position (m, rad) past it; 0 inside."""
+        lo = self.lower[joint]
+        if position < lo:
+            return self.stiffness[joint] * (lo - position)
+        hi = self.upper[joint]
+        if position > hi:
+            return self.stiffness[joint] * (hi - position)
+        return 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,6 +144,17 @@ class EeGeometry:
             disc_mass_kg=disc_mass,
             carriage_mass_kg=carriage_mass,
             ee_mass_kg=m.ee_mass_kg,
+        )
+
+    def joint_stops(self) -> JointStops:
+        """Soft stops: the platform box in y and z (displacements from home), tool yaw."""
+        lo, hi, home = self.lower_base_m, self.upper_base_m, self.home_base_m
+        k, c, inf = STOP_STIFFNESS_N_M, STOP_DAMPING_N_S_M, math.inf
+        return JointStops(
+            lower=(-inf, lo[1] - home[1], lo[2] - home[2], -TOOL_YAW_LIMIT_RAD, -inf),
+            upper=(inf, hi[1] - home[1], hi[2] - home[2], TOOL_YAW_LIMIT_RAD, inf),
+            stiffness=(0.0, k, k, YAW_STOP_STIFFNESS_NM_RAD, 0.0),
+            damping=(0.0, c, c, YAW_STOP_DAMPING_NM_S_RAD, 0.0),
         )
 
 
@@ -142,8 +197,16 @@ def _shape(kind: str, geometry: str, xyz: str = "0 0 0", rpy: str = "0 0 0", rgb
 
 
 def _joint(
-    kind: str, name: str, parent: str, child: str, axis: str, xyz: str, lo: float, hi: float
+    kind: str,
+    name: str,
+    parent: str,
+    child: str,
+    axis: str,
+    xyz: str,
+    limits: tuple[float, float] = (1.0, -1.0),
 ) -> str:
+    # the default lower > upper: PyBullet creates no joint-limit constraint (see JointStops)
+    lo, hi = limits
     return (
         f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
         f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
@@ -159,7 +222,7 @@ def _disc_inertia(mass_kg: float, radius_m: float) -> tuple[float, float, float]
 def _manipulator_urdf(params: VehicleParams, geom: EeGeometry) -> str:
     m = params.manipulator
     chain_origin_flu = frd_to_flu(m.mount_frd_m) + frd_to_flu(geom.home_base_m)
-    lo, hi, home = geom.lower_base_m, geom.upper_base_m, geom.home_base_m
+    origin = _xyz(chain_origin_flu)
     c_inertia = (CARRIAGE_INERTIA_KG_M2,) * 3
     r_p = max(m.platform_radius_m, m.ee_radius_m)
     platform_i = _disc_inertia(geom.platform_mass_kg, r_p)
@@ -181,56 +244,17 @@ def _manipulator_urdf(params: VehicleParams, geom: EeGeometry) -> str:
     )
     # the prismatic axes in FLU follow the FRD axes of the manipulator base, so a
     # joint value is a displacement along FRD x, y, z from the home position
+    lo, hi, home = geom.lower_base_m, geom.upper_base_m, geom.home_base_m
+    x_limits = (lo[0] - home[0], hi[0] - home[0])
+    sensor_xyz = f"{geom.disc_offset_m:.9g} 0 0"
+    sensor_limits = (-SENSOR_TRAVEL_M, SENSOR_TRAVEL_M)
     joints = (
-        _joint(
-            "prismatic",
-            "ee_x",
-            "vehicle",
-            "carriage_x",
-            "1 0 0",
-            _xyz(chain_origin_flu),
-            lo[0] - home[0],
-            hi[0] - home[0],
-        )
+        _joint("prismatic", "ee_x", "vehicle", "carriage_x", "1 0 0", origin, x_limits)
+        + _joint("prismatic", "ee_y", "carriage_x", "carriage_y", "0 -1 0", "0 0 0")
+        + _joint("prismatic", "ee_z", "carriage_y", "carriage_z", "0 0 -1", "0 0 0")
+        + _joint("revolute", "ee_yaw", "carriage_z", "platform", "1 0 0", "0 0 0")
         + _joint(
-            "prismatic",
-            "ee_y",
-            "carriage_x",
-            "carriage_y",
-            "0 -1 0",
-            "0 0 0",
-            lo[1] - home[1],
-            hi[1] - home[1],
-        )
-        + _joint(
-            "prismatic",
-            "ee_z",
-            "carriage_y",
-            "carriage_z",
-            "0 0 -1",
-            "0 0 0",
-            lo[2] - home[2],
-            hi[2] - home[2],
-        )
-        + _joint(
-            "revolute",
-            "ee_yaw",
-            "carriage_z",
-            "platform",
-            "1 0 0",
-            "0 0 0",
-            -TOOL_YAW_LIMIT_RAD,
-            TOOL_YAW_LIMIT_RAD,
-        )
-        + _joint(
-            "prismatic",
-            "sensor",
-            "platform",
-            "sensor_disc",
-            "1 0 0",
-            f"{geom.disc_offset_m:.9g} 0 0",
-            -SENSOR_TRAVEL_M,
-            SENSOR_TRAVEL_M,
+            "prismatic", "sensor", "platform", "sensor_disc", "1 0 0", sensor_xyz, sensor_limits
         )
     )
     return links + joints

@@ -13,14 +13,22 @@ Real time: steps on absolute deadlines `start + k * period / rtf` of the
 monotonic clock (no drift), holds the last command between packets, and after
 `watchdog_ns` (0.5 s) without a vehicle command turns the engine off and logs
 it. A step that starts more than `late_threshold_ns` after its deadline is
-late; the slowest step's compute time is kept.
+late; the slowest step's compute time is kept. The loop sleeps in select()
+until `spin_ns` (1 ms) before a deadline and busy-waits the rest, since a
+timed sleep wakes late by a scattered amount; and it asks for a real-time
+scheduling class (SCHED_FIFO, else a nice of -10, else nothing: see
+`raise_priority`), so that other processes do not push the step back. On
+the loaded 2-core machine, 8 s at 100 Hz: 21 late steps and a 2.0 ms worst
+step with neither, 2 and 0.57 ms with both (docs/performance.md).
 
 Lockstep: each accepted WRENCH or CINPUTS advances exactly one period, after
 which POSE, OMEGA and MSTATE of that step are sent; nothing is sent before the
 client's first vehicle command. Manipulator packets only
 replace the held manipulator command; the manipulator channel is drained
 before every step, so a client that sends MINPUTS/EEFORCE before its WRENCH
-gets the same result every time.
+gets the same result every time. The loop waits in poll() on the vehicle
+socket alone (a manipulator packet changes nothing until the next step) and
+goes recv -> step -> send with no sleep or timeout on the way.
 
 Both: SIMCTL pause / resume / reset / step N / real-time factor; WAYPOINTS
 every 2 s of simulated time and whenever the list changes; `duration_ns`
@@ -30,6 +38,7 @@ counts simulated time.
 from __future__ import annotations
 
 import math
+import os
 import select
 import threading
 import time
@@ -69,6 +78,8 @@ class ServerOptions:
     watchdog_ns: int = 500_000_000
     waypoints_period_ns: int = 2_000_000_000
     late_threshold_ns: int = 1_000_000
+    spin_ns: int = 1_000_000  # real time: busy-wait this last part before each deadline
+    realtime_priority: bool = True  # real time: ask for SCHED_FIFO / a higher nice
 
     def __post_init__(self) -> None:
         if not (self.realtime_factor > 0.0 and math.isfinite(self.realtime_factor)):
@@ -120,6 +131,31 @@ class _LoopState:
     waypoints_sent_ns: int = -(1 << 62)
     rtf_changed: bool = False
     events: list[str] = field(default_factory=list)
+
+
+FIFO_PRIORITY = 10  # low among real-time priorities: above every normal process, below the kernel's
+NICE_BOOST = -10
+
+
+def raise_priority() -> str:
+    """Ask for a real-time scheduling class for the calling thread; says what was granted.
+
+    SCHED_FIFO first (root or CAP_SYS_NICE), else a nice of -10, else nothing.
+    The real-time loop sleeps most of each period, so it takes little from
+    other processes, only the moment at which it runs. Processes started
+    later (camera workers) do not inherit the class (SCHED_RESET_ON_FORK).
+    """
+    try:
+        policy = os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
+        os.sched_setscheduler(0, policy, os.sched_param(FIFO_PRIORITY))
+        return f"SCHED_FIFO priority {FIFO_PRIORITY}"
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, NICE_BOOST)
+        return f"nice {NICE_BOOST}"
+    except (OSError, AttributeError):
+        return "normal priority (no permission for more)"
 
 
 class SimServer:
@@ -282,11 +318,14 @@ class SimServer:
     # -- lockstep ----------------------------------------------------------
 
     def _run_lockstep(self) -> None:
-        socks = list(self.endpoints.sockets)
         e = self.endpoints
+        poller = select.poll()
+        poller.register(e.vehicle_sock, select.POLLIN)
+        wait_ms = 50  # only to notice stop() and the duration
+        # no busy-poll for the client's answer: on 2 loaded cores it took the CPU from
+        # the client and cut the speed (44x -> 30-37x, bench/sim.py)
         while not self._done():
-            ready, _, _ = select.select(socks, [], [], 0.05)
-            if not ready:
+            if not poller.poll(wait_ms):
                 continue
             while not self._done():
                 rec = e.recv_vehicle()
@@ -295,15 +334,14 @@ class SimServer:
                 if rec is None or isinstance(rec, bool):
                     continue
                 pkt = rec.packet
+                self._drain_manipulator()
                 if isinstance(pkt, SimCtl):
-                    self._drain_manipulator()
                     self._simctl(pkt)
                     continue
-                self._drain_manipulator()
                 self._apply(rec)
                 if not self._state.paused and isinstance(pkt, Wrench | CInputs):
                     self._step_and_send()
-            self._drain_manipulator()
+        self._drain_manipulator()
 
     # -- real time ---------------------------------------------------------
 
@@ -338,8 +376,11 @@ class SimServer:
 
     def _run_realtime(self) -> None:
         s = self._state
+        if self.options.realtime_priority:
+            self._log(f"real-time loop at {raise_priority()}")
         socks = list(self.endpoints.sockets)
         period_ns = self.sim.options.period_ns
+        spin_ns = self.options.spin_ns
         clock = time.monotonic_ns
         base_ns = clock()
         s.last_command_ns = base_ns
@@ -347,11 +388,13 @@ class SimServer:
         deadline = base_ns + round(period_ns / s.rtf)
         while not self._done():
             now = clock()
-            if now < deadline:
-                ready, _, _ = select.select(socks, [], [], (deadline - now) / 1e9)
+            if now < deadline - spin_ns:
+                ready, _, _ = select.select(socks, [], [], (deadline - spin_ns - now) / 1e9)
                 if ready:
                     self._handle_realtime_input(clock())
                 continue
+            while now < deadline:  # the last stretch: spin, inputs wait for the step
+                now = clock()
             self._handle_realtime_input(now)
             self._watchdog(now)
             if not s.paused:

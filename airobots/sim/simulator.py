@@ -14,12 +14,26 @@ Library API (used in-process by `airobots demo`, the recorder and the tests)::
 simulator's own integer-ns clock; nothing here reads the wall clock, so the
 same inputs give the same outputs bit for bit.
 
-Integration: each period is split into ticks of `tick_ns` (1 ms) at which the
+Integration: each period is split into ticks of `tick_ns` (2 ms) at which the
 held vehicle wrench and the manipulator forces are re-applied and the force
 sensor's spring is re-evaluated; each tick runs `physics_substeps` PyBullet
-steps (4, so physics at 4 kHz). Bullet integrates semi-implicitly, whose
-position error under a constant acceleration a is a t dt / 2: at 0.25 ms a
-half-second free fall is within 0.7 mm of z0 + g t^2 / 2.
+steps (1, so physics at 500 Hz). What allows so coarse a step:
+
+- Bullet integrates semi-implicitly, so its positions lead its velocities by
+  half a physics step; the pose sensor (`airobots.sim.sensors.PoseSensor`)
+  reads the state at the period's instant, `x - v h / 2`, exact for a
+  constant acceleration and second order in general (a raw 1 kHz free fall
+  is off by `g h t / 2`, 2.45 mm after 0.5 s; the old default ran 4 kHz).
+- The dampers of the force sensor and of the soft end stops are Bullet
+  velocity motors (target 0, force limit `c |v|`): the constraint solver
+  applies `c |v|` against the motion but never more than what stops it within
+  the step, so the damper is stable at any step, where an explicit `-c v`
+  diverges once `c h / m > 2` (1.2 at 1 ms on the sensor's 0.0125 kg).
+- The joint limits that an idle arm rests on are soft stops (see body.py).
+
+Springs stay explicit: the sensor's, omega = 490 rad/s, is stable up to
+2 / omega = 4.1 ms; at 2.5 ms a vehicle flying into a wall no longer comes to
+rest on it, so the tick is 2 ms.
 
 Frames: the PyBullet world is NWU (z up) and the body FLU; the wire is NED
 and FRD. Every conversion goes through `airobots.models.frames`.
@@ -59,12 +73,16 @@ from airobots.models.scene import Scene
 from airobots.models.vehicle import VehicleParams
 from airobots.sim.body import ALL_JOINTS, LINKS, BodyFiles, EeGeometry, load_body
 from airobots.sim.manipulator import ZERO_EE_COMMAND, EeCommand, ManipulatorModel
-from airobots.sim.sensors import Gyro
+from airobots.sim.sensors import Gyro, PoseSensor, attitude_ned_and_matrix, turn_quat
 from airobots.sim.world import build_scene
 
 Vec3 = tuple[float, float, float]
 PERIOD_NS = 10_000_000  # PROTOCOL.md: control and telemetry at 100 Hz
+TICK_NS = 2_000_000  # forces re-applied, sensor spring re-evaluated (see the module doc)
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+ZERO4 = (0.0, 0.0, 0.0, 0.0)
+# joints read at every tick: those with soft stops (y, z, tool yaw), then the sensor
+SOFT_AND_SENSOR = (LINKS.carriage_y, LINKS.carriage_z, LINKS.platform, LINKS.sensor)
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,8 +90,8 @@ class SimOptions:
     """How the world is stepped; integer ns."""
 
     period_ns: int = PERIOD_NS  # one control period (one POSE)
-    tick_ns: int = 1_000_000  # forces re-applied, sensor spring re-evaluated
-    physics_substeps: int = 4  # PyBullet steps per tick
+    tick_ns: int = TICK_NS
+    physics_substeps: int = 1  # PyBullet steps per tick
     fixed_base: bool = False  # test stand: the vehicle is held in place
     manipulator: bool = True  # False: the bare vehicle, a single rigid body
     gui: bool = False  # PyBullet's own window instead of DIRECT
@@ -88,6 +106,24 @@ class SimOptions:
     def ticks_per_period(self) -> int:
         """Ticks in one control period."""
         return self.period_ns // self.tick_ns
+
+    @property
+    def physics_step_s(self) -> float:
+        """One PyBullet step (s)."""
+        return self.tick_ns * 1e-9 / self.physics_substeps
+
+    @property
+    def physics_hz(self) -> float:
+        """PyBullet steps per second."""
+        return 1e9 * self.physics_substeps / self.tick_ns
+
+    @staticmethod
+    def substeps_for_hz(physics_hz: int, tick_ns: int = TICK_NS) -> int:
+        """`physics_substeps` for a PyBullet step rate (Hz), a multiple of the tick rate."""
+        tick_hz = 1_000_000_000 // tick_ns
+        if physics_hz < tick_hz or physics_hz % tick_hz:
+            raise SimError(f"the physics rate must be a multiple of {tick_hz} Hz, got {physics_hz}")
+        return physics_hz // tick_hz
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,9 +211,11 @@ class Simulator:
         self.options = options or SimOptions()
         self.manipulator = ManipulatorModel(vehicle.manipulator)
         self.ee_geometry = EeGeometry.from_params(vehicle)
+        self.joint_stops = self.ee_geometry.joint_stops()
         self.has_manipulator = self.options.manipulator
         self._files = BodyFiles(vehicle, self.ee_geometry, self.has_manipulator)
         self.gyro = Gyro(vehicle.gyro, self.options.period_ns)
+        self.pose_sensor = PoseSensor(self.options.physics_step_s)
         self.listeners: list[StepListener] = []
         self.button_listeners: list[ButtonListener] = []
         self.time_ns = 0
@@ -188,6 +226,7 @@ class Simulator:
         self._next_waypoint_id = 1
         mode = pb.GUI if self.options.gui else pb.DIRECT
         self.client = BulletClient(connection_mode=mode)
+        self._cid: int = self.client._client
         self.body_id = -1
         self.scene_body_ids: dict[str, int] = {}
         start = vehicle.start_position_ned_m
@@ -267,17 +306,17 @@ class Simulator:
         pos_nwu = frames.ned_to_nwu(position_ned_m)
         quat = frames.nwu_quat_from_attitude_ned(roll_rad, pitch_rad, yaw_rad)
         c = self.client
-        c.resetBasePositionAndOrientation(
-            self.body_id, (float(pos_nwu[0]), float(pos_nwu[1]), float(pos_nwu[2])), quat
-        )
         r_nwu_flu = np.asarray(c.getMatrixFromQuaternion(quat)).reshape(3, 3)
         ang_nwu = r_nwu_flu @ frames.frd_to_flu(rate_frd_rad_s)
         vel_nwu = frames.ned_to_nwu(velocity_ned_m_s)
-        c.resetBaseVelocity(
-            self.body_id,
-            (float(vel_nwu[0]), float(vel_nwu[1]), float(vel_nwu[2])),
-            (float(ang_nwu[0]), float(ang_nwu[1]), float(ang_nwu[2])),
+        ang = (float(ang_nwu[0]), float(ang_nwu[1]), float(ang_nwu[2]))
+        vel = (float(vel_nwu[0]), float(vel_nwu[1]), float(vel_nwu[2]))
+        # Bullet's positions lead by half a step: store what the pose sensor reads back as given
+        pos, quat = self.pose_sensor.to_internal(
+            (float(pos_nwu[0]), float(pos_nwu[1]), float(pos_nwu[2])), quat, vel, ang
         )
+        c.resetBasePositionAndOrientation(self.body_id, pos, quat)
+        c.resetBaseVelocity(self.body_id, vel, ang)
 
     def close(self) -> None:
         """Disconnect PyBullet and delete the generated files."""
@@ -395,7 +434,6 @@ class Simulator:
         """Apply `command` (if any), advance one control period, return its telemetry."""
         if command is not None:
             self.apply(command)
-        c = self.client
         body = self.body_id
         held = self._held
         f_frd = held.vehicle.force_frd_n
@@ -405,35 +443,76 @@ class Simulator:
         wrench_on = any(f_frd) or any(t_frd)
         ee = held.ee
         # prismatic joint axes follow the FRD axes of the manipulator base (see body.py)
-        joint_forces = [
+        ee_forces = (
             ee.force_base_n[0],
             ee.force_base_n[1],
             ee.force_base_n[2],
             ee.tau_tool_nm,
             0.0,
-        ]
+        )
+        joint_forces = list(ee_forces)
+        f_y, f_z, tau = ee_forces[1], ee_forces[2], ee_forces[3]
         k_s = self.vehicle.manipulator.sensor_stiffness_n_m
         c_s = self.vehicle.manipulator.sensor_damping_n_s_m
-        sensor = LINKS.sensor
-        # bound once: BulletClient builds a new partial on every attribute access
-        apply_force = c.applyExternalForce
-        apply_torque = c.applyExternalTorque
-        get_joint = c.getJointState
-        set_joints = c.setJointMotorControlArray
-        step = c.stepSimulation
+        stops = self.joint_stops
+        lower, upper = stops.lower, stops.upper
+        spring = stops.spring
+        damping = stops.damping
+        dampers = [0.0, 0.0, 0.0, 0.0]
+        velocity_mode = pb.VELOCITY_CONTROL
+        # pybullet's functions with the client id, not BulletClient's attributes: the
+        # wrapper builds a partial on every access and costs 1.5-3 us a call, 5 calls a tick
+        cid = self._cid
+        apply_force = pb.applyExternalForce
+        apply_torque = pb.applyExternalTorque
+        get_joints = pb.getJointStates
+        set_joints = pb.setJointMotorControlArray
+        step = pb.stepSimulation
         torque_mode = pb.TORQUE_CONTROL
         # LINK_FRAME: PyBullet turns the body-frame wrench into world axes at every tick
         link_frame = pb.LINK_FRAME
         manipulator = self.has_manipulator
         for _ in range(self.options.ticks_per_period):
             if wrench_on:
-                apply_force(body, -1, f_flu, ZERO3, link_frame)
-                apply_torque(body, -1, t_flu, link_frame)
+                apply_force(body, -1, f_flu, ZERO3, link_frame, physicsClientId=cid)
+                apply_torque(body, -1, t_flu, link_frame, physicsClientId=cid)
             if manipulator:
-                d, d_rate = get_joint(body, sensor)[:2]
-                joint_forces[4] = -k_s * d - c_s * d_rate
-                set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces)
-            step()
+                # x and the sensor have Bullet limits; y, z and yaw soft stops (body.JointStops)
+                y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, physicsClientId=cid)
+                q = y[0]
+                if q < lower[1] or q > upper[1]:
+                    joint_forces[1] = f_y + spring(1, q)
+                    dampers[0] = damping[1] * abs(y[1])
+                else:
+                    joint_forces[1] = f_y
+                    dampers[0] = 0.0
+                q = z[0]
+                if q < lower[2] or q > upper[2]:
+                    joint_forces[2] = f_z + spring(2, q)
+                    dampers[1] = damping[2] * abs(z[1])
+                else:
+                    joint_forces[2] = f_z
+                    dampers[1] = 0.0
+                q = yaw[0]
+                if q < lower[3] or q > upper[3]:
+                    joint_forces[3] = tau + spring(3, q)
+                    dampers[2] = damping[3] * abs(yaw[1])
+                else:
+                    joint_forces[3] = tau
+                    dampers[2] = 0.0
+                joint_forces[4] = -k_s * d
+                # dampers as velocity motors: c |v|, never more than stops the joint (module doc)
+                dampers[3] = c_s * abs(d_rate)
+                set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid)
+                set_joints(
+                    body,
+                    SOFT_AND_SENSOR,
+                    velocity_mode,
+                    targetVelocities=ZERO4,
+                    forces=dampers,
+                    physicsClientId=cid,
+                )
+            step(physicsClientId=cid)
         self.time_ns += self.options.period_ns
         self.steps += 1
         telemetry = self.telemetry()
@@ -444,12 +523,12 @@ class Simulator:
     # -- state -------------------------------------------------------------
 
     def vehicle_state(self) -> VehicleState:
-        """The true vehicle state now, in wire frames."""
-        c = self.client
-        pos, quat = c.getBasePositionAndOrientation(self.body_id)
-        vel, ang = c.getBaseVelocity(self.body_id)
-        m = c.getMatrixFromQuaternion(quat)
-        roll, pitch, yaw = frames.attitude_ned_from_nwu_quat(quat)
+        """The vehicle state at the current time, in wire frames (pose read by the pose sensor)."""
+        cid = self._cid
+        pos_sim, quat_sim = pb.getBasePositionAndOrientation(self.body_id, physicsClientId=cid)
+        vel, ang = pb.getBaseVelocity(self.body_id, physicsClientId=cid)
+        pos, quat = self.pose_sensor.read(pos_sim, quat_sim, vel, ang)
+        roll, pitch, yaw, m = attitude_ned_and_matrix(quat)
         return VehicleState(
             position_ned_m=_flip(pos),
             velocity_ned_m_s=_flip(vel),
@@ -464,17 +543,18 @@ class Simulator:
         home = self.ee_geometry.home_base_m
         if not self.has_manipulator:
             return EeState(home, ZERO3, 0.0, ZERO3)
-        states = self.client.getJointStates(self.body_id, ALL_JOINTS)
-        d, d_rate = states[4][0], states[4][1]
-        force = self.manipulator.sensor_force_n(d, d_rate)
+        states = pb.getJointStates(self.body_id, ALL_JOINTS, physicsClientId=self._cid)
+        at_t = self.pose_sensor.joint  # joint positions lead by half a step too
+        d_rate = states[4][1]
+        force = self.manipulator.sensor_force_n(at_t(states[4][0], d_rate), d_rate)
         return EeState(
             position_base_m=(
-                home[0] + states[0][0],
-                home[1] + states[1][0],
-                home[2] + states[2][0],
+                home[0] + at_t(states[0][0], states[0][1]),
+                home[1] + at_t(states[1][0], states[1][1]),
+                home[2] + at_t(states[2][0], states[2][1]),
             ),
             velocity_base_m_s=(states[0][1], states[1][1], states[2][1]),
-            yaw_rad=states[3][0],
+            yaw_rad=at_t(states[3][0], states[3][1]),
             force_base_n=(force, 0.0, 0.0),
         )
 
@@ -485,8 +565,7 @@ class Simulator:
         ts32 = ticks_from_ns(self.time_ns, 32)
         x, y, z = v.position_ned_m
         pose = Pose(x, y, z, v.roll_rad, v.pitch_rad, v.yaw_rad, ts32)
-        measured = self.gyro.sample(np.asarray(v.rate_frd_rad_s))
-        omega = self.gyro.omega_packet(measured, ticks_from_ns(self.time_ns, 16))
+        omega = self.gyro.measure(v.rate_frd_rad_s, ticks_from_ns(self.time_ns, 16))
         px, py, pz = e.position_base_m
         fx, fy, fz = e.force_base_n
         mstate = MState(px, py, pz, e.yaw_rad, fx, fy, fz, ts32)
@@ -503,17 +582,57 @@ class Simulator:
         return float(sum(p[9] for p in points)) * self.options.physics_substeps
 
     def total_linear_momentum_nwu(self) -> Vec3:
-        """Linear momentum (N s, world NWU) of the vehicle and every manipulator link."""
+        """Linear momentum (N s, world NWU) of the vehicle and every manipulator link.
+
+        Bullet updates the velocities at the configuration of the step's
+        start and then moves the positions, so the momentum its scheme
+        conserves is that of the current velocities at the previous
+        configuration (positions and attitude stepped back by h * velocity);
+        read at the current configuration it is off by O(h) (1.4e-6 N s after
+        0.1 s of a lateral end-effector push at 1 kHz).
+        """
         c = self.client
-        mass = c.getDynamicsInfo(self.body_id, -1)[0]
-        vel = c.getBaseVelocity(self.body_id)[0]
-        total = [mass * vel[0], mass * vel[1], mass * vel[2]]
-        for j in range(c.getNumJoints(self.body_id)):
-            m_j = c.getDynamicsInfo(self.body_id, j)[0]
-            v_j = c.getLinkState(self.body_id, j, computeLinkVelocity=1)[6]
-            for k in range(3):
-                total[k] += m_j * v_j[k]
-        return (total[0], total[1], total[2])
+        body = self.body_id
+        h = self.options.physics_step_s
+        mass_kg = c.getDynamicsInfo(body, -1)[0]
+        quat = c.getBasePositionAndOrientation(body)[1]
+        vel, ang = c.getBaseVelocity(body)
+        total = np.asarray(vel) * mass_kg
+        if not self.has_manipulator:
+            return (float(total[0]), float(total[1]), float(total[2]))
+        r = np.asarray(c.getMatrixFromQuaternion(turn_quat(quat, ang, -h))).reshape(3, 3)
+        states = c.getJointStates(body, ALL_JOINTS)
+        q = [s[0] - h * s[1] for s in states]
+        qd = [s[1] for s in states]
+        g = self.ee_geometry
+        origin = frames.frd_to_flu(self.vehicle.manipulator.mount_frd_m) + frames.frd_to_flu(
+            g.home_base_m
+        )
+        # link centres of mass and their velocities relative to the vehicle, body FLU: the
+        # prismatic axes are FLU +x, -y, -z; the tool turns about +x, on which the discs sit
+        x = np.array([1.0, 0.0, 0.0])
+        chain = origin + np.array([q[0], -q[1], -q[2]])
+        chain_rate = np.array([qd[0], -qd[1], -qd[2]])
+        links = (
+            (g.carriage_mass_kg, origin + q[0] * x, qd[0] * x),
+            (
+                g.carriage_mass_kg,
+                origin + np.array([q[0], -q[1], 0.0]),
+                np.array([qd[0], -qd[1], 0.0]),
+            ),
+            (g.carriage_mass_kg, chain, chain_rate),
+            (g.platform_mass_kg, chain, chain_rate),
+            (g.disc_mass_kg, chain + (g.disc_offset_m + q[4]) * x, chain_rate + qd[4] * x),
+        )
+        first = sum((m * np.asarray(at) for m, at, _ in links), np.zeros(3))
+        moving = sum((m * np.asarray(rate) for m, _, rate in links), np.zeros(3))
+        total = (
+            total
+            + sum(m for m, _, _ in links) * np.asarray(vel)
+            + np.cross(np.asarray(ang), r @ first)
+            + r @ moving
+        )
+        return (float(total[0]), float(total[1]), float(total[2]))
 
 
 __all__ = [

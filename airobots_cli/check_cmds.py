@@ -1,0 +1,143 @@
+"""`airobots check` and `airobots diff`: golden logs as regression tests."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from airobots.errors import AirobotsError
+from airobots_cli.common import fail
+
+BAD_INPUT = 2
+
+
+def _echo_json(payload: object) -> None:
+    click.echo(json.dumps(payload, indent=2, default=str))
+
+
+@click.command("check")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--tolerance-pos", type=float, default=1e-3, show_default=True, help="m")
+@click.option("--tolerance-att", type=float, default=1e-3, show_default=True, help="rad")
+@click.option("--tolerance-rate", type=float, default=0.02, show_default=True, help="rad/s")
+@click.option("--tolerance-force", type=float, default=0.01, show_default=True, help="N")
+@click.option("--exact", is_flag=True, help="Demand identical bytes.")
+@click.option("--json", "as_json", is_flag=True, help="Print the reports as JSON.")
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option(
+    "--vehicle",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Vehicle TOML to fly with instead of the log's own.",
+)
+@click.option(
+    "--open-loop",
+    is_flag=True,
+    help="Real-flight log: re-simulate short windows from the measured states.",
+)
+@click.option("--every", type=float, default=1.0, show_default=True, help="--open-loop: s")
+def command(
+    logs: tuple[Path, ...],
+    tolerance_pos: float,
+    tolerance_att: float,
+    tolerance_rate: float,
+    tolerance_force: float,
+    exact: bool,
+    as_json: bool,
+    jobs: int,
+    vehicle: Path | None,
+    open_loop: bool,
+    every: float,
+) -> None:
+    """Re-fly each LOG in a fresh lockstep simulator and compare POSE, OMEGA and MSTATE.
+
+    Exit 0 within the tolerances, 1 past them, 2 for bad input.
+    """
+    if open_loop:
+        _open_loop(logs, vehicle, every, as_json)
+        return
+    from airobots.flows.check import Tolerances, check_logs
+
+    try:
+        tol = Tolerances(tolerance_pos, tolerance_att, tolerance_rate, tolerance_force)
+        run = check_logs(logs, tol, exact=exact, vehicle=vehicle, jobs=jobs)
+    except AirobotsError as err:
+        fail(str(err), BAD_INPUT)
+        return
+    if as_json:
+        _echo_json(
+            {
+                "reports": [r.as_dict() for r in run.reports],
+                "jobs": run.jobs,
+                "wall_time_s": run.wall_time_s,
+                "exit_code": run.exit_code,
+            }
+        )
+    else:
+        for report in run.reports:
+            if report.error is not None:
+                where = "" if report.path in report.error else f"{report.path}: "
+                click.secho(f"error: {where}{report.error}", fg="red", err=True)
+                continue
+            lines = report.lines()
+            click.secho(lines[0], fg="green" if report.ok else "red")
+            for line in lines[1:]:
+                click.echo(line)
+        passed = sum(r.exit_code == 0 for r in run.reports)
+        click.echo(
+            f"{passed}/{len(run.reports)} passed in {run.wall_time_s:.2f} s ({run.jobs} job(s))"
+        )
+    sys.exit(run.exit_code)
+
+
+def _open_loop(logs: tuple[Path, ...], vehicle: Path | None, every_s: float, as_json: bool) -> None:
+    from airobots.flows.openloop import open_loop_check
+
+    reports = []
+    for path in logs:
+        try:
+            reports.append(open_loop_check(path, vehicle=vehicle, every_s=every_s))
+        except AirobotsError as err:
+            fail(f"{path}: {err}", BAD_INPUT)
+    if as_json:
+        _echo_json([r.as_dict() for r in reports])
+    else:
+        for r in reports:
+            for line in r.lines():
+                click.echo(line)
+    sys.exit(0)
+
+
+@click.command("diff")
+@click.argument("a", type=click.Path(path_type=Path))
+@click.argument("b", type=click.Path(path_type=Path))
+@click.option(
+    "--tolerance",
+    "tolerances",
+    multiple=True,
+    metavar="[CHANNEL:]FIELD=V | V",
+    help="Threshold per field (repeat), or one for every field.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the diff as JSON.")
+@click.option("--all", "all_fields", is_flag=True, help="List every channel and field.")
+def diff(a: Path, b: Path, tolerances: tuple[str, ...], as_json: bool, all_fields: bool) -> None:
+    """Per channel and per field, what differs between logs A and B.
+
+    Exit 0 when nothing differs past the tolerances, 1 when something does, 2 for bad input.
+    """
+    from airobots.flows.diff import diff_logs, parse_tolerances
+
+    try:
+        per_field, default = parse_tolerances(tolerances)
+        report = diff_logs(a, b, per_field, default)
+    except AirobotsError as err:
+        fail(str(err), BAD_INPUT)
+        return
+    if as_json:
+        _echo_json(report.as_dict())
+    else:
+        for line in report.lines(all_fields):
+            click.echo(line)
+    sys.exit(0 if report.identical else 1)

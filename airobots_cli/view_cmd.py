@@ -1,0 +1,59 @@
+"""`airobots view`: receive the cameras' IMAGE frames, save PNGs, print rates and lost frames."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
+from airobots_cli.common import handle_errors
+
+
+@click.command()
+@click.option(
+    "--port",
+    type=click.IntRange(0, 65535),
+    default=DEFAULT_PORTS.image,
+    show_default=True,
+    help="Image port to listen on (PROTOCOL.md 9040 + the simulator's port offset).",
+)
+@click.option("--host", default=DEFAULT_HOST, show_default=True, help="Address to bind.")
+@click.option(
+    "--save",
+    "save_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Write every frame as DIR/<camera>_<seq>.png.",
+)
+@click.option(
+    "--duration", type=float, default=None, help="Stop after S wall seconds (default: Ctrl-C)."
+)
+@click.option(
+    "--interval",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Seconds between status lines (0: none).",
+)
+@handle_errors
+def command(
+    port: int, host: str, save_dir: Path | None, duration: float | None, interval: float
+) -> None:
+    """Show what the simulator's cameras see: assemble IMAGE fragments into frames, save
+    them as PNGs, print frames per second and lost frames per camera."""
+    from airobots.sim.render_receiver import ImageReceiver
+
+    receiver = ImageReceiver(port, host, save_dir)
+    click.echo(f"listening for IMAGE fragments on {host}:{receiver.port}", err=True)
+    try:
+        receiver.run(
+            duration,
+            report=(lambda line: click.echo(line, err=True)) if interval > 0 else None,
+            interval_s=interval if interval > 0 else 1.0,
+        )
+    except KeyboardInterrupt:
+        pass
+    finally:
+        receiver.close()
+    for line in receiver.summary_lines():
+        click.echo(line)

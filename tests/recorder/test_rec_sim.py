@@ -28,7 +28,22 @@ def _start_tcpdump(pcap: Path) -> subprocess.Popen | None:
         return None
     # plain "udp": port expressions match nothing on some VM loopbacks; ports are filtered below
     proc = subprocess.Popen(
-        [tcpdump, "-i", "lo", "-U", "-n", "--time-stamp-precision=nano", "-w", str(pcap), "udp"],
+        # -Z root: tcpdump otherwise drops to its own user, who cannot write into tmp_path;
+        # --immediate-mode: packets still in the capture ring at SIGINT are otherwise lost
+        [
+            tcpdump,
+            "-Z",
+            "root",
+            "-i",
+            "lo",
+            "-U",
+            "--immediate-mode",
+            "-n",
+            "--time-stamp-precision=nano",
+            "-w",
+            str(pcap),
+            "udp",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

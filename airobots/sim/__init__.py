@@ -13,6 +13,8 @@ In-process API:
 See `airobots.sim.simulator` and `airobots.sim.server` for the details.
 """
 
+# first: PyBullet loads with its build-time banner kept off stdout
+import airobots.sim.quiet_bullet  # noqa: F401  # isort: skip
 from airobots.sim.body import LINKS, BodyIndices
 from airobots.sim.endpoints import Address, PacketTap, SimEndpoints
 from airobots.sim.manipulator import EeCommand

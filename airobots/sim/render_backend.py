@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import pybullet as pb
 
 from airobots.errors import SimError
+from airobots.sim.quiet_bullet import quiet_connect
 
 RENDERER_CHOICES = ("auto", "tiny", "egl")
 SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "swiftshader")
@@ -84,7 +85,7 @@ def probe_egl() -> str | None:
     if path is None:
         return None
     with _c_output_captured() as printed:
-        client = pb.connect(pb.DIRECT)
+        client = quiet_connect(pb.DIRECT)
         try:
             plugin = _load_plugin(client, path)
         finally:

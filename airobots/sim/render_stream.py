@@ -56,6 +56,7 @@ from airobots.models.scene import Scene
 from airobots.models.vehicle import VehicleParams
 from airobots.net import send_socket
 from airobots.sim.cameras import STEREO, CameraFrame, CameraId, CameraRig
+from airobots.sim.quiet_bullet import quiet_client
 from airobots.sim.render_backend import TINY, resolve_renderer, select_backend
 
 Log = Callable[[str], None]
@@ -143,7 +144,7 @@ def _mirror_world(config: WorkerConfig) -> tuple[BulletClient, int, Any]:
     from airobots.sim.body import BodyFiles, EeGeometry, load_body
     from airobots.sim.world import build_scene
 
-    client = BulletClient(connection_mode=pb.DIRECT)
+    client = quiet_client(pb.DIRECT)
     backend = select_backend(client._client, config.renderer)
     build_scene(client, config.scene)
     v = config.vehicle

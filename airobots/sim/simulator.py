@@ -51,7 +51,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet as pb
-from pybullet_utils.bullet_client import BulletClient
 
 from airobots.codecs import (
     Button,
@@ -73,6 +72,7 @@ from airobots.models.scene import Scene
 from airobots.models.vehicle import VehicleParams
 from airobots.sim.body import ALL_JOINTS, LINKS, BodyFiles, EeGeometry, load_body
 from airobots.sim.manipulator import ZERO_EE_COMMAND, EeCommand, ManipulatorModel
+from airobots.sim.quiet_bullet import quiet_client
 from airobots.sim.sensors import Gyro, PoseSensor, attitude_ned_and_matrix, turn_quat
 from airobots.sim.world import build_scene
 
@@ -225,7 +225,7 @@ class Simulator:
         self._buttons = ButtonEdges()
         self._next_waypoint_id = 1
         mode = pb.GUI if self.options.gui else pb.DIRECT
-        self.client = BulletClient(connection_mode=mode)
+        self.client = quiet_client(mode)
         self._cid: int = self.client._client
         self.body_id = -1
         self.scene_body_ids: dict[str, int] = {}

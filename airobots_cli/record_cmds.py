@@ -139,12 +139,14 @@ def _print_summary(
 )
 @click.option("--duration", type=float, metavar="S", help="stop after S seconds")
 @click.option("--json", "as_json", is_flag=True, help="print the summary as JSON")
+@click.argument("more", nargs=-1, metavar="[PORT|LISTEN:HOST:PORT]...")
 @recording_options
 @handle_errors
 def record(
     output: str,
     listen: tuple[str, ...],
     relay: tuple[str, ...],
+    more: tuple[str, ...],
     duration: float | None,
     as_json: bool,
     image_format: str,
@@ -163,6 +165,17 @@ def record(
     from airobots.recorder.capture import RelaySpec, UdpCapture
     from airobots.recorder.flight_recorder import FlightRecorder, default_metadata
 
+    # `--listen 9030 9031` and `--relay A B`, as the issue writes them: the values
+    # after the first go to whichever of the two options was given
+    if more:
+        if listen and relay:
+            raise click.UsageError("with both --listen and --relay, repeat the option per value")
+        if listen:
+            listen = (*listen, *more)
+        elif relay:
+            relay = (*relay, *more)
+        else:
+            raise click.UsageError(f"unexpected argument {more[0]!r}")
     listen_addrs = [parse_host_port(p) for p in listen]
     relays = [RelaySpec(*parse_relay(r)) for r in relay]
     if not listen_addrs and not relays:

@@ -174,3 +174,34 @@ def test_full_disk_stops_the_recorder_and_keeps_the_file_readable(tmp_path):
         got = [d.data for d in log.datagrams()]
         assert log.recovered is not None
     assert 0 < len(got) < len(items) and got == [i[1] for i in items[: len(got)]]
+
+
+@pytest.mark.slow
+def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
+    """`airobots record -o F --listen PORT...`, as the issue writes it, over loopback."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from airobots.net import free_udp_port
+
+    ports = [free_udp_port(), free_udp_port()]
+    out = tmp_path / "two.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "airobots_cli", "record", "-o", str(out),
+         "--listen", str(ports[0]), str(ports[1]), "--duration", "3"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(1.5)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        for port in ports:
+            tx.sendto(Wrench(0, 0, -1, 0, 0, 0, 0, port % 1000).pack(), ("127.0.0.1", port))
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    with open_log(out) as log:
+        assert sorted(d.dst[1] for d in log.datagrams()) == sorted(ports)
+    both = CliRunner().invoke(
+        cli, ["record", "-o", str(tmp_path / "x.mcap"), "--listen", "1", "--relay", "2:h:3", "4"]
+    )
+    assert both.exit_code != 0 and "repeat the option" in both.output

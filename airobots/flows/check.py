@@ -1,0 +1,362 @@
+"""`airobots check`: re-fly a log and compare what the simulator makes with what was recorded.
+
+Every recorded POSE, OMEGA and MSTATE is matched with the packet the fresh
+simulator produced at the same simulation time (its timestamp). Errors per
+channel: POSE position (m, Euclidean) and attitude (rad, largest wrapped
+Euler difference); OMEGA body rate (rad/s, largest axis); MSTATE end-effector
+position (m), yaw (rad) and force (N). `exact` compares the packed bytes
+instead. The first divergence is the earliest packet past a tolerance (or,
+exact, with different bytes), with the field that differs most.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from airobots.codecs import MState, Omega, Packet, Pose, decode
+from airobots.errors import AirobotsError, PacketError
+from airobots.flows.refly import TELEMETRY_TYPES, Reflight, Sample, packet_timestamp, refly
+
+EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Largest errors still counted as a match."""
+
+    pos_m: float = 1e-3
+    att_rad: float = 1e-3
+    rate_rad_s: float = 0.02  # a little over one OMEGA count at the default 8 rad/s full scale
+    force_n: float = 0.01
+
+
+# channel -> error name -> (unit, tolerance attribute)
+METRICS: dict[str, dict[str, tuple[str, str]]] = {
+    "POSE": {"position": ("m", "pos_m"), "attitude": ("rad", "att_rad")},
+    "OMEGA": {"rate": ("rad/s", "rate_rad_s")},
+    "MSTATE": {
+        "position": ("m", "pos_m"),
+        "yaw": ("rad", "att_rad"),
+        "force": ("N", "force_n"),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where a re-flight first left the recording."""
+
+    channel: str
+    sim_time_s: float
+    field: str
+    recorded: float | None  # None: the re-flight produced no packet there
+    reflown: float | None
+    error: str  # which error went past which tolerance, or 'bytes differ'
+
+
+@dataclass(frozen=True)
+class ChannelResult:
+    """One channel: packets compared, missing in the re-flight, largest errors (and when)."""
+
+    channel: str
+    compared: int
+    missing: int
+    identical: int
+    max_error: dict[str, float]
+    max_error_time_s: dict[str, float]
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """The verdict on one log."""
+
+    path: str
+    ok: bool
+    exact: bool
+    route: str
+    steps: int
+    commands: int
+    channels: tuple[ChannelResult, ...]
+    first_divergence: Divergence | None
+    tolerances: Tolerances
+    vehicle_source: str
+    warnings: tuple[str, ...] = ()
+    wall_time_s: float = 0.0
+    error: str | None = None  # bad input: nothing was compared
+
+    @property
+    def exit_code(self) -> int:
+        """0 within tolerances, 1 past them, 2 bad input."""
+        if self.error is not None:
+            return EXIT_BAD_INPUT
+        return EXIT_OK if self.ok else EXIT_DIVERGED
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return asdict(self) | {"exit_code": self.exit_code}
+
+    def lines(self) -> list[str]:
+        """The human summary, one line per item."""
+        name = Path(self.path).name
+        if self.error is not None:
+            return [f"{name}: error: {self.error}"]
+        mode = "exact" if self.exact else "within tolerance"
+        verdict = "PASS" if self.ok else "FAIL"
+        out = [
+            f"{name}: {verdict} ({mode}; {self.route} route, {self.commands} inputs, "
+            f"{self.steps} steps, vehicle from {self.vehicle_source}, {self.wall_time_s:.2f} s)"
+        ]
+        for w in self.warnings:
+            out.append(f"  warning: {w}")
+        for ch in self.channels:
+            errs = ", ".join(
+                f"{k} {v:.3g} {METRICS[ch.channel][k][0]} at {ch.max_error_time_s[k]:.2f} s"
+                for k, v in ch.max_error.items()
+            )
+            miss = f", {ch.missing} missing" if ch.missing else ""
+            out.append(
+                f"  {ch.channel}: {ch.compared} compared, {ch.identical} identical{miss}; "
+                f"max {errs or 'n/a'}"
+            )
+        d = self.first_divergence
+        if d is not None:
+            if d.recorded is None or d.reflown is None:
+                values = "no re-flown packet"
+            else:
+                values = f"recorded {d.recorded:.6g}, re-flown {d.reflown:.6g}"
+            out.append(
+                f"  first divergence: {d.channel} at {d.sim_time_s:.2f} s, {d.field}: "
+                f"{values} ({d.error})"
+            )
+        return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _largest(rec: dict[str, float], new: dict[str, float], names: Sequence[str]) -> str:
+    """The field among `names` whose values differ most."""
+    return max(names, key=lambda n: abs(rec[n] - new[n]))
+
+
+def packet_errors(
+    channel: str, recorded: Packet, reflown: Packet, omega_fs_rad_s: float
+) -> dict[str, tuple[float, str]]:
+    """Error name -> (error in its unit, the field that differs most) between two packets."""
+    if isinstance(recorded, Pose) and isinstance(reflown, Pose):
+        a, b = recorded.fields(), reflown.fields()
+        pos = math.dist((a["x_m"], a["y_m"], a["z_m"]), (b["x_m"], b["y_m"], b["z_m"]))
+        att_names = ("roll_rad", "pitch_rad", "yaw_rad")
+        att = max(abs(_wrap(a[n] - b[n])) for n in att_names)
+        return {
+            "position": (pos, _largest(a, b, ("x_m", "y_m", "z_m"))),
+            "attitude": (att, max(att_names, key=lambda n: abs(_wrap(a[n] - b[n])))),
+        }
+    if isinstance(recorded, Omega) and isinstance(reflown, Omega):
+        counts = {"vx": recorded.vx - reflown.vx, "vy": recorded.vy - reflown.vy}
+        counts["vz"] = recorded.vz - reflown.vz
+        worst = max(counts, key=lambda n: abs(counts[n]))
+        return {"rate": (abs(counts[worst]) * omega_fs_rad_s / 512.0, worst)}
+    if isinstance(recorded, MState) and isinstance(reflown, MState):
+        a, b = recorded.fields(), reflown.fields()
+        pos_names = ("px_m", "py_m", "pz_m")
+        force_names = ("fx_n", "fy_n", "fz_n")
+        return {
+            "position": (
+                math.dist([a[n] for n in pos_names], [b[n] for n in pos_names]),
+                _largest(a, b, pos_names),
+            ),
+            "yaw": (abs(_wrap(a["yaw_rad"] - b["yaw_rad"])), "yaw_rad"),
+            "force": (
+                math.dist([a[n] for n in force_names], [b[n] for n in force_names]),
+                _largest(a, b, force_names),
+            ),
+        }
+    raise AirobotsError(f"cannot compare {channel} packets {recorded!r} and {reflown!r}")
+
+
+def _field_value(packet: Packet, name: str) -> float:
+    if isinstance(packet, Omega):
+        return float(getattr(packet, name))
+    return float(packet.fields()[name])
+
+
+def _first_raw_difference(recorded: Packet, reflown: Packet) -> str:
+    names = [n for n in recorded.fields() if n != "timestamp"]
+    for name in names:
+        if _field_value(recorded, name) != _field_value(reflown, name):
+            return name
+    return "timestamp"
+
+
+def compare(flight: Reflight, tolerances: Tolerances, exact: bool = False) -> CheckReport:
+    """Compare a re-flight with its recording."""
+    omega_fs = flight.files.vehicle.gyro.omega_fs_rad_s
+    results: list[ChannelResult] = []
+    candidates: list[tuple[int, int, Divergence]] = []
+    for order, ptype in enumerate(TELEMETRY_TYPES):
+        name = ptype.name
+        samples: list[Sample] = flight.recorded.get(ptype, [])
+        produced = flight.produced.get(ptype, {})
+        max_err: dict[str, float] = {}
+        max_t: dict[str, float] = {}
+        missing = identical = compared = 0
+        first: Divergence | None = None
+        first_t = 0
+        for s in samples:
+            made = produced.get(s.sim_time_ns)
+            t_s = s.sim_time_ns / 1e9
+            try:
+                wire = made.pack() if made is not None else b""
+            except PacketError:  # the re-flight left the wire's range (flew off, blew up)
+                made = None
+            if made is None:
+                missing += 1
+                if first is None:
+                    first, first_t = (
+                        Divergence(name, t_s, "*", None, None, "missing"),
+                        s.sim_time_ns,
+                    )
+                continue
+            compared += 1
+            same_bytes = wire == s.data
+            new = decode(wire)  # as a receiver would have seen it
+            identical += same_bytes
+            errors = packet_errors(name, s.packet, new, omega_fs)
+            for metric, (err, _) in errors.items():
+                if err > max_err.get(metric, -1.0):
+                    max_err[metric], max_t[metric] = err, t_s
+            if first is not None:
+                continue
+            if exact and not same_bytes:
+                fname = _first_raw_difference(s.packet, new)
+                rec_v = (
+                    packet_timestamp(s.packet)
+                    if fname == "timestamp"
+                    else _field_value(s.packet, fname)
+                )
+                new_v = packet_timestamp(new) if fname == "timestamp" else _field_value(new, fname)
+                first = Divergence(name, t_s, fname, float(rec_v), float(new_v), "bytes differ")
+                first_t = s.sim_time_ns
+                continue
+            for metric, (err, fname) in errors.items():
+                unit, attr = METRICS[name][metric]
+                tol = getattr(tolerances, attr)
+                if err > tol:
+                    first = Divergence(
+                        name,
+                        t_s,
+                        fname,
+                        _field_value(s.packet, fname),
+                        _field_value(new, fname),
+                        f"{metric} error {err:.3g} {unit} > {tol:g} {unit}",
+                    )
+                    first_t = s.sim_time_ns
+                    break
+        if first is not None:
+            candidates.append((first_t, order, first))
+        results.append(ChannelResult(name, compared, missing, identical, max_err, max_t))
+    first_div = min(candidates, key=lambda c: (c[0], c[1]))[2] if candidates else None
+    total = sum(r.compared + r.missing for r in results)
+    warnings = list(flight.warnings)
+    if total == 0:
+        warnings.append("nothing was compared")
+    return CheckReport(
+        path=str(flight.path),
+        ok=first_div is None and total > 0,
+        exact=exact,
+        route=flight.route,
+        steps=flight.steps,
+        commands=flight.commands,
+        channels=tuple(results),
+        first_divergence=first_div,
+        tolerances=tolerances,
+        vehicle_source=flight.files.sources.get("vehicle", "default"),
+        warnings=tuple(warnings),
+    )
+
+
+def _bad(path: str, exact: bool, tolerances: Tolerances, message: str) -> CheckReport:
+    return CheckReport(path, False, exact, "", 0, 0, (), None, tolerances, "", error=message)
+
+
+def check_log(
+    path: str | os.PathLike[str],
+    tolerances: Tolerances | None = None,
+    exact: bool = False,
+    vehicle: str | os.PathLike[str] | None = None,
+) -> CheckReport:
+    """Re-fly one log and compare; a bad input comes back as a report with `error` set."""
+    tol = tolerances or Tolerances()
+    t0 = time.perf_counter()
+    try:
+        flight = refly(path, vehicle)
+    except AirobotsError as err:
+        return _bad(str(path), exact, tol, str(err))
+    report = compare(flight, tol, exact)
+    return _with_time(report, time.perf_counter() - t0)
+
+
+def _with_time(report: CheckReport, wall_s: float) -> CheckReport:
+    return replace(report, wall_time_s=wall_s)
+
+
+def _size(path: str) -> int:
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
+
+
+def _check_args(args: tuple[str, Tolerances, bool, str | None]) -> CheckReport:
+    return check_log(*args)
+
+
+@dataclass(frozen=True)
+class CheckRun:
+    """Reports of many logs, in the order given."""
+
+    reports: tuple[CheckReport, ...]
+    wall_time_s: float
+    jobs: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        """2 if any input was bad, else 1 if any log diverged, else 0."""
+        codes = [r.exit_code for r in self.reports]
+        if EXIT_BAD_INPUT in codes:
+            return EXIT_BAD_INPUT
+        return EXIT_DIVERGED if EXIT_DIVERGED in codes else EXIT_OK
+
+
+def check_logs(
+    paths: Sequence[str | os.PathLike[str]],
+    tolerances: Tolerances | None = None,
+    exact: bool = False,
+    vehicle: str | os.PathLike[str] | None = None,
+    jobs: int = 1,
+) -> CheckRun:
+    """Check many logs; `jobs` > 1 spreads them over processes (PyBullet is per process)."""
+    tol = tolerances or Tolerances()
+    veh = None if vehicle is None else str(vehicle)
+    args = [(str(p), tol, exact, veh) for p in paths]
+    t0 = time.perf_counter()
+    jobs = max(1, min(jobs, len(args)))
+    if jobs == 1:
+        reports = [_check_args(a) for a in args]
+    else:
+        # longest first (file size stands for flight length), so the workers finish together
+        order = sorted(range(len(args)), key=lambda i: -_size(args[i][0]))
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {i: pool.submit(_check_args, args[i]) for i in order}
+            reports = [futures[i].result() for i in range(len(args))]
+    return CheckRun(tuple(reports), time.perf_counter() - t0, jobs)

@@ -1,0 +1,251 @@
+"""One flight in lockstep, in one process: simulator, ground station and recorder, no sockets.
+
+The loop is the lockstep protocol done by hand: the ground station's kick
+(engine-off EEFORCE and WRENCH) makes the first step; then every period the
+pilot's JOYSTICK and that step's POSE, OMEGA and MSTATE go to the station,
+whose manipulator and vehicle packets make the next step. Every datagram is
+handed to the recorder as the simulator's packet tap would see it (same
+directions, the default ports as addresses), stamped with a fixed epoch plus
+simulation time, so the same inputs write the same log. `tests/golden/`
+is made with it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar, cast
+
+from airobots.codecs import DEFAULT_PORTS, EEForce, Joystick, Packet, PacketType, Wrench, decode
+from airobots.codecs.timestamps import ticks_from_ns
+from airobots.control.gains import Gains, load_gains
+from airobots.control.modes import FlightMode
+from airobots.control.pilot import MissionPilot
+from airobots.control.station import (
+    PilotInput,
+    StationConfig,
+    StationCore,
+    StationStep,
+    Telemetry,
+)
+from airobots.control.sticks import AXIS_CENTRE, rates_from_joystick
+from airobots.errors import ConfigError
+from airobots.flows.flightfiles import META_TOOL_OUTPUT, META_VEHICLE_OUTPUT, attach_sim_options
+from airobots.models.mission import load_mission
+from airobots.models.scene import load_scene
+from airobots.models.vehicle import load_vehicle
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
+from airobots.sim.simulator import SimOptions, Simulator
+from airobots.sim.simulator import Telemetry as SimTelemetry
+
+Address = tuple[str, int]
+EPOCH_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: log times = this + sim time
+SPACING_NS = 1_000  # between datagrams of one instant, so arrival order is unambiguous
+
+GS_ADDR: Address = ("127.0.0.1", 47000)  # the ground station's sending socket
+JOYPAD_ADDR: Address = ("127.0.0.1", 47001)
+_HOST = "127.0.0.1"
+_PORTS = DEFAULT_PORTS
+_TO: dict[PacketType, Address] = {
+    PacketType.JOYSTICK: (_HOST, _PORTS.joystick),
+    PacketType.WRENCH: (_HOST, _PORTS.vehicle),
+    PacketType.CINPUTS: (_HOST, _PORTS.vehicle),
+    PacketType.SIMCTL: (_HOST, _PORTS.vehicle),
+    PacketType.EEFORCE: (_HOST, _PORTS.manipulator),
+    PacketType.MINPUTS: (_HOST, _PORTS.manipulator),
+    PacketType.POSE: (_HOST, _PORTS.telemetry),
+    PacketType.OMEGA: (_HOST, _PORTS.telemetry),
+    PacketType.MSTATE: (_HOST, _PORTS.mstate),
+}
+_FROM_SIM: dict[PacketType, Address] = {
+    PacketType.POSE: (_HOST, _PORTS.vehicle),
+    PacketType.OMEGA: (_HOST, _PORTS.vehicle),
+    PacketType.MSTATE: (_HOST, _PORTS.manipulator),
+}
+
+# the pilot: what the joypad sends this period, given the station's last step
+Pilot = Callable[[StationStep | None, int], Joystick]
+
+
+@dataclass(frozen=True, slots=True)
+class StickEvent:
+    """From `time_s` on (simulated s), hold these buttons and axes (counts, 512 = centre)."""
+
+    time_s: float
+    buttons: int = 0
+    axes: tuple[int, int, int, int] = (AXIS_CENTRE,) * 4
+
+
+def centred_joystick(buttons: int, time_ns: int) -> Joystick:
+    """A JOYSTICK with centred sticks and `buttons`, stamped at `time_ns`."""
+    c = AXIS_CENTRE
+    return Joystick(c, c, c, c, buttons, ticks_from_ns(time_ns, 16))
+
+
+def mission_pilot(land: bool = True) -> Pilot:
+    """The mission pilot's buttons, as a joypad would send them (sticks centred)."""
+    pilot = MissionPilot(land=land)
+
+    def press(last: StationStep | None, time_ns: int) -> Joystick:
+        """The pilot's buttons for this period."""
+        return centred_joystick(pilot.update(last).buttons, time_ns)
+
+    return press
+
+
+def script_pilot(events: Sequence[StickEvent]) -> Pilot:
+    """A joypad played from a timeline of stick events (sorted by time)."""
+    timeline = sorted(events, key=lambda e: e.time_s)
+
+    def play(last: StationStep | None, time_ns: int) -> Joystick:
+        """The latest stick event at `time_ns` (simulated ns)."""
+        current = StickEvent(0.0)
+        for event in timeline:
+            if event.time_s * 1e9 <= time_ns + 1:
+                current = event
+        a, b, c, d = current.axes
+        return Joystick(a, b, c, d, current.buttons, ticks_from_ns(time_ns, 16))
+
+    return play
+
+
+def pilot_input(joy: Joystick, gains: Gains) -> PilotInput:
+    """What the ground station reads off one JOYSTICK (the same for flying and re-flying)."""
+    return PilotInput(joy.buttons, rates_from_joystick(joy, gains.sticks))
+
+
+P = TypeVar("P", bound=Packet)
+
+
+def over_the_wire(packet: P) -> P:
+    """`packet` as its receiver decodes it: fields quantised to the wire's integers."""
+    return cast(P, decode(packet.pack()))
+
+
+def station_telemetry(tel: SimTelemetry) -> Telemetry:
+    """The simulator's step output as the ground station receives it (quantised)."""
+    return Telemetry(over_the_wire(tel.pose), over_the_wire(tel.omega), over_the_wire(tel.mstate))
+
+
+def kick_packets() -> tuple[EEForce, Wrench]:
+    """The ground station's lockstep kick: engine-off manipulator and vehicle packets."""
+    return EEForce(0.0, 0.0, 0.0, 0.0, 0), Wrench(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """What one recorded lockstep flight did."""
+
+    path: Path
+    steps: int
+    sim_time_ns: int
+    final_mode: FlightMode
+    modes_seen: tuple[FlightMode, ...]
+
+
+class _Tap:
+    """Stamps datagrams with epoch + simulation time, in call order."""
+
+    def __init__(self, recorder: FlightRecorder) -> None:
+        self.recorder = recorder
+        self._last_ns = -1
+
+    def __call__(self, direction: str, packet: Packet, sim_time_ns: int) -> None:
+        t = max(EPOCH_NS + sim_time_ns, self._last_ns + SPACING_NS)
+        self._last_ns = t
+        ptype = packet.TYPE
+        if direction == "in":
+            src = JOYPAD_ADDR if ptype == PacketType.JOYSTICK else GS_ADDR
+            dst = _TO[ptype]
+        else:
+            src, dst = _FROM_SIM[ptype], _TO[ptype]
+        self.recorder.record(direction, packet.pack(), src, dst, t)
+
+
+def fly_lockstep(
+    out: str | os.PathLike[str],
+    pilot: Pilot,
+    duration_s: float,
+    *,
+    files: Mapping[str, str | os.PathLike[str] | None] | None = None,
+    station: StationConfig | None = None,
+    record_commands: bool = True,
+    metadata: Mapping[str, str] | None = None,
+    stop_when: Callable[[StationStep], bool] | None = None,
+    sim_options: SimOptions | None = None,
+) -> FlightResult:
+    """Fly `duration_s` simulated seconds (or until `stop_when(step)`) and record it to `out`.
+
+    `files` maps 'vehicle', 'scene', 'mission', 'gains' to TOML paths (None or
+    absent: the default); they are attached to the log. `record_commands`
+    False leaves the vehicle and manipulator packets out of the log, so that
+    only JOYSTICK and the simulator's outputs remain (a log to re-fly through
+    the ground station). `sim_options` (default: the simulator's) are stored in
+    the log as its `sim_options.json` attachment.
+    """
+    if duration_s <= 0:
+        raise ConfigError(f"the flight duration must be > 0 s, got {duration_s}")
+    given = {k: Path(v) for k, v in (files or {}).items() if v is not None}
+    unknown = set(given) - {"vehicle", "scene", "mission", "gains"}
+    if unknown:
+        raise ConfigError(f"unknown flight file role(s): {', '.join(sorted(unknown))}")
+    vehicle = load_vehicle(given.get("vehicle"))
+    scene = load_scene(given.get("scene"))
+    mission = load_mission(given["mission"]) if "mission" in given else None
+    gains = load_gains(given.get("gains"))
+    if station is None:
+        station = StationConfig()
+        if mission is not None:
+            station = StationConfig(
+                takeoff_altitude_m=mission.takeoff_altitude_m,
+                climb_speed_mps=mission.climb_speed_mps,
+                descent_speed_mps=mission.descent_speed_mps,
+            )
+    core = StationCore(vehicle, gains, mission, station)
+    meta = {
+        "software": "airobots",
+        "mode": "lockstep in-process flight",
+        META_VEHICLE_OUTPUT: station.vehicle_output.value,
+        META_TOOL_OUTPUT: station.tool_output.value,
+        "commands_recorded": "true" if record_commands else "false",
+    }
+    meta.update(metadata or {})
+    end_ns = round(duration_s * 1e9)
+    modes: list[FlightMode] = []
+    sim = Simulator(vehicle, scene, sim_options)
+    # the simulator first: a simulator that cannot start leaves no log behind
+    try:
+        recorder = FlightRecorder(
+            out, RecorderConfig(), metadata=meta, attachments=list(given.values())
+        )
+    except BaseException:
+        sim.close()
+        raise
+    with recorder, sim:
+        attach_sim_options(recorder, sim.options)
+        tap = _Tap(recorder)
+        ee, wrench = kick_packets()
+        last: StationStep | None = None
+        tool_packet: Packet = ee
+        vehicle_packet: Packet = wrench
+        while True:
+            if record_commands:
+                tap("in", tool_packet, sim.time_ns)
+                tap("in", vehicle_packet, sim.time_ns)
+            # each side acts on what crossed the wire: the quantised packet
+            sim.apply(over_the_wire(tool_packet))
+            tel = sim.step(over_the_wire(vehicle_packet))
+            joy = pilot(last, sim.time_ns)
+            tap("in", joy, sim.time_ns)
+            for packet in (tel.pose, tel.omega, tel.mstate):
+                tap("out", packet, sim.time_ns)
+            last = core.step(station_telemetry(tel), pilot_input(over_the_wire(joy), gains))
+            if not modes or modes[-1] is not last.mode:
+                modes.append(last.mode)
+            if sim.time_ns >= end_ns or (stop_when is not None and stop_when(last)):
+                break
+            tool_packet, vehicle_packet = last.tool_packet, last.vehicle_packet
+        result = FlightResult(Path(out), sim.steps, sim.time_ns, last.mode, tuple(modes))
+    return result

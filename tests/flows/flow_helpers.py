@@ -1,0 +1,83 @@
+"""Helpers of the flows tests: copy a log with edits, free UDP ports."""
+
+from __future__ import annotations
+
+import random
+import socket
+from collections.abc import Callable
+from pathlib import Path
+
+from airobots.codecs import DEFAULT_PORTS
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
+from airobots.recorder.reader import Datagram, open_log
+
+GOLDEN = Path(__file__).resolve().parents[1] / "golden"
+
+# an edit returns the datagrams to write in place of one (none: drop it)
+Edit = Callable[[int, Datagram], list[Datagram]]
+
+
+def keep(index: int, dg: Datagram) -> list[Datagram]:
+    """The identity edit."""
+    return [dg]
+
+
+def copy_log(
+    src: Path,
+    dst: Path,
+    edit: Edit = keep,
+    attachments: bool = True,
+    reorder: Callable[[list[Datagram]], list[Datagram]] | None = None,
+    metadata: dict[str, str] | None = None,
+    replace_files: dict[str, bytes] | None = None,
+) -> Path:
+    """Write `src`'s datagrams (edited, optionally reordered) and files into a new log `dst`."""
+    tmp = dst.parent / f"{dst.stem}_files"
+    tmp.mkdir(exist_ok=True)
+    with open_log(src) as log:
+        meta = dict(log.metadata.get("airobots", {})) | dict(metadata or {})
+        dgs = list(log.datagrams())
+        files = []
+        if attachments:
+            for att in log.attachments.values():
+                p = tmp / att.name
+                p.write_bytes((replace_files or {}).get(att.name, att.data))
+                files.append(p)
+    out: list[Datagram] = []
+    for i, dg in enumerate(dgs):
+        out.extend(edit(i, dg))
+    if reorder is not None:
+        out = reorder(out)
+    with FlightRecorder(
+        dst, RecorderConfig(decoded=False), metadata=meta, attachments=files
+    ) as rec:
+        for dg in out:
+            rec.record(dg.direction, dg.data, dg.src, dg.dst, dg.receive_time_ns)
+    return dst
+
+
+def free_offset() -> int:
+    """A port offset whose PROTOCOL.md ports are all free on 127.0.0.1 (UDP)."""
+    for _ in range(500):
+        offset = random.randrange(20000, 50000, 50)
+        ports = DEFAULT_PORTS.with_offset(offset)
+        socks = []
+        try:
+            for port in (
+                ports.joystick,
+                ports.vehicle,
+                ports.manipulator,
+                ports.telemetry,
+                ports.mstate,
+                ports.waypoints,
+            ):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return offset
+    raise RuntimeError("no free port offset found")

@@ -1,0 +1,116 @@
+"""The golden logs of tests/golden/: each re-flies bit for bit, and a changed vehicle shows."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from airobots.flows.check import check_log
+from airobots.flows.diff import diff_logs
+from airobots.recorder.reader import open_log
+from airobots.testing import assert_refly
+from airobots_cli.main import cli
+
+GOLDEN = Path(__file__).resolve().parent / "golden"
+NAMES = ("hover", "waypoints", "contact", "cinputs", "joystick")
+
+
+def _make_golden():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("make_golden", GOLDEN / "make_golden.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_golden_set_is_complete() -> None:
+    assert sorted(p.stem for p in GOLDEN.glob("*.mcap")) == sorted(NAMES)
+    assert tuple(_make_golden().GOLDEN_LOGS) == NAMES
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_golden_log_passes_check_exact(name: str) -> None:
+    report = check_log(GOLDEN / f"{name}.mcap", exact=True)
+    stale = "if the simulator or ground station changed on purpose, run tests/golden/make_golden.py"
+    assert report.exit_code == 0, "\n".join([stale, *report.lines()])
+    assert report.warnings == ()  # vehicle and scene came from the log itself
+    for ch in report.channels:
+        assert ch.compared > 400 and ch.missing == 0 and ch.identical == ch.compared
+
+
+def test_golden_logs_hold_what_they_claim() -> None:
+    with open_log(GOLDEN / "contact.mcap") as log:
+        force = log.packets("MSTATE").records["fx_n"]
+        assert force.max() > 1.0  # the end-effector pressed on the wall
+    with open_log(GOLDEN / "cinputs.mcap") as log:
+        assert log.raw_topics(["CINPUTS", "MINPUTS"], "in") == [
+            "/raw/in/CINPUTS",
+            "/raw/in/MINPUTS",
+        ]
+    with open_log(GOLDEN / "joystick.mcap") as log:
+        assert log.raw_topics(direction="in") == ["/raw/in/JOYSTICK"]
+    assert check_log(GOLDEN / "joystick.mcap").route == "joystick"
+
+
+def _heavier_vehicle(tmp_path: Path, log_name: str, factor: float) -> Path:
+    with open_log(GOLDEN / log_name) as log:
+        mass = tomllib.loads(log.attachments["dfmav.toml"].data.decode())["body"]["mass_kg"]
+    path = tmp_path / "heavy.toml"
+    path.write_text(f"[body]\nmass_kg = {mass * factor!r}\n", encoding="utf-8")
+    return path
+
+
+def test_five_percent_more_mass_fails_and_names_the_first_divergence(tmp_path: Path) -> None:
+    heavy = _heavier_vehicle(tmp_path, "hover.mcap", 1.05)
+    result = CliRunner().invoke(cli, ["check", str(GOLDEN / "hover.mcap"), "--vehicle", str(heavy)])
+    assert result.exit_code == 1, result.output
+    line = next(x for x in result.output.splitlines() if "first divergence" in x)
+    # the take-off is the first time the thrust has to carry the weight
+    channel, time_s = line.split("first divergence: ")[1].split(" at ")[:2]
+    assert channel in ("POSE", "OMEGA", "MSTATE")
+    assert 0.0 < float(time_s.split(" s")[0]) < 6.0
+    assert "vehicle from " + str(heavy) in result.output
+    # and the same file with the log's own mass passes
+    same = _heavier_vehicle(tmp_path, "hover.mcap", 1.0)
+    assert assert_refly(GOLDEN / "hover.mcap", exact=True, vehicle=same).ok
+
+
+def test_jobs_two_gives_the_same_verdicts_as_one(tmp_path: Path) -> None:
+    heavy = _heavier_vehicle(tmp_path, "hover.mcap", 1.05)
+    logs = [str(GOLDEN / f"{n}.mcap") for n in ("hover", "cinputs", "joystick")]
+    verdicts = {}
+    for jobs in ("1", "2"):
+        r = CliRunner().invoke(
+            cli, ["check", *logs, "--vehicle", str(heavy), "--json", "--jobs", jobs]
+        )
+        assert r.exit_code == 1, r.output
+        payload = json.loads(r.output)
+        assert payload["jobs"] == int(jobs)
+        verdicts[jobs] = [
+            (Path(x["path"]).name, x["exit_code"], x["first_divergence"])
+            for x in payload["reports"]
+        ]
+    assert verdicts["1"] == verdicts["2"]
+    assert [v[1] for v in verdicts["1"]] == [1, 1, 1]
+
+
+def test_diff_of_a_golden_log_with_itself_is_empty() -> None:
+    report = diff_logs(GOLDEN / "contact.mcap", GOLDEN / "contact.mcap")
+    assert report.identical
+    assert {"out/POSE", "out/MSTATE", "in/WRENCH", "in/EEFORCE"} <= {
+        c.channel for c in report.channels
+    }
+
+
+@pytest.mark.slow
+def test_make_golden_regenerates_the_committed_log(tmp_path: Path) -> None:
+    """The committed hover log is what make_golden.py writes today, datagram for datagram."""
+    _make_golden().make("hover", tmp_path)
+    report = diff_logs(GOLDEN / "hover.mcap", tmp_path / "hover.mcap")
+    stale = "the flight changed: if meant, run tests/golden/make_golden.py and commit the logs"
+    assert report.identical, "\n".join([stale, *report.lines()])

@@ -34,8 +34,9 @@ def fly_demo(
     from airobots.control.pilot import MissionPilot
     from airobots.control.udp import GroundStation, GroundStationOptions, free_port_offset
     from airobots.errors import ControlError
+    from airobots.flows.flightfiles import attach_sim_options
     from airobots.models.mission import DEFAULT_MISSION_PATH
-    from airobots.models.scene import load_scene
+    from airobots.models.scene import load_scene, scene_to_toml
     from airobots.models.trajectory import PLAN_ATTACHMENT
     from airobots.models.vehicle import vehicle_to_toml
     from airobots.sim.server import ServerOptions, SimServer
@@ -63,9 +64,12 @@ def fly_demo(
                     DEFAULT_MISSION_PATH,
                     DEFAULT_GAINS_PATH,
                     ("vehicle.toml", vehicle_to_toml(core.vehicle).encode()),
+                    ("scene.toml", scene_to_toml(scene).encode()),
                 ],
             )
     sim = Simulator(core.vehicle, scene, SimOptions(gui=gui))
+    if recorder is not None:  # so that `airobots check` steps the re-flight alike
+        attach_sim_options(recorder, sim.options)
     server = SimServer(
         sim,
         ServerOptions(ports=ports, lockstep=not realtime, duration_ns=None),

@@ -44,8 +44,10 @@ def decode(hex_packets: tuple[str, ...], file_path: Path | None, as_json: bool) 
     """Decode datagrams given as hex; exit 1 if any was rejected."""
     inputs = list(hex_packets)
     if file_path is not None:
-        if not file_path.is_file():
+        if not file_path.exists():
             fail(f"no such file: {file_path}", 2)
+        if not file_path.is_file():
+            fail(f"not a file: {file_path}", 2)
         try:
             text = file_path.read_text()
         except UnicodeDecodeError:

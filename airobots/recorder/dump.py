@@ -9,7 +9,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from airobots.codecs import decode
+from airobots.codecs import PacketType, decode
 from airobots.codecs.text import format_packet, packet_to_json
 from airobots.errors import LogError, PacketError
 from airobots.recorder import layout
@@ -44,6 +44,12 @@ class DumpFilter:
     def __post_init__(self) -> None:
         if self.direction is not None and self.direction not in layout.DIRECTIONS:
             raise LogError(f"direction must be 'in' or 'out', got {self.direction!r}")
+        known = {t.name for t in PacketType} | {layout.UNKNOWN_TYPE}
+        for name in self.types or ():
+            if name not in known:
+                raise LogError(
+                    f"unknown packet type {name!r}; expected one of {', '.join(sorted(known))}"
+                )
 
 
 def select(log: FlightLog, flt: DumpFilter) -> Iterator[Datagram]:

@@ -63,6 +63,8 @@ def test_decode_file_json_and_rejections(tmp_path: Path) -> None:
     assert [r.get("reason") for r in rows[1:]] == ["short", "not_hex"]
     missing = run("decode", "--file", str(tmp_path / "nope.txt"))
     assert missing.returncode == 2 and "no such file" in missing.stderr
+    folder = run("decode", "--file", str(tmp_path))
+    assert folder.returncode == 2 and "not a file" in folder.stderr
 
 
 @pytest.mark.slow

@@ -205,3 +205,10 @@ def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
         cli, ["record", "-o", str(tmp_path / "x.mcap"), "--listen", "1", "--relay", "2:h:3", "4"]
     )
     assert both.exit_code != 0 and "repeat the option" in both.output
+
+
+def test_dump_unknown_type_is_one_error_line(log_path):
+    result = CliRunner().invoke(cli, ["dump", str(log_path), "--type", "WRENCH,NOPE"])
+    assert result.exit_code == 1
+    assert "unknown packet type 'NOPE'" in result.output
+    assert "Traceback" not in result.output

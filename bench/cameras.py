@@ -141,27 +141,13 @@ def jitter(arrivals_ns: list[int]) -> dict[str, float]:
     }
 
 
-def free_offset() -> int:
-    """A port offset whose image and telemetry ports are free."""
-    from airobots.codecs import DEFAULT_PORTS
-
-    for offset in range(3000, 30000, 100):
-        ports = DEFAULT_PORTS.with_offset(offset)
-        try:
-            for port in (ports.vehicle, ports.manipulator, ports.telemetry, ports.image):
-                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                    s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        return offset
-    raise RuntimeError("no free ports")
-
-
 def one(run: Run, seconds: float, opts_kw: dict[str, Any]) -> None:
     from airobots.codecs import DEFAULT_PORTS, Pose, decode
 
     ctx = mp.get_context("spawn")
-    offset = free_offset()
+    from airobots.net import free_port_offset
+
+    offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     pose_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     pose_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)

@@ -18,7 +18,6 @@ import argparse
 import itertools
 import math
 import os
-import random
 import socket
 import statistics
 import struct
@@ -30,6 +29,7 @@ from dataclasses import replace
 from airobots.codecs import DEFAULT_PORTS, PacketType, Ports, Pose, Wrench, decode, peek_type
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
+from airobots.net import free_port_offset
 from airobots.sim import SimOptions, Simulator
 
 G = 9.81
@@ -75,26 +75,6 @@ class Hover:
         thrust = self.mass_kg * (G + 4.0 * (pose.z_m + 1.0) + 3.0 * vz) / max(0.5, tilt)
         fz = -max(0.0, min(30.0, thrust))
         return Wrench(0.0, 0.0, fz, tau_x, tau_y, tau_z, 0, ts % (1 << 32))
-
-
-def free_offset() -> int:
-    """A port offset whose PROTOCOL.md ports are free."""
-    for _ in range(200):
-        offset = random.randrange(20000, 50000, 50)
-        p = DEFAULT_PORTS.with_offset(offset)
-        socks = []
-        try:
-            for port in (p.vehicle, p.manipulator, p.telemetry, p.mstate, p.waypoints):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-        return offset
-    raise RuntimeError("no free ports")
 
 
 def start_sim(offset: int, extra: list[str]) -> subprocess.Popen[bytes]:
@@ -179,7 +159,7 @@ def kernel_arrival_s(sock: socket.socket) -> tuple[bytes, float | None]:
 
 def _lockstep_once(steps: int, physics_hz: int) -> tuple[float, list[float], float, float]:
     """One lockstep run: (speed x real time, latencies s, final hover z m, median step s)."""
-    offset = free_offset()
+    offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     rx = telemetry_socket(ports)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -256,7 +236,7 @@ def _jitter_line(label: str, stamps: list[float]) -> str:
 
 def bench_realtime(seconds: float, physics_hz: int) -> None:
     """POSE period jitter |dt - 10 ms| of `airobots sim` in real time with a hover client."""
-    offset = free_offset()
+    offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     rx = telemetry_socket(ports)
     rx.telemetry.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)

@@ -98,33 +98,6 @@ class GroundStationStats:
         }
 
 
-def free_port_offset(start: int = 1000, stop: int = 50000, step: int = 100) -> int:
-    """An offset at which every PROTOCOL.md port is free on 127.0.0.1 now (tests, demo).
-
-    Tries offsets from a pseudo-random start so parallel runs rarely collide.
-    """
-    import random
-
-    span = (stop - start) // step
-    first = random.randrange(span)
-    for i in range(span):
-        offset = start + ((first + i) % span) * step
-        ports = DEFAULT_PORTS.with_offset(offset)
-        held: list[socket.socket] = []
-        try:
-            for name in ("joystick", "vehicle", "manipulator", "telemetry", "mstate", "waypoints"):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                held.append(sock)
-                sock.bind((DEFAULT_HOST, getattr(ports, name)))
-        except OSError:
-            continue
-        finally:
-            for sock in held:
-                sock.close()
-        return offset
-    raise ControlError(f"no free port offset in {start}..{stop}")
-
-
 class GroundStation:
     """Sockets, the control loop on telemetry, and the counters."""
 

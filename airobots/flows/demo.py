@@ -32,13 +32,14 @@ def fly_demo(
     """
     from airobots.control.flight_log import FlightTrace, planned_path_csv
     from airobots.control.pilot import MissionPilot
-    from airobots.control.udp import GroundStation, GroundStationOptions, free_port_offset
+    from airobots.control.udp import GroundStation, GroundStationOptions
     from airobots.errors import ControlError
     from airobots.flows.flightfiles import attach_sim_options
     from airobots.models.mission import DEFAULT_MISSION_PATH
     from airobots.models.scene import load_scene, scene_to_toml
     from airobots.models.trajectory import PLAN_ATTACHMENT
     from airobots.models.vehicle import vehicle_to_toml
+    from airobots.net import free_port_offset
     from airobots.sim.server import ServerOptions, SimServer
     from airobots.sim.simulator import SimOptions, Simulator
 

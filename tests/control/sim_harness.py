@@ -18,10 +18,11 @@ from airobots.control.station import (
     ToolOutput,
     VehicleOutput,
 )
-from airobots.control.udp import GroundStation, GroundStationOptions, free_port_offset
+from airobots.control.udp import GroundStation, GroundStationOptions
 from airobots.models.mission import Mission, load_mission
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
+from airobots.net import free_port_offset
 from airobots.sim.server import ServerOptions, SimServer
 from airobots.sim.simulator import Simulator
 

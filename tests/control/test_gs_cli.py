@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from airobots.control.udp import free_port_offset
+from airobots.net import free_port_offset
 
 pytestmark = pytest.mark.slow
 

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import random
-import socket
 from collections.abc import Callable
 from pathlib import Path
 
-from airobots.codecs import DEFAULT_PORTS
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.reader import Datagram, open_log
 
@@ -54,30 +51,3 @@ def copy_log(
         for dg in out:
             rec.record(dg.direction, dg.data, dg.src, dg.dst, dg.receive_time_ns)
     return dst
-
-
-def free_offset() -> int:
-    """A port offset whose PROTOCOL.md ports are all free on 127.0.0.1 (UDP)."""
-    for _ in range(500):
-        offset = random.randrange(20000, 50000, 50)
-        ports = DEFAULT_PORTS.with_offset(offset)
-        socks = []
-        try:
-            for port in (
-                ports.joystick,
-                ports.vehicle,
-                ports.manipulator,
-                ports.telemetry,
-                ports.mstate,
-                ports.waypoints,
-            ):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-        return offset
-    raise RuntimeError("no free port offset found")

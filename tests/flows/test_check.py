@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from flow_helpers import GOLDEN, copy_log, free_offset
+from flow_helpers import GOLDEN, copy_log
 
 from airobots.codecs import DEFAULT_PORTS, Pose, decode
 from airobots.control.gains import load_gains
@@ -18,6 +18,7 @@ from airobots.control.udp import GroundStation, GroundStationOptions
 from airobots.flows.check import EXIT_BAD_INPUT, check_log
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
+from airobots.net import free_port_offset
 from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.reader import Datagram
 from airobots.sim import ServerOptions, SimServer, Simulator
@@ -164,7 +165,7 @@ def test_a_bad_vehicle_file_is_bad_input(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_a_lockstep_flight_recorded_over_udp_re_flies_exactly(tmp_path: Path) -> None:
     """The real pipeline: SimServer and GroundStation on sockets, the recorder on the sim's tap."""
-    ports = DEFAULT_PORTS.with_offset(free_offset())
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
     vehicle, scene = load_vehicle(), load_scene()
     path = tmp_path / "udp.mcap"
     recorder = FlightRecorder(path)

@@ -9,9 +9,9 @@ from importlib import resources
 from pathlib import Path
 
 import pytest
-from flow_helpers import free_offset
 
 from airobots.codecs import DEFAULT_PORTS, EEForce, Wrench
+from airobots.net import free_port_offset
 
 AIROBOTS = str(Path(sys.executable).parent / "airobots")
 STEPS = 80
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow
 
 def _fly(tmp: Path) -> Path:
     """80 lockstep steps of a 2 kg vehicle (not the default 1.8 kg) recorded by the simulator."""
-    offset = free_offset()
+    offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     vehicle = tmp / "two_kg.toml"
     vehicle.write_text("[body]\nmass_kg = 2.0\n", encoding="utf-8")

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from flow_helpers import copy_log, free_offset
+from flow_helpers import copy_log
 
 from airobots.codecs import (
     DEFAULT_PORTS,
@@ -27,6 +27,7 @@ from airobots.control.udp import GroundStation, GroundStationOptions
 from airobots.flows.check import check_log
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
+from airobots.net import free_port_offset
 from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.reader import Datagram
 from airobots.recorder.sim_recording import sim_log
@@ -76,7 +77,7 @@ class _Client:
 
 
 def test_simctl_pause_step_reset_and_reset_buttons_re_fly(tmp_path: Path) -> None:
-    ports = DEFAULT_PORTS.with_offset(free_offset())
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
     vehicle = load_vehicle()
     lift = -1.1 * vehicle.hover_thrust_n
     path = tmp_path / "simctl.mcap"
@@ -132,7 +133,7 @@ def _wrench_first(dgs: list[Datagram]) -> list[Datagram]:
 
 def test_a_real_time_flight_re_flies_exactly(tmp_path: Path) -> None:
     """In real time commands land between steps; the re-fly steps on the recorded timestamps."""
-    ports = DEFAULT_PORTS.with_offset(free_offset())
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
     vehicle, scene = load_vehicle(), load_scene()
     path = tmp_path / "realtime.mcap"
     rec = _Recording(path)
@@ -164,7 +165,7 @@ def test_a_real_time_flight_re_flies_exactly(tmp_path: Path) -> None:
 
 def test_a_real_time_watchdog_trip_re_flies(tmp_path: Path) -> None:
     """The pilot goes quiet for 0.7 s: the simulator's watchdog stops the engine, and says so."""
-    ports = DEFAULT_PORTS.with_offset(free_offset())
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
     vehicle = load_vehicle()
     path = tmp_path / "watchdog.mcap"
     rec = _Recording(path)

@@ -12,23 +12,17 @@ import pytest
 
 from airobots.codecs import Wrench
 from airobots.codecs.ports import DEFAULT_PORTS
+from airobots.net import free_port_offset
 from airobots.recorder.reader import open_log
 
 STEPS = 30  # 0.3 s: six stereo frames at 20 Hz, three operator frames at 10 Hz
-
-
-def _free_offset() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    return min(port, 60000) - DEFAULT_PORTS.vehicle if port > 20000 else 2000
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("render_in", ["inline", "process"])
 def test_camera_frames_recorded(tmp_path: Path, render_in: str) -> None:
     log_path = tmp_path / "cams.mcap"
-    offset = _free_offset()
+    offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     sim = subprocess.Popen(
         [sys.executable, "-m", "airobots_cli", "sim", "--lockstep", "--cameras",

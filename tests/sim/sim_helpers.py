@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import random
 import socket
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -24,40 +23,13 @@ from airobots.codecs import (
 )
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
+from airobots.net import free_port_offset
 from airobots.sim import ServerOptions, SimOptions, SimServer, Simulator
 
 # the bare vehicle (no manipulator) is the single rigid body of the closed forms
 BARE = {"manipulator": False}
 NO_GRAVITY = {"gravity_m_s2": 0.0}
 G = 9.81
-
-
-def free_offset() -> int:
-    """A port offset whose seven PROTOCOL.md ports are all free on 127.0.0.1 (UDP)."""
-    for _ in range(500):
-        offset = random.randrange(20000, 50000, 50)
-        ports = DEFAULT_PORTS.with_offset(offset)
-        socks = []
-        try:
-            for port in (
-                ports.joystick,
-                ports.vehicle,
-                ports.manipulator,
-                ports.telemetry,
-                ports.mstate,
-                ports.waypoints,
-                ports.image,
-            ):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-        return offset
-    raise RuntimeError("no free port offset found")
 
 
 @dataclass
@@ -183,7 +155,7 @@ def lockstep(
 ) -> Iterator[tuple[Simulator, SimServer, Client]]:
     """A lockstep SimServer in a thread on free ports, and a client bound to its telemetry ports."""
     sim = make_sim(vehicle, scene, **sim_options)
-    ports = DEFAULT_PORTS.with_offset(free_offset())
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
     opts = ServerOptions(**{"ports": ports, "lockstep": True, **dict(server_options or {})})
     server = SimServer(sim, opts, log=log)
     client = Client(ports, expect_mstate=sim.has_manipulator)

@@ -13,10 +13,11 @@ import cv2
 import numpy as np
 import pytest
 from numpy.typing import NDArray
-from sim_helpers import free_offset, lockstep, wrench
+from sim_helpers import lockstep, wrench
 from test_cameras import wall_rectangle_px
 
 from airobots.codecs import DEFAULT_PORTS, Button, Frame
+from airobots.net import free_port_offset
 from airobots.sim import ServerOptions, SimServer
 from airobots.sim.cameras import CameraId, CameraRig
 from airobots.sim.render_receiver import ImageReceiver
@@ -103,7 +104,7 @@ def test_lockstep_frames_over_udp_show_the_wall_and_follow_the_buttons(render_in
 
 @pytest.mark.slow
 def test_real_time_rendering_off_the_control_path_and_airobots_view(tmp_path: Path) -> None:
-    offset = free_offset()
+    offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     view = subprocess.Popen(
         [

@@ -10,10 +10,11 @@ import time
 from pathlib import Path
 
 from click.testing import CliRunner
-from sim_helpers import Client, free_offset, wrench
+from sim_helpers import Client, wrench
 
 from airobots.codecs import DEFAULT_PORTS
 from airobots.models.vehicle import load_vehicle
+from airobots.net import free_port_offset
 from airobots_cli.main import cli
 
 AIROBOTS = [sys.executable, "-m", "airobots_cli"]
@@ -41,7 +42,7 @@ def test_unknown_vehicle_key_is_one_error_line(tmp_path: Path) -> None:
 
 
 def test_lockstep_subprocess_runs_for_its_duration_and_writes_stats(tmp_path: Path) -> None:
-    offset = free_offset()
+    offset = free_port_offset()
     stats_file = tmp_path / "stats.json"
     proc = subprocess.Popen(
         [
@@ -91,7 +92,7 @@ def test_lockstep_subprocess_runs_for_its_duration_and_writes_stats(tmp_path: Pa
 
 
 def test_sigterm_stops_the_real_time_simulator_cleanly(tmp_path: Path) -> None:
-    offset = free_offset()
+    offset = free_port_offset()
     proc = subprocess.Popen(
         [*AIROBOTS, "sim", "--port-offset", str(offset), "--stats-json", str(tmp_path / "s.json")],
         stderr=subprocess.PIPE,

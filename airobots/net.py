@@ -12,12 +12,18 @@ from airobots.errors import AirobotsError
 RECV_BUFFER_BYTES = 4 * 1024 * 1024  # room for camera bursts at 20 Hz
 
 
-def bind_udp(port: int, host: str = DEFAULT_HOST, *, blocking: bool = False) -> socket.socket:
+def bind_udp(
+    port: int,
+    host: str = DEFAULT_HOST,
+    *,
+    blocking: bool = False,
+    rcvbuf_bytes: int = RECV_BUFFER_BYTES,
+) -> socket.socket:
     """A UDP socket bound to host:port (port 0 picks a free one), large receive buffer."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     sock = socket.socket(family, socket.SOCK_DGRAM)
     try:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
         sock.bind((host, port))
     except OSError:
         sock.close()

@@ -48,6 +48,7 @@ from airobots.control.pilot import MissionPilot
 from airobots.control.station import PilotInput, StationCore, StationStep, Telemetry
 from airobots.control.sticks import CENTRED, rates_from_joystick
 from airobots.errors import ControlError, PacketError
+from airobots.net import bind_udp
 
 Address = tuple[str, int]
 StepHook = Callable[[StationStep, Telemetry], None]
@@ -139,17 +140,12 @@ class GroundStation:
         self._lockstep_joystick = False  # lockstep: the last JOYSTICK holds however old
 
     def _bind(self, port: int, name: str) -> socket.socket:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, SOCKET_BUFFER_BYTES)
-            sock.bind((self.options.listen_host, port))
+            return bind_udp(port, self.options.listen_host, rcvbuf_bytes=SOCKET_BUFFER_BYTES)
         except OSError as err:
-            sock.close()
             raise ControlError(
                 f"cannot listen for {name} on {self.options.listen_host}:{port}: {err.strerror}"
             ) from err
-        sock.setblocking(False)
-        return sock
 
     def close(self) -> None:
         """Close every socket."""

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_HOST, Packet, PacketType, Ports, RejectCounter, decode
 from airobots.errors import PacketError, SimError
+from airobots.net import bind_udp
 
 Address = tuple[str, int]
 PacketTap = Callable[[str, bytes, Address, Address, int], None]
@@ -82,18 +83,13 @@ class SimEndpoints:
         self.waypoints_dst: Address = (self.gs_host, ports.waypoints)
 
     def _bind(self, port: int, name: str) -> socket.socket:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, SOCKET_BUFFER_BYTES)
-            sock.bind((self.listen_host, port))
+            return bind_udp(port, self.listen_host, rcvbuf_bytes=SOCKET_BUFFER_BYTES)
         except OSError as err:
-            sock.close()
             raise SimError(
                 f"cannot listen on {self.listen_host}:{port} ({name} channel): "
                 f"{err.strerror or err}"
             ) from err
-        sock.setblocking(False)
-        return sock
 
     @property
     def sockets(self) -> tuple[socket.socket, socket.socket]:

@@ -7,6 +7,7 @@ import selectors
 import signal
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -138,22 +139,29 @@ def send(
 ) -> None:
     """Send crafted packets to HOST:PORT, to poke a running simulator or ground station."""
     host, port = parse_host_port(target)
+    fixed = _timestamp_ticks(timestamp_s)
     try:
         cls = packet_class(type_name)
-        build_packet(type_name, list(assignments), 0)  # validate before opening a socket
+        # parsed once, before a socket opens; each send only restamps it
+        template = build_packet(type_name, list(assignments), fixed)
     except PacketError as err:
         fail(str(err), 2)
+    timestamp_given = fixed is not None or any(
+        a.partition("=")[0].strip().lower() == "timestamp" for a in assignments
+    )
     sock = send_socket(host)
     period_ns = int(1e9 / rate_hz)
     start_ns = time.monotonic_ns()
-    fixed = _timestamp_ticks(timestamp_s)
     try:
         for i in range(count):
             deadline = start_ns + i * period_ns
             while (now := time.monotonic_ns()) < deadline:
                 time.sleep(min(0.002, (deadline - now) / 1e9))
-            ticks = fixed if fixed is not None else ticks_from_ns(now - start_ns, cls.WIDTH)
-            packet = build_packet(type_name, list(assignments), ticks)
+            packet = (
+                template
+                if timestamp_given
+                else replace(template, timestamp=ticks_from_ns(now - start_ns, cls.WIDTH))  # type: ignore[type-var]
+            )
             sock.sendto(packet.pack(), (host, port))
             if not quiet:
                 click.echo(format_packet(packet))

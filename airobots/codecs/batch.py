@@ -131,18 +131,18 @@ def decode_rows(
     # then written back as int64 over the same 8-byte slots.
     offsets = np.array([spec.offset for spec in cls.WIRE], dtype=np.float64)
     divisors = np.array([spec.per_unit or 1 for spec in cls.WIRE], dtype=np.float64)
+    # the same words read unsigned: 32-bit counts and timestamps use the whole uint32
+    unsigned = fields_.view(np.uint32) if cls.WIDTH == 32 else fields_
     values = fields_.astype(np.float64)
-    if cls.WIDTH == 32:
-        as_unsigned = fields_.view(np.uint32)
-        for j, spec in enumerate(cls.WIRE):
-            if spec.lo >= 0:
-                values[:, j] = as_unsigned[:, j]
+    for j, spec in enumerate(cls.WIRE):
+        if cls.WIDTH == 32 and spec.lo >= 0:
+            values[:, j] = unsigned[:, j]
     values -= offsets
     values /= divisors
     as_int = values.view(np.int64)
     for j, spec in enumerate(cls.WIRE):
         if not spec.per_unit:
-            as_int[:, j] = as_unsigned[:, j] if cls.WIDTH == 32 else fields_[:, j]
+            as_int[:, j] = unsigned[:, j]
     records = values.view(record_dtype(ptype)).reshape(-1)
     return Batch(records, positions[good], rejected)
 

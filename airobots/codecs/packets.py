@@ -128,8 +128,7 @@ class FixedPacket(Packet):
     _CHECKS: ClassVar[tuple[tuple[int, WireField], ...]]
 
     def raw(self) -> tuple[int, ...]:
-        values = type(self)._to_wire(self)
-        return values
+        return type(self)._to_wire(self)
 
     @classmethod
     def from_raw(cls, *values: int) -> Self:
@@ -181,20 +180,14 @@ def _bind(width: int, wire: tuple[WireField, ...]) -> Callable[[type], type]:
     """Class decorator: compile the struct and the converters of a FixedPacket."""
 
     def decorate(cls: type) -> type:
-        code = "H" if width == 16 else None
         names = [f.name for f in fields(cls)]
         if names != [spec.name for spec in wire]:
             raise TypeError(f"{cls.__name__}: dataclass fields {names} differ from wire fields")
-        signed = "i" if width == 32 else "H"
-        field_codes = []
-        for spec in wire:
-            if width == 16:
-                field_codes.append("H")
-            else:
-                field_codes.append(signed if spec.lo < 0 else "I")
-        head_fmt = "<" + ("HH" if width == 16 else "II") + "".join(field_codes)
-        crc_code = code if code else "I"
-        full = struct.Struct(head_fmt + crc_code)
+        # 16-bit packets are all unsigned; 32-bit physical fields are int32
+        word = "H" if width == 16 else "I"
+        field_codes = [word if width == 16 or spec.lo >= 0 else "i" for spec in wire]
+        head_fmt = "<" + word * 2 + "".join(field_codes)
+        full = struct.Struct(head_fmt + word)
         head = struct.Struct(head_fmt)
         # Generated converters: one tuple index and one multiply per field,
         # much faster than a generic loop over field specs.

@@ -81,7 +81,7 @@ def packet_to_json(packet: Packet) -> dict[str, Any]:
 
 def _canonical(cls: type[Packet], key: str) -> str:
     names = [spec.name for spec in cls.WIRE]
-    if isinstance(cls, type) and issubclass(cls, ImageFragment):
+    if cls is ImageFragment:
         names.append("payload")
     if cls is Waypoints:
         names = ["wp", "timestamp"]
@@ -121,9 +121,8 @@ def build_packet(
     """
     cls = packet_class(type_name)
     pairs: list[tuple[str, str]] = []
-    items = assignments.items() if isinstance(assignments, dict) else None
-    if items is not None:
-        pairs = [(k, v) for k, v in items]
+    if isinstance(assignments, dict):
+        pairs = list(assignments.items())
     else:
         for text in assignments:
             key, sep, value = text.partition("=")
@@ -147,9 +146,8 @@ def build_packet(
                 raise PacketError("out_of_range", f"payload needs hex, got {text!r}") from None
         else:
             values[name] = _number(text, name)
-    width_bits = cls.WIDTH
     if timestamp_ticks is not None and "timestamp" not in values:
-        values["timestamp"] = timestamp_ticks % (1 << width_bits)
+        values["timestamp"] = timestamp_ticks % (1 << cls.WIDTH)
     ts = int(values.pop("timestamp", 0))
     if cls is Waypoints:
         packet: Packet = Waypoints(tuple(waypoints), ts)

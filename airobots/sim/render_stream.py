@@ -85,6 +85,7 @@ class FrameSender:
         self.sock = send_socket(host)
         # a recorder sees every fragment sent, like the simulator's packet tap
         self.tap = tap
+        self._src: tuple[str, int] | None = None
         self._seq: Counter[int] = Counter()
         self.frames_sent: Counter[int] = Counter()
         self.send_errors = 0
@@ -97,13 +98,16 @@ class FrameSender:
         data = np.ascontiguousarray(frame.rgba).tobytes()
         stamp = ticks_from_ns(frame.time_ns, 32)
         for fragment in fragment_frame(cam, seq, frame.width_px, frame.height_px, data, stamp):
+            datagram = fragment.pack()
             try:
-                datagram = fragment.pack()
-                if self.tap is not None:
-                    self.tap("out", datagram, self.sock.getsockname()[:2], self.dst, wall_time_ns())
                 self.sock.sendto(datagram, self.dst)
             except (ConnectionRefusedError, BlockingIOError):
                 self.send_errors += 1
+                continue
+            if self.tap is not None:
+                if self._src is None:  # bound by the first send
+                    self._src = self.sock.getsockname()[:2]
+                self.tap("out", datagram, self._src, self.dst, wall_time_ns())
         self.frames_sent[cam] += 1
         return seq
 

@@ -79,6 +79,13 @@ def _stop_on_signals(stop: Any) -> None:
     help="The simulator runs in lockstep: send the first command to start it.",
 )
 @click.option("--duration", type=float, default=None, help="Stop after S s of telemetry.")
+@click.option(
+    "--spin-us",
+    type=click.IntRange(min=0),
+    default=1000,
+    show_default=True,
+    help="Lockstep: poll this long for telemetry before sleeping (keeps a VM's CPU awake).",
+)
 @handle_errors
 def command(
     mission_file: str | None,
@@ -92,6 +99,7 @@ def command(
     autopilot: bool,
     lockstep: bool,
     duration: float | None,
+    spin_us: int = 1000,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
     from airobots.control.pilot import MissionPilot
@@ -106,6 +114,7 @@ def command(
         sim_host=sim_host,
         listen_host=listen_host,
         duration_ns=None if duration is None else int(duration * 1e9),
+        spin_ns=spin_us * 1000,
     )
     pilot = MissionPilot(land=mission.land) if autopilot and mission is not None else None
     gs = GroundStation(core, options, pilot=pilot, log=click.echo)

@@ -16,6 +16,8 @@ from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
 from airobots.errors import SimError
 from airobots_cli.common import handle_errors
 
+DEFAULT_SPIN_US = 1000  # lockstep: a separate process, so polling takes no GIL from a peer
+
 
 def _format_counts(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
@@ -142,6 +144,13 @@ def _start_cameras(
     show_default=True,
     help="Render in the step (lockstep default) or in worker processes (real-time default).",
 )
+@click.option(
+    "--spin-us",
+    type=click.IntRange(min=0),
+    default=DEFAULT_SPIN_US,
+    show_default=True,
+    help="Lockstep: poll this long for the next command before sleeping (keeps a VM's CPU awake).",
+)
 @handle_errors
 def command(
     vehicle_file: Path | None,
@@ -163,6 +172,7 @@ def command(
     cameras: bool = False,
     renderer: str = "auto",
     render_in: str = "auto",
+    spin_us: int = DEFAULT_SPIN_US,
 ) -> None:
     """Run the simulator: WRENCH/CINPUTS/SIMCTL on 9020, MINPUTS/EEFORCE on 9021;
     POSE+OMEGA to 9030, MSTATE to 9031, WAYPOINTS to 9032 of the ground station."""
@@ -190,6 +200,7 @@ def command(
         lockstep=lockstep,
         realtime_factor=realtime_factor,
         duration_ns=None if duration is None else round(duration * 1e9),
+        lockstep_spin_ns=spin_us * 1000,
     )
     sim = Simulator(
         vehicle,

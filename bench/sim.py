@@ -3,7 +3,12 @@
 1. Lockstep: a hover client over loopback UDP drives `airobots sim --lockstep`
    (a separate process): simulated time per wall time (goal 50x or more), and
    the command-to-telemetry latency, WRENCH sent -> POSE received (goal p50
-   under 0.5 ms).
+   under 0.5 ms). Both sides poll for their peer's answer before they sleep
+   (`airobots.net.ReadyWait`; `airobots sim --spin-us`, 1 ms by default); a
+   second run with neither polling shows what that is worth.
+0. Why they poll: a UDP echo between two processes, the echo answering at
+   once or after a busy wait; the round trip less the busy wait is what a
+   sleeping CPU costs to wake (on a VM, a halted vCPU).
 2. Real time: `airobots sim` at 100 Hz for `--seconds` (default 30): POSE
    period jitter |dt - 10 ms| p50 / p99 / max at the client (goal p99 < 1 ms).
 3. In-process steps per second, free flight beside the end-effector in
@@ -29,7 +34,7 @@ from dataclasses import replace
 from airobots.codecs import DEFAULT_PORTS, PacketType, Ports, Pose, Wrench, decode, peek_type
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
-from airobots.net import free_port_offset
+from airobots.net import ReadyWait, free_port_offset
 from airobots.sim import SimOptions, Simulator
 
 G = 9.81
@@ -85,6 +90,9 @@ def start_sim(offset: int, extra: list[str]) -> subprocess.Popen[bytes]:
     )
 
 
+CLIENT_SPIN_NS = 2_000_000  # the hover client polls this long for each POSE before it sleeps
+
+
 class GroundPorts:
     """The ground station's three listening ports, as a real one binds them.
 
@@ -94,7 +102,7 @@ class GroundPorts:
     ground station.
     """
 
-    def __init__(self, ports: Ports) -> None:
+    def __init__(self, ports: Ports, spin_ns: int = 0) -> None:
         self.socks = []
         for port in (ports.telemetry, ports.mstate, ports.waypoints):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -103,11 +111,22 @@ class GroundPorts:
             self.socks.append(s)
         self.telemetry = self.socks[0]
         self.received = 0
-        for s in self.socks[1:]:
+        self.timeout_s = 5.0
+        self.ready = ReadyWait([self.telemetry], spin_ns)
+        for s in self.socks:
             s.setblocking(False)
 
     def settimeout(self, timeout_s: float) -> None:
-        self.telemetry.settimeout(timeout_s)
+        self.timeout_s = timeout_s
+
+    def recv_telemetry(self) -> bytes:
+        """The next datagram on the telemetry port; TimeoutError after `timeout_s`."""
+        while True:
+            try:
+                return self.telemetry.recv(65536)
+            except BlockingIOError:
+                if not self.ready.wait(self.timeout_s):
+                    raise TimeoutError("no telemetry") from None
 
     def drain_others(self) -> None:
         for s in self.socks[1:]:
@@ -122,16 +141,16 @@ class GroundPorts:
             s.close()
 
 
-def telemetry_socket(ports: Ports) -> GroundPorts:
+def telemetry_socket(ports: Ports, spin_ns: int = 0) -> GroundPorts:
     """The ground station's listening sockets."""
-    return GroundPorts(ports)
+    return GroundPorts(ports, spin_ns)
 
 
 def next_pose(ground: GroundPorts) -> Pose:
     """The next POSE on the telemetry port (OMEGA skipped unread; the others drained now
     and then: a full buffer only drops datagrams, which costs the sender nothing)."""
     while True:
-        data = ground.telemetry.recv(65536)
+        data = ground.recv_telemetry()
         if peek_type(data) == PacketType.POSE:
             ground.received += 1
             if ground.received % 64 == 0:
@@ -157,14 +176,17 @@ def kernel_arrival_s(sock: socket.socket) -> tuple[bytes, float | None]:
     return data, None
 
 
-def _lockstep_once(steps: int, physics_hz: int) -> tuple[float, list[float], float, float]:
+def _lockstep_once(
+    steps: int, physics_hz: int, spin: bool
+) -> tuple[float, list[float], float, float]:
     """One lockstep run: (speed x real time, latencies s, final hover z m, median step s)."""
     offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
-    rx = telemetry_socket(ports)
+    rx = telemetry_socket(ports, CLIENT_SPIN_NS if spin else 0)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dst = ("127.0.0.1", ports.vehicle)
-    proc = start_sim(offset, ["--lockstep", "--physics-hz", str(physics_hz)])
+    extra = [] if spin else ["--spin-us", "0"]  # with polling: the simulator's default
+    proc = start_sim(offset, ["--lockstep", "--physics-hz", str(physics_hz), *extra])
     params = load_vehicle()
     hover = Hover(params.body.mass_kg + params.manipulator.ee_mass_kg)
     try:
@@ -201,16 +223,17 @@ def _lockstep_once(steps: int, physics_hz: int) -> tuple[float, list[float], flo
     return steps * 0.01 / wall, latencies, pose.z_m, step_s
 
 
-def bench_lockstep(steps: int, physics_hz: int, repeats: int = 3) -> None:
+def bench_lockstep(steps: int, physics_hz: int, repeats: int = 3, spin: bool = True) -> None:
     """Lockstep speed and command-to-telemetry latency, medians over `repeats` runs."""
-    runs = [_lockstep_once(steps, physics_hz) for _ in range(repeats)]
+    runs = [_lockstep_once(steps, physics_hz, spin) for _ in range(repeats)]
     speeds = [r[0] for r in runs]
     p50s = [statistics.median(r[1]) for r in runs]
     p99s = [sorted(r[1])[int(0.99 * len(r[1]))] for r in runs]
     step_s = statistics.median(r[3] for r in runs)
+    how = "both poll before sleeping" if spin else "neither polls (--spin-us 0)"
     print(
-        f"lockstep, hover client over UDP ({physics_hz} Hz physics), {repeats} x {steps} steps: "
-        f"median {statistics.median(speeds):.1f}x real time "
+        f"lockstep, hover client over UDP ({physics_hz} Hz physics, {how}), "
+        f"{repeats} x {steps} steps: median {statistics.median(speeds):.1f}x real time "
         f"(runs {', '.join(f'{v:.1f}' for v in speeds)}; goal >= 50x)"
     )
     print(
@@ -223,6 +246,47 @@ def bench_lockstep(steps: int, physics_hz: int, repeats: int = 3) -> None:
         f"  median client step (command to command) {step_s * 1e3:.3f} ms = "
         f"{0.01 / step_s:.1f}x: the speed when no other process takes the CPU"
     )
+
+
+ECHO_SERVER = """
+import socket, sys, time
+busy_s = float(sys.argv[1])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", 0))
+sys.stdout.write(f"{s.getsockname()[1]}\\n")
+sys.stdout.flush()
+while True:
+    data, src = s.recvfrom(2048)
+    end = time.perf_counter() + busy_s
+    while time.perf_counter() < end:
+        pass
+    s.sendto(data, src)
+"""
+
+
+def bench_wake(rounds: int = 2000) -> None:
+    """UDP echo round trips, the echo answering at once or after 150 us of work."""
+    print("wake-up cost: UDP echo round trip less the echo's busy wait, p50")
+    for busy_us in (0, 150):
+        proc = subprocess.Popen(
+            [sys.executable, "-c", ECHO_SERVER, str(busy_us * 1e-6)], stdout=subprocess.PIPE
+        )
+        try:
+            assert proc.stdout is not None
+            port = int(proc.stdout.readline())
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.settimeout(5.0)
+                trips = []
+                for _ in range(rounds):
+                    t0 = time.perf_counter()
+                    s.sendto(b"x" * 40, ("127.0.0.1", port))
+                    s.recv(2048)
+                    trips.append(time.perf_counter() - t0)
+        finally:
+            proc.kill()
+            proc.wait(10)
+        extra = statistics.median(trips) - busy_us * 1e-6
+        print(f"  echo after {busy_us:3d} us of work: {extra * 1e6:.1f} us on top")
 
 
 def _jitter_line(label: str, stamps: list[float]) -> str:
@@ -253,6 +317,8 @@ def bench_realtime(seconds: float, physics_hz: int) -> None:
         end = time.perf_counter() + seconds
         k = 0
         while time.perf_counter() < end:
+            if not rx.ready.wait(rx.timeout_s):
+                raise TimeoutError("no telemetry")
             data, stamp = kernel_arrival_s(rx.telemetry)
             pkt = decode(data)
             if not isinstance(pkt, Pose):
@@ -343,7 +409,9 @@ def main() -> None:
     parser.add_argument("--physics-hz", type=int, default=500)
     args = parser.parse_args()
     print(f"start: {load()}")
+    bench_wake()
     bench_lockstep(args.steps, args.physics_hz, args.repeats)
+    bench_lockstep(args.steps, args.physics_hz, args.repeats, spin=False)
     bench_contact(args.steps // 3, args.physics_hz)
     bench_realtime(args.seconds, args.physics_hz)
     print(f"end: {load()}")

@@ -144,10 +144,18 @@ class FixedPacket(Packet):
     def pack(self) -> bytes:
         cls = type(self)
         values = cls._to_wire(self)
-        for spec, value in zip(cls.WIRE, values, strict=True):
+        for index, spec in cls._CHECKS:
+            value = values[index - 2]
             if not spec.lo <= value <= spec.hi:
                 _check_range(cls.TYPE.name, spec, value)
-        head = cls._HEAD.pack(cls.SIZE, int(cls.TYPE), *values)
+        try:
+            head = cls._HEAD.pack(cls.SIZE, cls.TYPE, *values)
+        except struct.error:
+            # a field past the whole width of its word (the checks above skip those):
+            # say which one, in its units
+            for spec, value in zip(cls.WIRE, values, strict=True):
+                _check_range(cls.TYPE.name, spec, value)
+            raise
         tail = crc16(head).to_bytes(2 if cls.WIDTH == 16 else 4, "little")
         return head + tail
 

@@ -21,7 +21,6 @@ Library API::
 
 from __future__ import annotations
 
-import select
 import socket
 import threading
 import time
@@ -48,7 +47,7 @@ from airobots.control.pilot import MissionPilot
 from airobots.control.station import PilotInput, StationCore, StationStep, Telemetry
 from airobots.control.sticks import CENTRED, rates_from_joystick
 from airobots.errors import ControlError, PacketError
-from airobots.net import bind_udp
+from airobots.net import ReadyWait, bind_udp
 
 Address = tuple[str, int]
 StepHook = Callable[[StationStep, Telemetry], None]
@@ -74,6 +73,9 @@ class GroundStationOptions:
     # joystick silence after which sticks read centred and buttons released
     joystick_timeout_ns: int = 500_000_000
     duration_ns: int | None = None  # of telemetry time; None = until the pilot or stop()
+    # lockstep: poll this long for telemetry before sleeping (airobots.net.ReadyWait);
+    # only for a ground station in its own process, never beside the simulator's thread
+    spin_ns: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -297,6 +299,7 @@ class GroundStation:
         self._lockstep_joystick = lockstep
         socks = [self._telemetry_sock, self._mstate_sock, self._joystick_sock]
         o = self.options
+        waiter = ReadyWait(socks, o.spin_ns if lockstep else 0)
         last_telemetry_ns = time.monotonic_ns()
         companion_wait_ns = o.companion_wait_ns
         if companion_wait_ns is None:
@@ -305,7 +308,7 @@ class GroundStation:
             wait_s = 0.05
             if self._pending_pose is not None:
                 wait_s = companion_wait_ns / 1e9
-            ready, _, _ = select.select(socks, [], [], wait_s)
+            ready = waiter.wait(wait_s)
             now = time.monotonic_ns()
             if self._joystick_sock in ready:
                 self._take_joystick()

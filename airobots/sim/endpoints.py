@@ -18,6 +18,7 @@ the recorder's log time.
 
 from __future__ import annotations
 
+import select
 import socket
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -76,6 +77,8 @@ class SimEndpoints:
         self.send_errors = 0  # sends the kernel refused (no receiver yet, full buffer)
         self.vehicle_sock = self._bind(ports.vehicle, "vehicle")
         self.manipulator_sock = self._bind(ports.manipulator, "manipulator")
+        self._manipulator_poll = select.poll()
+        self._manipulator_poll.register(self.manipulator_sock, select.POLLIN)
         self._local_vehicle: Address = self.vehicle_sock.getsockname()[:2]
         self._local_manip: Address = self.manipulator_sock.getsockname()[:2]
         self.telemetry_dst: Address = (self.gs_host, ports.telemetry)
@@ -139,6 +142,8 @@ class SimEndpoints:
 
     def drain_manipulator(self) -> list[Received]:
         """Every accepted packet waiting on the manipulator channel, in arrival order."""
+        if not self._manipulator_poll.poll(0):  # the usual case, without a failed recv
+            return []
         return self._drain(self.manipulator_sock, "manipulator", MANIPULATOR_TYPES)
 
     def recv_vehicle(self) -> Received | bool | None:

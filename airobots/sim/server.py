@@ -26,9 +26,15 @@ which POSE, OMEGA and MSTATE of that step are sent; nothing is sent before the
 client's first vehicle command. Manipulator packets only
 replace the held manipulator command; the manipulator channel is drained
 before every step, so a client that sends MINPUTS/EEFORCE before its WRENCH
-gets the same result every time. The loop waits in poll() on the vehicle
-socket alone (a manipulator packet changes nothing until the next step) and
-goes recv -> step -> send with no sleep or timeout on the way.
+gets the same result every time. The loop waits on the vehicle socket
+alone (a manipulator packet changes nothing until the next step) and goes
+recv -> step -> send with no sleep or timeout on the way; the POSE leaves as
+soon as it is known, before OMEGA and MSTATE are computed, since the client
+computes its next command from it. With `lockstep_spin_ns` it polls that
+long for the next command before it sleeps (`airobots.net.ReadyWait`:
+waking a halted vCPU costs ~80 us a step on a VM; `airobots sim` polls 1 ms
+by default, the library not at all, as its client may be a thread of the
+same process).
 
 Both: SIMCTL pause / resume / reset / step N / real-time factor; WAYPOINTS
 every 2 s of simulated time and whenever the list changes; `duration_ns`
@@ -51,6 +57,7 @@ from airobots.codecs import (
     DEFAULT_PORTS,
     CInputs,
     Ports,
+    Pose,
     SimCommand,
     SimCtl,
     Waypoints,
@@ -58,6 +65,7 @@ from airobots.codecs import (
     ticks_from_ns,
 )
 from airobots.errors import AirobotsError, SimError
+from airobots.net import ReadyWait
 from airobots.sim.endpoints import PacketTap, Received, SimEndpoints
 from airobots.sim.simulator import Simulator
 
@@ -80,6 +88,9 @@ class ServerOptions:
     late_threshold_ns: int = 1_000_000
     spin_ns: int = 1_000_000  # real time: busy-wait this last part before each deadline
     realtime_priority: bool = True  # real time: ask for SCHED_FIFO / a higher nice
+    # lockstep: poll this long for the next command before blocking (airobots.net.ReadyWait);
+    # 0 in-process, where polling would take the GIL from the client's thread
+    lockstep_spin_ns: int = 0
 
     def __post_init__(self) -> None:
         if not (self.realtime_factor > 0.0 and math.isfinite(self.realtime_factor)):
@@ -252,9 +263,8 @@ class SimServer:
 
     def _step_and_send(self) -> None:
         t0 = time.monotonic_ns()
-        tel = self.sim.step()
         e = self.endpoints
-        e.send(tel.pose, e.telemetry_dst)
+        tel = self.sim.step(on_pose=self._send_pose)  # the POSE first: a client waits on it
         e.send(tel.omega, e.telemetry_dst)
         if self.sim.has_manipulator:
             e.send(tel.mstate, e.mstate_dst)
@@ -262,6 +272,9 @@ class SimServer:
         dt = time.monotonic_ns() - t0
         if dt > self._state.worst_step_ns:
             self._state.worst_step_ns = dt
+
+    def _send_pose(self, pose: Pose) -> None:
+        self.endpoints.send(pose, self.endpoints.telemetry_dst)
 
     def _maybe_send_waypoints(self) -> None:
         s = self._state
@@ -319,13 +332,10 @@ class SimServer:
 
     def _run_lockstep(self) -> None:
         e = self.endpoints
-        poller = select.poll()
-        poller.register(e.vehicle_sock, select.POLLIN)
-        wait_ms = 50  # only to notice stop() and the duration
-        # no busy-poll for the client's answer: on 2 loaded cores it took the CPU from
-        # the client and cut the speed (44x -> 30-37x, bench/sim.py)
+        ready = ReadyWait([e.vehicle_sock], self.options.lockstep_spin_ns)
+        wait_s = 0.05  # only to notice stop() and the duration
         while not self._done():
-            if not poller.poll(wait_ms):
+            if not ready.wait(wait_s):
                 continue
             while not self._done():
                 rec = e.recv_vehicle()

@@ -383,7 +383,8 @@ class Simulator:
         """
         events: list[str] = []
         if isinstance(packet, Wrench):
-            self.command_wrench(
+            # decoded fields are floats already: no conversion on the 100 Hz path
+            self._held.vehicle = VehicleCommand(
                 (packet.fx_n, packet.fy_n, packet.fz_n),
                 (packet.tau_x_nm, packet.tau_y_nm, packet.tau_z_nm),
             )
@@ -430,8 +431,15 @@ class Simulator:
 
     # -- stepping ----------------------------------------------------------
 
-    def step(self, command: Packet | None = None) -> Telemetry:
-        """Apply `command` (if any), advance one control period, return its telemetry."""
+    def step(
+        self, command: Packet | None = None, on_pose: Callable[[Pose], None] | None = None
+    ) -> Telemetry:
+        """Apply `command` (if any), advance one control period, return its telemetry.
+
+        `on_pose` gets the period's POSE as soon as it is known, before OMEGA,
+        MSTATE and the listeners: the server sends it from there, since a
+        lockstep client computes its next command from the POSE.
+        """
         if command is not None:
             self.apply(command)
         body = self.body_id
@@ -515,7 +523,7 @@ class Simulator:
             step(physicsClientId=cid)
         self.time_ns += self.options.period_ns
         self.steps += 1
-        telemetry = self.telemetry()
+        telemetry = self.telemetry(on_pose)
         for listener in self.listeners:
             listener(self.time_ns, self)
         return telemetry
@@ -558,13 +566,18 @@ class Simulator:
             force_base_n=(force, 0.0, 0.0),
         )
 
-    def telemetry(self) -> Telemetry:
-        """POSE, OMEGA and MSTATE of the current state, stamped with the simulation time."""
+    def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> Telemetry:
+        """POSE, OMEGA and MSTATE of the current state, stamped with the simulation time.
+
+        `on_pose` (optional) gets the POSE before the rest is computed.
+        """
         v = self.vehicle_state()
-        e = self.ee_state()
         ts32 = ticks_from_ns(self.time_ns, 32)
         x, y, z = v.position_ned_m
         pose = Pose(x, y, z, v.roll_rad, v.pitch_rad, v.yaw_rad, ts32)
+        if on_pose is not None:
+            on_pose(pose)
+        e = self.ee_state()
         omega = self.gyro.measure(v.rate_frd_rad_s, ticks_from_ns(self.time_ns, 16))
         px, py, pz = e.position_base_m
         fx, fy, fz = e.force_base_n

@@ -26,6 +26,10 @@ from airobots.sim.textures import apply_texture, box_visual_shape
 Vec3 = tuple[float, float, float]
 Rgba = tuple[float, float, float, float]
 FLOOR_HALF_SIZE_M = 50.0  # visual extent of the (infinite) floor plane
+# Static objects as Bullet rigid bodies, not zero-link multibodies: a multibody, even
+# a fixed one, is stepped through the articulated-body pipeline every physics step,
+# which cost the default arena 1.2 us a step (6 us of a 95 us control period).
+STATIC = {"useMaximalCoordinates": True}
 
 
 class _Contact(Protocol):
@@ -73,6 +77,7 @@ def add_box(
             baseVisualShapeIndex=vis,
             basePosition=_nwu(center_ned_m),
             baseOrientation=frames.nwu_quat_from_attitude_ned(0.0, 0.0, yaw_rad),
+            **STATIC,
         )
     )
     apply_texture(client, body, texture, rgba)
@@ -104,7 +109,7 @@ def build_scene(client: BulletClient, scene: Scene) -> dict[str, int]:
         scene.floor.texture,
         frame_position_m=[0.0, 0.0, -0.001],
     )
-    ids["floor"] = int(client.createMultiBody(0.0, plane, plane_vis, [0.0, 0.0, 0.0]))
+    ids["floor"] = int(client.createMultiBody(0.0, plane, plane_vis, [0.0, 0.0, 0.0], **STATIC))
     apply_texture(client, ids["floor"], scene.floor.texture, scene.floor.rgba)
     _set_contact(client, ids["floor"], scene.floor, scene.floor.friction)
     arena = scene.arena
@@ -135,6 +140,7 @@ def build_scene(client: BulletClient, scene: Scene) -> dict[str, int]:
                 vis,
                 _nwu(mesh.position_ned_m),
                 frames.nwu_quat_from_attitude_ned(*mesh.rpy_rad),
+                **STATIC,
             )
         )
         _set_contact(client, body, mesh, mesh.friction)

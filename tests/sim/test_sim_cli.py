@@ -41,6 +41,12 @@ def test_unknown_vehicle_key_is_one_error_line(tmp_path: Path) -> None:
     assert len(lines) == 1 and "body.mas_kg" in lines[0] and lines[0].startswith("error:")
 
 
+def test_a_negative_spin_is_one_error_line() -> None:
+    result = CliRunner().invoke(cli, ["sim", "--lockstep", "--spin-us", "-1"])
+    assert result.exit_code == 2
+    assert "--spin-us" in result.output
+
+
 def test_lockstep_subprocess_runs_for_its_duration_and_writes_stats(tmp_path: Path) -> None:
     offset = free_port_offset()
     stats_file = tmp_path / "stats.json"

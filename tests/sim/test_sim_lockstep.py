@@ -12,6 +12,7 @@ from airobots.codecs import (
     TICK_NS,
     Button,
     EEForce,
+    Omega,
     Pose,
     SimCommand,
     SimCtl,
@@ -38,8 +39,8 @@ def _junk(good: bytes) -> list[bytes]:
     return [bytes(bad_crc), b"\x01\x02", good + b"\x00", unknown]
 
 
-def _run(with_junk: bool) -> tuple[list[bytes], dict[str, int]]:
-    with lockstep() as (_, server, client):
+def _run(with_junk: bool, spin_ns: int = 0) -> tuple[list[bytes], dict[str, int]]:
+    with lockstep(server_options={"lockstep_spin_ns": spin_ns}) as (_, server, client):
         foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         foreign.bind(("127.0.0.2", 0))
         try:
@@ -86,6 +87,24 @@ def test_two_runs_give_byte_identical_pose_streams_and_junk_changes_nothing() ->
         "wrong_channel": 3 * n,
         "foreign_source": 2 * n,
     }
+
+
+def test_polling_for_commands_changes_nothing_in_the_stream() -> None:
+    # `airobots sim --spin-us`: the server polls before it sleeps; the physics must not notice
+    assert _run(with_junk=False, spin_ns=2_000_000)[0] == _run(with_junk=False)[0]
+
+
+def test_pose_goes_out_first_and_equals_the_step_telemetry() -> None:
+    """The POSE leaves before OMEGA and MSTATE are computed (a lockstep client waits on it)."""
+    with lockstep() as (sim, _, client):
+        poses: list[Pose] = []
+        sim.listeners.append(lambda _t, s: poses.append(s.telemetry().pose))
+        client.send_vehicle(wrench(fz=-25.0, ts=1))
+        sock = client.rx[client.ports.telemetry]
+        first, second = decode(sock.recv(65536)), decode(sock.recv(65536))
+    assert isinstance(first, Pose) and isinstance(second, Omega)
+    # what the listeners see after the step, sent before them (as the wire quantizes it)
+    assert first == decode(poses[0].pack())
 
 
 def test_pose_timestamps_count_simulated_time() -> None:

@@ -126,6 +126,8 @@ class FixedPacket(Packet):
     _from_wire: ClassVar[Callable[[tuple[int, ...]], Any]]
     _to_wire: ClassVar[Callable[[Any], tuple[int, ...]]]
     _CHECKS: ClassVar[tuple[tuple[int, WireField], ...]]
+    _words_ok: ClassVar[Callable[[tuple[int, ...]], bool]]  # every _CHECKS field in range
+    _values_ok: ClassVar[Callable[[tuple[int, ...]], bool]]  # the same on _to_wire's tuple
 
     def raw(self) -> tuple[int, ...]:
         return type(self)._to_wire(self)
@@ -144,10 +146,9 @@ class FixedPacket(Packet):
     def pack(self) -> bytes:
         cls = type(self)
         values = cls._to_wire(self)
-        for index, spec in cls._CHECKS:
-            value = values[index - 2]
-            if not spec.lo <= value <= spec.hi:
-                _check_range(cls.TYPE.name, spec, value)
+        if not cls._values_ok(values):
+            for index, spec in cls._CHECKS:
+                _check_range(cls.TYPE.name, spec, values[index - 2])
         try:
             head = cls._HEAD.pack(cls.SIZE, cls.TYPE, *values)
         except struct.error:
@@ -177,10 +178,9 @@ class FixedPacket(Packet):
             raise PacketError(
                 "bad_crc", f"{cls.TYPE.name} CRC should be 0x{expected:04X}, got 0x{words[-1]:04X}"
             )
-        for index, spec in cls._CHECKS:
-            value = words[index]
-            if not spec.lo <= value <= spec.hi:
-                _check_range(cls.TYPE.name, spec, value)
+        if not cls._words_ok(words):
+            for index, spec in cls._CHECKS:
+                _check_range(cls.TYPE.name, spec, words[index])
         return cls._from_wire(words)  # type: ignore[no-any-return,unused-ignore]
 
 
@@ -229,12 +229,24 @@ def _bind(width: int, wire: tuple[WireField, ...]) -> Callable[[type], type]:
         cls._to_wire = staticmethod(namespace["_to_wire"])  # type: ignore[attr-defined]
         # 32-bit physical fields use the whole int32 range: nothing to check
         full_range = (INT32_MIN, INT32_MAX) if width == 32 else (0, UINT16_MAX)
-        cls._CHECKS = tuple(  # type: ignore[attr-defined]
+        checks = tuple(
             (i + 2, spec)
             for i, spec in enumerate(wire)
             if (spec.lo, spec.hi) != full_range
             and not (width == 32 and (spec.lo, spec.hi) == (0, UINT32_MAX))
         )
+        cls._CHECKS = checks  # type: ignore[attr-defined]
+        # the same checks as one generated expression on constants, for the common case
+        # that every field is in range; the loop over _CHECKS then names the first that is not
+        words_ok = " and ".join(f"{spec.lo} <= w[{i}] <= {spec.hi}" for i, spec in checks)
+        values_ok = " and ".join(f"{spec.lo} <= v[{i - 2}] <= {spec.hi}" for i, spec in checks)
+        exec(
+            f"def _words_ok(w):\n    return {words_ok or 'True'}\n"
+            f"def _values_ok(v):\n    return {values_ok or 'True'}\n",
+            namespace,
+        )
+        cls._words_ok = staticmethod(namespace["_words_ok"])  # type: ignore[attr-defined]
+        cls._values_ok = staticmethod(namespace["_values_ok"])  # type: ignore[attr-defined]
         return cls
 
     return decorate

@@ -78,9 +78,11 @@ class ReadyWait:
         """The readable sockets, or [] once `timeout_s` has passed with none."""
         poll = self._poller.poll
         if self.spin_ns > 0 and self.blocking_waits_left == 0:
+            events = poll(0)
+            if events:  # already there (a fast peer): no spin, nothing to measure
+                return [self._by_fd[fd] for fd, _ in events]
             switches = _involuntary_switches()
             end = time.monotonic_ns() + min(self.spin_ns, int(timeout_s * 1e9))
-            events = poll(0)
             while not events and time.monotonic_ns() < end:
                 events = poll(0)
             self._after_spin(_involuntary_switches() != switches)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import random
-import resource
 import select
 import socket
 import time
@@ -14,6 +13,15 @@ from airobots.codecs.ports import DEFAULT_HOST, DEFAULT_PORTS
 from airobots.errors import AirobotsError
 
 RECV_BUFFER_BYTES = 4 * 1024 * 1024  # room for camera bursts at 20 Hz
+
+try:
+    import resource as _resource
+
+    # Linux has a per-thread count; elsewhere the process's is the best there is
+    _RUSAGE_WHO = getattr(_resource, "RUSAGE_THREAD", _resource.RUSAGE_SELF)
+except ImportError:  # Windows: no count, so polling never backs off
+    _resource = None  # type: ignore[assignment]
+    _RUSAGE_WHO = 0
 
 
 def bind_udp(
@@ -112,12 +120,10 @@ class ReadyWait:
 
 
 def _involuntary_switches() -> int:
-    """Times the calling thread was preempted so far (Linux counts per thread)."""
-    return resource.getrusage(RUSAGE_THREAD).ru_nivcsw
-
-
-# Linux has a per-thread count; elsewhere the process's is the best there is
-RUSAGE_THREAD = getattr(resource, "RUSAGE_THREAD", resource.RUSAGE_SELF)
+    """Times the calling thread was preempted so far (Linux counts per thread; 0 if unknown)."""
+    if _resource is None:
+        return 0
+    return int(_resource.getrusage(_RUSAGE_WHO).ru_nivcsw)
 
 
 def send_socket(host: str = DEFAULT_HOST) -> socket.socket:

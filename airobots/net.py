@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import random
 import select
 import socket
@@ -49,73 +48,87 @@ class ReadyWait:
 
     For lockstep peers, whose answer comes a fraction of a millisecond after
     their request. A process that blocks lets its CPU go idle, and on a
-    virtual machine an idle vCPU halts: waking it again took 75-85 us here
-    (Firecracker, `bench/sim.py`), against 10 us for a whole round trip when
-    neither side sleeps. Polling for the first part of the wait keeps the CPU
-    awake; `spin_ns = 0` is a plain blocking wait.
+    virtual machine an idle vCPU halts: waking it again took 75-92 us here
+    (Firecracker; `bench/sim.py` measures it), against 8-10 us for a whole
+    round trip when neither side sleeps. Polling for the first part of the
+    wait keeps the CPU awake; `spin_ns = 0` is a plain blocking wait.
 
     Polling only pays while a CPU is free for it. When another process wants
     this CPU, the poller is preempted (an involuntary context switch, which
     the kernel counts per thread) and its peer's answer waits behind it: the
     speed fell from 49x to 8x real time beside one busy process. So after a
     preempted poll the next `backoff` waits block; a preemption soon after the
-    last makes that pause four times longer, and polling starts again once it
-    has passed (beside the busy process: 40x; with no polling at all: 45x).
-    Threads of one process should not poll against each other (each poll
-    takes the GIL back from the thread computing the answer): keep
-    `spin_ns = 0` there.
+    last (within `SOON_POLLS` clean polls) makes that pause four times longer,
+    and polling starts again once it has passed (beside the busy process:
+    40x; with no polling at all: 45x). Threads of one process should not poll
+    against each other (each poll takes the GIL back from the thread
+    computing the answer): keep `spin_ns = 0` there.
+
+    The blocking part has the millisecond resolution of poll(): a wait of
+    0.2 ms may take 1 ms when nothing comes; it never ends early.
     """
 
     BACKOFF_WAITS = 10
     MAX_BACKOFF_WAITS = 10 * 4**5
-    SOON_SPINS = 100  # a preemption within this many polls of the last one: a longer pause
+    SOON_POLLS = 100  # a preemption within this many clean polls of the last: a longer pause
 
     def __init__(self, socks: list[socket.socket], spin_ns: int = 0) -> None:
-        self._poller = select.poll()
-        self._by_fd: dict[int, socket.socket] = {}
-        for sock in socks:
-            self._poller.register(sock, select.POLLIN)
-            self._by_fd[sock.fileno()] = sock
+        self._socks = list(socks)
+        self._by_fd: dict[int, socket.socket] = {s.fileno(): s for s in self._socks}
+        self._poller = None
+        if hasattr(select, "poll"):  # not on Windows, where select() serves
+            self._poller = select.poll()
+            for sock in self._socks:
+                self._poller.register(sock, select.POLLIN)
         self.spin_ns = spin_ns
         self.backoff = self.BACKOFF_WAITS
         self.blocking_waits_left = 0
         self.preempted_spins = 0  # polls cut short by another process (for benches and stats)
-        self.clean_spins = self.SOON_SPINS  # polls since the last preempted one
+        self.clean_polls = self.SOON_POLLS  # polls since the last preempted one
 
-    def wait(self, timeout_s: float) -> list[socket.socket]:
-        """The readable sockets, or [] once `timeout_s` has passed with none."""
-        poll = self._poller.poll
+    def _ready(self, timeout_ns: int) -> list[socket.socket]:
+        timeout_ns = max(0, timeout_ns)
+        if self._poller is None:
+            ready, _, _ = select.select(self._socks, [], [], timeout_ns / 1e9)
+            return ready
+        events = self._poller.poll(-(-timeout_ns // 1_000_000))  # ms, rounded up
+        return [self._by_fd[fd] for fd, _ in events]
+
+    def ready_now(self) -> list[socket.socket]:
+        """The sockets readable right now, without waiting."""
+        return self._ready(0)
+
+    def wait(self, timeout_ns: int) -> list[socket.socket]:
+        """The readable sockets, or [] once `timeout_ns` has passed with none."""
+        deadline = time.monotonic_ns() + max(0, timeout_ns)
         if self.spin_ns > 0 and self.blocking_waits_left == 0:
-            events = poll(0)
-            if events:  # already there (a fast peer): no spin, nothing to measure
-                return [self._by_fd[fd] for fd, _ in events]
+            ready = self._ready(0)
+            if ready:  # already there (a fast peer): a clean poll, nothing to measure
+                self.clean_polls += 1
+                return ready
             switches = _involuntary_switches()
-            end = time.monotonic_ns() + min(self.spin_ns, int(timeout_s * 1e9))
-            while not events and time.monotonic_ns() < end:
-                events = poll(0)
+            spin_end = min(deadline, time.monotonic_ns() + self.spin_ns)
+            while not ready and time.monotonic_ns() < spin_end:
+                ready = self._ready(0)
             self._after_spin(_involuntary_switches() != switches)
-            if events:
-                return [self._by_fd[fd] for fd, _ in events]
-            timeout_s -= self.spin_ns / 1e9
-            if timeout_s <= 0:
-                return []
+            if ready:
+                return ready
         elif self.blocking_waits_left > 0:
             self.blocking_waits_left -= 1
-        events = poll(math.ceil(timeout_s * 1000))  # ms, never early
-        return [self._by_fd[fd] for fd, _ in events]
+        return self._ready(deadline - time.monotonic_ns())
 
     def _after_spin(self, preempted: bool) -> None:
         if not preempted:
-            self.clean_spins += 1
+            self.clean_polls += 1
             return
         self.preempted_spins += 1
         # a preemption now and then (a wake-up placed on this CPU) costs one short pause;
         # preemptions that keep coming mean a busy CPU, and the pauses grow
-        if self.clean_spins < self.SOON_SPINS:
+        if self.clean_polls < self.SOON_POLLS:
             self.backoff = min(4 * self.backoff, self.MAX_BACKOFF_WAITS)
         else:
             self.backoff = self.BACKOFF_WAITS
-        self.clean_spins = 0
+        self.clean_polls = 0
         self.blocking_waits_left = self.backoff
 
 

@@ -13,6 +13,10 @@ from airobots.errors import AirobotsError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+# `sim` and `gs --lockstep`: poll this long (us) before sleeping (airobots.net.ReadyWait);
+# each is its own process, so polling takes no GIL from a peer
+DEFAULT_SPIN_US = 1000
+
 
 def fail(message: str, code: int = 1) -> None:
     """Print one red error line to stderr and exit with `code`."""

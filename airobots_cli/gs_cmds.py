@@ -11,7 +11,7 @@ import click
 
 from airobots.codecs import DEFAULT_PORTS
 from airobots.control.setup import make_station
-from airobots_cli.common import handle_errors, parse_host_port
+from airobots_cli.common import DEFAULT_SPIN_US, handle_errors, parse_host_port
 
 OUTPUTS = click.Choice(["wrench", "cinputs"])
 TOOL_OUTPUTS = click.Choice(["eeforce", "minputs"])
@@ -82,7 +82,7 @@ def _stop_on_signals(stop: Any) -> None:
 @click.option(
     "--spin-us",
     type=click.IntRange(min=0),
-    default=1000,
+    default=DEFAULT_SPIN_US,
     show_default=True,
     help="Lockstep: poll this long for telemetry before sleeping (keeps a VM's CPU awake).",
 )
@@ -99,7 +99,7 @@ def command(
     autopilot: bool,
     lockstep: bool,
     duration: float | None,
-    spin_us: int = 1000,
+    spin_us: int = DEFAULT_SPIN_US,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
     from airobots.control.pilot import MissionPilot

@@ -14,9 +14,7 @@ import click
 
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
 from airobots.errors import SimError
-from airobots_cli.common import handle_errors
-
-DEFAULT_SPIN_US = 1000  # lockstep: a separate process, so polling takes no GIL from a peer
+from airobots_cli.common import DEFAULT_SPIN_US, handle_errors
 
 
 def _format_counts(counts: dict[str, int]) -> str:

@@ -1,17 +1,18 @@
 """Simulator speed figures (issue 3/4 goals); prints medians and ratios, asserts nothing.
 
-1. Lockstep: a hover client over loopback UDP drives `airobots sim --lockstep`
+1. Wake-up cost: a UDP echo between two processes, the echo answering at
+   once or after 150 us of busy work; the round trip less the work is what a
+   sleeping CPU costs to wake (on a VM, a halted vCPU). It is why 2. polls.
+2. Lockstep: a hover client over loopback UDP drives `airobots sim --lockstep`
    (a separate process): simulated time per wall time (goal 50x or more), and
    the command-to-telemetry latency, WRENCH sent -> POSE received (goal p50
    under 0.5 ms). Both sides poll for their peer's answer before they sleep
-   (`airobots.net.ReadyWait`; `airobots sim --spin-us`, 1 ms by default); a
-   second run with neither polling shows what that is worth.
-0. Why they poll: a UDP echo between two processes, the echo answering at
-   once or after a busy wait; the round trip less the busy wait is what a
-   sleeping CPU costs to wake (on a VM, a halted vCPU).
-2. Real time: `airobots sim` at 100 Hz for `--seconds` (default 30): POSE
+   (`airobots.net.ReadyWait`): the simulator 1 ms (`airobots sim --spin-us`'s
+   default), the client, which reads POSE only, 2 ms. A second run with
+   neither polling (`--spin-us 0`) shows what that is worth.
+3. Real time: `airobots sim` at 100 Hz for `--seconds` (default 30): POSE
    period jitter |dt - 10 ms| p50 / p99 / max at the client (goal p99 < 1 ms).
-3. In-process steps per second, free flight beside the end-effector in
+4. In-process steps per second, free flight beside the end-effector in
    sliding contact with the mockup wall.
 
 Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 500]`
@@ -125,7 +126,7 @@ class GroundPorts:
             try:
                 return self.telemetry.recv(65536)
             except BlockingIOError:
-                if not self.ready.wait(self.timeout_s):
+                if not self.ready.wait(round(self.timeout_s * 1e9)):
                     raise TimeoutError("no telemetry") from None
 
     def drain_others(self) -> None:
@@ -317,7 +318,7 @@ def bench_realtime(seconds: float, physics_hz: int) -> None:
         end = time.perf_counter() + seconds
         k = 0
         while time.perf_counter() < end:
-            if not rx.ready.wait(rx.timeout_s):
+            if not rx.ready.wait(round(rx.timeout_s * 1e9)):
                 raise TimeoutError("no telemetry")
             data, stamp = kernel_arrival_s(rx.telemetry)
             pkt = decode(data)

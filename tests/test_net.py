@@ -61,7 +61,7 @@ def test_ready_wait_returns_the_socket_a_datagram_waits_on(
     try:
         waiter = ReadyWait([other, rx], spin_ns)
         tx.sendto(b"hello", rx.getsockname())
-        assert waiter.wait(1.0) == [rx]
+        assert waiter.wait(1_000_000_000) == [rx]
         assert rx.recv(100) == b"hello"
     finally:
         other.close()
@@ -74,7 +74,7 @@ def test_ready_wait_times_out_empty_and_never_early(
     rx, _ = pair
     waiter = ReadyWait([rx], spin_ns)
     t0 = time.monotonic()
-    assert waiter.wait(0.02) == []  # a spin longer than the timeout stops at the timeout
+    assert waiter.wait(20_000_000) == []  # a spin longer than the timeout stops at it
     assert time.monotonic() - t0 >= 0.02
 
 
@@ -88,7 +88,7 @@ def test_ready_wait_sees_a_datagram_that_comes_during_the_spin_or_after_it(
         timer.start()
         try:
             t0 = time.monotonic()
-            assert waiter.wait(2.0) == [rx]
+            assert waiter.wait(2_000_000_000) == [rx]
             assert time.monotonic() - t0 < 1.0
             assert rx.recv(100) == b"late"
         finally:
@@ -104,14 +104,14 @@ def test_ready_wait_backs_off_after_preempted_spins_and_recovers(
     waiter._after_spin(preempted=True)  # a first preemption: a short pause
     assert waiter.blocking_waits_left == base
     for _ in range(base):
-        waiter.wait(0.0)  # blocking waits use the pause up, without spinning
+        waiter.wait(0)  # blocking waits use the pause up, without spinning
     assert waiter.blocking_waits_left == 0
     waiter._after_spin(preempted=True)  # again, right after: a busy CPU, a longer pause
     assert waiter.blocking_waits_left == 4 * base
     for _ in range(10):
         waiter._after_spin(preempted=True)
     assert waiter.blocking_waits_left == ReadyWait.MAX_BACKOFF_WAITS
-    for _ in range(ReadyWait.SOON_SPINS):
+    for _ in range(ReadyWait.SOON_POLLS):
         waiter._after_spin(preempted=False)
     waiter._after_spin(preempted=True)  # long after the last one: short again
     assert waiter.blocking_waits_left == base

@@ -129,14 +129,14 @@ def decode_rows(
     # the same words read unsigned: 32-bit counts and timestamps use the whole uint32
     unsigned = fields_.view(np.uint32) if cls.WIDTH == 32 else fields_
     if not any(spec.per_unit for spec in cls.WIRE):
-        # counts only (CINPUTS, JOYSTICK, OMEGA): one widening copy, no float pass
+        # counts only (CINPUTS, JOYSTICK, OMEGA, SIMCTL): one widening copy, no float pass
         records = np.empty(len(fields_), dtype=record_dtype(ptype))
         records.view(np.int64).reshape(len(fields_), len(cls.WIRE))[...] = unsigned
         return Batch(records, positions[good], rejected)
     # One vector pass for every column: (raw - offset) / per_unit, the same
     # correctly rounded division as the single-packet decoder, straight from
-    # the wire words; counts are then written back as int64 over the same
-    # 8-byte slots.
+    # the wire words (physical 32-bit fields are int32: _bind sees to it);
+    # counts are then written back as int64 over the same 8-byte slots.
     offsets = np.array([spec.offset for spec in cls.WIRE], dtype=np.float64)
     divisors = np.array([spec.per_unit or 1 for spec in cls.WIRE], dtype=np.float64)
     values = np.empty((len(fields_), len(cls.WIRE)), dtype=np.float64)
@@ -145,9 +145,6 @@ def decode_rows(
         np.divide(values, divisors, out=values)
     else:
         np.divide(fields_, divisors, out=values)
-    for j, spec in enumerate(cls.WIRE):
-        if cls.WIDTH == 32 and spec.lo >= 0 and spec.per_unit:  # a physical uint32 field
-            np.divide(unsigned[:, j] - float(spec.offset), divisors[j], out=values[:, j])
     as_int = values.view(np.int64)
     for j, spec in enumerate(cls.WIRE):
         if not spec.per_unit:

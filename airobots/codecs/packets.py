@@ -151,12 +151,12 @@ class FixedPacket(Packet):
                 _check_range(cls.TYPE.name, spec, values[index - 2])
         try:
             head = cls._HEAD.pack(cls.SIZE, cls.TYPE, *values)
-        except struct.error:
+        except struct.error as err:
             # a field past the whole width of its word (the checks above skip those):
             # say which one, in its units
             for spec, value in zip(cls.WIRE, values, strict=True):
                 _check_range(cls.TYPE.name, spec, value)
-            raise
+            raise PacketError("out_of_range", f"{cls.TYPE.name}: {err}") from err
         tail = crc16(head).to_bytes(2 if cls.WIDTH == 16 else 4, "little")
         return head + tail
 
@@ -192,6 +192,8 @@ def _bind(width: int, wire: tuple[WireField, ...]) -> Callable[[type], type]:
         if names != [spec.name for spec in wire]:
             raise TypeError(f"{cls.__name__}: dataclass fields {names} differ from wire fields")
         # 16-bit packets are all unsigned; 32-bit physical fields are int32
+        if width == 32 and any(spec.per_unit and spec.lo >= 0 for spec in wire):
+            raise TypeError(f"{cls.__name__}: a 32-bit physical field must be signed (int32)")
         word = "H" if width == 16 else "I"
         field_codes = [word if width == 16 or spec.lo >= 0 else "i" for spec in wire]
         head_fmt = "<" + word * 2 + "".join(field_codes)

@@ -77,6 +77,12 @@ class GroundStationOptions:
     # only for a ground station in its own process, never beside the simulator's thread
     spin_ns: int = 0
 
+    def __post_init__(self) -> None:
+        for name in ("companion_wait_ns", "telemetry_timeout_ns", "joystick_timeout_ns", "spin_ns"):
+            value = getattr(self, name)
+            if value is not None and value < 0:
+                raise ControlError(f"{name} must be >= 0, got {value}")
+
 
 @dataclass(frozen=True, slots=True)
 class GroundStationStats:
@@ -305,10 +311,10 @@ class GroundStation:
         if companion_wait_ns is None:
             companion_wait_ns = 1_000_000_000 if lockstep else 3_000_000
         while not self._done():
-            wait_s = 0.05
+            wait_ns = 50_000_000
             if self._pending_pose is not None:
-                wait_s = companion_wait_ns / 1e9
-            ready = waiter.wait(wait_s)
+                wait_ns = companion_wait_ns
+            ready = waiter.wait(wait_ns)
             now = time.monotonic_ns()
             if self._joystick_sock in ready:
                 self._take_joystick()

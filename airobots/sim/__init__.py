@@ -3,8 +3,9 @@
 In-process API:
 
 - `Simulator(vehicle, scene, SimOptions())`: the world; `apply(packet)`,
-  `step(command=None) -> Telemetry`, `reset()`, `listeners` (per-period hooks
-  `f(time_ns, simulator)`), handles `client`, `body_id`, `LINKS`.
+  `step(command=None) -> Telemetry` (or its parts `advance()`,
+  `telemetry(on_pose=None)`, `notify_listeners()`), `reset()`, `listeners`
+  (per-period hooks `f(time_ns, simulator)`), handles `client`, `body_id`, `LINKS`.
 - `SimServer(simulator, ServerOptions(...), packet_tap=None, log=None)`: the
   UDP loop in real time or lockstep; `run()` or `start()` / `stop()` / `join()`,
   `stats()`. `packet_tap(direction, data, src, dst, time_ns)` sees every

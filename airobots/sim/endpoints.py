@@ -18,7 +18,6 @@ the recorder's log time.
 
 from __future__ import annotations
 
-import select
 import socket
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -27,7 +26,7 @@ from dataclasses import dataclass
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_HOST, Packet, PacketType, Ports, RejectCounter, decode
 from airobots.errors import PacketError, SimError
-from airobots.net import bind_udp
+from airobots.net import ReadyWait, bind_udp
 
 Address = tuple[str, int]
 PacketTap = Callable[[str, bytes, Address, Address, int], None]
@@ -77,8 +76,7 @@ class SimEndpoints:
         self.send_errors = 0  # sends the kernel refused (no receiver yet, full buffer)
         self.vehicle_sock = self._bind(ports.vehicle, "vehicle")
         self.manipulator_sock = self._bind(ports.manipulator, "manipulator")
-        self._manipulator_poll = select.poll()
-        self._manipulator_poll.register(self.manipulator_sock, select.POLLIN)
+        self._manipulator_ready = ReadyWait([self.manipulator_sock])
         self._local_vehicle: Address = self.vehicle_sock.getsockname()[:2]
         self._local_manip: Address = self.manipulator_sock.getsockname()[:2]
         self.telemetry_dst: Address = (self.gs_host, ports.telemetry)
@@ -142,7 +140,7 @@ class SimEndpoints:
 
     def drain_manipulator(self) -> list[Received]:
         """Every accepted packet waiting on the manipulator channel, in arrival order."""
-        if not self._manipulator_poll.poll(0):  # the usual case, without a failed recv
+        if not self._manipulator_ready.ready_now():  # the usual case, without a failed recv
             return []
         return self._drain(self.manipulator_sock, "manipulator", MANIPULATOR_TYPES)
 
@@ -155,13 +153,18 @@ class SimEndpoints:
         return self._accept(data, (src[0], src[1]), "vehicle", VEHICLE_TYPES)
 
     def send(self, packet: Packet, dst: Address) -> None:
-        """Send one packet; a closed or missing receiver is not an error (UDP)."""
+        """Send one packet; a send the kernel refuses is counted, never fatal.
+
+        UDP: a closed or missing receiver (ICMP port unreachable), a full
+        buffer, or a ground-station host that is unreachable for a while
+        (ENETUNREACH, EHOSTUNREACH) must not stop the simulation.
+        """
         data = packet.pack()
         sock = self.manipulator_sock if packet.TYPE == PacketType.MSTATE else self.vehicle_sock
         try:
             sock.sendto(data, dst)
-        except (ConnectionRefusedError, BlockingIOError):
-            self.send_errors += 1  # counted, never fatal
+        except OSError:
+            self.send_errors += 1
             return
         self.sent[packet.TYPE.name] += 1
         if self.packet_tap is not None:

@@ -101,7 +101,7 @@ class FrameSender:
             datagram = fragment.pack()
             try:
                 self.sock.sendto(datagram, self.dst)
-            except (ConnectionRefusedError, BlockingIOError):
+            except OSError:  # as the simulator's own sends: counted, never fatal
                 self.send_errors += 1
                 continue
             if self.tap is not None:

@@ -28,11 +28,13 @@ replace the held manipulator command; the manipulator channel is drained
 before every step, so a client that sends MINPUTS/EEFORCE before its WRENCH
 gets the same result every time. The loop waits on the vehicle socket
 alone (a manipulator packet changes nothing until the next step) and goes
-recv -> step -> send with no sleep or timeout on the way; the POSE leaves as
-soon as it is known, before OMEGA and MSTATE are computed, since the client
-computes its next command from it. With `lockstep_spin_ns` it polls that
+recv -> step -> send with no sleep or timeout on the way. The step's camera
+frames (step listeners) go out before its telemetry, so a client that has a
+step's POSE has its frames too; the POSE then leaves as soon as it is known,
+before OMEGA and MSTATE are computed (a POSE-only client computes its next
+command meanwhile). With `lockstep_spin_ns` it polls that
 long for the next command before it sleeps (`airobots.net.ReadyWait`:
-waking a halted vCPU costs ~80 us a step on a VM; `airobots sim` polls 1 ms
+waking a halted vCPU costs 75-92 us a step on a VM; `airobots sim` polls 1 ms
 by default, the library not at all, as its client may be a thread of the
 same process).
 
@@ -95,6 +97,8 @@ class ServerOptions:
     def __post_init__(self) -> None:
         if not (self.realtime_factor > 0.0 and math.isfinite(self.realtime_factor)):
             raise SimError(f"the real-time factor must be > 0, got {self.realtime_factor}")
+        if self.lockstep_spin_ns < 0 or self.spin_ns < 0:
+            raise SimError("spin times must be >= 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,9 +268,15 @@ class SimServer:
     def _step_and_send(self) -> None:
         t0 = time.monotonic_ns()
         e = self.endpoints
-        tel = self.sim.step(on_pose=self._send_pose)  # the POSE first: a client waits on it
+        sim = self.sim
+        sim.advance()
+        # the cameras first: a lockstep client that has a step's POSE has its frames too
+        sim.notify_listeners()
+        # then each packet as soon as it is known: the POSE (a POSE-only client computes
+        # its next command meanwhile), OMEGA, MSTATE
+        tel = sim.telemetry(on_pose=self._send_pose)
         e.send(tel.omega, e.telemetry_dst)
-        if self.sim.has_manipulator:
+        if sim.has_manipulator:
             e.send(tel.mstate, e.mstate_dst)
         self._maybe_send_waypoints()
         dt = time.monotonic_ns() - t0
@@ -333,9 +343,9 @@ class SimServer:
     def _run_lockstep(self) -> None:
         e = self.endpoints
         ready = ReadyWait([e.vehicle_sock], self.options.lockstep_spin_ns)
-        wait_s = 0.05  # only to notice stop() and the duration
+        wait_ns = 50_000_000  # only to notice stop() and the duration
         while not self._done():
-            if not ready.wait(wait_s):
+            if not ready.wait(wait_ns):
                 continue
             while not self._done():
                 rec = e.recv_vehicle()

@@ -383,8 +383,7 @@ class Simulator:
         """
         events: list[str] = []
         if isinstance(packet, Wrench):
-            # decoded fields are floats already: no conversion on the 100 Hz path
-            self._held.vehicle = VehicleCommand(
+            self.command_wrench(
                 (packet.fx_n, packet.fy_n, packet.fz_n),
                 (packet.tau_x_nm, packet.tau_y_nm, packet.tau_z_nm),
             )
@@ -431,17 +430,21 @@ class Simulator:
 
     # -- stepping ----------------------------------------------------------
 
-    def step(
-        self, command: Packet | None = None, on_pose: Callable[[Pose], None] | None = None
-    ) -> Telemetry:
+    def step(self, command: Packet | None = None) -> Telemetry:
         """Apply `command` (if any), advance one control period, return its telemetry.
 
-        `on_pose` gets the period's POSE as soon as it is known, before OMEGA,
-        MSTATE and the listeners: the server sends it from there, since a
-        lockstep client computes its next command from the POSE.
+        The same as `advance()`, `notify_listeners()` and `telemetry()` in turn;
+        the server calls the three itself, to send each packet as soon as it is
+        known.
         """
         if command is not None:
             self.apply(command)
+        self.advance()
+        self.notify_listeners()
+        return self.telemetry()
+
+    def advance(self) -> None:
+        """One control period of physics under the held commands; the clock moves on."""
         body = self.body_id
         held = self._held
         f_frd = held.vehicle.force_frd_n
@@ -523,10 +526,11 @@ class Simulator:
             step(physicsClientId=cid)
         self.time_ns += self.options.period_ns
         self.steps += 1
-        telemetry = self.telemetry(on_pose)
+
+    def notify_listeners(self) -> None:
+        """Call the step listeners (cameras) with the current time."""
         for listener in self.listeners:
             listener(self.time_ns, self)
-        return telemetry
 
     # -- state -------------------------------------------------------------
 

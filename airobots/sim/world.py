@@ -28,7 +28,8 @@ Rgba = tuple[float, float, float, float]
 FLOOR_HALF_SIZE_M = 50.0  # visual extent of the (infinite) floor plane
 # Static objects as Bullet rigid bodies, not zero-link multibodies: a multibody, even
 # a fixed one, is stepped through the articulated-body pipeline every physics step,
-# which cost the default arena 1.2 us a step (6 us of a 95 us control period).
+# which cost the default arena 1.2 us a physics step: 6 us of the ~90 us an in-process
+# hover period took.
 STATIC = {"useMaximalCoordinates": True}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import select
 import socket
 import struct
 
@@ -94,17 +95,44 @@ def test_polling_for_commands_changes_nothing_in_the_stream() -> None:
     assert _run(with_junk=False, spin_ns=2_000_000)[0] == _run(with_junk=False)[0]
 
 
-def test_pose_goes_out_first_and_equals_the_step_telemetry() -> None:
-    """The POSE leaves before OMEGA and MSTATE are computed (a lockstep client waits on it)."""
-    with lockstep() as (sim, _, client):
-        poses: list[Pose] = []
-        sim.listeners.append(lambda _t, s: poses.append(s.telemetry().pose))
+def test_each_packet_leaves_as_soon_as_it_is_known() -> None:
+    """Listeners (cameras) before any telemetry; POSE before OMEGA is even computed."""
+    with lockstep() as (sim, server, client):
+        telemetry = client.rx[client.ports.telemetry]
+        seen: dict[str, bool] = {}
+
+        def readable(sock: socket.socket) -> bool:
+            return bool(select.select([sock], [], [], 0)[0])
+
+        measure = sim.gyro.measure
+
+        def measure_after_pose(rate: tuple[float, float, float], ts: int) -> Omega:
+            seen["pose out before the gyro is read"] = readable(telemetry)
+            return measure(rate, ts)
+
+        sim.gyro.measure = measure_after_pose  # type: ignore[method-assign]
+        sim.listeners.append(
+            lambda _t, _s: seen.setdefault(
+                "telemetry out before the listeners", readable(telemetry)
+            )
+        )
         client.send_vehicle(wrench(fz=-25.0, ts=1))
-        sock = client.rx[client.ports.telemetry]
-        first, second = decode(sock.recv(65536)), decode(sock.recv(65536))
+        first, second = decode(telemetry.recv(65536)), decode(telemetry.recv(65536))
+    assert seen == {
+        "pose out before the gyro is read": True,
+        "telemetry out before the listeners": False,
+    }
     assert isinstance(first, Pose) and isinstance(second, Omega)
-    # what the listeners see after the step, sent before them (as the wire quantizes it)
-    assert first == decode(poses[0].pack())
+    assert server.stats().sent == {"MSTATE": 1, "OMEGA": 1, "POSE": 1, "WAYPOINTS": 1}
+
+
+def test_a_send_the_kernel_refuses_is_counted_not_fatal() -> None:
+    with lockstep() as (_, server, _client):
+        e = server.endpoints
+        before = e.send_errors
+        # broadcast without SO_BROADCAST: EACCES, not a refused port
+        e.send(Pose(0, 0, 0, 0, 0, 0, 0), ("255.255.255.255", e.telemetry_dst[1]))
+        assert e.send_errors == before + 1
 
 
 def test_pose_timestamps_count_simulated_time() -> None:

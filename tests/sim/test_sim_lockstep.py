@@ -101,19 +101,22 @@ def test_each_packet_leaves_as_soon_as_it_is_known() -> None:
         telemetry = client.rx[client.ports.telemetry]
         seen: dict[str, bool] = {}
 
-        def readable(sock: socket.socket) -> bool:
-            return bool(select.select([sock], [], [], 0)[0])
+        def readable(sock: socket.socket, within_s: float) -> bool:
+            # loopback may hand a datagram over a moment after sendto returns (ksoftirqd on
+            # a loaded machine); the server thread is held here meanwhile, so a datagram it
+            # has not sent yet cannot arrive
+            return bool(select.select([sock], [], [], within_s)[0])
 
         measure = sim.gyro.measure
 
         def measure_after_pose(rate: tuple[float, float, float], ts: int) -> Omega:
-            seen["pose out before the gyro is read"] = readable(telemetry)
+            seen["pose out before the gyro is read"] = readable(telemetry, 2.0)
             return measure(rate, ts)
 
         sim.gyro.measure = measure_after_pose  # type: ignore[method-assign]
         sim.listeners.append(
             lambda _t, _s: seen.setdefault(
-                "telemetry out before the listeners", readable(telemetry)
+                "telemetry out before the listeners", readable(telemetry, 0.05)
             )
         )
         client.send_vehicle(wrench(fz=-25.0, ts=1))

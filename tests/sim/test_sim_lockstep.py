@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import select
 import socket
 import struct
 
@@ -98,33 +97,20 @@ def test_polling_for_commands_changes_nothing_in_the_stream() -> None:
 def test_each_packet_leaves_as_soon_as_it_is_known() -> None:
     """Listeners (cameras) before any telemetry; POSE before OMEGA is even computed."""
     with lockstep() as (sim, server, client):
-        telemetry = client.rx[client.ports.telemetry]
-        seen: dict[str, bool] = {}
-
-        def readable(sock: socket.socket, within_s: float) -> bool:
-            # loopback may hand a datagram over a moment after sendto returns (ksoftirqd on
-            # a loaded machine); the server thread is held here meanwhile, so a datagram it
-            # has not sent yet cannot arrive
-            return bool(select.select([sock], [], [], within_s)[0])
-
+        sent = server.endpoints.sent  # counted once the kernel took the datagram
+        seen: dict[str, dict[str, int]] = {}
         measure = sim.gyro.measure
 
         def measure_after_pose(rate: tuple[float, float, float], ts: int) -> Omega:
-            seen["pose out before the gyro is read"] = readable(telemetry, 2.0)
+            seen.setdefault("when the gyro is read", dict(sent))
             return measure(rate, ts)
 
         sim.gyro.measure = measure_after_pose  # type: ignore[method-assign]
-        sim.listeners.append(
-            lambda _t, _s: seen.setdefault(
-                "telemetry out before the listeners", readable(telemetry, 0.05)
-            )
-        )
+        sim.listeners.append(lambda _t, _s: seen.setdefault("when the listeners run", dict(sent)))
         client.send_vehicle(wrench(fz=-25.0, ts=1))
+        telemetry = client.rx[client.ports.telemetry]
         first, second = decode(telemetry.recv(65536)), decode(telemetry.recv(65536))
-    assert seen == {
-        "pose out before the gyro is read": True,
-        "telemetry out before the listeners": False,
-    }
+    assert seen == {"when the listeners run": {}, "when the gyro is read": {"POSE": 1}}
     assert isinstance(first, Pose) and isinstance(second, Omega)
     assert server.stats().sent == {"MSTATE": 1, "OMEGA": 1, "POSE": 1, "WAYPOINTS": 1}
 

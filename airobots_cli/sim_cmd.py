@@ -112,7 +112,7 @@ def _start_cameras(
 @click.option(
     "--physics-hz",
     type=int,
-    default=500,
+    default=1000,
     show_default=True,
     help="PyBullet step rate, a multiple of the 500 Hz tick (higher is slower, finer).",
 )

@@ -15,7 +15,7 @@
 4. In-process steps per second, free flight beside the end-effector in
    sliding contact with the mockup wall.
 
-Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 500]`
+Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 1000]`
 """
 
 from __future__ import annotations
@@ -407,7 +407,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=30.0, help="real-time run length")
     parser.add_argument("--steps", type=int, default=3000, help="lockstep and in-process steps")
     parser.add_argument("--repeats", type=int, default=3, help="lockstep runs (medians)")
-    parser.add_argument("--physics-hz", type=int, default=500)
+    parser.add_argument("--physics-hz", type=int, default=1000)
     args = parser.parse_args()
     print(f"start: {load()}")
     bench_wake()

@@ -69,8 +69,11 @@ STOP_DAMPING_N_S_M = 30.0  # damping ratio 0.7 on the end-effector
 # tool yaw, platform + discs ~8e-6 kg m^2 about the tool axis: 1.0 (0.5 N m -> 0.25 rad)
 YAW_STOP_STIFFNESS_NM_RAD = 2.0
 YAW_STOP_DAMPING_NM_S_RAD = 0.004
-# a smooth (PTFE-like) tool tip; Bullet multiplies it with the surface's friction
-TIP_FRICTION = 0.5
+# a smooth (PTFE-like) tool tip; Bullet multiplies it with the surface's friction:
+# 0.06 on the mockup panel's 0.3, PTFE on a smooth panel. At 0.5 (0.15 on the panel)
+# the tip's stick-slip on the wall rocked the vehicle +-5 cm while it pressed, and the
+# CINPUTS mission lost contact at 1 kHz physics (docs/performance.md)
+TIP_FRICTION = 0.2
 
 
 @dataclass(frozen=True, slots=True)

@@ -17,7 +17,8 @@ same inputs give the same outputs bit for bit.
 Integration: each period is split into ticks of `tick_ns` (2 ms) at which the
 held vehicle wrench and the manipulator forces are re-applied and the force
 sensor's spring is re-evaluated; each tick runs `physics_substeps` PyBullet
-steps (1, so physics at 500 Hz). What allows so coarse a step:
+steps (2, so physics at 1 kHz; 1 gives 500 Hz, which every closed-form check
+passes too). What allows so coarse a tick:
 
 - Bullet integrates semi-implicitly, so its positions lead its velocities by
   half a physics step; the pose sensor (`airobots.sim.sensors.PoseSensor`)
@@ -81,6 +82,11 @@ PERIOD_NS = 10_000_000  # PROTOCOL.md: control and telemetry at 100 Hz
 TICK_NS = 2_000_000  # forces re-applied, sensor spring re-evaluated (see the module doc)
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
+# A damper whose force would be below this is left off: a velocity motor with a force
+# limit costs ~0.85 us a physics step even when it does nothing, and a hovering arm
+# rests on its z stop with its sensor still, where the two dampers' forces are
+# 1e-9..1e-5 N (at the sensor's 3000 N/m, 0.1 mN is 33 nm of travel).
+DAMPER_FLOOR_N = 1e-4  # N
 # joints read at every tick: those with soft stops (y, z, tool yaw), then the sensor
 SOFT_AND_SENSOR = (LINKS.carriage_y, LINKS.carriage_z, LINKS.platform, LINKS.sensor)
 
@@ -91,7 +97,7 @@ class SimOptions:
 
     period_ns: int = PERIOD_NS  # one control period (one POSE)
     tick_ns: int = TICK_NS
-    physics_substeps: int = 1  # PyBullet steps per tick
+    physics_substeps: int = 2  # PyBullet steps per tick: 1 kHz physics
     fixed_base: bool = False  # test stand: the vehicle is held in place
     manipulator: bool = True  # False: the bare vehicle, a single rigid body
     gui: bool = False  # PyBullet's own window instead of DIRECT
@@ -470,6 +476,7 @@ class Simulator:
         spring = stops.spring
         damping = stops.damping
         dampers = [0.0, 0.0, 0.0, 0.0]
+        floor_n = DAMPER_FLOOR_N
         velocity_mode = pb.VELOCITY_CONTROL
         # pybullet's functions with the client id, not BulletClient's attributes: the
         # wrapper builds a partial on every access and costs 1.5-3 us a call, 5 calls a tick
@@ -493,27 +500,31 @@ class Simulator:
                 q = y[0]
                 if q < lower[1] or q > upper[1]:
                     joint_forces[1] = f_y + spring(1, q)
-                    dampers[0] = damping[1] * abs(y[1])
+                    c = damping[1] * abs(y[1])
+                    dampers[0] = c if c > floor_n else 0.0
                 else:
                     joint_forces[1] = f_y
                     dampers[0] = 0.0
                 q = z[0]
                 if q < lower[2] or q > upper[2]:
                     joint_forces[2] = f_z + spring(2, q)
-                    dampers[1] = damping[2] * abs(z[1])
+                    c = damping[2] * abs(z[1])
+                    dampers[1] = c if c > floor_n else 0.0
                 else:
                     joint_forces[2] = f_z
                     dampers[1] = 0.0
                 q = yaw[0]
                 if q < lower[3] or q > upper[3]:
                     joint_forces[3] = tau + spring(3, q)
-                    dampers[2] = damping[3] * abs(yaw[1])
+                    c = damping[3] * abs(yaw[1])
+                    dampers[2] = c if c > floor_n else 0.0
                 else:
                     joint_forces[3] = tau
                     dampers[2] = 0.0
                 joint_forces[4] = -k_s * d
                 # dampers as velocity motors: c |v|, never more than stops the joint (module doc)
-                dampers[3] = c_s * abs(d_rate)
+                c = c_s * abs(d_rate)
+                dampers[3] = c if c > floor_n else 0.0
                 set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid)
                 set_joints(
                     body,

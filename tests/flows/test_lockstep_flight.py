@@ -49,7 +49,7 @@ def test_the_simulator_options_travel_with_the_log(tmp_path: Path) -> None:
         tmp_path / "2khz.mcap",
         script_pilot(STICKS),
         1.0,
-        sim_options=SimOptions(physics_substeps=2),
+        sim_options=SimOptions(physics_substeps=4),
     )
     assert check_log(flight.path, exact=True).exit_code == 0
     bare = copy_log(flight.path, tmp_path / "bare.mcap", attachments=False)

@@ -18,6 +18,17 @@ F = TypeVar("F", bound=Callable[..., Any])
 DEFAULT_SPIN_US = 1000
 
 
+def spin_us_option(waits_for: str) -> Callable[[F], F]:
+    """The `--spin-us` option of a lockstep peer that waits for `waits_for`."""
+    return click.option(
+        "--spin-us",
+        type=click.IntRange(min=0),
+        default=DEFAULT_SPIN_US,
+        show_default=True,
+        help=f"Lockstep: poll this long for {waits_for} before sleeping (keeps a VM's CPU awake).",
+    )
+
+
 def fail(message: str, code: int = 1) -> None:
     """Print one red error line to stderr and exit with `code`."""
     click.secho(f"error: {message}", fg="red", err=True)

@@ -11,7 +11,7 @@ import click
 
 from airobots.codecs import DEFAULT_PORTS
 from airobots.control.setup import make_station
-from airobots_cli.common import DEFAULT_SPIN_US, handle_errors, parse_host_port
+from airobots_cli.common import DEFAULT_SPIN_US, handle_errors, parse_host_port, spin_us_option
 
 OUTPUTS = click.Choice(["wrench", "cinputs"])
 TOOL_OUTPUTS = click.Choice(["eeforce", "minputs"])
@@ -79,13 +79,7 @@ def _stop_on_signals(stop: Any) -> None:
     help="The simulator runs in lockstep: send the first command to start it.",
 )
 @click.option("--duration", type=float, default=None, help="Stop after S s of telemetry.")
-@click.option(
-    "--spin-us",
-    type=click.IntRange(min=0),
-    default=DEFAULT_SPIN_US,
-    show_default=True,
-    help="Lockstep: poll this long for telemetry before sleeping (keeps a VM's CPU awake).",
-)
+@spin_us_option("telemetry")
 @handle_errors
 def command(
     mission_file: str | None,

@@ -14,7 +14,7 @@ import click
 
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
 from airobots.errors import SimError
-from airobots_cli.common import DEFAULT_SPIN_US, handle_errors
+from airobots_cli.common import DEFAULT_SPIN_US, handle_errors, spin_us_option
 
 
 def _format_counts(counts: dict[str, int]) -> str:
@@ -142,13 +142,7 @@ def _start_cameras(
     show_default=True,
     help="Render in the step (lockstep default) or in worker processes (real-time default).",
 )
-@click.option(
-    "--spin-us",
-    type=click.IntRange(min=0),
-    default=DEFAULT_SPIN_US,
-    show_default=True,
-    help="Lockstep: poll this long for the next command before sleeping (keeps a VM's CPU awake).",
-)
+@spin_us_option("the next command")
 @handle_errors
 def command(
     vehicle_file: Path | None,

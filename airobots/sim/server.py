@@ -97,8 +97,9 @@ class ServerOptions:
     def __post_init__(self) -> None:
         if not (self.realtime_factor > 0.0 and math.isfinite(self.realtime_factor)):
             raise SimError(f"the real-time factor must be > 0, got {self.realtime_factor}")
-        if self.lockstep_spin_ns < 0 or self.spin_ns < 0:
-            raise SimError("spin times must be >= 0")
+        for name in ("spin_ns", "lockstep_spin_ns"):
+            if getattr(self, name) < 0:
+                raise SimError(f"{name} must be >= 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -12,6 +13,17 @@ GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 
 # an edit returns the datagrams to write in place of one (none: drop it)
 Edit = Callable[[int, Datagram], list[Datagram]]
+
+
+def wrench_first(dgs: list[Datagram]) -> list[Datagram]:
+    """Every EEFORCE followed by its WRENCH swapped, arrival times kept in place (a `reorder`)."""
+    out = list(dgs)
+    for i in range(len(out) - 1):
+        a, b = out[i], out[i + 1]
+        if a.packet_type == "EEFORCE" and b.packet_type == "WRENCH":
+            out[i] = dataclasses.replace(b, receive_time_ns=a.receive_time_ns)
+            out[i + 1] = dataclasses.replace(a, receive_time_ns=b.receive_time_ns)
+    return out
 
 
 def keep(index: int, dg: Datagram) -> list[Datagram]:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from flow_helpers import GOLDEN, copy_log
+from flow_helpers import GOLDEN, copy_log, wrench_first
 
 from airobots.codecs import DEFAULT_PORTS, Pose, decode
 from airobots.control.gains import load_gains
@@ -80,17 +80,7 @@ def test_a_small_offset_passes_within_tolerance_but_not_exact(tmp_path: Path) ->
 
 def test_arrival_order_within_a_step_does_not_matter(tmp_path: Path) -> None:
     """Over UDP the lockstep server may read WRENCH before it drains EEFORCE (applied first)."""
-
-    def swap(dgs: list[Datagram]) -> list[Datagram]:
-        out = list(dgs)
-        for i in range(len(out) - 1):
-            a, b = out[i], out[i + 1]
-            if a.packet_type == "EEFORCE" and b.packet_type == "WRENCH":
-                out[i] = dataclasses.replace(b, receive_time_ns=a.receive_time_ns)
-                out[i + 1] = dataclasses.replace(a, receive_time_ns=b.receive_time_ns)
-        return out
-
-    log = copy_log(GOLDEN / "contact.mcap", tmp_path / "swapped.mcap", reorder=swap)
+    log = copy_log(GOLDEN / "contact.mcap", tmp_path / "swapped.mcap", reorder=wrench_first)
     report = check_log(log, exact=True)
     assert report.exit_code == 0, "\n".join(report.lines())
 

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import socket
 import threading
 import time
 from pathlib import Path
 
 import pytest
-from flow_helpers import copy_log
+from flow_helpers import copy_log, wrench_first
 
 from airobots.codecs import (
     DEFAULT_PORTS,
@@ -29,7 +28,6 @@ from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
 from airobots.net import free_port_offset
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.reader import Datagram
 from airobots.recorder.sim_recording import sim_log
 from airobots.sim import ServerOptions, SimServer, Simulator
 
@@ -116,19 +114,9 @@ def test_simctl_pause_step_reset_and_reset_buttons_re_fly(tmp_path: Path) -> Non
     assert report.channels[0].compared == 30 + 10 + 4 + 5 + 1 + 5
     # the same flight as if the server had read each WRENCH before draining its EEFORCE:
     # it applies the EEFORCE first all the same, so the reset still clears the 2 N push
-    swapped = copy_log(path, tmp_path / "swapped.mcap", reorder=_wrench_first)
+    swapped = copy_log(path, tmp_path / "swapped.mcap", reorder=wrench_first)
     report = check_log(swapped, exact=True)
     assert report.exit_code == 0, "\n".join(report.lines())
-
-
-def _wrench_first(dgs: list[Datagram]) -> list[Datagram]:
-    out = list(dgs)
-    for i in range(len(out) - 1):
-        a, b = out[i], out[i + 1]
-        if a.packet_type == "EEFORCE" and b.packet_type == "WRENCH":
-            out[i] = dataclasses.replace(b, receive_time_ns=a.receive_time_ns)
-            out[i + 1] = dataclasses.replace(a, receive_time_ns=b.receive_time_ns)
-    return out
 
 
 def test_a_real_time_flight_re_flies_exactly(tmp_path: Path) -> None:

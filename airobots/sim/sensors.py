@@ -60,6 +60,24 @@ def turn_quat(quat_xyzw: Quat, rate_world_rad_s: Sequence[float], dt_s: float) -
     return _quat_mul((wx * s, wy * s, wz * s, math.cos(0.5 * angle)), quat_xyzw)
 
 
+def _advance(
+    position_m: Sequence[float],
+    quat_xyzw: Quat,
+    velocity_m_s: Sequence[float],
+    rate_world_rad_s: Sequence[float],
+    dt_s: float,
+) -> tuple[Vec3, Quat]:
+    """(position, quaternion) moved on by dt_s (s, may be negative) at constant rates."""
+    return (
+        (
+            position_m[0] + velocity_m_s[0] * dt_s,
+            position_m[1] + velocity_m_s[1] * dt_s,
+            position_m[2] + velocity_m_s[2] * dt_s,
+        ),
+        turn_quat(quat_xyzw, rate_world_rad_s, dt_s),
+    )
+
+
 class PoseSensor:
     """Position and attitude at the period's instant from PyBullet's staggered state (see above)."""
 
@@ -74,15 +92,7 @@ class PoseSensor:
         rate_world_rad_s: Sequence[float],
     ) -> tuple[Vec3, Quat]:
         """(position, quaternion) at t from the simulator's (positions at t + h/2, velocities)."""
-        h = self.half_step_s
-        return (
-            (
-                position_m[0] - velocity_m_s[0] * h,
-                position_m[1] - velocity_m_s[1] * h,
-                position_m[2] - velocity_m_s[2] * h,
-            ),
-            turn_quat(quat_xyzw, rate_world_rad_s, -h),
-        )
+        return _advance(position_m, quat_xyzw, velocity_m_s, rate_world_rad_s, -self.half_step_s)
 
     def to_internal(
         self,
@@ -92,15 +102,7 @@ class PoseSensor:
         rate_world_rad_s: Sequence[float],
     ) -> tuple[Vec3, Quat]:
         """The inverse of `read`: the simulator's state whose reading is the given one."""
-        h = self.half_step_s
-        return (
-            (
-                position_m[0] + velocity_m_s[0] * h,
-                position_m[1] + velocity_m_s[1] * h,
-                position_m[2] + velocity_m_s[2] * h,
-            ),
-            turn_quat(quat_xyzw, rate_world_rad_s, h),
-        )
+        return _advance(position_m, quat_xyzw, velocity_m_s, rate_world_rad_s, self.half_step_s)
 
     def joint(self, position: float, rate: float) -> float:
         """A joint coordinate (m or rad) at t from its value at t + h/2 and its rate."""
@@ -189,8 +191,7 @@ class Gyro:
     def measure(self, rate_frd_rad_s: Vec3, timestamp: int) -> Omega:
         """The OMEGA packet of one sample of the true body rate (FRD, rad/s)."""
         if self.noiseless:  # no numpy round trip on the 100 Hz path
-            vx, vy, vz = self.to_counts(rate_frd_rad_s)
-            return Omega(vx, vy, vz, timestamp)
+            return self.omega_packet(rate_frd_rad_s, timestamp)
         return self.omega_packet(self.sample(np.asarray(rate_frd_rad_s)), timestamp)
 
     def omega_packet(

@@ -156,6 +156,19 @@ class _Sender:
         cols = rr.Scalars.columns(scalars=v.reshape(-1)).partition([k] * len(ch_log))
         self.columns(entity, ch_log, cols, ch_sim)
 
+    def fields(
+        self, entity: str, ch: Channel, fields: list[str], names: list[str] | None = None
+    ) -> None:
+        """Record fields of a channel as series of one plot entity, named `names` (default:
+        the field names)."""
+        self.scalars(
+            entity,
+            ch.time_ns,
+            ch.sim_ns,
+            _stack(ch.records, fields),
+            names if names is not None else fields,
+        )
+
 
 def _stack(records: np.ndarray, names: list[str]) -> FloatArray:
     return np.stack([np.asarray(records[n], dtype=np.float64) for n in names], axis=-1)
@@ -269,18 +282,13 @@ def _log_pose(s: _Sender, pose: Channel) -> FloatArray:
         rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),
         static=True,
     )
-    s.scalars(
-        "/plots/pose/position",
-        pose.time_ns,
-        pose.sim_ns,
-        _stack(r, ["x_m", "y_m", "z_m"]),
-        ["north (m)", "east (m)", "down (m)"],
+    s.fields(
+        "/plots/pose/position", pose, ["x_m", "y_m", "z_m"], ["north (m)", "east (m)", "down (m)"]
     )
-    s.scalars(
+    s.fields(
         "/plots/pose/attitude",
-        pose.time_ns,
-        pose.sim_ns,
-        _stack(r, ["roll_rad", "pitch_rad", "yaw_rad"]),
+        pose,
+        ["roll_rad", "pitch_rad", "yaw_rad"],
         ["roll (rad)", "pitch (rad)", "yaw (rad)"],
     )
     return np.asarray(pos)
@@ -318,60 +326,38 @@ def _log_mstate(s: _Sender, ms: Channel, base_flu: tuple[float, float, float]) -
         np.hstack([force, np.linalg.norm(force, axis=1, keepdims=True)]),
         ["fx (N)", "fy (N)", "fz (N)", "|F| (N)"],
     )
-    s.scalars(
-        "/plots/mstate/position",
-        ms.time_ns,
-        ms.sim_ns,
-        _stack(r, ["px_m", "py_m", "pz_m"]),
-        ["px (m)", "py (m)", "pz (m)"],
-    )
+    s.fields("/plots/mstate/position", ms, ["px_m", "py_m", "pz_m"], ["px (m)", "py (m)", "pz (m)"])
+
+
+def _nonempty(flight: Flight, ptype: PacketType) -> Channel | None:
+    """The channel of `ptype` if the flight has packets of it, else None."""
+    c = flight.channel(ptype)
+    return c if c is not None and len(c) else None
 
 
 def _log_commands(s: _Sender, flight: Flight, omega_fs_rad_s: float) -> None:
-    def ch(ptype: PacketType) -> Channel | None:
-        c = flight.channel(ptype)
-        return c if c is not None and len(c) else None
-
-    if (w := ch(PacketType.WRENCH)) is not None:
-        r = w.records
-        s.scalars(
-            "/plots/wrench/force",
-            w.time_ns,
-            w.sim_ns,
-            _stack(r, ["fx_n", "fy_n", "fz_n"]),
-            ["fx (N)", "fy (N)", "fz (N)"],
-        )
-        s.scalars(
+    if (w := _nonempty(flight, PacketType.WRENCH)) is not None:
+        s.fields("/plots/wrench/force", w, ["fx_n", "fy_n", "fz_n"], ["fx (N)", "fy (N)", "fz (N)"])
+        s.fields(
             "/plots/wrench/torque",
-            w.time_ns,
-            w.sim_ns,
-            _stack(r, ["tau_x_nm", "tau_y_nm", "tau_z_nm"]),
+            w,
+            ["tau_x_nm", "tau_y_nm", "tau_z_nm"],
             ["tau x (N m)", "tau y (N m)", "tau z (N m)"],
         )
-    if (c := ch(PacketType.CINPUTS)) is not None:
-        names = [f"servo{i}" for i in range(1, 10)]
-        s.scalars("/plots/cinputs", c.time_ns, c.sim_ns, _stack(c.records, names), names)
-    if (j := ch(PacketType.JOYSTICK)) is not None:
-        axes = ["axis_a", "axis_b", "axis_c", "axis_d"]
-        s.scalars("/plots/joystick/axes", j.time_ns, j.sim_ns, _stack(j.records, axes), axes)
-        s.scalars(
-            "/plots/joystick/buttons",
-            j.time_ns,
-            j.sim_ns,
-            _stack(j.records, ["buttons"]),
-            ["buttons"],
-        )
-    if (o := ch(PacketType.OMEGA)) is not None:
+    if (c := _nonempty(flight, PacketType.CINPUTS)) is not None:
+        s.fields("/plots/cinputs", c, [f"servo{i}" for i in range(1, 10)])
+    if (j := _nonempty(flight, PacketType.JOYSTICK)) is not None:
+        s.fields("/plots/joystick/axes", j, ["axis_a", "axis_b", "axis_c", "axis_d"])
+        s.fields("/plots/joystick/buttons", j, ["buttons"])
+    if (o := _nonempty(flight, PacketType.OMEGA)) is not None:
         rate = (_stack(o.records, ["vx", "vy", "vz"]) - 512.0) * omega_fs_rad_s / 512.0
         s.scalars(
             "/plots/omega", o.time_ns, o.sim_ns, rate, ["p (rad/s)", "q (rad/s)", "r (rad/s)"]
         )
-    if (m := ch(PacketType.MINPUTS)) is not None:
-        names = ["tau1_nm", "tau2_nm", "tau3_nm", "tau4_nm"]
-        s.scalars("/plots/minputs", m.time_ns, m.sim_ns, _stack(m.records, names), names)
-    if (e := ch(PacketType.EEFORCE)) is not None:
-        names = ["fx_n", "fy_n", "fz_n", "tau_z_nm"]
-        s.scalars("/plots/eeforce", e.time_ns, e.sim_ns, _stack(e.records, names), names)
+    if (m := _nonempty(flight, PacketType.MINPUTS)) is not None:
+        s.fields("/plots/minputs", m, ["tau1_nm", "tau2_nm", "tau3_nm", "tau4_nm"])
+    if (e := _nonempty(flight, PacketType.EEFORCE)) is not None:
+        s.fields("/plots/eeforce", e, ["fx_n", "fy_n", "fz_n", "tau_z_nm"])
 
 
 def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
@@ -569,11 +555,9 @@ def log_flight(
     vehicle = flight.vehicle()
     _log_scene(rec, _scene(flight))
     base_flu = _log_body(rec, vehicle)
-    pose = flight.channel(PacketType.POSE)
-    if pose is not None and len(pose):
+    if (pose := _nonempty(flight, PacketType.POSE)) is not None:
         _log_pose(s, pose)
-    ms = flight.channel(PacketType.MSTATE)
-    if ms is not None and len(ms):
+    if (ms := _nonempty(flight, PacketType.MSTATE)) is not None:
         _log_mstate(s, ms, base_flu)
     _log_commands(s, flight, vehicle.gyro.omega_fs_rad_s)
     if plan is not None:

@@ -118,8 +118,8 @@ class Flight:
         pose = self.channel(PacketType.POSE)
         return int(pose.sim_ns[0]) if pose is not None and len(pose) else 0
 
-    def vehicle(self) -> VehicleParams:
-        """The vehicle file attached to the log (a *.toml with [body]), else the default."""
+    def attached_table(self, accept: Callable[[dict[str, Any]], bool]) -> dict[str, Any] | None:
+        """The first attached *.toml that parses and that `accept` takes, None if none."""
         for name, data in self.attachments.items():
             if not name.endswith(".toml"):
                 continue
@@ -127,11 +127,18 @@ class Flight:
                 table = tomllib.loads(data.decode("utf-8"))
             except (UnicodeDecodeError, tomllib.TOMLDecodeError):
                 continue
-            if "body" in table and "manipulator" in table:
-                try:
-                    return load_vehicle(None, table)
-                except AirobotsError:
-                    break
+            if accept(table):
+                return table
+        return None
+
+    def vehicle(self) -> VehicleParams:
+        """The vehicle file attached to the log (a *.toml with [body]), else the default."""
+        table = self.attached_table(lambda t: "body" in t and "manipulator" in t)
+        if table is not None:
+            try:
+                return load_vehicle(None, table)
+            except AirobotsError:
+                pass
         return load_vehicle(None)
 
 

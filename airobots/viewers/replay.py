@@ -20,7 +20,6 @@ Entities (the 3D world is the log's z-up NWU world, the body FLU):
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -176,18 +175,14 @@ def _stack(records: np.ndarray, names: list[str]) -> FloatArray:
 
 def _scene(flight: Flight) -> Scene:
     """The scene file attached to the log (a *.toml with scene tables), else the default."""
-    for name, data in flight.attachments.items():
-        if not name.endswith(".toml"):
-            continue
+    table = flight.attached_table(
+        lambda t: bool(t.keys() & _SCENE_KEYS and not t.keys() & {"body", "step"})
+    )
+    if table is not None:
         try:
-            table = tomllib.loads(data.decode("utf-8"))
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError):
-            continue
-        if table.keys() & _SCENE_KEYS and not table.keys() & {"body", "step"}:
-            try:
-                return load_scene(None, table)
-            except AirobotsError:
-                break
+            return load_scene(None, table)
+        except AirobotsError:
+            pass
     return load_scene(None)
 
 

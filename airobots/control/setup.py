@@ -20,12 +20,5 @@ def make_station(
     vehicle = load_vehicle(vehicle_file)
     gains = load_gains(gains_file)
     mission = load_mission(mission_file) if (mission_file or mission_default) else None
-    base = StationConfig()
-    config = StationConfig(
-        vehicle_output=VehicleOutput(output),
-        tool_output=ToolOutput(tool_output),
-        takeoff_altitude_m=mission.takeoff_altitude_m if mission else base.takeoff_altitude_m,
-        climb_speed_mps=mission.climb_speed_mps if mission else base.climb_speed_mps,
-        descent_speed_mps=mission.descent_speed_mps if mission else base.descent_speed_mps,
-    )
+    config = StationConfig.for_mission(mission, VehicleOutput(output), ToolOutput(tool_output))
     return StationCore(vehicle, gains, mission, config), mission

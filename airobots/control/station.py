@@ -101,6 +101,24 @@ class StationConfig:
     descent_speed_mps: float = 0.3
     period_ns: int = PERIOD_NS
 
+    @classmethod
+    def for_mission(
+        cls,
+        mission: Mission | None,
+        vehicle_output: VehicleOutput = VehicleOutput.WRENCH,
+        tool_output: ToolOutput = ToolOutput.EEFORCE,
+    ) -> StationConfig:
+        """These outputs with `mission`'s take-off and landing profile (None: the defaults)."""
+        if mission is None:
+            return cls(vehicle_output=vehicle_output, tool_output=tool_output)
+        return cls(
+            vehicle_output=vehicle_output,
+            tool_output=tool_output,
+            takeoff_altitude_m=mission.takeoff_altitude_m,
+            climb_speed_mps=mission.climb_speed_mps,
+            descent_speed_mps=mission.descent_speed_mps,
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class StationStep:
@@ -155,13 +173,7 @@ class StationCore:
         config: StationConfig | None = None,
     ) -> None:
         if config is None:
-            config = StationConfig()
-            if mission is not None:
-                config = StationConfig(
-                    takeoff_altitude_m=mission.takeoff_altitude_m,
-                    climb_speed_mps=mission.climb_speed_mps,
-                    descent_speed_mps=mission.descent_speed_mps,
-                )
+            config = StationConfig.for_mission(mission)
         self.vehicle = vehicle
         self.gains = gains
         self.mission = mission

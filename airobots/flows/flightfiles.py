@@ -130,15 +130,7 @@ def _station_config(meta: Mapping[str, str], mission: Mission | None) -> Station
         tool_output = ToolOutput(meta.get(META_TOOL_OUTPUT, "eeforce"))
     except ValueError as err:
         raise LogError(f"bad ground-station setting in the log's metadata: {err}") from err
-    if mission is None:
-        return StationConfig(vehicle_output=vehicle_output, tool_output=tool_output)
-    return StationConfig(
-        vehicle_output=vehicle_output,
-        tool_output=tool_output,
-        takeoff_altitude_m=mission.takeoff_altitude_m,
-        climb_speed_mps=mission.climb_speed_mps,
-        descent_speed_mps=mission.descent_speed_mps,
-    )
+    return StationConfig.for_mission(mission, vehicle_output, tool_output)
 
 
 def flight_files(

@@ -196,13 +196,7 @@ def fly_lockstep(
     mission = load_mission(given["mission"]) if "mission" in given else None
     gains = load_gains(given.get("gains"))
     if station is None:
-        station = StationConfig()
-        if mission is not None:
-            station = StationConfig(
-                takeoff_altitude_m=mission.takeoff_altitude_m,
-                climb_speed_mps=mission.climb_speed_mps,
-                descent_speed_mps=mission.descent_speed_mps,
-            )
+        station = StationConfig.for_mission(mission)
     core = StationCore(vehicle, gains, mission, station)
     meta = {
         "software": "airobots",

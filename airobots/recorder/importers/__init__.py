@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from airobots.errors import LogError
+from airobots.codecs import Pose
+from airobots.codecs.timestamps import ticks_from_ns
+from airobots.errors import LogError, PacketError
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig, default_metadata
 
 
@@ -34,6 +36,13 @@ class ImportReport:
         """Count something not imported."""
         self.skipped[reason] = self.skipped.get(reason, 0) + n
 
+    def recorded(self, time_ns: int) -> None:
+        """Count a datagram handed to the recorder at `time_ns` (ns)."""
+        self.datagrams += 1
+        if self.first_ns is None:
+            self.first_ns = time_ns
+        self.last_ns = time_ns
+
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready report."""
         return {
@@ -45,6 +54,24 @@ class ImportReport:
             "first_ns": self.first_ns,
             "last_ns": self.last_ns,
         }
+
+
+def record_pose(
+    recorder: FlightRecorder,
+    report: ImportReport,
+    time_ns: int,
+    pos_ned_m: tuple[float, float, float],
+    euler_zyx_rad: tuple[float, float, float],
+) -> None:
+    """One POSE (NED position in m; roll, pitch, yaw in rad) received at `time_ns` into
+    `recorder`; one the packet cannot hold is skipped as out_of_range."""
+    try:
+        data = Pose(*pos_ned_m, *euler_zyx_rad, ticks_from_ns(time_ns, 32)).pack()
+    except PacketError:
+        report.skip("out_of_range")
+        return
+    recorder.record("out", data, time_ns=time_ns)
+    report.recorded(time_ns)
 
 
 Importer = Callable[..., ImportReport]  # (source path, recorder, **options)

@@ -25,12 +25,10 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from airobots.codecs import Pose
-from airobots.codecs.timestamps import ticks_from_ns
-from airobots.errors import LogError, PacketError
+from airobots.errors import LogError
 from airobots.models.frames import matrix_to_euler_zyx, quat_xyzw_to_matrix
 from airobots.recorder.flight_recorder import INFO, FlightRecorder
-from airobots.recorder.importers import ImportReport
+from airobots.recorder.importers import ImportReport, record_pose
 
 FloatArray = npt.NDArray[np.float64]
 UNITS_M = {"meters": 1.0, "centimeters": 0.01, "millimeters": 0.001}
@@ -200,21 +198,6 @@ def import_optitrack(
         rot_ned = c @ rotation_matrix(r, take.rotation_type) @ c.T
         roll, pitch, yaw = matrix_to_euler_zyx(rot_ned)
         t = start_ns + round(t_s * 1e9)
-        try:
-            data = Pose(
-                x_m=float(pos_ned[0]),
-                y_m=float(pos_ned[1]),
-                z_m=float(pos_ned[2]),
-                roll_rad=roll,
-                pitch_rad=pitch,
-                yaw_rad=yaw,
-                timestamp=ticks_from_ns(t, 32),
-            ).pack()
-        except PacketError:
-            report.skip("out_of_range")
-            continue
-        recorder.record("out", data, time_ns=t)
-        report.datagrams += 1
-        report.first_ns = t if report.first_ns is None else report.first_ns
-        report.last_ns = t
+        x, y, z = (float(v) for v in pos_ned)
+        record_pose(recorder, report, t, (x, y, z), (roll, pitch, yaw))
     return report

@@ -297,8 +297,5 @@ def import_pcap(path: Path, recorder: FlightRecorder) -> ImportReport:
             report.skip("other_port")
             continue
         recorder.record(None, payload, (src, sport), (dst, dport), t)
-        report.datagrams += 1
-        if report.first_ns is None:
-            report.first_ns = t
-        report.last_ns = t
+        report.recorded(t)
     return report

@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from airobots.codecs import Pose, Waypoint, Waypoints
+from airobots.codecs import Waypoint, Waypoints
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.errors import LogError, PacketError
 from airobots.models.trajectory import ATTITUDE_PLAN_ATTACHMENT, PLAN_ATTACHMENT, plan_csv
 from airobots.recorder.flight_recorder import DEBUG, ERROR, INFO, WARNING, FlightRecorder
-from airobots.recorder.importers import ImportReport
+from airobots.recorder.importers import ImportReport, record_pose
 
 FloatArray = npt.NDArray[np.float64]
 EARTH_RADIUS_M = 6_371_000.0  # PX4's map projection radius
@@ -116,18 +116,9 @@ def import_ulog(path: Path, recorder: FlightRecorder) -> ImportReport:
         if not (np.isfinite(pos[k]).all() and np.isfinite(rpy[k]).all()):
             report.skip("invalid_position")
             continue
-        t = int(t_ns[k])
-        try:
-            x, y, z = (float(v) for v in pos[k])
-            roll, pitch, yaw = (float(v) for v in rpy[k])
-            data = Pose(x, y, z, roll, pitch, yaw, ticks_from_ns(t, 32)).pack()
-        except PacketError:
-            report.skip("out_of_range")
-            continue
-        recorder.record("out", data, time_ns=t)
-        report.datagrams += 1
-        report.first_ns = t if report.first_ns is None else report.first_ns
-        report.last_ns = t
+        x, y, z = (float(v) for v in pos[k])
+        roll, pitch, yaw = (float(v) for v in rpy[k])
+        record_pose(recorder, report, int(t_ns[k]), (x, y, z), (roll, pitch, yaw))
 
     report.datagrams += _waypoints(ulog, lp, recorder, report)
     for msg in sorted(ulog.logged_messages, key=lambda m: m.timestamp):

@@ -8,14 +8,15 @@ that names it.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
 from airobots.errors import ConfigError
+from airobots.models.tomlconfig import read_toml
 
 DEFAULT_GAINS_PATH = Path(__file__).resolve().parent.parent / "data" / "gains" / "default.toml"
+_MISSING = "gains file not found"  # read_toml's message for a missing file
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,22 +127,13 @@ def _table(cls: type[T], name: str, data: dict[str, Any], where: str) -> T:
     return cls(**values)
 
 
-def _read(path: Path) -> dict[str, Any]:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise ConfigError(f"gains file not found: {path}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path} is not valid TOML: {err}") from err
-
-
 def load_gains(path: Path | str | None = None) -> Gains:
     """Gains from the default file, overridden by `path`'s keys if given."""
-    merged = _read(DEFAULT_GAINS_PATH)
+    merged = read_toml(DEFAULT_GAINS_PATH, _MISSING)
     where = str(DEFAULT_GAINS_PATH)
     if path is not None:
         where = str(path)
-        for table, values in _read(Path(path)).items():
+        for table, values in read_toml(Path(path), _MISSING).items():
             if table not in merged:
                 raise ConfigError(f"unknown table '{table}' in {where}")
             if not isinstance(values, dict):

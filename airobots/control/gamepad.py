@@ -12,7 +12,6 @@ import math
 import os
 import socket
 import time
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 from airobots.codecs.packets import Joystick
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.errors import ConfigError, ControlError
+from airobots.models.tomlconfig import read_toml
 
 DEFAULT_MAPPING_PATH = Path(__file__).resolve().parent.parent / "data" / "joystick" / "gamepad.toml"
 JOYPAD_BUTTONS = 12
@@ -95,13 +95,7 @@ def mapping_from_dict(data: dict[str, Any], where: str = "mapping") -> PadMappin
 def load_mapping(path: Path | str | None = None) -> PadMapping:
     """Read a mapping TOML file (None: the default gamepad mapping)."""
     file = Path(path) if path is not None else DEFAULT_MAPPING_PATH
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise ConfigError(f"joystick mapping not found: {file}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{file} is not valid TOML: {err}") from err
-    return mapping_from_dict(data, str(file))
+    return mapping_from_dict(read_toml(file, "joystick mapping not found"), str(file))
 
 
 def axis_counts(value: float, invert: bool, deadzone: float) -> int:

@@ -19,12 +19,12 @@ The default mission is `airobots/data/mission/inspection.toml`.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from airobots.errors import ConfigError
+from airobots.models.tomlconfig import read_toml
 
 DEFAULT_MISSION_PATH = (
     Path(__file__).resolve().parent.parent / "data" / "mission" / "inspection.toml"
@@ -231,10 +231,4 @@ def mission_from_dict(data: dict[str, Any], where: str = "mission") -> Mission:
 def load_mission(path: Path | str | None = None) -> Mission:
     """Read a mission TOML file (None: the default inspection mission)."""
     file = Path(path) if path is not None else DEFAULT_MISSION_PATH
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise ConfigError(f"mission file not found: {file}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{file} is not valid TOML: {err}") from err
-    return mission_from_dict(data, str(file))
+    return mission_from_dict(read_toml(file, "mission file not found"), str(file))

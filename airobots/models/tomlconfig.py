@@ -59,13 +59,16 @@ def spec(
     return dataclasses.field(default=default, metadata=meta)
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; unreadable or malformed files are a ConfigError."""
+def read_toml(path: Path, missing: str = "no such file") -> dict[str, Any]:
+    """Parse a TOML file; unreadable or malformed files are a ConfigError.
+
+    `missing` starts the message when the file does not exist (`"{missing}: {path}"`).
+    """
     try:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError as err:
-        raise ConfigError(f"no such file: {path}") from err
+        raise ConfigError(f"{missing}: {path}") from err
     except OSError as err:
         raise ConfigError(f"cannot read {path}: {err}") from err
     except tomllib.TOMLDecodeError as err:

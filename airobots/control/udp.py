@@ -26,7 +26,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from airobots.codecs import (
@@ -97,14 +97,7 @@ class GroundStationStats:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
-        return {
-            "received": self.received,
-            "rejected": self.rejected,
-            "sent": self.sent,
-            "steps": self.steps,
-            "missing_omega": self.missing_omega,
-            "missing_mstate": self.missing_mstate,
-        }
+        return asdict(self)
 
 
 class GroundStation:

@@ -59,6 +59,12 @@ def _family(host: str) -> socket.AddressFamily:
     return socket.AF_INET6 if ":" in host else socket.AF_INET
 
 
+def _direction(data: bytes, unknown: str) -> str:
+    """The nominal direction of a datagram's packet type; `unknown` when it has none."""
+    ptype = peek_type(data)
+    return layout.NOMINAL_DIRECTION[ptype] if ptype is not None else unknown
+
+
 def _udp_socket(bind: Address | None, family: socket.AddressFamily) -> socket.socket:
     sock = socket.socket(family, socket.SOCK_DGRAM)
     with contextlib.suppress(OSError):  # the kernel's cap applies; not fatal
@@ -179,9 +185,7 @@ class UdpCapture:
                 data, src = self._receive(sock)
             except (BlockingIOError, InterruptedError):
                 return
-            ptype = peek_type(data)
-            direction = layout.NOMINAL_DIRECTION[ptype] if ptype is not None else layout.IN
-            self._note(direction, data, src[:2], local)
+            self._note(_direction(data, layout.IN), data, src, local)
 
     def _drain_front(self, relay: _Relay) -> None:
         while True:
@@ -194,10 +198,8 @@ class UdpCapture:
                 self.stats.forwarded += 1
             except OSError:
                 self.stats.send_errors += 1  # target down: still record what came
-            relay.client = src[:2]
-            ptype = peek_type(data)
-            direction = layout.NOMINAL_DIRECTION[ptype] if ptype is not None else layout.IN
-            self._note(direction, data, src[:2], relay.spec.target)
+            relay.client = src
+            self._note(_direction(data, layout.IN), data, src, relay.spec.target)
 
     def _drain_back(self, relay: _Relay) -> None:
         while True:
@@ -214,9 +216,9 @@ class UdpCapture:
                     self.stats.replies += 1
                 except OSError:
                     self.stats.send_errors += 1
-            ptype = peek_type(data)
-            direction = layout.NOMINAL_DIRECTION[ptype] if ptype is not None else layout.OUT
-            self._note(direction, data, relay.spec.target, client or relay.local_back)
+            self._note(
+                _direction(data, layout.OUT), data, relay.spec.target, client or relay.local_back
+            )
 
     def close(self) -> None:
         """Close every socket."""

@@ -98,18 +98,22 @@ def recover(
         topics: dict[int, str] = {}
         report.good_bytes = len(MAGIC)
 
-        def add_schema(rec: Schema) -> None:
-            if rec.id not in schema_ids:
-                schema_ids[rec.id] = sink.add_schema(rec.name, rec.encoding, rec.data)
-
-        def add_channel(rec: Channel) -> None:
-            if rec.id not in channel_ids:
-                channel_ids[rec.id] = sink.add_channel(
-                    rec.topic, schema_ids.get(rec.schema_id, 0), rec.message_encoding, rec.metadata
-                )
-                topics[rec.id] = rec.topic
-
-        def add_message(rec: Message) -> None:
+        def add(rec: Schema | Channel | Message) -> None:
+            """A schema, channel or message, top-level or from a chunk, into the sink."""
+            if isinstance(rec, Schema):
+                if rec.id not in schema_ids:
+                    schema_ids[rec.id] = sink.add_schema(rec.name, rec.encoding, rec.data)
+                return
+            if isinstance(rec, Channel):
+                if rec.id not in channel_ids:
+                    channel_ids[rec.id] = sink.add_channel(
+                        rec.topic,
+                        schema_ids.get(rec.schema_id, 0),
+                        rec.message_encoding,
+                        rec.metadata,
+                    )
+                    topics[rec.id] = rec.topic
+                return
             cid = channel_ids.get(rec.channel_id)
             if cid is None:
                 return  # a message whose channel record was lost cannot be decoded
@@ -123,29 +127,15 @@ def recover(
                 report.last_ns = rec.log_time
 
         reader = StreamReader(f, emit_chunks=True, validate_crcs=True)
-        records = reader.records
         try:
-            while True:
-                try:
-                    rec = next(records)
-                except StopIteration:
-                    break
+            for rec in reader.records:
                 if isinstance(rec, Chunk):
-                    inner = breakup_chunk(rec, validate_crc=True)
-                    for item in inner:
-                        if isinstance(item, Schema):
-                            add_schema(item)
-                        elif isinstance(item, Channel):
-                            add_channel(item)
-                        elif isinstance(item, Message):
-                            add_message(item)
+                    for item in breakup_chunk(rec, validate_crc=True):
+                        if isinstance(item, (Schema, Channel, Message)):
+                            add(item)
                     report.chunks += 1
-                elif isinstance(rec, Schema):
-                    add_schema(rec)
-                elif isinstance(rec, Channel):
-                    add_channel(rec)
-                elif isinstance(rec, Message):
-                    add_message(rec)
+                elif isinstance(rec, (Schema, Channel, Message)):
+                    add(rec)
                 elif isinstance(rec, Metadata):
                     sink.add_metadata(rec.name, rec.metadata)
                     report.metadata += 1

@@ -223,9 +223,7 @@ class StationCore:
         self._dt_s = self.config.period_ns / 1e9
         self._mission_started = False
         self._gyro_raw: FloatArray = np.zeros(3)
-        self._last_tool_reading = ToolReading(
-            np.asarray(self.vehicle.manipulator.home_base_m, dtype=np.float64), np.zeros(3), 0.0
-        )
+        self._last_tool_reading = self._home_reading()
 
     # --- estimation -------------------------------------------------------
 
@@ -251,9 +249,14 @@ class StationCore:
         self._last_pos, self._last_rot, self._last_time_ns = pos, rot, time_ns
         return VehicleState(pos, vel, rot, omega), dt
 
+    def _home_reading(self) -> ToolReading:
+        """The tool at rest: what is assumed before and between MSTATEs."""
+        home = np.asarray(self.vehicle.manipulator.home_base_m, dtype=np.float64)
+        return ToolReading(home, np.zeros(3), 0.0)
+
     def _tool_reading(self, tel: Telemetry) -> ToolReading:
         if tel.mstate is None:
-            return ToolReading(np.asarray(self.vehicle.manipulator.home_base_m), np.zeros(3), 0.0)
+            return self._home_reading()
         m = tel.mstate
         return ToolReading(
             np.array([m.px_m, m.py_m, m.pz_m]), np.array([m.fx_n, m.fy_n, m.fz_n]), m.yaw_rad
@@ -323,6 +326,7 @@ class StationCore:
         mode = self.modes.mode
         assert self.ref_pos_ned_m is not None
         hold = ToolGoal.HOME
+        phase = mode.value.replace("_", " ")
         if mode in (FlightMode.TAKE_OFF, FlightMode.LANDING) and self._vertical is not None:
             z, vz, az = self._vertical.advance(dt)
             self.ref_pos_ned_m[2] = z
@@ -333,7 +337,7 @@ class StationCore:
                 np.array([0, 0, az]),
                 self.ref_yaw_rad,
             )
-            return Setpoint(ref, hold, 0.0, mode.value.replace("_", " "))
+            return Setpoint(ref, hold, 0.0, phase)
         if mode is FlightMode.AUTO and self.sequencer.segments:
             reading = self._last_tool_reading
             status = ToolStatus(self.tool.in_contact, float(reading.force_base_n[0]))
@@ -347,10 +351,10 @@ class StationCore:
             self.ref_pos_ned_m = self.ref_pos_ned_m + vel * dt
             self.ref_yaw_rad = wrap_angle_float(self.ref_yaw_rad + pilot.rates.yaw_rate_rad_s * dt)
             self.ref_vel_ned_mps = vel
-            return Setpoint(self._ref(), hold, 0.0, mode.value.replace("_", " "))
+            return Setpoint(self._ref(), hold, 0.0, phase)
         # on the ground: the references follow the vehicle
         self.ref_vel_ned_mps = np.zeros(3)
-        return Setpoint(self._ref(), hold, 0.0, mode.value.replace("_", " "))
+        return Setpoint(self._ref(), hold, 0.0, phase)
 
     def _centring_force_n(self, pressing: bool, dt: float) -> float:
         """Extra forward push (N, along the tool axis) that keeps the tool mid-way along

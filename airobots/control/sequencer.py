@@ -185,7 +185,6 @@ class Sequencer:
         self._origin_yaw = yaw_rad
         self._elapsed_s = 0.0
         self._settled_s = 0.0
-        self._end: tuple[FloatArray, float] | None = None
 
     @property
     def done(self) -> bool:
@@ -203,9 +202,7 @@ class Sequencer:
 
     def _advance(self, pos: FloatArray, yaw: float) -> None:
         self.index += 1
-        self._origin, self._origin_yaw = pos.copy(), yaw
-        self._elapsed_s = 0.0
-        self._settled_s = 0.0
+        self.resume(pos, yaw)
 
     def update(self, dt_s: float, tool: ToolStatus) -> Setpoint:
         """The setpoint for this period; moves on to the next segment when one ends."""

@@ -22,7 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from airobots.codecs.packets import CInputs, EEForce, MInputs, MState, Omega, Pose, Wrench
+from airobots.codecs.packets import (
+    CInputs,
+    EEForce,
+    Joystick,
+    MInputs,
+    MState,
+    Omega,
+    Pose,
+    Wrench,
+)
 from airobots.codecs.timestamps import TimestampUnwrapper, ticks_from_ns
 from airobots.control.flight import (
     GRAVITY_M_S2,
@@ -45,7 +54,7 @@ from airobots.control.sequencer import (
     trapezoid,
     trapezoid_duration,
 )
-from airobots.control.sticks import CENTRED, StickRates
+from airobots.control.sticks import CENTRED, StickRates, rates_from_joystick
 from airobots.control.tool import ToolCommand, ToolController, ToolGoal, ToolReading
 from airobots.errors import ControlError
 from airobots.models import aero, delta
@@ -88,6 +97,16 @@ class PilotInput:
 
     buttons: int = 0
     rates: StickRates = CENTRED
+
+
+def pilot_input(joy: Joystick, gains: Gains) -> PilotInput:
+    """What the ground station reads off one JOYSTICK: its buttons and stick rates."""
+    return PilotInput(joy.buttons, rates_from_joystick(joy, gains.sticks))
+
+
+def kick_packets() -> tuple[EEForce, Wrench]:
+    """The ground station's lockstep kick: engine-off manipulator and vehicle packets."""
+    return EEForce(0.0, 0.0, 0.0, 0.0, 0), Wrench(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
 
 
 @dataclass(frozen=True, slots=True)

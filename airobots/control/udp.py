@@ -32,7 +32,6 @@ from typing import Any
 from airobots.codecs import (
     DEFAULT_HOST,
     DEFAULT_PORTS,
-    EEForce,
     Joystick,
     MState,
     Omega,
@@ -40,12 +39,18 @@ from airobots.codecs import (
     Ports,
     Pose,
     RejectCounter,
-    Wrench,
     decode,
 )
 from airobots.control.pilot import MissionPilot
-from airobots.control.station import PilotInput, StationCore, StationStep, Telemetry
-from airobots.control.sticks import CENTRED, rates_from_joystick
+from airobots.control.station import (
+    PilotInput,
+    StationCore,
+    StationStep,
+    Telemetry,
+    kick_packets,
+    pilot_input,
+)
+from airobots.control.sticks import CENTRED
 from airobots.errors import ControlError, PacketError
 from airobots.net import ReadyWait, bind_udp
 
@@ -176,8 +181,9 @@ class GroundStation:
 
     def kick(self) -> None:
         """Send one engine-off WRENCH, so a lockstep simulator takes its first step."""
-        self._send(EEForce(0.0, 0.0, 0.0, 0.0, 0), self.manipulator_dst)
-        self._send(Wrench(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0), self.vehicle_dst)
+        ee, wrench = kick_packets()
+        self._send(ee, self.manipulator_dst)
+        self._send(wrench, self.vehicle_dst)
         self._kicked_ns = time.monotonic_ns()
 
     # --- receiving --------------------------------------------------------
@@ -244,7 +250,7 @@ class GroundStation:
         silent = time.monotonic_ns() - self._joystick_ns > self.options.joystick_timeout_ns
         if silent and not self._lockstep_joystick:
             return PilotInput(0, CENTRED)
-        return PilotInput(joy.buttons, rates_from_joystick(joy, self.core.gains.sticks))
+        return pilot_input(joy, self.core.gains)
 
     def _run_period(self) -> None:
         pose = self._pending_pose

@@ -18,19 +18,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar, cast
 
-from airobots.codecs import DEFAULT_PORTS, EEForce, Joystick, Packet, PacketType, Wrench, decode
+from airobots.codecs import DEFAULT_PORTS, Joystick, Packet, PacketType, decode
 from airobots.codecs.timestamps import ticks_from_ns
-from airobots.control.gains import Gains, load_gains
+from airobots.control.gains import load_gains
 from airobots.control.modes import FlightMode
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import (
-    PilotInput,
     StationConfig,
     StationCore,
     StationStep,
     Telemetry,
+    kick_packets,
+    pilot_input,
 )
-from airobots.control.sticks import AXIS_CENTRE, rates_from_joystick
+from airobots.control.sticks import AXIS_CENTRE
 from airobots.errors import ConfigError
 from airobots.flows.flightfiles import META_TOOL_OUTPUT, META_VEHICLE_OUTPUT, attach_sim_options
 from airobots.models.mission import load_mission
@@ -111,11 +112,6 @@ def script_pilot(events: Sequence[StickEvent]) -> Pilot:
     return play
 
 
-def pilot_input(joy: Joystick, gains: Gains) -> PilotInput:
-    """What the ground station reads off one JOYSTICK (the same for flying and re-flying)."""
-    return PilotInput(joy.buttons, rates_from_joystick(joy, gains.sticks))
-
-
 P = TypeVar("P", bound=Packet)
 
 
@@ -127,11 +123,6 @@ def over_the_wire(packet: P) -> P:
 def station_telemetry(tel: SimTelemetry) -> Telemetry:
     """The simulator's step output as the ground station receives it (quantised)."""
     return Telemetry(over_the_wire(tel.pose), over_the_wire(tel.omega), over_the_wire(tel.mstate))
-
-
-def kick_packets() -> tuple[EEForce, Wrench]:
-    """The ground station's lockstep kick: engine-off manipulator and vehicle packets."""
-    return EEForce(0.0, 0.0, 0.0, 0.0, 0), Wrench(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
 
 
 @dataclass(frozen=True)

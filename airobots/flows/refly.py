@@ -37,16 +37,11 @@ from airobots.codecs import (
     TimestampUnwrapper,
     decode,
 )
-from airobots.control.station import PilotInput, StationCore
+from airobots.control.station import PilotInput, StationCore, kick_packets, pilot_input
 from airobots.control.sticks import CENTRED
 from airobots.errors import LogError, PacketError
 from airobots.flows.flightfiles import FlightFiles, flight_files
-from airobots.flows.lockstep_flight import (
-    kick_packets,
-    over_the_wire,
-    pilot_input,
-    station_telemetry,
-)
+from airobots.flows.lockstep_flight import over_the_wire, station_telemetry
 from airobots.recorder.reader import Datagram, Event, open_log
 from airobots.sim.simulator import Simulator, Telemetry
 

@@ -46,6 +46,10 @@ from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned
 
 Address = tuple[str, int]
 NO_ADDRESS: Address = ("", 0)
+# a datagram waiting for its batch: (direction or None, data, source, destination, time ns)
+_Pending = tuple[str | None, bytes, Address, Address, int]
+# a message to write: (topic, schema name, serialized body)
+_Message = tuple[str, str, bytes]
 IMAGE_FORMATS = ("raw", "png", "jpeg")
 VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
 
@@ -209,7 +213,7 @@ class FlightRecorder:
             lambda p: McapSink(p, compression=self.config.compression, policy=self.config.chunk)
         )
         self.stats = RecordStats()
-        self._pending: list[tuple[str | None, bytes, Address, Address, int]] = []
+        self._pending: list[_Pending] = []
         self._pending_since: int | None = None
         self._assembler = FrameAssembler()
         self._edges: dict[PacketType, ButtonEdges] = {}
@@ -408,7 +412,7 @@ class FlightRecorder:
         types: list[PacketType | None] = [claimed_type(item[1]) for item in batch]
         reasons: list[str | None] = [None] * n
         messages: list[str] = [""] * n
-        decoded: list[list[tuple[str, str, bytes]]] = [[] for _ in range(n)]
+        decoded: list[list[_Message]] = [[] for _ in range(n)]
         groups: dict[PacketType | None, list[int]] = {}
         for i, ptype in enumerate(types):
             groups.setdefault(ptype, []).append(i)
@@ -423,10 +427,10 @@ class FlightRecorder:
         self,
         ptype: PacketType | None,
         positions: list[int],
-        batch: list[tuple[str | None, bytes, Address, Address, int]],
+        batch: list[_Pending],
         reasons: list[str | None],
         messages: list[str],
-        decoded: list[list[tuple[str, str, bytes]]],
+        decoded: list[list[_Message]],
     ) -> None:
         for i in positions:
             t = batch[i][4]
@@ -476,7 +480,7 @@ class FlightRecorder:
         self,
         fragment: ImageFragment,
         time_ns: int,
-        out: list[tuple[str, str, bytes]],
+        out: list[_Message],
         publish: bool,
     ) -> None:
         dropped_before = self._assembler.frames_dropped
@@ -486,10 +490,9 @@ class FlightRecorder:
             return
         self.stats.frames += 1
         if publish:
-            topic, schema, payload = self._image_message(frame, time_ns)
-            out.append((topic, schema, payload))
+            out.append(self._image_message(frame, time_ns))
 
-    def _image_message(self, frame: Frame, time_ns: int) -> tuple[str, str, bytes]:
+    def _image_message(self, frame: Frame, time_ns: int) -> _Message:
         topic = layout.camera_topic(frame.camera)
         frame_id = layout.camera_frame(frame.camera)
         stamp = wire_pb.timestamp_field(1, time_ns)
@@ -529,10 +532,10 @@ class FlightRecorder:
         self,
         ptype: PacketType,
         positions: list[int],
-        batch: list[tuple[str | None, bytes, Address, Address, int]],
+        batch: list[_Pending],
         reasons: list[str | None],
         messages: list[str],
-        decoded: list[list[tuple[str, str, bytes]]],
+        decoded: list[list[_Message]],
     ) -> None:
         size = getattr(PACKET_CLASSES[ptype], "SIZE", None)
         if not any(len(batch[i][1]) == size for i in positions):
@@ -628,7 +631,7 @@ class FlightRecorder:
         ptype: PacketType,
         buttons: list[int],
         times: list[int],
-        decoded: list[list[tuple[str, str, bytes]]],
+        decoded: list[list[_Message]],
         where: list[int],
     ) -> None:
         edges = self._edges.setdefault(ptype, ButtonEdges())
@@ -644,9 +647,7 @@ class FlightRecorder:
                     )
                 )
 
-    def _event_message(
-        self, time_ns: int, level: int, name: str, text: str
-    ) -> tuple[str, str, bytes]:
+    def _event_message(self, time_ns: int, level: int, name: str, text: str) -> _Message:
         self.stats.events += 1
         body = (
             wire_pb.timestamp_field(1, time_ns)
@@ -661,9 +662,7 @@ class FlightRecorder:
         topic, schema, body = self._event_message(time_ns, level, name, text)
         self._emit(topic, schema, time_ns, body)
 
-    def _rejection_event(
-        self, time_ns: int, reason: str, text: str, out: list[tuple[str, str, bytes]]
-    ) -> None:
+    def _rejection_event(self, time_ns: int, reason: str, text: str, out: list[_Message]) -> None:
         second, count = self._reject_window.get(reason, (-1, 0))
         now_s = time_ns // 1_000_000_000
         count = count + 1 if now_s == second else 1
@@ -673,11 +672,11 @@ class FlightRecorder:
 
     def _write_batch(
         self,
-        batch: list[tuple[str | None, bytes, Address, Address, int]],
+        batch: list[_Pending],
         types: list[PacketType | None],
         reasons: list[str | None],
         messages: list[str],
-        decoded: list[list[tuple[str, str, bytes]]],
+        decoded: list[list[_Message]],
     ) -> None:
         stats = self.stats
         if stats.first_ns is None:

@@ -12,6 +12,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_PORTS
 from airobots.control.setup import make_station
@@ -133,8 +135,6 @@ def fly_demo(
                 replay_file(log_path, rrd)
                 outputs["rerun"] = str(rrd)
     trace_path = out_dir / "trace.npz"
-    import numpy as np
-
     np.savez_compressed(
         trace_path,
         time_ns=trace.time_ns,

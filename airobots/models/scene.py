@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from airobots.errors import ConfigError
-from airobots.models.tomlconfig import Invalid, build, deep_merge, read_toml, spec, to_toml, undot
+from airobots.models.tomlconfig import Invalid, build, layer, read_toml, spec, to_toml
 
 DEFAULT_SCENE_FILE = "arena.toml"
 MESH_SUFFIXES = (".obj", ".stl")
@@ -242,19 +242,9 @@ def load_scene(path: Path | str | None = None, overrides: Mapping[str, Any] | No
     """Load a scene: the shipped default, then `path` over it, then `overrides`
     (dotted keys or nested tables). Raises ConfigError naming the bad key."""
     default_path = default_scene_path()
-    data = read_toml(default_path)
-    base = default_path.parent
-    source = "the default scene file"
-    if path is not None:
-        path = Path(path)
-        user = read_toml(path)
-        data = deep_merge(data, user)
-        source = str(path)
-        # user paths are relative to the user's file; the default lists no files
-        base = path.resolve().parent
-    if overrides:
-        data = deep_merge(data, undot(overrides))
-        source = "overrides" if path is None else f"{path} + overrides"
+    data, source = layer(read_toml(default_path), "the default scene file", path, overrides)
+    # user paths are relative to the user's file; the default lists no files
+    base = Path(path).resolve().parent if path is not None else default_path.parent
     return _finish(build(Scene, data, source), base, source)
 
 

@@ -106,6 +106,24 @@ def undot(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def layer(
+    data: dict[str, Any],
+    source: str,
+    path: Path | str | None,
+    overrides: Mapping[str, Any] | None,
+) -> tuple[dict[str, Any], str]:
+    """`data` (read from `source`), then the file `path` over it, then `overrides` (dotted
+    keys or nested tables); returns the merged table and the name to blame in errors."""
+    file = Path(path) if path is not None else None
+    if file is not None:
+        data = deep_merge(data, read_toml(file))
+        source = str(file)
+    if overrides:
+        data = deep_merge(data, undot(overrides))
+        source = "overrides" if file is None else f"{file} + overrides"
+    return data, source
+
+
 def _join(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
 

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from airobots.errors import ConfigError
-from airobots.models.tomlconfig import Invalid, build, deep_merge, read_toml, spec, to_toml, undot
+from airobots.models.tomlconfig import Invalid, build, layer, read_toml, spec, to_toml
 
 Vec3 = tuple[float, float, float]
 
@@ -276,15 +276,7 @@ def load_vehicle(
     `overrides` maps dotted keys (`{"body.mass_kg": 2.0}`) or nested tables to
     values, as a user file would. Raises ConfigError naming the bad key.
     """
-    data = _default_data()
-    source = "the default vehicle file"
-    if path is not None:
-        path = Path(path)
-        data = deep_merge(data, read_toml(path))
-        source = str(path)
-    if overrides:
-        data = deep_merge(data, undot(overrides))
-        source = "overrides" if path is None else f"{path} + overrides"
+    data, source = layer(_default_data(), "the default vehicle file", path, overrides)
     params = build(VehicleParams, data, source)
     _check_vehicle(params, source)
     return params

@@ -43,14 +43,12 @@ def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | N
         bar.close()
 
 
-def _load(
-    log: str, planned: str | None, start: float | None, end: float | None, quiet: bool
-) -> tuple[Flight, Plan | None]:
+def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
     from airobots.viewers.flight import load_flight
     from airobots.viewers.plan import load_plan
 
     with _progress(quiet, f"reading {Path(log).name}") as progress:
-        flight = load_flight(log, start, end, progress, images=False)
+        flight = load_flight(log, progress=progress, images=False)
     return flight, load_plan(flight, planned)
 
 
@@ -131,7 +129,7 @@ def compare(
     from airobots.errors import ViewerError
     from airobots.viewers.compare import compare_flight, format_table
 
-    flight, plan = _load(log, planned, None, None, quiet)
+    flight, plan = _load(log, planned, quiet)
     report, series = compare_flight(flight, plan)
     if as_json:
         click.echo(json.dumps(report.as_dict(), indent=2))

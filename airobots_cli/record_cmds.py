@@ -105,13 +105,18 @@ def _stdout_closed() -> None:
     sys.exit(0)
 
 
+def _counts(counts: dict[str, int], empty: str) -> str:
+    """'a=1, b=2' in key order, or `empty` for no counts."""
+    return ", ".join(f"{k}={v}" for k, v in sorted(counts.items())) or empty
+
+
 def _print_summary(
     stats: dict[str, Any], as_json: bool, extra: dict[str, Any] | None = None
 ) -> None:
     if as_json:
         click.echo(json.dumps({**stats, **(extra or {})}))
         return
-    rejected = ", ".join(f"{k}={v}" for k, v in sorted(stats["rejected"].items())) or "none"
+    rejected = _counts(stats["rejected"], "none")
     files = ", ".join(stats["files"])
     click.echo(
         f"recorded {stats['datagrams']} datagrams ({stats['bytes']} B, "
@@ -259,7 +264,7 @@ def import_(
     if as_json:
         click.echo(json.dumps({"import": report.as_dict(), **recorder.stats.as_dict()}))
         return
-    skipped = ", ".join(f"{k}={v}" for k, v in sorted(report.skipped.items())) or "nothing"
+    skipped = _counts(report.skipped, "nothing")
     click.echo(f"read {report.frames_read} frames of {Path(source).name}; skipped {skipped}")
     _print_summary(recorder.stats.as_dict(), False)
 
@@ -332,8 +337,7 @@ def _print_info(result: Any, as_json: bool) -> None:
         )
         for start, length in c.gaps[:5]:
             click.echo(f"    gap at {start:.3f} s for {length:.3f} s")
-    rejected = ", ".join(f"{k}={v}" for k, v in sorted(result.rejections.items())) or "none"
-    click.echo(f"rejections: {rejected}")
+    click.echo(f"rejections: {_counts(result.rejections, 'none')}")
     click.echo(f"frames: {result.frames_complete} complete, {result.frames_incomplete} incomplete")
     for name, meta in result.metadata.items():
         click.echo(f"metadata {name}:")

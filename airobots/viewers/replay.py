@@ -68,6 +68,16 @@ def ned_to_zup(pos_ned_m: npt.ArrayLike) -> FloatArray:
     return np.stack([p[:, 0], -p[:, 1], -p[:, 2]], axis=-1)
 
 
+def _offset_at(pose: Channel, t: IntArray, axis: IntArray) -> IntArray:
+    """The POSE samples' sim minus log offset (ns), interpolated at times `t` on `axis`
+    (the samples' log or sim times, ns)."""
+    offset = pose.sim_ns - pose.time_ns
+    base = int(axis[0])
+    x = (t - base).astype(np.float64)
+    xp = (axis - base).astype(np.float64)
+    return np.round(np.interp(x, xp, offset.astype(np.float64))).astype(np.int64)
+
+
 class _Clock:
     """Maps log times onto sim time through the POSE samples (sim minus log offset)."""
 
@@ -90,22 +100,14 @@ class _Clock:
         t = np.asarray(log_ns, dtype=np.int64)
         if self._pose is None:
             return t
-        offset = self._pose.sim_ns - self._pose.time_ns
-        base = int(self._pose.time_ns[0])
-        x = (t - base).astype(np.float64)
-        xp = (self._pose.time_ns - base).astype(np.float64)
-        return t + np.round(np.interp(x, xp, offset.astype(np.float64))).astype(np.int64)
+        return t + _offset_at(self._pose, t, self._pose.time_ns)
 
     def log_of(self, sim_ns: IntArray) -> IntArray:
         """Log time (ns) at sim times (ns), the inverse of `sim_of`."""
         t = np.asarray(sim_ns, dtype=np.int64)
         if self._pose is None:
             return t
-        offset = self._pose.sim_ns - self._pose.time_ns
-        base = int(self._pose.sim_ns[0])
-        x = (t - base).astype(np.float64)
-        xp = (self._pose.sim_ns - base).astype(np.float64)
-        return t - np.round(np.interp(x, xp, offset.astype(np.float64))).astype(np.int64)
+        return t - _offset_at(self._pose, t, self._pose.sim_ns)
 
     def indexes(self, log_ns: IntArray, sim_ns: IntArray | None = None) -> list[rr.TimeColumn]:
         """The two time columns of a batch of samples."""

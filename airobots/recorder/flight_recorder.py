@@ -355,8 +355,9 @@ class FlightRecorder:
         if self.error is not None or self.closed:
             return
         t = wall_time_ns() if time_ns is None else time_ns
-        self._attachments.append((name, media_type, bytes(data), t))
-        self._sink.add_attachment(name, media_type, bytes(data), log_time_ns=t, create_time_ns=t)
+        blob = bytes(data)
+        self._attachments.append((name, media_type, blob, t))
+        self._sink.add_attachment(name, media_type, blob, log_time_ns=t, create_time_ns=t)
 
     def tick(self, time_ns: int | None = None) -> None:
         """Call when idle: processes a batch that has waited `batch_age_ns` on the

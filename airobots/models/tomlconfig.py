@@ -71,6 +71,11 @@ def read_toml(path: Path, missing: str = "no such file") -> dict[str, Any]:
         raise ConfigError(f"{missing}: {path}") from err
     except OSError as err:
         raise ConfigError(f"cannot read {path}: {err}") from err
+    except UnicodeDecodeError as err:
+        # tomllib decodes the bytes itself; random or binary data fails there, before parsing
+        raise ConfigError(
+            f"{path} is not valid TOML: not UTF-8 text (byte {err.start}: {err.reason})"
+        ) from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path} is not valid TOML: {err}") from err
 

@@ -246,12 +246,17 @@ def load_plan(flight: Flight, planned: str | os.PathLike[str] | None = None) -> 
     ext = p.suffix.lower()
     if ext == ".mcap":
         return _log_plan(load_flight(p, images=False), flight, p.name)
+    if ext not in (".toml", ".csv", ".txt"):
+        raise ViewerError(f"plan {p.name}: expected a mission .toml, a .csv or a .mcap log")
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as err:
         raise ViewerError(f"cannot read plan {p}: {err.strerror or err}") from err
+    except UnicodeDecodeError as err:
+        raise ViewerError(
+            f"plan {p} is not UTF-8 text (byte {err.start}: {err.reason}); "
+            "expected a mission .toml or a .csv"
+        ) from err
     if ext == ".toml":
         return _mission_plan(text, str(p), flight)
-    if ext in (".csv", ".txt"):
-        return parse_plan_csv(text, flight.first_pose_sim_ns, str(p))
-    raise ViewerError(f"plan {p.name}: expected a mission .toml, a .csv or a .mcap log")
+    return parse_plan_csv(text, flight.first_pose_sim_ns, str(p))

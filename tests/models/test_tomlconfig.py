@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
 from airobots.errors import ConfigError
-from airobots.models.tomlconfig import build, deep_merge, spec, to_toml, undot
+from airobots.models.tomlconfig import build, deep_merge, read_toml, spec, to_toml, undot
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,3 +65,21 @@ def test_build_errors_name_nested_keys() -> None:
         build(Outer, {**good, "items": [3]}, "f")
     with pytest.raises(ConfigError, match=r"'count' in f must be >= 0, got -1"):
         build(Outer, {**good, "count": -1}, "f")
+
+
+@pytest.mark.parametrize(
+    ("data", "what"),
+    [
+        (b"\xff\xfe\x80 = 1\n" + bytes(range(128, 256)), "not UTF-8 text"),
+        (b"a = = 1\n", "Invalid value"),
+    ],
+)
+def test_read_toml_rejects_undecodable_bytes_like_a_syntax_error(
+    tmp_path: Path, data: bytes, what: str
+) -> None:
+    path = tmp_path / "rand.toml"
+    path.write_bytes(data)
+    with pytest.raises(ConfigError, match=f"is not valid TOML: {what}") as info:
+        read_toml(path)
+    assert str(path) in str(info.value)
+    assert "\n" not in str(info.value)

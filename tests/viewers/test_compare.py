@@ -137,3 +137,15 @@ def test_no_pose_and_bad_plans_are_errors(tmp_path: Path, logs: dict[str, Path])
         load_plan(flight, other)
     res = CliRunner().invoke(cli, ["compare", str(other)])
     assert res.exit_code == 1 and "error:" in res.output
+
+
+@pytest.mark.parametrize("name", ["rand.toml", "rand.csv", "rand.pcap"])
+def test_undecodable_plan_files_are_viewer_errors(
+    tmp_path: Path, logs: dict[str, Path], name: str
+) -> None:
+    flight = load_flight(logs["bare"])
+    plan = tmp_path / name
+    plan.write_bytes(b"\xff\xfe\x80" + bytes(range(128, 256)))
+    with pytest.raises(ViewerError, match=r"rand\.(toml|csv|pcap)") as info:
+        load_plan(flight, plan)
+    assert "UTF-8" in str(info.value) or "expected a mission .toml" in str(info.value)

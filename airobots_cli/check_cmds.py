@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from airobots.errors import AirobotsError
-from airobots_cli.common import fail
+from airobots_cli.common import NON_NEGATIVE, POSITIVE, fail
 
 BAD_INPUT = 2
 
@@ -20,10 +20,10 @@ def _echo_json(payload: object) -> None:
 
 @click.command("check")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--tolerance-pos", type=float, default=1e-3, show_default=True, help="m")
-@click.option("--tolerance-att", type=float, default=1e-3, show_default=True, help="rad")
-@click.option("--tolerance-rate", type=float, default=0.02, show_default=True, help="rad/s")
-@click.option("--tolerance-force", type=float, default=0.01, show_default=True, help="N")
+@click.option("--tolerance-pos", type=NON_NEGATIVE, default=1e-3, show_default=True, help="m")
+@click.option("--tolerance-att", type=NON_NEGATIVE, default=1e-3, show_default=True, help="rad")
+@click.option("--tolerance-rate", type=NON_NEGATIVE, default=0.02, show_default=True, help="rad/s")
+@click.option("--tolerance-force", type=NON_NEGATIVE, default=0.01, show_default=True, help="N")
 @click.option("--exact", is_flag=True, help="Demand identical bytes.")
 @click.option("--json", "as_json", is_flag=True, help="Print the reports as JSON.")
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True)
@@ -37,7 +37,7 @@ def _echo_json(payload: object) -> None:
     is_flag=True,
     help="Real-flight log: re-simulate short windows from the measured states.",
 )
-@click.option("--every", type=float, default=1.0, show_default=True, help="--open-loop: s")
+@click.option("--every", type=POSITIVE, default=1.0, show_default=True, help="--open-loop: s")
 def command(
     logs: tuple[Path, ...],
     tolerance_pos: float,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -12,6 +13,41 @@ import click
 from airobots.errors import AirobotsError
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+class Finite(click.ParamType):
+    """A finite float, optionally bounded: click's FloatRange lets NaN through every bound."""
+
+    name = "float"
+
+    def __init__(
+        self, min: float | None = None, max: float | None = None, min_open: bool = False
+    ) -> None:
+        self.min, self.max, self.min_open = min, max, min_open
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, float) and math.isfinite(value):
+            number = value
+        else:
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                self.fail(f"{value!r} is not a number", param, ctx)
+            if not math.isfinite(number):
+                self.fail(f"{value!r} is not a finite number", param, ctx)
+        low = self.min
+        if low is not None and (number < low or (self.min_open and number == low)):
+            self.fail(f"must be {'>' if self.min_open else '>='} {low:g}, got {value}", param, ctx)
+        if self.max is not None and number > self.max:
+            self.fail(f"must be <= {self.max:g}, got {value}", param, ctx)
+        return number
+
+
+FINITE = Finite()
+NON_NEGATIVE = Finite(min=0.0)  # durations, times into a log, tolerances
+POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates, split sizes
+PORT = click.IntRange(1, 65535)
+
 
 # `sim` and `gs --lockstep`: poll this long (us) before sleeping (airobots.net.ReadyWait);
 # each is its own process, so polling takes no GIL from a peer

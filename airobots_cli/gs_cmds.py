@@ -11,7 +11,13 @@ import click
 
 from airobots.codecs import DEFAULT_PORTS
 from airobots.control.setup import make_station
-from airobots_cli.common import DEFAULT_SPIN_US, handle_errors, parse_host_port, spin_us_option
+from airobots_cli.common import (
+    DEFAULT_SPIN_US,
+    NON_NEGATIVE,
+    handle_errors,
+    parse_host_port,
+    spin_us_option,
+)
 
 OUTPUTS = click.Choice(["wrench", "cinputs"])
 TOOL_OUTPUTS = click.Choice(["eeforce", "minputs"])
@@ -78,7 +84,7 @@ def _stop_on_signals(stop: Any) -> None:
     is_flag=True,
     help="The simulator runs in lockstep: send the first command to start it.",
 )
-@click.option("--duration", type=float, default=None, help="Stop after S s of telemetry.")
+@click.option("--duration", type=NON_NEGATIVE, default=None, help="Stop after S s of telemetry.")
 @spin_us_option("telemetry")
 @handle_errors
 def command(
@@ -145,7 +151,7 @@ def command(
     default=None,
     help="Axis and button mapping TOML (default: airobots/data/joystick/gamepad.toml).",
 )
-@click.option("--duration", type=float, default=None, help="Stop after S s.")
+@click.option("--duration", type=NON_NEGATIVE, default=None, help="Stop after S s.")
 @handle_errors
 def joystick(
     list_only: bool, device: int, gs_address: str, mapping_file: str | None, duration: float | None

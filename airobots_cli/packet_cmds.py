@@ -20,7 +20,15 @@ from airobots.codecs.stats import TrafficStats
 from airobots.codecs.text import build_packet, format_packet, packet_to_json
 from airobots.errors import PacketError
 from airobots.net import bind_udp, send_socket
-from airobots_cli.common import fail, handle_errors, parse_host_port
+from airobots_cli.common import (
+    FINITE,
+    NON_NEGATIVE,
+    PORT,
+    Finite,
+    fail,
+    handle_errors,
+    parse_host_port,
+)
 
 
 def _hex_bytes(text: str) -> bytes | None:
@@ -95,7 +103,7 @@ def _timestamp_ticks(timestamp_s: float | None) -> int | None:
 @click.command("encode")
 @click.argument("type_name", metavar="TYPE")
 @click.argument("assignments", nargs=-1, metavar="FIELD=VALUE...")
-@click.option("--timestamp", "timestamp_s", type=float, help="sender clock in seconds")
+@click.option("--timestamp", "timestamp_s", type=FINITE, help="sender clock in seconds")
 def encode(type_name: str, assignments: tuple[str, ...], timestamp_s: float | None) -> None:
     """Build one packet from fields in physical units and print it as hex.
 
@@ -115,7 +123,7 @@ def encode(type_name: str, assignments: tuple[str, ...], timestamp_s: float | No
 @click.option(
     "--rate",
     "rate_hz",
-    type=click.FloatRange(min=0.01, max=100_000),
+    type=Finite(min=0.01, max=100_000),
     default=100.0,
     show_default=True,
 )
@@ -123,7 +131,7 @@ def encode(type_name: str, assignments: tuple[str, ...], timestamp_s: float | No
 @click.option(
     "--timestamp",
     "timestamp_s",
-    type=float,
+    type=FINITE,
     help="fixed sender clock in seconds (default: running clock)",
 )
 @click.option("--quiet", is_flag=True, help="do not print each packet")
@@ -171,10 +179,10 @@ def send(
 
 
 @click.command("listen")
-@click.argument("ports", nargs=-1, type=click.IntRange(1, 65535), required=True, metavar="PORT...")
+@click.argument("ports", nargs=-1, type=PORT, required=True, metavar="PORT...")
 @click.option("--host", default="127.0.0.1", show_default=True, help="address to bind")
 @click.option("--json", "as_json", is_flag=True, help="one JSON object a line")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0), help="stop after S seconds")
+@click.option("--duration", "duration_s", type=NON_NEGATIVE, help="stop after S seconds")
 @handle_errors
 def listen(ports: tuple[int, ...], host: str, as_json: bool, duration_s: float | None) -> None:
     """Print every datagram arriving on PORTs, decoded or rejected; counts on exit."""

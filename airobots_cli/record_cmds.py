@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from airobots_cli.common import handle_errors, parse_host_port
+from airobots_cli.common import NON_NEGATIVE, PORT, POSITIVE, handle_errors, parse_host_port
 
 _RELAY = re.compile(r"^(?P<listen>.+):(?P<host>\[[^\]]+\]|[^:\[\]]+):(?P<port>\d+)$")
 
@@ -74,14 +74,14 @@ def recording_options(func: Any) -> Any:
         click.option(
             "--split-size",
             "split_size_mb",
-            type=float,
+            type=POSITIVE,
             metavar="MB",
             help="start a new numbered file after this many MB",
         ),
         click.option(
             "--split-duration",
             "split_duration_s",
-            type=float,
+            type=POSITIVE,
             metavar="S",
             help="start a new numbered file after this many seconds",
         ),
@@ -142,7 +142,7 @@ def _print_summary(
     metavar="LISTEN:HOST:PORT",
     help="bind LISTEN, forward to HOST:PORT, relay replies back (repeatable)",
 )
-@click.option("--duration", type=float, metavar="S", help="stop after S seconds")
+@click.option("--duration", type=NON_NEGATIVE, metavar="S", help="stop after S seconds")
 @click.option("--json", "as_json", is_flag=True, help="print the summary as JSON")
 @click.argument("more", nargs=-1, metavar="[PORT|LISTEN:HOST:PORT]...")
 @recording_options
@@ -227,7 +227,7 @@ def record(
 )
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @click.option(
-    "--port", "ports", multiple=True, type=int, help="keep only datagrams from or to this port"
+    "--port", "ports", multiple=True, type=PORT, help="keep only datagrams from or to this port"
 )
 @click.option("--rigid-body", help="OptiTrack CSV: the rigid body to import (default: the one)")
 @click.option(
@@ -355,8 +355,8 @@ def _print_info(result: Any, as_json: bool) -> None:
 @click.option(
     "--direction", type=click.Choice(["in", "out"]), help="to (in) or from (out) the vehicle"
 )
-@click.option("--start", type=float, metavar="S", help="from S seconds after the log starts")
-@click.option("--end", type=float, metavar="S", help="up to S seconds after the log starts")
+@click.option("--start", type=NON_NEGATIVE, metavar="S", help="from S seconds after the log starts")
+@click.option("--end", type=NON_NEGATIVE, metavar="S", help="up to S seconds after the log starts")
 @click.option(
     "--format", "fmt", type=click.Choice(["text", "json", "csv"]), default="text", show_default=True
 )

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from airobots_cli.common import handle_errors
+from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
 
 if TYPE_CHECKING:
     from airobots.viewers.flight import Flight
@@ -58,9 +58,9 @@ def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | No
 @click.option("--save", "save", type=click.Path(dir_okay=False), help="write OUT.rrd (default)")
 @click.option("--spawn", is_flag=True, help="open a Rerun viewer and stream into it")
 @click.option("--serve", is_flag=True, help="serve the recording on 127.0.0.1 until Ctrl-C")
-@click.option("--port", type=int, default=9876, show_default=True, help="gRPC port of --serve")
-@click.option("--start", type=float, help="skip the first S seconds of the log")
-@click.option("--end", type=float, help="stop at S seconds from the log's start")
+@click.option("--port", type=PORT, default=9876, show_default=True, help="gRPC port of --serve")
+@click.option("--start", type=NON_NEGATIVE, help="skip the first S seconds of the log")
+@click.option("--end", type=NON_NEGATIVE, help="stop at S seconds from the log's start")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 @handle_errors
 def command(
@@ -114,7 +114,7 @@ def command(
 @click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @click.option("--plot", type=click.Path(dir_okay=False), help="write a figure (PNG) here")
-@click.option("--max-error", type=float, help="exit 1 when the largest error passes METRES")
+@click.option("--max-error", type=NON_NEGATIVE, help="exit 1 when the largest error passes METRES")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 @handle_errors
 def compare(

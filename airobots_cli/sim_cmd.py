@@ -13,8 +13,13 @@ from typing import Any
 import click
 
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
-from airobots.errors import SimError
-from airobots_cli.common import DEFAULT_SPIN_US, handle_errors, spin_us_option
+from airobots_cli.common import (
+    DEFAULT_SPIN_US,
+    NON_NEGATIVE,
+    POSITIVE,
+    handle_errors,
+    spin_us_option,
+)
 
 
 def _format_counts(counts: dict[str, int]) -> str:
@@ -78,12 +83,12 @@ def _start_cameras(
 )
 @click.option(
     "--realtime-factor",
-    type=float,
+    type=POSITIVE,
     default=1.0,
     show_default=True,
     help="Simulated seconds per wall second (real-time mode).",
 )
-@click.option("--duration", type=float, default=None, help="Stop after S simulated seconds.")
+@click.option("--duration", type=NON_NEGATIVE, default=None, help="Stop after S simulated seconds.")
 @click.option(
     "--port-offset",
     type=int,
@@ -180,10 +185,7 @@ def command(
     physics_substeps = SimOptions.substeps_for_hz(physics_hz)
 
     scene = load_scene(scene_file)
-    try:
-        ports = DEFAULT_PORTS.with_offset(port_offset)
-    except ValueError as err:
-        raise SimError(str(err)) from err
+    ports = DEFAULT_PORTS.with_offset(port_offset)  # a ConfigError past 1..65535
     options = ServerOptions(
         ports=ports,
         listen_host=listen_host,

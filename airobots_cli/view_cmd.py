@@ -7,13 +7,13 @@ from pathlib import Path
 import click
 
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
-from airobots_cli.common import handle_errors
+from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
 
 
 @click.command()
 @click.option(
     "--port",
-    type=click.IntRange(0, 65535),
+    type=PORT,
     default=DEFAULT_PORTS.image,
     show_default=True,
     help="Image port to listen on (PROTOCOL.md 9040 + the simulator's port offset).",
@@ -26,11 +26,14 @@ from airobots_cli.common import handle_errors
     help="Write every frame as DIR/<camera>_<seq>.png.",
 )
 @click.option(
-    "--duration", type=float, default=None, help="Stop after S wall seconds (default: Ctrl-C)."
+    "--duration",
+    type=NON_NEGATIVE,
+    default=None,
+    help="Stop after S wall seconds (default: Ctrl-C).",
 )
 @click.option(
     "--interval",
-    type=float,
+    type=NON_NEGATIVE,
     default=1.0,
     show_default=True,
     help="Seconds between status lines (0: none).",

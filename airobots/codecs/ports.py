@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 
+from airobots.errors import ConfigError
+
 
 @dataclass(frozen=True, slots=True)
 class Ports:
@@ -22,7 +24,7 @@ class Ports:
         shifted = {f.name: getattr(self, f.name) + offset for f in fields(self)}
         for name, port in shifted.items():
             if not 0 < port < 65536:
-                raise ValueError(f"port {name} + offset {offset} = {port} is outside 1..65535")
+                raise ConfigError(f"port {name} + offset {offset} = {port} is outside 1..65535")
         return replace(self, **shifted)
 
 

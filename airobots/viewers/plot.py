@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 
+from airobots.errors import ViewerError
 from airobots.viewers.compare import Comparison, ErrorSeries
 from airobots.viewers.plan import Plan
 
@@ -20,6 +21,14 @@ def plot_comparison(
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    formats = fig.canvas.get_supported_filetypes()
+    suffix = os.path.splitext(os.fspath(out))[1].lower().lstrip(".")
+    if suffix not in formats:
+        plt.close(fig)
+        raise ViewerError(
+            f"cannot write a figure as {os.fspath(out)!r}: the name must end in one of "
+            + ", ".join(f".{f}" for f in sorted(formats))
+        )
     top, side, err = axes
     flown = series.pos_ned_m
     planned = plan.pos_ned_m
@@ -58,5 +67,9 @@ def plot_comparison(
     err.legend(loc="best", fontsize=8)
     err.grid(alpha=0.3)
     fig.suptitle(f"{os.path.basename(report.log)} against {report.plan}", fontsize=10)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    try:
+        fig.savefig(out, dpi=100)
+    except OSError as err_:
+        raise ViewerError(f"cannot write {os.fspath(out)}: {err_.strerror or err_}") from err_
+    finally:
+        plt.close(fig)

@@ -131,8 +131,13 @@ def build_packet(
             pairs.append((key, value))
     values: dict[str, Any] = dict(_NEUTRAL.get(cls.TYPE, {}))
     waypoints: list[Waypoint] = []
+    given: set[str] = set()
     for key, text in pairs:
         name = _canonical(cls, key)
+        if name != "wp":  # the one field that repeats: a waypoint each
+            if name in given:
+                raise PacketError("out_of_range", f"{cls.TYPE.name} {name} is given twice")
+            given.add(name)
         if name == "wp":
             parts = text.split(",")
             if len(parts) != 6:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+from google.protobuf.message import DecodeError
 from mcap.reader import SeekingReader
 
 from airobots.codecs import Frame, FrameAssembler, PacketType, decode_batch, record_dtype
@@ -134,13 +135,17 @@ class FlightLog:
                 schema.name if schema else "",
                 stats.channel_message_counts.get(cid, 0),
             )
-        self.metadata: dict[str, dict[str, str]] = {
-            m.name: dict(m.metadata) for m in self._reader.iter_metadata()
-        }
-        self.attachments: dict[str, Attachment] = {
-            a.name: Attachment(a.name, a.media_type, a.data, a.log_time)
-            for a in self._reader.iter_attachments()
-        }
+        try:
+            self.metadata: dict[str, dict[str, str]] = {
+                m.name: dict(m.metadata) for m in self._reader.iter_metadata()
+            }
+            self.attachments: dict[str, Attachment] = {
+                a.name: Attachment(a.name, a.media_type, a.data, a.log_time)
+                for a in self._reader.iter_attachments()
+            }
+        except Exception as err:  # an offset or record torn by the damage
+            self.close()
+            raise self._corrupt(err, "its metadata and attachments") from err
 
     def _open(self, path: Path) -> str | None:
         """Open `path` and read its summary; the reason when that fails."""
@@ -149,7 +154,9 @@ class FlightLog:
         except OSError as err:
             raise LogError(f"cannot open {path}: {err.strerror or err}") from err
         try:
-            self._reader = SeekingReader(self._file)
+            # chunk CRCs catch damage that still decompresses (garbage records, not errors);
+            # a CRC costs far less than the library's per-message Python work
+            self._reader = SeekingReader(self._file, validate_crcs=True)
             summary = self._reader.get_summary()
         except Exception as err:  # McapError, struct.error and friends from a torn footer
             self._file.close()
@@ -159,6 +166,26 @@ class FlightLog:
             return "no summary section"
         self._summary = summary
         return None
+
+    def _corrupt(self, err: Exception, what: str = "its messages") -> LogError:
+        detail = str(err) or type(err).__name__
+        return LogError(
+            f"{self.path}: cannot read {what}, the file is damaged ({detail}); "
+            "`airobots recover` saves what comes before the damage"
+        )
+
+    def _iter_messages(self, **kwargs: Any) -> Iterator[tuple[Any, Any, Any]]:
+        """The mcap library's iter_messages, its errors on a damaged chunk (zstd or lz4
+        decompression, CRC, record parsing) turned into a LogError naming the file."""
+        records = self._reader.iter_messages(**kwargs)
+        while True:
+            try:
+                item = next(records)
+            except StopIteration:
+                return
+            except Exception as err:  # ZstdError, McapError, struct.error, KeyError, ...
+                raise self._corrupt(err) from err
+            yield item
 
     # -- generic -----------------------------------------------------------------------
 
@@ -181,16 +208,20 @@ class FlightLog:
         wanted = None if topics is None else [t for t in topics if t in self.channels]
         if wanted is not None and not wanted:
             return
-        for schema, channel, message in self._reader.iter_messages(
+        for schema, channel, message in self._iter_messages(
             topics=wanted, starting_at=start_ns, ending_before=end_ns
         ):
             name = schema.name if schema else ""
-            yield channel.topic, message.log_time, schemas.decode_message(name, message.data)
+            try:
+                parsed = schemas.decode_message(name, message.data)
+            except DecodeError as err:
+                raise self._corrupt(err, f"a {name} message on {channel.topic}") from err
+            yield channel.topic, message.log_time, parsed
 
     def message_times(self) -> dict[str, np.ndarray]:
         """Topic -> sorted int64 log times (ns) of all its messages."""
         times: dict[str, list[int]] = {t: [] for t in self.channels}
-        for _, channel, message in self._reader.iter_messages(log_time_order=False):
+        for _, channel, message in self._iter_messages(log_time_order=False):
             times[channel.topic].append(message.log_time)
         return {t: np.sort(np.asarray(v, dtype=np.int64)) for t, v in times.items()}
 
@@ -224,10 +255,13 @@ class FlightLog:
             return
         cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
         msg = cls()
-        for _, _, message in self._reader.iter_messages(
+        for _, channel, message in self._iter_messages(
             topics=topics, starting_at=start_ns, ending_before=end_ns
         ):
-            msg.ParseFromString(message.data)
+            try:
+                msg.ParseFromString(message.data)
+            except DecodeError as err:
+                raise self._corrupt(err, f"a datagram on {channel.topic}") from err
             yield _raw_fields(msg)
 
     def packets(self, ptype: PacketType | str, direction: str | None = None) -> PacketArrays:

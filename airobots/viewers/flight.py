@@ -12,6 +12,7 @@ simulated flight, simulation time).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tomllib
 from collections.abc import Callable
@@ -21,10 +22,11 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from google.protobuf.message import DecodeError
 
 from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
 from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
-from airobots.errors import AirobotsError, PacketError, ViewerError
+from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.models.vehicle import VehicleParams, load_vehicle
 from airobots.recorder import layout, schemas
 from airobots.recorder.reader import Event
@@ -234,8 +236,16 @@ def load_flight(
     try:
         summary = read_summary(mm, str(path))
         return _load(Path(path), mm, summary, start_s, end_s, progress, image_sink, images)
+    except DecodeError as err:  # a payload of a chunk that decompressed but is damaged
+        raise LogError(
+            f"{path}: a message does not parse, the file is damaged ({err}); "
+            "`airobots recover` saves what comes before the damage"
+        ) from err
     finally:
-        mm.close()
+        # the traceback of a damaged chunk's error may still hold views into the map: it
+        # closes when they go; that error, not a BufferError, is what the user must see
+        with contextlib.suppress(BufferError):
+            mm.close()
 
 
 def camera_names(path: str | os.PathLike[str]) -> list[str]:
@@ -287,7 +297,7 @@ def _load(
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None
-    for chunk in scan_chunks(mm, summary, set(routes) | set(kinds), start, end):
+    for chunk in scan_chunks(mm, summary, set(routes) | set(kinds), start, end, str(path)):
         # POSE first: the images of this chunk take their sim offset from its last pose
         for cid in sorted(chunk, key=lambda c: c not in pose_cids):
             times, payloads = chunk[cid]

@@ -256,9 +256,13 @@ def scan_chunks(
     channel_ids: set[int],
     start_ns: int | None = None,
     end_ns: int | None = None,
+    name: str = "the log",
 ) -> Iterator[ChunkMessages]:
     """Per chunk, in file order: channel id -> (log times ns, payloads) of the messages of
-    `channel_ids` with start_ns <= log time < end_ns, in the chunk's order."""
+    `channel_ids` with start_ns <= log time < end_ns, in the chunk's order.
+
+    A damaged chunk (it does not decompress, or its records do not parse) is a LogError
+    naming the file `name`."""
     lo = start_ns if start_ns is not None else 0
     hi = end_ns if end_ns is not None else 1 << 64
     refs = [
@@ -276,7 +280,17 @@ def scan_chunks(
         return _chunk_records(raw)
 
     for ref in refs:
-        yield _messages(mm, ref, decompress(ref), channel_ids, lo, hi)
+        try:
+            messages = _messages(mm, ref, decompress(ref), channel_ids, lo, hi)
+        except LogError:
+            raise
+        except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, IndexError, ...
+            detail = str(err) or type(err).__name__
+            raise LogError(
+                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); "
+                "`airobots recover` saves what comes before the damage"
+            ) from err
+        yield messages
 
 
 def _messages(

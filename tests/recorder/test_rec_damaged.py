@@ -1,0 +1,114 @@
+"""A log whose chunk is damaged in the middle (bytes flipped, not cut) is a LogError that
+names the file, from the reader and from the viewers' chunk scanner, and one error line
+from every command that reads a log; never a ZstdError or KeyError traceback."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import pytest
+import zstandard
+from click.testing import CliRunner
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
+
+from airobots.errors import LogError
+from airobots.recorder.reader import open_log
+from airobots.viewers.flight import load_flight
+from airobots_cli.main import cli
+
+HOVER = Path(__file__).parents[1] / "golden" / "hover.mcap"
+
+
+def _middle_chunk(data: bytes) -> tuple[int, bytes, int]:
+    """(file offset, compressed records, uncompressed size) of the middle chunk."""
+    chunks = [
+        rec
+        for rec in StreamReader(io.BytesIO(data), emit_chunks=True).records
+        if isinstance(rec, Chunk)
+    ]
+    chunk = chunks[len(chunks) // 2]
+    assert chunk.compression == "zstd"
+    return data.index(chunk.data[:64]), chunk.data, chunk.uncompressed_size
+
+
+def _refused(blob: bytes, size: int) -> bool:
+    try:
+        zstandard.ZstdDecompressor().decompress(blob, max_output_size=size)
+    except zstandard.ZstdError:
+        return True
+    return False
+
+
+def _damaged(tmp_path: Path, how: str) -> Path:
+    """hover.mcap with bytes flipped inside its middle chunk: `zstd` so that zstd refuses
+    the chunk, `garbage` so that it still decompresses, to wrong records."""
+    data = bytearray(HOVER.read_bytes())
+    offset, blob, size = _middle_chunk(bytes(data))
+    for start in range(len(blob) // 2, len(blob) - 64, 97):
+        flipped = bytearray(blob)
+        for i in range(start, start + 16):
+            flipped[i] ^= 0x5A
+        if _refused(bytes(flipped), size) == (how == "zstd"):
+            data[offset : offset + len(blob)] = flipped
+            break
+    else:  # pragma: no cover - the golden log changed beyond this search
+        raise AssertionError(f"no {how} damage found in {HOVER}")
+    path = tmp_path / f"{how}.mcap"
+    path.write_bytes(bytes(data))
+    return path
+
+
+@pytest.mark.parametrize("how", ["zstd", "garbage"])
+def test_reader_turns_a_damaged_chunk_into_a_log_error(tmp_path: Path, how: str) -> None:
+    path = _damaged(tmp_path, how)
+    with open_log(path) as log, pytest.raises(LogError, match="damaged") as info:
+        list(log.datagrams())
+    assert str(path) in str(info.value)
+    with open_log(path) as log, pytest.raises(LogError, match="damaged"):
+        log.message_times()
+    with open_log(path) as log, pytest.raises(LogError, match="damaged"):
+        list(log.messages())
+
+
+def test_viewer_scan_turns_a_chunk_that_does_not_decompress_into_a_log_error(
+    tmp_path: Path,
+) -> None:
+    path = _damaged(tmp_path, "zstd")
+    with pytest.raises(LogError, match="damaged") as info:
+        load_flight(path)
+    assert str(path) in str(info.value)
+
+
+def test_zstd_damage_is_a_zstd_error_underneath(tmp_path: Path) -> None:
+    """The corruption the tests use is the one users met: zstd refuses the chunk."""
+    path = _damaged(tmp_path, "zstd")
+    with open_log(path) as log, pytest.raises(LogError) as info:
+        list(log.datagrams())
+    assert isinstance(info.value.__cause__, zstandard.ZstdError)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["info", "{f}"],
+        ["dump", "{f}"],
+        ["diff", "{f}", str(HOVER)],
+        ["diff", str(HOVER), "{f}"],
+        ["compare", "{f}"],
+        ["compare", str(HOVER), "--planned", "{f}"],
+        ["replay", "{f}", "--save", "{rrd}", "-q"],
+    ],
+    ids=lambda a: " ".join(a[:1] + ["damaged" if x == "{f}" else "good" for x in a[1:3]]),
+)
+def test_commands_print_one_error_line_for_a_damaged_log(tmp_path: Path, args: list[str]) -> None:
+    path = _damaged(tmp_path, "zstd")
+    argv = [a.replace("{f}", str(path)).replace("{rrd}", str(tmp_path / "o.rrd")) for a in args]
+    result = CliRunner().invoke(cli, argv)
+    assert result.exit_code != 0, result.output
+    assert "Traceback" not in result.output
+    assert isinstance(result.exception, SystemExit), repr(result.exception)
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, result.output
+    assert str(path) in errors[0] and "damaged" in errors[0]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -50,6 +51,11 @@ class DumpFilter:
                 raise LogError(
                     f"unknown packet type {name!r}; expected one of {', '.join(sorted(known))}"
                 )
+        for label, value in (("--start", self.start_s), ("--end", self.end_s)):
+            if value is not None and not math.isfinite(value):
+                raise LogError(f"{label} must be a finite time in s, got {value}")
+        if self.start_s is not None and self.end_s is not None and self.end_s < self.start_s:
+            raise LogError(f"--end ({self.end_s} s) is before --start ({self.start_s} s)")
 
 
 def select(log: FlightLog, flt: DumpFilter) -> Iterator[Datagram]:

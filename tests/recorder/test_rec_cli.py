@@ -14,6 +14,7 @@ from rec_helpers import GS, SIM, T0_NS, flight
 
 from airobots.codecs import Wrench
 from airobots.errors import LogError
+from airobots.recorder.dump import DumpFilter
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.mcap_out import ChunkPolicy, McapSink
 from airobots.recorder.reader import open_log
@@ -212,3 +213,27 @@ def test_dump_unknown_type_is_one_error_line(log_path):
     assert result.exit_code == 1
     assert "unknown packet type 'NOPE'" in result.output
     assert "Traceback" not in result.output
+
+
+def test_dump_end_before_start_is_one_error_line(log_path):
+    result = CliRunner().invoke(cli, ["dump", str(log_path), "--start", "10", "--end", "2"])
+    assert result.exit_code == 1
+    assert "--end (2.0 s) is before --start (10.0 s)" in result.output
+    assert "Traceback" not in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    same = CliRunner().invoke(cli, ["dump", str(log_path), "--start", "1", "--end", "1"])
+    assert same.exit_code == 0, same.output
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"start_s": 10.0, "end_s": 2.0}, r"--end \(2.0 s\) is before --start \(10.0 s\)"),
+        ({"start_s": float("nan")}, "--start must be a finite time"),
+        ({"end_s": float("inf")}, "--end must be a finite time"),
+    ],
+)
+def test_dump_filter_rejects_a_bad_range(kwargs, match):
+    with pytest.raises(LogError, match=match):
+        DumpFilter(**kwargs)
+    DumpFilter(start_s=2.0, end_s=2.0)

@@ -324,7 +324,11 @@ class SimServer:
             self.sim.reset()
             self._emit("reset to the initial state")
         elif cmd == SimCommand.STEP:
-            for _ in range(ctl.arg):
+            # step by step, so that stop() (SIGTERM) and the duration end a huge STEP too
+            for k in range(ctl.arg):
+                if self._done():
+                    self._emit(f"SIMCTL STEP {ctl.arg} ended after {k} steps")
+                    break
                 self._step_and_send()
         elif cmd == SimCommand.SET_RTF:
             if ctl.arg == 0:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import socket
 import struct
+import time
 
 import pytest
-from sim_helpers import lockstep, wrench
+from sim_helpers import lockstep, wait_until, wrench
 
 from airobots.codecs import (
     TICK_NS,
@@ -259,3 +260,33 @@ def test_allow_from_accepts_another_host() -> None:
             other.close()
         assert pose.timestamp == 100
         assert server.stats().rejected == {}
+
+
+HUGE_STEP = 2_000_000_000  # hours of PyBullet at full speed
+
+
+def test_stop_ends_a_huge_simctl_step_promptly() -> None:
+    with lockstep() as (sim, server, client):
+        client.send_vehicle(SimCtl(SimCommand.STEP, HUGE_STEP, 0))
+        assert wait_until(lambda: sim.steps >= 20)  # it is inside the STEP
+        server.stop()
+        t0 = time.monotonic()
+        server.join(5.0)
+        assert server._thread is not None and not server._thread.is_alive()
+        assert time.monotonic() - t0 < 2.0
+        assert sim.steps < HUGE_STEP
+
+
+def test_the_duration_ends_a_huge_simctl_step() -> None:
+    lines: list[str] = []
+    duration_ns = 30 * 10_000_000  # 30 steps
+    with lockstep(server_options={"duration_ns": duration_ns}, log=lines.append) as (
+        sim,
+        server,
+        client,
+    ):
+        client.send_vehicle(SimCtl(SimCommand.STEP, HUGE_STEP, 0))
+        server.join(10.0)
+        assert server._thread is not None and not server._thread.is_alive()
+        assert sim.time_ns == duration_ns
+        assert any(f"STEP {HUGE_STEP} ended after 30 steps" in line for line in lines)

@@ -80,6 +80,9 @@ from airobots.sim.world import build_scene
 Vec3 = tuple[float, float, float]
 PERIOD_NS = 10_000_000  # PROTOCOL.md: control and telemetry at 100 Hz
 TICK_NS = 2_000_000  # forces re-applied, sensor spring re-evaluated (see the module doc)
+# PyBullet runs ~1e5..1e6 small steps a second: past this a control period takes many
+# times real time (--physics-hz 5e8 is a million steps a tick and never ends)
+MAX_PHYSICS_HZ = 100_000
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
 # A damper whose force would be below this is left off: a velocity motor with a force
@@ -107,6 +110,7 @@ class SimOptions:
             raise SimError(f"tick_ns {self.tick_ns} must divide period_ns {self.period_ns}")
         if self.physics_substeps < 1:
             raise SimError(f"physics_substeps must be >= 1, got {self.physics_substeps}")
+        _check_physics_rate(self.physics_substeps, self.tick_ns)
 
     @property
     def ticks_per_period(self) -> int:
@@ -129,7 +133,20 @@ class SimOptions:
         tick_hz = 1_000_000_000 // tick_ns
         if physics_hz < tick_hz or physics_hz % tick_hz:
             raise SimError(f"the physics rate must be a multiple of {tick_hz} Hz, got {physics_hz}")
-        return physics_hz // tick_hz
+        substeps = physics_hz // tick_hz
+        _check_physics_rate(substeps, tick_ns)
+        return substeps
+
+
+def _check_physics_rate(substeps: int, tick_ns: int) -> None:
+    """SimError unless `substeps` PyBullet steps a tick of `tick_ns` is <= MAX_PHYSICS_HZ."""
+    if substeps * 1_000_000_000 > MAX_PHYSICS_HZ * tick_ns:
+        limit = MAX_PHYSICS_HZ * tick_ns // 1_000_000_000
+        raise SimError(
+            f"the physics rate must be at most {MAX_PHYSICS_HZ} Hz (physics_substeps <= "
+            f"{limit} at the {tick_ns / 1e6:g} ms tick), got "
+            f"{substeps * 1e9 / tick_ns:.0f} Hz ({substeps} substeps)"
+        )
 
 
 @dataclass(frozen=True, slots=True)

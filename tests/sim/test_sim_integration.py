@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sim_helpers import NO_GRAVITY, G, make_sim
@@ -16,6 +17,7 @@ from airobots.models.vehicle import load_vehicle
 from airobots.sim import SimOptions
 from airobots.sim.body import STOP_STIFFNESS_N_M, EeGeometry
 from airobots.sim.sensors import PoseSensor, attitude_ned_and_matrix
+from airobots_cli.main import cli
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 
@@ -108,3 +110,26 @@ def test_physics_rate_must_be_a_multiple_of_the_tick_rate() -> None:
     assert SimOptions(physics_substeps=4).physics_hz == 2000
     with pytest.raises(SimError, match="multiple of 500 Hz, got 750"):
         SimOptions.substeps_for_hz(750)
+
+
+def test_physics_rate_is_at_most_100_khz() -> None:
+    assert SimOptions.substeps_for_hz(100_000) == 200
+    assert SimOptions(physics_substeps=200).physics_hz == 100_000
+    limit = r"at most 100000 Hz \(physics_substeps <= 200 at the 2 ms tick\)"
+    with pytest.raises(SimError, match=limit + r", got 500000000 Hz \(1000000 substeps\)"):
+        SimOptions.substeps_for_hz(500_000_000)
+    with pytest.raises(SimError, match=limit + r", got 100500 Hz \(201 substeps\)"):
+        SimOptions(physics_substeps=201)
+    # the bound is a rate: a longer tick allows more substeps
+    assert SimOptions(tick_ns=5_000_000, physics_substeps=500).physics_hz == 100_000
+    with pytest.raises(SimError, match=r"physics_substeps <= 500 at the 5 ms tick"):
+        SimOptions(tick_ns=5_000_000, physics_substeps=501)
+
+
+def test_sim_cli_rejects_a_physics_rate_past_the_bound() -> None:
+    result = CliRunner().invoke(cli, ["sim", "--lockstep", "--physics-hz", "500000000"])
+    assert result.exit_code != 0
+    assert result.output.strip().splitlines() == [
+        "error: the physics rate must be at most 100000 Hz (physics_substeps <= 200 at the "
+        "2 ms tick), got 500000000 Hz (1000000 substeps)"
+    ]

@@ -171,13 +171,21 @@ def open_loop_check(
 ) -> OpenLoopReport:
     """Re-simulate windows of a measured flight from its measured states; see the module doc.
 
-    Raises LogError when the log has no poses or no commands to play.
+    Raises LogError when the log has no poses or no commands to play, or when `every_s`
+    is not finite or shorter than one control period (windows would start at the same
+    pose over and over; below 0.5 ns the next start never moves).
     """
     p = Path(path)
-    if every_s <= 0:
-        raise LogError(f"--every must be > 0 s, got {every_s}")
+    if not math.isfinite(every_s) or every_s <= 0:
+        raise LogError(f"--every must be a finite time > 0 s, got {every_s}")
     with open_log(p) as log:
         files = flight_files(log, None if vehicle is None else Path(vehicle), station=False)
+    period_ns = files.sim_options.period_ns
+    if every_s * 1e9 < period_ns:
+        raise LogError(
+            f"--every must be at least one control period ({period_ns / 1e6:g} ms), "
+            f"got {every_s:g} s"
+        )
     dgs, meas = _read(p)
     longest_ns = round(max(horizons_s) * 1e9)
     errors: dict[float, list[tuple[float, float]]] = {h: [] for h in horizons_s}

@@ -12,7 +12,9 @@ import pytest
 from click.testing import CliRunner
 from flow_helpers import GOLDEN, copy_log
 
+from airobots.errors import LogError
 from airobots.flows.openloop import measured_state, open_loop_check
+from airobots.recorder.reader import open_log
 from airobots_cli.main import cli
 
 HOVER = GOLDEN / "hover.mcap"
@@ -115,3 +117,38 @@ def test_an_imported_px4_flight_has_no_commands_to_play(shared_data: Path, tmp_p
     assert "no AIRobots vehicle commands" in loop.output and "ULog" in loop.output
     refly = runner.invoke(cli, ["check", str(tmp_path / "px4.mcap")])
     assert refly.exit_code == 2 and "--open-loop" in refly.output
+
+
+@pytest.mark.parametrize(
+    ("every_s", "match"),
+    [
+        (1e-12, r"--every must be at least one control period \(10 ms\), got 1e-12 s"),
+        (0.009, r"--every must be at least one control period \(10 ms\), got 0.009 s"),
+        (math.nan, "--every must be a finite time > 0 s, got nan"),
+        (math.inf, "--every must be a finite time > 0 s, got inf"),
+        (0.0, "--every must be a finite time > 0 s, got 0.0"),
+    ],
+)
+def test_every_below_one_control_period_or_not_finite_is_an_error(
+    measured: Path, every_s: float, match: str
+) -> None:
+    with pytest.raises(LogError, match=match):
+        open_loop_check(measured, every_s=every_s)
+
+
+def test_cli_every_below_one_control_period_is_one_error_line(measured: Path) -> None:
+    r = CliRunner().invoke(cli, ["check", "--open-loop", str(measured), "--every", "1e-12"])
+    assert r.exit_code != 0
+    assert "Traceback" not in r.output
+    errors = [line for line in r.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "at least one control period (10 ms)" in errors[0], r.output
+
+
+def test_every_of_one_control_period_is_allowed(measured: Path, tmp_path: Path) -> None:
+    with open_log(measured) as log:
+        end_ns = log.start_ns + 400_000_000
+    short = copy_log(  # 0.4 s of the flight: a window every 10 ms is a few dozen
+        measured, tmp_path / "short.mcap", lambda i, dg: [dg] if dg.receive_time_ns < end_ns else []
+    )
+    report = open_loop_check(short, every_s=0.01, horizons_s=(0.1,))
+    assert report.horizons[0].windows >= 20

@@ -164,7 +164,9 @@ def refly(path: str | os.PathLike[str], vehicle: str | os.PathLike[str] | None =
             dgs = [d for d in log.datagrams([t.name for t in wanted]) if d.valid]
             watchdog_ns = [e.time_ns for e in log.events() if _is_watchdog(e)]
             meta = log.metadata.get("airobots", {})
-        except Exception as err:  # a torn chunk deep inside the file
+        except LogError:  # the reader names the file and the damage itself
+            raise
+        except Exception as err:  # anything the reader did not foresee, still one line
             raise LogError(f"{p}: cannot read its datagrams ({err})") from err
         route = _route(p, dgs)
         files = flight_files(

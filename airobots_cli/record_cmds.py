@@ -278,7 +278,7 @@ def import_(
 @handle_errors
 def recover(broken: str, output: str, as_json: bool) -> None:
     """Rebuild a complete, indexed MCAP file from a truncated one; say what was lost."""
-    from airobots.recorder.recover import recover as do_recover
+    from airobots.log.recover import recover as do_recover
 
     report = do_recover(broken, output)
     if as_json:
@@ -308,8 +308,8 @@ def recover(broken: str, output: str, as_json: bool) -> None:
 @handle_errors
 def info(file: str, as_json: bool) -> None:
     """Duration, per-channel counts and rates, gaps, rejections, frames, metadata."""
-    from airobots.recorder.loginfo import log_info
-    from airobots.recorder.reader import open_log
+    from airobots.log.info import log_info
+    from airobots.log.reader import open_log
 
     with open_log(file) as log:
         result = log_info(log)
@@ -374,8 +374,8 @@ def dump(
     with_hex: bool,
 ) -> None:
     """List the packets of a log in arrival order, one line a packet."""
-    from airobots.recorder.dump import DumpFilter, format_rows, row, select
-    from airobots.recorder.reader import open_log
+    from airobots.log.dump import DumpFilter, format_rows, row, select
+    from airobots.log.reader import open_log
 
     type_list = tuple(t.strip().upper() for t in types.split(",") if t.strip()) if types else None
     flt = DumpFilter(type_list, direction, start, end, bad_only)

@@ -15,7 +15,7 @@ import click
 from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
 
 if TYPE_CHECKING:
-    from airobots.viewers.flight import Flight
+    from airobots.log.flight import Flight
     from airobots.viewers.plan import Plan
 
 LOG = click.Path(exists=True, dir_okay=False)
@@ -44,7 +44,7 @@ def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | N
 
 
 def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
-    from airobots.viewers.flight import load_flight
+    from airobots.log.flight import load_flight
     from airobots.viewers.plan import load_plan
 
     with _progress(quiet, f"reading {Path(log).name}") as progress:

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from airobots.codecs import Joystick, MInputs, MState, Omega, Pose, Wrench, fragment_frame
+from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
-from airobots.recorder.reader import open_log
 
 AIROBOTS = str(Path(sys.executable).parent / "airobots")
 GS = ("127.0.0.1", 40001)

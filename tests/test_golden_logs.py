@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
-from airobots.recorder.reader import open_log
+from airobots.log.reader import open_log
 from airobots.testing import assert_refly
 from airobots_cli.main import cli
 

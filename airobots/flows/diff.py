@@ -21,8 +21,8 @@ import numpy as np
 
 from airobots.codecs import PacketType
 from airobots.errors import LogError
-from airobots.recorder import layout
-from airobots.recorder.reader import FlightLog, PacketArrays, open_log
+from airobots.log import layout
+from airobots.log.reader import FlightLog, PacketArrays, open_log
 
 LOG_TIME_FIELD = "log_time_s"
 

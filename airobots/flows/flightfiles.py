@@ -22,11 +22,11 @@ from pathlib import Path
 from airobots.control.gains import Gains, load_gains
 from airobots.control.station import StationConfig, ToolOutput, VehicleOutput
 from airobots.errors import ConfigError, LogError, SimError
+from airobots.log.reader import Attachment, FlightLog
 from airobots.models.mission import Mission, load_mission
 from airobots.models.scene import Scene, load_scene
 from airobots.models.vehicle import VehicleParams, load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.reader import Attachment, FlightLog
 from airobots.sim.simulator import SimOptions
 
 ROLES = ("vehicle", "scene", "mission", "gains")

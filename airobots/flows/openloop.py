@@ -26,8 +26,8 @@ from airobots.codecs import Packet, PacketType, Pose, TimestampUnwrapper, decode
 from airobots.errors import LogError, PacketError
 from airobots.flows.flightfiles import flight_files
 from airobots.flows.refly import COMMAND_TYPES, MANIPULATOR_TYPES
+from airobots.log.reader import Datagram, open_log
 from airobots.models.frames import euler_zyx_to_matrix
-from airobots.recorder.reader import Datagram, open_log
 from airobots.sim.simulator import Simulator
 
 HORIZONS_S = (0.1, 0.5, 1.0)

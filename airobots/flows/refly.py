@@ -42,7 +42,7 @@ from airobots.control.sticks import CENTRED
 from airobots.errors import LogError, PacketError
 from airobots.flows.flightfiles import FlightFiles, flight_files
 from airobots.flows.lockstep_flight import over_the_wire, station_telemetry
-from airobots.recorder.reader import Datagram, Event, open_log
+from airobots.log.reader import Datagram, Event, open_log
 from airobots.sim.simulator import Simulator, Telemetry
 
 TELEMETRY_TYPES = (PacketType.POSE, PacketType.OMEGA, PacketType.MSTATE)

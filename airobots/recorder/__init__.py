@@ -1,20 +1,15 @@
-"""Flight logs: MCAP channel layout and schemas, writer, live capture, importers, reader, recover.
+"""What writes a flight log while flying: the flight recorder, live capture and relay,
+importers, the simulator's own recording.
 
-docs/log-layout.md describes the channels. The entry points:
-`FlightRecorder` (write), `open_log` (read), `UdpCapture` (listen, relay),
-`importers.import_file` (pcap, pcapng, ...), `recover.recover`.
+The file itself (layout, schemas, writer, reader, recover) is `airobots.log`;
+docs/log-layout.md describes the channels. The entry points: `FlightRecorder`
+(write), `UdpCapture` (listen, relay), `importers.import_file` (pcap, pcapng, ...).
 """
 
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig, RecordStats
-from airobots.recorder.reader import Datagram, Event, FlightLog, PacketArrays, open_log
 
 __all__ = [
-    "Datagram",
-    "Event",
-    "FlightLog",
     "FlightRecorder",
-    "PacketArrays",
     "RecordStats",
     "RecorderConfig",
-    "open_log",
 ]

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 from airobots.codecs import peek_type
 from airobots.errors import LogError
-from airobots.recorder import layout
+from airobots.log import layout
 from airobots.recorder.flight_recorder import FlightRecorder
 
 Address = tuple[str, int]

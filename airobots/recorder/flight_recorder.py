@@ -40,8 +40,8 @@ from airobots.codecs import (
     record_dtype,
 )
 from airobots.errors import LogError, PacketError
-from airobots.recorder import layout, schemas, wire_pb
-from airobots.recorder.mcap_out import ChunkPolicy, McapSink
+from airobots.log import layout, schemas, wire_pb
+from airobots.log.mcap_out import ChunkPolicy, McapSink
 from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned
 
 Address = tuple[str, int]

@@ -18,8 +18,8 @@ import numpy.typing as npt
 
 from airobots.codecs import PacketType
 from airobots.errors import ViewerError
+from airobots.log.flight import Flight
 from airobots.models import trajectory as tr
-from airobots.viewers.flight import Flight
 from airobots.viewers.plan import Plan
 
 FloatArray = npt.NDArray[np.float64]

@@ -26,9 +26,9 @@ import numpy.typing as npt
 
 from airobots.codecs import PacketType
 from airobots.errors import ConfigError, ViewerError
+from airobots.log.flight import Flight, load_flight
 from airobots.models.mission import Mission, WaypointStep, mission_from_dict
 from airobots.models.trajectory import ATTITUDE_PLAN_ATTACHMENT, PLAN_ATTACHMENT
-from airobots.viewers.flight import Flight, load_flight
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

@@ -6,8 +6,8 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
+from airobots.log.reader import Datagram, open_log
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
-from airobots.recorder.reader import Datagram, open_log
 
 GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 

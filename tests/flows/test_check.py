@@ -16,11 +16,11 @@ from airobots.control.pilot import MissionPilot
 from airobots.control.station import StationCore
 from airobots.control.udp import GroundStation, GroundStationOptions
 from airobots.flows.check import EXIT_BAD_INPUT, check_log
+from airobots.log.reader import Datagram
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
 from airobots.net import free_port_offset
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.reader import Datagram
 from airobots.sim import ServerOptions, SimServer, Simulator
 from airobots_cli.main import cli
 

@@ -13,7 +13,7 @@ from flow_helpers import GOLDEN, copy_log
 from airobots.codecs import Pose, decode
 from airobots.errors import LogError
 from airobots.flows.diff import diff_logs, parse_tolerances
-from airobots.recorder.reader import Datagram
+from airobots.log.reader import Datagram
 from airobots_cli.main import cli
 
 HOVER = GOLDEN / "hover.mcap"

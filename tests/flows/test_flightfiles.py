@@ -9,8 +9,8 @@ from flow_helpers import GOLDEN
 
 from airobots.errors import ConfigError
 from airobots.flows.flightfiles import attachment_role, flight_files
+from airobots.log.reader import Attachment, open_log
 from airobots.models.mission import ContactStep
-from airobots.recorder.reader import Attachment, open_log
 
 
 def _att(name: str, text: str) -> Attachment:

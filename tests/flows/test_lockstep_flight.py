@@ -10,7 +10,7 @@ from airobots.control.modes import FlightMode
 from airobots.errors import ConfigError
 from airobots.flows.diff import diff_logs
 from airobots.flows.lockstep_flight import StickEvent, fly_lockstep, script_pilot
-from airobots.recorder.reader import open_log
+from airobots.log.reader import open_log
 
 STICKS = (StickEvent(0.0, 8), StickEvent(0.1, 0), StickEvent(0.2, 160))
 

@@ -14,7 +14,7 @@ from flow_helpers import GOLDEN, copy_log
 
 from airobots.errors import LogError
 from airobots.flows.openloop import measured_state, open_loop_check
-from airobots.recorder.reader import open_log
+from airobots.log.reader import open_log
 from airobots_cli.main import cli
 
 HOVER = GOLDEN / "hover.mcap"
@@ -73,7 +73,7 @@ def test_five_percent_more_mass_sinks_as_the_closed_form_says(
 
 
 def _vehicle_text(path: Path) -> str:
-    from airobots.recorder.reader import open_log
+    from airobots.log.reader import open_log
 
     with open_log(path) as log:
         return log.attachments["dfmav.toml"].data.decode()

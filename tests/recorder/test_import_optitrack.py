@@ -9,10 +9,10 @@ import pytest
 
 from airobots.codecs import PacketType
 from airobots.errors import LogError
+from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.importers import import_file
 from airobots.recorder.importers.optitrack import import_optitrack, read_take
-from airobots.recorder.reader import open_log
 
 INFO = (
     "Format Version,1.23,Take Name,hover,Take Notes,,Capture Frame Rate,120.000000,"

@@ -13,9 +13,9 @@ import pytest
 from click.testing import CliRunner
 
 from airobots.codecs import PacketType
+from airobots.log.reader import open_log
 from airobots.recorder.importers import import_file
 from airobots.recorder.importers.ulog import euler_zyx_from_quat_wxyz, project_to_local
-from airobots.recorder.reader import open_log
 from airobots_cli.main import cli
 
 ULOG_INFO = Path(sys.executable).with_name("ulog_info")

@@ -10,9 +10,9 @@ import pytest
 
 from airobots.codecs import Omega, Pose, Wrench
 from airobots.errors import LogError
+from airobots.log.reader import open_log
 from airobots.recorder.capture import RelaySpec, UdpCapture
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.reader import open_log
 
 
 def _wait_for(predicate, timeout_s=5.0):

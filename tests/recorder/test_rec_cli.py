@@ -14,10 +14,10 @@ from rec_helpers import GS, SIM, T0_NS, flight
 
 from airobots.codecs import Wrench
 from airobots.errors import LogError
-from airobots.recorder.dump import DumpFilter
+from airobots.log.dump import DumpFilter
+from airobots.log.mcap_out import ChunkPolicy, McapSink
+from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
-from airobots.recorder.mcap_out import ChunkPolicy, McapSink
-from airobots.recorder.reader import open_log
 from airobots_cli.main import cli
 
 

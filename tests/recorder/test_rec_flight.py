@@ -10,8 +10,8 @@ from rec_helpers import GS, SIM, T0_NS, flight
 
 from airobots.codecs import PacketType, Wrench
 from airobots.errors import LogError
+from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
-from airobots.recorder.reader import open_log
 
 
 def _record(path, items, config=None, **kw):

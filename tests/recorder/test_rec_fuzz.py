@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 from airobots.codecs import Omega, Pose, Wrench, decode
 from airobots.errors import PacketError
+from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
-from airobots.recorder.reader import open_log
 
 GOOD = [
     Wrench(1, 2, 3, 4, 5, 6, 8, 9).pack(),

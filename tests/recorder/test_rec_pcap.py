@@ -8,8 +8,8 @@ import pytest
 from rec_helpers import flight
 
 from airobots.errors import LogError
+from airobots.log.reader import open_log
 from airobots.recorder.importers import IMPORTERS, import_file
-from airobots.recorder.reader import open_log
 
 T0_S = 1_765_000_000
 

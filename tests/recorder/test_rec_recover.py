@@ -6,10 +6,10 @@ import pytest
 from rec_helpers import flight
 
 from airobots.errors import LogError
+from airobots.log.mcap_out import ChunkPolicy
+from airobots.log.reader import open_log
+from airobots.log.recover import recover
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
-from airobots.recorder.mcap_out import ChunkPolicy
-from airobots.recorder.reader import open_log
-from airobots.recorder.recover import recover
 
 
 @pytest.fixture

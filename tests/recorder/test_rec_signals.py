@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from airobots.codecs import Wrench
-from airobots.recorder.reader import open_log
-from airobots.recorder.recover import recover
+from airobots.log.reader import open_log
+from airobots.log.recover import recover
 
 AIROBOTS = [str(Path(sys.executable).parent / "airobots")]
 

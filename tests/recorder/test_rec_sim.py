@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from airobots.codecs import DEFAULT_PORTS, PacketType, Wrench
+from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import RecorderConfig
 from airobots.recorder.importers import import_file
-from airobots.recorder.reader import open_log
 
 AIROBOTS = str(Path(sys.executable).parent / "airobots")
 STEPS = 100

@@ -12,8 +12,8 @@ import pytest
 
 from airobots.codecs import Wrench
 from airobots.codecs.ports import DEFAULT_PORTS
+from airobots.log.reader import open_log
 from airobots.net import free_port_offset
-from airobots.recorder.reader import open_log
 
 STEPS = 30  # 0.3 s: six stereo frames at 20 Hz, three operator frames at 10 Hz
 

@@ -12,8 +12,8 @@ from click.testing import CliRunner
 from viewer_logs import ALT_M, OFFSET_EAST_M, SPEED_MPS, write_flight
 
 from airobots.errors import ViewerError
+from airobots.log.flight import load_flight
 from airobots.viewers.compare import compare_flight
-from airobots.viewers.flight import load_flight
 from airobots.viewers.plan import load_plan
 from airobots_cli.main import cli
 

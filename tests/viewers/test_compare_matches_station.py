@@ -14,10 +14,10 @@ import pytest
 from click.testing import CliRunner
 
 from airobots.control.sequencer import expand_mission, planned_path
+from airobots.log.flight import load_flight
 from airobots.models import trajectory as tr
 from airobots.models.mission import load_mission
 from airobots.viewers.compare import compare_flight, flown_positions
-from airobots.viewers.flight import load_flight
 from airobots.viewers.plan import load_plan
 from airobots_cli.main import cli
 

@@ -13,8 +13,8 @@ from typing import Any
 from airobots.codecs import PacketType, decode
 from airobots.codecs.text import format_packet, packet_to_json
 from airobots.errors import LogError, PacketError
-from airobots.recorder import layout
-from airobots.recorder.reader import Datagram, FlightLog
+from airobots.log import layout
+from airobots.log.reader import Datagram, FlightLog
 
 FORMATS = ("text", "json", "csv")
 CSV_COLUMNS = (

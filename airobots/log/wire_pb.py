@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from airobots.recorder.schemas import RAW_FIELDS
+from airobots.log.schemas import RAW_FIELDS
 
 NS_PER_S = 1_000_000_000
 

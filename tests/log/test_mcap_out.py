@@ -11,7 +11,7 @@ from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
 from airobots.errors import LogError
-from airobots.recorder.mcap_out import ChunkPolicy, McapSink
+from airobots.log.mcap_out import ChunkPolicy, McapSink
 
 
 def _write(sink: McapSink, n: int, t0: int = 1000, step: int = 1_000_000) -> None:

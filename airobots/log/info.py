@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from airobots.codecs import FrameAssembler, PacketType
-from airobots.recorder import layout
-from airobots.recorder.reader import FlightLog
+from airobots.log import layout
+from airobots.log.reader import FlightLog
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
 GAP_MIN_NS = 50_000_000  # and at least this long

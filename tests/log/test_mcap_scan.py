@@ -8,7 +8,7 @@ import pytest
 from mcap.writer import CompressionType, IndexType, Writer
 
 from airobots.errors import LogError
-from airobots.viewers.mcap_scan import open_mapped, proto_fields, read_summary, scan_chunks
+from airobots.log.mcap_scan import open_mapped, proto_fields, read_summary, scan_chunks
 
 
 def _write(path: Path, index_types: IndexType, compression: CompressionType) -> dict[int, list]:

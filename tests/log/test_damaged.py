@@ -14,8 +14,8 @@ from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
 from airobots.errors import LogError
-from airobots.recorder.reader import open_log
-from airobots.viewers.flight import load_flight
+from airobots.log.flight import load_flight
+from airobots.log.reader import open_log
 from airobots_cli.main import cli
 
 HOVER = Path(__file__).parents[1] / "golden" / "hover.mcap"

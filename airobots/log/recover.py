@@ -19,7 +19,7 @@ from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, M
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from airobots.errors import LogError
-from airobots.recorder.mcap_out import MAGIC, ChunkPolicy, McapSink
+from airobots.log.mcap_out import MAGIC, ChunkPolicy, McapSink
 
 
 @dataclass

@@ -9,7 +9,7 @@ from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from airobots.codecs import PACKET_CLASSES, PacketType, Pose, Wrench, decode_batch
-from airobots.recorder import schemas, wire_pb
+from airobots.log import schemas, wire_pb
 
 
 def test_every_packet_type_has_a_schema_with_its_codec_fields():

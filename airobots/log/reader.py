@@ -21,7 +21,7 @@ from mcap.reader import SeekingReader
 
 from airobots.codecs import Frame, FrameAssembler, PacketType, decode_batch, record_dtype
 from airobots.errors import LogError
-from airobots.recorder import layout, schemas
+from airobots.log import layout, schemas
 
 Address = tuple[str, int]
 
@@ -111,7 +111,7 @@ class FlightLog:
                 raise LogError(
                     f"{self.path} is not a complete MCAP file ({problem}); try `airobots recover`"
                 )
-            from airobots.recorder.recover import recover
+            from airobots.log.recover import recover
 
             self._tmp = tempfile.TemporaryDirectory(prefix="airobots-")
             fixed = Path(self._tmp.name) / self.path.name

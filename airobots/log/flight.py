@@ -27,16 +27,16 @@ from google.protobuf.message import DecodeError
 from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
 from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
-from airobots.models.vehicle import VehicleParams, load_vehicle
-from airobots.recorder import layout, schemas
-from airobots.recorder.reader import Event
-from airobots.viewers.mcap_scan import (
+from airobots.log import layout, schemas
+from airobots.log.mcap_scan import (
     Summary,
     open_mapped,
     proto_fields,
     read_summary,
     scan_chunks,
 )
+from airobots.log.reader import Event
+from airobots.models.vehicle import VehicleParams, load_vehicle
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]

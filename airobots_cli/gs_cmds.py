@@ -10,7 +10,7 @@ from typing import Any
 import click
 
 from airobots.codecs import DEFAULT_PORTS
-from airobots.control.setup import make_station
+from airobots.control.station_files import make_station
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
     NON_NEGATIVE,

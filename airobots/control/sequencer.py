@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from airobots.control.flight import FloatArray, Reference
-from airobots.control.tool import ToolGoal
+from airobots.control.ee_controller import ToolGoal
+from airobots.control.flight_controller import FloatArray, Reference
 from airobots.models.frames import wrap_angle_float
 from airobots.models.mission import ContactStep, Mission, WaypointStep
 

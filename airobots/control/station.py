@@ -33,7 +33,8 @@ from airobots.codecs.packets import (
     Wrench,
 )
 from airobots.codecs.timestamps import TimestampUnwrapper, ticks_from_ns
-from airobots.control.flight import (
+from airobots.control.ee_controller import ToolCommand, ToolController, ToolGoal, ToolReading
+from airobots.control.flight_controller import (
     GRAVITY_M_S2,
     BodyCommand,
     FlightController,
@@ -55,7 +56,6 @@ from airobots.control.sequencer import (
     trapezoid_duration,
 )
 from airobots.control.sticks import CENTRED, StickRates, rates_from_joystick
-from airobots.control.tool import ToolCommand, ToolController, ToolGoal, ToolReading
 from airobots.errors import ControlError
 from airobots.models import aero, delta
 from airobots.models.frames import euler_zyx_to_matrix, wrap_angle_float

@@ -16,7 +16,7 @@ import numpy as np
 
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_PORTS
-from airobots.control.setup import make_station
+from airobots.control.station_files import make_station
 
 
 def fly_demo(

@@ -9,7 +9,7 @@ import pytest
 from rigid_body_model import RigidBody
 
 from airobots.codecs.packets import Wrench
-from airobots.control.flight import (
+from airobots.control.flight_controller import (
     FlightController,
     Reference,
     VehicleState,

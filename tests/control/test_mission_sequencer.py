@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from airobots.control.ee_controller import ToolGoal
 from airobots.control.sequencer import (
     ACCEL_M_S2,
     Hold,
@@ -20,7 +21,6 @@ from airobots.control.sequencer import (
     trapezoid,
     trapezoid_duration,
 )
-from airobots.control.tool import ToolGoal
 from airobots.models.mission import ContactStep, load_mission
 
 FREE = ToolStatus(False, 0.0)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from airobots.control.flight import FloatArray
+from airobots.control.flight_controller import FloatArray
 from airobots.control.gains import ManipulatorGains
 from airobots.models.vehicle import ManipulatorParams
 

@@ -271,7 +271,7 @@ def compare(flight: Reflight, tolerances: Tolerances, exact: bool = False) -> Ch
         warnings.append("nothing was compared")
     return CheckReport(
         path=str(flight.path),
-        ok=first_div is None and total > 0,
+        ok=first_div is None and total > 0 and flight.incomplete is None,
         exact=exact,
         route=flight.route,
         steps=flight.steps,

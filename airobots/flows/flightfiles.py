@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import tempfile
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,35 +21,18 @@ from pathlib import Path
 from airobots.control.gains import Gains, load_gains
 from airobots.control.station import StationConfig, ToolOutput, VehicleOutput
 from airobots.errors import ConfigError, LogError, SimError
-from airobots.log.reader import Attachment, FlightLog
+from airobots.log.attachments import Attachment, by_role
+from airobots.log.reader import FlightLog
 from airobots.models.mission import Mission, load_mission
 from airobots.models.scene import Scene, load_scene
 from airobots.models.vehicle import VehicleParams, load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.sim.simulator import SimOptions
 
-ROLES = ("vehicle", "scene", "mission", "gains")
-
 # metadata keys (in the log's "airobots" metadata record) that say how the
 # ground station was configured; only a JOYSTICK re-fly needs them
 META_VEHICLE_OUTPUT = "station_vehicle_output"
 META_TOOL_OUTPUT = "station_tool_output"
-
-_KEYS: dict[str, frozenset[str]] = {
-    "mission": frozenset({"step", "cruise_speed_mps", "takeoff_altitude_m", "land"}),
-    "vehicle": frozenset({"body", "start", "aero", "servo", "gyro", "contact", "cameras"}),
-    "gains": frozenset({"position", "attitude", "ground", "sticks", "expect"}),
-    "scene": frozenset({"floor", "arena", "box", "mesh", "urdf", "gravity_m_s2"}),
-}
-# a vehicle file may share the 'manipulator' table with a gains file, so
-# vehicle keys are looked at before gains keys
-ROLES_BY_PRECEDENCE = ("mission", "vehicle", "gains", "scene")
-_NAME_HINTS: dict[str, tuple[str, ...]] = {
-    "vehicle": ("vehicle", "dfmav"),
-    "scene": ("scene", "arena"),
-    "mission": ("mission",),
-    "gains": ("gains",),
-}
 
 
 @dataclass(frozen=True)
@@ -96,32 +78,9 @@ def _sim_options(log: FlightLog) -> SimOptions | None:
         raise LogError(f"{log.path.name}: bad {SIM_OPTIONS_ATTACHMENT} attachment: {err}") from err
 
 
-def attachment_role(attachment: Attachment) -> str | None:
-    """'vehicle', 'scene', 'mission', 'gains' or None for an attachment, by content then name."""
-    if not attachment.name.lower().endswith(".toml"):
-        return None
-    try:
-        keys = set(tomllib.loads(attachment.data.decode("utf-8")))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return None
-    for role in ROLES_BY_PRECEDENCE:
-        if keys & _KEYS[role]:
-            return role
-    lower = attachment.name.lower()
-    for role, hints in _NAME_HINTS.items():
-        if any(h in lower for h in hints):
-            return role
-    return None
-
-
 def attachments_by_role(log: FlightLog) -> dict[str, Attachment]:
-    """The first attachment of each role."""
-    found: dict[str, Attachment] = {}
-    for att in log.attachments.values():
-        role = attachment_role(att)
-        if role is not None and role not in found:
-            found[role] = att
-    return found
+    """The first attachment of each role (the one rule of `airobots.log.attachments`)."""
+    return by_role(log.attachments)
 
 
 def _station_config(meta: Mapping[str, str], mission: Mission | None) -> StationConfig:

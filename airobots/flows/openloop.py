@@ -117,7 +117,7 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 
 def _read(path: Path) -> tuple[list[Datagram], _Measured]:
-    with open_log(path) as log:
+    with open_log(path, warn=None) as log:  # opened (and warned about) once already
         dgs = [
             d for d in log.datagrams([t.name for t in (*_INPUT_TYPES, PacketType.POSE)]) if d.valid
         ]

@@ -76,6 +76,7 @@ class Reflight:
     steps: int = 0
     commands: int = 0
     warnings: list[str] = field(default_factory=list)
+    incomplete: str | None = None  # why the log is not whole (no summary): check fails it
 
 
 def packet_timestamp(packet: Packet) -> int:
@@ -159,7 +160,8 @@ def refly(path: str | os.PathLike[str], vehicle: str | os.PathLike[str] | None =
     """
     p = Path(path)
     wanted = (*TELEMETRY_TYPES, *VEHICLE_TYPES, *MANIPULATOR_TYPES, PacketType.JOYSTICK)
-    with open_log(p) as log:
+    with open_log(p, warn=None) as log:  # the report carries the warning
+        incomplete = log.warning
         try:
             dgs = [d for d in log.datagrams([t.name for t in wanted]) if d.valid]
             watchdog_ns = [e.time_ns for e in log.events() if _is_watchdog(e)]
@@ -176,7 +178,9 @@ def refly(path: str | os.PathLike[str], vehicle: str | os.PathLike[str] | None =
     clock = next((t for t in TELEMETRY_TYPES if t in outbound), None)
     if clock is None:
         raise LogError(f"{p.name} holds no simulator outputs (POSE, OMEGA, MSTATE) to compare")
-    flight = Reflight(p, route, files)
+    flight = Reflight(p, route, files, incomplete=incomplete)
+    if incomplete is not None:
+        flight.warnings.append(incomplete)
     flight.warnings.extend(files.warnings)
     if meta.get("mode") == "import":
         source = meta.get("source_format", "a capture")

@@ -12,7 +12,6 @@ simulated flight, simulation time).
 
 from __future__ import annotations
 
-import contextlib
 import os
 import tomllib
 from collections.abc import Callable
@@ -25,17 +24,12 @@ import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
 from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
-from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
+from airobots.codecs.timestamps import TimestampUnwrapper
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.log import layout, schemas
-from airobots.log.mcap_scan import (
-    Summary,
-    open_mapped,
-    proto_fields,
-    read_summary,
-    scan_chunks,
-)
-from airobots.log.reader import Event
+from airobots.log.mcap_scan import proto_fields
+from airobots.log.reader import Event, FlightLog, open_log
+from airobots.log.timebase import sim_clocks
 from airobots.models.vehicle import VehicleParams, load_vehicle
 
 IntArray = npt.NDArray[np.int64]
@@ -46,6 +40,13 @@ BULK_TYPES = tuple(
     p for p in PacketType if p not in (PacketType.IMAGE, PacketType.WAYPOINTS, PacketType.SIMCTL)
 )
 _IMAGE_SCHEMAS = ("foxglove.RawImage", "foxglove.CompressedImage")
+
+
+def timestamp_bits(ptype: PacketType) -> int:
+    """The width of a packet type's Timestamp field."""
+    return 16 if ptype in _BITS_16 else 32
+
+
 _BITS_16 = {PacketType.JOYSTICK, PacketType.CINPUTS, PacketType.OMEGA, PacketType.MINPUTS}
 
 
@@ -144,29 +145,6 @@ class Flight:
         return load_vehicle(None)
 
 
-def unwrap_ticks(ticks: npt.ArrayLike, bits: int) -> IntArray:
-    """Wire timestamps (ticks of 1e-4 s, wrapped at `bits`) in arrival order -> ns, monotonic
-    across wraps (a step back by more than half the range is a wrap)."""
-    t = np.asarray(ticks, dtype=np.int64)
-    if not t.size:
-        return t
-    span = 1 << bits
-    steps = np.diff(t)
-    wraps = np.concatenate([[0], np.cumsum(steps < -(span // 2))])
-    return (t + wraps * span) * TICK_NS
-
-
-def _align_epoch(sim_ns: IntArray, time_ns: IntArray, ref: Channel | None, bits: int) -> IntArray:
-    """Shift a 16-bit series by whole wrap periods to sit next to the 32-bit reference clock."""
-    if ref is None or not len(ref) or not len(sim_ns) or bits != 16:
-        return sim_ns
-    period = (1 << 16) * TICK_NS
-    offset = int(np.median(ref.sim_ns - ref.time_ns))  # sim clock minus log clock
-    expected = int(time_ns[0]) + offset
-    k = round((expected - int(sim_ns[0])) / period)
-    return sim_ns + k * period
-
-
 ImageSink = Callable[["Frame"], None]
 
 
@@ -232,85 +210,76 @@ def load_flight(
     (so that a long flight's images never sit in memory) and `Flight.images` keeps
     only their times; with `images` false they are not read at all.
     """
-    mm = open_mapped(path)
-    try:
-        summary = read_summary(mm, str(path))
-        return _load(Path(path), mm, summary, start_s, end_s, progress, image_sink, images)
-    except DecodeError as err:  # a payload of a chunk that decompressed but is damaged
-        raise LogError(
-            f"{path}: a message does not parse, the file is damaged ({err}); "
-            "`airobots recover` saves what comes before the damage"
-        ) from err
-    finally:
-        # the traceback of a damaged chunk's error may still hold views into the map: it
-        # closes when they go; that error, not a BufferError, is what the user must see
-        with contextlib.suppress(BufferError):
-            mm.close()
+    with open_log(path) as log:
+        try:
+            return _load(log, start_s, end_s, progress, image_sink, images)
+        except DecodeError as err:  # a payload of a chunk that decompressed but is damaged
+            raise LogError(
+                f"{path}: a message does not parse, the file is damaged ({err}); "
+                "`airobots recover` saves what comes before the damage"
+            ) from err
 
 
 def camera_names(path: str | os.PathLike[str]) -> list[str]:
     """The cameras whose images a log holds, sorted."""
-    mm = open_mapped(path)
-    try:
-        summary = read_summary(mm, str(path))
-    finally:
-        mm.close()
-    return sorted(
-        {
-            topic.split("/")[2]
-            for topic, schema in summary.channels.values()
-            if topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS
-        }
-    )
+    with open_log(path, warn=None) as log:
+        channels = log.channels.values()
+        return sorted(
+            {
+                c.topic.split("/")[2]
+                for c in channels
+                if c.topic.startswith("/camera/") and c.schema_name in _IMAGE_SCHEMAS
+            }
+        )
 
 
 def _load(
-    path: Path,
-    mm: Any,
-    summary: Summary,
+    log: FlightLog,
     start_s: float | None,
     end_s: float | None,
     progress: Callable[[int, int], None] | None,
     image_sink: ImageSink | None,
     images: bool,
 ) -> Flight:
-    start = summary.start_ns + round(start_s * 1e9) if start_s is not None else None
-    end = summary.start_ns + round(end_s * 1e9) if end_s is not None else None
+    start = log.start_ns + round(start_s * 1e9) if start_s is not None else None
+    end = log.start_ns + round(end_s * 1e9) if end_s is not None else None
     if start is not None and end is not None and end < start:
         raise ViewerError(f"--end ({end_s} s) is before --start ({start_s} s)")
     # one pass over the chunks: raw datagrams (IMAGE aside), assembled images, events
-    routes: dict[int, tuple[str, str]] = {}
-    kinds: dict[int, tuple[str, str]] = {}
-    for cid, (topic, schema) in summary.channels.items():
+    routes: dict[str, tuple[str, str]] = {}
+    kinds: dict[str, tuple[str, str]] = {}
+    for ch in log.channels.values():
+        topic, schema = ch.topic, ch.schema_name
         parsed = layout.parse_raw_topic(topic)
         if parsed is not None and parsed[1] != PacketType.IMAGE.name:
-            routes[cid] = (parsed[1], parsed[0])
+            routes[topic] = (parsed[1], parsed[0])
         elif topic == layout.TOPIC_EVENTS:
-            kinds[cid] = ("", "event")
+            kinds[topic] = ("", "event")
         elif images and topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS:
-            kinds[cid] = (topic.split("/")[2], schema)
+            kinds[topic] = (topic.split("/")[2], schema)
     by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]] = {
         r: ([], []) for r in routes.values()
     }
-    pose_cids = {c for c, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
+    pose_topics = {t for t, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
     sim_offset = _SimOffset()
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None
-    for chunk in scan_chunks(mm, summary, set(routes) | set(kinds), start, end, str(path)):
+    n_chunks = len(log.summary.chunks)
+    for chunk in log.chunks(set(routes) | set(kinds), start, end):
         # POSE first: the images of this chunk take their sim offset from its last pose
-        for cid in sorted(chunk, key=lambda c: c not in pose_cids):
-            times, payloads = chunk[cid]
+        for topic in sorted(chunk, key=lambda t: t not in pose_topics):
+            times, payloads = chunk[topic].times, chunk[topic].payloads
             last = times[-1] if last is None else max(last, times[-1])
-            route = routes.get(cid)
+            route = routes.get(topic)
             if route is not None:
                 entry = by_route[route]
                 entry[0].extend(times)
                 entry[1].extend(_raw_data(p) for p in payloads)
-                if cid in pose_cids:
+                if topic in pose_topics:
                     sim_offset.update(times[-1], entry[1][-1])
                 continue
-            camera, schema = kinds[cid]
+            camera, schema = kinds[topic]
             if schema == "event":
                 for t, p in zip(times, payloads, strict=True):
                     msg: Any = schemas.decode_message("foxglove.Log", bytes(p))
@@ -320,7 +289,7 @@ def _load(
                 frame = _frame(camera, t, t + sim_offset.offset_ns, schema, p)
                 _add_frame(frames, frame, image_sink)
         if progress is not None:
-            progress(1, len(summary.chunks))
+            progress(1, n_chunks)
     channels, waypoint_lists = _decode_routes(by_route)
     kept = {
         name: Images(
@@ -334,19 +303,17 @@ def _load(
         )
         for name, f in frames.items()
     }
-    counts = {
-        topic: summary.channel_counts.get(cid, 0) for cid, (topic, _) in summary.channels.items()
-    }
+    counts = {topic: ch.message_count for topic, ch in log.channels.items()}
     return Flight(
-        path=path,
-        start_ns=start if start is not None else summary.start_ns,
-        end_ns=end if end is not None else (last if last is not None else summary.end_ns),
+        path=log.path,
+        start_ns=start if start is not None else log.start_ns,
+        end_ns=end if end is not None else (last if last is not None else log.end_ns),
         channels=channels,
         images=kept,
         events=events,
         waypoint_lists=waypoint_lists,
-        attachments=dict(summary.attachments),
-        metadata=dict(summary.metadata),
+        attachments={name: a.data for name, a in log.attachments.items()},
+        metadata=dict(log.metadata),
         topic_counts=counts,
     )
 
@@ -405,6 +372,7 @@ def _decode_routes(
     by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]],
 ) -> tuple[dict[tuple[PacketType, str], Channel], list[WaypointList]]:
     channels: dict[tuple[PacketType, str], Channel] = {}
+    decoded: dict[tuple[PacketType, str], tuple[IntArray, np.ndarray]] = {}
     waypoint_lists: list[WaypointList] = []
     for (type_name, direction), (times, data) in by_route.items():
         if type_name not in PacketType.__members__:
@@ -418,16 +386,15 @@ def _decode_routes(
         batch = decode_batch(ptype, data)
         t = np.asarray(times, dtype=np.int64)[batch.index]
         order = np.argsort(t, kind="stable")
-        records = batch.records[order]
-        bits = 16 if ptype in _BITS_16 else 32
-        sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
-        channels[(ptype, direction)] = Channel(ptype, t[order], sim, records)
-    ref = channels.get((PacketType.POSE, layout.OUT))
-    for key, ch in list(channels.items()):
-        if ch.ptype in _BITS_16:
-            channels[key] = Channel(
-                ch.ptype, ch.time_ns, _align_epoch(ch.sim_ns, ch.time_ns, ref, 16), ch.records
-            )
+        decoded[(ptype, direction)] = (t[order], batch.records[order])
+    series = {
+        key: (t, records["timestamp"], timestamp_bits(key[0]))
+        for key, (t, records) in decoded.items()
+    }
+    ref = (PacketType.POSE, layout.OUT)
+    sims = sim_clocks(series, ref if ref in series else None)
+    for key, (t, records) in decoded.items():
+        channels[key] = Channel(key[0], t, sims[key], records)
     waypoint_lists.sort(key=lambda w: w.time_ns)
     return channels, waypoint_lists
 

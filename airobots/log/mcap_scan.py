@@ -16,12 +16,15 @@ from __future__ import annotations
 import mmap
 import os
 import struct
+import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from airobots.errors import LogError
+from airobots.log.attachments import Attachment
 
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start, end, uncompressed size, crc
 _U16 = struct.Struct("<H")
@@ -44,6 +47,12 @@ OP_METADATA = 0x0C
 OP_ATTACHMENT_INDEX = 0x0A
 OP_STATISTICS = 0x0B
 OP_METADATA_INDEX = 0x0D
+OP_DATA_END = 0x0F
+_RECOVER = "`airobots recover` saves what comes before the damage"
+
+
+class NoSummary(LogError):
+    """The file has no footer or no summary section: a recorder stopped mid-flight."""
 
 
 def _decompressor(name: str) -> Callable[[bytes, int], bytes]:
@@ -65,9 +74,10 @@ def _decompressor(name: str) -> Callable[[bytes, int], bytes]:
 
 
 def _chunk_records(raw: bytes) -> bytes:
-    """The decompressed records of one chunk record (opcode and length included)."""
+    """The decompressed records of one chunk record (opcode and length included), its CRC
+    checked: damage that still decompresses gives garbage records, not an error."""
     pos = 9
-    _, _, size, _ = _CHUNK_HEAD.unpack_from(raw, pos)
+    _, _, size, crc = _CHUNK_HEAD.unpack_from(raw, pos)
     pos += _CHUNK_HEAD.size
     (name_len,) = _U32.unpack_from(raw, pos)
     pos += 4
@@ -75,7 +85,10 @@ def _chunk_records(raw: bytes) -> bytes:
     pos += name_len
     (length,) = _U64.unpack_from(raw, pos)
     pos += 8
-    return _decompressor(compression)(raw[pos : pos + length], size)
+    records = _decompressor(compression)(raw[pos : pos + length], size)
+    if crc and zlib.crc32(records) != crc:
+        raise LogError("its CRC does not match")
+    return records
 
 
 @dataclass(frozen=True)
@@ -100,7 +113,7 @@ class Summary:
     start_ns: int
     end_ns: int
     channel_counts: dict[int, int]
-    attachments: dict[str, bytes]
+    attachments: dict[str, Attachment]
     metadata: dict[str, dict[str, str]]
 
 
@@ -142,11 +155,17 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     size = len(mm)
     footer_at = size - 8 - 29
     if size < 8 + 29 + 8 or bytes(mm[size - 8 :]) != MAGIC or mm[footer_at] != OP_FOOTER:
-        raise LogError(f"{name} is not a complete MCAP file (no footer); try `airobots recover`")
+        raise NoSummary(f"{name} is not a complete MCAP file (no footer); try `airobots recover`")
     footer = _Cursor(mm, footer_at + 9)
-    summary_start, offsets_start = footer.u64(), footer.u64()
+    summary_start, offsets_start, summary_crc = footer.u64(), footer.u64(), footer.u32()
     if summary_start == 0:
-        raise LogError(f"{name} has no summary section; try `airobots recover`")
+        raise NoSummary(f"{name} has no summary section; try `airobots recover`")
+    if summary_start > footer_at:
+        raise LogError(f"{name}: its footer points past the end of the file; {_RECOVER}")
+    # the summary CRC covers the summary section and the footer up to the CRC itself
+    if summary_crc and zlib.crc32(mm[summary_start : footer_at + 9 + 16]) != summary_crc:
+        raise LogError(f"{name}: its summary section is damaged (CRC); {_RECOVER}")
+    _check_data_crc(mm, summary_start, name)
     end = offsets_start or footer_at
     schemas: dict[int, str] = {}
     raw_channels: dict[int, tuple[str, int]] = {}
@@ -195,10 +214,8 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
         _linear(mm, summary_start, chunks if missing_chunks else [], attachment_at, metadata_at)
     attachments = {}
     for at in attachment_at:
-        c = _Cursor(mm, at + 9)
-        c.pos += 16  # log and create times
-        att_name, _ = c.text(), c.text()
-        attachments[att_name] = c.blob(c.u64())
+        att = _attachment(mm, at)
+        attachments[att.name] = att
     metadata = {}
     for at in metadata_at:
         c = _Cursor(mm, at + 9)
@@ -212,6 +229,127 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     channels = {cid: (topic, schemas.get(sid, "")) for cid, (topic, sid) in raw_channels.items()}
     chunks.sort(key=lambda ch: ch.offset)
     return Summary(channels, chunks, count, start_ns, end_ns, counts, attachments, metadata)
+
+
+def _attachment(mm: mmap.mmap, at: int) -> Attachment:
+    """The Attachment record at file offset `at`."""
+    c = _Cursor(mm, at + 9)
+    log_time = c.u64()
+    c.pos += 8  # create time
+    name, media_type = c.text(), c.text()
+    return Attachment(name, media_type, c.blob(c.u64()), log_time)
+
+
+def _check_data_crc(mm: mmap.mmap, summary_start: int, name: str) -> None:
+    """The DataEnd record's CRC of everything before it, when the writer computed one."""
+    at = summary_start - 13
+    if at < len(MAGIC) or mm[at] != OP_DATA_END or _U64.unpack_from(mm, at + 1)[0] != 4:
+        return
+    (crc,) = _U32.unpack_from(mm, at + 9)
+    if crc and zlib.crc32(mm[:at]) != crc:
+        raise LogError(f"{name}: its data section is damaged (CRC); {_RECOVER}")
+
+
+@dataclass(frozen=True)
+class Truncation:
+    """What a linear read of a file without summary found: bytes readable, bytes in all."""
+
+    good_bytes: int
+    file_bytes: int
+    chunks: int
+
+
+def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
+    """A summary built by walking the records of a file that has none (a recorder killed
+    mid-flight), up to the first record cut off; every complete chunk is decompressed (CRC
+    checked) to find its channels and count its messages. LogError on a damaged chunk."""
+    size = len(mm)
+    if size < len(MAGIC) or bytes(mm[: len(MAGIC)]) != MAGIC:
+        raise LogError(f"{name} is not an MCAP file (no magic at the start)")
+    schemas: dict[int, str] = {}
+    raw_channels: dict[int, tuple[str, int]] = {}
+    chunks: list[ChunkRef] = []
+    attachments: dict[str, Attachment] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    counts: dict[int, int] = {}
+    start_ns, end_ns = 1 << 64, 0
+    pos = len(MAGIC)
+    while pos + 9 <= size:
+        opcode, length = _RECORD.unpack_from(mm, pos)
+        if opcode in (OP_DATA_END, OP_FOOTER) or pos + 9 + length > size:
+            break
+        if opcode == OP_CHUNK:
+            raw = mm[pos : pos + 9 + length]
+            try:
+                records = _chunk_records(raw)
+                seen = _chunk_contents(records, schemas, raw_channels, counts)
+            except Exception as err:  # ZstdError, a CRC, struct.error, ...
+                detail = str(err) or type(err).__name__
+                raise LogError(
+                    f"{name}: the chunk at byte {pos} is damaged ({detail}); {_RECOVER}"
+                ) from err
+            t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
+            if seen:
+                start_ns, end_ns = min(start_ns, t0), max(end_ns, t1)
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen), {}))
+        elif opcode in (OP_SCHEMA, OP_CHANNEL):
+            _chunk_contents(mm[pos : pos + 9 + length], schemas, raw_channels, counts)
+        elif opcode == OP_ATTACHMENT:
+            att = _attachment(mm, pos)
+            attachments[att.name] = att
+        elif opcode == OP_METADATA:
+            c = _Cursor(mm, pos + 9)
+            meta_name = c.text()
+            map_end = c.u32() + c.pos
+            pairs = {}
+            while c.pos < map_end:
+                key = c.text()
+                pairs[key] = c.text()
+            metadata[meta_name] = pairs
+        pos += 9 + length
+    channels = {cid: (topic, schemas.get(sid, "")) for cid, (topic, sid) in raw_channels.items()}
+    total = sum(counts.values())
+    summary = Summary(
+        channels,
+        chunks,
+        total,
+        start_ns if total else 0,
+        end_ns if total else 0,
+        counts,
+        attachments,
+        metadata,
+    )
+    return summary, Truncation(pos, size, len(chunks))
+
+
+def _chunk_contents(
+    records: bytes,
+    schemas: dict[int, str],
+    channels: dict[int, tuple[str, int]],
+    counts: dict[int, int],
+) -> set[int]:
+    """Schemas and channels defined in `records`, messages counted per channel; the
+    channel ids that have messages here."""
+    seen: set[int] = set()
+    pos, n = 0, len(records)
+    while pos < n:
+        opcode, length = _RECORD.unpack_from(records, pos)
+        if pos + 9 + length > n:
+            raise LogError("a record runs past the end of its chunk")
+        if opcode == OP_MESSAGE:
+            (cid,) = _U16.unpack_from(records, pos + 9)
+            counts[cid] = counts.get(cid, 0) + 1
+            seen.add(cid)
+        elif opcode == OP_SCHEMA:
+            c = _Cursor(records, pos + 9)
+            sid = c.u16()
+            schemas[sid] = c.text()
+        elif opcode == OP_CHANNEL:
+            c = _Cursor(records, pos + 9)
+            cid, sid = c.u16(), c.u16()
+            channels[cid] = (c.text(), sid)
+        pos += 9 + length
+    return seen
 
 
 def _linear(
@@ -247,7 +385,30 @@ def open_mapped(path: str | os.PathLike[str]) -> mmap.mmap:
         raise LogError(f"cannot open {path}: {err.strerror or err}") from err
 
 
-ChunkMessages = dict[int, tuple[list[int], list[memoryview]]]
+class ChannelSlice(NamedTuple):
+    """The messages of one channel in one chunk, in file order."""
+
+    times: list[int]  # log time, ns
+    payloads: list[memoryview]  # views into the chunk's decompressed records
+    offsets: list[int]  # of each message record in the chunk (the file order)
+
+
+ChunkMessages = dict[int, ChannelSlice]
+
+
+def select_chunks(
+    summary: Summary, channel_ids: set[int], start_ns: int | None, end_ns: int | None
+) -> list[ChunkRef]:
+    """The chunks `scan_chunks` visits for these channels and times, in its order."""
+    lo = start_ns if start_ns is not None else 0
+    hi = end_ns if end_ns is not None else 1 << 64
+    return [
+        ref
+        for ref in summary.chunks
+        if ref.end_ns >= lo
+        and ref.start_ns < hi
+        and (not ref.channels or channel_ids & ref.channels)
+    ]
 
 
 def scan_chunks(
@@ -261,17 +422,11 @@ def scan_chunks(
     """Per chunk, in file order: channel id -> (log times ns, payloads) of the messages of
     `channel_ids` with start_ns <= log time < end_ns, in the chunk's order.
 
-    A damaged chunk (it does not decompress, or its records do not parse) is a LogError
-    naming the file `name`."""
+    A damaged chunk (it does not decompress, its CRC fails, or its records do not parse) is
+    a LogError naming the file `name`."""
     lo = start_ns if start_ns is not None else 0
     hi = end_ns if end_ns is not None else 1 << 64
-    refs = [
-        ref
-        for ref in summary.chunks
-        if ref.end_ns >= lo
-        and ref.start_ns < hi
-        and (not ref.channels or channel_ids & ref.channels)
-    ]
+    refs = select_chunks(summary, channel_ids, start_ns, end_ns)
 
     def decompress(ref: ChunkRef) -> bytes:
         raw = mm[ref.offset : ref.offset + ref.length]
@@ -282,13 +437,10 @@ def scan_chunks(
     for ref in refs:
         try:
             messages = _messages(mm, ref, decompress(ref), channel_ids, lo, hi)
-        except LogError:
-            raise
         except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, IndexError, ...
             detail = str(err) or type(err).__name__
             raise LogError(
-                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); "
-                "`airobots recover` saves what comes before the damage"
+                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
             ) from err
         yield messages
 
@@ -297,7 +449,9 @@ def _messages(
     mm: mmap.mmap, ref: ChunkRef, records: bytes, channel_ids: set[int], lo: int, hi: int
 ) -> ChunkMessages:
     wanted = channel_ids & ref.channels
-    if wanted and all(mm[ref.index_offsets[c]] == OP_MESSAGE_INDEX for c in wanted):
+    if wanted and all(
+        c in ref.index_offsets and mm[ref.index_offsets[c]] == OP_MESSAGE_INDEX for c in wanted
+    ):
         return _indexed(mm, ref, records, wanted, lo, hi)
     return _walk(records, channel_ids, lo, hi)
 
@@ -325,9 +479,10 @@ def _indexed(
         lengths = data[offsets[:, None] + _LENGTH_BYTES].view("<u8").ravel().astype(np.int64)
         starts = (offsets + 9 + 22).tolist()
         ends = (offsets + 9 + lengths).tolist()
-        out[cid] = (
+        out[cid] = ChannelSlice(
             [int(t) for t in times.tolist()],
             [view[a:b] for a, b in zip(starts, ends, strict=True)],
+            offsets.tolist(),
         )
     return out
 
@@ -346,9 +501,10 @@ def _walk(records: bytes, channel_ids: set[int], lo: int, hi: int) -> ChunkMessa
             if cid in channel_ids and lo <= log_time < hi:
                 entry = out.get(cid)
                 if entry is None:
-                    entry = out[cid] = ([], [])
-                entry[0].append(log_time)
-                entry[1].append(view[body + 22 : body + length])
+                    entry = out[cid] = ChannelSlice([], [], [])
+                entry.times.append(log_time)
+                entry.payloads.append(view[body + 22 : body + length])
+                entry.offsets.append(pos)
         pos = body + length
     return out
 

@@ -1,29 +1,47 @@
-"""Reading flight logs back: `open_log(path) -> FlightLog`.
+"""Reading flight logs back: `open_log(path) -> FlightLog`, the one reader of every command.
 
-The raw channels are the source of truth: decoded packets are rebuilt from
-them with `airobots.codecs.decode_batch`, so a log recorded with decoded
-channels filtered out reads the same. Times are integer ns (MCAP log time =
-receive time).
+Built on the fast scanner (`mcap_scan`): the summary section read directly, chunks
+decompressed one at a time with every CRC checked (chunk, data section, summary), so
+memory stays bounded by a chunk whatever the flight's length. The raw channels are the
+source of truth: decoded packets are rebuilt from them with
+`airobots.codecs.decode_batch`. Times are integer ns (MCAP log time = receive time).
+
+One verdict on a bad file, everywhere: a damaged chunk is a LogError naming the file and
+`airobots recover`; a file without its summary (a recorder killed mid-flight) is read up
+to its last complete chunk, with one warning line saying how much is there
+(`FlightLog.complete` is False, and `check` fails it).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-import tempfile
-from collections.abc import Iterable, Iterator
+import sys
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from google.protobuf.message import DecodeError
-from mcap.reader import SeekingReader
 
 from airobots.codecs import Frame, FrameAssembler, PacketType, decode_batch, record_dtype
 from airobots.errors import LogError
 from airobots.log import layout, schemas
+from airobots.log.attachments import Attachment
+from airobots.log.mcap_scan import (
+    ChannelSlice,
+    NoSummary,
+    Summary,
+    open_mapped,
+    read_linear,
+    read_summary,
+    scan_chunks,
+    select_chunks,
+)
 
 Address = tuple[str, int]
+Warn = Callable[[str], None]
 
 
 @dataclass(frozen=True)
@@ -42,7 +60,7 @@ class Datagram:
 
 @dataclass(frozen=True)
 class PacketArrays:
-    """All valid packets of one type: receive times (ns) and decoded records (physical units)."""
+    """Valid packets of one type: receive times (ns) and decoded records (physical units)."""
 
     ptype: PacketType
     time_ns: np.ndarray  # int64, one per record
@@ -64,16 +82,6 @@ class Event:
 
 
 @dataclass(frozen=True)
-class Attachment:
-    """A file stored in the log (vehicle, scene, mission)."""
-
-    name: str
-    media_type: str
-    data: bytes
-    log_time_ns: int
-
-
-@dataclass(frozen=True)
 class ChannelInfo:
     """One channel: topic, schema name, message count."""
 
@@ -83,109 +91,75 @@ class ChannelInfo:
     message_count: int
 
 
-def _raw_fields(msg: Any) -> Datagram:
-    return Datagram(
-        receive_time_ns=msg.receive_time_ns,
-        direction=msg.direction,
-        packet_type=msg.packet_type,
-        data=msg.data,
-        src=(msg.src_host, msg.src_port),
-        dst=(msg.dst_host, msg.dst_port),
-        valid=msg.valid,
-        reject_reason=msg.reject_reason,
+@dataclass(frozen=True)
+class RawMessage:
+    """One message as stored: topic, log time (ns), serialized payload."""
+
+    topic: str
+    log_time_ns: int
+    payload: memoryview
+
+
+def _stderr(line: str) -> None:
+    sys.stderr.write(f"warning: {line}\n")
+
+
+def _empty_packets(ptype: PacketType) -> PacketArrays:
+    return PacketArrays(
+        ptype, np.empty(0, np.int64), np.empty(0, record_dtype(ptype)), np.empty(0, "<U3")
     )
 
 
 class FlightLog:
-    """An indexed MCAP flight log opened for reading. Use as a context manager or call close()."""
+    """An MCAP flight log opened for reading. Use as a context manager or call close().
 
-    def __init__(self, path: str | os.PathLike[str], repair: bool = True) -> None:
+    `warn` takes the one warning line of a file without summary (default: stderr)."""
+
+    def __init__(self, path: str | os.PathLike[str], warn: Warn | None = _stderr) -> None:
         self.path = Path(path)
-        self.recovered: Any = None  # a RecoverReport when the file had to be repaired to read it
-        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        self.name = str(path)
         if not self.path.is_file():
             raise LogError(f"cannot open {self.path}: no such file")
-        problem = self._open(self.path)
-        if problem is not None:
-            if not repair:
-                raise LogError(
-                    f"{self.path} is not a complete MCAP file ({problem}); try `airobots recover`"
+        self._mm = open_mapped(self.path)
+        self.complete = True
+        self.warning: str | None = None
+        try:
+            try:
+                self.summary: Summary = read_summary(self._mm, self.name)
+            except NoSummary:
+                self.summary, cut = read_linear(self._mm, self.name)
+                self.complete = False
+                span = (self.summary.end_ns - self.summary.start_ns) / 1e9
+                self.warning = (
+                    f"{self.name} has no summary section (the recorder was stopped before "
+                    f"closing it): reading {self.summary.message_count} messages, {span:.3f} s, "
+                    f"in {cut.chunks} complete chunks, {cut.good_bytes} of {cut.file_bytes} "
+                    "bytes; `airobots recover` writes a complete copy"
                 )
-            from airobots.log.recover import recover
-
-            self._tmp = tempfile.TemporaryDirectory(prefix="airobots-")
-            fixed = Path(self._tmp.name) / self.path.name
-            self.recovered = recover(self.path, fixed)
-            problem = self._open(fixed)
-            if problem is not None:
-                self._tmp.cleanup()
-                raise LogError(f"{self.path} is not readable: {problem}")
-        summary = self._summary
-        stats = summary.statistics
-        assert stats is not None  # _open checked it
-        self.start_ns: int = stats.message_start_time
-        self.end_ns: int = stats.message_end_time
-        self.message_count: int = stats.message_count
-        self.channels: dict[str, ChannelInfo] = {}
-        for cid, ch in summary.channels.items():
-            schema = summary.schemas.get(ch.schema_id)
-            self.channels[ch.topic] = ChannelInfo(
-                cid,
-                ch.topic,
-                schema.name if schema else "",
-                stats.channel_message_counts.get(cid, 0),
-            )
-        try:
-            self.metadata: dict[str, dict[str, str]] = {
-                m.name: dict(m.metadata) for m in self._reader.iter_metadata()
-            }
-            self.attachments: dict[str, Attachment] = {
-                a.name: Attachment(a.name, a.media_type, a.data, a.log_time)
-                for a in self._reader.iter_attachments()
-            }
-        except Exception as err:  # an offset or record torn by the damage
+                if warn is not None:
+                    warn(self.warning)
+        except Exception:
             self.close()
-            raise self._corrupt(err, "its metadata and attachments") from err
+            raise
+        s = self.summary
+        self.start_ns: int = s.start_ns
+        self.end_ns: int = s.end_ns
+        self.message_count: int = s.message_count
+        self.channels: dict[str, ChannelInfo] = {
+            topic: ChannelInfo(cid, topic, schema, s.channel_counts.get(cid, 0))
+            for cid, (topic, schema) in s.channels.items()
+        }
+        self._topic_ids = {topic: cid for cid, (topic, _) in s.channels.items()}
+        self._topic_of = {cid: topic for cid, (topic, _) in s.channels.items()}
+        self.metadata: dict[str, dict[str, str]] = dict(s.metadata)
+        self.attachments: dict[str, Attachment] = dict(s.attachments)
 
-    def _open(self, path: Path) -> str | None:
-        """Open `path` and read its summary; the reason when that fails."""
-        try:
-            self._file: IO[bytes] = open(path, "rb")  # noqa: SIM115
-        except OSError as err:
-            raise LogError(f"cannot open {path}: {err.strerror or err}") from err
-        try:
-            # chunk CRCs catch damage that still decompresses (garbage records, not errors);
-            # a CRC costs far less than the library's per-message Python work
-            self._reader = SeekingReader(self._file, validate_crcs=True)
-            summary = self._reader.get_summary()
-        except Exception as err:  # McapError, struct.error and friends from a torn footer
-            self._file.close()
-            return str(err) or type(err).__name__
-        if summary is None or summary.statistics is None:
-            self._file.close()
-            return "no summary section"
-        self._summary = summary
-        return None
-
-    def _corrupt(self, err: Exception, what: str = "its messages") -> LogError:
+    def _corrupt(self, err: Exception, what: str) -> LogError:
         detail = str(err) or type(err).__name__
         return LogError(
-            f"{self.path}: cannot read {what}, the file is damaged ({detail}); "
+            f"{self.name}: cannot read {what}, the file is damaged ({detail}); "
             "`airobots recover` saves what comes before the damage"
         )
-
-    def _iter_messages(self, **kwargs: Any) -> Iterator[tuple[Any, Any, Any]]:
-        """The mcap library's iter_messages, its errors on a damaged chunk (zstd or lz4
-        decompression, CRC, record parsing) turned into a LogError naming the file."""
-        records = self._reader.iter_messages(**kwargs)
-        while True:
-            try:
-                item = next(records)
-            except StopIteration:
-                return
-            except Exception as err:  # ZstdError, McapError, struct.error, KeyError, ...
-                raise self._corrupt(err) from err
-            yield item
 
     # -- generic -----------------------------------------------------------------------
 
@@ -198,6 +172,54 @@ class FlightLog:
         """Topics starting with `prefix`, sorted."""
         return sorted(t for t in self.channels if t.startswith(prefix))
 
+    def chunks(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[dict[str, ChannelSlice]]:
+        """The streaming core: per chunk, in file order, topic -> ChannelSlice (log times,
+        payloads, offsets) of the messages of `topics` (all when None) with
+        start_ns <= log time < end_ns. Payloads are views into the chunk."""
+        ids = self._ids(topics)
+        if not ids:
+            return
+        for chunk in scan_chunks(self._mm, self.summary, ids, start_ns, end_ns, self.name):
+            yield {self._topic_of[cid]: part for cid, part in chunk.items()}
+
+    def _ids(self, topics: Iterable[str] | None) -> set[int]:
+        if topics is None:
+            return set(self._topic_ids.values())
+        return {self._topic_ids[t] for t in topics if t in self._topic_ids}
+
+    def raw_messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[RawMessage]:
+        """Stored messages in log-time order (ties in file order, as the `mcap` library),
+        one chunk (or one run of chunks whose times overlap) in memory at a time."""
+        ids = self._ids(topics)
+        if not ids:
+            return
+        topic_of = self._topic_of
+        pending: list[tuple[int, int, int, int, memoryview]] = []
+        pending_end = -1
+        for ref, chunk in zip(
+            select_chunks(self.summary, ids, start_ns, end_ns),
+            scan_chunks(self._mm, self.summary, ids, start_ns, end_ns, self.name),
+            strict=True,
+        ):
+            if pending and ref.start_ns > pending_end:
+                yield from _drain(pending, topic_of)
+                pending = []
+            for cid, part in chunk.items():
+                for t, p, o in zip(part.times, part.payloads, part.offsets, strict=True):
+                    pending.append((t, ref.offset, o, cid, p))
+            pending_end = max(pending_end, ref.end_ns)
+        yield from _drain(pending, topic_of)
+
     def messages(
         self,
         topics: Iterable[str] | None = None,
@@ -205,24 +227,21 @@ class FlightLog:
         end_ns: int | None = None,
     ) -> Iterator[tuple[str, int, Any]]:
         """(topic, log time ns, parsed protobuf message) in log-time order."""
-        wanted = None if topics is None else [t for t in topics if t in self.channels]
-        if wanted is not None and not wanted:
-            return
-        for schema, channel, message in self._iter_messages(
-            topics=wanted, starting_at=start_ns, ending_before=end_ns
-        ):
-            name = schema.name if schema else ""
+        for m in self.raw_messages(topics, start_ns, end_ns):
+            name = self.channels[m.topic].schema_name
             try:
-                parsed = schemas.decode_message(name, message.data)
+                parsed = schemas.decode_message(name, bytes(m.payload))
             except DecodeError as err:
-                raise self._corrupt(err, f"a {name} message on {channel.topic}") from err
-            yield channel.topic, message.log_time, parsed
+                raise self._corrupt(err, f"a {name} message on {m.topic}") from err
+            yield m.topic, m.log_time_ns, parsed
 
     def message_times(self) -> dict[str, np.ndarray]:
         """Topic -> sorted int64 log times (ns) of all its messages."""
+        topic_of = self._topic_of
         times: dict[str, list[int]] = {t: [] for t in self.channels}
-        for _, channel, message in self._iter_messages(log_time_order=False):
-            times[channel.topic].append(message.log_time)
+        for chunk in scan_chunks(self._mm, self.summary, set(topic_of), name=self.name):
+            for cid, part in chunk.items():
+                times[topic_of[cid]].extend(part.times)
         return {t: np.sort(np.asarray(v, dtype=np.int64)) for t, v in times.items()}
 
     # -- raw datagrams ---------------------------------------------------------------
@@ -255,37 +274,59 @@ class FlightLog:
             return
         cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
         msg = cls()
-        for _, channel, message in self._iter_messages(
-            topics=topics, starting_at=start_ns, ending_before=end_ns
-        ):
+        for m in self.raw_messages(topics, start_ns, end_ns):
             try:
-                msg.ParseFromString(message.data)
+                msg.ParseFromString(m.payload)
             except DecodeError as err:
-                raise self._corrupt(err, f"a datagram on {channel.topic}") from err
-            yield _raw_fields(msg)
+                raise self._corrupt(err, f"a datagram on {m.topic}") from err
+            yield Datagram(
+                receive_time_ns=msg.receive_time_ns,
+                direction=msg.direction,
+                packet_type=msg.packet_type,
+                data=msg.data,
+                src=(msg.src_host, msg.src_port),
+                dst=(msg.dst_host, msg.dst_port),
+                valid=msg.valid,
+                reject_reason=msg.reject_reason,
+            )
 
-    def packets(self, ptype: PacketType | str, direction: str | None = None) -> PacketArrays:
-        """All valid packets of one type as numpy arrays (through decode_batch)."""
+    def packet_batches(
+        self,
+        ptype: PacketType | str,
+        direction: str | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[PacketArrays]:
+        """Valid packets of one type as columnar numpy batches, one per chunk, in arrival
+        order (the streaming form of `packets`)."""
         pt = ptype if isinstance(ptype, PacketType) else PacketType[ptype.upper()]
         times: list[int] = []
         dirs: list[str] = []
         data: list[bytes] = []
-        for dg in self.datagrams([pt.name], direction):
+        for dg in self.datagrams([pt.name], direction, start_ns, end_ns):
             if dg.valid:
                 times.append(dg.receive_time_ns)
                 dirs.append(dg.direction)
                 data.append(dg.data)
-        if not data:
-            return PacketArrays(
-                pt, np.empty(0, np.int64), np.empty(0, record_dtype(pt)), np.empty(0, "<U3")
-            )
-        batch = decode_batch(pt, data)
-        idx = batch.index
+            if len(data) >= _BATCH:
+                yield _batch(pt, times, dirs, data)
+                times, dirs, data = [], [], []
+        if data:
+            yield _batch(pt, times, dirs, data)
+
+    def packets(self, ptype: PacketType | str, direction: str | None = None) -> PacketArrays:
+        """All valid packets of one type as numpy arrays (through decode_batch)."""
+        pt = ptype if isinstance(ptype, PacketType) else PacketType[ptype.upper()]
+        parts = list(self.packet_batches(pt, direction))
+        if not parts:
+            return _empty_packets(pt)
+        if len(parts) == 1:
+            return parts[0]
         return PacketArrays(
             pt,
-            np.asarray(times, dtype=np.int64)[idx],
-            batch.records,
-            np.asarray(dirs, dtype="<U3")[idx],
+            np.concatenate([p.time_ns for p in parts]),
+            np.concatenate([p.records for p in parts]),
+            np.concatenate([p.direction for p in parts]),
         )
 
     def frames(self, camera: int | None = None) -> Iterator[tuple[int, Frame]]:
@@ -308,10 +349,11 @@ class FlightLog:
     # -- lifetime --------------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the file (and drop a repaired copy)."""
-        self._file.close()
-        if self._tmp is not None:
-            self._tmp.cleanup()
+        """Unmap the file."""
+        # a damaged chunk's traceback may still hold views into the map: it closes when
+        # they go; that error, not a BufferError, is what the user must see
+        with contextlib.suppress(BufferError):
+            self._mm.close()
 
     def __enter__(self) -> FlightLog:
         return self
@@ -320,8 +362,31 @@ class FlightLog:
         self.close()
 
 
-def open_log(path: str | os.PathLike[str], repair: bool = True) -> FlightLog:
-    """Open an MCAP flight log. A truncated one (a crash, a full disk) is repaired
-    into a temporary copy first (`log.recovered` says what was lost) unless
-    `repair` is False; raises LogError if it is missing or unreadable."""
-    return FlightLog(path, repair)
+_BATCH = 65536  # packets per columnar batch: bounded memory, still a few big numpy calls
+
+
+def _batch(pt: PacketType, times: list[int], dirs: list[str], data: list[bytes]) -> PacketArrays:
+    batch = decode_batch(pt, data)
+    idx = batch.index
+    return PacketArrays(
+        pt,
+        np.asarray(times, dtype=np.int64)[idx],
+        batch.records,
+        np.asarray(dirs, dtype="<U3")[idx],
+    )
+
+
+def _drain(
+    pending: list[tuple[int, int, int, int, memoryview]], topic_of: dict[int, str]
+) -> Iterator[RawMessage]:
+    """Messages of a run of chunks by (log time, chunk offset, record offset)."""
+    pending.sort(key=lambda m: (m[0], m[1], m[2]))
+    for t, _, _, cid, p in pending:
+        yield RawMessage(topic_of[cid], t, p)
+
+
+def open_log(path: str | os.PathLike[str], warn: Warn | None = _stderr) -> FlightLog:
+    """Open an MCAP flight log; raises LogError if it is missing or unreadable. A file
+    without its summary section is read up to its last complete chunk, with one warning
+    line through `warn` (`log.complete` is then False)."""
+    return FlightLog(path, warn)

@@ -8,8 +8,9 @@ import pytest
 from flow_helpers import GOLDEN
 
 from airobots.errors import ConfigError
-from airobots.flows.flightfiles import attachment_role, flight_files
-from airobots.log.reader import Attachment, open_log
+from airobots.flows.flightfiles import flight_files
+from airobots.log.attachments import Attachment, attachment_role
+from airobots.log.reader import open_log
 from airobots.models.mission import ContactStep
 
 

@@ -1,6 +1,8 @@
-"""A log whose chunk is damaged in the middle (bytes flipped, not cut) is a LogError that
-names the file, from the reader and from the viewers' chunk scanner, and one error line
-from every command that reads a log; never a ZstdError or KeyError traceback."""
+"""One verdict on a bad log from every command that reads one (the one reader):
+- a chunk damaged in the middle (bytes flipped, not cut) is a LogError that names the
+  file and `airobots recover`: one error line, never a ZstdError or KeyError traceback;
+- a file cut in half (no summary: a recorder killed mid-flight) is read up to its last
+  complete chunk with ONE warning line saying how much is there; `check` fails it."""
 
 from __future__ import annotations
 
@@ -89,19 +91,24 @@ def test_zstd_damage_is_a_zstd_error_underneath(tmp_path: Path) -> None:
     assert isinstance(info.value.__cause__, zstandard.ZstdError)
 
 
-@pytest.mark.parametrize(
-    "args",
-    [
-        ["info", "{f}"],
-        ["dump", "{f}"],
-        ["diff", "{f}", str(HOVER)],
-        ["diff", str(HOVER), "{f}"],
-        ["compare", "{f}"],
-        ["compare", str(HOVER), "--planned", "{f}"],
-        ["replay", "{f}", "--save", "{rrd}", "-q"],
-    ],
-    ids=lambda a: " ".join(a[:1] + ["damaged" if x == "{f}" else "good" for x in a[1:3]]),
-)
+COMMANDS = [
+    ["info", "{f}"],
+    ["dump", "{f}"],
+    ["diff", "{f}", str(HOVER)],
+    ["diff", str(HOVER), "{f}"],
+    ["compare", "{f}"],
+    ["compare", str(HOVER), "--planned", "{f}"],
+    ["replay", "{f}", "--save", "{rrd}", "-q"],
+    ["check", "{f}"],
+    ["check", "--open-loop", "{f}"],
+]
+
+
+def _ids(args: list[str]) -> str:
+    return " ".join(a if a.startswith("-") else "bad" if a == "{f}" else "good" for a in args)
+
+
+@pytest.mark.parametrize("args", COMMANDS, ids=[_ids(a) for a in COMMANDS])
 def test_commands_print_one_error_line_for_a_damaged_log(tmp_path: Path, args: list[str]) -> None:
     path = _damaged(tmp_path, "zstd")
     argv = [a.replace("{f}", str(path)).replace("{rrd}", str(tmp_path / "o.rrd")) for a in args]
@@ -109,6 +116,51 @@ def test_commands_print_one_error_line_for_a_damaged_log(tmp_path: Path, args: l
     assert result.exit_code != 0, result.output
     assert "Traceback" not in result.output
     assert isinstance(result.exception, SystemExit), repr(result.exception)
-    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    errors = [line for line in result.output.splitlines() if "error:" in line]
     assert len(errors) == 1, result.output
-    assert str(path) in errors[0] and "damaged" in errors[0]
+    assert path.name in errors[0] and "damaged" in errors[0] and "recover" in errors[0]
+
+
+def test_a_flipped_chunk_that_still_decompresses_fails_its_crc(tmp_path: Path) -> None:
+    path = _damaged(tmp_path, "garbage")
+    with pytest.raises(LogError, match="CRC") as info:
+        load_flight(path)
+    assert str(path) in str(info.value) and "recover" in str(info.value)
+
+
+def _half(tmp_path: Path) -> Path:
+    data = HOVER.read_bytes()
+    path = tmp_path / "half.mcap"
+    path.write_bytes(data[: len(data) // 2])
+    return path
+
+
+def test_reader_reads_a_half_file_in_place_with_one_warning(tmp_path: Path) -> None:
+    path = _half(tmp_path)
+    with open_log(HOVER) as whole:
+        want = [d.data for d in whole.datagrams()]
+    warnings: list[str] = []
+    with open_log(path, warn=warnings.append) as log:
+        assert not log.complete
+        got = [d.data for d in log.datagrams()]
+        assert log.message_count == sum(len(v) for v in log.message_times().values())
+    assert 0 < len(got) < len(want) and got == want[: len(got)]
+    (line,) = warnings
+    assert str(path) in line and "no summary" in line and f"{log.message_count} messages" in line
+
+
+@pytest.mark.parametrize("args", COMMANDS, ids=[_ids(a) for a in COMMANDS])
+def test_commands_read_a_half_file_with_one_warning_and_check_fails_it(
+    tmp_path: Path, args: list[str]
+) -> None:
+    path = _half(tmp_path)
+    argv = [a.replace("{f}", str(path)).replace("{rrd}", str(tmp_path / "o.rrd")) for a in args]
+    result = CliRunner().invoke(cli, argv)
+    assert "Traceback" not in result.output
+    assert isinstance(result.exception, (SystemExit, type(None))), repr(result.exception)
+    warnings = [line for line in result.output.splitlines() if "no summary" in line]
+    assert len(warnings) == 1, result.output
+    assert path.name in warnings[0] and "messages" in warnings[0]
+    assert "error:" not in result.output, result.output
+    if args[:2] == ["check", "{f}"]:
+        assert result.exit_code != 0 and "FAIL" in result.output, result.output

@@ -44,13 +44,19 @@ def test_scan_matches_what_was_written(
     assert {topic for topic, _ in summary.channels.values()} == {"/t0", "/t1", "/t2"}
     assert summary.message_count == 100
     assert (summary.start_ns, summary.end_ns) == (1000, 1099)
-    assert summary.attachments == {"plan.csv": b"t,x,y,z\n"}
+    (att,) = summary.attachments.values()
+    assert (att.name, att.media_type, att.data, att.log_time_ns) == (
+        "plan.csv",
+        "text/csv",
+        b"t,x,y,z\n",
+        6,
+    )
     assert summary.metadata == {"airobots": {"mode": "test", "host": "h"}}
     assert len(summary.chunks) > 5
     wanted = {c for c, (topic, _) in summary.channels.items() if topic != "/t1"}
     got: dict[int, list] = {}
     for chunk in scan_chunks(mm, summary, wanted, 1010, 1090):
-        for cid, (times, payloads) in chunk.items():
+        for cid, (times, payloads, _) in chunk.items():
             got.setdefault(cid, []).extend(
                 (t, bytes(p)) for t, p in zip(times, payloads, strict=True)
             )

@@ -171,9 +171,9 @@ def test_full_disk_stops_the_recorder_and_keeps_the_file_readable(tmp_path):
             rec.record(*item)
     rec.record(*items[-1])  # after the error: ignored, no second error
     rec.close()
-    with open_log(path) as log:  # the summary did not fit on the full disk: read by repair
+    with open_log(path, warn=None) as log:  # the summary did not fit on the full disk
         got = [d.data for d in log.datagrams()]
-        assert log.recovered is not None
+        assert not log.complete
     assert 0 < len(got) < len(items) and got == [i[1] for i in items[: len(got)]]
 
 

@@ -203,16 +203,16 @@ def test_readable_by_the_plain_mcap_library(tmp_path):
     assert seen["/raw/in/WRENCH"][1].data == flight(1)[1][1]
 
 
-def test_open_log_of_a_broken_file_repairs_or_says_recover(tmp_path):
+def test_open_log_of_a_cut_file_reads_what_is_there_with_one_warning(tmp_path):
     _record(tmp_path / "f.mcap", flight(10))
     data = (tmp_path / "f.mcap").read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
-    with pytest.raises(LogError, match="recover"):
-        open_log(tmp_path / "cut.mcap", repair=False)
-    with open_log(tmp_path / "cut.mcap") as log:  # repaired into a temporary copy
-        assert log.recovered is not None
+    warnings: list[str] = []
+    with open_log(tmp_path / "cut.mcap", warn=warnings.append) as log:  # read in place
+        assert not log.complete and log.warning is not None
         got = [d.data for d in log.datagrams()]
         assert got == [i[1] for i in flight(10)[: len(got)]]
+    assert len(warnings) == 1 and "no summary" in warnings[0] and "recover" in warnings[0]
     with pytest.raises(LogError, match="cannot open"):
         open_log(tmp_path / "missing.mcap")
 

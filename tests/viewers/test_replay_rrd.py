@@ -15,8 +15,9 @@ from rerun.chunk import RrdReader
 from viewer_logs import FRAME_EVERY, HEIGHT, OFFSET_EAST_M, PERIOD_NS, T0_NS, WIDTH, write_flight
 
 from airobots.codecs import PacketType
-from airobots.log.flight import load_flight, unwrap_ticks
+from airobots.log.flight import load_flight
 from airobots.log.reader import open_log
+from airobots.log.timebase import unwrap_ticks
 from airobots.viewers.replay import replay_live
 from airobots_cli.main import cli
 

@@ -4,6 +4,7 @@ from airobots.codecs.batch import Batch, decode_batch, decode_rows, record_dtype
 from airobots.codecs.buttons import Button, ButtonEdges, button_action
 from airobots.codecs.crc import CRC_CHECK_VALUE, crc16
 from airobots.codecs.dispatch import PACKET_CLASSES, decode, encode, packet_class, peek_type
+from airobots.codecs.facts import PACKET_FACTS, PacketFacts
 from airobots.codecs.images import (
     CAMERA_NAMES,
     MAX_PAYLOAD,
@@ -38,6 +39,7 @@ __all__ = [
     "DEFAULT_PORTS",
     "MAX_PAYLOAD",
     "PACKET_CLASSES",
+    "PACKET_FACTS",
     "TICK_NS",
     "Batch",
     "Button",
@@ -54,6 +56,7 @@ __all__ = [
     "MState",
     "Omega",
     "Packet",
+    "PacketFacts",
     "PacketType",
     "Ports",
     "Pose",

@@ -20,6 +20,7 @@ from dataclasses import dataclass, fields
 from typing import Any, ClassVar, NamedTuple, Self
 
 from airobots.codecs.crc import crc16
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.types import PacketType
 from airobots.errors import PacketError
 
@@ -507,16 +508,4 @@ def check_frame(data: bytes | bytearray | memoryview) -> tuple[int, int]:
 
 _TWO_U16 = struct.Struct("<HH")
 _U32 = struct.Struct("<I")
-_WIDTH_OF: dict[int, int] = {
-    PacketType.JOYSTICK: 16,
-    PacketType.CINPUTS: 16,
-    PacketType.OMEGA: 16,
-    PacketType.MINPUTS: 16,
-    PacketType.WRENCH: 32,
-    PacketType.POSE: 32,
-    PacketType.EEFORCE: 32,
-    PacketType.MSTATE: 32,
-    PacketType.WAYPOINTS: 32,
-    PacketType.SIMCTL: 32,
-    PacketType.IMAGE: 32,
-}
+_WIDTH_OF: dict[int, int] = {int(t): f.width for t, f in PACKET_FACTS.items()}

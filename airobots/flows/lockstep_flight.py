@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TypeVar, cast
 
 from airobots.codecs import DEFAULT_PORTS, Joystick, Packet, PacketType, decode
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.control.gains import load_gains
 from airobots.control.modes import FlightMode
@@ -50,20 +51,12 @@ JOYPAD_ADDR: Address = ("127.0.0.1", 47001)
 _HOST = "127.0.0.1"
 _PORTS = DEFAULT_PORTS
 _TO: dict[PacketType, Address] = {
-    PacketType.JOYSTICK: (_HOST, _PORTS.joystick),
-    PacketType.WRENCH: (_HOST, _PORTS.vehicle),
-    PacketType.CINPUTS: (_HOST, _PORTS.vehicle),
-    PacketType.SIMCTL: (_HOST, _PORTS.vehicle),
-    PacketType.EEFORCE: (_HOST, _PORTS.manipulator),
-    PacketType.MINPUTS: (_HOST, _PORTS.manipulator),
-    PacketType.POSE: (_HOST, _PORTS.telemetry),
-    PacketType.OMEGA: (_HOST, _PORTS.telemetry),
-    PacketType.MSTATE: (_HOST, _PORTS.mstate),
+    t: (_HOST, f.port_of(_PORTS))
+    for t, f in PACKET_FACTS.items()
+    if t not in (PacketType.WAYPOINTS, PacketType.IMAGE)
 }
 _FROM_SIM: dict[PacketType, Address] = {
-    PacketType.POSE: (_HOST, _PORTS.vehicle),
-    PacketType.OMEGA: (_HOST, _PORTS.vehicle),
-    PacketType.MSTATE: (_HOST, _PORTS.manipulator),
+    t: (_HOST, getattr(_PORTS, f.sim_port)) for t, f in PACKET_FACTS.items() if f.sim_port
 }
 
 # the pilot: what the joypad sends this period, given the station's last step

@@ -37,6 +37,7 @@ from airobots.codecs import (
     TimestampUnwrapper,
     decode,
 )
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.control.station import PilotInput, StationCore, kick_packets, pilot_input
 from airobots.control.sticks import CENTRED
 from airobots.errors import LogError, PacketError
@@ -49,7 +50,6 @@ TELEMETRY_TYPES = (PacketType.POSE, PacketType.OMEGA, PacketType.MSTATE)
 VEHICLE_TYPES = (PacketType.WRENCH, PacketType.CINPUTS, PacketType.SIMCTL)
 MANIPULATOR_TYPES = (PacketType.MINPUTS, PacketType.EEFORCE)
 COMMAND_TYPES = (PacketType.WRENCH, PacketType.CINPUTS)
-TIMESTAMP_BITS = {PacketType.POSE: 32, PacketType.OMEGA: 16, PacketType.MSTATE: 32}
 # a gap this long before the first telemetry means the log began mid-flight
 MAX_LEAD_STEPS = 50
 
@@ -191,7 +191,7 @@ def refly(path: str | os.PathLike[str], vehicle: str | os.PathLike[str] | None =
     for t in TELEMETRY_TYPES:
         flight.recorded[t] = []
         flight.produced[t] = {}
-    unwrappers = {t: TimestampUnwrapper(TIMESTAMP_BITS[t]) for t in TELEMETRY_TYPES}
+    unwrappers = {t: TimestampUnwrapper(PACKET_FACTS[t].width) for t in TELEMETRY_TYPES}
     sim = Simulator(files.vehicle, files.scene, files.sim_options)
     with sim:
         if route == "commands":

@@ -24,6 +24,7 @@ import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
 from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.timestamps import TimestampUnwrapper
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.log import layout, schemas
@@ -40,14 +41,6 @@ BULK_TYPES = tuple(
     p for p in PacketType if p not in (PacketType.IMAGE, PacketType.WAYPOINTS, PacketType.SIMCTL)
 )
 _IMAGE_SCHEMAS = ("foxglove.RawImage", "foxglove.CompressedImage")
-
-
-def timestamp_bits(ptype: PacketType) -> int:
-    """The width of a packet type's Timestamp field."""
-    return 16 if ptype in _BITS_16 else 32
-
-
-_BITS_16 = {PacketType.JOYSTICK, PacketType.CINPUTS, PacketType.OMEGA, PacketType.MINPUTS}
 
 
 @dataclass(frozen=True)
@@ -388,7 +381,7 @@ def _decode_routes(
         order = np.argsort(t, kind="stable")
         decoded[(ptype, direction)] = (t[order], batch.records[order])
     series = {
-        key: (t, records["timestamp"], timestamp_bits(key[0]))
+        key: (t, records["timestamp"], PACKET_FACTS[key[0]].width)
         for key, (t, records) in decoded.items()
     }
     ref = (PacketType.POSE, layout.OUT)

@@ -3,26 +3,13 @@
 from __future__ import annotations
 
 from airobots.codecs import CAMERA_NAMES, PacketType
+from airobots.codecs.facts import IN, OUT, PACKET_FACTS
 
-IN = "in"  # towards the vehicle (or simulator)
-OUT = "out"  # from the vehicle (or simulator)
 DIRECTIONS = (IN, OUT)
 UNKNOWN_TYPE = "UNKNOWN"  # a datagram whose framing names no packet type
 
 # where a packet type travels when nobody says (listening, imports)
-NOMINAL_DIRECTION: dict[PacketType, str] = {
-    PacketType.JOYSTICK: IN,
-    PacketType.WRENCH: IN,
-    PacketType.CINPUTS: IN,
-    PacketType.MINPUTS: IN,
-    PacketType.EEFORCE: IN,
-    PacketType.SIMCTL: IN,
-    PacketType.POSE: OUT,
-    PacketType.OMEGA: OUT,
-    PacketType.MSTATE: OUT,
-    PacketType.WAYPOINTS: OUT,
-    PacketType.IMAGE: OUT,
-}
+NOMINAL_DIRECTION: dict[PacketType, str] = {t: f.direction for t, f in PACKET_FACTS.items()}
 
 WORLD_FRAME = "world"  # z-up: x north, y west, z up (the simulator's NWU)
 BODY_FRAME = "base_link"  # FLU at the vehicle's centre of mass

@@ -29,6 +29,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import Message
 
 from airobots.codecs import PACKET_CLASSES, PacketType, record_dtype
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.waypoints import Waypoints
 
 PACKAGE = "airobots"
@@ -40,16 +41,7 @@ _F = descriptor_pb2.FieldDescriptorProto
 
 # message name of each packet type's decoded channel
 MESSAGE_NAMES: dict[PacketType, str] = {
-    PacketType.JOYSTICK: "Joystick",
-    PacketType.WRENCH: "Wrench",
-    PacketType.CINPUTS: "CInputs",
-    PacketType.OMEGA: "Omega",
-    PacketType.MINPUTS: "MInputs",
-    PacketType.POSE: "Pose",
-    PacketType.EEFORCE: "EEForce",
-    PacketType.MSTATE: "MState",
-    PacketType.SIMCTL: "SimCtl",
-    PacketType.IMAGE: "ImageFragmentHeader",
+    t: f.message for t, f in PACKET_FACTS.items() if f.message is not None
 }
 
 # RawDatagram field numbers, hand-encoded on the hot path in layout.py

@@ -38,12 +38,39 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from airobots.errors import ConfigError
-from airobots.models.vehicle import ManipulatorParams
+
+
+class ManipulatorTable(Protocol):
+    """The `[manipulator]` dimensions the geometry is built from (a vehicle's
+    `ManipulatorParams`); a protocol, so that vehicle imports delta and not back."""
+
+    @property
+    def base_radius_m(self) -> float: ...
+    @property
+    def platform_radius_m(self) -> float: ...
+    @property
+    def upper_arm_m(self) -> float: ...
+    @property
+    def lower_arm_m(self) -> float: ...
+    @property
+    def joint_min_rad(self) -> float: ...
+    @property
+    def joint_max_rad(self) -> float: ...
+    @property
+    def workspace_x_min_m(self) -> float: ...
+    @property
+    def workspace_x_max_m(self) -> float: ...
+    @property
+    def workspace_radius_m(self) -> float: ...
+    @property
+    def home_base_m(self) -> tuple[float, float, float]: ...
+
 
 FloatArray = NDArray[np.float64]
 
@@ -80,7 +107,7 @@ class DeltaGeometry:
 
     @classmethod
     def from_params(
-        cls, params: ManipulatorParams, source: str = "the vehicle file"
+        cls, params: ManipulatorTable, source: str = "the vehicle file"
     ) -> DeltaGeometry:
         """Geometry from the `[manipulator]` table; checks that the workspace
         cylinder and the home position are reachable (ConfigError otherwise)."""

@@ -198,3 +198,57 @@ def nwu_quat_from_attitude_ned(
     attitude `(roll, pitch, yaw)` in rad (NED/FRD, ZYX)."""
     r = r_nwu_flu_from_r_ned_frd(euler_zyx_to_matrix(roll_rad, pitch_rad, yaw_rad))
     return matrix_to_quat_xyzw(r)
+
+
+# -- vectorized, for whole logs: wire attitude (NED world, FRD body, ZYX Euler) to the
+# log's z-up frames. Foxglove and Rerun draw z up, so the log shows the world as the
+# simulator's NWU and the body as FLU. Flipping y and z of both frames
+# (M = diag(1, -1, -1)) turns R_ned_frd(roll, pitch, yaw) into
+# M R M = Rz(-yaw) Ry(-pitch) Rx(roll): the same ZYX chain with pitch and yaw negated.
+
+
+def quat_xyzw_from_euler_zyx(
+    roll_rad: np.ndarray, pitch_rad: np.ndarray, yaw_rad: np.ndarray
+) -> np.ndarray:
+    """(N, 4) quaternions (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll), angles in rad."""
+    cr, sr = np.cos(roll_rad / 2), np.sin(roll_rad / 2)
+    cp, sp = np.cos(pitch_rad / 2), np.sin(pitch_rad / 2)
+    cy, sy = np.cos(yaw_rad / 2), np.sin(yaw_rad / 2)
+    return np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ],
+        axis=-1,
+    )
+
+
+def pose_zup_from_ned(
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    z_m: np.ndarray,
+    roll_rad: np.ndarray,
+    pitch_rad: np.ndarray,
+    yaw_rad: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """NED position and ZYX attitude -> ((N, 3) NWU position in m,
+    (N, 4) FLU-in-NWU quaternion xyzw)."""
+    pos = np.stack([x_m, -y_m, -z_m], axis=-1)
+    return pos, quat_xyzw_from_euler_zyx(roll_rad, -pitch_rad, -yaw_rad)
+
+
+def ee_pose_flu(
+    px_m: np.ndarray,
+    py_m: np.ndarray,
+    pz_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    base_offset_flu_m: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """End-effector position (manipulator base, FRD axes) and yaw about the base's
+    z (down) -> ((N, 3) position in base_link FLU in m, (N, 4) quaternion xyzw)."""
+    ox, oy, oz = base_offset_flu_m
+    pos = np.stack([px_m + ox, -py_m + oy, -pz_m + oz], axis=-1)
+    zeros = np.zeros_like(yaw_rad)
+    return pos, quat_xyzw_from_euler_zyx(zeros, zeros, -yaw_rad)

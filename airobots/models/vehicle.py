@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from airobots.errors import ConfigError
+from airobots.models.delta import DeltaGeometry
 from airobots.models.tomlconfig import Invalid, build, layer, read_toml, spec, to_toml
 
 Vec3 = tuple[float, float, float]
@@ -288,9 +289,7 @@ def _check_vehicle(params: VehicleParams, source: str) -> None:
             f"'aero.thrust_max_n' in {source} must exceed the hover thrust "
             f"{params.hover_thrust_n:.2f} N, got {params.aero.thrust_max_n}"
         )
-    # the delta's workspace must be reachable; a late import, as delta builds on this module
-    from airobots.models.delta import DeltaGeometry
-
+    # the delta's workspace must be reachable
     DeltaGeometry.from_params(params.manipulator, source=source)
 
 

@@ -42,7 +42,7 @@ from airobots.codecs import (
 from airobots.errors import LogError, PacketError
 from airobots.log import layout, schemas, wire_pb
 from airobots.log.mcap_out import ChunkPolicy, McapSink
-from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned
+from airobots.models.frames import ee_pose_flu, pose_zup_from_ned
 
 Address = tuple[str, int]
 NO_ADDRESS: Address = ("", 0)

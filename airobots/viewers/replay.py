@@ -34,9 +34,9 @@ import rerun.blueprint as rrb
 from airobots.codecs import PacketType
 from airobots.errors import AirobotsError, ViewerError
 from airobots.log.flight import Channel, Flight, Frame, Images, camera_names, load_flight
+from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.models.scene import Scene, arena_wall_boxes, load_scene
 from airobots.models.vehicle import VehicleParams
-from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.viewers.compare import compare_flight
 from airobots.viewers.plan import Plan
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
+from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 
 
 def _rot(q):

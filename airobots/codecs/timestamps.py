@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 TICK_NS = 100_000  # one wire tick is 1e-4 s
+PERIOD_NS = 10_000_000  # PROTOCOL.md: control and telemetry at 100 Hz
 
 
 def ticks_from_ns(time_ns: int, bits: int = 32) -> int:

@@ -18,14 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from airobots.codecs.packets import Joystick
-from airobots.codecs.timestamps import ticks_from_ns
+from airobots.codecs.timestamps import PERIOD_NS, ticks_from_ns
 from airobots.errors import ConfigError, ControlError
 from airobots.models.tomlconfig import read_toml
 
 DEFAULT_MAPPING_PATH = Path(__file__).resolve().parent.parent / "data" / "joystick" / "gamepad.toml"
 JOYPAD_BUTTONS = 12
 AXIS_MAX = 1024
-SEND_PERIOD_NS = 10_000_000  # 100 Hz
+SEND_PERIOD_NS = PERIOD_NS  # 100 Hz
 
 
 @dataclass(frozen=True, slots=True)

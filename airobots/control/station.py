@@ -32,7 +32,7 @@ from airobots.codecs.packets import (
     Pose,
     Wrench,
 )
-from airobots.codecs.timestamps import TimestampUnwrapper, ticks_from_ns
+from airobots.codecs.timestamps import PERIOD_NS, TimestampUnwrapper, ticks_from_ns
 from airobots.control.ee_controller import ToolCommand, ToolController, ToolGoal, ToolReading
 from airobots.control.flight_controller import (
     GRAVITY_M_S2,
@@ -62,7 +62,6 @@ from airobots.models.frames import euler_zyx_to_matrix, wrap_angle_float
 from airobots.models.mission import Mission
 from airobots.models.vehicle import VehicleParams
 
-PERIOD_NS = 10_000_000
 PUSH_SMOOTHING_S = 0.15  # time constant of the tool-push feed-forward
 SIDE_FORCE_SMOOTHING_S = 0.3  # time constant of the vanes' side-force feed-back (CINPUTS)
 MINPUTS_MAX_NM = 3.2767  # MINPUTS: (j - 32768) * 1e-4 N m, j in 0..65535

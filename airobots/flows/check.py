@@ -23,6 +23,7 @@ from typing import Any
 from airobots.codecs import MState, Omega, Packet, Pose, decode
 from airobots.errors import AirobotsError, PacketError
 from airobots.flows.refly import TELEMETRY_TYPES, Reflight, Sample, packet_timestamp, refly
+from airobots.models.frames import wrap_angle_float
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -138,10 +139,6 @@ class CheckReport:
         return out
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _largest(rec: dict[str, float], new: dict[str, float], names: Sequence[str]) -> str:
     """The field among `names` whose values differ most."""
     return max(names, key=lambda n: abs(rec[n] - new[n]))
@@ -155,10 +152,10 @@ def packet_errors(
         a, b = recorded.fields(), reflown.fields()
         pos = math.dist((a["x_m"], a["y_m"], a["z_m"]), (b["x_m"], b["y_m"], b["z_m"]))
         att_names = ("roll_rad", "pitch_rad", "yaw_rad")
-        att = max(abs(_wrap(a[n] - b[n])) for n in att_names)
+        att = max(abs(wrap_angle_float(a[n] - b[n])) for n in att_names)
         return {
             "position": (pos, _largest(a, b, ("x_m", "y_m", "z_m"))),
-            "attitude": (att, max(att_names, key=lambda n: abs(_wrap(a[n] - b[n])))),
+            "attitude": (att, max(att_names, key=lambda n: abs(wrap_angle_float(a[n] - b[n])))),
         }
     if isinstance(recorded, Omega) and isinstance(reflown, Omega):
         counts = {"vx": recorded.vx - reflown.vx, "vy": recorded.vy - reflown.vy}
@@ -174,7 +171,7 @@ def packet_errors(
                 math.dist([a[n] for n in pos_names], [b[n] for n in pos_names]),
                 _largest(a, b, pos_names),
             ),
-            "yaw": (abs(_wrap(a["yaw_rad"] - b["yaw_rad"])), "yaw_rad"),
+            "yaw": (abs(wrap_angle_float(a["yaw_rad"] - b["yaw_rad"])), "yaw_rad"),
             "force": (
                 math.dist([a[n] for n in force_names], [b[n] for n in force_names]),
                 _largest(a, b, force_names),

@@ -23,6 +23,7 @@ from airobots.codecs import PacketType
 from airobots.errors import LogError
 from airobots.log import layout
 from airobots.log.reader import FlightLog, PacketArrays, open_log
+from airobots.models.frames import wrap_angle
 
 LOG_TIME_FIELD = "log_time_s"
 
@@ -142,7 +143,7 @@ def _field_diff(
     bv = b[:n].astype(np.float64)
     d = bv - av
     if name.endswith("_rad"):
-        d = (d + np.pi) % (2.0 * np.pi) - np.pi
+        d = wrap_angle(d)
     if n == 0:
         return FieldDiff(name, 0.0, 0.0, 0, None, None, None, None)
     absd = np.abs(d)

@@ -27,7 +27,7 @@ from airobots.errors import LogError, PacketError
 from airobots.flows.flightfiles import flight_files
 from airobots.flows.refly import COMMAND_TYPES, MANIPULATOR_TYPES
 from airobots.log.reader import Datagram, open_log
-from airobots.models.frames import euler_zyx_to_matrix
+from airobots.models.frames import euler_zyx_to_matrix, wrap_angle
 from airobots.sim.simulator import Simulator
 
 HORIZONS_S = (0.1, 0.5, 1.0)
@@ -110,10 +110,6 @@ def measured_state(
     # R_dot = R [w]x, so [w]x ~ R^T (R_next - R_prev) / dt; its skew part is the rate
     rate = _vee(r.T @ (r_next - r_prev) / dt)
     return meas.pos[k], meas.att[k], vel, rate
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.asarray((a + math.pi) % (2.0 * math.pi) - math.pi)
 
 
 def _read(path: Path) -> tuple[list[Datagram], _Measured]:
@@ -277,7 +273,9 @@ def _window(
             v = sim.vehicle_state()
             pos_err = math.dist(v.position_ned_m, meas.pos[j])
             att_err = float(
-                np.abs(_wrap(np.array([v.roll_rad, v.pitch_rad, v.yaw_rad]) - meas.att[j])).max()
+                np.abs(
+                    wrap_angle(np.array([v.roll_rad, v.pitch_rad, v.yaw_rad]) - meas.att[j])
+                ).max()
             )
             errors[targets[t]].append((pos_err, att_err))
         if t >= end_ns:

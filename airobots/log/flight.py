@@ -13,7 +13,6 @@ simulated flight, simulation time).
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +27,7 @@ from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.timestamps import TimestampUnwrapper
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.log import layout, schemas
+from airobots.log.attachments import Attachment, by_role, toml_table
 from airobots.log.mcap_scan import proto_fields
 from airobots.log.reader import Event, FlightLog, open_log
 from airobots.log.timebase import sim_clocks
@@ -114,22 +114,19 @@ class Flight:
         pose = self.channel(PacketType.POSE)
         return int(pose.sim_ns[0]) if pose is not None and len(pose) else 0
 
-    def attached_table(self, accept: Callable[[dict[str, Any]], bool]) -> dict[str, Any] | None:
-        """The first attached *.toml that parses and that `accept` takes, None if none."""
-        for name, data in self.attachments.items():
-            if not name.endswith(".toml"):
-                continue
-            try:
-                table = tomllib.loads(data.decode("utf-8"))
-            except (UnicodeDecodeError, tomllib.TOMLDecodeError):
-                continue
-            if accept(table):
-                return table
-        return None
+    def attachment_of(self, role: str) -> Attachment | None:
+        """The first attachment of a role ('vehicle', 'scene', 'mission', 'gains'), by the one
+        rule of `airobots.log.attachments`; None if the log carries none."""
+        return by_role(Attachment(n, "", d, 0) for n, d in self.attachments.items()).get(role)
+
+    def attached_table(self, role: str) -> dict[str, Any] | None:
+        """The attachment of a role parsed as TOML, None if the log carries none."""
+        att = self.attachment_of(role)
+        return None if att is None else toml_table(att)
 
     def vehicle(self) -> VehicleParams:
-        """The vehicle file attached to the log (a *.toml with [body]), else the default."""
-        table = self.attached_table(lambda t: "body" in t and "manipulator" in t)
+        """The vehicle file attached to the log, else the default."""
+        table = self.attached_table("vehicle")
         if table is not None:
             try:
                 return load_vehicle(None, table)

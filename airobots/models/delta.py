@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from airobots.errors import ConfigError
+from airobots.models.frames import wrap_angle_float
 
 
 class ManipulatorTable(Protocol):
@@ -214,7 +215,7 @@ def _ik_arm(p: FloatArray, arm: int, geom: DeltaGeometry) -> float | None:
         return None
     # of the two elbow solutions, the one bent outward (the delta's working mode)
     q = math.atan2(b, a) - math.acos(k / rho)
-    return (q + math.pi) % (2.0 * math.pi) - math.pi
+    return wrap_angle_float(q)
 
 
 def _ik(p: FloatArray, geom: DeltaGeometry) -> FloatArray | None:

@@ -67,6 +67,7 @@ from airobots.codecs import (
     Wrench,
     ticks_from_ns,
 )
+from airobots.codecs.timestamps import PERIOD_NS
 from airobots.errors import SimError
 from airobots.models import aero, frames
 from airobots.models.scene import Scene
@@ -78,7 +79,6 @@ from airobots.sim.sensors import Gyro, PoseSensor, attitude_ned_and_matrix, turn
 from airobots.sim.world import build_scene
 
 Vec3 = tuple[float, float, float]
-PERIOD_NS = 10_000_000  # PROTOCOL.md: control and telemetry at 100 Hz
 TICK_NS = 2_000_000  # forces re-applied, sensor spring re-evaluated (see the module doc)
 # PyBullet runs ~1e5..1e6 small steps a second: past this a control period takes many
 # times real time (--physics-hz 5e8 is a million steps a tick and never ends)

@@ -12,6 +12,7 @@ naming the columns, `t` left empty for an untimed path.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
@@ -138,12 +139,10 @@ def mission_path(
 def _approach_gap_m(flight: Flight) -> float:
     """The tool's clearance to the wall at the stand-off (m): the attached gains file's, else
     the shipped default gains file's."""
-    for name, blob in flight.attachments.items():
-        if name.endswith(".toml") and b"approach_gap_m" in blob:
-            try:
-                return float(tomllib.loads(blob.decode("utf-8"))["manipulator"]["approach_gap_m"])
-            except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
-                break
+    table = flight.attached_table("gains")
+    if table is not None:
+        with contextlib.suppress(KeyError, TypeError, ValueError):
+            return float(table["manipulator"]["approach_gap_m"])
     try:
         text = (files("airobots") / "data" / "gains" / "default.toml").read_text("utf-8")
         return float(tomllib.loads(text)["manipulator"]["approach_gap_m"])
@@ -205,10 +204,8 @@ def _released(flight: Flight) -> Plan | None:
 
 
 def _attached_mission(flight: Flight) -> Plan | None:
-    for name, blob in flight.attachments.items():
-        if name.endswith(".toml") and b"[[step]]" in blob:
-            return _mission_plan(blob.decode("utf-8"), name, flight)
-    return None
+    att = flight.attachment_of("mission")
+    return None if att is None else _mission_plan(att.data.decode("utf-8"), att.name, flight)
 
 
 def log_plan(flight: Flight) -> Plan | None:

@@ -46,7 +46,6 @@ APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.05  # contact force arrows: 5 cm per newton
 IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
-_SCENE_KEYS = {"floor", "arena", "box", "mesh", "urdf", "gravity_m_s2"}
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
 
@@ -177,9 +176,7 @@ def _stack(records: np.ndarray, names: list[str]) -> FloatArray:
 
 def _scene(flight: Flight) -> Scene:
     """The scene file attached to the log (a *.toml with scene tables), else the default."""
-    table = flight.attached_table(
-        lambda t: bool(t.keys() & _SCENE_KEYS and not t.keys() & {"body", "step"})
-    )
+    table = flight.attached_table("scene")
     if table is not None:
         try:
             return load_scene(None, table)

@@ -135,11 +135,11 @@ class Flight:
         return load_vehicle(None)
 
 
-ImageSink = Callable[["Frame"], None]
+ImageSink = Callable[["LoggedImage"], None]
 
 
 @dataclass(frozen=True)
-class Frame:
+class LoggedImage:
     """One camera image as the log holds it, with both clocks (ns)."""
 
     camera: str
@@ -308,9 +308,9 @@ def _load(
     )
 
 
-def _frame(camera: str, t: int, sim: int, schema: str, payload: memoryview) -> Frame:
+def _frame(camera: str, t: int, sim: int, schema: str, payload: memoryview) -> LoggedImage:
     """A foxglove.RawImage (width 2, height 3, encoding 4, data 6) or CompressedImage
-    (data 2, format 3) as a Frame; the pixels stay a view into the chunk until batched."""
+    (data 2, format 3) as a LoggedImage; the pixels stay a view into the chunk until batched."""
     f = proto_fields(payload)
 
     def text(n: int) -> str:
@@ -323,7 +323,7 @@ def _frame(camera: str, t: int, sim: int, schema: str, payload: memoryview) -> F
 
     if schema == "foxglove.RawImage":
         w, h = f.get(2, 0), f.get(3, 0)
-        return Frame(
+        return LoggedImage(
             camera,
             t,
             sim,
@@ -332,10 +332,12 @@ def _frame(camera: str, t: int, sim: int, schema: str, payload: memoryview) -> F
             text(4),
             blob(6),
         )
-    return Frame(camera, t, sim, 0, 0, text(3), blob(2))
+    return LoggedImage(camera, t, sim, 0, 0, text(3), blob(2))
 
 
-def _add_frame(frames: dict[str, dict[str, Any]], frame: Frame, sink: ImageSink | None) -> None:
+def _add_frame(
+    frames: dict[str, dict[str, Any]], frame: LoggedImage, sink: ImageSink | None
+) -> None:
     """Keep a frame (its times only when a sink takes the pixels)."""
     f = frames.setdefault(
         frame.camera,

@@ -20,7 +20,7 @@ import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from airobots import PROTOCOL_VERSION, __version__
 from airobots.clock import Clock, MonotonicClock, wall_time_ns
 from airobots.codecs import (
     PACKET_CLASSES,
+    PACKET_FACTS,
     ButtonEdges,
     Frame,
     FrameAssembler,
@@ -42,20 +43,31 @@ from airobots.codecs import (
 from airobots.errors import LogError, PacketError
 from airobots.log import layout, schemas, wire_pb
 from airobots.log.mcap_out import ChunkPolicy, McapSink
-from airobots.models.frames import ee_pose_flu, pose_zup_from_ned
+from airobots.recorder.derived import (
+    Message,
+    ee_pose_messages,
+    event_message,
+    image_message,
+    vehicle_pose_messages,
+    waypoint_poses_message,
+)
 
 Address = tuple[str, int]
 NO_ADDRESS: Address = ("", 0)
-# a datagram waiting for its batch: (direction or None, data, source, destination, time ns)
-_Pending = tuple[str | None, bytes, Address, Address, int]
-# a message to write: (topic, schema name, serialized body)
-_Message = tuple[str, str, bytes]
+
+
+class Pending(NamedTuple):
+    """A datagram waiting for its batch."""
+
+    direction: str | None  # 'in', 'out' or None (told by its type)
+    data: bytes
+    src: Address
+    dst: Address
+    time_ns: int  # receive time
+
+
 IMAGE_FORMATS = ("raw", "png", "jpeg")
 VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
-
-# foxglove.RawImage width, height and step are fixed32 fields (2, 3, 5)
-_RAW_IMAGE_SIZE = struct.Struct("<BIBI")
-_RAW_IMAGE_STEP = struct.Struct("<BI")
 
 # foxglove.Log levels
 DEBUG, INFO, WARNING, ERROR = 1, 2, 3, 4
@@ -126,7 +138,7 @@ class RecordStats:
         }
 
 
-_WIDTH = {t: getattr(PACKET_CLASSES[t], "WIDTH", 32) for t in PacketType}
+_WIDTH = {t: f.width for t, f in PACKET_FACTS.items()}
 _TYPE16: dict[int, PacketType] = {int(t): t for t in PacketType if _WIDTH[t] == 16}
 _TYPE32_BY_ID: dict[int, PacketType] = {int(t): t for t in PacketType if _WIDTH[t] == 32}
 _HEAD16 = struct.Struct("<HH")
@@ -213,7 +225,7 @@ class FlightRecorder:
             lambda p: McapSink(p, compression=self.config.compression, policy=self.config.chunk)
         )
         self.stats = RecordStats()
-        self._pending: list[_Pending] = []
+        self._pending: list[Pending] = []
         self._pending_since: int | None = None
         self._assembler = FrameAssembler()
         self._edges: dict[PacketType, ButtonEdges] = {}
@@ -330,12 +342,12 @@ class FlightRecorder:
         t = wall_time_ns() if time_ns is None else time_ns
         with self._lock:
             pending = self._pending
-            pending.append((direction, bytes(data), src, dst, t))
+            pending.append(Pending(direction, bytes(data), src, dst, t))
             if len(pending) == 1:
                 self._pending_since = self._clock.now_ns()
             if (
                 len(pending) >= self.config.batch_max
-                or t - pending[0][4] >= self.config.batch_age_ns
+                or t - pending[0].time_ns >= self.config.batch_age_ns
             ):
                 self._guarded(self._process)
 
@@ -410,10 +422,10 @@ class FlightRecorder:
         self._pending = []
         self._pending_since = None
         n = len(batch)
-        types: list[PacketType | None] = [claimed_type(item[1]) for item in batch]
+        types: list[PacketType | None] = [claimed_type(item.data) for item in batch]
         reasons: list[str | None] = [None] * n
         messages: list[str] = [""] * n
-        decoded: list[list[_Message]] = [[] for _ in range(n)]
+        decoded: list[list[Message]] = [[] for _ in range(n)]
         groups: dict[PacketType | None, list[int]] = {}
         for i, ptype in enumerate(types):
             groups.setdefault(ptype, []).append(i)
@@ -428,15 +440,15 @@ class FlightRecorder:
         self,
         ptype: PacketType | None,
         positions: list[int],
-        batch: list[_Pending],
+        batch: list[Pending],
         reasons: list[str | None],
         messages: list[str],
-        decoded: list[list[_Message]],
+        decoded: list[list[Message]],
     ) -> None:
         for i in positions:
-            t = batch[i][4]
+            t = batch[i].time_ns
             try:
-                packet = decode(batch[i][1])
+                packet = decode(batch[i].data)
             except PacketError as err:
                 reasons[i], messages[i] = err.reason, str(err)
                 continue
@@ -446,30 +458,30 @@ class FlightRecorder:
                 continue
             if isinstance(packet, Waypoints):
                 decoded[i].append(
-                    (
+                    Message(
                         layout.decoded_topic(PacketType.WAYPOINTS),
                         schemas.WAYPOINT_LIST,
                         schemas.waypoints_message(packet),
                     )
                 )
                 decoded[i].append(
-                    (
+                    Message(
                         layout.TOPIC_WAYPOINTS,
                         "foxglove.PosesInFrame",
-                        _waypoint_poses(packet, t, None),
+                        waypoint_poses_message(packet, t, None),
                     )
                 )
                 decoded[i].append(
-                    (
+                    Message(
                         layout.TOPIC_PLANNED_PATH,
                         "foxglove.PosesInFrame",
-                        _waypoint_poses(packet, t, self._last_pose_ned),
+                        waypoint_poses_message(packet, t, self._last_pose_ned),
                     )
                 )
             elif isinstance(packet, ImageFragment):
                 header = np.array([packet.raw()], dtype=record_dtype(PacketType.IMAGE))
                 decoded[i].append(
-                    (
+                    Message(
                         layout.decoded_topic(PacketType.IMAGE),
                         schemas.packet_message_name(PacketType.IMAGE),
                         schemas.fixed_layout(PacketType.IMAGE).encode(header)[0],
@@ -481,7 +493,7 @@ class FlightRecorder:
         self,
         fragment: ImageFragment,
         time_ns: int,
-        out: list[_Message],
+        out: list[Message],
         publish: bool,
     ) -> None:
         dropped_before = self._assembler.frames_dropped
@@ -493,64 +505,31 @@ class FlightRecorder:
         if publish:
             out.append(self._image_message(frame, time_ns))
 
-    def _image_message(self, frame: Frame, time_ns: int) -> _Message:
-        topic = layout.camera_topic(frame.camera)
-        frame_id = layout.camera_frame(frame.camera)
-        stamp = wire_pb.timestamp_field(1, time_ns)
-        fmt = self.config.image_format
-        if fmt == "raw":
-            body = (
-                stamp
-                + _RAW_IMAGE_SIZE.pack(0x15, frame.width, 0x1D, frame.height)
-                + wire_pb.length_delimited(4, b"rgba8")
-                + _RAW_IMAGE_STEP.pack(0x2D, frame.width * 4)
-                + wire_pb.length_delimited(6, frame.data)
-                + wire_pb.length_delimited(7, frame_id.encode())
-            )
-            return topic, "foxglove.RawImage", body
-        import cv2
-
-        rgba = np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 4)
-        if fmt == "png":
-            ok, enc = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
-        else:
-            ok, enc = cv2.imencode(
-                ".jpg",
-                cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
-                [cv2.IMWRITE_JPEG_QUALITY, self.config.jpeg_quality],
-            )
-        if not ok:
-            raise LogError(f"OpenCV could not encode a {frame.width}x{frame.height} frame as {fmt}")
-        body = (
-            stamp
-            + wire_pb.length_delimited(2, enc.tobytes())
-            + wire_pb.length_delimited(3, fmt.encode())
-            + wire_pb.length_delimited(4, frame_id.encode())
-        )
-        return topic.replace("/image", "/image/compressed"), "foxglove.CompressedImage", body
+    def _image_message(self, frame: Frame, time_ns: int) -> Message:
+        return image_message(frame, time_ns, self.config.image_format, self.config.jpeg_quality)
 
     def _decode_vector(
         self,
         ptype: PacketType,
         positions: list[int],
-        batch: list[_Pending],
+        batch: list[Pending],
         reasons: list[str | None],
         messages: list[str],
-        decoded: list[list[_Message]],
+        decoded: list[list[Message]],
     ) -> None:
         size = getattr(PACKET_CLASSES[ptype], "SIZE", None)
-        if not any(len(batch[i][1]) == size for i in positions):
+        if not any(len(batch[i].data) == size for i in positions):
             # nothing to vectorize (and decode_batch wants at least one row of the right size)
             self._decode_one_by_one(None, positions, batch, reasons, messages, decoded)
             return
-        result = decode_batch(ptype, [batch[i][1] for i in positions])
+        result = decode_batch(ptype, [batch[i].data for i in positions])
         good = set(result.index.tolist())
         if len(good) != len(positions):
             for k, i in enumerate(positions):
                 if k in good:
                     continue
                 try:
-                    decode(batch[i][1])
+                    decode(batch[i].data)
                     reasons[i], messages[i] = "bad_size", "rejected by the batch decoder"
                 except PacketError as err:
                     reasons[i], messages[i] = err.reason, str(err)
@@ -559,10 +538,10 @@ class FlightRecorder:
         rec = result.records
         where = [positions[k] for k in result.index.tolist()]
         if ptype in VEHICLE_COMMANDS:
-            self._command_seen([batch[i][4] for i in where])
+            self._command_seen([batch[i].time_ns for i in where])
         if ptype in (PacketType.JOYSTICK, PacketType.WRENCH):
             self._button_edges(
-                ptype, rec["buttons"].tolist(), [batch[i][4] for i in where], decoded, where
+                ptype, rec["buttons"].tolist(), [batch[i].time_ns for i in where], decoded, where
             )
         elif ptype == PacketType.SIMCTL:
             for k, i in enumerate(where):
@@ -570,7 +549,7 @@ class FlightRecorder:
                 name = SimCommand(cmd).name if cmd in SimCommand._value2member_map_ else str(cmd)
                 decoded[i].append(
                     self._event_message(
-                        batch[i][4], INFO, "simctl", f"SIMCTL {name} arg={int(rec['arg'][k])}"
+                        batch[i].time_ns, INFO, "simctl", f"SIMCTL {name} arg={int(rec['arg'][k])}"
                     )
                 )
         if not self.config.decoded:
@@ -578,40 +557,20 @@ class FlightRecorder:
         topic = layout.decoded_topic(ptype)
         schema = schemas.packet_message_name(ptype)
         for i, payload in zip(where, schemas.fixed_layout(ptype).encode(rec), strict=True):
-            decoded[i].append((topic, schema, payload))
-        times = [batch[i][4] for i in where]
+            decoded[i].append(Message(topic, schema, payload))
+        times = [batch[i].time_ns for i in where]
         if ptype == PacketType.POSE:
             self._last_pose_ned = (
                 float(rec["x_m"][-1]),
                 float(rec["y_m"][-1]),
                 float(rec["z_m"][-1]),
             )
-            pos, quat = pose_zup_from_ned(
-                rec["x_m"],
-                rec["y_m"],
-                rec["z_m"],
-                rec["roll_rad"],
-                rec["pitch_rad"],
-                rec["yaw_rad"],
-            )
-            poses = wire_pb.poses_in_frame(times, layout.WORLD_FRAME, pos, quat)
-            tfs = wire_pb.frame_transforms(times, layout.WORLD_FRAME, layout.BODY_FRAME, pos, quat)
-            for i, p, tf in zip(where, poses, tfs, strict=True):
-                decoded[i].append((layout.TOPIC_VEHICLE_POSE, "foxglove.PoseInFrame", p))
-                decoded[i].append((layout.TOPIC_TF, "foxglove.FrameTransform", tf))
+            for i, extra in zip(where, vehicle_pose_messages(times, rec), strict=True):
+                decoded[i].extend(extra)
         elif ptype == PacketType.MSTATE:
-            pos, quat = ee_pose_flu(
-                rec["px_m"],
-                rec["py_m"],
-                rec["pz_m"],
-                rec["yaw_rad"],
-                self.config.manipulator_offset_flu_m,
-            )
-            poses = wire_pb.poses_in_frame(times, layout.BODY_FRAME, pos, quat)
-            tfs = wire_pb.frame_transforms(times, layout.BODY_FRAME, layout.EE_FRAME, pos, quat)
-            for i, p, tf in zip(where, poses, tfs, strict=True):
-                decoded[i].append((layout.TOPIC_EE_POSE, "foxglove.PoseInFrame", p))
-                decoded[i].append((layout.TOPIC_TF, "foxglove.FrameTransform", tf))
+            offset = self.config.manipulator_offset_flu_m
+            for i, extra in zip(where, ee_pose_messages(times, rec, offset), strict=True):
+                decoded[i].extend(extra)
 
     def _command_seen(self, times: list[int]) -> None:
         for t in times:
@@ -632,7 +591,7 @@ class FlightRecorder:
         ptype: PacketType,
         buttons: list[int],
         times: list[int],
-        decoded: list[list[_Message]],
+        decoded: list[list[Message]],
         where: list[int],
     ) -> None:
         edges = self._edges.setdefault(ptype, ButtonEdges())
@@ -648,22 +607,15 @@ class FlightRecorder:
                     )
                 )
 
-    def _event_message(self, time_ns: int, level: int, name: str, text: str) -> _Message:
+    def _event_message(self, time_ns: int, level: int, name: str, text: str) -> Message:
         self.stats.events += 1
-        body = (
-            wire_pb.timestamp_field(1, time_ns)
-            + b"\x10"
-            + wire_pb.varint(level)
-            + wire_pb.length_delimited(3, text.encode())
-            + wire_pb.length_delimited(4, name.encode())
-        )
-        return layout.TOPIC_EVENTS, "foxglove.Log", body
+        return event_message(time_ns, level, name, text)
 
     def _event(self, time_ns: int, level: int, name: str, text: str) -> None:
         topic, schema, body = self._event_message(time_ns, level, name, text)
         self._emit(topic, schema, time_ns, body)
 
-    def _rejection_event(self, time_ns: int, reason: str, text: str, out: list[_Message]) -> None:
+    def _rejection_event(self, time_ns: int, reason: str, text: str, out: list[Message]) -> None:
         second, count = self._reject_window.get(reason, (-1, 0))
         now_s = time_ns // 1_000_000_000
         count = count + 1 if now_s == second else 1
@@ -673,16 +625,16 @@ class FlightRecorder:
 
     def _write_batch(
         self,
-        batch: list[_Pending],
+        batch: list[Pending],
         types: list[PacketType | None],
         reasons: list[str | None],
         messages: list[str],
-        decoded: list[list[_Message]],
+        decoded: list[list[Message]],
     ) -> None:
         stats = self.stats
         if stats.first_ns is None:
-            stats.first_ns = batch[0][4]
-        self._maybe_split(batch[0][4])
+            stats.first_ns = batch[0].time_ns
+        self._maybe_split(batch[0].time_ns)
         channels = self._channels
         out: list[tuple[int, int, bytes]] = []
         add = out.append
@@ -721,7 +673,7 @@ class FlightRecorder:
                     add((cid, t, payload))
             size += len(data)
         self._sink.add_messages(out)
-        last = max(item[4] for item in batch)
+        last = max(item.time_ns for item in batch)
         if stats.last_ns is None or last > stats.last_ns:
             stats.last_ns = last
         stats.bytes_in += size
@@ -781,26 +733,3 @@ class FlightRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _waypoint_poses(
-    packet: Waypoints, time_ns: int, start_ned: tuple[float, float, float] | None
-) -> bytes:
-    """foxglove.PosesInFrame through the released waypoints in the z-up world,
-    starting from `start_ned` (the vehicle's last position) when given."""
-    from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
-
-    msg = PosesInFrame(frame_id=layout.WORLD_FRAME)
-    msg.timestamp.FromNanoseconds(time_ns)
-    points = [(w.x_m, w.y_m, w.z_m, w.yaw_rad) for w in packet.waypoints]
-    if start_ned is not None and points:
-        points.insert(0, (*start_ned, points[0][3]))
-    if points:
-        arr = np.array(points, dtype=np.float64)
-        zeros = np.zeros(len(arr))
-        pos, quat = pose_zup_from_ned(arr[:, 0], arr[:, 1], arr[:, 2], zeros, zeros, arr[:, 3])
-        for p, q in zip(pos.tolist(), quat.tolist(), strict=True):
-            pose = msg.poses.add()
-            pose.position.x, pose.position.y, pose.position.z = p
-            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
-    return msg.SerializeToString()

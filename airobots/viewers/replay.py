@@ -33,7 +33,7 @@ import rerun.blueprint as rrb
 
 from airobots.codecs import PacketType
 from airobots.errors import AirobotsError, ViewerError
-from airobots.log.flight import Channel, Flight, Frame, Images, camera_names, load_flight
+from airobots.log.flight import Channel, Flight, Images, LoggedImage, camera_names, load_flight
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.models.scene import Scene, arena_wall_boxes, load_scene
 from airobots.models.vehicle import VehicleParams
@@ -468,10 +468,10 @@ class _ImageStream:
 
     def __init__(self, s: _Sender) -> None:
         self.s = s
-        self._batches: dict[str, list[Frame]] = {}
+        self._batches: dict[str, list[LoggedImage]] = {}
         self._started: set[str] = set()
 
-    def __call__(self, frame: Frame) -> None:
+    def __call__(self, frame: LoggedImage) -> None:
         batch = self._batches.setdefault(frame.camera, [])
         batch.append(frame)
         if len(batch) >= IMAGE_BATCH:

@@ -6,6 +6,8 @@ from airobots.codecs.images import ImageFragment
 from airobots.codecs.packets import (
     CInputs,
     EEForce,
+    Haptic,
+    HapticDev,
     Joystick,
     MInputs,
     MState,
@@ -32,6 +34,8 @@ PACKET_CLASSES: dict[PacketType, type[Packet]] = {
     PacketType.WAYPOINTS: Waypoints,
     PacketType.SIMCTL: SimCtl,
     PacketType.IMAGE: ImageFragment,
+    PacketType.HAPTIC: Haptic,
+    PacketType.HAPTICDEV: HapticDev,
 }
 _BY_ID: dict[int, type[Packet]] = {int(k): v for k, v in PACKET_CLASSES.items()}
 _BY_NAME: dict[str, type[Packet]] = {k.name: v for k, v in PACKET_CLASSES.items()}

@@ -475,6 +475,50 @@ class SimCtl(FixedPacket):
     timestamp: int
 
 
+@_bind(
+    32,
+    (
+        _micro("fx_n", "N"),
+        _micro("fy_n", "N"),
+        _micro("fz_n", "N"),
+        count("contact", 0, 1, "flag"),
+        TS32,
+    ),
+)
+@dataclass(frozen=True, slots=True)
+class Haptic(FixedPacket):
+    """Force to render on the operator's hand, manipulator base axes; Contact 1 while touching."""
+
+    TYPE: ClassVar[PacketType] = PacketType.HAPTIC
+    fx_n: float
+    fy_n: float
+    fz_n: float
+    contact: int
+    timestamp: int
+
+
+@_bind(
+    32,
+    (
+        _micro("px_m", "m"),
+        _micro("py_m", "m"),
+        _micro("pz_m", "m"),
+        count("buttons", 0, BUTTONS_MAX, "bitmap"),
+        TS32,
+    ),
+)
+@dataclass(frozen=True, slots=True)
+class HapticDev(FixedPacket):
+    """Haptic device handle position from its rest centre (manipulator base axes) and buttons."""
+
+    TYPE: ClassVar[PacketType] = PacketType.HAPTICDEV
+    px_m: float
+    py_m: float
+    pz_m: float
+    buttons: int
+    timestamp: int
+
+
 def check_frame(data: bytes | bytearray | memoryview) -> tuple[int, int]:
     """Validate the framing of any datagram; returns (width, type id).
 
@@ -519,4 +563,6 @@ _WIDTH_OF: dict[int, int] = {
     PacketType.WAYPOINTS: 32,
     PacketType.SIMCTL: 32,
     PacketType.IMAGE: 32,
+    PacketType.HAPTIC: 32,
+    PacketType.HAPTICDEV: 32,
 }

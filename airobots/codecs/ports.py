@@ -18,6 +18,8 @@ class Ports:
     mstate: int = 9031  # ground station: MSTATE
     waypoints: int = 9032  # supervisor: WAYPOINTS
     image: int = 9040  # operator console: IMAGE fragments
+    haptic: int = 9050  # haptic device driver: HAPTIC
+    hapticdev: int = 9011  # ground station: HAPTICDEV
 
     def with_offset(self, offset: int) -> Ports:
         """Every port plus `offset`, so several set-ups run side by side."""

@@ -19,6 +19,8 @@ class PacketType(IntEnum):
     WAYPOINTS = 604
     SIMCTL = 605
     IMAGE = 606
+    HAPTIC = 607
+    HAPTICDEV = 608
 
 
 class SimCommand(IntEnum):

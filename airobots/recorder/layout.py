@@ -17,11 +17,13 @@ NOMINAL_DIRECTION: dict[PacketType, str] = {
     PacketType.MINPUTS: IN,
     PacketType.EEFORCE: IN,
     PacketType.SIMCTL: IN,
+    PacketType.HAPTICDEV: IN,  # the operator's hand drives the tool, like JOYSTICK
     PacketType.POSE: OUT,
     PacketType.OMEGA: OUT,
     PacketType.MSTATE: OUT,
     PacketType.WAYPOINTS: OUT,
     PacketType.IMAGE: OUT,
+    PacketType.HAPTIC: OUT,  # MSTATE's force, back to the operator's hand
 }
 
 WORLD_FRAME = "world"  # z-up: x north, y west, z up (the simulator's NWU)

@@ -50,6 +50,8 @@ MESSAGE_NAMES: dict[PacketType, str] = {
     PacketType.MSTATE: "MState",
     PacketType.SIMCTL: "SimCtl",
     PacketType.IMAGE: "ImageFragmentHeader",
+    PacketType.HAPTIC: "Haptic",
+    PacketType.HAPTICDEV: "HapticDev",
 }
 
 # RawDatagram field numbers, hand-encoded on the hot path in layout.py

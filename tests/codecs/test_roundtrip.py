@@ -66,7 +66,7 @@ def test_any_bytes_give_packet_or_packet_error(data: bytes) -> None:
 
 @settings(max_examples=500, deadline=None)
 @given(
-    st.sampled_from([1, 3, 45, 71, 565, 601, 602, 603, 604, 605, 606]),
+    st.sampled_from([1, 3, 45, 71, 565, 601, 602, 603, 604, 605, 606, 607, 608]),
     st.binary(min_size=0, max_size=80),
 )
 def test_framed_garbage_never_crashes(type_id: int, body: bytes) -> None:

@@ -121,6 +121,18 @@ VECTORS = [
         },
     ),
     ("SIMCTL", p32(605, "3I", 4, 10, 5), {"command": 4, "arg": 10, "timestamp": 5}),
+    # HAPTIC: the reaction of a 2 N push along the tool axis, in contact
+    (
+        "HAPTIC",
+        p32(607, "3i2I", -2000000, 15000, -500, 1, 424242),
+        {"fx_n": -2.0, "fy_n": 0.015, "fz_n": -0.0005, "contact": 1, "timestamp": 424242},
+    ),
+    # HAPTICDEV: the handle 3 cm forward, 1 cm left, clutch (button 1) held
+    (
+        "HAPTICDEV",
+        p32(608, "3i2I", 30000, -10000, 2500, 1, 4294967295),
+        {"px_m": 0.03, "py_m": -0.01, "pz_m": 0.0025, "buttons": 1, "timestamp": 4294967295},
+    ),
 ]
 
 

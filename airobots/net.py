@@ -154,7 +154,7 @@ def free_udp_port(host: str = DEFAULT_HOST) -> int:
 
 
 def free_port_offset(start: int = 1000, stop: int = 50000, step: int = 100) -> int:
-    """An offset at which all seven PROTOCOL.md ports are free on 127.0.0.1 now.
+    """An offset at which every PROTOCOL.md port is free on 127.0.0.1 now.
 
     For tests, benches and the demo, so that set-ups run side by side; tries
     offsets from a pseudo-random start so parallel runs rarely collide.
@@ -176,4 +176,4 @@ def free_port_offset(start: int = 1000, stop: int = 50000, step: int = 100) -> i
             for sock in held:
                 sock.close()
         return offset
-    raise AirobotsError(f"no port offset in {start}..{stop} has all seven ports free")
+    raise AirobotsError(f"no port offset in {start}..{stop} has all its ports free")

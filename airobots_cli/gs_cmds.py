@@ -18,6 +18,7 @@ from airobots_cli.common import (
     parse_host_port,
     spin_us_option,
 )
+from airobots_cli.haptic_cmd import open_haptic
 
 OUTPUTS = click.Choice(["wrench", "cinputs"])
 TOOL_OUTPUTS = click.Choice(["eeforce", "minputs"])
@@ -85,6 +86,15 @@ def _stop_on_signals(stop: Any) -> None:
     help="The simulator runs in lockstep: send the first command to start it.",
 )
 @click.option("--duration", type=NON_NEGATIVE, default=None, help="Stop after S s of telemetry.")
+@click.option(
+    "--haptic",
+    "haptic_spec",
+    default=None,
+    metavar="udp:HOST:PORT|sdl[:INDEX]",
+    help="Send the tool's contact force as HAPTIC every period (udp:HOST:PORT, e.g. "
+    "udp:127.0.0.1:9050) or render it on an SDL2 force-feedback device or rumble pad "
+    "(sdl[:INDEX]); HAPTICDEV on the hapticdev port (9011) then drives the tool in free flight.",
+)
 @spin_us_option("telemetry")
 @handle_errors
 def command(
@@ -99,6 +109,7 @@ def command(
     autopilot: bool,
     lockstep: bool,
     duration: float | None,
+    haptic_spec: str | None = None,
     spin_us: int = DEFAULT_SPIN_US,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
@@ -117,21 +128,34 @@ def command(
         spin_ns=spin_us * 1000,
     )
     pilot = MissionPilot(land=mission.land) if autopilot and mission is not None else None
-    gs = GroundStation(core, options, pilot=pilot, log=click.echo)
+    haptic = open_haptic(core, haptic_spec, ports.hapticdev, listen_host)
+    try:
+        gs = GroundStation(
+            core, options, pilot=pilot, log=click.echo, on_step=haptic.on_step if haptic else None
+        )
+    except BaseException:
+        if haptic is not None:
+            haptic.close()
+        raise
     _stop_on_signals(gs.stop)
     click.echo(
         f"ground station on {listen_host}: joystick {ports.joystick}, telemetry "
         f"{ports.telemetry}/{ports.mstate}; commands ({output}, {tool_output}) to "
         f"{sim_host}:{ports.vehicle}/{ports.manipulator}"
         + (f"; mission {mission.name}" if mission else "")
+        + (f"; {haptic.output.description}, HAPTICDEV on {ports.hapticdev}" if haptic else "")
     )
     try:
         if lockstep:
             gs.kick()
-        stats = gs.run(lockstep=lockstep)
+        stats = gs.run(lockstep=lockstep).as_dict()
     finally:
         gs.close()
-    click.echo(json.dumps(stats.as_dict()))
+        if haptic is not None:
+            haptic.close()
+    if haptic is not None:
+        stats["haptic"] = haptic.stats()
+    click.echo(json.dumps(stats))
 
 
 @click.command("joystick")

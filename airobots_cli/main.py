@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "gs": ("gs_cmds", "Ground station: joypad or mission in, vehicle and tool commands out."),
     "joystick": ("gs_cmds", "Read a USB gamepad (SDL2) and send JOYSTICK at 100 Hz."),
     "demo": ("gs_cmds", "Fly the default inspection mission end to end and print a summary."),
+    "haptic": ("haptic_cmd", "Haptic device driver: joystick axes to HAPTICDEV, HAPTIC printed."),
 }
 
 _ATTRS = {"decode": "decode", "encode": "encode", "send": "send", "listen": "listen"}

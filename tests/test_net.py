@@ -15,7 +15,7 @@ from airobots.errors import AirobotsError
 from airobots.net import ReadyWait, bind_udp, free_port_offset
 
 
-def test_free_port_offset_has_all_seven_ports_free() -> None:
+def test_free_port_offset_has_every_port_free() -> None:
     offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     held = []

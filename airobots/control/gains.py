@@ -86,6 +86,20 @@ class StickGains:
 
 
 @dataclass(frozen=True, slots=True)
+class HapticGains:
+    """Force feedback to the operator's hand and the handle-to-tool mapping (control/haptic.py)."""
+
+    gain: float  # k in HAPTIC = -k * MSTATE force
+    max_force_n: float  # the device's limit: |HAPTIC force| saturates here
+    contact_threshold_n: float  # Contact turns 1 once |MSTATE force| passes this ...
+    release_threshold_n: float  # ... and back to 0 (force 0) once it falls below this
+    scale: float  # tool metres per handle metre (telemanipulation)
+    clutch_button: float  # HAPTICDEV Buttons bit(s) of the clutch (1 = button 1)
+    force_limit_n: float  # push limit in telemanipulation when the mission names none
+    position_integral_n_m_s: float  # teleoperated tool: integral on its position error
+
+
+@dataclass(frozen=True, slots=True)
 class ExpectedResponse:
     """What the closed-loop tests hold the gains to."""
 
@@ -104,6 +118,7 @@ class Gains:
     manipulator: ManipulatorGains
     sticks: StickGains
     expect: ExpectedResponse
+    haptic: HapticGains
 
 
 T = TypeVar("T")
@@ -147,6 +162,7 @@ def load_gains(path: Path | str | None = None) -> Gains:
         "manipulator": ManipulatorGains,
         "sticks": StickGains,
         "expect": ExpectedResponse,
+        "haptic": HapticGains,
     }
     assert set(classes) == set(tables)
     return Gains(

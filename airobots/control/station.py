@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -61,6 +62,9 @@ from airobots.models import aero, delta
 from airobots.models.frames import euler_zyx_to_matrix, wrap_angle_float
 from airobots.models.mission import Mission
 from airobots.models.vehicle import VehicleParams
+
+if TYPE_CHECKING:
+    from airobots.control.haptic import Telemanipulation
 
 PERIOD_NS = 10_000_000
 PUSH_SMOOTHING_S = 0.15  # time constant of the tool-push feed-forward
@@ -216,6 +220,8 @@ class StationCore:
         self.sequencer = Sequencer(segments)
         self.modes = ModeMachine()
         self._pose_clock = TimestampUnwrapper(32)
+        # set by airobots.control.haptic_io: in free flight a haptic handle drives the tool
+        self.teleop: Telemanipulation | None = None
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -424,6 +430,8 @@ class StationCore:
         tool_cmd = self.tool.update(
             self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
         )
+        if self.teleop is not None and self.teleop.active and mode is FlightMode.FREE_FLIGHT:
+            tool_cmd = self.teleop.command(self._last_tool_reading, tool_cmd, gravity_base, dt)
         if mode.airborne:
             # the tool's push comes back on the vehicle, at the tool: make that force
             # and its moment about the CoM on top of the rest. Smoothed: the tool's

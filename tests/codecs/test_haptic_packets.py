@@ -49,7 +49,7 @@ def test_sizes_ports_and_names() -> None:
 def test_contact_is_zero_or_one() -> None:
     assert decode(p32(607, -1, 0, 0, 1, 0)) == Haptic(-1e-6, 0.0, 0.0, 1, 0)
     assert reason(p32(607, 0, 0, 0, 2, 0)) == "out_of_range"
-    with pytest.raises(PacketError, match="HAPTIC contact must be 0..1, got 2"):
+    with pytest.raises(PacketError, match=r"HAPTIC contact must be 0\.\.1, got 2"):
         Haptic(0.0, 0.0, 0.0, 2, 0).pack()
 
 
@@ -68,7 +68,7 @@ def test_malformed() -> None:
     assert reason(head + struct.pack("<I", binascii.crc_hqx(head, 0xFFFF))) == "bad_size"
     with pytest.raises(PacketError, match="not a finite number"):
         HapticDev(float("nan"), 0.0, 0.0, 0, 0).pack()
-    with pytest.raises(PacketError, match="out_of_range|must be"):
+    with pytest.raises(PacketError, match=r"must be"):
         Haptic(3000.0, 0.0, 0.0, 0, 0).pack()  # past the int32 micro-newton range
 
 

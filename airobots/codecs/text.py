@@ -50,7 +50,7 @@ def format_packet(packet: Packet) -> str:
                 continue
             unit = units.get(name, "")
             shown = f"{name}={_fmt(value)}"
-            if unit and unit not in ("count", "bitmap") and not unit[0].isdigit():
+            if unit and unit not in ("count", "bitmap", "flag") and not unit[0].isdigit():
                 shown += f" {unit}"
             parts.append(shown)
     if isinstance(packet, ImageFragment):

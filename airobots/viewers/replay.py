@@ -10,6 +10,7 @@ Entities (the 3D world is the log's z-up NWU world, the body FLU):
   /world/scene/{floor,arena,boxes}      the scene file's floor, arena walls and boxes
   /world/vehicle                        pose over time; body model below it
   /world/vehicle/end_effector           the tool tip (MSTATE), /ee_force the measured force
+  /world/vehicle/haptic_{force,handle}  HAPTIC and HAPTICDEV (viewers/replay_haptic.py)
   /world/trajectory/flown               the flown path
   /world/plan/{path,waypoints,setpoint} planned path, labelled waypoints, timed setpoint
   /camera/<name>                        camera images
@@ -39,6 +40,7 @@ from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned, quat_xyzw_fro
 from airobots.viewers.compare import compare_flight
 from airobots.viewers.flight import Channel, Flight, Frame, Images, camera_names, load_flight
 from airobots.viewers.plan import Plan
+from airobots.viewers.replay_haptic import log_haptic
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -527,6 +529,8 @@ def blueprint(cameras: list[str]) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="/plots/joystick", name="JOYSTICK"),
         rrb.TimeSeriesView(origin="/plots/omega", name="OMEGA"),
         rrb.TimeSeriesView(origin="/plots/minputs", name="MINPUTS"),
+        rrb.TimeSeriesView(origin="/plots/haptic", name="HAPTIC"),
+        rrb.TimeSeriesView(origin="/plots/hapticdev", name="HAPTICDEV"),
     ]
     right = rrb.Vertical(
         rrb.Tabs(*plots[:3]),
@@ -557,6 +561,7 @@ def log_flight(
     if (ms := _nonempty(flight, PacketType.MSTATE)) is not None:
         _log_mstate(s, ms, base_flu)
     _log_commands(s, flight, vehicle.gyro.omega_fs_rad_s)
+    log_haptic(s, flight, base_flu)  # HAPTIC and HAPTICDEV, when the log has them
     if plan is not None:
         _log_plan(s, flight, plan)
     for images in flight.images.values():

@@ -219,7 +219,11 @@ def test_handle_drives_the_tool_and_the_push_stays_within_the_missions_force(
             assert row.haptic[0] == Haptic(0.0, 0.0, 0.0, 0, row.haptic[0].timestamp)
             errors.append(np.linalg.norm(row.mstate_pos_m - prev.target_m))
     print("DIAG free-air max err mm", 1000 * max(errors), "n", len(errors))
-    _f = [(round(r.t_s - t0, 2), round(r.mstate_force_n[0], 3), r.mode) for r in rows if r.t_s - t0 >= 16.0]
+    _f = [
+        (round(r.t_s - t0, 2), round(r.mstate_force_n[0], 3), r.mode)
+        for r in rows
+        if r.t_s - t0 >= 16.0
+    ]
     print("DIAG push", _f[::50], max(x[1] for x in _f))
     assert len(errors) > 800
     assert max(errors) < 0.002

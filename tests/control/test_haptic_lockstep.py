@@ -94,14 +94,13 @@ def fly_with_haptics(
         target = link.teleop.target_base_m.copy() if link.teleop.active else None
         link.on_step(step, tel)
         row = Row(
-            (step.time_ns - (rows[0].t_s if rows else 0)) / S,
+            step.time_ns / S,
             step.phase,
             step.mode.value,
             np.array([m.px_m, m.py_m, m.pz_m]),
             np.array([m.fx_n, m.fy_n, m.fz_n]),
             target,
         )
-        row.t_s = step.time_ns / S
         while True:  # this period's HAPTIC, straight off the loopback
             try:
                 packet = decode(hand.recv(100))
@@ -159,7 +158,7 @@ def test_inspection_mission_sends_the_walls_reaction_every_step() -> None:
     assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)  # stamped by the step
 
 
-WALL_FACE_M = 0.37  # north of the start: the tool tip at rest is 0.335 m ahead of the CoM
+WALL_FACE_M = 0.40  # north of the start: the tool tip at rest is 0.335 m ahead of the CoM
 SCALE = 0.5
 TAKE_OFF = [(0.05, 8), (0.1, 0), (0.2, 160), (4.5, 0)]
 
@@ -215,7 +214,8 @@ def test_handle_drives_the_tool_and_the_push_stays_within_the_missions_force(
     for prev, row in zip(rows, rows[1:], strict=False):
         if 7.0 <= row.t_s - t0 < 16.0:
             assert row.mode == "free_flight" and prev.target_m is not None
-            # really in free air: nothing to render (the sensor feels only the tool's inertia)
+            # really in free air, and nothing to render
+            assert np.linalg.norm(row.mstate_force_n) < 0.05
             assert row.haptic[0] == Haptic(0.0, 0.0, 0.0, 0, row.haptic[0].timestamp)
             errors.append(np.linalg.norm(row.mstate_pos_m - prev.target_m))
     print("DIAG free-air max err mm", 1000 * max(errors), "n", len(errors))

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import itertools
 import socket
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -211,20 +212,13 @@ def test_handle_drives_the_tool_and_the_push_stays_within_the_missions_force(
     home = np.array(load_vehicle().manipulator.home_base_m)
     # free air: the tool follows the scaled handle (the reference of the period before)
     errors = []
-    for prev, row in zip(rows, rows[1:], strict=False):
+    for prev, row in itertools.pairwise(rows):
         if 7.0 <= row.t_s - t0 < 16.0:
             assert row.mode == "free_flight" and prev.target_m is not None
             # really in free air, and nothing to render
             assert np.linalg.norm(row.mstate_force_n) < 0.05
             assert row.haptic[0] == Haptic(0.0, 0.0, 0.0, 0, row.haptic[0].timestamp)
             errors.append(np.linalg.norm(row.mstate_pos_m - prev.target_m))
-    print("DIAG free-air max err mm", 1000 * max(errors), "n", len(errors))
-    _f = [
-        (round(r.t_s - t0, 2), round(r.mstate_force_n[0], 3), r.mode)
-        for r in rows
-        if r.t_s - t0 >= 16.0
-    ]
-    print("DIAG push", _f[::50], max(x[1] for x in _f))
     assert len(errors) > 800
     assert max(errors) < 0.002
     # and the reference is the scaled handle: home + SCALE * handle (a period's latency)

@@ -71,16 +71,16 @@ def command(
     """A haptic device driver: SDL2 joystick axes to HAPTICDEV, received HAPTIC printed."""
     from airobots.codecs.text import format_packet
     from airobots.control.gamepad import open_device
-    from airobots.control.haptic_io import parse_haptic_spec, run_driver
+    from airobots.control.haptic_io import run_driver
     from airobots.net import bind_udp
 
     dest = parse_host_port(gs_address)
-    spec = parse_haptic_spec(device)
-    if spec.kind != "sdl":
+    kind, _, index = device.partition(":")
+    if kind != "sdl" or (index and not index.isdigit()):
         raise click.BadParameter(
             f"expected sdl or sdl:INDEX, got {device!r}", param_hint="--device"
         )
-    info, read = open_device(spec.index)
+    info, read = open_device(int(index or 0))
     try:
         listen = bind_udp(listen_port)
     except OSError as err:

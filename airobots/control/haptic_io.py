@@ -38,6 +38,7 @@ from airobots.codecs import DEFAULT_HOST, Haptic, HapticDev, PacketType, RejectC
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.control.gains import HapticGains
 from airobots.control.haptic import ForceFeedback, Telemanipulation, force_limit_n
+from airobots.control.modes import FlightMode
 from airobots.control.station import StationCore, StationStep, Telemetry
 from airobots.errors import ControlError, PacketError
 from airobots.net import bind_udp, send_socket
@@ -323,6 +324,8 @@ class HapticLink:
         """One period: that period's HAPTIC out, then the handle for the next period."""
         self.output.render(self.feedback.update(telemetry.mstate, ticks_from_ns(step.time_ns, 32)))
         self.sent += 1
+        if step.mode is not FlightMode.FREE_FLIGHT:
+            self.teleop.reset()  # back in free flight, no stale integral or velocity
         self.take_device()
 
     def stats(self) -> dict[str, Any]:

@@ -69,6 +69,8 @@ def test_driver_without_a_joystick_is_one_line() -> None:
     assert out.stderr.strip().splitlines() == [
         "error: no joystick 0: SDL sees 0 device(s) (see `airobots joystick --list`)"
     ]
+    bad = subprocess.run([AIROBOTS, "haptic", "--device", "joy"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "expected sdl or sdl:INDEX, got 'joy'" in bad.stderr
 
 
 @pytest.mark.slow

@@ -4,8 +4,9 @@
   wall's reaction (about -2 N along the tool axis) while sliding at 2 N, zero
   with Contact 0 in free air.
 - Telemanipulation: HAPTICDEV positions from a script drive the tool in free
-  flight; it follows the scaled handle within 2 mm in free air, and pushed
-  far into a wall it presses no harder than the mission's force.
+  flight; it follows the scaled handle within 2 mm in free air, stays put
+  while the clutch is held, and pushed far into a wall it presses no harder
+  than the mission's force.
 """
 
 from __future__ import annotations
@@ -172,16 +173,26 @@ def _buttons(t: float) -> int:
     return value
 
 
+CLUTCH = (16.0, 17.0)  # held: the handle moves 3 cm, the tool stays
+RECENTRED_M = 0.03
+
+
 def _handle_m(t: float) -> tuple[float, float, float]:
-    """The operator's hand: still, a slow circle in free air, then a push into the wall."""
+    """The operator's hand: still, a slow circle in free air, the clutch, a push into the wall."""
     if t < 6.0:
         return (0.0, 0.0, 0.0)
-    if t < 16.0:
+    if t < CLUTCH[0]:
         w = 2 * np.pi * 0.1 * (t - 6.0)
         return (0.025 * np.sin(w), 0.04 * (1 - np.cos(w)) / 2, -0.02 * np.sin(w))
-    if t < 19.0:
-        return (0.14 * (t - 16.0) / 3.0, 0.0, 0.0)  # far past the wall (scaled: 7 cm)
-    return (0.14, 0.0, 0.0)
+    if t < CLUTCH[1]:
+        return (RECENTRED_M * (t - CLUTCH[0]), 0.0, 0.0)
+    if t < CLUTCH[1] + 3.0:  # far past the wall (scaled: 7 cm past home)
+        return (RECENTRED_M + 0.14 * (t - CLUTCH[1]) / 3.0, 0.0, 0.0)
+    return (RECENTRED_M + 0.14, 0.0, 0.0)
+
+
+def _device_buttons(t: float) -> int:
+    return 1 if CLUTCH[0] <= t < CLUTCH[1] else 0
 
 
 def test_handle_drives_the_tool_and_the_push_stays_within_the_missions_force(
@@ -203,9 +214,9 @@ def test_handle_drives_the_tool_and_the_push_stays_within_the_missions_force(
     def hook(t: float, rig: Rig) -> None:
         rig.joystick(_buttons(t))
         px, py, pz = _handle_m(t)
-        rig.handle(HapticDev(px, py, pz, 0, int(t * 1e4)))
+        rig.handle(HapticDev(px, py, pz, _device_buttons(t), int(t * 1e4)))
 
-    rig = fly_with_haptics(25.0, hook, scene=scene, gains_file=gains)
+    rig = fly_with_haptics(26.0, hook, scene=scene, gains_file=gains)
     rows = rig.rows
     t0 = rows[0].t_s
     assert rig.link.received["HAPTICDEV"] >= len(rows) - 2 and rig.link.rejected.total == 0
@@ -227,13 +238,23 @@ def test_handle_drives_the_tool_and_the_push_stays_within_the_missions_force(
     assert np.allclose(
         row.target_m, home + SCALE * np.array(_handle_m(row.t_s - t0 - 0.02)), atol=4e-4
     )
+    # clutch held: the handle moves on, the tool's reference and the tool stay
+    clutched = [r for r in rows if CLUTCH[0] + 0.05 <= r.t_s - t0 < CLUTCH[1]]
+    assert len(clutched) > 90 and rig.link.teleop.clutch_mask == 1
+    still = clutched[0].target_m
+    assert all(np.array_equal(r.target_m, still) for r in clutched)
+    assert max(np.linalg.norm(r.mstate_pos_m - still) for r in clutched) < 0.002
+    # released: the tool carries on from there, the handle's new place its centre
+    row = next(r for r in rows if r.t_s - t0 >= CLUTCH[1] + 1.0)
+    moved = np.array(_handle_m(row.t_s - t0 - 0.02)) - [RECENTRED_M, 0.0, 0.0]
+    assert np.allclose(row.target_m, still + SCALE * moved, atol=4e-4)
     # pushed 7 cm into the wall: the station's force control caps the push at 2 N
-    pushing = [r for r in rows if r.t_s - t0 >= 16.0]
+    pushing = [r for r in rows if r.t_s - t0 >= CLUTCH[1]]
     fx = np.array([r.mstate_force_n[0] for r in pushing])
     limit = load_mission().contacts[0].force_n
     assert fx.max() > 0.9 * limit  # it did press, and the limit is what held it
     assert fx.max() <= limit * 1.05
-    held = np.array([r.mstate_force_n[0] for r in rows if r.t_s - t0 >= 21.0])
+    held = np.array([r.mstate_force_n[0] for r in rows if r.t_s - t0 >= 22.0])
     assert held.mean() == pytest.approx(limit, rel=0.05)
     # and the operator feels it
-    assert all(r.haptic[0].contact == 1 for r in rows if r.t_s - t0 >= 21.0)
+    assert all(r.haptic[0].contact == 1 for r in rows if r.t_s - t0 >= 22.0)

@@ -431,10 +431,10 @@ class StationCore:
             self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
         )
         # a haptic handle drives the tool in free flight (airobots.control.haptic)
-        teleop = self.teleop is not None and self.teleop.active and mode is FlightMode.FREE_FLIGHT
-        if teleop:
-            assert self.teleop is not None
-            tool_cmd = self.teleop.command(self._last_tool_reading, tool_cmd, gravity_base, dt)
+        teleop = self.teleop if mode is FlightMode.FREE_FLIGHT else None
+        teleop = teleop if teleop is not None and teleop.active else None
+        if teleop is not None:
+            tool_cmd = teleop.command(self._last_tool_reading, tool_cmd, gravity_base, dt)
         if mode.airborne:
             # the tool's push comes back on the vehicle, at the tool: make that force
             # and its moment about the CoM on top of the rest. Smoothed: the tool's
@@ -443,7 +443,9 @@ class StationCore:
             self._push_base_n += (dt / (dt + PUSH_SMOOTHING_S)) * (
                 tool_cmd.force_base_n - self._push_base_n
             )
-            pressing = (setpoint.tool_goal is ToolGoal.PRESS or teleop) and tool_cmd.in_contact
+            pressing = (setpoint.tool_goal is ToolGoal.PRESS or teleop is not None) and (
+                tool_cmd.in_contact
+            )
             centring = np.array([self._centring_force_n(pressing, dt), 0.0, 0.0])
             push_ned = rot @ (self._push_base_n + centring - self._side_force_frd_n)
             lever_frd = self.mount_frd_m + self._last_tool_reading.pos_base_m

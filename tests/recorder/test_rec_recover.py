@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
+
 import pytest
+from mcap.reader import make_reader
 from rec_helpers import flight
 
 from airobots.errors import LogError
@@ -23,6 +26,14 @@ def log_bytes(tmp_path):
     return (tmp_path / "f.mcap").read_bytes(), items
 
 
+def _chunks(data: bytes) -> list[tuple[int, int]]:
+    """(offset, length) of each chunk: cuts and flips aim at the data, whatever the summary's
+    size (it repeats every schema, so it grows with the packet table)."""
+    summary = make_reader(io.BytesIO(data)).get_summary()
+    assert summary is not None
+    return sorted((c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes)
+
+
 def test_complete_file_is_copied_whole(tmp_path, log_bytes):
     _data, items = log_bytes
     report = recover(tmp_path / "f.mcap", tmp_path / "copy.mcap")
@@ -35,7 +46,8 @@ def test_complete_file_is_copied_whole(tmp_path, log_bytes):
 @pytest.mark.parametrize("fraction", [0.3, 0.6, 0.8])
 def test_truncated_file_gives_back_a_prefix(tmp_path, log_bytes, fraction):
     data, items = log_bytes
-    cut = int(len(data) * fraction)
+    last_offset, last_length = _chunks(data)[-1]
+    cut = int((last_offset + last_length) * fraction)
     (tmp_path / "cut.mcap").write_bytes(data[:cut])
     report = recover(tmp_path / "cut.mcap", tmp_path / "fixed.mcap")
     assert not report.complete and report.lost_bytes > 0 and report.good_bytes <= cut
@@ -59,7 +71,8 @@ def test_cut_in_the_summary_loses_nothing(tmp_path, log_bytes):
 def test_corrupt_chunk_stops_at_the_last_good_one(tmp_path, log_bytes):
     data, items = log_bytes
     broken = bytearray(data)
-    broken[len(data) // 2] ^= 0xFF
+    offset, length = _chunks(data)[len(_chunks(data)) // 2]
+    broken[offset + length // 2] ^= 0xFF  # inside the middle chunk
     (tmp_path / "bad.mcap").write_bytes(bytes(broken))
     report = recover(tmp_path / "bad.mcap", tmp_path / "fixed.mcap")
     assert not report.complete

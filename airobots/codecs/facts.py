@@ -48,6 +48,10 @@ PACKET_FACTS: dict[PacketType, PacketFacts] = {
     PacketType.WAYPOINTS: PacketFacts(32, OUT, "waypoints", None),  # airobots.WaypointList
     PacketType.SIMCTL: PacketFacts(32, IN, "vehicle", "SimCtl"),
     PacketType.IMAGE: PacketFacts(32, OUT, "image", "ImageFragmentHeader"),
+    # MSTATE's force, from the ground station back to the operator's hand
+    PacketType.HAPTIC: PacketFacts(32, OUT, "haptic", "Haptic"),
+    # the operator's hand drives the tool, like JOYSTICK
+    PacketType.HAPTICDEV: PacketFacts(32, IN, "hapticdev", "HapticDev"),
 }
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -61,6 +62,9 @@ from airobots.models import aero, delta
 from airobots.models.frames import euler_zyx_to_matrix, wrap_angle_float
 from airobots.models.mission import Mission
 from airobots.models.vehicle import VehicleParams
+
+if TYPE_CHECKING:
+    from airobots.control.haptic import Telemanipulation
 
 PUSH_SMOOTHING_S = 0.15  # time constant of the tool-push feed-forward
 SIDE_FORCE_SMOOTHING_S = 0.3  # time constant of the vanes' side-force feed-back (CINPUTS)
@@ -215,6 +219,8 @@ class StationCore:
         self.sequencer = Sequencer(segments)
         self.modes = ModeMachine()
         self._pose_clock = TimestampUnwrapper(32)
+        # set by airobots.control.haptic_io: in free flight a haptic handle drives the tool
+        self.teleop: Telemanipulation | None = None
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -423,6 +429,11 @@ class StationCore:
         tool_cmd = self.tool.update(
             self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
         )
+        # a haptic handle drives the tool in free flight (airobots.control.haptic)
+        teleop = self.teleop if mode is FlightMode.FREE_FLIGHT else None
+        teleop = teleop if teleop is not None and teleop.active else None
+        if teleop is not None:
+            tool_cmd = teleop.command(self._last_tool_reading, tool_cmd, gravity_base, dt)
         if mode.airborne:
             # the tool's push comes back on the vehicle, at the tool: make that force
             # and its moment about the CoM on top of the rest. Smoothed: the tool's
@@ -431,7 +442,9 @@ class StationCore:
             self._push_base_n += (dt / (dt + PUSH_SMOOTHING_S)) * (
                 tool_cmd.force_base_n - self._push_base_n
             )
-            pressing = setpoint.tool_goal is ToolGoal.PRESS and tool_cmd.in_contact
+            pressing = (setpoint.tool_goal is ToolGoal.PRESS or teleop is not None) and (
+                tool_cmd.in_contact
+            )
             centring = np.array([self._centring_force_n(pressing, dt), 0.0, 0.0])
             push_ned = rot @ (self._push_base_n + centring - self._side_force_frd_n)
             lever_frd = self.mount_frd_m + self._last_tool_reading.pos_base_m

@@ -43,3 +43,11 @@ class LogError(AirobotsError):
 
 class ViewerError(AirobotsError):
     """Replay or comparison failed."""
+
+
+class OutputError(AirobotsError):
+    """An output file would destroy an input or an existing file (airobots.outputs)."""
+
+
+class InputError(AirobotsError):
+    """A file given to a command is missing, a folder or unreadable."""

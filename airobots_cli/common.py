@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
 
-from airobots.errors import AirobotsError
+from airobots.errors import AirobotsError, InputError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -47,6 +49,24 @@ FINITE = Finite()
 NON_NEGATIVE = Finite(min=0.0)  # durations, times into a log, tolerances
 POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates, split sizes
 PORT = click.IntRange(1, 65535)
+
+# airobots.outputs: an existing output is replaced only with this flag
+FORCE = click.option(
+    "--force", is_flag=True, help="replace an existing output (once the new one is complete)"
+)
+
+
+def input_file(path: str | os.PathLike[str], what: str = "") -> Path:
+    """`path` as a readable file, else one InputError line: no such file, a folder, ..."""
+    p = Path(path)
+    label = f"{what} {p}" if what else str(p)
+    if p.is_dir():
+        raise InputError(f"{label} is a folder, not a file")
+    if not p.exists():
+        raise InputError(f"{label}: no such file")
+    if not os.access(p, os.R_OK):
+        raise InputError(f"{label}: permission denied")
+    return p
 
 
 # `sim` and `gs --lockstep`: poll this long (us) before sleeping (airobots.net.ReadyWait);

@@ -13,7 +13,15 @@ from typing import Any
 
 import click
 
-from airobots_cli.common import NON_NEGATIVE, PORT, POSITIVE, handle_errors, parse_host_port
+from airobots_cli.common import (
+    FORCE,
+    NON_NEGATIVE,
+    PORT,
+    POSITIVE,
+    handle_errors,
+    input_file,
+    parse_host_port,
+)
 
 _RELAY = re.compile(r"^(?P<listen>.+):(?P<host>\[[^\]]+\]|[^:\[\]]+):(?P<port>\d+)$")
 
@@ -86,6 +94,7 @@ def recording_options(func: Any) -> Any:
             help="start a new numbered file after this many seconds",
         ),
         click.option("--raw-only", is_flag=True, help="raw channels only, no decoded ones"),
+        FORCE,
         click.option(
             "--attach",
             multiple=True,
@@ -162,11 +171,13 @@ def record(
     split_duration_s: float | None,
     raw_only: bool,
     attach: tuple[str, ...],
+    force: bool,
 ) -> None:
     """Record UDP traffic to MCAP: listen on ports, or sit between two hosts as a relay.
 
     SIGINT or SIGTERM close the file cleanly and print a summary.
     """
+    from airobots.outputs import side_path
     from airobots.recorder.capture import RelaySpec, UdpCapture
     from airobots.recorder.flight_recorder import FlightRecorder, default_metadata
 
@@ -193,17 +204,19 @@ def record(
         ),
         metadata=default_metadata(mode),
         attachments=attach,
+        force=force,
     )
     try:
         capture = UdpCapture(recorder, listen_addrs, relays)
     except BaseException:
-        recorder.close()
+        recorder.discard()  # nothing recorded: the file at `output` stays as it was
         raise
     previous = {
         s: signal.signal(s, lambda *_: capture.stop()) for s in (signal.SIGINT, signal.SIGTERM)
     }
     bound = ", ".join(f"{h}:{p}" for h, p in capture.bound)
     click.echo(f"recording {mode} on {bound} into {output} (Ctrl-C to stop)", err=True)
+    click.echo(f"writing {side_path(recorder.stats.files[0])} until the end", err=True)
     try:
         capture.run(duration)
     finally:
@@ -221,7 +234,7 @@ def record(
 
 
 @click.command("import")
-@click.argument("source", type=click.Path(exists=True, dir_okay=False))
+@click.argument("source", type=click.Path())
 @click.option(
     "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write"
 )
@@ -250,16 +263,23 @@ def import_(
     split_duration_s: float | None,
     raw_only: bool,
     attach: tuple[str, ...],
+    force: bool,
 ) -> None:
     """Import a capture (.pcap, .pcapng) or a foreign log into a flight MCAP file."""
     from airobots.recorder.importers import import_file
 
+    input_file(source)
     config = _config(
         image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
     )
     options = {k: v for k, v in (("rigid_body", rigid_body), ("up_axis", up_axis)) if v}
     report, recorder = import_file(
-        source, output, dataclasses.replace(config, ports=frozenset(ports)), list(attach), options
+        source,
+        output,
+        dataclasses.replace(config, ports=frozenset(ports)),
+        list(attach),
+        options,
+        force=force,
     )
     if as_json:
         click.echo(json.dumps({"import": report.as_dict(), **recorder.stats.as_dict()}))
@@ -270,17 +290,29 @@ def import_(
 
 
 @click.command("recover")
-@click.argument("broken", type=click.Path(exists=True, dir_okay=False))
+@click.argument("broken", type=click.Path())
 @click.option(
     "-o", "--output", required=True, type=click.Path(dir_okay=False), help="repaired MCAP file"
 )
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
+@FORCE
 @handle_errors
-def recover(broken: str, output: str, as_json: bool) -> None:
-    """Rebuild a complete, indexed MCAP file from a truncated one; say what was lost."""
+def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
+    """Rebuild a complete, indexed MCAP file from a truncated one; say what was lost.
+
+    BROKEN may name a recording killed mid-flight: its side file
+    (BROKEN's stem + .partial + extension) is used.
+    """
+    from airobots.outputs import find_side_file, prepare_output
     from airobots.recorder.recover import recover as do_recover
 
-    report = do_recover(broken, output)
+    side = find_side_file(broken) if not Path(broken).exists() else None
+    if side is not None:
+        click.echo(f"{broken} was never completed: recovering its side file {side}", err=True)
+        broken = str(side)
+    input_file(broken)
+    with prepare_output(output, [broken], force) as tmp:
+        report = do_recover(broken, tmp)
     if as_json:
         click.echo(json.dumps(report.as_dict()))
         return
@@ -362,6 +394,10 @@ def _print_info(result: Any, as_json: bool) -> None:
 )
 @click.option("--bad-only", is_flag=True, help="only rejected datagrams")
 @click.option("--hex", "with_hex", is_flag=True, help="add the datagram bytes in hex")
+@click.option(
+    "-o", "--output", type=click.Path(dir_okay=False), help="write the lines to this file"
+)
+@FORCE
 @handle_errors
 def dump(
     file: str,
@@ -372,8 +408,11 @@ def dump(
     fmt: str,
     bad_only: bool,
     with_hex: bool,
+    output: str | None,
+    force: bool,
 ) -> None:
     """List the packets of a log in arrival order, one line a packet."""
+    from airobots.outputs import prepare_output
     from airobots.recorder.dump import DumpFilter, format_rows, row, select
     from airobots.recorder.reader import open_log
 
@@ -381,6 +420,17 @@ def dump(
     flt = DumpFilter(type_list, direction, start, end, bad_only)
     with open_log(file) as log:
         rows = (row(dg, log.start_ns, with_hex) for dg in select(log, flt))
+        if output is not None:
+            n = 0
+            with (
+                prepare_output(output, [file], force) as tmp,
+                open(tmp, "w", encoding="utf-8", newline="\n") as f,
+            ):
+                for line in format_rows(rows, fmt, with_hex):
+                    f.write(line + "\n")
+                    n += 1
+            click.echo(f"wrote {n} lines to {output}", err=True)
+            return
         try:
             for line in format_rows(rows, fmt, with_hex):
                 click.echo(line)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
+from airobots_cli.common import FORCE, NON_NEGATIVE, PORT, handle_errors
 
 if TYPE_CHECKING:
     from airobots.viewers.flight import Flight
@@ -62,6 +62,7 @@ def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | No
 @click.option("--start", type=NON_NEGATIVE, help="skip the first S seconds of the log")
 @click.option("--end", type=NON_NEGATIVE, help="stop at S seconds from the log's start")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
+@FORCE
 @handle_errors
 def command(
     log: str,
@@ -73,6 +74,7 @@ def command(
     start: float | None,
     end: float | None,
     quiet: bool,
+    force: bool,
 ) -> None:
     """Turn a flight log (recorded, simulated or imported) into a Rerun recording."""
     if sum((save is not None, spawn, serve)) > 1:
@@ -98,9 +100,14 @@ def command(
                 pass
         rec.disconnect()
         return
+    from airobots.outputs import prepare_output
+
     out = save or str(Path(log).with_suffix(".rrd"))
-    with _progress(quiet, f"replaying {Path(log).name}") as progress:
-        flight, plan, stats = replay_file(log, out, planned, start, end, progress)
+    with (
+        prepare_output(out, [log, planned], force) as tmp,
+        _progress(quiet, f"replaying {Path(log).name}") as progress,
+    ):
+        flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
     click.echo(
@@ -116,6 +123,7 @@ def command(
 @click.option("--plot", type=click.Path(dir_okay=False), help="write a figure (PNG) here")
 @click.option("--max-error", type=NON_NEGATIVE, help="exit 1 when the largest error passes METRES")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
+@FORCE
 @handle_errors
 def compare(
     log: str,
@@ -124,11 +132,15 @@ def compare(
     plot: str | None,
     max_error: float | None,
     quiet: bool,
+    force: bool,
 ) -> None:
     """Planned against flown: position error, waypoints, path length, contact force."""
     from airobots.errors import ViewerError
+    from airobots.outputs import OutputPolicy, prepare_output
     from airobots.viewers.compare import compare_flight, format_table
 
+    if plot is not None:  # refused before the work, not after
+        OutputPolicy.of([log, planned], force).check(plot)
     flight, plan = _load(log, planned, quiet)
     report, series = compare_flight(flight, plan)
     if as_json:
@@ -140,7 +152,8 @@ def compare(
             raise ViewerError("--plot needs a planned path; give one with --planned")
         from airobots.viewers.plot import plot_comparison
 
-        plot_comparison(report, series, plan, plot)
+        with prepare_output(plot, [log, planned], force) as tmp:
+            plot_comparison(report, series, plan, tmp)
         if not as_json:
             click.echo(f"figure: {plot}")
     if max_error is not None:

@@ -15,6 +15,7 @@ import click
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
+    FORCE,
     NON_NEGATIVE,
     POSITIVE,
     handle_errors,
@@ -148,6 +149,7 @@ def _start_cameras(
     help="Render in the step (lockstep default) or in worker processes (real-time default).",
 )
 @spin_us_option("the next command")
+@FORCE
 @handle_errors
 def command(
     vehicle_file: Path | None,
@@ -170,12 +172,17 @@ def command(
     renderer: str = "auto",
     render_in: str = "auto",
     spin_us: int = DEFAULT_SPIN_US,
+    force: bool = False,
 ) -> None:
     """Run the simulator: WRENCH/CINPUTS/SIMCTL on 9020, MINPUTS/EEFORCE on 9021;
     POSE+OMEGA to 9030, MSTATE to 9031, WAYPOINTS to 9032 of the ground station."""
     from airobots.models.scene import load_scene
     from airobots.models.vehicle import load_vehicle, vehicle_to_toml
+    from airobots.outputs import OutputPolicy, prepare_output
 
+    inputs = [vehicle_file, scene_file]
+    if stats_json is not None:  # refused now, not after the flight
+        OutputPolicy.of([*inputs, record_file], force).check(stats_json)
     vehicle = load_vehicle(vehicle_file)
     if print_vehicle:
         click.echo(vehicle_to_toml(vehicle), nl=False)
@@ -211,13 +218,25 @@ def command(
     if record_file is not None:
         from airobots.recorder.sim_recording import sim_log, sim_recorder
 
-        recorder = sim_recorder(record_file, vehicle, vehicle_to_toml(vehicle), scene_file)
+        recorder = sim_recorder(
+            record_file,
+            vehicle,
+            vehicle_to_toml(vehicle),
+            scene_file,
+            force=force,
+            inputs=[vehicle_file, stats_json],
+        )
         from airobots.flows.flightfiles import attach_sim_options  # `airobots check` steps alike
 
         attach_sim_options(recorder, sim.options)
         log = sim_log(recorder, log)
     try:
-        server = SimServer(sim, options, log=log, packet_tap=recorder)
+        try:
+            server = SimServer(sim, options, log=log, packet_tap=recorder)
+        except BaseException:
+            if recorder is not None:  # never started: an existing --record file stays
+                recorder.discard()
+            raise
         streamer = None
         try:
             if cameras:
@@ -239,10 +258,11 @@ def command(
                 streamer.close()
     finally:
         sim.close()
-        if recorder is not None:
+        if recorder is not None and not recorder.closed:
             rec_stats = recorder.close().as_dict()
             click.echo(f"recorded {rec_stats['datagrams']} datagrams into {record_file}", err=True)
     print_stats(stats)
     if stats_json is not None:
-        stats_json.write_text(json.dumps(stats, indent=2) + "\n")
+        with prepare_output(stats_json, [*inputs, record_file], force) as tmp:
+            tmp.write_text(json.dumps(stats, indent=2) + "\n")
     sys.stdout.flush()

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
-from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
+from airobots_cli.common import FORCE, NON_NEGATIVE, PORT, handle_errors
 
 
 @click.command()
@@ -38,14 +38,23 @@ from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
     show_default=True,
     help="Seconds between status lines (0: none).",
 )
+@FORCE
 @handle_errors
 def command(
-    port: int, host: str, save_dir: Path | None, duration: float | None, interval: float
+    port: int,
+    host: str,
+    save_dir: Path | None,
+    duration: float | None,
+    interval: float,
+    force: bool,
 ) -> None:
     """Show what the simulator's cameras see: assemble IMAGE fragments into frames, save
     them as PNGs, print frames per second and lost frames per camera."""
+    from airobots.outputs import check_folder
     from airobots.sim.render_receiver import ImageReceiver
 
+    if save_dir is not None:  # frames of an earlier run are replaced only with --force
+        check_folder(save_dir, "*_[0-9][0-9][0-9][0-9][0-9][0-9].png", force)
     receiver = ImageReceiver(port, host, save_dir)
     click.echo(f"listening for IMAGE fragments on {host}:{receiver.port}", err=True)
     try:

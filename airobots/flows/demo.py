@@ -63,6 +63,7 @@ def fly_demo(
             recorder = FlightRecorder(
                 log_path,
                 metadata={"mode": "demo", "mission": mission.name, "output": output},
+                force=True,  # demo replaces the files of its own --out folder, as documented
                 attachments=[
                     DEFAULT_MISSION_PATH,
                     DEFAULT_GAINS_PATH,

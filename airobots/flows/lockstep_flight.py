@@ -203,7 +203,11 @@ def fly_lockstep(
     # the simulator first: a simulator that cannot start leaves no log behind
     try:
         recorder = FlightRecorder(
-            out, RecorderConfig(), metadata=meta, attachments=list(given.values())
+            out,
+            RecorderConfig(),
+            metadata=meta,
+            attachments=list(given.values()),
+            force=True,  # a library call: the caller chose `out` (golden logs are remade)
         )
     except BaseException:
         sim.close()

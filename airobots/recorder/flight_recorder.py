@@ -40,6 +40,7 @@ from airobots.codecs import (
     record_dtype,
 )
 from airobots.errors import LogError, PacketError
+from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.recorder import layout, schemas, wire_pb
 from airobots.recorder.mcap_out import ChunkPolicy, McapSink
 from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned
@@ -191,9 +192,20 @@ class FlightRecorder:
         attachments: Iterable[str | os.PathLike[str] | tuple[str, bytes]] = (),
         clock: Clock | None = None,
         sink_factory: Callable[[str], McapSink] | None = None,
+        force: bool = False,
+        inputs: Iterable[str | os.PathLike[str]] = (),
     ) -> None:
         self.config = config or RecorderConfig()
         self.path = Path(path)
+        attachments = list(attachments)
+        # airobots.outputs: each file is written beside its name and renamed when
+        # complete; an attachment or input is never an output; an existing file
+        # is replaced only with `force`
+        self._outputs = OutputPolicy.of(
+            [*(a for a in attachments if not isinstance(a, tuple)), *inputs], force
+        )
+        self._check_outputs()
+        self._out: PendingOutput | None = None
         self._clock = clock or MonotonicClock()
         # the versions, host and command line always; the caller's keys on top
         self._metadata = {**default_metadata("api"), **(metadata or {})}
@@ -244,12 +256,27 @@ class FlightRecorder:
             )
         )
 
+    def _check_outputs(self) -> None:
+        """Refuse now, before any file is touched, what `_open_sink` would refuse later."""
+        self._outputs.check(self._file_name())
+        if self.config.split_bytes is None and self.config.split_duration_ns is None:
+            return
+        stem, suffix = self.path.stem, self.path.suffix or ".mcap"
+        for piece in sorted(self.path.parent.glob(f"{stem}_[0-9][0-9][0-9]{suffix}")):
+            self._outputs.check(piece)
+
     def _open_sink(self) -> McapSink:
         name = self._file_name()
+        pending = self._outputs.begin(name)
         try:
-            sink = self._sink_factory(name)
+            sink = self._sink_factory(str(pending.temp))
         except OSError as err:
+            pending.discard()
             raise LogError(f"cannot create {name}: {err.strerror or err}") from err
+        except BaseException:
+            pending.discard()
+            raise
+        self._out = pending
         self._channels: dict[str, int] = {}
         self._schema_ids: dict[str, int] = {}
         meta = dict(self._metadata, file_index=str(self._file_index))
@@ -273,6 +300,7 @@ class FlightRecorder:
         if too_big or too_old:
             self._count_topics()
             self._sink.close()
+            self._commit_file()
             self._file_index += 1
             self._sink = self._open_sink()
             self._file_start_ns = time_ns
@@ -771,10 +799,34 @@ class FlightRecorder:
                 self._sink.close()
             else:
                 self._sink.abandon()
+            # a failed recording keeps what it wrote, under its name, for `recover`
+            self._commit_file()
         finally:
             self.closed = True
         self.stats.frames_incomplete = self._assembler.incomplete
         return self.stats
+
+    def _commit_file(self) -> None:
+        if self._out is not None:
+            out, self._out = self._out, None
+            out.commit()
+
+    def discard(self) -> None:
+        """Close without keeping anything: the job could not start (a port in use, ...).
+        Files already complete (split pieces) stay; the one in progress is removed and
+        whatever was at its name is left as it was."""
+        with self._lock:
+            if self.closed:
+                return
+            self.closed = True
+            self._pending.clear()
+            try:
+                self._sink.abandon()
+            finally:
+                if self._out is not None:
+                    self._out.discard()
+                    self._out = None
+                    self.stats.files.pop()
 
     def __enter__(self) -> FlightRecorder:
         return self

@@ -104,7 +104,8 @@ class FlightLog:
         self.recovered: Any = None  # a RecoverReport when the file had to be repaired to read it
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         if not self.path.is_file():
-            raise LogError(f"cannot open {self.path}: no such file")
+            what = "is a folder, not a file" if self.path.is_dir() else "no such file"
+            raise LogError(f"cannot open {self.path}: {what}")
         problem = self._open(self.path)
         if problem is not None:
             if not repair:

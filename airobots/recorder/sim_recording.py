@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,8 @@ def sim_recorder(
     scene_file: Path | None = None,
     mission_file: Path | None = None,
     config: RecorderConfig | None = None,
+    force: bool = False,
+    inputs: Iterable[str | os.PathLike[str] | None] = (),
 ) -> FlightRecorder:
     """A recorder for a simulated flight: the effective vehicle file attached as
     vehicle.toml, the scene (and mission) files as given or the packaged defaults,
@@ -37,7 +39,14 @@ def sim_recorder(
         attachments.append(scene_file)
     if mission_file is not None:
         attachments.append(mission_file)
-    return FlightRecorder(path, cfg, metadata=default_metadata("sim"), attachments=attachments)
+    return FlightRecorder(
+        path,
+        cfg,
+        metadata=default_metadata("sim"),
+        attachments=attachments,
+        force=force,
+        inputs=[p for p in inputs if p is not None],
+    )
 
 
 def sim_log(recorder: FlightRecorder, echo: Callable[[str], None]) -> Callable[[str], None]:

@@ -10,6 +10,7 @@ save directory, every frame is written as `<camera>_<seq>.png` (RGBA).
 
 from __future__ import annotations
 
+import os
 import select
 import time
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from airobots.codecs import DEFAULT_HOST, Frame, FrameAssembler, TimestampUnwrap
 from airobots.codecs.images import CAMERA_NAMES
 from airobots.errors import SimError
 from airobots.net import bind_udp
+from airobots.outputs import side_path
 
 MAX_DATAGRAM = 65536
 
@@ -67,8 +69,10 @@ def save_png(frame: Frame, directory: Path) -> Path:
     rgba = np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 4)
     name = CAMERA_NAMES.get(frame.camera, f"camera{frame.camera}")
     path = directory / f"{name}_{frame.frame_seq:06d}.png"
-    if not cv2.imwrite(str(path), cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA)):
+    side = side_path(path)  # a frame appears complete or not at all (airobots.outputs)
+    if not cv2.imwrite(str(side), cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA)):
         raise SimError(f"cannot write {path}")
+    os.replace(side, path)
     return path
 
 

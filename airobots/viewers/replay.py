@@ -599,8 +599,9 @@ def replay_file(
 ) -> tuple[Flight, Plan | None, ReplayStats]:
     """A flight log into an .rrd file with the default blueprint."""
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
+    bp = blueprint(camera_names(log))  # reads the log: its errors are about the log
     try:
-        rec.save(os.fspath(out), default_blueprint=blueprint(camera_names(log)))
+        rec.save(os.fspath(out), default_blueprint=bp)
     except Exception as err:  # the bindings raise plain exceptions for I/O failures
         raise ViewerError(f"cannot write {out}: {err}") from err
     result = stream_log(rec, log, planned, start_s, end_s, progress)

@@ -118,9 +118,14 @@ def import_file(
     config: RecorderConfig | None = None,
     attachments: list[str] | None = None,
     options: dict[str, Any] | None = None,
+    force: bool = False,
 ) -> tuple[ImportReport, FlightRecorder]:
     """Import `source` into the MCAP file `output` with the importer of its extension;
-    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis)."""
+    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis).
+
+    The output follows airobots.outputs (never the source or an attachment, an
+    existing file only with `force`); a source that gives no usable datagram, or
+    an importer that fails, leaves no output file and an existing one untouched."""
     src = Path(source)
     ext = src.suffix.lower()
     importer = IMPORTERS.get(ext)
@@ -136,9 +141,21 @@ def import_file(
         config,
         metadata=default_metadata("import", {"source_file": str(src), "source_format": ext[1:]}),
         attachments=attachments or [],
+        force=force,
+        inputs=[src],
     )
     try:
         report = importer(src, recorder, **(options or {}))
-    finally:
-        recorder.close()
+        recorder.flush()
+    except BaseException:
+        recorder.discard()
+        raise
+    if report.datagrams == 0:
+        recorder.discard()
+        skipped = ", ".join(f"{k}={v}" for k, v in sorted(report.skipped.items())) or "nothing"
+        raise LogError(
+            f"{src.name}: no usable datagram in {report.frames_read} frames "
+            f"(skipped {skipped}); no file written"
+        )
+    recorder.close()
     return report, recorder

@@ -1,0 +1,218 @@
+"""The output policy of every command that writes a file.
+
+A command never destroys what it was given, nor an existing file it was not
+told to replace:
+
+- an output that is one of the inputs (or attachments) is refused, comparing
+  files, not names: same device and inode (hard links and symlinks caught),
+  or the same resolved path for a file not yet written;
+- an existing output is replaced only with `force`, and only once the new
+  file is complete: it is written beside the output in the same folder
+  (`flight.partial.mcap` for `flight.mcap`, so the extension still says what
+  it is), fsynced, then renamed over it (`os.replace`, atomic);
+- until then the existing output is not touched, so a job that cannot start
+  (a port in use, a bad input) leaves it as it was.
+
+A recording killed with SIGKILL leaves its side file (`OUT.partial.EXT`);
+`airobots recover OUT -o FIXED` finds it (`find_side_file`).
+
+Use, in any layer (standard library only):
+
+    with prepare_output(out, inputs=[src], force=force) as tmp:
+        write_everything_to(tmp)
+    # out is now complete; on an exception tmp is removed and out untouched
+
+or, for a file written over a long time (the flight recorder, split files),
+`policy = OutputPolicy(inputs, force)`, `pending = policy.begin(out)`, write to
+`pending.temp`, then `pending.commit()` or `pending.discard()`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from airobots.errors import OutputError
+
+PathLike = str | os.PathLike[str]
+SIDE_TAG = ".partial"
+
+
+def side_path(path: PathLike) -> Path:
+    """Where `path` is written until it is complete: `a/b.partial.mcap` for `a/b.mcap`."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}{SIDE_TAG}{p.suffix}")
+
+
+def find_side_file(path: PathLike) -> Path | None:
+    """The side file a killed writer of `path` left behind, if there is one."""
+    side = side_path(path)
+    return side if side.is_file() else None
+
+
+def _identity(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()  # follows symlinks: a link to an input is that input
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _resolved(path: Path) -> Path:
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError):  # a symlink loop
+        return path.absolute()
+
+
+def same_file(a: PathLike, b: PathLike) -> bool:
+    """True when `a` and `b` are one file: same device and inode, or (either not
+    written yet) the same resolved path."""
+    pa, pb = Path(a), Path(b)
+    ia, ib = _identity(pa), _identity(pb)
+    if ia is not None and ib is not None:
+        return ia == ib
+    return _resolved(pa) == _resolved(pb)
+
+
+@dataclass
+class PendingOutput:
+    """A file being written at `temp`, beside its final place `final`."""
+
+    final: Path
+    temp: Path
+    force: bool
+    done: bool = False
+
+    def commit(self) -> Path:
+        """fsync the side file and rename it over the final path; returns the final path."""
+        if self.done:
+            return self.final
+        if not self.force and self.final.exists():  # appeared while we wrote
+            raise OutputError(
+                f"{self.final} appeared while writing; the new file is kept as {self.temp} "
+                "(give --force to replace)"
+            )
+        try:
+            fd = os.open(self.temp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(self.temp, self.final)
+        except OSError as err:
+            raise OutputError(
+                f"cannot rename {self.temp} to {self.final}: {err.strerror or err}"
+            ) from err
+        _fsync_folder(self.final.parent)
+        self.done = True
+        return self.final
+
+    def discard(self) -> None:
+        """Remove the side file; the final path is left as it was."""
+        if self.done:
+            return
+        self.done = True
+        with contextlib.suppress(FileNotFoundError):
+            self.temp.unlink()
+
+
+def _fsync_folder(folder: Path) -> None:
+    """The rename itself on disk (POSIX); a folder that cannot be opened is no error."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@dataclass
+class OutputPolicy:
+    """Checks outputs against `inputs` and existing files; `force` allows replacing."""
+
+    inputs: list[Path] = field(default_factory=list)
+    force: bool = False
+
+    @classmethod
+    def of(cls, inputs: Iterable[PathLike | None] = (), force: bool = False) -> OutputPolicy:
+        """A policy from input paths (None entries, files made in memory, are skipped)."""
+        return cls([Path(p) for p in inputs if p is not None], force)
+
+    def check(self, path: PathLike, what: str = "output") -> Path:
+        """Raise OutputError unless `path` may be written now; returns it as a Path."""
+        out = Path(path)
+        if out.is_dir():
+            raise OutputError(f"{what} {out} is a folder; give a file name")
+        parent = out.parent
+        if not parent.is_dir():
+            raise OutputError(f"{what} {out}: folder {parent} does not exist")
+        for src in self.inputs:
+            if same_file(out, src):
+                also = "" if str(src) == str(out) else f" ({src})"
+                raise OutputError(
+                    f"{what} {out} is an input{also}: it would be destroyed; give another path"
+                )
+        if out.exists() and not self.force:
+            raise OutputError(f"{what} {out} exists; give --force to replace it")
+        side = side_path(out)
+        if side.exists():
+            raise OutputError(
+                f"{side} exists (a recording killed mid-flight?): recover it with "
+                f"`airobots recover {side} -o FILE`, or move it away"
+            )
+        return out
+
+    def begin(self, path: PathLike, what: str = "output") -> PendingOutput:
+        """Check `path`, then create its side file (exclusively) for writing."""
+        out = self.check(path, what)
+        temp = side_path(out)
+        try:
+            os.close(os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        except FileExistsError as err:
+            raise OutputError(f"{temp} exists: another writer of {out}? move it away") from err
+        except OSError as err:
+            raise OutputError(f"cannot create {temp}: {err.strerror or err}") from err
+        return PendingOutput(out, temp, self.force)
+
+
+def check_folder(folder: PathLike, pattern: str, force: bool = False) -> Path:
+    """A folder of outputs named by `pattern` (a glob): refused if it is a file, or
+    (without `force`) if it already holds such files; created if missing."""
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out} is a file, not a folder")
+    if out.is_dir() and not force:
+        found = sorted(out.glob(pattern))
+        if found:
+            raise OutputError(
+                f"{out} already holds {len(found)} files like {found[0].name}; "
+                "give --force to replace them, or another folder"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"cannot create folder {out}: {err.strerror or err}") from err
+    return out
+
+
+@contextlib.contextmanager
+def prepare_output(
+    path: PathLike, inputs: Iterable[PathLike | None] = (), force: bool = False
+) -> Iterator[Path]:
+    """Check `path` against `inputs` and the files there, give the side path to
+    write; on success it is renamed over `path`, on an exception removed."""
+    pending = OutputPolicy.of(inputs, force).begin(path)
+    try:
+        yield pending.temp
+    except BaseException:
+        pending.discard()
+        raise
+    pending.commit()

@@ -92,7 +92,7 @@ def _sim_options(log: FlightLog) -> SimOptions | None:
         data = json.loads(att.data)
         known = {f.name for f in dataclasses.fields(SimOptions)}
         return SimOptions(**{k: v for k, v in data.items() if k in known and k != "gui"})
-    except (ValueError, TypeError, SimError) as err:
+    except (ValueError, TypeError, RecursionError, SimError) as err:
         raise LogError(f"{log.path.name}: bad {SIM_OPTIONS_ATTACHMENT} attachment: {err}") from err
 
 
@@ -102,7 +102,7 @@ def attachment_role(attachment: Attachment) -> str | None:
         return None
     try:
         keys = set(tomllib.loads(attachment.data.decode("utf-8")))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (UnicodeDecodeError, RecursionError, tomllib.TOMLDecodeError):
         return None
     for role in ROLES_BY_PRECEDENCE:
         if keys & _KEYS[role]:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from airobots.errors import ConfigError
-from airobots.models.tomlconfig import read_toml
+from airobots.models.tomlconfig import WIRE_POSITION_MAX_M, read_toml
 
 DEFAULT_MISSION_PATH = (
     Path(__file__).resolve().parent.parent / "data" / "mission" / "inspection.toml"
@@ -159,6 +159,16 @@ class _Reader:
             raise ConfigError(
                 f"'{self._prefix}{key}' in {self._where} must be 3 numbers [x, y, z], got {value!r}"
             )
+        for i, v in enumerate(value):
+            if not math.isfinite(v):
+                raise ConfigError(
+                    f"'{self._prefix}{key}[{i}]' in {self._where} must be finite, got {v!r}"
+                )
+            if key.endswith("_m") and abs(v) > WIRE_POSITION_MAX_M:
+                raise ConfigError(
+                    f"'{self._prefix}{key}[{i}]' in {self._where} must be within "
+                    f"+-{WIRE_POSITION_MAX_M:.6f} m (int32 at 1e-6 m on the wire), got {v!r}"
+                )
         return (float(value[0]), float(value[1]), float(value[2]))
 
 
@@ -226,6 +236,27 @@ def mission_from_dict(data: dict[str, Any], where: str = "mission") -> Mission:
         land=land,
         steps=tuple(steps),
     )
+
+
+def check_mission_limits(
+    mission: Mission, source: str, *, vehicle_force_max_n: float, tool_force_max_n: float
+) -> None:
+    """ConfigError when a contact asks for more force than the vehicle can push
+    sideways (`vehicle_force_max_n`, N) or the tool may command (`tool_force_max_n`, N),
+    or the take-off altitude leaves the wire's range: such a mission cannot finish."""
+    if mission.takeoff_altitude_m > WIRE_POSITION_MAX_M:
+        raise ConfigError(
+            f"'takeoff_altitude_m' in {source} must be within {WIRE_POSITION_MAX_M:.6f} m "
+            f"(int32 at 1e-6 m on the wire), got {mission.takeoff_altitude_m}"
+        )
+    limit = min(vehicle_force_max_n, tool_force_max_n)
+    who = "the vehicle's lateral" if vehicle_force_max_n <= tool_force_max_n else "the tool's"
+    for i, step in enumerate(mission.steps):
+        if isinstance(step, ContactStep) and step.force_n > limit:
+            raise ConfigError(
+                f"'step[{i}].force_n' in {source} must be <= {limit:.2f} N "
+                f"({who} force limit), got {step.force_n}"
+            )
 
 
 def load_mission(path: Path | str | None = None) -> Mission:

@@ -54,7 +54,7 @@ class ArenaParams:
         "m, inner [north, east, height]", gt=0.0, default=(10.0, 8.0, 4.0)
     )
     center_ne_m: tuple[float, float] = spec(
-        "m, centre of the floor area [north, east]", default=(0.0, 0.0)
+        "m, centre of the floor area [north, east]", wire=True, default=(0.0, 0.0)
     )
     wall_thickness_m: float = spec("m", gt=0.0, default=0.2)
     friction: float = spec("Coulomb coefficient of the walls", ge=0.0, default=0.6)
@@ -72,7 +72,7 @@ class BoxSpec:
     """A static box."""
 
     size_m: tuple[float, float, float] = spec("m, full edge lengths [x, y, z] before yaw", gt=0.0)
-    center_ned_m: tuple[float, float, float] = spec("m, centre, NED world")
+    center_ned_m: tuple[float, float, float] = spec("m, centre, NED world", wire=True)
     name: str = spec("unique name; default box<i>", default="")
     yaw_rad: float = spec("rad, rotation about the world z axis (NED)", default=0.0)
     friction: float = spec("Coulomb coefficient", ge=0.0, default=0.6)
@@ -96,7 +96,7 @@ class MeshSpec:
     """A static OBJ or STL mesh."""
 
     path: str = spec("OBJ/STL file, relative to the scene file")
-    position_ned_m: tuple[float, float, float] = spec("m, mesh origin, NED world")
+    position_ned_m: tuple[float, float, float] = spec("m, mesh origin, NED world", wire=True)
     name: str = spec("unique name; default mesh<i>", default="")
     rpy_rad: tuple[float, float, float] = spec(
         "rad, [roll, pitch, yaw] ZYX in NED", default=(0.0, 0.0, 0.0)

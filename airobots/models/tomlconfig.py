@@ -19,9 +19,16 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+from airobots.codecs.packets import INT32_MAX
 from airobots.errors import ConfigError
 
 T = TypeVar("T")
+
+# POSE, WAYPOINTS and the others carry positions as int32 at 1e-6 m: a position past
+# this cannot cross the wire, so a file that puts something there cannot fly
+WIRE_POSITION_MAX_M = INT32_MAX * 1e-6
+# a TOML value nested deeper than this is no configuration (and would overflow the stack)
+MAX_DEPTH = 32
 
 
 class Invalid(ConfigError):
@@ -44,14 +51,16 @@ def spec(
     le: float | None = None,
     n: int | None = None,
     choices: tuple[Any, ...] | None = None,
+    wire: bool = False,
     default: Any = dataclasses.MISSING,
 ) -> Any:
     """A dataclass field with its unit/doc and constraints.
 
     `gt`/`ge`/`le` bound numbers (every element of a vector); `n` fixes a
-    vector's length; `choices` lists the allowed values.
+    vector's length; `choices` lists the allowed values; `wire` (a position in m)
+    keeps it within the wire's int32 range at 1e-6 m (`WIRE_POSITION_MAX_M`).
     """
-    meta = {"doc": doc, "gt": gt, "ge": ge, "le": le, "n": n, "choices": choices}
+    meta = {"doc": doc, "gt": gt, "ge": ge, "le": le, "n": n, "choices": choices, "wire": wire}
     if default is dataclasses.MISSING:
         return dataclasses.field(metadata=meta)
     if isinstance(default, list | dict):
@@ -66,7 +75,7 @@ def read_toml(path: Path, missing: str = "no such file") -> dict[str, Any]:
     """
     try:
         with path.open("rb") as fh:
-            return tomllib.load(fh)
+            data = tomllib.load(fh)
     except FileNotFoundError as err:
         raise ConfigError(f"{missing}: {path}") from err
     except OSError as err:
@@ -78,6 +87,23 @@ def read_toml(path: Path, missing: str = "no such file") -> dict[str, Any]:
         ) from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path} is not valid TOML: {err}") from err
+    except RecursionError as err:  # tomllib parses nested arrays and tables recursively
+        raise ConfigError(f"{path} is not a configuration: values nested too deep") from err
+    check_depth(data, str(path))
+    return data
+
+
+def check_depth(data: Any, source: str, limit: int = MAX_DEPTH) -> None:
+    """ConfigError when arrays or tables nest deeper than `limit` (no recursion used)."""
+    stack: list[tuple[Any, int]] = [(data, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > limit:
+            raise ConfigError(f"{source} is not a configuration: values nested over {limit} deep")
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1) for v in node)
 
 
 def deep_merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
@@ -156,6 +182,11 @@ def _check_number(x: float, meta: Mapping[str, Any], key: str, source: str) -> N
         raise ConfigError(f"'{key}' in {source} must be >= {meta['ge']}, got {x!r}")
     if meta.get("le") is not None and not x <= meta["le"]:
         raise ConfigError(f"'{key}' in {source} must be <= {meta['le']}, got {x!r}")
+    if meta.get("wire") and abs(x) > WIRE_POSITION_MAX_M:
+        raise ConfigError(
+            f"'{key}' in {source} must be within +-{WIRE_POSITION_MAX_M:.6f} m "
+            f"(int32 at 1e-6 m on the wire), got {x!r}"
+        )
 
 
 def _scalar(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str) -> Any:

@@ -20,7 +20,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from airobots.errors import ConfigError
-from airobots.models.tomlconfig import Invalid, build, layer, read_toml, spec, to_toml
+from airobots.models.tomlconfig import (
+    Invalid,
+    build,
+    deep_merge,
+    layer,
+    read_toml,
+    spec,
+    to_toml,
+)
 
 Vec3 = tuple[float, float, float]
 
@@ -62,10 +70,13 @@ class StartParams:
     """Initial state; `landed = true` puts the feet on the floor (z = 0 NED)."""
 
     position_ned_m: tuple[float, float, float] = spec(
-        "m, CoM position NED; z ignored when landed = true", n=3
+        "m, CoM position NED; z ignored when landed = true", n=3, wire=True
     )
     yaw_rad: float = spec("rad, initial heading (ZYX yaw, NED)")
-    landed: bool = spec("true: z is computed so the feet rest on the floor at z = 0")
+    landed: bool = spec(
+        "true: z is computed so the feet rest on the floor at z = 0; a user file that "
+        "gives position_ned_m with z != 0 and no landed key starts there (landed = false)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,7 +227,7 @@ class OperatorViewParams:
         "m, chase camera position relative to the CoM, FRD", n=3
     )
     ambient_position_ned_m: tuple[float, float, float] = spec(
-        "m, fixed ambient camera position, NED world", n=3
+        "m, fixed ambient camera position, NED world", n=3, wire=True
     )
 
     def __post_init__(self) -> None:
@@ -251,6 +262,17 @@ class VehicleParams:
         return self.body.mass_kg * 9.81
 
     @property
+    def lateral_force_max_n(self) -> float:
+        """Largest horizontal force (N) the vanes give in their weakest direction while
+        the fan holds the hover thrust: each vane at most k_L * T_hover * alpha_max."""
+        per_vane = self.aero.vane_lift_slope_per_rad * self.hover_thrust_n
+        per_vane *= self.servo.alpha_max_rad
+        dirs = self.aero.vane_lift_dirs_frd[:, :2]
+        angles = np.radians(np.arange(0.0, 180.0, 1.0))
+        probe = np.column_stack([np.cos(angles), np.sin(angles)])
+        return float(per_vane * np.abs(probe @ dirs.T).sum(axis=1).min())
+
+    @property
     def start_position_ned_m(self) -> Vec3:
         """Initial CoM position NED in m, with z resolved when `start.landed`."""
         x, y, z = self.start.position_ned_m
@@ -276,13 +298,37 @@ def load_vehicle(
     `overrides` maps dotted keys (`{"body.mass_kg": 2.0}`) or nested tables to
     values, as a user file would. Raises ConfigError naming the bad key.
     """
-    data, source = layer(_default_data(), "the default vehicle file", path, overrides)
+    user, source = layer({}, "the default vehicle file", path, overrides)
+    data = deep_merge(_default_data(), _explicit_start(user))
     params = build(VehicleParams, data, source)
     _check_vehicle(params, source)
     return params
 
 
+def _explicit_start(user: dict[str, Any]) -> dict[str, Any]:
+    """An explicit start altitude is where the vehicle starts: the default file's
+    `landed = true` applies only when the user's file gives no altitude (z = 0 or
+    no position_ned_m) or says `landed` itself."""
+    start = user.get("start")
+    if not isinstance(start, Mapping) or "landed" in start:
+        return user
+    pos = start.get("position_ned_m")
+    if not isinstance(pos, list) or len(pos) != 3:
+        return user  # missing or malformed: build() reports the latter
+    z = pos[2]
+    if isinstance(z, bool) or not isinstance(z, int | float) or z == 0:
+        return user
+    return {**user, "start": {**start, "landed": False}}
+
+
 def _check_vehicle(params: VehicleParams, source: str) -> None:
+    z = params.start.position_ned_m[2]
+    feet_z = -params.body.landed_com_height_m
+    if not params.start.landed and z > feet_z + 1e-9:
+        raise ConfigError(
+            f"'start.position_ned_m' in {source} puts the feet below the floor: z must be "
+            f"<= {feet_z:.3f} m NED (the landed CoM height), got {z}; or set landed = true"
+        )
     if params.aero.thrust_max_n <= params.hover_thrust_n:
         raise ConfigError(
             f"'aero.thrust_max_n' in {source} must exceed the hover thrust "

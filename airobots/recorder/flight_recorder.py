@@ -10,6 +10,7 @@ second.
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import os
 import platform
@@ -57,6 +58,9 @@ VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
 # foxglove.RawImage width, height and step are fixed32 fields (2, 3, 5)
 _RAW_IMAGE_SIZE = struct.Struct("<BIBI")
 _RAW_IMAGE_STEP = struct.Struct("<BI")
+
+# a piece of a --split-size recording is written in about this many chunks and batches
+SPLIT_STEPS = 50
 
 # foxglove.Log levels
 DEBUG, INFO, WARNING, ERROR = 1, 2, 3, 4
@@ -204,6 +208,7 @@ class FlightRecorder:
         self._outputs = OutputPolicy.of(
             [*(a for a in attachments if not isinstance(a, tuple)), *inputs], force
         )
+        self._file_index = 0
         self._check_outputs()
         self._out: PendingOutput | None = None
         self._clock = clock or MonotonicClock()
@@ -221,8 +226,19 @@ class FlightRecorder:
             except OSError as err:
                 raise LogError(f"cannot attach {p}: {err.strerror or err}") from err
             self._attachments.append((p.name, _media_type(p), data, int(p.stat().st_mtime_ns)))
+        chunk = self.config.chunk
+        split = self.config.split_bytes
+        if split is not None:
+            # small chunks and batches, so a piece closes within 2 % of the size asked
+            chunk = dataclasses.replace(
+                chunk, max_bytes=min(chunk.max_bytes, max(4096, split // SPLIT_STEPS))
+            )
+        self._chunk_policy = chunk
+        self._pending_bytes = 0  # datagram bytes waiting for their batch
+        self._batch_bytes = split // SPLIT_STEPS if split is not None else 1 << 62
+        self._batch_guess = 0  # what the last batch added to the file, B
         self._sink_factory = sink_factory or (
-            lambda p: McapSink(p, compression=self.config.compression, policy=self.config.chunk)
+            lambda p: McapSink(p, compression=self.config.compression, policy=self._chunk_policy)
         )
         self.stats = RecordStats()
         self._pending: list[_Pending] = []
@@ -292,7 +308,14 @@ class FlightRecorder:
         cfg = self.config
         if self._file_start_ns is None:
             self._file_start_ns = time_ns
-        too_big = cfg.split_bytes is not None and self._sink.bytes_written >= cfg.split_bytes
+        too_big = False
+        if cfg.split_bytes is not None:
+            sink = self._sink
+            size = sink.bytes_written + sink.pending_bytes + self._batch_guess
+            # the summary (schemas repeated, chunk indexes) counts too: near the end only
+            too_big = size >= cfg.split_bytes or (
+                size >= cfg.split_bytes * 0.7 and size + sink.summary_size() >= cfg.split_bytes
+            )
         too_old = (
             cfg.split_duration_ns is not None
             and time_ns - self._file_start_ns >= cfg.split_duration_ns
@@ -359,11 +382,13 @@ class FlightRecorder:
         with self._lock:
             pending = self._pending
             pending.append((direction, bytes(data), src, dst, t))
+            self._pending_bytes += len(data)
             if len(pending) == 1:
                 self._pending_since = self._clock.now_ns()
             if (
                 len(pending) >= self.config.batch_max
                 or t - pending[0][4] >= self.config.batch_age_ns
+                or self._pending_bytes >= self._batch_bytes
             ):
                 self._guarded(self._process)
 
@@ -436,6 +461,7 @@ class FlightRecorder:
         if not batch:
             return
         self._pending = []
+        self._pending_bytes = 0
         self._pending_since = None
         n = len(batch)
         types: list[PacketType | None] = [claimed_type(item[1]) for item in batch]
@@ -748,7 +774,10 @@ class FlightRecorder:
                 if cid:
                     add((cid, t, payload))
             size += len(data)
-        self._sink.add_messages(out)
+        sink = self._sink
+        before = sink.bytes_written + sink.pending_bytes
+        sink.add_messages(out)
+        self._batch_guess = max(0, sink.bytes_written + sink.pending_bytes - before)
         last = max(item[4] for item in batch)
         if stats.last_ns is None or last > stats.last_ns:
             stats.last_ns = last

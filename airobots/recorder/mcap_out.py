@@ -140,6 +140,16 @@ class McapSink:
         """Bytes handed to the file so far (the chunk in progress excluded)."""
         return self._offset
 
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes of the chunk in progress, before compression."""
+        return len(self._chunk)
+
+    def summary_size(self) -> int:
+        """Bytes that closing now would add after the data (summary, footer; schemas
+        are repeated there, so it is tens of kB)."""
+        return len(self._summary_bytes())
+
     def _write(self, data: bytes | bytearray | memoryview) -> None:
         if self.failed is not None:
             raise self.failed

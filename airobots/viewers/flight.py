@@ -127,7 +127,7 @@ class Flight:
                 continue
             try:
                 table = tomllib.loads(data.decode("utf-8"))
-            except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+            except (UnicodeDecodeError, RecursionError, tomllib.TOMLDecodeError):
                 continue
             if accept(table):
                 return table

@@ -142,12 +142,12 @@ def _approach_gap_m(flight: Flight) -> float:
         if name.endswith(".toml") and b"approach_gap_m" in blob:
             try:
                 return float(tomllib.loads(blob.decode("utf-8"))["manipulator"]["approach_gap_m"])
-            except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
+            except (KeyError, TypeError, ValueError, RecursionError, tomllib.TOMLDecodeError):
                 break
     try:
         text = (files("airobots") / "data" / "gains" / "default.toml").read_text("utf-8")
         return float(tomllib.loads(text)["manipulator"]["approach_gap_m"])
-    except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
+    except (OSError, KeyError, TypeError, ValueError, RecursionError, tomllib.TOMLDecodeError):
         return DEFAULT_APPROACH_GAP_M
 
 
@@ -156,6 +156,8 @@ def _mission_plan(text: str, source: str, flight: Flight) -> Plan:
         mission = mission_from_dict(tomllib.loads(text), source)
     except tomllib.TOMLDecodeError as err:
         raise ViewerError(f"{source} is not valid TOML: {err}") from err
+    except RecursionError as err:  # tomllib recurses into nested arrays
+        raise ViewerError(f"{source} is not a mission: values nested too deep") from err
     except ConfigError as err:
         raise ViewerError(str(err)) from err
     m = flight.vehicle().manipulator

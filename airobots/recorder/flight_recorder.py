@@ -59,6 +59,10 @@ VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
 _RAW_IMAGE_SIZE = struct.Struct("<BIBI")
 _RAW_IMAGE_STEP = struct.Struct("<BI")
 
+# MCAP log times are uint64 ns since the epoch: up to the year 2554
+MAX_LOG_TIME_NS = (1 << 64) - 1
+_TIME_RANGE = "0 .. 2^64-1 ns since 1970, up to the year 2554"
+
 # a piece of a --split-size recording is written in about this many chunks and batches
 SPLIT_STEPS = 50
 
@@ -379,6 +383,8 @@ class FlightRecorder:
             self.stats.skipped += 1
             return
         t = wall_time_ns() if time_ns is None else time_ns
+        if not 0 <= t <= MAX_LOG_TIME_NS:
+            raise LogError(f"a datagram's time {t} ns is outside what MCAP holds ({_TIME_RANGE})")
         with self._lock:
             pending = self._pending
             pending.append((direction, bytes(data), src, dst, t))
@@ -399,6 +405,10 @@ class FlightRecorder:
         """An event (mode change, watchdog, ...) as foxglove.Log on /events; level 1..5."""
         if self.error is not None or self.closed:
             return
+        if not 0 <= time_ns <= MAX_LOG_TIME_NS:
+            raise LogError(
+                f"event {name!r} at {time_ns} ns is outside what MCAP holds ({_TIME_RANGE})"
+            )
         with self._lock:
             self._guarded(self._process)
             self._guarded(lambda: self._event(time_ns, level, name, message))

@@ -17,7 +17,12 @@ from typing import Any
 from airobots.codecs import Pose
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.errors import LogError, PacketError
-from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig, default_metadata
+from airobots.recorder.flight_recorder import (
+    MAX_LOG_TIME_NS,
+    FlightRecorder,
+    RecorderConfig,
+    default_metadata,
+)
 
 
 @dataclass
@@ -56,6 +61,11 @@ class ImportReport:
         }
 
 
+def log_time_ok(time_ns: int) -> bool:
+    """True when an MCAP log can hold `time_ns` (uint64 ns since the epoch)."""
+    return 0 <= time_ns <= MAX_LOG_TIME_NS
+
+
 def record_pose(
     recorder: FlightRecorder,
     report: ImportReport,
@@ -64,7 +74,11 @@ def record_pose(
     euler_zyx_rad: tuple[float, float, float],
 ) -> None:
     """One POSE (NED position in m; roll, pitch, yaw in rad) received at `time_ns` into
-    `recorder`; one the packet cannot hold is skipped as out_of_range."""
+    `recorder`; one the packet cannot hold is skipped as out_of_range, one at a time
+    a log cannot hold as time_out_of_range."""
+    if not log_time_ok(time_ns):
+        report.skip("time_out_of_range")
+        return
     try:
         data = Pose(*pos_ned_m, *euler_zyx_rad, ticks_from_ns(time_ns, 32)).pack()
     except PacketError:

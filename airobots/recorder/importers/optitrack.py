@@ -28,9 +28,11 @@ import numpy.typing as npt
 from airobots.errors import LogError
 from airobots.models.frames import matrix_to_euler_zyx, quat_xyzw_to_matrix
 from airobots.recorder.flight_recorder import INFO, FlightRecorder
-from airobots.recorder.importers import ImportReport, record_pose
+from airobots.recorder.importers import ImportReport, log_time_ok, record_pose
 
 FloatArray = npt.NDArray[np.float64]
+# a frame time past this (s) is no take: 2^64 ns, the whole range of a log
+MAX_TAKE_S = 1.8e10
 UNITS_M = {"meters": 1.0, "centimeters": 0.01, "millimeters": 0.001}
 # Motive axes -> NED, per up axis
 AXES_TO_NED = {
@@ -185,6 +187,11 @@ def import_optitrack(
     c = AXES_TO_NED[up_axis]
     report = ImportReport(source=str(path), format="optitrack")
     start_ns = capture_start_ns(take.info)
+    if not log_time_ok(start_ns):
+        raise LogError(
+            f"{path.name}: 'Capture Start Time' {take.info.get('Capture Start Time')!r} "
+            "is past what a log can hold (uint64 ns since 1970, up to the year 2554)"
+        )
     recorder.log_event(
         start_ns, INFO, "optitrack", f"Motive take {path.name}, rigid body {take.name!r}"
     )
@@ -197,6 +204,9 @@ def import_optitrack(
         pos_ned = c @ (p * take.unit_m)
         rot_ned = c @ rotation_matrix(r, take.rotation_type) @ c.T
         roll, pitch, yaw = matrix_to_euler_zyx(rot_ned)
+        if abs(t_s) > MAX_TAKE_S:
+            report.skip("time_out_of_range")
+            continue
         t = start_ns + round(t_s * 1e9)
         x, y, z = (float(v) for v in pos_ned)
         record_pose(recorder, report, t, (x, y, z), (roll, pitch, yaw))

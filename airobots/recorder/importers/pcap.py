@@ -22,7 +22,7 @@ import dpkt
 
 from airobots.errors import LogError
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.importers import ImportReport
+from airobots.recorder.importers import ImportReport, log_time_ok
 
 DLT_NULL = 0
 DLT_EN10MB = 1
@@ -295,6 +295,9 @@ def import_pcap(path: Path, recorder: FlightRecorder) -> ImportReport:
     for t, src, sport, dst, dport, payload in udp_datagrams(path, report):
         if ports and dport not in ports and sport not in ports:
             report.skip("other_port")
+            continue
+        if not log_time_ok(t):
+            report.skip("time_out_of_range")
             continue
         recorder.record(None, payload, (src, sport), (dst, dport), t)
         report.recorded(t)

@@ -178,6 +178,9 @@ class McapSink:
             raise LogError(f"cannot write {self.path or 'log'}: {err.strerror or err}") from err
         saved = self._rollback_and_seal()
         where = self.path or "the log"
+        if self._good_offset == 0:  # the header did not fit: there is nothing to recover
+            self.failed = LogError(f"disk full: cannot start {where}; nothing was recorded")
+            raise self.failed from err
         self.failed = LogError(
             f"disk full: recording stopped; {where} keeps {self._good_offset} bytes "
             f"({'indexed' if saved else 'run `airobots recover` to index it'})"

@@ -197,8 +197,9 @@ def test_an_import_with_no_usable_datagram_is_an_error_and_leaves_no_file(
 
 
 def test_a_killed_recording_leaves_its_side_file_and_recover_finds_it(tmp_path: Path) -> None:
-    from airobots.recorder.flight_recorder import FlightRecorder
     from rec_helpers import flight
+
+    from airobots.recorder.flight_recorder import FlightRecorder
 
     out = tmp_path / "flight.mcap"
     rec = FlightRecorder(out)
@@ -250,3 +251,49 @@ def test_policy_by_identity(tmp_path: Path) -> None:
         assert a.read_bytes() == b"x"  # untouched while the new one is written
         tmp.write_bytes(b"new")
     assert a.read_bytes() == b"new"
+
+
+def test_disk_full_at_start_says_nothing_was_recorded_and_leaves_no_file(tmp_path: Path) -> None:
+    import errno
+    import io
+
+    from airobots.errors import LogError
+    from airobots.recorder.flight_recorder import FlightRecorder
+    from airobots.recorder.mcap_out import McapSink
+
+    class FullDisk(io.FileIO):
+        def write(self, data):  # type: ignore[no-untyped-def]
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    out = tmp_path / "f.mcap"
+    with pytest.raises(LogError, match="nothing was recorded") as err:
+        FlightRecorder(out, sink_factory=lambda p: McapSink(stream=FullDisk(p, "w+b")))
+    assert "recover" not in str(err.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_optitrack_times_past_a_log_are_one_error_line(tmp_path: Path) -> None:
+    take = tmp_path / "late.csv"
+    write_take(take, [(1e18, (0.0, 0.0, 0.0, 1.0), (0.0, 1000.0, 0.0))])
+    before = sha(take)
+    out = tmp_path / "late.mcap"
+    one_error_line(run(["import", take, "-o", out]), "no usable datagram", "time_out_of_range")
+    assert not out.exists() and sha(take) == before
+    # some frames in range, one not: imported, the bad one counted
+    write_take(
+        take,
+        [(0.0, (0.0, 0.0, 0.0, 1.0), (0.0, 1000.0, 0.0))] * 3 + [(1e18, (0, 0, 0, 1), (0, 0, 0))],
+    )
+    result = run(["import", take, "-o", out])
+    assert result.exit_code == 0 and "time_out_of_range=1" in result.output, result.output
+
+
+def test_optitrack_start_date_in_year_9999_is_one_error_line(tmp_path: Path) -> None:
+    take = tmp_path / "y9999.csv"
+    write_take(take, [(0.0, (0.0, 0.0, 0.0, 1.0), (0.0, 1000.0, 0.0))])
+    take.write_text(take.read_text().replace("2024-03-05", "9999-03-05"))
+    before = sha(take)
+    one_error_line(
+        run(["import", take, "-o", tmp_path / "y.mcap"]), "y9999.csv", "Capture Start Time", "9999"
+    )
+    assert sha(take) == before and not (tmp_path / "y.mcap").exists()

@@ -303,6 +303,7 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     BROKEN may name a recording killed mid-flight: its side file
     (BROKEN's stem + .partial + extension) is used.
     """
+    from airobots.errors import LogError
     from airobots.outputs import find_side_file, prepare_output
     from airobots.recorder.recover import recover as do_recover
 
@@ -313,6 +314,11 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     input_file(broken)
     with prepare_output(output, [broken], force) as tmp:
         report = do_recover(broken, tmp)
+        if report.messages == 0 and not report.complete:
+            raise LogError(
+                f"{broken}: no complete message before the damage ({report.stopped_by} "
+                f"at byte {report.good_bytes} of {report.source_bytes}); no file written"
+            )
     if as_json:
         click.echo(json.dumps(report.as_dict()))
         return

@@ -187,8 +187,12 @@ def test_tcp_and_arp_are_skipped(tmp_path):
     tcp_packet = ipv4("10.0.0.1", "10.0.0.2", b"\0" * 20)
     tcp_packet = tcp_packet[:9] + b"\x06" + tcp_packet[10:]
     frames = [(1, ethernet(0x0800, tcp_packet)), (2, ethernet(0x0806, b"\0" * 28))]
-    report, got = _import(tmp_path, "c.pcap", pcap(1, frames))
-    assert got == [] and report.skipped == {"not_udp": 1, "not_ip": 1}
+    # nothing usable: one error saying what was skipped, and no empty log left behind
+    with pytest.raises(
+        LogError, match=r"no usable datagram in 2 frames \(skipped not_ip=1, not_udp=1\)"
+    ):
+        _import(tmp_path, "c.pcap", pcap(1, frames))
+    assert not (tmp_path / "out.mcap").exists()
 
 
 def test_unknown_extension_and_garbage(tmp_path):

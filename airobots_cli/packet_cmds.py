@@ -186,13 +186,17 @@ def send(
 @handle_errors
 def listen(ports: tuple[int, ...], host: str, as_json: bool, duration_s: float | None) -> None:
     """Print every datagram arriving on PORTs, decoded or rejected; counts on exit."""
+    from airobots.recorder.capture import KernelDrops
+
     selector = selectors.DefaultSelector()
     socks = []
+    drops = KernelDrops()  # like `record`: what the kernel dropped is counted, not lost silently
     for port in ports:
         try:
             sock = bind_udp(port, host)
         except OSError as err:
             fail(f"cannot listen on {host}:{port}: {err.strerror}", 1)
+        KernelDrops.enable(sock)
         socks.append(sock)
         selector.register(sock, selectors.EVENT_READ, port)
     stats = TrafficStats()
@@ -217,7 +221,7 @@ def listen(ports: tuple[int, ...], host: str, as_json: bool, duration_s: float |
                 ready: Any = key.fileobj
                 while True:
                     try:
-                        data, src = ready.recvfrom(65535)
+                        data, src = drops.recv(ready)
                     except BlockingIOError:
                         break
                     t_ns = time.monotonic_ns() - start_ns
@@ -225,11 +229,13 @@ def listen(ports: tuple[int, ...], host: str, as_json: bool, duration_s: float |
                     _print_datagram(as_json, key.data, src, t_ns, data, packet, rejection)
     finally:
         for sock in socks:
+            drops.settle(sock)
             sock.close()
     if as_json:
-        click.echo(json.dumps({"summary": stats.summary()}))
+        click.echo(json.dumps({"summary": {**stats.summary(), "kernel_drops": drops.total}}))
     else:
         click.echo(stats.table())
+        click.echo(f"dropped by the kernel {drops.total} (receive buffer full)")
 
 
 def _print_datagram(

@@ -32,6 +32,10 @@ MAX_DATAGRAM = 65535
 # Linux: the kernel reports, with each datagram, how many it dropped on that socket
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)
 _ANCILLARY = socket.CMSG_SPACE(4)
+# Linux: SO_MEMINFO gives a socket's counters; SK_MEMINFO_DROPS is the ninth
+SO_MEMINFO = getattr(socket, "SO_MEMINFO", 55)
+_MEMINFO_DROPS = 8
+_MEMINFO_BYTES = 64
 _U32 = struct.Struct("=I")
 
 
@@ -65,13 +69,56 @@ def _direction(data: bytes, unknown: str) -> str:
     return layout.NOMINAL_DIRECTION[ptype] if ptype is not None else unknown
 
 
+class KernelDrops:
+    """Datagrams the kernel dropped on some sockets (a full receive buffer), from the
+    SO_RXQ_OVFL counter it sends with each datagram (Linux; elsewhere always 0).
+    `record` and `listen` both receive through `recv`."""
+
+    def __init__(self) -> None:
+        self.total = 0
+        self._seen: dict[int, int] = {}
+
+    @staticmethod
+    def enable(sock: socket.socket) -> None:
+        """Ask the kernel to report drops on `sock`."""
+        if sys.platform.startswith("linux"):
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+
+    def recv(self, sock: socket.socket) -> tuple[bytes, Address]:
+        """One datagram and its sender; counts what the kernel dropped before it."""
+        data, ancdata, _, src = sock.recvmsg(MAX_DATAGRAM, _ANCILLARY)
+        for level, kind, value in ancdata:
+            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(value) >= 4:
+                total = _U32.unpack_from(value)[0]  # cumulative for the socket
+                previous = self._seen.get(sock.fileno(), 0)
+                if total > previous:
+                    self.total += total - previous
+                    self._seen[sock.fileno()] = total
+        return data, (src[0], src[1]) if src else ("", 0)
+
+    def settle(self, sock: socket.socket) -> None:
+        """Count drops no datagram has reported yet (those after the last one received):
+        the socket's own counter, SO_MEMINFO's drops (Linux)."""
+        if not sys.platform.startswith("linux"):
+            return
+        try:
+            raw = sock.getsockopt(socket.SOL_SOCKET, SO_MEMINFO, _MEMINFO_BYTES)
+        except OSError:
+            return
+        if len(raw) >= 4 * (_MEMINFO_DROPS + 1):
+            total = _U32.unpack_from(raw, 4 * _MEMINFO_DROPS)[0]
+            previous = self._seen.get(sock.fileno(), 0)
+            if total > previous:
+                self.total += total - previous
+                self._seen[sock.fileno()] = total
+
+
 def _udp_socket(bind: Address | None, family: socket.AddressFamily) -> socket.socket:
     sock = socket.socket(family, socket.SOCK_DGRAM)
     with contextlib.suppress(OSError):  # the kernel's cap applies; not fatal
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+    KernelDrops.enable(sock)
     if bind is not None:
         try:
             sock.bind(bind)
@@ -115,7 +162,7 @@ class UdpCapture:
         self._clock_ns = clock_ns
         self._on_datagram = on_datagram
         self._stop = threading.Event()
-        self._drops: dict[int, int] = {}
+        self._drops = KernelDrops()
         self._sel = selectors.DefaultSelector()
         self._sockets: list[socket.socket] = []
         self.bound: list[Address] = []
@@ -162,15 +209,9 @@ class UdpCapture:
 
     def _receive(self, sock: socket.socket) -> tuple[bytes, Address]:
         """One datagram and its sender; keeps the kernel's drop counter of the socket."""
-        data, ancdata, _, src = sock.recvmsg(MAX_DATAGRAM, _ANCILLARY)
-        for level, kind, value in ancdata:
-            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(value) >= 4:
-                total = _U32.unpack_from(value)[0]  # cumulative for the socket
-                previous = self._drops.get(sock.fileno(), 0)
-                if total > previous:
-                    self.stats.kernel_drops += total - previous
-                    self._drops[sock.fileno()] = total
-        return data, (src[0], src[1]) if src else ("", 0)
+        got = self._drops.recv(sock)
+        self.stats.kernel_drops = self._drops.total
+        return got
 
     def _note(self, direction: str, data: bytes, src: Address, dst: Address) -> None:
         self.stats.received += 1
@@ -221,7 +262,10 @@ class UdpCapture:
             )
 
     def close(self) -> None:
-        """Close every socket."""
+        """Close every socket (their last kernel drops counted first)."""
+        for sock in self._sockets:
+            self._drops.settle(sock)
+        self.stats.kernel_drops = self._drops.total
         for sock in self._sockets:
             with contextlib.suppress(KeyError, ValueError):
                 self._sel.unregister(sock)

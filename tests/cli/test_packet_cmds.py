@@ -108,3 +108,35 @@ def test_send_and_listen_over_loopback() -> None:
     assert summary["types"]["WRENCH"]["count"] == 20
     assert 50 < summary["types"]["WRENCH"]["rate_hz"] < 200
     assert summary["rejected"] == {"bad_crc": 1, "short": 1}
+
+
+@pytest.mark.slow
+def test_listen_counts_what_the_kernel_dropped() -> None:
+    """A listener that cannot keep up (stopped here) says how many datagrams the kernel
+    dropped, as `record` does: received + dropped = sent."""
+    import os
+    import signal
+
+    port = free_udp_port()
+    listener = subprocess.Popen(
+        [*AIROBOTS, "listen", str(port), "--json", "--duration", "8"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    sent = 0
+    try:
+        assert "listening" in listener.stderr.readline()  # bound
+        os.kill(listener.pid, signal.SIGSTOP)
+        data = Wrench(0, 0, -17.6, 0, 0, 0, 0, 0).pack()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+            for _ in range(40_000):  # far more than a receive buffer holds
+                raw.sendto(data, ("127.0.0.1", port))
+                sent += 1
+        os.kill(listener.pid, signal.SIGCONT)
+        stdout, _stderr = listener.communicate(timeout=60)
+    finally:
+        listener.kill()
+    summary = json.loads(stdout.splitlines()[-1])["summary"]
+    assert summary["kernel_drops"] > 0
+    assert summary["datagrams"] + summary["kernel_drops"] == sent

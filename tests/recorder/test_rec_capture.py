@@ -154,3 +154,34 @@ def test_listen_on_ipv6_loopback(tmp_path):
     with open_log(tmp_path / "f.mcap") as log:
         got = list(log.datagrams())
     assert [d.data for d in got] == sent and got[0].src[0] == "::1" and got[0].dst == ("::1", port)
+
+
+def test_kernel_drops_counts_what_a_full_buffer_lost() -> None:
+    """Datagrams dropped after the last one read are counted too (SO_MEMINFO)."""
+    import socket
+    import sys
+
+    import pytest
+
+    from airobots.net import bind_udp
+    from airobots.recorder.capture import KernelDrops
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the kernel reports drops on Linux")
+    sock = bind_udp(0, rcvbuf_bytes=64 << 10)
+    KernelDrops.enable(sock)
+    port = sock.getsockname()[1]
+    sent = 5000
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        for _ in range(sent):
+            tx.sendto(b"x" * 44, ("127.0.0.1", port))
+    drops, got = KernelDrops(), 0
+    while True:
+        try:
+            drops.recv(sock)
+        except BlockingIOError:
+            break
+        got += 1
+    drops.settle(sock)
+    sock.close()
+    assert drops.total > 0 and got + drops.total == sent

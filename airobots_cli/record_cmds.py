@@ -129,7 +129,7 @@ def _print_summary(
     files = ", ".join(stats["files"])
     click.echo(
         f"recorded {stats['datagrams']} datagrams ({stats['bytes']} B, "
-        f"{stats['duration_s']:.3f} s) into {files}"
+        f"{stats['duration_s']:.3f} s of log time) into {files}"
     )
     click.echo(
         f"rejected: {rejected}; frames: {stats['frames']} complete, "
@@ -327,7 +327,7 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
         return
     span = ""
     if report.first_ns is not None and report.last_ns is not None:
-        span = f", {(report.last_ns - report.first_ns) / 1e9:.3f} s"
+        span = f", {(report.last_ns - report.first_ns) / 1e9:.3f} s of log time"
     click.echo(
         f"recovered {report.messages} messages in {report.chunks} chunks{span} into {output}"
     )
@@ -335,7 +335,8 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     if report.lost_chunk_start_ns is not None and report.last_ns is not None:
         cut = report.lost_chunk_end_ns or report.lost_chunk_start_ns
         lost += (
-            f"; a cut chunk held {max(0, cut - report.lost_chunk_start_ns) / 1e9:.3f} s of messages"
+            f"; a cut chunk held {max(0, cut - report.lost_chunk_start_ns) / 1e9:.3f} s "
+            "(log time) of messages"
         )
     click.echo(lost)
 
@@ -362,7 +363,7 @@ def _print_info(result: Any, as_json: bool) -> None:
         click.echo(json.dumps(result.as_dict()))
         return
     click.echo(
-        f"{result.path}: {result.duration_s:.3f} s, {result.messages} messages, "
+        f"{result.path}: {result.duration_s:.3f} s of log time, {result.messages} messages, "
         f"{result.datagrams} datagrams"
     )
     click.echo(
@@ -374,7 +375,7 @@ def _print_info(result: Any, as_json: bool) -> None:
             f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {len(c.gaps)}"
         )
         for start, length in c.gaps[:5]:
-            click.echo(f"    gap at {start:.3f} s for {length:.3f} s")
+            click.echo(f"    gap at {start:.3f} s for {length:.3f} s (log time)")
     click.echo(f"rejections: {_counts(result.rejections, 'none')}")
     click.echo(f"frames: {result.frames_complete} complete, {result.frames_incomplete} incomplete")
     for name, meta in result.metadata.items():

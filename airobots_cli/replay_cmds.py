@@ -112,7 +112,7 @@ def command(
     rows = sum(stats.rows.values())
     click.echo(
         f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.duration_s:.2f} s "
-        f"of flight ({plan_text}) in {time.perf_counter() - t0:.2f} s"
+        f"of log time ({plan_text}) in {time.perf_counter() - t0:.2f} s wall"
     )
 
 

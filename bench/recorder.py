@@ -206,12 +206,28 @@ def drops_at_full_rate(seconds: float, width: int, height: int) -> tuple[int, in
     return sent, recorded, frames
 
 
+def _print_relay(n: int) -> None:
+    print(f"load average while measuring: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    direct, via = relay_latency(n)
+    print(f"round trip direct (median): {direct:>10.1f} us")
+    print(f"round trip via relay:       {via:>10.1f} us")
+    print(
+        f"relay adds (median):        {(via - direct) / 2:>10.1f} us a pass, "
+        f"{via - direct:.1f} us a round trip (goal < 100 a pass)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--quick", action="store_true", help="shorter runs")
+    parser.add_argument("--relay-only", action="store_true", help="only the relay latency")
     args = parser.parse_args()
+    if args.relay_only:
+        _print_relay(500 if args.quick else 2000)
+        sys.stdout.flush()
+        os._exit(0)
     steps, repeats = (5_000, 3) if args.quick else (20_000, 5)
     raw, raw_cpu = throughput(False, steps, repeats)
     dec, dec_cpu = throughput(True, steps, repeats)
@@ -223,14 +239,7 @@ def main() -> None:
         f"throughput raw + decoded:   {dec:>10,.0f} packets/s  ({dec_cpu:,.0f} a CPU second; "
         f"goal >= 100,000)"
     )
-    print(f"load average while measuring: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    direct, via = relay_latency(500 if args.quick else 2000)
-    print(f"round trip direct (median): {direct:>10.1f} us")
-    print(f"round trip via relay:       {via:>10.1f} us")
-    print(
-        f"relay adds (median):        {(via - direct) / 2:>10.1f} us a pass, "
-        f"{via - direct:.1f} us a round trip (goal < 100 a pass)"
-    )
+    _print_relay(500 if args.quick else 2000)
     w, h = 320, 240
     sent, recorded, frames = drops_at_full_rate(3.0 if args.quick else 10.0, w, h)
     print(

@@ -55,6 +55,7 @@ class LogInfo:
         return {
             "path": self.path,
             "duration_s": self.duration_s,
+            "duration_clock": "log",  # MCAP log time: when each datagram was received
             "start_ns": self.start_ns,
             "end_ns": self.end_ns,
             "messages": self.messages,

@@ -85,6 +85,7 @@ class Comparison:
         """JSON-ready report (nan and inf become None)."""
         out = asdict(self)
         out["error_m"] = self.error_m
+        out["duration_clock"] = "sim"  # durations and times: the POSE timestamps' clock
         return _clean(out)
 
 
@@ -262,8 +263,8 @@ def format_table(c: Comparison) -> str:
         ("log", c.log),
         ("plan", c.plan),
         ("pose samples", str(c.samples)),
-        ("duration (s)", _f(c.duration_s, 2)),
-        ("flight time (s)", _f(c.flight_time_s, 2)),
+        ("duration, sim time (s)", _f(c.duration_s, 2)),
+        ("flight time, sim time (s)", _f(c.flight_time_s, 2)),
         ("path length flown / planned (m)", f"{_f(c.path_length_m)} / {_f(c.planned_length_m)}"),
         (
             "cross-track max / mean / rms (m)",

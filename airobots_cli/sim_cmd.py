@@ -181,7 +181,10 @@ def command(
     from airobots.outputs import OutputPolicy, prepare_output
 
     inputs = [vehicle_file, scene_file]
-    if stats_json is not None:  # refused now, not after the flight
+    # outputs refused now, before PyBullet starts, not after the flight
+    if record_file is not None:
+        OutputPolicy.of([*inputs, stats_json], force).check(record_file)
+    if stats_json is not None:
         OutputPolicy.of([*inputs, record_file], force).check(stats_json)
     vehicle = load_vehicle(vehicle_file)
     if print_vehicle:

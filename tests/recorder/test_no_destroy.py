@@ -297,3 +297,34 @@ def test_optitrack_start_date_in_year_9999_is_one_error_line(tmp_path: Path) -> 
         run(["import", take, "-o", tmp_path / "y.mcap"]), "y9999.csv", "Capture Start Time", "9999"
     )
     assert sha(take) == before and not (tmp_path / "y.mcap").exists()
+
+
+def test_sim_record_onto_an_existing_log_or_its_vehicle_file_is_refused(
+    tmp_path: Path, log: Path
+) -> None:
+    before = sha(log)
+    one_error_line(run(["sim", "--record", log, "--duration", "0"]), "exists", "--force")
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text("[body]\nmass_kg = 1.8\n")
+    args = ["sim", "--vehicle", vehicle, "--record", vehicle, "--force", "--duration", "0"]
+    one_error_line(run(args), "is an input")
+    assert sha(log) == before and vehicle.read_text() == "[body]\nmass_kg = 1.8\n"
+
+
+def test_view_save_keeps_the_frames_of_an_earlier_run(tmp_path: Path) -> None:
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    (frames / "left_000001.png").write_bytes(b"earlier")
+    args = ["view", "--port", free_port(), "--save", frames, "--duration", "0"]
+    one_error_line(run(args), "already holds 1 files", "--force")
+    assert run([*args, "--force"]).exit_code == 0
+    assert (frames / "left_000001.png").read_bytes() == b"earlier"  # no frame came
+
+
+def test_dump_to_a_file(tmp_path: Path, log: Path) -> None:
+    out = tmp_path / "wrench.csv"
+    result = run(["dump", log, "--type", "WRENCH", "--format", "csv", "-o", out])
+    assert result.exit_code == 0, result.output
+    lines = out.read_text().splitlines()
+    assert len(lines) == 601 and "WRENCH" in lines[1]
+    one_error_line(run(["dump", log, "-o", log, "--force"]), "is an input")

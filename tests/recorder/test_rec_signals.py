@@ -14,7 +14,6 @@ import pytest
 
 from airobots.codecs import Wrench
 from airobots.recorder.reader import open_log
-from airobots.recorder.recover import recover
 
 AIROBOTS = [str(Path(sys.executable).parent / "airobots")]
 
@@ -64,8 +63,16 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     proc.wait(10)
     proc.stdout.close()
     proc.stderr.close()
-    report = recover(tmp_path / "f.mcap", tmp_path / "fixed.mcap")
-    assert not report.complete
+    # the recording lives in its side file until it is closed; recover finds it by the name
+    assert not (tmp_path / "f.mcap").exists() and (tmp_path / "f.partial.mcap").is_file()
+    fixed = subprocess.run(
+        [*AIROBOTS, "recover", str(tmp_path / "f.mcap"), "-o", str(tmp_path / "fixed.mcap")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert fixed.returncode == 0, fixed.stderr
+    assert "side file" in fixed.stderr and "lost the last" in fixed.stdout
     with open_log(tmp_path / "fixed.mcap") as log:
         got = [d.data for d in log.datagrams()]
     must_have = [data for t, data in sent if t < kill_time - 1.0]

@@ -297,6 +297,8 @@ class FlightRecorder:
             pending.discard()
             raise
         self._out = pending
+        if isinstance(sink, McapSink) and sink.path is not None:
+            sink.path = name  # its errors name the log, where close() puts what it holds
         self._channels: dict[str, int] = {}
         self._schema_ids: dict[str, int] = {}
         meta = dict(self._metadata, file_index=str(self._file_index))

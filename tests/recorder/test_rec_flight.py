@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
@@ -239,3 +241,16 @@ def test_a_damaged_packet_stays_on_its_types_raw_channel(tmp_path):
         got = list(log.datagrams())
     assert (got[0].packet_type, got[0].reject_reason) == ("WRENCH", "length_mismatch")
     assert (got[1].packet_type, got[1].reject_reason) == ("UNKNOWN", "unknown_type")
+
+
+def test_split_size_pieces_are_within_5_percent_of_the_size_asked(tmp_path):
+    """The summary (schemas repeated) and the chunk in progress count: before, a
+    1 MB split gave 1.26 MB pieces."""
+    target = 150_000
+    stats = _record(
+        tmp_path / "f.mcap", flight(1500, frames_every=10), RecorderConfig(split_bytes=target)
+    )
+    sizes = [os.path.getsize(name) for name in stats.files]
+    assert len(sizes) >= 3
+    for size in sizes[:-1]:  # the last piece holds what was left
+        assert abs(size - target) <= 0.05 * target, sizes

@@ -328,3 +328,25 @@ def test_dump_to_a_file(tmp_path: Path, log: Path) -> None:
     lines = out.read_text().splitlines()
     assert len(lines) == 601 and "WRENCH" in lines[1]
     one_error_line(run(["dump", log, "-o", log, "--force"]), "is an input")
+
+
+def test_recover_a_side_file_into_its_own_name(tmp_path: Path) -> None:
+    """The command the refusal suggests: `recover NAME.partial.mcap -o NAME.mcap`."""
+    from rec_helpers import flight
+
+    from airobots.recorder.flight_recorder import FlightRecorder
+
+    out = tmp_path / "flight.mcap"
+    rec = FlightRecorder(out)
+    for item in flight(100):
+        rec.record(*item)
+    rec.flush()
+    side = side_path(out)
+    before = sha(side)
+    result = run(["recover", side, "-o", out])
+    assert result.exit_code == 0, result.output
+    assert sha(side) == before  # the input stays until the user removes it
+    with open_log(out) as log:
+        assert len(list(log.datagrams())) > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.mcap", "flight.partial.mcap"]
+    rec.discard()

@@ -278,12 +278,14 @@ class FlightRecorder:
 
     def _check_outputs(self) -> None:
         """Refuse now, before any file is touched, what `_open_sink` would refuse later."""
+        self._stale: list[Path] = []  # pieces of an earlier series, replaced with force
         self._outputs.check(self._file_name())
         if self.config.split_bytes is None and self.config.split_duration_ns is None:
             return
         stem, suffix = self.path.stem, self.path.suffix or ".mcap"
         for piece in sorted(self.path.parent.glob(f"{stem}_[0-9][0-9][0-9]{suffix}")):
             self._outputs.check(piece)
+            self._stale.append(piece)
 
     def _open_sink(self) -> McapSink:
         name = self._file_name()
@@ -842,6 +844,10 @@ class FlightRecorder:
                 self._sink.abandon()
             # a failed recording keeps what it wrote, under its name, for `recover`
             self._commit_file()
+            # with force the new series replaces the old: no old piece past its end
+            for piece in self._stale:
+                if str(piece) not in self.stats.files:
+                    piece.unlink(missing_ok=True)
         finally:
             self.closed = True
         self.stats.frames_incomplete = self._assembler.incomplete

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -254,3 +255,16 @@ def test_split_size_pieces_are_within_5_percent_of_the_size_asked(tmp_path):
     assert len(sizes) >= 3
     for size in sizes[:-1]:  # the last piece holds what was left
         assert abs(size - target) <= 0.05 * target, sizes
+
+
+def test_a_split_series_is_replaced_only_with_force_and_then_whole(tmp_path):
+    from airobots.errors import OutputError
+
+    for i in range(5):  # an earlier, longer series
+        (tmp_path / f"f_{i:03d}.mcap").write_bytes(b"old")
+    cfg = RecorderConfig(split_duration_ns=1_000_000_000)
+    with pytest.raises(OutputError, match="exists; give --force"):
+        FlightRecorder(tmp_path / "f.mcap", cfg)
+    assert all((tmp_path / f"f_{i:03d}.mcap").read_bytes() == b"old" for i in range(5))
+    stats = _record(tmp_path / "f.mcap", flight(150), cfg, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [Path(f).name for f in stats.files]

@@ -74,7 +74,7 @@ def _sim_options(log: FlightLog) -> SimOptions | None:
         data = json.loads(att.data)
         known = {f.name for f in dataclasses.fields(SimOptions)}
         return SimOptions(**{k: v for k, v in data.items() if k in known and k != "gui"})
-    except (ValueError, TypeError, SimError) as err:
+    except (ValueError, TypeError, RecursionError, SimError) as err:
         raise LogError(f"{log.path.name}: bad {SIM_OPTIONS_ATTACHMENT} attachment: {err}") from err
 
 

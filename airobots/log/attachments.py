@@ -46,7 +46,7 @@ def toml_table(attachment: Attachment) -> dict[str, Any] | None:
         return None
     try:
         return tomllib.loads(attachment.data.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (UnicodeDecodeError, RecursionError, tomllib.TOMLDecodeError):
         return None
 
 

@@ -140,6 +140,16 @@ class McapSink:
         """Bytes handed to the file so far (the chunk in progress excluded)."""
         return self._offset
 
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes of the chunk in progress, before compression."""
+        return len(self._chunk)
+
+    def summary_size(self) -> int:
+        """Bytes that closing now would add after the data (summary, footer; schemas
+        are repeated there, so it is tens of kB)."""
+        return len(self._summary_bytes())
+
     def _write(self, data: bytes | bytearray | memoryview) -> None:
         if self.failed is not None:
             raise self.failed
@@ -168,6 +178,9 @@ class McapSink:
             raise LogError(f"cannot write {self.path or 'log'}: {err.strerror or err}") from err
         saved = self._rollback_and_seal()
         where = self.path or "the log"
+        if self._good_offset == 0:  # the header did not fit: there is nothing to recover
+            self.failed = LogError(f"disk full: cannot start {where}; nothing was recorded")
+            raise self.failed from err
         self.failed = LogError(
             f"disk full: recording stopped; {where} keeps {self._good_offset} bytes "
             f"({'indexed' if saved else 'run `airobots recover` to index it'})"

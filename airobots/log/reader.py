@@ -119,7 +119,8 @@ class FlightLog:
         self.path = Path(path)
         self.name = str(path)
         if not self.path.is_file():
-            raise LogError(f"cannot open {self.path}: no such file")
+            what = "is a folder, not a file" if self.path.is_dir() else "no such file"
+            raise LogError(f"cannot open {self.path}: {what}")
         self._mm = open_mapped(self.path)
         self.complete = True
         self.warning: str | None = None

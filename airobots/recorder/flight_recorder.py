@@ -10,6 +10,7 @@ second.
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import os
 import platform
@@ -41,6 +42,7 @@ from airobots.codecs import (
     record_dtype,
 )
 from airobots.errors import LogError, PacketError
+from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.log import layout, schemas, wire_pb
 from airobots.log.mcap_out import ChunkPolicy, McapSink
 from airobots.recorder.derived import (
@@ -68,6 +70,13 @@ class Pending(NamedTuple):
 
 IMAGE_FORMATS = ("raw", "png", "jpeg")
 VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
+
+# MCAP log times are uint64 ns since the epoch: up to the year 2554
+MAX_LOG_TIME_NS = (1 << 64) - 1
+_TIME_RANGE = "0 .. 2^64-1 ns since 1970, up to the year 2554"
+
+# a piece of a --split-size recording is written in about this many chunks and batches
+SPLIT_STEPS = 50
 
 # foxglove.Log levels
 DEBUG, INFO, WARNING, ERROR = 1, 2, 3, 4
@@ -203,9 +212,21 @@ class FlightRecorder:
         attachments: Iterable[str | os.PathLike[str] | tuple[str, bytes]] = (),
         clock: Clock | None = None,
         sink_factory: Callable[[str], McapSink] | None = None,
+        force: bool = False,
+        inputs: Iterable[str | os.PathLike[str]] = (),
     ) -> None:
         self.config = config or RecorderConfig()
         self.path = Path(path)
+        attachments = list(attachments)
+        # airobots.outputs: each file is written beside its name and renamed when
+        # complete; an attachment or input is never an output; an existing file
+        # is replaced only with `force`
+        self._outputs = OutputPolicy.of(
+            [*(a for a in attachments if not isinstance(a, tuple)), *inputs], force
+        )
+        self._file_index = 0
+        self._check_outputs()
+        self._out: PendingOutput | None = None
         self._clock = clock or MonotonicClock()
         # the versions, host and command line always; the caller's keys on top
         self._metadata = {**default_metadata("api"), **(metadata or {})}
@@ -221,8 +242,19 @@ class FlightRecorder:
             except OSError as err:
                 raise LogError(f"cannot attach {p}: {err.strerror or err}") from err
             self._attachments.append((p.name, _media_type(p), data, int(p.stat().st_mtime_ns)))
+        chunk = self.config.chunk
+        split = self.config.split_bytes
+        if split is not None:
+            # small chunks and batches, so a piece closes within 2 % of the size asked
+            chunk = dataclasses.replace(
+                chunk, max_bytes=min(chunk.max_bytes, max(4096, split // SPLIT_STEPS))
+            )
+        self._chunk_policy = chunk
+        self._pending_bytes = 0  # datagram bytes waiting for their batch
+        self._batch_bytes = split // SPLIT_STEPS if split is not None else 1 << 62
+        self._batch_guess = 0  # what the last batch added to the file, B
         self._sink_factory = sink_factory or (
-            lambda p: McapSink(p, compression=self.config.compression, policy=self.config.chunk)
+            lambda p: McapSink(p, compression=self.config.compression, policy=self._chunk_policy)
         )
         self.stats = RecordStats()
         self._pending: list[Pending] = []
@@ -256,12 +288,31 @@ class FlightRecorder:
             )
         )
 
+    def _check_outputs(self) -> None:
+        """Refuse now, before any file is touched, what `_open_sink` would refuse later."""
+        self._stale: list[Path] = []  # pieces of an earlier series, replaced with force
+        self._outputs.check(self._file_name())
+        if self.config.split_bytes is None and self.config.split_duration_ns is None:
+            return
+        stem, suffix = self.path.stem, self.path.suffix or ".mcap"
+        for piece in sorted(self.path.parent.glob(f"{stem}_[0-9][0-9][0-9]{suffix}")):
+            self._outputs.check(piece)
+            self._stale.append(piece)
+
     def _open_sink(self) -> McapSink:
         name = self._file_name()
+        pending = self._outputs.begin(name)
         try:
-            sink = self._sink_factory(name)
+            sink = self._sink_factory(str(pending.temp))
         except OSError as err:
+            pending.discard()
             raise LogError(f"cannot create {name}: {err.strerror or err}") from err
+        except BaseException:
+            pending.discard()
+            raise
+        self._out = pending
+        if isinstance(sink, McapSink) and sink.path is not None:
+            sink.path = name  # its errors name the log, where close() puts what it holds
         self._channels: dict[str, int] = {}
         self._schema_ids: dict[str, int] = {}
         meta = dict(self._metadata, file_index=str(self._file_index))
@@ -277,7 +328,14 @@ class FlightRecorder:
         cfg = self.config
         if self._file_start_ns is None:
             self._file_start_ns = time_ns
-        too_big = cfg.split_bytes is not None and self._sink.bytes_written >= cfg.split_bytes
+        too_big = False
+        if cfg.split_bytes is not None:
+            sink = self._sink
+            size = sink.bytes_written + sink.pending_bytes + self._batch_guess
+            # the summary (schemas repeated, chunk indexes) counts too: near the end only
+            too_big = size >= cfg.split_bytes or (
+                size >= cfg.split_bytes * 0.7 and size + sink.summary_size() >= cfg.split_bytes
+            )
         too_old = (
             cfg.split_duration_ns is not None
             and time_ns - self._file_start_ns >= cfg.split_duration_ns
@@ -285,6 +343,7 @@ class FlightRecorder:
         if too_big or too_old:
             self._count_topics()
             self._sink.close()
+            self._commit_file()
             self._file_index += 1
             self._sink = self._open_sink()
             self._file_start_ns = time_ns
@@ -340,14 +399,18 @@ class FlightRecorder:
             self.stats.skipped += 1
             return
         t = wall_time_ns() if time_ns is None else time_ns
+        if not 0 <= t <= MAX_LOG_TIME_NS:
+            raise LogError(f"a datagram's time {t} ns is outside what MCAP holds ({_TIME_RANGE})")
         with self._lock:
             pending = self._pending
             pending.append(Pending(direction, bytes(data), src, dst, t))
+            self._pending_bytes += len(data)
             if len(pending) == 1:
                 self._pending_since = self._clock.now_ns()
             if (
                 len(pending) >= self.config.batch_max
                 or t - pending[0].time_ns >= self.config.batch_age_ns
+                or self._pending_bytes >= self._batch_bytes
             ):
                 self._guarded(self._process)
 
@@ -358,6 +421,10 @@ class FlightRecorder:
         """An event (mode change, watchdog, ...) as foxglove.Log on /events; level 1..5."""
         if self.error is not None or self.closed:
             return
+        if not 0 <= time_ns <= MAX_LOG_TIME_NS:
+            raise LogError(
+                f"event {name!r} at {time_ns} ns is outside what MCAP holds ({_TIME_RANGE})"
+            )
         with self._lock:
             self._guarded(self._process)
             self._guarded(lambda: self._event(time_ns, level, name, message))
@@ -420,6 +487,7 @@ class FlightRecorder:
         if not batch:
             return
         self._pending = []
+        self._pending_bytes = 0
         self._pending_since = None
         n = len(batch)
         types: list[PacketType | None] = [claimed_type(item.data) for item in batch]
@@ -672,7 +740,10 @@ class FlightRecorder:
                 if cid:
                     add((cid, t, payload))
             size += len(data)
-        self._sink.add_messages(out)
+        sink = self._sink
+        before = sink.bytes_written + sink.pending_bytes
+        sink.add_messages(out)
+        self._batch_guess = max(0, sink.bytes_written + sink.pending_bytes - before)
         last = max(item.time_ns for item in batch)
         if stats.last_ns is None or last > stats.last_ns:
             stats.last_ns = last
@@ -723,10 +794,38 @@ class FlightRecorder:
                 self._sink.close()
             else:
                 self._sink.abandon()
+            # a failed recording keeps what it wrote, under its name, for `recover`
+            self._commit_file()
+            # with force the new series replaces the old: no old piece past its end
+            for piece in self._stale:
+                if str(piece) not in self.stats.files:
+                    piece.unlink(missing_ok=True)
         finally:
             self.closed = True
         self.stats.frames_incomplete = self._assembler.incomplete
         return self.stats
+
+    def _commit_file(self) -> None:
+        if self._out is not None:
+            out, self._out = self._out, None
+            out.commit()
+
+    def discard(self) -> None:
+        """Close without keeping anything: the job could not start (a port in use, ...).
+        Files already complete (split pieces) stay; the one in progress is removed and
+        whatever was at its name is left as it was."""
+        with self._lock:
+            if self.closed:
+                return
+            self.closed = True
+            self._pending.clear()
+            try:
+                self._sink.abandon()
+            finally:
+                if self._out is not None:
+                    self._out.discard()
+                    self._out = None
+                    self.stats.files.pop()
 
     def __enter__(self) -> FlightRecorder:
         return self

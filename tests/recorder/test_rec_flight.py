@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
@@ -239,3 +242,29 @@ def test_a_damaged_packet_stays_on_its_types_raw_channel(tmp_path):
         got = list(log.datagrams())
     assert (got[0].packet_type, got[0].reject_reason) == ("WRENCH", "length_mismatch")
     assert (got[1].packet_type, got[1].reject_reason) == ("UNKNOWN", "unknown_type")
+
+
+def test_split_size_pieces_are_within_5_percent_of_the_size_asked(tmp_path):
+    """The summary (schemas repeated) and the chunk in progress count: before, a
+    1 MB split gave 1.26 MB pieces."""
+    target = 150_000
+    stats = _record(
+        tmp_path / "f.mcap", flight(1500, frames_every=10), RecorderConfig(split_bytes=target)
+    )
+    sizes = [os.path.getsize(name) for name in stats.files]
+    assert len(sizes) >= 3
+    for size in sizes[:-1]:  # the last piece holds what was left
+        assert abs(size - target) <= 0.05 * target, sizes
+
+
+def test_a_split_series_is_replaced_only_with_force_and_then_whole(tmp_path):
+    from airobots.errors import OutputError
+
+    for i in range(5):  # an earlier, longer series
+        (tmp_path / f"f_{i:03d}.mcap").write_bytes(b"old")
+    cfg = RecorderConfig(split_duration_ns=1_000_000_000)
+    with pytest.raises(OutputError, match="exists; give --force"):
+        FlightRecorder(tmp_path / "f.mcap", cfg)
+    assert all((tmp_path / f"f_{i:03d}.mcap").read_bytes() == b"old" for i in range(5))
+    stats = _record(tmp_path / "f.mcap", flight(150), cfg, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [Path(f).name for f in stats.files]

@@ -17,7 +17,12 @@ from typing import Any
 from airobots.codecs import Pose
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.errors import LogError, PacketError
-from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig, default_metadata
+from airobots.recorder.flight_recorder import (
+    MAX_LOG_TIME_NS,
+    FlightRecorder,
+    RecorderConfig,
+    default_metadata,
+)
 
 
 @dataclass
@@ -56,6 +61,11 @@ class ImportReport:
         }
 
 
+def log_time_ok(time_ns: int) -> bool:
+    """True when an MCAP log can hold `time_ns` (uint64 ns since the epoch)."""
+    return 0 <= time_ns <= MAX_LOG_TIME_NS
+
+
 def record_pose(
     recorder: FlightRecorder,
     report: ImportReport,
@@ -64,7 +74,11 @@ def record_pose(
     euler_zyx_rad: tuple[float, float, float],
 ) -> None:
     """One POSE (NED position in m; roll, pitch, yaw in rad) received at `time_ns` into
-    `recorder`; one the packet cannot hold is skipped as out_of_range."""
+    `recorder`; one the packet cannot hold is skipped as out_of_range, one at a time
+    a log cannot hold as time_out_of_range."""
+    if not log_time_ok(time_ns):
+        report.skip("time_out_of_range")
+        return
     try:
         data = Pose(*pos_ned_m, *euler_zyx_rad, ticks_from_ns(time_ns, 32)).pack()
     except PacketError:
@@ -118,9 +132,14 @@ def import_file(
     config: RecorderConfig | None = None,
     attachments: list[str] | None = None,
     options: dict[str, Any] | None = None,
+    force: bool = False,
 ) -> tuple[ImportReport, FlightRecorder]:
     """Import `source` into the MCAP file `output` with the importer of its extension;
-    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis)."""
+    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis).
+
+    The output follows airobots.outputs (never the source or an attachment, an
+    existing file only with `force`); a source that gives no usable datagram, or
+    an importer that fails, leaves no output file and an existing one untouched."""
     src = Path(source)
     ext = src.suffix.lower()
     importer = IMPORTERS.get(ext)
@@ -136,9 +155,21 @@ def import_file(
         config,
         metadata=default_metadata("import", {"source_file": str(src), "source_format": ext[1:]}),
         attachments=attachments or [],
+        force=force,
+        inputs=[src],
     )
     try:
         report = importer(src, recorder, **(options or {}))
-    finally:
-        recorder.close()
+        recorder.flush()
+    except BaseException:
+        recorder.discard()
+        raise
+    if report.datagrams == 0:
+        recorder.discard()
+        skipped = ", ".join(f"{k}={v}" for k, v in sorted(report.skipped.items())) or "nothing"
+        raise LogError(
+            f"{src.name}: no usable datagram in {report.frames_read} frames "
+            f"(skipped {skipped}); no file written"
+        )
+    recorder.close()
     return report, recorder

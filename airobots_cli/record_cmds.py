@@ -304,8 +304,8 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     (BROKEN's stem + .partial + extension) is used.
     """
     from airobots.errors import LogError
-    from airobots.outputs import find_side_file, prepare_output
     from airobots.log.recover import recover as do_recover
+    from airobots.outputs import find_side_file, prepare_output
 
     side = find_side_file(broken) if not Path(broken).exists() else None
     if side is not None:
@@ -419,9 +419,9 @@ def dump(
     force: bool,
 ) -> None:
     """List the packets of a log in arrival order, one line a packet."""
-    from airobots.outputs import prepare_output
     from airobots.log.dump import DumpFilter, format_rows, row, select
     from airobots.log.reader import open_log
+    from airobots.outputs import prepare_output
 
     type_list = tuple(t.strip().upper() for t in types.split(",") if t.strip()) if types else None
     flt = DumpFilter(type_list, direction, start, end, bad_only)

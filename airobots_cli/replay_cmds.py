@@ -79,6 +79,7 @@ def command(
     """Turn a flight log (recorded, simulated or imported) into a Rerun recording."""
     if sum((save is not None, spawn, serve)) > 1:
         raise click.UsageError("give one of --save, --spawn and --serve")
+    from airobots.errors import ViewerError
     from airobots.viewers.replay import replay_file, replay_live
 
     t0 = time.perf_counter()
@@ -108,6 +109,8 @@ def command(
         _progress(quiet, f"replaying {Path(log).name}") as progress,
     ):
         flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
+        if not flight.channels and not flight.images and not flight.events:
+            raise ViewerError(f"{log} holds no messages: nothing to replay; no file written")
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
     click.echo(

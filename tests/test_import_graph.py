@@ -23,6 +23,7 @@ RANK = {
     "airobots.log": 3,
     "airobots.models": 4,
     "airobots.net": 5,  # sockets beside clock and errors; it reads the ports of codecs
+    "airobots.outputs": 5,  # the output policy of every command that writes a file
     "airobots.codecs": 6,
     "airobots.clock": 7,
     "airobots.errors": 7,

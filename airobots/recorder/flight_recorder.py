@@ -42,9 +42,9 @@ from airobots.codecs import (
     record_dtype,
 )
 from airobots.errors import LogError, PacketError
-from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.log import layout, schemas, wire_pb
 from airobots.log.mcap_out import ChunkPolicy, McapSink
+from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.recorder.derived import (
     Message,
     ee_pose_messages,

@@ -46,6 +46,7 @@ def test_ports_and_directions_are_the_protocol_ones() -> None:
         PacketType.MSTATE,
         PacketType.WAYPOINTS,
         PacketType.IMAGE,
+        PacketType.HAPTIC,  # ground station -> haptic device driver
     }
     assert {t: x.direction for t, x in f.items()} == layout.NOMINAL_DIRECTION
 

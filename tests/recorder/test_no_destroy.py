@@ -17,8 +17,8 @@ from click.testing import CliRunner, Result
 from test_import_optitrack import write_take
 from test_rec_pcap import _payloads, ipv4, pcap
 
-from airobots.outputs import OutputPolicy, prepare_output, same_file, side_path
 from airobots.log.reader import open_log
+from airobots.outputs import OutputPolicy, prepare_output, same_file, side_path
 from airobots_cli.main import cli
 
 GOLDEN = Path(__file__).parents[1] / "golden"
@@ -258,8 +258,8 @@ def test_disk_full_at_start_says_nothing_was_recorded_and_leaves_no_file(tmp_pat
     import io
 
     from airobots.errors import LogError
-    from airobots.recorder.flight_recorder import FlightRecorder
     from airobots.log.mcap_out import McapSink
+    from airobots.recorder.flight_recorder import FlightRecorder
 
     class FullDisk(io.FileIO):
         def write(self, data):  # type: ignore[no-untyped-def]

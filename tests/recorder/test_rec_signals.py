@@ -14,7 +14,6 @@ import pytest
 
 from airobots.codecs import Wrench
 from airobots.log.reader import open_log
-from airobots.log.recover import recover
 
 AIROBOTS = [str(Path(sys.executable).parent / "airobots")]
 

@@ -13,41 +13,42 @@ Gains are natural frequencies and damping ratios (`airobots.control.gains`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from airobots.control.gains import AttitudeGains, PositionGains
+from airobots.models import vec3
+from airobots.models.vec3 import Mat3, Vec3
 
 FloatArray = npt.NDArray[np.float64]
 GRAVITY_M_S2 = 9.81
-E3 = np.array([0.0, 0.0, 1.0])
+E3: Vec3 = vec3.E3
 RATE_SMOOTHING = 0.3  # first-order smoothing of the desired rate per period (1 = none)
 MIN_THRUST_FRACTION = 0.2  # of the weight: never command a dive through zero thrust
 
-
-def _zeros3() -> FloatArray:
-    return np.zeros(3)
+# Everything here is plain Python floats (models/vec3.py): a period is tens of
+# microseconds, and the bits do not depend on the CPU's BLAS or SIMD kernels.
 
 
 @dataclass(frozen=True, slots=True)
 class VehicleState:
     """What the ground station knows of the vehicle (world NED, body FRD)."""
 
-    pos_ned_m: FloatArray
-    vel_ned_mps: FloatArray
-    rot_ned_frd: FloatArray  # body-to-world rotation (3, 3)
-    omega_frd_rad_s: FloatArray
+    pos_ned_m: Vec3
+    vel_ned_mps: Vec3
+    rot_ned_frd: Mat3  # body-to-world rotation, rows
+    omega_frd_rad_s: Vec3
 
 
 @dataclass(frozen=True, slots=True)
 class Reference:
     """Where the vehicle should be: position, velocity, acceleration (NED) and yaw."""
 
-    pos_ned_m: FloatArray
-    vel_ned_mps: FloatArray = field(default_factory=_zeros3)
-    acc_ned_mps2: FloatArray = field(default_factory=_zeros3)
+    pos_ned_m: Vec3
+    vel_ned_mps: Vec3 = vec3.ZERO
+    acc_ned_mps2: Vec3 = vec3.ZERO
     yaw_rad: float = 0.0
 
 
@@ -56,74 +57,84 @@ class BodyCommand:
     """The controller's output: fan thrust along -z FRD and body torque."""
 
     thrust_n: float
-    torque_frd_nm: FloatArray
-    rot_desired_ned_frd: FloatArray
+    torque_frd_nm: Vec3
+    rot_desired_ned_frd: Mat3
 
     @property
-    def force_frd_n(self) -> FloatArray:
-        """The commanded force in body FRD (N): the thrust, upward = negative z."""
-        return np.array([0.0, 0.0, -self.thrust_n])
+    def force_frd_n(self) -> Vec3:
+        """The commanded force in body FRD (N), the thrust upward = negative z."""
+        return (0.0, 0.0, -self.thrust_n)
 
 
-def vee(m: FloatArray) -> FloatArray:
+def vee(m: Mat3 | FloatArray) -> Vec3:
     """The vector of a skew-symmetric matrix."""
-    return np.array([m[2, 1], m[0, 2], m[1, 0]])
+    return (float(m[2][1]), float(m[0][2]), float(m[1][0]))
 
 
-def attitude_from_force(force_ned_n: FloatArray, yaw_rad: float) -> FloatArray:
+def attitude_from_force(force_ned_n: Vec3 | FloatArray, yaw_rad: float) -> Mat3:
     """Desired body-to-world rotation: -z along `force_ned_n` (N, NED), heading `yaw_rad`."""
-    norm = float(np.linalg.norm(force_ned_n))
-    b3 = -force_ned_n / norm if norm > 1e-9 else E3.copy()
-    heading = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-    b2 = np.cross(b3, heading)
-    b2_norm = float(np.linalg.norm(b2))
+    f = vec3.vec(force_ned_n)
+    norm = vec3.norm(f)
+    b3 = (-f[0] / norm, -f[1] / norm, -f[2] / norm) if norm > 1e-9 else E3
+    heading = (math.cos(yaw_rad), math.sin(yaw_rad), 0.0)
+    b2 = vec3.cross(b3, heading)
+    b2_norm = vec3.norm(b2)
     if b2_norm < 1e-6:  # thrust horizontal along the heading: keep any consistent frame
-        b2 = np.cross(b3, np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0]))
-        b2_norm = float(np.linalg.norm(b2))
-    b2 = b2 / b2_norm
-    b1 = np.cross(b2, b3)
-    return np.column_stack((b1, b2, b3))
+        b2 = vec3.cross(b3, (-math.sin(yaw_rad), math.cos(yaw_rad), 0.0))
+        b2_norm = vec3.norm(b2)
+    b2 = (b2[0] / b2_norm, b2[1] / b2_norm, b2[2] / b2_norm)
+    b1 = vec3.cross(b2, b3)
+    return vec3.from_columns(b1, b2, b3)
 
 
-def attitude_error(rot: FloatArray, rot_desired: FloatArray) -> FloatArray:
+def attitude_error(rot: Mat3 | FloatArray, rot_desired: Mat3 | FloatArray) -> Vec3:
     """SO(3) attitude error e_R = vee(R_d^T R - R^T R_d) / 2 (rad for small errors, body frame)."""
-    return 0.5 * vee(rot_desired.T @ rot - rot.T @ rot_desired)
+    e = vec3.skew_vee(vec3.mat(rot_desired), vec3.mat(rot))
+    return (0.5 * e[0], 0.5 * e[1], 0.5 * e[2])
 
 
 def attitude_torque(
-    rot: FloatArray,
-    omega_frd_rad_s: FloatArray,
-    rot_desired: FloatArray,
+    rot: Mat3 | FloatArray,
+    omega_frd_rad_s: Vec3 | FloatArray,
+    rot_desired: Mat3 | FloatArray,
     gains: AttitudeGains,
-    inertia_kg_m2: FloatArray,
-    omega_desired_rad_s: FloatArray | None = None,
-) -> FloatArray:
+    inertia_kg_m2: Vec3 | FloatArray,
+    omega_desired_rad_s: Vec3 | FloatArray | None = None,
+) -> Vec3:
     """Body torque (N m, FRD) of the attitude PD: -J (wn^2 e_R + 2 zeta wn e_w) + w x J w.
 
     e_w = w - R^T R_d w_d: the rate error against the desired attitude's own
     rate `omega_desired_rad_s` (rad/s, desired body frame; None = 0).
     """
-    wn = np.array([gains.roll_pitch_wn_rad_s, gains.roll_pitch_wn_rad_s, gains.yaw_wn_rad_s])
-    zeta = np.array([gains.roll_pitch_zeta, gains.roll_pitch_zeta, gains.yaw_zeta])
-    e_r = attitude_error(rot, rot_desired)
-    e_w = omega_frd_rad_s
+    r = vec3.mat(rot)
+    r_d = vec3.mat(rot_desired)
+    w = vec3.vec(omega_frd_rad_s)
+    j = vec3.vec(inertia_kg_m2)
+    wn = (gains.roll_pitch_wn_rad_s, gains.roll_pitch_wn_rad_s, gains.yaw_wn_rad_s)
+    zeta = (gains.roll_pitch_zeta, gains.roll_pitch_zeta, gains.yaw_zeta)
+    e_r = attitude_error(r, r_d)
+    e_w = w
     if omega_desired_rad_s is not None:
-        e_w = omega_frd_rad_s - rot.T @ rot_desired @ omega_desired_rad_s
-    j_omega = inertia_kg_m2 * omega_frd_rad_s
-    return np.asarray(
-        -inertia_kg_m2 * (wn**2 * e_r + 2.0 * zeta * wn * e_w) + np.cross(omega_frd_rad_s, j_omega)
+        e_w = vec3.sub(w, vec3.mat_t_vec(r, vec3.mat_vec(r_d, vec3.vec(omega_desired_rad_s))))
+    j_omega = (j[0] * w[0], j[1] * w[1], j[2] * w[2])
+    gyro = vec3.cross(w, j_omega)
+    return (
+        -j[0] * (wn[0] ** 2 * e_r[0] + 2.0 * zeta[0] * wn[0] * e_w[0]) + gyro[0],
+        -j[1] * (wn[1] ** 2 * e_r[1] + 2.0 * zeta[1] * wn[1] * e_w[1]) + gyro[1],
+        -j[2] * (wn[2] ** 2 * e_r[2] + 2.0 * zeta[2] * wn[2] * e_w[2]) + gyro[2],
     )
 
 
-def limit_tilt(force_ned_n: FloatArray, max_tilt_rad: float, min_up_n: float) -> FloatArray:
+def limit_tilt(force_ned_n: Vec3 | FloatArray, max_tilt_rad: float, min_up_n: float) -> Vec3:
     """Clamp a thrust vector (N, NED) to at least `min_up_n` up and `max_tilt_rad` tilt."""
-    up = max(-float(force_ned_n[2]), min_up_n)
-    horizontal = force_ned_n[:2]
-    h_norm = float(np.linalg.norm(horizontal))
+    fx, fy, fz = vec3.vec(force_ned_n)
+    up = max(-fz, min_up_n)
+    h_norm = math.sqrt(fx * fx + fy * fy)
     h_max = up * math.tan(max_tilt_rad)
     if h_norm > h_max:
-        horizontal = horizontal * (h_max / h_norm)
-    return np.array([horizontal[0], horizontal[1], -up])
+        k = h_max / h_norm
+        fx, fy = fx * k, fy * k
+    return (fx, fy, -up)
 
 
 class FlightController:
@@ -141,52 +152,59 @@ class FlightController:
         self.position = position
         self.attitude = attitude
         self.mass_kg = mass_kg
-        self.inertia_kg_m2 = np.asarray(inertia_kg_m2, dtype=np.float64)
+        self.inertia_kg_m2: Vec3 = vec3.vec(inertia_kg_m2)
         self.thrust_max_n = thrust_max_n
         self.gravity_m_s2 = gravity_m_s2
-        wn = np.array([position.horizontal_wn_rad_s] * 2 + [position.vertical_wn_rad_s])
-        zeta = np.array([position.horizontal_zeta] * 2 + [position.vertical_zeta])
-        self.kp_per_s2 = wn**2
-        self.kd_per_s = 2.0 * zeta * wn
-        self.ki_per_s3 = position.integral_per_s * self.kp_per_s2
+        wn = (position.horizontal_wn_rad_s,) * 2 + (position.vertical_wn_rad_s,)
+        zeta = (position.horizontal_zeta,) * 2 + (position.vertical_zeta,)
+        self.kp_per_s2: Vec3 = (wn[0] ** 2, wn[1] ** 2, wn[2] ** 2)
+        self.kd_per_s: Vec3 = (
+            2.0 * zeta[0] * wn[0],
+            2.0 * zeta[1] * wn[1],
+            2.0 * zeta[2] * wn[2],
+        )
+        self.ki_per_s3: Vec3 = vec3.scale(self.kp_per_s2, position.integral_per_s)
         self.reset()
 
     def reset(self) -> None:
         """Forget the position integral and the desired attitude's rate."""
-        self.integral_m_s2 = np.zeros(3)
-        self._last_rot_d: FloatArray | None = None
-        self._omega_d = np.zeros(3)
+        self.integral_m_s2: Vec3 = vec3.ZERO
+        self._last_rot_d: Mat3 | None = None
+        self._omega_d: Vec3 = vec3.ZERO
 
     def desired_acceleration(
         self, state: VehicleState, ref: Reference, dt_s: float, integrate: bool = True
-    ) -> FloatArray:
+    ) -> Vec3:
         """Desired acceleration (m/s^2, NED): PID on position plus the reference's feed-forward."""
-        err = ref.pos_ned_m - state.pos_ned_m
+        err = vec3.sub(vec3.vec(ref.pos_ned_m), vec3.vec(state.pos_ned_m))
         if integrate:
             # integrate only near the reference: a step or a lag would wind it up
-            near = np.abs(err) < self.position.integral_band_m
+            band = self.position.integral_band_m
             limit = self.position.integral_limit_m_s2
-            self.integral_m_s2 = np.clip(
-                self.integral_m_s2 + self.ki_per_s3 * err * near * dt_s, -limit, limit
+            ki, i = self.ki_per_s3, self.integral_m_s2
+            self.integral_m_s2 = (
+                vec3.clip(i[0] + ki[0] * err[0] * float(abs(err[0]) < band) * dt_s, -limit, limit),
+                vec3.clip(i[1] + ki[1] * err[1] * float(abs(err[1]) < band) * dt_s, -limit, limit),
+                vec3.clip(i[2] + ki[2] * err[2] * float(abs(err[2]) < band) * dt_s, -limit, limit),
             )
-        acc = (
-            self.kp_per_s2 * err
-            + self.kd_per_s * (ref.vel_ned_mps - state.vel_ned_mps)
-            + self.integral_m_s2
-            + ref.acc_ned_mps2
-        )
-        horizontal = float(np.linalg.norm(acc[:2]))
+        kp, kd, i = self.kp_per_s2, self.kd_per_s, self.integral_m_s2
+        rv, sv, ra = vec3.vec(ref.vel_ned_mps), vec3.vec(state.vel_ned_mps), ref.acc_ned_mps2
+        ax = kp[0] * err[0] + kd[0] * (rv[0] - sv[0]) + i[0] + ra[0]
+        ay = kp[1] * err[1] + kd[1] * (rv[1] - sv[1]) + i[1] + ra[1]
+        az = kp[2] * err[2] + kd[2] * (rv[2] - sv[2]) + i[2] + ra[2]
+        horizontal = math.sqrt(ax * ax + ay * ay)
         if horizontal > self.position.max_accel_m_s2:
-            acc[:2] *= self.position.max_accel_m_s2 / horizontal
-        return np.asarray(acc)
+            k = self.position.max_accel_m_s2 / horizontal
+            ax, ay = ax * k, ay * k
+        return (float(ax), float(ay), float(az))
 
     def update(
         self,
         state: VehicleState,
         ref: Reference,
         dt_s: float,
-        external_force_ned_n: FloatArray | None = None,
-        external_torque_frd_nm: FloatArray | None = None,
+        external_force_ned_n: Vec3 | None = None,
+        external_torque_frd_nm: Vec3 | None = None,
         integrate: bool = True,
     ) -> BodyCommand:
         """One control period: thrust (N) and body torque (N m) for the reference.
@@ -196,9 +214,10 @@ class FlightController:
         and attitude control: the feed-forward that holds it against the tool.
         """
         acc = self.desired_acceleration(state, ref, dt_s, integrate)
-        force = self.mass_kg * (acc - self.gravity_m_s2 * E3)
+        m = self.mass_kg
+        force = (m * acc[0], m * acc[1], m * (acc[2] - self.gravity_m_s2))
         if external_force_ned_n is not None:
-            force = force + external_force_ned_n
+            force = vec3.add(force, vec3.vec(external_force_ned_n))
         force = limit_tilt(
             force,
             self.position.max_tilt_rad,
@@ -207,20 +226,21 @@ class FlightController:
         rot_d = attitude_from_force(force, ref.yaw_rad)
         # the desired attitude's own rate, smoothed, so the inner loop does not lag a turn
         if self._last_rot_d is not None and dt_s > 0:
-            raw = vee(self._last_rot_d.T @ rot_d - rot_d.T @ self._last_rot_d) / (2.0 * dt_s)
-            self._omega_d = self._omega_d + RATE_SMOOTHING * (raw - self._omega_d)
+            raw = vec3.scale(vec3.skew_vee(self._last_rot_d, rot_d), 1.0 / (2.0 * dt_s))
+            o = self._omega_d
+            self._omega_d = (
+                o[0] + RATE_SMOOTHING * (raw[0] - o[0]),
+                o[1] + RATE_SMOOTHING * (raw[1] - o[1]),
+                o[2] + RATE_SMOOTHING * (raw[2] - o[2]),
+            )
         self._last_rot_d = rot_d
-        body_z = state.rot_ned_frd[:, 2]
+        rot = vec3.mat(state.rot_ned_frd)
+        body_z = vec3.column(rot, 2)
         # only the part of the force along the current thrust axis is made now
-        thrust = float(np.clip(-force @ body_z, 0.0, self.thrust_max_n))
+        thrust = vec3.clip(-vec3.dot(force, body_z), 0.0, self.thrust_max_n)
         torque = attitude_torque(
-            state.rot_ned_frd,
-            state.omega_frd_rad_s,
-            rot_d,
-            self.attitude,
-            self.inertia_kg_m2,
-            self._omega_d,
+            rot, state.omega_frd_rad_s, rot_d, self.attitude, self.inertia_kg_m2, self._omega_d
         )
         if external_torque_frd_nm is not None:
-            torque = torque + external_torque_frd_nm
+            torque = vec3.add(torque, vec3.vec(external_torque_frd_nm))
         return BodyCommand(thrust, torque, rot_d)

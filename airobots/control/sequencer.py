@@ -19,7 +19,9 @@ import numpy as np
 
 from airobots.control.flight import FloatArray, Reference
 from airobots.control.tool import ToolGoal
+from airobots.models import vec3
 from airobots.models.frames import wrap_angle_float
+from airobots.models.vec3 import Vec3
 from airobots.models.mission import ContactStep, Mission, WaypointStep
 
 ACCEL_M_S2 = 0.5  # acceleration of the reference at the ends of a move
@@ -119,23 +121,20 @@ Segment = Move | Hold | Touch
 
 
 def standoff_point(
-    step: ContactStep, tool_tip_frd_m: FloatArray, gap_m: float
+    step: ContactStep, tool_tip_frd_m: Vec3 | FloatArray, gap_m: float
 ) -> tuple[float, float, float]:
     """CoM position (NED, m) that puts the tool tip `gap_m` off the wall point, facing it level."""
     yaw = step.facing_yaw_rad
     c, s = math.cos(yaw), math.sin(yaw)
-    tip_ned = np.array(
-        [
-            c * tool_tip_frd_m[0] - s * tool_tip_frd_m[1],
-            s * tool_tip_frd_m[0] + c * tool_tip_frd_m[1],
-            tool_tip_frd_m[2],
-        ]
-    )
-    point = np.asarray(step.wall_point_ned_m) + gap_m * np.asarray(step.normal_ned) - tip_ned
-    return (float(point[0]), float(point[1]), float(point[2]))
+    tip = vec3.vec(tool_tip_frd_m)
+    tip_ned = (c * tip[0] - s * tip[1], s * tip[0] + c * tip[1], tip[2])
+    wall, normal = vec3.vec(step.wall_point_ned_m), vec3.vec(step.normal_ned)
+    return vec3.sub(vec3.add(wall, vec3.scale(normal, gap_m)), tip_ned)
 
 
-def expand_mission(mission: Mission, tool_tip_frd_m: FloatArray, gap_m: float) -> list[Segment]:
+def expand_mission(
+    mission: Mission, tool_tip_frd_m: Vec3 | FloatArray, gap_m: float
+) -> list[Segment]:
     """The mission's steps as segments. `tool_tip_frd_m`: the tool tip at home, from the CoM."""
     segments: list[Segment] = []
     for index, step in enumerate(mission.steps, start=1):
@@ -172,16 +171,16 @@ class Sequencer:
 
     def __init__(self, segments: list[Segment]) -> None:
         self.segments = segments
-        self.restart(np.zeros(3), 0.0)
+        self.restart(vec3.ZERO, 0.0)
 
-    def restart(self, pos_ned_m: FloatArray, yaw_rad: float) -> None:
+    def restart(self, pos_ned_m: Vec3 | FloatArray, yaw_rad: float) -> None:
         """From the first segment, starting at `pos_ned_m` and `yaw_rad`."""
         self.index = 0
         self.resume(pos_ned_m, yaw_rad)
 
-    def resume(self, pos_ned_m: FloatArray, yaw_rad: float) -> None:
+    def resume(self, pos_ned_m: Vec3 | FloatArray, yaw_rad: float) -> None:
         """Restart the current segment from `pos_ned_m` and `yaw_rad`."""
-        self._origin = np.asarray(pos_ned_m, dtype=np.float64).copy()
+        self._origin: Vec3 = vec3.vec(pos_ned_m)
         self._origin_yaw = yaw_rad
         self._elapsed_s = 0.0
         self._settled_s = 0.0
@@ -196,11 +195,11 @@ class Sequencer:
         """The current segment's phase name ('done' at the end)."""
         return self.segments[self.index].phase if not self.done else "done"
 
-    def _target(self, seg: Move) -> FloatArray:
-        target = np.asarray(seg.target_ned_m, dtype=np.float64)
-        return self._origin + target if seg.relative else target
+    def _target(self, seg: Move) -> Vec3:
+        target = vec3.vec(seg.target_ned_m)
+        return vec3.add(self._origin, target) if seg.relative else target
 
-    def _advance(self, pos: FloatArray, yaw: float) -> None:
+    def _advance(self, pos: Vec3, yaw: float) -> None:
         self.index += 1
         self.resume(pos, yaw)
 
@@ -211,11 +210,13 @@ class Sequencer:
             self._elapsed_s += dt_s
             if isinstance(seg, Move):
                 target = self._target(seg)
-                delta = target - self._origin
-                distance = float(np.linalg.norm(delta))
+                delta = vec3.sub(target, self._origin)
+                distance = vec3.norm(delta)
                 duration = trapezoid_duration(distance, seg.speed_mps, ACCEL_M_S2)
                 s, v, a = trapezoid(distance, seg.speed_mps, ACCEL_M_S2, self._elapsed_s)
-                unit = delta / distance if distance > 0 else np.zeros(3)
+                unit = vec3.ZERO
+                if distance > 0:
+                    unit = (delta[0] / distance, delta[1] / distance, delta[2] / distance)
                 turn = wrap_angle_float(seg.yaw_rad - self._origin_yaw)
                 progress = s / distance if distance > 0 else 1.0
                 yaw = self._origin_yaw + turn * progress
@@ -226,9 +227,14 @@ class Sequencer:
                 if self._elapsed_s >= duration:
                     self._advance(target, seg.yaw_rad)
                     continue
-                ref = Reference(self._origin + unit * s, unit * v, unit * a, yaw)
+                ref = Reference(
+                    vec3.add(self._origin, vec3.scale(unit, s)),
+                    vec3.scale(unit, v),
+                    vec3.scale(unit, a),
+                    yaw,
+                )
                 return Setpoint(ref, seg.tool_goal, seg.force_goal_n, seg.phase)
-            ref = Reference(self._origin.copy(), yaw_rad=self._origin_yaw)
+            ref = Reference(self._origin, yaw_rad=self._origin_yaw)
             if isinstance(seg, Hold):
                 if self._elapsed_s > seg.duration_s:
                     self._advance(self._origin, self._origin_yaw)
@@ -242,12 +248,12 @@ class Sequencer:
                 continue
             return Setpoint(ref, ToolGoal.PRESS, seg.force_goal_n, seg.phase)
         return Setpoint(
-            Reference(self._origin.copy(), yaw_rad=self._origin_yaw), ToolGoal.HOME, 0.0, "done"
+            Reference(self._origin, yaw_rad=self._origin_yaw), ToolGoal.HOME, 0.0, "done"
         )
 
 
 def planned_path(
-    segments: list[Segment], home_ned_m: FloatArray, takeoff_altitude_m: float, land: bool
+    segments: list[Segment], home_ned_m: Vec3 | FloatArray, takeoff_altitude_m: float, land: bool
 ) -> FloatArray:
     """The planned CoM path (N, 3), NED, m: take-off, every move's end, landing."""
     top = np.asarray(home_ned_m, dtype=np.float64) - np.array([0.0, 0.0, takeoff_altitude_m])

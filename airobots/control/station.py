@@ -40,7 +40,6 @@ from airobots.control.flight import (
     FloatArray,
     Reference,
     VehicleState,
-    vee,
 )
 from airobots.control.gains import Gains
 from airobots.control.modes import Action, FlightMode, ModeMachine, Transition
@@ -57,9 +56,10 @@ from airobots.control.sequencer import (
 from airobots.control.sticks import CENTRED, StickRates, rates_from_joystick
 from airobots.control.tool import ToolCommand, ToolController, ToolGoal, ToolReading
 from airobots.errors import ControlError
-from airobots.models import aero, delta
-from airobots.models.frames import euler_zyx_to_matrix, wrap_angle_float
+from airobots.models import aero, delta, vec3
+from airobots.models.frames import euler_zyx_to_rows, wrap_angle_float
 from airobots.models.mission import Mission
+from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import VehicleParams
 
 PERIOD_NS = 10_000_000
@@ -207,11 +207,11 @@ class StationCore:
         self.tool = ToolController(gains.manipulator, vehicle.manipulator)
         self.geometry = delta.DeltaGeometry.from_params(vehicle.manipulator)
         m = vehicle.manipulator
-        tip = (
-            np.asarray(m.mount_frd_m) + np.asarray(m.home_base_m) + np.array([m.ee_radius_m, 0, 0])
+        tip = vec3.add(
+            vec3.add(vec3.vec(m.mount_frd_m), vec3.vec(m.home_base_m)), (m.ee_radius_m, 0.0, 0.0)
         )
-        self.tool_tip_frd_m: FloatArray = tip
-        self.mount_frd_m = np.asarray(m.mount_frd_m, dtype=np.float64)
+        self.tool_tip_frd_m: Vec3 = tip
+        self.mount_frd_m: Vec3 = vec3.vec(m.mount_frd_m)
         segments = expand_mission(mission, tip, gains.manipulator.approach_gap_m) if mission else []
         self.sequencer = Sequencer(segments)
         self.modes = ModeMachine()
@@ -222,71 +222,73 @@ class StationCore:
         self.modes.reset()
         self.flight.reset()
         self.tool.reset()
-        self.gyro_bias_rad_s = np.zeros(3)
-        self.ref_pos_ned_m: FloatArray | None = None
+        self.gyro_bias_rad_s: Vec3 = vec3.ZERO
+        self.ref_pos_ned_m: Vec3 | None = None
         self.ref_yaw_rad = 0.0
-        self.ref_vel_ned_mps = np.zeros(3)
+        self.ref_vel_ned_mps: Vec3 = vec3.ZERO
         self.ground_z_ned_m: float | None = None
-        self.home_ned_m: FloatArray | None = None
-        self._last_pos: FloatArray | None = None
-        self._last_rot: FloatArray | None = None
+        self.home_ned_m: Vec3 | None = None
+        self._last_pos: Vec3 | None = None
+        self._last_rot: vec3.Mat3 | None = None
         self._last_time_ns: int | None = None
         self._touchdown_s = 0.0
         self._takeoff_target_z: float | None = None
         self._vertical: VerticalProfile | None = None
         m = self.vehicle.manipulator
         # start from the tool's weight, which the vehicle carries from the first period
-        self._push_base_n = np.array([0.0, 0.0, -m.ee_mass_kg * GRAVITY_M_S2])
-        self._side_force_frd_n = np.zeros(3)
+        self._push_base_n: Vec3 = (0.0, 0.0, -m.ee_mass_kg * GRAVITY_M_S2)
+        self._side_force_frd_n: Vec3 = vec3.ZERO
         self._centre_integral_n = 0.0
         self._dt_s = self.config.period_ns / 1e9
         self._mission_started = False
-        self._gyro_raw: FloatArray = np.zeros(3)
+        self._gyro_raw: Vec3 = vec3.ZERO
         self._last_tool_reading = self._home_reading()
 
     # --- estimation -------------------------------------------------------
 
     def _estimate(self, tel: Telemetry, time_ns: int) -> tuple[VehicleState, float]:
         p = tel.pose
-        pos = np.array([p.x_m, p.y_m, p.z_m])
-        rot = euler_zyx_to_matrix(p.roll_rad, p.pitch_rad, p.yaw_rad)
+        pos = (p.x_m, p.y_m, p.z_m)
+        rot = euler_zyx_to_rows(p.roll_rad, p.pitch_rad, p.yaw_rad)
         dt = self.config.period_ns / 1e9
         if self._last_time_ns is not None and time_ns > self._last_time_ns:
             dt = (time_ns - self._last_time_ns) / 1e9
-        vel = np.zeros(3) if self._last_pos is None else (pos - self._last_pos) / dt
+        last = self._last_pos
+        vel = vec3.ZERO
+        if last is not None:
+            vel = ((pos[0] - last[0]) / dt, (pos[1] - last[1]) / dt, (pos[2] - last[2]) / dt)
         if tel.omega is not None:
             scale = self.vehicle.gyro.omega_fs_rad_s / 512.0
-            raw = np.array([tel.omega.vx - 512, tel.omega.vy - 512, tel.omega.vz - 512]) * scale
+            o = tel.omega
+            raw = ((o.vx - 512) * scale, (o.vy - 512) * scale, (o.vz - 512) * scale)
             self._gyro_raw = raw
-            omega = raw - self.gyro_bias_rad_s
+            omega = vec3.sub(raw, self.gyro_bias_rad_s)
         elif self._last_rot is not None:
-            omega = vee(self._last_rot.T @ rot - rot.T @ self._last_rot) / (2.0 * dt)
+            e = vec3.skew_vee(self._last_rot, rot)
+            omega = (e[0] / (2.0 * dt), e[1] / (2.0 * dt), e[2] / (2.0 * dt))
             self._gyro_raw = omega
         else:
-            omega = np.zeros(3)
+            omega = vec3.ZERO
             self._gyro_raw = omega
         self._last_pos, self._last_rot, self._last_time_ns = pos, rot, time_ns
         return VehicleState(pos, vel, rot, omega), dt
 
     def _home_reading(self) -> ToolReading:
         """The tool at rest: what is assumed before and between MSTATEs."""
-        home = np.asarray(self.vehicle.manipulator.home_base_m, dtype=np.float64)
-        return ToolReading(home, np.zeros(3), 0.0)
+        return ToolReading(vec3.vec(self.vehicle.manipulator.home_base_m), vec3.ZERO, 0.0)
 
     def _tool_reading(self, tel: Telemetry) -> ToolReading:
         if tel.mstate is None:
             return self._home_reading()
         m = tel.mstate
-        return ToolReading(
-            np.array([m.px_m, m.py_m, m.pz_m]), np.array([m.fx_n, m.fy_n, m.fz_n]), m.yaw_rad
-        )
+        return ToolReading((m.px_m, m.py_m, m.pz_m), (m.fx_n, m.fy_n, m.fz_n), m.yaw_rad)
 
     # --- modes and references -------------------------------------------
 
     def _hold_here(self, state: VehicleState, yaw: float) -> None:
-        self.ref_pos_ned_m = state.pos_ned_m.copy()
+        self.ref_pos_ned_m = state.pos_ned_m
         self.ref_yaw_rad = yaw
-        self.ref_vel_ned_mps = np.zeros(3)
+        self.ref_vel_ned_mps = vec3.ZERO
 
     def _apply(self, transition: Transition | None, state: VehicleState, yaw: float) -> None:
         if transition is None:
@@ -300,12 +302,12 @@ class StationCore:
             elif action in (Action.RESET_REFERENCES, Action.HOLD_HERE):
                 self._hold_here(state, yaw)
             elif action is Action.IMU_RESET:
-                self.gyro_bias_rad_s = np.asarray(self._gyro_raw).copy()
+                self.gyro_bias_rad_s = self._gyro_raw
             elif action is Action.START_TAKE_OFF:
                 self._hold_here(state, yaw)
                 self.ground_z_ned_m = float(state.pos_ned_m[2])
                 if self.home_ned_m is None:
-                    self.home_ned_m = state.pos_ned_m.copy()
+                    self.home_ned_m = state.pos_ned_m
                 self._takeoff_target_z = self.ground_z_ned_m - self.config.takeoff_altitude_m
                 self._vertical = VerticalProfile(
                     self.ground_z_ned_m, self._takeoff_target_z, self.config.climb_speed_mps
@@ -348,31 +350,28 @@ class StationCore:
         phase = mode.value.replace("_", " ")
         if mode in (FlightMode.TAKE_OFF, FlightMode.LANDING) and self._vertical is not None:
             z, vz, az = self._vertical.advance(dt)
-            self.ref_pos_ned_m[2] = z
-            self.ref_vel_ned_mps = np.array([0.0, 0.0, vz])
+            self.ref_pos_ned_m = (self.ref_pos_ned_m[0], self.ref_pos_ned_m[1], z)
+            self.ref_vel_ned_mps = (0.0, 0.0, vz)
             ref = Reference(
-                self.ref_pos_ned_m.copy(),
-                self.ref_vel_ned_mps.copy(),
-                np.array([0, 0, az]),
-                self.ref_yaw_rad,
+                self.ref_pos_ned_m, self.ref_vel_ned_mps, (0.0, 0.0, az), self.ref_yaw_rad
             )
             return Setpoint(ref, hold, 0.0, phase)
         if mode is FlightMode.AUTO and self.sequencer.segments:
             reading = self._last_tool_reading
             status = ToolStatus(self.tool.in_contact, float(reading.force_base_n[0]))
             sp = self.sequencer.update(dt, status)
-            self.ref_pos_ned_m = sp.reference.pos_ned_m.copy()
+            self.ref_pos_ned_m = sp.reference.pos_ned_m
             self.ref_yaw_rad = sp.reference.yaw_rad
-            self.ref_vel_ned_mps = sp.reference.vel_ned_mps.copy()
+            self.ref_vel_ned_mps = sp.reference.vel_ned_mps
             return sp
         if mode in (FlightMode.FREE_FLIGHT, FlightMode.AUTO):
-            vel = np.asarray(pilot.rates.velocity_ned_mps(self.ref_yaw_rad))
-            self.ref_pos_ned_m = self.ref_pos_ned_m + vel * dt
+            vel = pilot.rates.velocity_ned_mps(self.ref_yaw_rad)
+            self.ref_pos_ned_m = vec3.add(self.ref_pos_ned_m, vec3.scale(vel, dt))
             self.ref_yaw_rad = wrap_angle_float(self.ref_yaw_rad + pilot.rates.yaw_rate_rad_s * dt)
             self.ref_vel_ned_mps = vel
             return Setpoint(self._ref(), hold, 0.0, phase)
         # on the ground: the references follow the vehicle
-        self.ref_vel_ned_mps = np.zeros(3)
+        self.ref_vel_ned_mps = vec3.ZERO
         return Setpoint(self._ref(), hold, 0.0, phase)
 
     def _centring_force_n(self, pressing: bool, dt: float) -> float:
@@ -397,9 +396,7 @@ class StationCore:
 
     def _ref(self) -> Reference:
         assert self.ref_pos_ned_m is not None
-        return Reference(
-            self.ref_pos_ned_m.copy(), self.ref_vel_ned_mps.copy(), np.zeros(3), self.ref_yaw_rad
-        )
+        return Reference(self.ref_pos_ned_m, self.ref_vel_ned_mps, vec3.ZERO, self.ref_yaw_rad)
 
     # --- one period -------------------------------------------------------
 
@@ -420,7 +417,7 @@ class StationCore:
             self.flight.reset()
         setpoint = self._references(state, pilot, dt)
         rot = state.rot_ned_frd
-        gravity_base = rot.T @ np.array([0.0, 0.0, GRAVITY_M_S2])
+        gravity_base = vec3.scale(vec3.column(rot, 2), GRAVITY_M_S2)  # R^T (0, 0, g)
         tool_cmd = self.tool.update(
             self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
         )
@@ -429,18 +426,23 @@ class StationCore:
             # and its moment about the CoM on top of the rest. Smoothed: the tool's
             # own fast PD transients average out, and fed through the vanes (which
             # make a side force with every torque) they would shake the vehicle.
-            self._push_base_n += (dt / (dt + PUSH_SMOOTHING_S)) * (
-                tool_cmd.force_base_n - self._push_base_n
+            k = dt / (dt + PUSH_SMOOTHING_S)
+            push, tool_f = self._push_base_n, tool_cmd.force_base_n
+            push = (
+                push[0] + k * (tool_f[0] - push[0]),
+                push[1] + k * (tool_f[1] - push[1]),
+                push[2] + k * (tool_f[2] - push[2]),
             )
+            self._push_base_n = push
             pressing = setpoint.tool_goal is ToolGoal.PRESS and tool_cmd.in_contact
-            centring = np.array([self._centring_force_n(pressing, dt), 0.0, 0.0])
-            push_ned = rot @ (self._push_base_n + centring - self._side_force_frd_n)
-            lever_frd = self.mount_frd_m + self._last_tool_reading.pos_base_m
-            moment_frd = np.cross(lever_frd, self._push_base_n)
+            centring = (self._centring_force_n(pressing, dt), 0.0, 0.0)
+            push_ned = vec3.mat_vec(rot, vec3.sub(vec3.add(push, centring), self._side_force_frd_n))
+            lever_frd = vec3.add(self.mount_frd_m, vec3.vec(self._last_tool_reading.pos_base_m))
+            moment_frd = vec3.cross(lever_frd, push)
             body = self.flight.update(state, setpoint.reference, dt, push_ned, moment_frd)
         else:
             idle = self.gains.ground.idle_thrust_fraction if mode.engine_on else 0.0
-            body = BodyCommand(idle * self.vehicle.hover_thrust_n, np.zeros(3), np.eye(3))
+            body = BodyCommand(idle * self.vehicle.hover_thrust_n, vec3.ZERO, vec3.IDENTITY)
         ticks = ticks_from_ns(time_ns, 32)
         vehicle_packet = self._vehicle_packet(body, pilot.buttons, ticks)
         tool_packet = self._tool_packet(tool_cmd, ticks)
@@ -483,14 +485,17 @@ class StationCore:
                 buttons,
                 ticks,
             )
-        thrust, alphas = aero.allocate(body.force_frd_n, body.torque_frd_nm, self.vehicle)
+        thrust, alphas = aero.allocate_floats(body.force_frd_n, body.torque_frd_nm, self.vehicle)
         servos = aero.inputs_to_servos(thrust, alphas, self.vehicle)
         # the vanes' side force that comes with the torque (aero.py): expected, slowly
         # varying part fed back into the position loop next period
-        force, _ = aero.cinputs_wrench(servos, self.vehicle)
-        side = np.array([force[0], force[1], 0.0])
-        self._side_force_frd_n += (self._dt_s / (self._dt_s + SIDE_FORCE_SMOOTHING_S)) * (
-            side - self._side_force_frd_n
+        force, _ = aero.cinputs_wrench_vec3(servos, self.vehicle)
+        k = self._dt_s / (self._dt_s + SIDE_FORCE_SMOOTHING_S)
+        old = self._side_force_frd_n
+        self._side_force_frd_n = (
+            old[0] + k * (force[0] - old[0]),
+            old[1] + k * (force[1] - old[1]),
+            old[2] + k * (0.0 - old[2]),
         )
         return CInputs.from_servos(servos, ticks & 0xFFFF)
 
@@ -498,15 +503,19 @@ class StationCore:
         f = cmd.force_base_n
         if self.config.tool_output is ToolOutput.EEFORCE:
             return EEForce(float(f[0]), float(f[1]), float(f[2]), cmd.tau_tool_nm, ticks)
-        p = delta.clamp_to_workspace(self._last_tool_reading.pos_base_m, self.geometry)
+        p = delta.clamp_to_workspace_float(self._last_tool_reading.pos_base_m, self.geometry)
         try:
-            q = delta.inverse_kinematics(p, self.geometry)
-            tau = delta.torques_from_force(q, f, self.geometry)
+            tau = delta.torques_at_position(p, f, self.geometry)
         except delta.DeltaSingularError as err:
             raise ControlError(f"cannot map the tool force to joint torques: {err}") from err
-        tau = np.clip(tau, -MINPUTS_MAX_NM, MINPUTS_MAX_NM)
-        tau4 = float(np.clip(cmd.tau_tool_nm, -MINPUTS_MAX_NM, MINPUTS_MAX_NM))
-        return MInputs(float(tau[0]), float(tau[1]), float(tau[2]), tau4, ticks & 0xFFFF)
+        lim = MINPUTS_MAX_NM
+        return MInputs(
+            vec3.clip(tau[0], -lim, lim),
+            vec3.clip(tau[1], -lim, lim),
+            vec3.clip(tau[2], -lim, lim),
+            vec3.clip(cmd.tau_tool_nm, -lim, lim),
+            ticks & 0xFFFF,
+        )
 
     def planned_path_ned_m(self) -> FloatArray:
         """The mission's planned CoM path (N, 3), NED, m, from where the take-off started."""

@@ -21,10 +21,9 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-import numpy as np
-
-from airobots.control.flight import FloatArray
 from airobots.control.gains import ManipulatorGains
+from airobots.models import vec3
+from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import ManipulatorParams
 
 
@@ -39,8 +38,8 @@ class ToolGoal(enum.Enum):
 class ToolReading:
     """One MSTATE in physical units (manipulator base frame)."""
 
-    pos_base_m: FloatArray
-    force_base_n: FloatArray
+    pos_base_m: Vec3
+    force_base_n: Vec3
     yaw_rad: float
 
 
@@ -48,7 +47,7 @@ class ToolReading:
 class ToolCommand:
     """The force (N) and tool-axis torque (N m) to put on the end-effector, base frame."""
 
-    force_base_n: FloatArray
+    force_base_n: Vec3
     tau_tool_nm: float
     in_contact: bool
 
@@ -59,7 +58,7 @@ class ToolController:
     def __init__(self, gains: ManipulatorGains, params: ManipulatorParams) -> None:
         self.gains = gains
         self.params = params
-        self.home_base_m = np.asarray(params.home_base_m, dtype=np.float64)
+        self.home_base_m: Vec3 = vec3.vec(params.home_base_m)
         self.reset()
 
     def reset(self) -> None:
@@ -67,7 +66,7 @@ class ToolController:
         self.in_contact = False
         self.force_integral_n = 0.0
         self._target_x_m: float | None = None
-        self._last_pos: FloatArray | None = None
+        self._last_pos: Vec3 | None = None
         self._last_yaw = 0.0
         self._ramp_n = 0.0
 
@@ -79,7 +78,7 @@ class ToolController:
         reading: ToolReading,
         goal: ToolGoal,
         force_goal_n: float,
-        gravity_base_m_s2: FloatArray,
+        gravity_base_m_s2: Vec3,
         dt_s: float,
     ) -> ToolCommand:
         """One control period: the end-effector force for `goal`.
@@ -88,20 +87,23 @@ class ToolController:
         tool's weight is compensated at any attitude.
         """
         g = self.gains
-        pos = reading.pos_base_m
-        vel = np.zeros(3) if self._last_pos is None else (pos - self._last_pos) / dt_s
-        yaw_rate = 0.0 if self._last_pos is None else (reading.yaw_rad - self._last_yaw) / dt_s
-        self._last_pos, self._last_yaw = pos.copy(), reading.yaw_rad
+        pos = vec3.vec(reading.pos_base_m)
+        last = self._last_pos
+        vel = vec3.ZERO
+        if last is not None:
+            vel = ((pos[0] - last[0]) / dt_s, (pos[1] - last[1]) / dt_s, (pos[2] - last[2]) / dt_s)
+        yaw_rate = 0.0 if last is None else (reading.yaw_rad - self._last_yaw) / dt_s
+        self._last_pos, self._last_yaw = pos, reading.yaw_rad
         mass = self.params.ee_mass_kg
         kp = mass * g.position_wn_rad_s**2
         kd = mass * 2.0 * g.position_zeta * g.position_wn_rad_s
-        target = self.home_base_m.copy()
-        force = -mass * gravity_base_m_s2
+        tx, ty, tz = self.home_base_m
+        gx, gy, gz = vec3.vec(gravity_base_m_s2)
         measured = float(reading.force_base_n[0])
         if goal is ToolGoal.PRESS:
             if self.in_contact and measured < 0.5 * g.contact_threshold_n:
                 self.in_contact = False  # lost it: approach again from here
-                self._target_x_m = float(pos[0])
+                self._target_x_m = pos[0]
             elif not self.in_contact and measured >= g.contact_threshold_n:
                 self.in_contact = True
                 self.force_integral_n = 0.0
@@ -111,11 +113,13 @@ class ToolController:
             self.force_integral_n = 0.0
             self._target_x_m = None
         if goal is ToolGoal.PRESS and not self.in_contact:
-            start = float(pos[0]) if self._target_x_m is None else self._target_x_m
+            start = pos[0] if self._target_x_m is None else self._target_x_m
             self._target_x_m = self._clamp_x(start + g.extend_speed_mps * dt_s)
-            target[0] = self._target_x_m
-        spring = kp * (target - pos) - kd * vel
-        force = force + spring
+            tx = self._target_x_m
+        # weight compensation plus the spring-damper to the target
+        fx = -mass * gx + (kp * (tx - pos[0]) - kd * vel[0])
+        fy = -mass * gy + (kp * (ty - pos[1]) - kd * vel[1])
+        fz = -mass * gz + (kp * (tz - pos[2]) - kd * vel[2])
         if self.in_contact:
             # ramp the push up, so the vehicle has time to lean into it
             self._ramp_n = min(force_goal_n, self._ramp_n + g.force_ramp_n_s * dt_s)
@@ -123,28 +127,17 @@ class ToolController:
             error = force_goal_n - measured
             # the integral only trims: bounded to a fraction of the goal
             bound = 0.5 * force_goal_n
-            self.force_integral_n = float(
-                np.clip(
-                    self.force_integral_n + g.force_integral_per_s * error * dt_s, -bound, bound
-                )
+            self.force_integral_n = vec3.clip(
+                self.force_integral_n + g.force_integral_per_s * error * dt_s, -bound, bound
             )
-            force[0] = (
-                -mass * float(gravity_base_m_s2[0])
-                + force_goal_n
-                + g.force_proportional * error
-                + self.force_integral_n
-            )
-            self._target_x_m = float(pos[0])
+            fx = -mass * gx + force_goal_n + g.force_proportional * error + self.force_integral_n
+            self._target_x_m = pos[0]
         elif goal is ToolGoal.PRESS:
             # extending: feed the approach speed forward so the tool does not lag
-            force[0] += kd * g.extend_speed_mps
-        force = np.clip(force, -g.max_force_n, g.max_force_n)
+            fx += kd * g.extend_speed_mps
+        lim = g.max_force_n
+        force = (vec3.clip(fx, -lim, lim), vec3.clip(fy, -lim, lim), vec3.clip(fz, -lim, lim))
         # hold the tool's own rotation still; its axis carries no task here
-        tau = float(
-            np.clip(
-                -0.02 * reading.yaw_rad - 0.002 * yaw_rate,
-                -self.params.tool_torque_max_nm,
-                self.params.tool_torque_max_nm,
-            )
-        )
+        tau_max = self.params.tool_torque_max_nm
+        tau = vec3.clip(-0.02 * reading.yaw_rad - 0.002 * yaw_rate, -tau_max, tau_max)
         return ToolCommand(force, tau, self.in_contact)

@@ -32,6 +32,7 @@ force follows.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Sequence
@@ -40,6 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from airobots.models import vec3
+from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import AeroParams, VehicleParams
 
 FloatArray = NDArray[np.float64]
@@ -52,22 +55,39 @@ _ALLOC_TOL_RAD = 1e-14
 def servo_to_inputs(servos: Sequence[int], params: VehicleParams) -> tuple[float, FloatArray]:
     """CINPUTS counts (Servo1..9) -> `(thrust_n, alphas_rad (8,))`.
 
+    Raises ValueError if there are not nine counts or one is outside 0..full.
+    """
+    thrust, alphas = servo_inputs(servos, params)
+    return thrust, np.array(alphas)
+
+
+def servo_inputs(servos: Sequence[int], params: VehicleParams) -> tuple[float, tuple[float, ...]]:
+    """`servo_to_inputs` on plain floats, for the 100 Hz path (see _VaneMaps).
+
     `alpha_i = (s_i - centre) / centre * alpha_max`, `T = s_9 / full * T_max` (PROTOCOL.md).
     Raises ValueError if there are not nine counts or one is outside 0..full.
     """
-    s = np.asarray(servos, dtype=np.float64)
     sv = params.servo
-    if s.shape != (SERVO_COUNT,):
-        raise ValueError(f"CINPUTS needs {SERVO_COUNT} servo counts, got shape {s.shape}")
-    if np.any(s < 0) or np.any(s > sv.count_full):
+    if len(servos) != SERVO_COUNT:
+        raise ValueError(f"CINPUTS needs {SERVO_COUNT} servo counts, got {len(servos)}")
+    s = [float(c) for c in servos]
+    if any(c < 0 or c > sv.count_full for c in s):
         raise ValueError(f"servo counts must lie in 0..{sv.count_full}, got {list(servos)}")
-    alphas = (s[:8] - sv.count_centre) / sv.count_centre * sv.alpha_max_rad
-    thrust = float(s[8]) / sv.count_full * params.aero.thrust_max_n
+    centre, a_max = float(sv.count_centre), sv.alpha_max_rad
+    alphas = tuple((c - centre) / centre * a_max for c in s[:8])
+    thrust = s[8] / sv.count_full * params.aero.thrust_max_n
     return thrust, alphas
 
 
 def _round_half_up(x: float) -> int:
     return math.floor(x + 0.5)
+
+
+def _eight(alphas_rad: ArrayLike) -> tuple[float, ...]:
+    a = np.asarray(alphas_rad, dtype=np.float64)
+    if a.shape != (8,):
+        raise ValueError(f"expected 8 vane angles, got shape {a.shape}")
+    return tuple(float(x) for x in a)
 
 
 def inputs_to_servos(
@@ -76,9 +96,7 @@ def inputs_to_servos(
     """`(thrust_n, alphas_rad (8,))` -> nine CINPUTS counts, rounded to the nearest
     count and clamped to 0..full (so thrust is clamped to [0, T_max] and every
     vane to +-alpha_max)."""
-    a = np.asarray(alphas_rad, dtype=np.float64)
-    if a.shape != (8,):
-        raise ValueError(f"expected 8 vane angles, got shape {a.shape}")
+    a = alphas_rad if type(alphas_rad) is tuple and len(alphas_rad) == 8 else _eight(alphas_rad)
     sv = params.servo
     counts = [
         min(
@@ -92,9 +110,16 @@ def inputs_to_servos(
     return tuple(counts)
 
 
+Rows = tuple[tuple[float, ...], ...]
+
+
 @dataclass(frozen=True, slots=True)
 class _VaneMaps:
-    """Per-vehicle constant matrices, computed once per AeroParams."""
+    """Per-vehicle constant matrices, computed once per AeroParams.
+
+    The 100 Hz paths use the row tuples (`*_rows`): plain-float sums in a fixed
+    order, so the wrench's bits do not depend on the CPU's BLAS kernel.
+    """
 
     positions: FloatArray  # r_i (8, 3)
     lift_force: FloatArray  # (3, 8), per unit T * alpha
@@ -103,6 +128,45 @@ class _VaneMaps:
     lift_torque_pinv: FloatArray  # (8, 3)
     null: FloatArray  # (8, k), null space of lift_torque
     lateral_pinv: FloatArray  # (k, 2), fits lateral lift force within that null space
+    lift_force_rows: Rows
+    lift_torque_rows: Rows
+    drag_torque_rows: Rows
+    pinv_rows: Rows
+    lateral_rows: Rows | None  # (null @ lateral_pinv) (8, 2); None when it is zero
+
+
+def _row_tuples(m: FloatArray) -> Rows:
+    return tuple(tuple(float(x) for x in row) for row in m)
+
+
+def _full_row_rank_pinv(m: FloatArray, atol: float) -> FloatArray | None:
+    """m^T (m m^T)^-1 for a (3, n) map of full row rank, in plain floats (None otherwise).
+
+    The same matrix as the SVD pseudo-inverse, computed in a fixed order, so it
+    is the same to the bit on any CPU (LAPACK's SVD is not).
+    """
+    _, s, _ = np.linalg.svd(m)  # only to decide the rank, far from the tolerance
+    if m.shape[0] != 3 or s.size < 3 or s[2] <= atol:
+        return None
+    rows = _row_tuples(m)
+    g = [
+        [sum(a * b for a, b in zip(rows[i], rows[j], strict=True)) for j in range(3)]
+        for i in range(3)
+    ]
+    cof = [
+        [
+            g[(i + 1) % 3][(j + 1) % 3] * g[(i + 2) % 3][(j + 2) % 3]
+            - g[(i + 1) % 3][(j + 2) % 3] * g[(i + 2) % 3][(j + 1) % 3]
+            for j in range(3)
+        ]
+        for i in range(3)
+    ]
+    det = g[0][0] * cof[0][0] + g[0][1] * cof[0][1] + g[0][2] * cof[0][2]
+    inv = [[cof[j][i] / det for j in range(3)] for i in range(3)]  # adjugate / det
+    n = m.shape[1]
+    return np.array(
+        [[sum(rows[k][c] * inv[k][j] for k in range(3)) for j in range(3)] for c in range(n)]
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -114,26 +178,53 @@ def _maps(aero: AeroParams) -> _VaneMaps:
     tol = 1e-9 * k_l * max(aero.vane_radius_m, 1.0)
     null = _null_space(lift_torque)
     lift_force = (k_l * t).T
+    pinv = _full_row_rank_pinv(lift_torque, tol)
+    lateral = _pinv(lift_force[:2] @ null, tol)
     maps = _VaneMaps(
         positions=r,
         lift_force=lift_force,
         lift_torque=lift_torque,
         drag_torque=np.cross(r, np.array([0.0, 0.0, 1.0])).T,
-        lift_torque_pinv=_pinv(lift_torque, tol),
+        lift_torque_pinv=_pinv(lift_torque, tol) if pinv is None else pinv,
         null=null,
-        lateral_pinv=_pinv(lift_force[:2] @ null, tol),
+        lateral_pinv=lateral,
+        lift_force_rows=(),
+        lift_torque_rows=(),
+        drag_torque_rows=(),
+        pinv_rows=(),
+        lateral_rows=None,
+    )
+    lateral_map = null @ lateral if null.shape[1] > 0 else np.zeros((8, 2))
+    maps = dataclasses.replace(
+        maps,
+        lift_force_rows=_row_tuples(maps.lift_force),
+        lift_torque_rows=_row_tuples(maps.lift_torque),
+        drag_torque_rows=_row_tuples(maps.drag_torque),
+        pinv_rows=_row_tuples(maps.lift_torque_pinv),
+        # coplanar vanes (the default): exactly zero, the lateral fit is skipped
+        lateral_rows=_row_tuples(lateral_map) if np.any(lateral_map) else None,
     )
     for arr in (maps.positions, maps.lift_force, maps.lift_torque, maps.drag_torque):
         arr.setflags(write=False)
     return maps
 
 
-def _drag_wrench(
-    thrust_n: float, a: FloatArray, params: VehicleParams
-) -> tuple[FloatArray, FloatArray]:
-    d = params.aero.vane_drag_coeff_per_rad2 * thrust_n * a * a  # (8,) along +z
-    force = np.array([0.0, 0.0, float(d.sum())])
-    return force, _maps(params.aero).drag_torque @ d
+def _row_dot(row: tuple[float, ...], v: Sequence[float]) -> float:
+    """Sum of row[i] * v[i], left to right."""
+    total = 0.0
+    for a, b in zip(row, v, strict=True):
+        total += a * b
+    return total
+
+
+def _drag_wrench(thrust_n: float, a: Sequence[float], params: VehicleParams) -> tuple[Vec3, Vec3]:
+    k = params.aero.vane_drag_coeff_per_rad2 * thrust_n
+    d = [k * x * x for x in a]  # (8,) along +z
+    rows = _maps(params.aero).drag_torque_rows
+    total = 0.0
+    for x in d:
+        total += x
+    return (0.0, 0.0, total), (_row_dot(rows[0], d), _row_dot(rows[1], d), _row_dot(rows[2], d))
 
 
 def body_wrench(
@@ -141,21 +232,41 @@ def body_wrench(
 ) -> tuple[FloatArray, FloatArray]:
     """Aerodynamic `(force_frd_n (3,), torque_frd_nm (3,))` about the CoM from the fan
     thrust in N and the eight vane angles in rad (the seed's equations (2)-(3))."""
-    a = np.asarray(alphas_rad, dtype=np.float64)
-    if a.shape != (8,):
-        raise ValueError(f"expected 8 vane angles, got shape {a.shape}")
+    force, torque = body_wrench_vec3(thrust_n, alphas_rad, params)
+    return np.array(force), np.array(torque)
+
+
+def body_wrench_vec3(
+    thrust_n: float, alphas_rad: ArrayLike, params: VehicleParams
+) -> tuple[Vec3, Vec3]:
+    """`body_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
+    a = alphas_rad if type(alphas_rad) is tuple and len(alphas_rad) == 8 else _eight(alphas_rad)
     maps = _maps(params.aero)
     drag_f, drag_t = _drag_wrench(thrust_n, a, params)
-    force = np.array([0.0, 0.0, -thrust_n]) + thrust_n * (maps.lift_force @ a) + drag_f
-    torque = thrust_n * (maps.lift_torque @ a) + drag_t
-    torque[2] += params.aero.fan_torque_per_thrust_m * thrust_n
+    lf, lt = maps.lift_force_rows, maps.lift_torque_rows
+    force = (
+        thrust_n * _row_dot(lf[0], a) + drag_f[0],
+        thrust_n * _row_dot(lf[1], a) + drag_f[1],
+        (-thrust_n + thrust_n * _row_dot(lf[2], a)) + drag_f[2],
+    )
+    torque = (
+        thrust_n * _row_dot(lt[0], a) + drag_t[0],
+        thrust_n * _row_dot(lt[1], a) + drag_t[1],
+        thrust_n * _row_dot(lt[2], a) + drag_t[2] + params.aero.fan_torque_per_thrust_m * thrust_n,
+    )
     return force, torque
 
 
 def cinputs_wrench(servos: Sequence[int], params: VehicleParams) -> tuple[FloatArray, FloatArray]:
-    """`(force_frd_n, torque_frd_nm)` of nine CINPUTS servo counts."""
-    thrust, alphas = servo_to_inputs(servos, params)
-    return body_wrench(thrust, alphas, params)
+    """`(force_frd_n (3,), torque_frd_nm (3,))` of nine CINPUTS servo counts."""
+    force, torque = cinputs_wrench_vec3(servos, params)
+    return np.array(force), np.array(torque)
+
+
+def cinputs_wrench_vec3(servos: Sequence[int], params: VehicleParams) -> tuple[Vec3, Vec3]:
+    """`cinputs_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
+    thrust, alphas = servo_inputs(servos, params)
+    return body_wrench_vec3(thrust, alphas, params)
 
 
 def _pinv(m: FloatArray, atol: float) -> FloatArray:
@@ -169,6 +280,14 @@ def _pinv(m: FloatArray, atol: float) -> FloatArray:
 def allocate(
     force_frd_n: ArrayLike, torque_frd_nm: ArrayLike, params: VehicleParams
 ) -> tuple[float, FloatArray]:
+    """`allocate_floats` with the vane angles as an array (8,)."""
+    thrust, alphas = allocate_floats(force_frd_n, torque_frd_nm, params)
+    return thrust, np.array(alphas)
+
+
+def allocate_floats(
+    force_frd_n: ArrayLike, torque_frd_nm: ArrayLike, params: VehicleParams
+) -> tuple[float, tuple[float, ...]]:
     """Inverse of `body_wrench`: `(thrust_n, alphas_rad (8,))` for a wanted wrench.
 
     Thrust comes from -F_z, corrected for the vanes' drag; the vane angles are
@@ -178,34 +297,46 @@ def allocate(
     default coplanar vanes: none, see the module docstring). Thrust is clamped
     to [0, T_max]; if a vane would pass +-alpha_max, all angles are scaled
     down together, which keeps the torque's direction. Zero thrust leaves
-    the vanes neutral (no slipstream, no authority).
+    the vanes neutral (no slipstream, no authority). Plain floats (see _VaneMaps).
     """
-    f = np.asarray(force_frd_n, dtype=np.float64).reshape(3)
-    tau = np.asarray(torque_frd_nm, dtype=np.float64).reshape(3)
+    f = vec3.vec(force_frd_n) if type(force_frd_n) is tuple else vec3.vec(np.ravel(force_frd_n))
+    tau = (
+        vec3.vec(torque_frd_nm)
+        if type(torque_frd_nm) is tuple
+        else vec3.vec(np.ravel(torque_frd_nm))
+    )
     t_max = params.aero.thrust_max_n
     a_max = params.servo.alpha_max_rad
     k_d = params.aero.vane_drag_coeff_per_rad2
+    fan = params.aero.fan_torque_per_thrust_m
     maps = _maps(params.aero)
-    alphas = np.zeros(8)
+    pinv, lateral, lf = maps.pinv_rows, maps.lateral_rows, maps.lift_force_rows
+    alphas: tuple[float, ...] = (0.0,) * 8
     thrust = 0.0
     for _ in range(_ALLOC_MAX_ITERATIONS):
-        loss = 1.0 - k_d * float(np.sum(alphas * alphas))
+        sq = 0.0
+        for x in alphas:
+            sq += x * x
+        loss = 1.0 - k_d * sq
         thrust = min(max(-f[2] / loss if loss > 0.0 else t_max, 0.0), t_max)
         if thrust <= 0.0:
-            return 0.0, np.zeros(8)
+            return 0.0, (0.0,) * 8
         _, drag_t = _drag_wrench(thrust, alphas, params)
-        tau_lift = tau - drag_t
-        tau_lift[2] -= params.aero.fan_torque_per_thrust_m * thrust
+        tau_lift = (tau[0] - drag_t[0], tau[1] - drag_t[1], tau[2] - drag_t[2] - fan * thrust)
         # lift = T * map @ alpha: solve for alpha at this thrust
-        a = maps.lift_torque_pinv @ tau_lift / thrust
-        if maps.null.shape[1] > 0:
-            residual = f[:2] - thrust * (maps.lift_force[:2] @ a)
-            a = a + maps.null @ (maps.lateral_pinv @ residual) / thrust
-        peak = float(np.max(np.abs(a)))
+        a = [_row_dot(row, tau_lift) / thrust for row in pinv]
+        if lateral is not None:
+            residual = (
+                f[0] - thrust * _row_dot(lf[0], a),
+                f[1] - thrust * _row_dot(lf[1], a),
+            )
+            a = [x + _row_dot(row, residual) / thrust for x, row in zip(a, lateral, strict=True)]
+        peak = max(abs(x) for x in a)
         if peak > a_max:
-            a = a * (a_max / peak)
-        converged = float(np.max(np.abs(a - alphas))) <= _ALLOC_TOL_RAD
-        alphas = a
+            k = a_max / peak
+            a = [x * k for x in a]
+        converged = max(abs(x - y) for x, y in zip(a, alphas, strict=True)) <= _ALLOC_TOL_RAD
+        alphas = tuple(a)
         if converged:
             break
     return thrust, alphas
@@ -220,4 +351,4 @@ def _null_space(m: FloatArray, rtol: float = 1e-9) -> FloatArray:
 
 def hover_servos(params: VehicleParams) -> tuple[int, ...]:
     """CINPUTS counts that hold the vehicle in hover: neutral vanes, T = m g."""
-    return inputs_to_servos(params.hover_thrust_n, np.zeros(8), params)
+    return inputs_to_servos(params.hover_thrust_n, (0.0,) * 8, params)

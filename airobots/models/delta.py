@@ -37,12 +37,15 @@ set raises `DeltaUnreachableError` from `inverse_kinematics` (test first with
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from airobots.errors import ConfigError
+from airobots.models import vec3
+from airobots.models.vec3 import Mat3, Vec3
 from airobots.models.vehicle import ManipulatorParams
 
 FloatArray = NDArray[np.float64]
@@ -317,3 +320,130 @@ def workspace_boundary_points(
 def home_joint_angles(geom: DeltaGeometry) -> FloatArray:
     """Joint angles (rad) of the home (rest) position."""
     return inverse_kinematics(geom.home_base_m, geom)
+
+
+# --- the 100 Hz path on plain floats --------------------------------------------
+# MINPUTS from the ground station and back into a force in the simulator: the
+# same maths as above in a fixed order with `math`, so the bits that reach the
+# wire do not depend on numpy's SIMD kernels or the CPU's BLAS (models/vec3.py).
+
+_E_ROWS: tuple[Vec3, ...] = tuple(vec3.vec(e) for e in _E)
+_T_ROWS: tuple[Vec3, ...] = tuple(vec3.vec(t) for t in _T)
+
+
+def clamp_to_workspace_float(p_base_m: Sequence[float], geom: DeltaGeometry) -> Vec3:
+    """`clamp_to_workspace` on floats: the workspace cylinder's point nearest to p (m)."""
+    x = min(max(float(p_base_m[0]), geom.workspace_x_min_m), geom.workspace_x_max_m)
+    y, z = float(p_base_m[1]), float(p_base_m[2])
+    r = math.hypot(y, z)
+    if r > geom.workspace_radius_m:
+        k = geom.workspace_radius_m / r
+        y, z = y * k, z * k
+    return (x, y, z)
+
+
+def _ik_float(p: Vec3, geom: DeltaGeometry) -> Vec3:
+    """Joint angles (rad) for p (m, base frame); DeltaUnreachableError as `inverse_kinematics`."""
+    la, lb, off = geom.upper_arm_m, geom.lower_arm_m, geom.offset_m
+    qs = []
+    for e, t in zip(_E_ROWS, _T_ROWS, strict=True):
+        rel = (p[0] - off * e[0], p[1] - off * e[1], p[2] - off * e[2])
+        a, b, c = vec3.dot(rel, e), rel[0], vec3.dot(rel, t)
+        k = (a * a + b * b + c * c + la * la - lb * lb) / (2.0 * la)
+        rho = math.hypot(a, b)
+        if rho == 0.0 or abs(k) > rho:
+            raise DeltaUnreachableError(f"delta cannot reach {list(p)} m (base frame)")
+        q = math.atan2(b, a) - math.acos(k / rho)
+        q = (q + math.pi) % (2.0 * math.pi) - math.pi
+        if not geom.joint_min_rad <= q <= geom.joint_max_rad:
+            raise DeltaUnreachableError(
+                f"delta reaches {list(p)} m only with q_{len(qs) + 1} = {q} rad, outside "
+                f"[{geom.joint_min_rad}, {geom.joint_max_rad}]"
+            )
+        qs.append(q)
+    return (qs[0], qs[1], qs[2])
+
+
+def _a_d_float(q: Vec3, geom: DeltaGeometry) -> tuple[Mat3, Vec3]:
+    """`_a_d` on floats: A's rows s_i and D's diagonal, p from the forward kinematics."""
+    rb, rp, la = geom.base_radius_m, geom.platform_radius_m, geom.upper_arm_m
+    cs = [(math.cos(qi), math.sin(qi)) for qi in q]
+    elbows = [
+        (la * s, rb * e[1] + la * (c * e[1]), rb * e[2] + la * (c * e[2]))
+        for (c, s), e in zip(cs, _E_ROWS, strict=True)
+    ]
+    centres = [vec3.sub(el, vec3.scale(e, rp)) for el, e in zip(elbows, _E_ROWS, strict=True)]
+    c1, c2, c3 = centres
+    d12 = vec3.sub(c2, c1)
+    d = vec3.norm(d12)
+    ex = vec3.scale(d12, 1.0 / d) if d >= 1e-12 else d12
+    d13 = vec3.sub(c3, c1)
+    i = vec3.dot(ex, d13)
+    ey_raw = vec3.sub(d13, vec3.scale(ex, i))
+    j = vec3.norm(ey_raw)
+    if d < 1e-12 or j < 1e-12:
+        raise DeltaSingularError(f"delta elbows are collinear at q = {list(q)}")
+    ey = vec3.scale(ey_raw, 1.0 / j)
+    ez = vec3.cross(ex, ey)
+    x = d / 2.0
+    y = (i * i + j * j) / (2.0 * j) - (i / j) * x
+    h2 = geom.lower_arm_m**2 - x * x - y * y
+    if -1e-12 * geom.lower_arm_m**2 < h2 < 0.0:
+        h2 = 0.0
+    if h2 < 0.0:
+        raise DeltaUnreachableError(f"delta lower arms cannot meet at q = {list(q)} rad")
+    h = math.sqrt(h2) if ez[0] >= 0.0 else -math.sqrt(h2)
+    p = vec3.add(vec3.add(vec3.add(c1, vec3.scale(ex, x)), vec3.scale(ey, y)), vec3.scale(ez, h))
+    rows = []
+    diag = []
+    for (c, s), e, el in zip(cs, _E_ROWS, elbows, strict=True):
+        s_i = vec3.sub(vec3.add(p, vec3.scale(e, rp)), el)
+        de_dq = (la * c, la * (-s * e[1]), la * (-s * e[2]))  # L_a (-sin q e_i + cos q x)
+        rows.append(s_i)
+        diag.append(vec3.dot(s_i, de_dq))
+    return (rows[0], rows[1], rows[2]), (diag[0], diag[1], diag[2])
+
+
+def _det3(a: Mat3) -> float:
+    return vec3.dot(a[0], vec3.cross(a[1], a[2]))
+
+
+def torques_at_position(
+    p_base_m: Sequence[float], force_n: Sequence[float], geom: DeltaGeometry
+) -> Vec3:
+    """Joint torques (N m) that make the end-effector at p (m) exert F (N): `tau = J^T F`.
+
+    `torques_from_force(inverse_kinematics(p), F)` on plain floats:
+    `tau = D A^-T F`, A^-T F by Cramer's rule.
+    """
+    q = _ik_float(vec3.vec(p_base_m), geom)
+    a, d = _a_d_float(q, geom)
+    det = _det3(a)
+    if abs(det) < _SINGULAR_REL * geom.lower_arm_m**3:
+        raise DeltaSingularError(
+            f"delta at a parallel singularity (lower arms coplanar) at q = {list(q)} rad"
+        )
+    f = vec3.vec(force_n)
+    # A^T y = F: y_k = det(A^T with column k := F) / det = (row k of A replaced by F)
+    y0 = _det3((f, a[1], a[2])) / det
+    y1 = _det3((a[0], f, a[2])) / det
+    y2 = _det3((a[0], a[1], f)) / det
+    return (d[0] * y0, d[1] * y1, d[2] * y2)
+
+
+def force_at_position(
+    p_base_m: Sequence[float], tau_nm: Sequence[float], geom: DeltaGeometry
+) -> Vec3:
+    """End-effector force (N) of joint torques (N m) at p (m): `F = A^T D^-1 tau`.
+
+    `force_from_torques(inverse_kinematics(p), tau)` on plain floats.
+    """
+    q = _ik_float(vec3.vec(p_base_m), geom)
+    a, d = _a_d_float(q, geom)
+    scale = geom.upper_arm_m * geom.lower_arm_m
+    if any(abs(x) < _SINGULAR_REL * scale for x in d):
+        raise DeltaSingularError(
+            f"delta at a serial singularity (an arm fully stretched or folded) at q = {list(q)} rad"
+        )
+    w = (float(tau_nm[0]) / d[0], float(tau_nm[1]) / d[1], float(tau_nm[2]) / d[2])
+    return vec3.mat_t_vec(a, w)

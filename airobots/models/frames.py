@@ -21,12 +21,15 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from airobots.models.vec3 import Mat3
+
 FloatArray = NDArray[np.float64]
 
 ROT_MATRIX: FloatArray = np.diag([1.0, -1.0, -1.0])
 ROT_MATRIX.setflags(write=False)
 
 _FLIP = np.array([1.0, -1.0, -1.0])
+_FLIP_OUTER = np.outer(_FLIP, _FLIP)
 
 
 def _flip(v: ArrayLike) -> FloatArray:
@@ -85,6 +88,21 @@ def euler_zyx_to_matrix(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Fl
     )
 
 
+def euler_zyx_to_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Mat3:
+    """`euler_zyx_to_matrix` as a tuple of row tuples of floats (`models/vec3.Mat3`).
+
+    For the 100 Hz paths: the same entries computed the same way, no numpy array.
+    """
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    return (
+        (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        (-sp, cp * sr, cp * cr),
+    )
+
+
 def matrix_to_euler_zyx(rot: ArrayLike) -> tuple[float, float, float]:
     """ZYX Euler angles `(roll, pitch, yaw)` in rad from a body-to-world matrix.
 
@@ -108,7 +126,7 @@ def matrix_to_euler_zyx(rot: ArrayLike) -> tuple[float, float, float]:
 def quat_xyzw_to_matrix(q_xyzw: Sequence[float] | ArrayLike) -> FloatArray:
     """Rotation matrix (3, 3) from a quaternion `(x, y, z, w)`; normalised first."""
     q = np.asarray(q_xyzw, dtype=np.float64)
-    n = float(np.linalg.norm(q))
+    n = math.sqrt(sum(float(c) * float(c) for c in q)) if q.shape == (4,) else 0.0
     if q.shape != (4,) or n == 0.0:
         raise ValueError(f"expected a non-zero quaternion (x, y, z, w), got {q!r}")
     x, y, z, w = q / n
@@ -153,11 +171,13 @@ def matrix_to_quat_xyzw(rot: ArrayLike) -> tuple[float, float, float, float]:
         x = (r[0, 2] + r[2, 0]) / s
         y = (r[1, 2] + r[2, 1]) / s
         z = 0.25 * s
-    q = np.array([x, y, z, w], dtype=np.float64)
-    q /= np.linalg.norm(q)
-    if q[3] < 0.0:
-        q = -q
-    return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    x, y, z, w = float(x), float(y), float(z), float(w)
+    # plain floats, not np.linalg.norm: BLAS picks its kernel by CPU (models/vec3.py)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    if w < 0.0:
+        return -x, -y, -z, -w
+    return x, y, z, w
 
 
 def euler_zyx_to_quat_xyzw(
@@ -174,12 +194,17 @@ def quat_xyzw_to_euler_zyx(q_xyzw: Sequence[float] | ArrayLike) -> tuple[float, 
 
 def r_ned_frd_from_r_nwu_flu(r_nwu_flu: ArrayLike) -> FloatArray:
     """Body-to-world rotation in NED/FRD from the one in NWU/FLU: `M R M`."""
-    return np.asarray(ROT_MATRIX @ np.asarray(r_nwu_flu, dtype=np.float64) @ ROT_MATRIX)
+    return _flip_rows_and_columns(r_nwu_flu)
+
+
+def _flip_rows_and_columns(r: ArrayLike) -> FloatArray:
+    # M R M with M = diag(1, -1, -1) is a sign flip: exact, and no BLAS matmul (vec3.py)
+    return np.asarray(r, dtype=np.float64) * _FLIP_OUTER
 
 
 def r_nwu_flu_from_r_ned_frd(r_ned_frd: ArrayLike) -> FloatArray:
     """Body-to-world rotation in NWU/FLU from the one in NED/FRD: `M R M`."""
-    return np.asarray(ROT_MATRIX @ np.asarray(r_ned_frd, dtype=np.float64) @ ROT_MATRIX)
+    return _flip_rows_and_columns(r_ned_frd)
 
 
 def attitude_ned_from_nwu_quat(

@@ -91,17 +91,17 @@ class AeroParams:
     @property
     def vane_positions_frd_m(self) -> NDArray[np.float64]:
         """r_i: (8, 3) vane centres of pressure in FRD, m."""
-        psi = np.radians(np.asarray(self.vane_azimuth_deg))
-        r = self.vane_radius_m
-        return np.column_stack(
-            [r * np.cos(psi), r * np.sin(psi), np.full(psi.shape, self.vane_z_frd_m)]
-        )
+        # math, not numpy: numpy's float64 sin/cos kernels depend on the CPU (SVML on
+        # AVX-512), and these feed the wire through the aerodynamic model
+        r, z = self.vane_radius_m, self.vane_z_frd_m
+        psi = [math.radians(float(a)) for a in self.vane_azimuth_deg]
+        return np.array([[r * math.cos(p), r * math.sin(p), z] for p in psi], dtype=np.float64)
 
     @property
     def vane_lift_dirs_frd(self) -> NDArray[np.float64]:
         """t_i: (8, 3) unit tangential lift directions in FRD (positive alpha)."""
-        psi = np.radians(np.asarray(self.vane_azimuth_deg))
-        return np.column_stack([-np.sin(psi), np.cos(psi), np.zeros(psi.shape)])
+        psi = [math.radians(float(a)) for a in self.vane_azimuth_deg]
+        return np.array([[-math.sin(p), math.cos(p), 0.0] for p in psi], dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)

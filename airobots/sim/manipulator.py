@@ -54,10 +54,9 @@ class ManipulatorModel:
         self, tau_nm: tuple[float, float, float, float], position_base_m: Vec3
     ) -> EeCommand:
         """Command of a MINPUTS packet: `F = (J^T)^-1 tau` (N) at the end-effector position (m)."""
-        p = delta.clamp_to_workspace(np.asarray(position_base_m, dtype=np.float64), self.geometry)
-        q = delta.inverse_kinematics(p, self.geometry)
-        f = delta.force_from_torques(q, np.asarray(tau_nm[:3], dtype=np.float64), self.geometry)
-        return EeCommand((float(f[0]), float(f[1]), float(f[2])), self._limit_tool(tau_nm[3]))
+        p = delta.clamp_to_workspace_float(position_base_m, self.geometry)
+        f = delta.force_at_position(p, tau_nm[:3], self.geometry)
+        return EeCommand(f, self._limit_tool(tau_nm[3]))
 
     def sensor_force_n(self, deflection_m: float, deflection_rate_m_s: float) -> float:
         """Measured force along the tool axis (N) from the discs' relative displacement (m, m/s)."""

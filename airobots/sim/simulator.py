@@ -379,11 +379,8 @@ class Simulator:
 
     def command_servos(self, servos: tuple[int, ...]) -> None:
         """Hold the wrench of CINPUTS counts, through the aerodynamic model (seed eqs. (2)-(3))."""
-        force, torque = aero.cinputs_wrench(servos, self.vehicle)
-        self.command_wrench(
-            (float(force[0]), float(force[1]), float(force[2])),
-            (float(torque[0]), float(torque[1]), float(torque[2])),
-        )
+        force, torque = aero.cinputs_wrench_vec3(servos, self.vehicle)
+        self.command_wrench(force, torque)
 
     def engine_off(self) -> None:
         """Zero wrench: the fan is stopped."""

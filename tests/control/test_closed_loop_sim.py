@@ -67,7 +67,8 @@ def test_altitude_step_settles_within_the_gains_file_time() -> None:
         _joystick_pilot(TAKE_OFF)(step, telemetry, flight)
         t = step.time_ns - flight.trace.time_ns[0]
         if when["ns"] is None and t >= 7 * S:
-            flight.core.ref_pos_ned_m[2] -= step_m  # a step up in the held reference
+            x, y, z = flight.core.ref_pos_ned_m  # a 3-tuple of floats
+            flight.core.ref_pos_ned_m = (x, y, z - step_m)  # a step up in the held reference
             when["ns"] = step.time_ns
 
     flight = fly(duration_s=7 + GAINS.expect.altitude_settle_s + 3.0, hook=hook)

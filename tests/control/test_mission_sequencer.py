@@ -83,8 +83,9 @@ def test_references_are_continuous_and_end_on_the_targets() -> None:
     t = 0.0
     while not seq.done and t < 30:
         sp = seq.update(0.01, FREE)
-        worst_jump = max(worst_jump, float(np.linalg.norm(sp.reference.pos_ned_m - last)))
-        last = sp.reference.pos_ned_m
+        pos = np.asarray(sp.reference.pos_ned_m)  # a 3-tuple of floats
+        worst_jump = max(worst_jump, float(np.linalg.norm(pos - last)))
+        last = pos
         t += 0.01
     assert seq.done
     assert last == pytest.approx([1.0, 0.3, -1.0], abs=1e-3)

@@ -417,7 +417,7 @@ class StationCore:
             self.flight.reset()
         setpoint = self._references(state, pilot, dt)
         rot = state.rot_ned_frd
-        gravity_base = vec3.scale(vec3.column(rot, 2), GRAVITY_M_S2)  # R^T (0, 0, g)
+        gravity_base = vec3.scale(rot[2], GRAVITY_M_S2)  # R^T (0, 0, g): g times R's last row
         tool_cmd = self.tool.update(
             self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
         )

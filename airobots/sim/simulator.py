@@ -15,10 +15,14 @@ simulator's own integer-ns clock; nothing here reads the wall clock, so the
 same inputs give the same outputs bit for bit.
 
 Integration: each period is split into ticks of `tick_ns` (2 ms) at which the
-held vehicle wrench and the manipulator forces are re-applied and the force
-sensor's spring is re-evaluated; each tick runs `physics_substeps` PyBullet
-steps (2, so physics at 1 kHz; 1 gives 500 Hz, which every closed-form check
-passes too). What allows so coarse a tick:
+manipulator forces are re-applied and the force sensor's spring is
+re-evaluated; each tick runs `physics_substeps` PyBullet steps (2, so physics
+at 1 kHz; 1 gives 500 Hz, which every closed-form check passes too), one
+`stepSimulation` call each. The held vehicle wrench is body-axis: it is
+re-applied before every physics step, turned into world axes at that step's
+attitude (which Bullet's staggered scheme holds at the step's midpoint, see
+below), so its direction does not trail a turning vehicle (once per tick it
+did: a lateral-force bias of ~1 % in a spin). What allows so coarse a tick:
 
 - Bullet integrates semi-implicitly, so its positions lead its velocities by
   half a physics step; the pose sensor (`airobots.sim.sensors.PoseSensor`)
@@ -268,9 +272,11 @@ class Simulator:
         c = self.client
         c.resetSimulation()
         o = self.options
+        # one PyBullet step per stepSimulation call, so that the body wrench can be
+        # re-applied (turned into world axes at the current attitude) before every one
         c.setPhysicsEngineParameter(
-            fixedTimeStep=o.tick_ns * 1e-9,
-            numSubSteps=o.physics_substeps,
+            fixedTimeStep=o.physics_step_s,
+            numSubSteps=1,
             deterministicOverlappingPairs=1,
         )
         g = self.scene.gravity_m_s2
@@ -501,13 +507,16 @@ class Simulator:
         set_joints = pb.setJointMotorControlArray
         step = pb.stepSimulation
         torque_mode = pb.TORQUE_CONTROL
-        # LINK_FRAME: PyBullet turns the body-frame wrench into world axes at every tick
+        # LINK_FRAME: PyBullet turns the body-frame wrench into world axes when applied
         link_frame = pb.LINK_FRAME
+        # PyBullet gives a velocity motor the impulse `force * fixedTimeStep` per step. The
+        # world was stepped with fixedTimeStep = the tick and `physics_substeps` steps a
+        # call, so each damper's limit was c |v| x substeps; now that a call is one step,
+        # the scale keeps that strength (and every flight) as it was
+        damper_scale = float(self.options.physics_substeps)
         manipulator = self.has_manipulator
+        substeps = range(self.options.physics_substeps - 1)
         for _ in range(self.options.ticks_per_period):
-            if wrench_on:
-                apply_force(body, -1, f_flu, ZERO3, link_frame, physicsClientId=cid)
-                apply_torque(body, -1, t_flu, link_frame, physicsClientId=cid)
             if manipulator:
                 # x and the sensor have Bullet limits; y, z and yaw soft stops (body.JointStops)
                 y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, physicsClientId=cid)
@@ -539,16 +548,32 @@ class Simulator:
                 # dampers as velocity motors: c |v|, never more than stops the joint (module doc)
                 c = c_s * abs(d_rate)
                 dampers[3] = c if c > floor_n else 0.0
+                dampers_impulse = [x * damper_scale for x in dampers]
                 set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid)
                 set_joints(
                     body,
                     SOFT_AND_SENSOR,
                     velocity_mode,
                     targetVelocities=ZERO4,
-                    forces=dampers,
+                    forces=dampers_impulse,
                     physicsClientId=cid,
                 )
+            # PyBullet clears external forces and joint torques after every step: the
+            # wrench goes on again before each one, in body axes at the attitude of that
+            # step (LINK_FRAME), and the tick's joint forces are held through the tick
+            if wrench_on:
+                apply_force(body, -1, f_flu, ZERO3, link_frame, physicsClientId=cid)
+                apply_torque(body, -1, t_flu, link_frame, physicsClientId=cid)
             step(physicsClientId=cid)
+            for _ in substeps:
+                if manipulator:
+                    set_joints(
+                        body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid
+                    )
+                if wrench_on:
+                    apply_force(body, -1, f_flu, ZERO3, link_frame, physicsClientId=cid)
+                    apply_torque(body, -1, t_flu, link_frame, physicsClientId=cid)
+                step(physicsClientId=cid)
         self.time_ns += self.options.period_ns
         self.steps += 1
 
@@ -616,12 +641,11 @@ class Simulator:
     def contact_normal_force_n(self, link: int = LINKS.sensor) -> float:
         """Sum of PyBullet's contact normal forces (N) on a link of the vehicle body.
 
-        PyBullet reports a contact impulse divided by the whole `stepSimulation`
-        time (one tick), while the impulse acted over one of its substeps: the
-        force is the report times `physics_substeps`.
+        PyBullet reports a contact impulse divided by the `stepSimulation` time,
+        which is one physics step here (the last one), so the report is the force.
         """
         points = self.client.getContactPoints(bodyA=self.body_id, linkIndexA=link)
-        return float(sum(p[9] for p in points)) * self.options.physics_substeps
+        return float(sum(p[9] for p in points))
 
     def total_linear_momentum_nwu(self) -> Vec3:
         """Linear momentum (N s, world NWU) of the vehicle and every manipulator link.

@@ -217,12 +217,25 @@ def print_summary(r: dict[str, Any]) -> None:
 @click.option("--realtime", is_flag=True, help="Fly in real time instead of lockstep.")
 @click.option("--gui", is_flag=True, help="Show PyBullet's window.")
 @click.option("--no-replay", is_flag=True, help="Skip writing the Rerun recording.")
+@click.option(
+    "--udp",
+    is_flag=True,
+    help="Lockstep over real UDP on 127.0.0.1 (default: direct calls, same log).",
+)
 @handle_errors
 def demo(
-    out_dir: str, output: str, tool_output: str, realtime: bool, gui: bool, no_replay: bool
+    out_dir: str,
+    output: str,
+    tool_output: str,
+    realtime: bool,
+    gui: bool,
+    no_replay: bool,
+    udp: bool,
 ) -> None:
     """Fly the default inspection mission end to end: simulator, ground station, recorder."""
     from airobots.flows.demo import fly_demo
 
-    result = fly_demo(Path(out_dir), output, tool_output, realtime, gui, replay=not no_replay)
+    result = fly_demo(
+        Path(out_dir), output, tool_output, realtime, gui, replay=not no_replay, udp=udp
+    )
     print_summary(result)

@@ -9,12 +9,15 @@ planned path as the log attachment `compare` and `replay` read.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
 from airobots.control.metrics import FlightSummary, summarize
 from airobots.control.station import StationStep, Telemetry
 from airobots.models.mission import Mission
+from airobots.models.vec3 import Vec3
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -24,8 +27,8 @@ class FlightTrace:
 
     def __init__(self) -> None:
         self._time_ns: list[int] = []
-        self._pos: list[FloatArray] = []
-        self._ref: list[FloatArray] = []
+        self._pos: list[Vec3] = []
+        self._ref: list[Vec3] = []
         self._force: list[float] = []
         self.phases: list[str] = []
         self.modes: list[str] = []
@@ -36,7 +39,7 @@ class FlightTrace:
         self._pos.append(step.state.pos_ned_m)
         self._ref.append(step.reference.pos_ned_m)
         m = telemetry.mstate
-        self._force.append(0.0 if m is None else float(np.sqrt(m.fx_n**2 + m.fy_n**2 + m.fz_n**2)))
+        self._force.append(0.0 if m is None else math.sqrt(m.fx_n**2 + m.fy_n**2 + m.fz_n**2))
         self.phases.append(step.phase)
         self.modes.append(step.mode.value)
         if step.transition is not None:

@@ -21,8 +21,8 @@ from airobots.control.flight import FloatArray, Reference
 from airobots.control.tool import ToolGoal
 from airobots.models import vec3
 from airobots.models.frames import wrap_angle_float
-from airobots.models.vec3 import Vec3
 from airobots.models.mission import ContactStep, Mission, WaypointStep
+from airobots.models.vec3 import Vec3
 
 ACCEL_M_S2 = 0.5  # acceleration of the reference at the ends of a move
 APPROACH_SETTLE_S = 1.0  # still in front of the wall before touching

@@ -523,7 +523,7 @@ class StationCore:
             return np.zeros((0, 3))
         home = self.home_ned_m
         if home is None:
-            home = np.asarray(self.vehicle.start_position_ned_m, dtype=np.float64)
+            home = vec3.vec(self.vehicle.start_position_ned_m)
         return planned_path(
             self.sequencer.segments, home, self.config.takeoff_altitude_m, self.mission.land
         )

@@ -1,22 +1,34 @@
 """`airobots demo`: simulator, ground station and recorder fly the default mission.
 
-Real UDP on 127.0.0.1 at a free port offset, lockstep (or real time), one
-process; writes the log, the Rerun recording, a trace and the summary.
+One process. In lockstep (the default) the flow owns both ends, so it calls
+the simulator and the ground station directly, one after the other
+(`flows.lockstep_flight.DirectLink`: no sockets, no threads taking the GIL
+from each other), and records every datagram as the UDP route would (same
+channels, same bytes). `udp=True` (or real time) runs them over real UDP on
+127.0.0.1 at a free port offset instead, the simulator server in a thread.
+Writes the log, the Rerun recording, a trace and the summary.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from airobots.clock import wall_time_ns
-from airobots.codecs import DEFAULT_PORTS
+from airobots.codecs import DEFAULT_PORTS, Packet
 from airobots.control.setup import make_station
+from airobots.control.station import StationCore, StationStep, Telemetry, kick_packets
+
+if TYPE_CHECKING:
+    from airobots.control.pilot import MissionPilot
+    from airobots.recorder.flight_recorder import FlightRecorder
+    from airobots.sim.simulator import Simulator
 
 
 def fly_demo(
@@ -27,29 +39,27 @@ def fly_demo(
     gui: bool,
     record: bool = True,
     replay: bool = True,
+    udp: bool = False,
 ) -> dict[str, Any]:
     """Simulator, ground station and recorder in one process, flying the default mission.
 
-    Real UDP on 127.0.0.1 at a free port offset; returns the summary as a dict.
+    Lockstep: direct calls (see the module doc); `udp` or `realtime`: real UDP
+    on 127.0.0.1 at a free port offset. Returns the summary as a dict.
     """
     from airobots.control.flight_log import FlightTrace, planned_path_csv
     from airobots.control.pilot import MissionPilot
-    from airobots.control.udp import GroundStation, GroundStationOptions
     from airobots.errors import ControlError
     from airobots.flows.flightfiles import attach_sim_options
     from airobots.models.mission import DEFAULT_MISSION_PATH
     from airobots.models.scene import load_scene, scene_to_toml
     from airobots.models.trajectory import PLAN_ATTACHMENT
     from airobots.models.vehicle import vehicle_to_toml
-    from airobots.net import free_port_offset
-    from airobots.sim.server import ServerOptions, SimServer
     from airobots.sim.simulator import SimOptions, Simulator
 
     out_dir.mkdir(parents=True, exist_ok=True)
     core, mission = make_station(None, None, None, output, tool_output, mission_default=True)
     assert mission is not None
     scene = load_scene()
-    ports = DEFAULT_PORTS.with_offset(free_port_offset())
     log_path = out_dir / "flight.mcap"
     recorder = None
     notes: list[str] = []
@@ -73,50 +83,40 @@ def fly_demo(
     sim = Simulator(core.vehicle, scene, SimOptions(gui=gui))
     if recorder is not None:  # so that `airobots check` steps the re-flight alike
         attach_sim_options(recorder, sim.options)
-    server = SimServer(
-        sim,
-        ServerOptions(ports=ports, lockstep=not realtime, duration_ns=None),
-        packet_tap=recorder,
-    )
     trace = FlightTrace()
     phase: list[str] = [""]
+
+    direct = not (realtime or udp)
+    epoch_ns = wall_time_ns()
+
+    def stamp(step: StationStep) -> int:
+        """An event's log time: the datagrams' time base (sim time past the epoch when direct)."""
+        return epoch_ns + step.time_ns if direct else wall_time_ns()
 
     def on_step(step: Any, telemetry: Any) -> None:
         trace(step, telemetry)
         if recorder is not None and step.phase != phase[0]:
             # `compare` finds the sliding samples by these (sim time of the step, in ns)
             phase[0] = step.phase
-            recorder.log_event(wall_time_ns(), 2, "phase", f"{step.phase} at {step.time_ns} ns")
+            recorder.log_event(stamp(step), 2, "phase", f"{step.phase} at {step.time_ns} ns")
         if recorder is not None and step.transition is not None:
             tr_ = step.transition
             recorder.log_event(
-                wall_time_ns(),
+                stamp(step),
                 2,
                 "mode",
                 f"{tr_.before.value} -> {tr_.after.value} (buttons {tr_.button})",
             )
 
     max_sim_s = 120.0
-    gs = GroundStation(
-        core,
-        GroundStationOptions(ports=ports, duration_ns=int(max_sim_s * 1e9)),
-        pilot=MissionPilot(land=mission.land),
-        on_step=on_step,
-    )
-    thread = server.start()
+    pilot = MissionPilot(land=mission.land)
     wall_start = time.monotonic()
-    try:
-        if not realtime:
-            gs.kick()
-        gs.run(lockstep=not realtime)
-    finally:
-        server.stop()
-        thread.join(5.0)
-        server.close()
-        gs.close()
-        sim.close()
+    if direct:
+        _fly_direct(sim, core, recorder, pilot, on_step, max_sim_s, epoch_ns)
+    else:
+        _fly_udp(sim, core, recorder, pilot, on_step, not realtime, max_sim_s)
     wall_s = time.monotonic() - wall_start
-    if gs.pilot is not None and not gs.pilot.done:
+    if not pilot.done:
         raise ControlError(f"the mission did not finish within {max_sim_s:g} s of flight")
     planned = core.planned_path_ned_m()
     summary = trace.summary(planned, mission)
@@ -151,7 +151,7 @@ def fly_demo(
         "mission": mission.name,
         "output": output,
         "tool_output": tool_output,
-        "mode": "real time" if realtime else "lockstep",
+        "mode": "real time" if realtime else ("lockstep over UDP" if udp else "lockstep"),
         "wall_time_s": wall_s,
         "sim_time_s": (int(trace.time_ns[-1]) - int(trace.time_ns[0])) / 1e9 if len(trace) else 0.0,
         "flight_time_s": summary.flight_time_s,
@@ -163,3 +163,77 @@ def fly_demo(
     }
     summary_path.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     return result
+
+
+def _fly_udp(
+    sim: Simulator,
+    core: StationCore,
+    recorder: FlightRecorder | None,
+    pilot: MissionPilot,
+    on_step: Callable[[StationStep, Telemetry], None],
+    lockstep: bool,
+    max_sim_s: float,
+) -> None:
+    """The simulator server in a thread and the ground station here, over real UDP."""
+    from airobots.control.udp import GroundStation, GroundStationOptions
+    from airobots.net import free_port_offset
+    from airobots.sim.server import ServerOptions, SimServer
+
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
+    server = SimServer(
+        sim,
+        ServerOptions(ports=ports, lockstep=lockstep, duration_ns=None),
+        packet_tap=recorder,
+    )
+    gs = GroundStation(
+        core,
+        GroundStationOptions(ports=ports, duration_ns=int(max_sim_s * 1e9)),
+        pilot=pilot,
+        on_step=on_step,
+    )
+    thread = server.start()
+    try:
+        if lockstep:
+            gs.kick()
+        gs.run(lockstep=lockstep)
+    finally:
+        server.stop()
+        thread.join(5.0)
+        server.close()
+        gs.close()
+        sim.close()
+
+
+def _fly_direct(
+    sim: Simulator,
+    core: StationCore,
+    recorder: FlightRecorder | None,
+    pilot: MissionPilot,
+    on_step: Callable[[StationStep, Telemetry], None],
+    max_sim_s: float,
+    epoch_ns: int,
+) -> None:
+    """Lockstep by direct calls: one period of the simulator, then one of the station.
+
+    Log times are `epoch_ns` (the wall clock at the start) plus simulation time.
+    """
+    from airobots.flows.lockstep_flight import DirectLink
+
+    link = DirectLink(sim, recorder, epoch_ns=epoch_ns, waypoints=True)
+    kick_tool, kick_vehicle = kick_packets()
+    tool_packet: Packet = kick_tool
+    vehicle_packet: Packet = kick_vehicle
+    last: StationStep | None = None
+    end_ns = round(max_sim_s * 1e9)
+    start_ns: int | None = None
+    try:
+        while True:
+            telemetry, _ = link.exchange(tool_packet, vehicle_packet)
+            last = core.step(telemetry, pilot.update(last))
+            on_step(last, telemetry)
+            start_ns = last.time_ns if start_ns is None else start_ns
+            if pilot.done or last.time_ns - start_ns >= end_ns:
+                break
+            tool_packet, vehicle_packet = last.tool_packet, last.vehicle_packet
+    finally:
+        sim.close()

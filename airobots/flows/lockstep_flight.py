@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar, cast
 
-from airobots.codecs import DEFAULT_PORTS, Joystick, Packet, PacketType, decode
+from airobots.codecs import DEFAULT_PORTS, Joystick, Packet, PacketType, Waypoints, decode
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.control.gains import load_gains
 from airobots.control.modes import FlightMode
@@ -59,12 +59,15 @@ _TO: dict[PacketType, Address] = {
     PacketType.POSE: (_HOST, _PORTS.telemetry),
     PacketType.OMEGA: (_HOST, _PORTS.telemetry),
     PacketType.MSTATE: (_HOST, _PORTS.mstate),
+    PacketType.WAYPOINTS: (_HOST, _PORTS.waypoints),
 }
 _FROM_SIM: dict[PacketType, Address] = {
     PacketType.POSE: (_HOST, _PORTS.vehicle),
     PacketType.OMEGA: (_HOST, _PORTS.vehicle),
     PacketType.MSTATE: (_HOST, _PORTS.manipulator),
+    PacketType.WAYPOINTS: (_HOST, _PORTS.vehicle),
 }
+WAYPOINTS_PERIOD_NS = 2_000_000_000  # as the simulator server sends them (sim/server.py)
 
 # the pilot: what the joypad sends this period, given the station's last step
 Pilot = Callable[[StationStep | None, int], Joystick]
@@ -139,12 +142,15 @@ class FlightResult:
 class _Tap:
     """Stamps datagrams with epoch + simulation time, in call order."""
 
-    def __init__(self, recorder: FlightRecorder) -> None:
+    def __init__(self, recorder: FlightRecorder, epoch_ns: int = EPOCH_NS) -> None:
         self.recorder = recorder
+        self.epoch_ns = epoch_ns
         self._last_ns = -1
 
-    def __call__(self, direction: str, packet: Packet, sim_time_ns: int) -> None:
-        t = max(EPOCH_NS + sim_time_ns, self._last_ns + SPACING_NS)
+    def __call__(
+        self, direction: str, packet: Packet, sim_time_ns: int, data: bytes | None = None
+    ) -> None:
+        t = max(self.epoch_ns + sim_time_ns, self._last_ns + SPACING_NS)
         self._last_ns = t
         ptype = packet.TYPE
         if direction == "in":
@@ -152,7 +158,83 @@ class _Tap:
             dst = _TO[ptype]
         else:
             src, dst = _FROM_SIM[ptype], _TO[ptype]
-        self.recorder.record(direction, packet.pack(), src, dst, t)
+        self.recorder.record(direction, packet.pack() if data is None else data, src, dst, t)
+
+
+class DirectLink:
+    """The simulator and the ground station in one process, in lockstep, without sockets.
+
+    `exchange(tool_packet, vehicle_packet)` is one lockstep period as the UDP
+    route does it: each packet goes to the simulator as its receiver decodes
+    it (quantised), the simulator steps, and its POSE, OMEGA and MSTATE come
+    back as the ground station decodes them. With a recorder, every datagram
+    is recorded as the simulator's packet tap would see it (same bytes, same
+    order, the default ports as addresses, stamped `epoch_ns` + simulation
+    time); `waypoints` adds the simulator server's WAYPOINTS every 2 s.
+    Each packet is packed once: those bytes are both recorded and decoded.
+    """
+
+    def __init__(
+        self,
+        sim: Simulator,
+        recorder: FlightRecorder | None = None,
+        *,
+        epoch_ns: int = EPOCH_NS,
+        record_commands: bool = True,
+        waypoints: bool = False,
+    ) -> None:
+        self.sim = sim
+        self.tap = _Tap(recorder, epoch_ns) if recorder is not None else None
+        self.record_commands = record_commands
+        self.waypoints = waypoints
+        self._waypoints_version = -1
+        self._waypoints_sent_ns = -(1 << 62)
+        self.events: list[str] = []  # the simulator's button events, as they happen
+
+    def _in(self, packet: P) -> P:
+        data = packet.pack()
+        if self.tap is not None and self.record_commands:
+            self.tap("in", packet, self.sim.time_ns, data)
+        return cast(P, decode(data))
+
+    def _out(self, packet: P) -> P:
+        data = packet.pack()
+        if self.tap is not None:
+            self.tap("out", packet, self.sim.time_ns, data)
+        return cast(P, decode(data))
+
+    def exchange(
+        self, tool_packet: Packet, vehicle_packet: Packet, joystick: Joystick | None = None
+    ) -> tuple[Telemetry, Joystick | None]:
+        """Send one period's commands, step, and return the station's telemetry.
+
+        `joystick` (optional) is the pilot's JOYSTICK of this period: recorded
+        between the commands and the telemetry (where the UDP route's joypad
+        sends it) and returned as the station decodes it.
+        """
+        sim = self.sim
+        tool = self._in(tool_packet)
+        vehicle = self._in(vehicle_packet)
+        sim.apply(tool)
+        self.events.extend(sim.apply(vehicle))
+        sim.advance()
+        sim.notify_listeners()
+        tel = sim.telemetry()
+        joy = None
+        if joystick is not None:
+            data = joystick.pack()
+            if self.tap is not None:
+                self.tap("in", joystick, sim.time_ns, data)
+            joy = cast(Joystick, decode(data))
+        station = Telemetry(self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate))
+        if self.waypoints and (
+            sim.waypoints_version != self._waypoints_version
+            or sim.time_ns - self._waypoints_sent_ns >= WAYPOINTS_PERIOD_NS
+        ):
+            self._out(Waypoints(sim.waypoints, ticks_from_ns(sim.time_ns, 32)))
+            self._waypoints_version = sim.waypoints_version
+            self._waypoints_sent_ns = sim.time_ns
+        return station, joy
 
 
 def fly_lockstep(
@@ -210,23 +292,18 @@ def fly_lockstep(
         raise
     with recorder, sim:
         attach_sim_options(recorder, sim.options)
-        tap = _Tap(recorder)
+        link = DirectLink(sim, recorder, record_commands=record_commands)
         ee, wrench = kick_packets()
         last: StationStep | None = None
         tool_packet: Packet = ee
         vehicle_packet: Packet = wrench
         while True:
-            if record_commands:
-                tap("in", tool_packet, sim.time_ns)
-                tap("in", vehicle_packet, sim.time_ns)
             # each side acts on what crossed the wire: the quantised packet
-            sim.apply(over_the_wire(tool_packet))
-            tel = sim.step(over_the_wire(vehicle_packet))
-            joy = pilot(last, sim.time_ns)
-            tap("in", joy, sim.time_ns)
-            for packet in (tel.pose, tel.omega, tel.mstate):
-                tap("out", packet, sim.time_ns)
-            last = core.step(station_telemetry(tel), pilot_input(over_the_wire(joy), gains))
+            station_tel, joy = link.exchange(
+                tool_packet, vehicle_packet, pilot(last, sim.time_ns + sim.options.period_ns)
+            )
+            assert joy is not None
+            last = core.step(station_tel, pilot_input(joy, gains))
             if not modes or modes[-1] is not last.mode:
                 modes.append(last.mode)
             if sim.time_ns >= end_ns or (stop_when is not None and stop_when(last)):

@@ -345,7 +345,7 @@ def clamp_to_workspace_float(p_base_m: Sequence[float], geom: DeltaGeometry) -> 
 def _ik_float(p: Vec3, geom: DeltaGeometry) -> Vec3:
     """Joint angles (rad) for p (m, base frame); DeltaUnreachableError as `inverse_kinematics`."""
     la, lb, off = geom.upper_arm_m, geom.lower_arm_m, geom.offset_m
-    qs = []
+    qs: list[float] = []
     for e, t in zip(_E_ROWS, _T_ROWS, strict=True):
         rel = (p[0] - off * e[0], p[1] - off * e[1], p[2] - off * e[2])
         a, b, c = vec3.dot(rel, e), rel[0], vec3.dot(rel, t)

@@ -17,26 +17,33 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
+
+VecLike = Sequence[float] | NDArray[np.float64]  # a 3-vector given from outside
+MatLike = Sequence[Sequence[float]] | NDArray[np.float64]
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
 E3: Vec3 = (0.0, 0.0, 1.0)
 IDENTITY: Mat3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
-def vec(v: Sequence[float]) -> Vec3:
+def vec(v: VecLike | Any) -> Vec3:
     """Any 3-sequence (tuple, list, numpy array) as a tuple of Python floats."""
     if type(v) is tuple:  # already one: the hot path passes tuples through
-        return v  # type: ignore[return-value]
+        return v
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-def mat(m: Sequence[Sequence[float]]) -> Mat3:
+def mat(m: MatLike | Any) -> Mat3:
     """Any 3x3 (nested sequences, numpy array) as a tuple of row tuples of floats."""
     if type(m) is tuple and type(m[0]) is tuple:
-        return m  # type: ignore[return-value]
+        return m
     return (vec(m[0]), vec(m[1]), vec(m[2]))
 
 

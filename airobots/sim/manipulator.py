@@ -17,8 +17,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from airobots.models import delta
 from airobots.models.vehicle import ManipulatorParams
 

@@ -1,0 +1,247 @@
+"""The whole closed loop's speed: the inspection mission with the real ground station (issue 23).
+
+Prints, for each route, simulated seconds per wall second (median of `--repeat` runs):
+
+1. in process, direct calls (`airobots demo`'s lockstep route, `DirectLink`), recorder on;
+2. one process over UDP (`airobots demo --udp`: the simulator server in a thread);
+3. two processes: `airobots sim --lockstep --record F` + `airobots gs --lockstep
+   --autopilot`, timed from the recording's first to last datagram (start-up excluded).
+
+Then the per-period split of route 1 (median us per 10 ms period: simulator, ground
+station, I/O = packing and decoding the datagrams, recorder), beside PyBullet's bare
+`stepSimulation` for this body (10 steps per period at 1 kHz physics), and the
+simulator's overhead above it. Figures depend on the machine and its load: the
+load average is printed with them.
+
+    .venv/bin/python bench/loop.py [--repeat 3] [--output wrench|cinputs] [--skip-two]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pybullet as pb
+
+from airobots.control.pilot import MissionPilot
+from airobots.control.setup import make_station
+from airobots.control.station import kick_packets
+from airobots.flows.demo import fly_demo
+from airobots.flows.lockstep_flight import DirectLink
+from airobots.models.scene import load_scene
+from airobots.net import free_port_offset
+from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.sim.simulator import Simulator
+
+PERIOD_S = 0.01
+
+
+def tool_output_for(output: str) -> str:
+    """The manipulator command that goes with a vehicle command in the demo's pairs."""
+    return "minputs" if output == "cinputs" else "eeforce"
+
+
+def demo_speed(output: str, udp: bool) -> float:
+    """Simulated s per wall s of `airobots demo --no-replay` (its own timing line)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        r = fly_demo(
+            Path(tmp), output, tool_output_for(output), False, False, replay=False, udp=udp
+        )
+    return float(r["sim_time_s"]) / float(r["wall_time_s"])
+
+
+def two_process_speed(output: str) -> float:
+    """`airobots sim --lockstep --record` + `airobots gs --lockstep --autopilot`, as a user
+    runs them; simulated s of POSE timestamps over the recording's wall span."""
+    exe = [sys.executable, "-m", "airobots_cli.main"]
+    offset = str(free_port_offset())
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "two.mcap"
+        sim = subprocess.Popen(
+            [*exe, "sim", "--lockstep", "--port-offset", offset, "--record", str(log)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            gs_cmd = [*exe, "gs", "--lockstep", "--autopilot", "--port-offset", offset]
+            gs_cmd += ["--output", output, "--tool-output", tool_output_for(output)]
+            subprocess.run(gs_cmd, check=True, stdout=subprocess.DEVNULL, timeout=900)
+        finally:
+            sim.send_signal(signal.SIGINT)  # as Ctrl-C: the recorder closes the log
+            sim.wait(60)
+        poses = _pose_times_ns(log)
+    return (poses[-1][0] - poses[0][0]) / 1e9 / ((poses[-1][1] - poses[0][1]) / 1e9)
+
+
+def _pose_times_ns(path: Path) -> list[tuple[int, int]]:
+    """(simulated ns, log ns) of every recorded POSE datagram."""
+    from mcap.reader import make_reader
+
+    from airobots.codecs import Pose, decode
+
+    out: list[tuple[int, int]] = []
+    with path.open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/raw/out/POSE"]):
+            del channel
+            # the raw datagram is the protobuf's bytes field: find the POSE packet's bytes
+            data = _raw_payload(message.data)
+            pose = decode(data)
+            assert isinstance(pose, Pose)
+            out.append((pose.timestamp * 100_000, message.log_time))
+    return out
+
+
+def _raw_payload(body: bytes) -> bytes:
+    """The `data` bytes field (1) of an airobots.RawDatagram protobuf."""
+    i = 0
+    while i < len(body):
+        key, i = _varint(body, i)
+        field, kind = key >> 3, key & 7
+        if kind == 2:
+            n, i = _varint(body, i)
+            if field == 1:
+                return body[i : i + n]
+            i += n
+        elif kind == 0:
+            _, i = _varint(body, i)
+        elif kind == 1:
+            i += 8
+        elif kind == 5:
+            i += 4
+        else:
+            break
+    raise ValueError("no datagram bytes in a RawDatagram message")
+
+
+def _varint(b: bytes, i: int) -> tuple[int, int]:
+    shift = value = 0
+    while True:
+        c = b[i]
+        i += 1
+        value |= (c & 0x7F) << shift
+        if c < 0x80:
+            return value, i
+        shift += 7
+
+
+def period_split(output: str) -> dict[str, float]:
+    """Median us per period of each part of the direct route, and PyBullet's bare steps."""
+    core, mission = make_station(
+        None, None, None, output, tool_output_for(output), mission_default=True
+    )
+    assert mission is not None
+    sim = Simulator(core.vehicle, load_scene())
+    parts: dict[str, list[int]] = {"simulator": [], "ground station": [], "I/O": [], "recorder": []}
+    clock = time.perf_counter_ns
+    with tempfile.TemporaryDirectory() as tmp:
+        recorder = FlightRecorder(Path(tmp) / "split.mcap")
+        link = DirectLink(sim, recorder, waypoints=True)
+        tap = link.tap
+        assert tap is not None
+        spent = {"recorder": 0}
+        record = recorder.record
+
+        def timed_record(*args: object) -> None:
+            t = clock()
+            record(*args)  # type: ignore[arg-type]
+            spent["recorder"] += clock() - t
+
+        recorder.record = timed_record  # type: ignore[method-assign]
+        advance, telemetry = sim.advance, sim.telemetry
+        spent_sim = {"ns": 0}
+
+        def timed_advance() -> None:
+            t = clock()
+            advance()
+            spent_sim["ns"] += clock() - t
+
+        def timed_telemetry(*args: object) -> object:
+            t = clock()
+            out = telemetry(*args)  # type: ignore[arg-type]
+            spent_sim["ns"] += clock() - t
+            return out
+
+        sim.advance = timed_advance  # type: ignore[method-assign]
+        sim.telemetry = timed_telemetry  # type: ignore[method-assign,assignment]
+        pilot = MissionPilot(land=mission.land)
+        tool, vehicle = kick_packets()
+        last = None
+        while not pilot.done and sim.time_ns < 120_000_000_000:
+            spent["recorder"] = 0
+            spent_sim["ns"] = 0
+            t0 = clock()
+            tel, _ = link.exchange(tool, vehicle)
+            t1 = clock()
+            last = core.step(tel, pilot.update(last))
+            t2 = clock()
+            tool, vehicle = last.tool_packet, last.vehicle_packet
+            parts["simulator"].append(spent_sim["ns"])
+            parts["recorder"].append(spent["recorder"])
+            parts["I/O"].append(t1 - t0 - spent_sim["ns"] - spent["recorder"])
+            parts["ground station"].append(t2 - t1)
+        recorder.close()
+    out = {k: statistics.median(v) / 1e3 for k, v in parts.items()}
+    out["bare stepSimulation x10"] = bare_step_us(sim) * 10
+    sim.close()
+    return out
+
+
+def bare_step_us(sim: Simulator, steps: int = 3000) -> float:
+    """Median us of PyBullet's own `stepSimulation` for this world (no forces applied)."""
+    cid = sim._cid
+    step = pb.stepSimulation
+    times = []
+    clock = time.perf_counter_ns
+    for _ in range(steps):
+        t = clock()
+        step(physicsClientId=cid)
+        times.append(clock() - t)
+    return statistics.median(times) / 1e3
+
+
+def main() -> None:
+    """Measure and print."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--output", choices=("wrench", "cinputs", "both"), default="both")
+    ap.add_argument("--skip-two", action="store_true", help="skip the two-process route")
+    args = ap.parse_args()
+    outputs = ("wrench", "cinputs") if args.output == "both" else (args.output,)
+    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}; {os.cpu_count()} CPUs")
+    for output in outputs:
+        routes = {
+            "in process, direct calls": lambda o=output: demo_speed(o, udp=False),
+            "one process over UDP": lambda o=output: demo_speed(o, udp=True),
+        }
+        if not args.skip_two:
+            routes["two processes (sim --record + gs)"] = lambda o=output: two_process_speed(o)
+        for name, run in routes.items():
+            runs = [run() for _ in range(args.repeat)]
+            shown = ", ".join(f"{x:.1f}" for x in runs)
+            print(
+                f"{output:8} {name:36} median {statistics.median(runs):6.1f}x real time ({shown})"
+            )
+        split = period_split(output)
+        total = sum(v for k, v in split.items() if not k.startswith("bare"))
+        print(
+            f"{output:8} per period (median us): "
+            + ", ".join(f"{k} {v:.0f}" for k, v in split.items())
+            + f"; sum {total:.0f} us = {10_000 / total:.1f}x"
+        )
+        bare = split["bare stepSimulation x10"]
+        print(
+            f"{output:8} simulator {split['simulator']:.0f} us per period = "
+            f"{split['simulator'] / bare:.2f} x PyBullet's bare 10 steps ({bare:.0f} us)"
+        )
+    print(f"load average {os.getloadavg()[0]:.2f} after")
+
+
+if __name__ == "__main__":
+    main()

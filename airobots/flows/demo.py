@@ -28,6 +28,7 @@ from airobots.control.station import StationCore, StationStep, Telemetry, kick_p
 if TYPE_CHECKING:
     from airobots.control.pilot import MissionPilot
     from airobots.recorder.flight_recorder import FlightRecorder
+    from airobots.recorder.offload import RecorderProcess
     from airobots.sim.simulator import Simulator
 
 
@@ -61,16 +62,20 @@ def fly_demo(
     assert mission is not None
     scene = load_scene()
     log_path = out_dir / "flight.mcap"
-    recorder = None
+    recorder: FlightRecorder | RecorderProcess | None = None
     notes: list[str] = []
+    direct = not (realtime or udp)
     if record:
         try:
             from airobots.control.gains import DEFAULT_GAINS_PATH
             from airobots.recorder.flight_recorder import FlightRecorder
+            from airobots.recorder.offload import RecorderProcess
         except ImportError:
             notes.append("no recorder in this install: flight not logged")
         else:
-            recorder = FlightRecorder(
+            # direct calls: the recorder works in a child process, off the loop's path;
+            # over UDP it is the simulator server's packet tap, in this process
+            recorder = (RecorderProcess if direct else FlightRecorder)(
                 log_path,
                 metadata={"mode": "demo", "mission": mission.name, "output": output},
                 attachments=[
@@ -86,7 +91,6 @@ def fly_demo(
     trace = FlightTrace()
     phase: list[str] = [""]
 
-    direct = not (realtime or udp)
     epoch_ns = wall_time_ns()
 
     def stamp(step: StationStep) -> int:
@@ -168,7 +172,7 @@ def fly_demo(
 def _fly_udp(
     sim: Simulator,
     core: StationCore,
-    recorder: FlightRecorder | None,
+    recorder: FlightRecorder | RecorderProcess | None,
     pilot: MissionPilot,
     on_step: Callable[[StationStep, Telemetry], None],
     lockstep: bool,
@@ -207,7 +211,7 @@ def _fly_udp(
 def _fly_direct(
     sim: Simulator,
     core: StationCore,
-    recorder: FlightRecorder | None,
+    recorder: FlightRecorder | RecorderProcess | None,
     pilot: MissionPilot,
     on_step: Callable[[StationStep, Telemetry], None],
     max_sim_s: float,

@@ -26,6 +26,7 @@ from airobots.models.mission import Mission, load_mission
 from airobots.models.scene import Scene, load_scene
 from airobots.models.vehicle import VehicleParams, load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.recorder.offload import RecorderProcess
 from airobots.recorder.reader import Attachment, FlightLog
 from airobots.sim.simulator import SimOptions
 
@@ -79,7 +80,7 @@ def sim_options_json(options: SimOptions) -> bytes:
     return json.dumps({k: fields[k] for k in _SIM_OPTION_KEYS if k in fields}).encode()
 
 
-def attach_sim_options(recorder: FlightRecorder, options: SimOptions) -> None:
+def attach_sim_options(recorder: FlightRecorder | RecorderProcess, options: SimOptions) -> None:
     """Store the simulator's options in the log, so `airobots check` steps it the same way."""
     recorder.attach(SIM_OPTIONS_ATTACHMENT, "application/json", sim_options_json(options))
 

@@ -38,6 +38,7 @@ from airobots.models.mission import load_mission
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
+from airobots.recorder.offload import RecorderProcess
 from airobots.sim.simulator import SimOptions, Simulator
 from airobots.sim.simulator import Telemetry as SimTelemetry
 
@@ -142,7 +143,9 @@ class FlightResult:
 class _Tap:
     """Stamps datagrams with epoch + simulation time, in call order."""
 
-    def __init__(self, recorder: FlightRecorder, epoch_ns: int = EPOCH_NS) -> None:
+    def __init__(
+        self, recorder: FlightRecorder | RecorderProcess, epoch_ns: int = EPOCH_NS
+    ) -> None:
         self.recorder = recorder
         self.epoch_ns = epoch_ns
         self._last_ns = -1
@@ -177,7 +180,7 @@ class DirectLink:
     def __init__(
         self,
         sim: Simulator,
-        recorder: FlightRecorder | None = None,
+        recorder: FlightRecorder | RecorderProcess | None = None,
         *,
         epoch_ns: int = EPOCH_NS,
         record_commands: bool = True,

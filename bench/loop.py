@@ -35,6 +35,7 @@ from airobots.control.setup import make_station
 from airobots.control.station import kick_packets
 from airobots.flows.demo import fly_demo
 from airobots.flows.lockstep_flight import DirectLink
+from airobots.models.mission import DEFAULT_MISSION_PATH
 from airobots.models.scene import load_scene
 from airobots.net import free_port_offset
 from airobots.recorder.flight_recorder import FlightRecorder
@@ -60,7 +61,7 @@ def demo_speed(output: str, udp: bool) -> float:
 def two_process_speed(output: str) -> float:
     """`airobots sim --lockstep --record` + `airobots gs --lockstep --autopilot`, as a user
     runs them; simulated s of POSE timestamps over the recording's wall span."""
-    exe = [sys.executable, "-m", "airobots_cli.main"]
+    exe = [sys.executable, "-c", "from airobots_cli.main import cli; cli()"]
     offset = str(free_port_offset())
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "two.mcap"
@@ -71,6 +72,7 @@ def two_process_speed(output: str) -> float:
         )
         try:
             gs_cmd = [*exe, "gs", "--lockstep", "--autopilot", "--port-offset", offset]
+            gs_cmd += ["--mission", str(DEFAULT_MISSION_PATH)]
             gs_cmd += ["--output", output, "--tool-output", tool_output_for(output)]
             subprocess.run(gs_cmd, check=True, stdout=subprocess.DEVNULL, timeout=900)
         finally:

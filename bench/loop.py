@@ -7,7 +7,7 @@ Prints, for each route, simulated seconds per wall second (median of `--repeat` 
 3. two processes: `airobots sim --lockstep --record F` + `airobots gs --lockstep
    --autopilot`, timed from the recording's first to last datagram (start-up excluded).
 
-Then the per-period split of route 1 (median us per 10 ms period: simulator, ground
+Then the per-period split of route 1 (mean us per 10 ms period: simulator, ground
 station, I/O = packing and decoding the datagrams, recorder), beside PyBullet's bare
 `stepSimulation` for this body (10 steps per period at 1 kHz physics), and the
 simulator's overhead above it. Figures depend on the machine and its load: the
@@ -134,7 +134,8 @@ def _varint(b: bytes, i: int) -> tuple[int, int]:
 
 
 def period_split(output: str) -> dict[str, float]:
-    """Median us per period of each part of the direct route, and PyBullet's bare steps."""
+    """Mean us per period of each part of the direct route (the recorder in this
+    process, as `fly_lockstep` has it), and PyBullet's bare ten steps (median)."""
     core, mission = make_station(
         None, None, None, output, tool_output_for(output), mission_default=True
     )
@@ -189,7 +190,8 @@ def period_split(output: str) -> dict[str, float]:
             parts["I/O"].append(t1 - t0 - spent_sim["ns"] - spent["recorder"])
             parts["ground station"].append(t2 - t1)
         recorder.close()
-    out = {k: statistics.median(v) / 1e3 for k, v in parts.items()}
+    # means, not medians: the recorder works in batches, one period in ~170
+    out = {k: statistics.fmean(v) / 1e3 for k, v in parts.items()}
     out["bare stepSimulation x10"] = bare_step_us(sim) * 10
     sim.close()
     return out

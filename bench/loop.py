@@ -235,7 +235,7 @@ def main() -> None:
         split = period_split(output)
         total = sum(v for k, v in split.items() if not k.startswith("bare"))
         print(
-            f"{output:8} per period (median us): "
+            f"{output:8} per period (mean us): "
             + ", ".join(f"{k} {v:.0f}" for k, v in split.items())
             + f"; sum {total:.0f} us = {10_000 / total:.1f}x"
         )

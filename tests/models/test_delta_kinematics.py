@@ -157,3 +157,24 @@ def test_workspace_limits_and_clamp() -> None:
     assert dl.in_workspace(out, G) and dl.is_reachable(out, G)
     assert not dl.in_workspace([0.0, 0.0, 0.0], G)
     assert dl.clamp_to_workspace([0.0, 0.0, 0.0], G)[0] == G.workspace_x_min_m
+
+
+def test_the_float_path_matches_the_numpy_maths() -> None:
+    # the 100 Hz path (MINPUTS in the ground station and the simulator) on plain floats:
+    # the same tau = J^T F and F = (J^T)^-1 tau as the array functions, to rounding
+    geom = dl.DeltaGeometry.from_params(load_vehicle().manipulator)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        r = geom.workspace_radius_m * math.sqrt(rng.uniform(0.0, 1.0))
+        a = rng.uniform(0.0, 2.0 * math.pi)
+        x = rng.uniform(geom.workspace_x_min_m, geom.workspace_x_max_m)
+        p = (x, r * math.cos(a), r * math.sin(a))
+        f = tuple(rng.uniform(-3.0, 3.0, 3))
+        q = dl.inverse_kinematics(p, geom)
+        tau = dl.torques_at_position(p, f, geom)
+        assert tau == pytest.approx(dl.torques_from_force(q, f, geom), rel=1e-9, abs=1e-12)
+        back = dl.force_at_position(p, tau, geom)
+        assert back == pytest.approx(f, rel=1e-9, abs=1e-12)
+        assert dl.clamp_to_workspace_float(p, geom) == pytest.approx(
+            dl.clamp_to_workspace(p, geom), abs=0.0
+        )

@@ -45,7 +45,9 @@ PACKET_FACTS: dict[PacketType, PacketFacts] = {
     PacketType.POSE: PacketFacts(32, OUT, "telemetry", "Pose", sim_port="vehicle"),
     PacketType.EEFORCE: PacketFacts(32, IN, "manipulator", "EEForce"),
     PacketType.MSTATE: PacketFacts(32, OUT, "mstate", "MState", sim_port="manipulator"),
-    PacketType.WAYPOINTS: PacketFacts(32, OUT, "waypoints", None),  # airobots.WaypointList
+    PacketType.WAYPOINTS: PacketFacts(
+        32, OUT, "waypoints", None, sim_port="vehicle"
+    ),  # WaypointList
     PacketType.SIMCTL: PacketFacts(32, IN, "vehicle", "SimCtl"),
     PacketType.IMAGE: PacketFacts(32, OUT, "image", "ImageFragmentHeader"),
     # MSTATE's force, from the ground station back to the operator's hand

@@ -30,6 +30,7 @@ from airobots.control.ee_controller import ToolCommand, ToolReading
 from airobots.control.flight_controller import FloatArray
 from airobots.control.gains import HapticGains, ManipulatorGains
 from airobots.models.mission import Mission
+from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import ManipulatorParams
 
 
@@ -133,7 +134,7 @@ class Telemanipulation:
         self,
         reading: ToolReading,
         tool: ToolCommand,
-        gravity_base_m_s2: FloatArray,
+        gravity_base_m_s2: Vec3,
         dt_s: float,
     ) -> ToolCommand:
         """The tool force that follows the handle; `tool` (the station's own) lends its torque.
@@ -146,11 +147,12 @@ class Telemanipulation:
         mass = self.params.ee_mass_kg
         kp = mass * m.position_wn_rad_s**2
         kd = mass * 2.0 * m.position_zeta * m.position_wn_rad_s
-        pos = reading.pos_base_m
+        # a few elementwise numpy operations a period, in manual mode only
+        pos = np.array(reading.pos_base_m, dtype=np.float64)
         vel = np.zeros(3) if self._last_pos is None else (pos - self._last_pos) / dt_s
         self._last_pos = pos.copy()
         error = self.target_base_m - pos
-        weight = -mass * gravity_base_m_s2
+        weight = -mass * np.array(gravity_base_m_s2, dtype=np.float64)
         force = weight + kp * error - kd * vel + self._integral_n
         capped = force[0] >= self.limit_n
         grow = self.gains.position_integral_n_m_s * error * dt_s
@@ -160,4 +162,5 @@ class Telemanipulation:
         force[0] = min(force[0], self.limit_n)
         force = np.clip(force, -m.max_force_n, m.max_force_n)
         touching = float(reading.force_base_n[0]) >= m.contact_threshold_n
-        return ToolCommand(force, tool.tau_tool_nm, touching)
+        force_n = (float(force[0]), float(force[1]), float(force[2]))
+        return ToolCommand(force_n, tool.tau_tool_nm, touching)

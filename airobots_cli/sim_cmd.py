@@ -16,6 +16,7 @@ from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
     NON_NEGATIVE,
+    PORT,
     POSITIVE,
     handle_errors,
     spin_us_option,
@@ -36,7 +37,7 @@ def print_stats(stats: dict[str, object]) -> None:
         f"steps {stats['steps']}, simulated {stats['sim_time_s']:.2f} s "
         f"in {stats['wall_time_s']:.2f} s, "
         f"late steps {stats['late_steps']}, worst step {stats['worst_step_ms']:.3f} ms, "
-        f"watchdog trips {stats['watchdog_trips']}",
+        f"watchdog trips {stats['watchdog_trips']}, repeats {stats.get('repeats', 0)}",
         err=True,
     )
 
@@ -102,6 +103,13 @@ def _start_cameras(
     show_default=True,
     help="Ground-station host: telemetry goes there; commands are taken from it.",
 )
+@click.option(
+    "--gs-port",
+    type=PORT,
+    default=None,
+    help="The ground station's source port: WRENCH/CINPUTS/EEFORCE/MINPUTS from another "
+    "port of its host are foreign_source (default: learn it from the first valid command).",
+)
 @click.option("--listen-host", default=DEFAULT_HOST, show_default=True, help="Address to bind.")
 @click.option(
     "--allow-from", multiple=True, help="Another host allowed to send commands (repeatable)."
@@ -157,6 +165,7 @@ def command(
     duration: float | None,
     port_offset: int,
     gs_host: str,
+    gs_port: int | None,
     listen_host: str,
     allow_from: tuple[str, ...],
     stats_json: Path | None,
@@ -190,6 +199,7 @@ def command(
         ports=ports,
         listen_host=listen_host,
         gs_host=gs_host,
+        gs_port=gs_port,
         allow_from=allow_from,
         lockstep=lockstep,
         realtime_factor=realtime_factor,

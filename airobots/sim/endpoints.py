@@ -7,7 +7,13 @@
 
 Sockets are non-blocking and bound to 127.0.0.1 unless told otherwise.
 Datagrams are taken only from the ground-station host and the `allow_from`
-hosts; the rest are rejected as `foreign_source`. A datagram that does not
+hosts; the rest are rejected as `foreign_source`. From the ground-station
+host, the commands that drive the vehicle (WRENCH, CINPUTS, EEFORCE, MINPUTS)
+are taken from one source port per channel: `gs_port` if given, else the
+port of the first valid command (learnt again once that port has been silent
+for `relearn_ns`, so a restarted ground station or relay is heard again);
+the same commands from another port are `foreign_source` too. SIMCTL is the
+supervisor's, and comes from any port of an allowed host (`airobots send`). A datagram that does not
 decode is rejected with the codec's reason, a valid packet on the wrong
 channel as `wrong_channel`. Rejected datagrams are counted and change nothing.
 
@@ -19,6 +25,7 @@ the recorder's log time.
 from __future__ import annotations
 
 import socket
+import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -32,10 +39,15 @@ Address = tuple[str, int]
 PacketTap = Callable[[str, bytes, Address, Address, int], None]
 
 VEHICLE_TYPES = frozenset({PacketType.WRENCH, PacketType.CINPUTS, PacketType.SIMCTL})
+PINNED_TYPES = frozenset(
+    {PacketType.WRENCH, PacketType.CINPUTS, PacketType.EEFORCE, PacketType.MINPUTS}
+)
+RELEARN_NS = 1_000_000_000  # a learnt source port silent this long is learnt again
 MANIPULATOR_TYPES = frozenset({PacketType.MINPUTS, PacketType.EEFORCE})
 MAX_DATAGRAM = 65536
 # enough to absorb a burst from a fast lockstep client without drops
 SOCKET_BUFFER_BYTES = 1 << 20
+DRAIN_LIMIT = 1024  # datagrams read from one channel at a time, so a flood cannot hold the loop
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,8 +76,17 @@ class SimEndpoints:
         gs_host: str = DEFAULT_HOST,
         allow_from: Iterable[str] = (),
         packet_tap: PacketTap | None = None,
+        gs_port: int | None = None,
+        relearn_ns: int = RELEARN_NS,
+        clock_ns: Callable[[], int] = time.monotonic_ns,
     ) -> None:
         self.ports = ports
+        self.gs_port = gs_port
+        self.relearn_ns = relearn_ns
+        self._clock_ns = clock_ns
+        # channel -> (the ground station's source port, when it was last heard, ns)
+        self._learnt: dict[str, tuple[int, int]] = {}
+        self.events: list[str] = []  # what the filter learnt, for the server to log
         self.listen_host = listen_host
         self.gs_host = _resolve(gs_host)
         self.allowed = frozenset({self.gs_host, *(_resolve(h) for h in allow_from)})
@@ -119,14 +140,37 @@ class SimEndpoints:
         if packet.TYPE not in allowed_types:
             self.rejected.add("wrong_channel")
             return None
+        if packet.TYPE in PINNED_TYPES and src[0] == self.gs_host and not self._from_gs(channel, src):
+            self.rejected.add("foreign_source")
+            return None
         self.received[packet.TYPE.name] += 1
         return Received(channel, packet, src)
 
+    def _from_gs(self, channel: str, src: Address) -> bool:
+        """Is `src` the ground station's source port on `channel` (pinned or learnt)?"""
+        port = src[1]
+        if self.gs_port is not None:
+            return port == self.gs_port
+        now = self._clock_ns()
+        learnt = self._learnt.get(channel)
+        if learnt is None or (learnt[0] != port and now - learnt[1] > self.relearn_ns):
+            if learnt is not None:
+                self.events.append(
+                    f"{channel} commands now from port {port} "
+                    f"(port {learnt[0]} silent for {(now - learnt[1]) / 1e9:.2f} s)"
+                )
+            self._learnt[channel] = (port, now)
+            return True
+        if learnt[0] != port:
+            return False
+        self._learnt[channel] = (port, now)
+        return True
+
     def _drain(
-        self, sock: socket.socket, channel: str, allowed: frozenset[PacketType]
+        self, sock: socket.socket, channel: str, allowed: frozenset[PacketType], limit: int
     ) -> list[Received]:
         out: list[Received] = []
-        while True:
+        for _ in range(limit):  # bounded: a flood must not hold the loop here
             try:
                 data, src = sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -137,12 +181,14 @@ class SimEndpoints:
             r = self._accept(data, (src[0], src[1]), channel, allowed)
             if r is not None:
                 out.append(r)
+        return out
 
-    def drain_manipulator(self) -> list[Received]:
-        """Every accepted packet waiting on the manipulator channel, in arrival order."""
+    def drain_manipulator(self, limit: int = DRAIN_LIMIT) -> list[Received]:
+        """The accepted packets waiting on the manipulator channel (at most `limit` datagrams
+        read), in arrival order."""
         if not self._manipulator_ready.ready_now():  # the usual case, without a failed recv
             return []
-        return self._drain(self.manipulator_sock, "manipulator", MANIPULATOR_TYPES)
+        return self._drain(self.manipulator_sock, "manipulator", MANIPULATOR_TYPES, limit)
 
     def recv_vehicle(self) -> Received | bool | None:
         """One vehicle-channel datagram: the packet, None if rejected, False if none waits."""

@@ -38,9 +38,22 @@ waking a halted vCPU costs 75-92 us a step on a VM; `airobots sim` polls 1 ms
 by default, the library not at all, as its client may be a thread of the
 same process).
 
+Lockstep over a lossy link: a vehicle command with the same type and
+Timestamp as the one that made the last step is the ground station's
+re-send after a lost datagram; it is a repeat, not a new step: the server
+sends that step's POSE, OMEGA and MSTATE again (`repeats` counts them). A
+manipulator packet with the Timestamp of the last one applied is skipped
+alike (MINPUTS depends on the arm's position, so applying it twice would not
+be the same command).
+
 Both: SIMCTL pause / resume / reset / step N / real-time factor; WAYPOINTS
 every 2 s of simulated time and whenever the list changes; `duration_ns`
-counts simulated time.
+counts simulated time. SIMCTL STEP N is a background count: one step per
+turn of the loop, back to back, with the sockets served between every two
+steps, so PAUSE, RESET, a new STEP (which replaces the count) and stop()
+end it at once, even for N = 2^32 - 1. RESUME ends it too and goes back
+to real time. No channel is read for more than `DRAIN_LIMIT` datagrams
+before the loop moves on, so a flood cannot hold it.
 """
 
 from __future__ import annotations
@@ -58,6 +71,11 @@ from airobots.codecs import (
     DEFAULT_HOST,
     DEFAULT_PORTS,
     CInputs,
+    EEForce,
+    MInputs,
+    MState,
+    Omega,
+    Packet,
     Ports,
     Pose,
     SimCommand,
@@ -68,7 +86,7 @@ from airobots.codecs import (
 )
 from airobots.errors import AirobotsError, SimError
 from airobots.net import ReadyWait
-from airobots.sim.endpoints import PacketTap, Received, SimEndpoints
+from airobots.sim.endpoints import DRAIN_LIMIT, PacketTap, Received, SimEndpoints
 from airobots.sim.simulator import Simulator
 
 Log = Callable[[str], None]
@@ -81,6 +99,7 @@ class ServerOptions:
     ports: Ports = DEFAULT_PORTS
     listen_host: str = DEFAULT_HOST
     gs_host: str = DEFAULT_HOST
+    gs_port: int | None = None  # the ground station's source port; None = learn it
     allow_from: tuple[str, ...] = ()
     lockstep: bool = False
     realtime_factor: float = 1.0
@@ -116,6 +135,7 @@ class SimStats:
     sim_time_ns: int
     wall_time_ns: int
     watchdog_trips: int
+    repeats: int = 0  # lockstep: re-sent commands answered with the same step's telemetry
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (times in s and ms)."""
@@ -131,6 +151,7 @@ class SimStats:
             "sim_time_s": self.sim_time_ns / 1e9,
             "wall_time_s": self.wall_time_ns / 1e9,
             "watchdog_trips": self.watchdog_trips,
+            "repeats": self.repeats,
         }
 
 
@@ -147,6 +168,13 @@ class _LoopState:
     waypoints_sent_ns: int = -(1 << 62)
     rtf_changed: bool = False
     events: list[str] = field(default_factory=list)
+    step_remaining: int = 0  # SIMCTL STEP: periods still to step, one per turn of the loop
+    step_total: int = 0
+    repeats: int = 0
+    # lockstep: (type, Timestamp) of the command that made the last step, and its telemetry
+    last_command: tuple[int, int] | None = None
+    last_telemetry: tuple[Pose, Omega, MState | None] | None = None
+    last_tool_ts: tuple[int, int] | None = None
 
 
 FIFO_PRIORITY = 10  # low among real-time priorities: above every normal process, below the kernel's
@@ -187,7 +215,9 @@ class SimServer:
         self.sim = simulator
         self.options = options or ServerOptions()
         o = self.options
-        self.endpoints = SimEndpoints(o.ports, o.listen_host, o.gs_host, o.allow_from, packet_tap)
+        self.endpoints = SimEndpoints(
+            o.ports, o.listen_host, o.gs_host, o.allow_from, packet_tap, gs_port=o.gs_port
+        )
         self._log = log or (lambda line: None)
         self._stop = threading.Event()
         self._state = _LoopState(rtf=o.realtime_factor)
@@ -237,6 +267,7 @@ class SimServer:
             sim_time_ns=self.sim.time_ns,
             wall_time_ns=end - self._started_ns if self._started_ns else 0,
             watchdog_trips=s.watchdog_trips,
+            repeats=s.repeats,
         )
 
     def run(self) -> SimStats:
@@ -253,6 +284,7 @@ class SimServer:
                 self._run_lockstep()
             else:
                 self._run_realtime()
+            self._end_step_count("stop" if self._stop.is_set() else "the duration")
         finally:
             self._finished_ns = time.monotonic_ns()
         return self.stats()
@@ -279,6 +311,7 @@ class SimServer:
         e.send(tel.omega, e.telemetry_dst)
         if sim.has_manipulator:
             e.send(tel.mstate, e.mstate_dst)
+        self._state.last_telemetry = (tel.pose, tel.omega, tel.mstate if sim.has_manipulator else None)
         self._maybe_send_waypoints()
         dt = time.monotonic_ns() - t0
         if dt > self._state.worst_step_ns:
@@ -314,22 +347,23 @@ class SimServer:
         s = self._state
         cmd = ctl.command
         if cmd == SimCommand.PAUSE:
+            self._end_step_count("PAUSE")
             s.paused = True
             self._emit("paused")
         elif cmd == SimCommand.RESUME:
+            self._end_step_count("RESUME")
             s.paused = False
             s.rtf_changed = True  # re-anchor the real-time schedule
             self._emit("resumed")
         elif cmd == SimCommand.RESET:
+            self._end_step_count("RESET")
             self.sim.reset()
+            s.last_command = s.last_telemetry = s.last_tool_ts = None
             self._emit("reset to the initial state")
         elif cmd == SimCommand.STEP:
-            # step by step, so that stop() (SIGTERM) and the duration end a huge STEP too
-            for k in range(ctl.arg):
-                if self._done():
-                    self._emit(f"SIMCTL STEP {ctl.arg} ended after {k} steps")
-                    break
-                self._step_and_send()
+            self._end_step_count("a new STEP")
+            # a background count, one step per turn of the loop, sockets served in between
+            s.step_remaining = s.step_total = ctl.arg
         elif cmd == SimCommand.SET_RTF:
             if ctl.arg == 0:
                 self.endpoints.rejected.add("out_of_range")
@@ -339,41 +373,101 @@ class SimServer:
             s.rtf_changed = True
             self._emit(f"real-time factor {s.rtf:g}")
 
+    def _end_step_count(self, why: str) -> None:
+        s = self._state
+        if s.step_remaining:
+            done = s.step_total - s.step_remaining
+            self._emit(f"SIMCTL STEP {s.step_total} ended after {done} steps ({why})")
+            s.step_remaining = 0
+            s.rtf_changed = True  # real time goes on from now, not from before the count
+
+    def _count_step(self) -> None:
+        """One step of a SIMCTL STEP count."""
+        s = self._state
+        self._step_and_send()
+        s.step_remaining -= 1
+        if s.step_remaining == 0:
+            s.rtf_changed = True
+            self._emit(f"SIMCTL STEP {s.step_total} done")
+
     def _drain_manipulator(self) -> None:
+        s = self._state
         for rec in self.endpoints.drain_manipulator():
+            pkt = rec.packet
+            if self.options.lockstep and isinstance(pkt, EEForce | MInputs):
+                key = (int(pkt.TYPE), pkt.timestamp)
+                if key == s.last_tool_ts:
+                    continue  # the ground station's re-send of the command it holds already
+                s.last_tool_ts = key
             self._apply(rec)
+        self._log_filter_events()
+
+    def _log_filter_events(self) -> None:
+        events = self.endpoints.events
+        while events:
+            self._emit(events.pop(0))
+
+    def _repeat(self, pkt: Packet) -> bool:
+        """Lockstep: is `pkt` the re-sent command of the last step? Then re-send its telemetry."""
+        s = self._state
+        key = (int(pkt.TYPE), pkt.timestamp)  # type: ignore[attr-defined]
+        if key != s.last_command or s.last_telemetry is None:
+            s.last_command = key
+            return False
+        s.repeats += 1
+        e = self.endpoints
+        pose, omega, mstate = s.last_telemetry
+        e.send(pose, e.telemetry_dst)
+        e.send(omega, e.telemetry_dst)
+        if mstate is not None:
+            e.send(mstate, e.mstate_dst)
+        return True
 
     # -- lockstep ----------------------------------------------------------
 
     def _run_lockstep(self) -> None:
         e = self.endpoints
+        s = self._state
         ready = ReadyWait([e.vehicle_sock], self.options.lockstep_spin_ns)
         wait_ns = 50_000_000  # only to notice stop() and the duration
         while not self._done():
-            if not ready.wait(wait_ns):
+            if s.step_remaining:
+                self._serve_lockstep()  # whatever waits, without waiting
+                if s.step_remaining and not self._done():
+                    self._count_step()
                 continue
-            while not self._done():
-                rec = e.recv_vehicle()
-                if rec is False:
-                    break
-                if rec is None or isinstance(rec, bool):
-                    continue
-                pkt = rec.packet
-                self._drain_manipulator()
-                if isinstance(pkt, SimCtl):
-                    self._simctl(pkt)
-                    continue
-                self._apply(rec)
-                if not self._state.paused and isinstance(pkt, Wrench | CInputs):
-                    self._step_and_send()
+            if ready.wait(wait_ns):
+                self._serve_lockstep()
         self._drain_manipulator()
+
+    def _serve_lockstep(self) -> None:
+        """Take what waits on the vehicle channel (at most DRAIN_LIMIT datagrams)."""
+        e = self.endpoints
+        for _ in range(DRAIN_LIMIT):
+            if self._done():
+                return
+            rec = e.recv_vehicle()
+            if rec is False:
+                return
+            if rec is None or isinstance(rec, bool):
+                continue
+            pkt = rec.packet
+            self._drain_manipulator()
+            if isinstance(pkt, SimCtl):
+                self._simctl(pkt)
+                continue
+            if isinstance(pkt, Wrench | CInputs) and self._repeat(pkt):
+                continue
+            self._apply(rec)
+            if not self._state.paused and isinstance(pkt, Wrench | CInputs):
+                self._step_and_send()
 
     # -- real time ---------------------------------------------------------
 
     def _handle_realtime_input(self, now_ns: int) -> None:
         e = self.endpoints
         self._drain_manipulator()
-        while True:
+        for _ in range(DRAIN_LIMIT):
             rec = e.recv_vehicle()
             if rec is False:
                 return
@@ -388,6 +482,7 @@ class SimServer:
             if s.watchdog_tripped:
                 s.watchdog_tripped = False
                 self._emit("vehicle commands again")
+        self._log_filter_events()
 
     def _watchdog(self, now_ns: int) -> None:
         s = self._state
@@ -412,6 +507,17 @@ class SimServer:
         k = 1
         deadline = base_ns + round(period_ns / s.rtf)
         while not self._done():
+            if s.step_remaining:
+                # a SIMCTL STEP count: back to back, the sockets read before every step
+                self._handle_realtime_input(clock())
+                if s.step_remaining and not self._done():
+                    self._count_step()
+                    s.last_command_ns = clock()  # no watchdog trip for the count's duration
+                if s.rtf_changed:
+                    s.rtf_changed = False
+                    base_ns, k = clock(), 1
+                    deadline = base_ns + round(period_ns / s.rtf)
+                continue
             now = clock()
             if now < deadline - spin_ns:
                 ready, _, _ = select.select(socks, [], [], (deadline - spin_ns - now) / 1e9)

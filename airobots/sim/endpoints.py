@@ -140,7 +140,8 @@ class SimEndpoints:
         if packet.TYPE not in allowed_types:
             self.rejected.add("wrong_channel")
             return None
-        if packet.TYPE in PINNED_TYPES and src[0] == self.gs_host and not self._from_gs(channel, src):
+        pinned = packet.TYPE in PINNED_TYPES and src[0] == self.gs_host
+        if pinned and not self._from_gs(channel, src):
             self.rejected.add("foreign_source")
             return None
         self.received[packet.TYPE.name] += 1

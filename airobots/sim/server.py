@@ -311,7 +311,8 @@ class SimServer:
         e.send(tel.omega, e.telemetry_dst)
         if sim.has_manipulator:
             e.send(tel.mstate, e.mstate_dst)
-        self._state.last_telemetry = (tel.pose, tel.omega, tel.mstate if sim.has_manipulator else None)
+        mstate = tel.mstate if sim.has_manipulator else None
+        self._state.last_telemetry = (tel.pose, tel.omega, mstate)
         self._maybe_send_waypoints()
         dt = time.monotonic_ns() - t0
         if dt > self._state.worst_step_ns:

@@ -106,10 +106,11 @@ def test_commands_from_another_port_of_the_gs_host_are_foreign() -> None:
         other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         other.bind(("127.0.0.1", 0))
         try:
+            dst = ("127.0.0.1", client.ports.vehicle)
             for k in range(1000):
-                other.sendto(wrench(fz=-30.0, ts=10 + k).pack(), ("127.0.0.1", client.ports.vehicle))
+                other.sendto(wrench(fz=-30.0, ts=10 + k).pack(), dst)
             # the supervisor's SIMCTL comes from any port of the host (airobots send)
-            other.sendto(SimCtl(SimCommand.PAUSE, 0, 0).pack(), ("127.0.0.1", client.ports.vehicle))
+            other.sendto(SimCtl(SimCommand.PAUSE, 0, 0).pack(), dst)
             assert wait_until(lambda: server.paused)
         finally:
             other.close()

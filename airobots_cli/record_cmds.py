@@ -127,6 +127,13 @@ def _print_summary(
         f"{stats['frames_dropped']} dropped, {stats['frames_incomplete']} incomplete; "
         f"events: {stats['events']}"
     )
+    dropped = stats.get("frames_dropped_by_reason", {})
+    fragments = stats.get("fragments_rejected", {})
+    if dropped or fragments:
+        click.echo(
+            f"image channel: frames dropped {_counts(dropped, 'none')}; "
+            f"fragments rejected {_counts(fragments, 'none')}"
+        )
 
 
 @click.command("record")

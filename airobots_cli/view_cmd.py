@@ -20,6 +20,12 @@ from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
 )
 @click.option("--host", default=DEFAULT_HOST, show_default=True, help="Address to bind.")
 @click.option(
+    "--vehicle",
+    "vehicle_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Vehicle TOML whose cameras set the frame size limit (default: the shipped DFMAV).",
+)
+@click.option(
     "--save",
     "save_dir",
     type=click.Path(file_okay=False, path_type=Path),
@@ -40,13 +46,27 @@ from airobots_cli.common import NON_NEGATIVE, PORT, handle_errors
 )
 @handle_errors
 def command(
-    port: int, host: str, save_dir: Path | None, duration: float | None, interval: float
+    port: int,
+    host: str,
+    save_dir: Path | None,
+    duration: float | None,
+    interval: float,
+    vehicle_file: Path | None = None,
 ) -> None:
     """Show what the simulator's cameras see: assemble IMAGE fragments into frames, save
     them as PNGs, print frames per second and lost frames per camera."""
+    from airobots.codecs import frame_limit_bytes
+    from airobots.models.vehicle import load_vehicle
     from airobots.sim.render_receiver import ImageReceiver
 
-    receiver = ImageReceiver(port, host, save_dir)
+    cams = load_vehicle(vehicle_file).cameras
+    limit = frame_limit_bytes(
+        [
+            (cams.stereo.width_px, cams.stereo.height_px),
+            (cams.operator.width_px, cams.operator.height_px),
+        ]
+    )
+    receiver = ImageReceiver(port, host, save_dir, max_frame_bytes=limit)
     click.echo(f"listening for IMAGE fragments on {host}:{receiver.port}", err=True)
     try:
         receiver.run(

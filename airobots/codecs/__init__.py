@@ -11,6 +11,7 @@ from airobots.codecs.images import (
     FrameAssembler,
     ImageFragment,
     fragment_frame,
+    frame_limit_bytes,
 )
 from airobots.codecs.packets import (
     CInputs,
@@ -71,6 +72,7 @@ __all__ = [
     "decode_rows",
     "encode",
     "fragment_frame",
+    "frame_limit_bytes",
     "packet_class",
     "peek_type",
     "record_dtype",

@@ -39,6 +39,7 @@ from airobots.codecs import (
     decode_batch,
     record_dtype,
 )
+from airobots.codecs.images import HARD_MAX_FRAME_BYTES
 from airobots.errors import LogError, PacketError
 from airobots.recorder import layout, schemas, wire_pb
 from airobots.recorder.mcap_out import ChunkPolicy, McapSink
@@ -80,6 +81,7 @@ class RecorderConfig:
     watchdog_ns: int = 500_000_000  # vehicle command silence that counts as a watchdog event
     rejection_events_per_s: int = 20  # per reason, so a flood cannot fill the log with text
     manipulator_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    max_frame_bytes: int = HARD_MAX_FRAME_BYTES  # camera frames above this are rejected
 
     def __post_init__(self) -> None:
         if self.image_format not in IMAGE_FORMATS:
@@ -100,6 +102,9 @@ class RecordStats:
     frames: int = 0
     frames_dropped: int = 0
     frames_incomplete: int = 0
+    # the image channel's bounds (codecs.images.FrameAssembler), by reason
+    frames_dropped_by_reason: dict[str, int] = field(default_factory=dict)
+    fragments_rejected: dict[str, int] = field(default_factory=dict)
     events: int = 0
     files: list[str] = field(default_factory=list)
     first_ns: int | None = None
@@ -121,6 +126,8 @@ class RecordStats:
             "frames": self.frames,
             "frames_dropped": self.frames_dropped,
             "frames_incomplete": self.frames_incomplete,
+            "frames_dropped_by_reason": dict(self.frames_dropped_by_reason),
+            "fragments_rejected": dict(self.fragments_rejected),
             "events": self.events,
             "files": list(self.files),
         }
@@ -215,7 +222,7 @@ class FlightRecorder:
         self.stats = RecordStats()
         self._pending: list[_Pending] = []
         self._pending_since: int | None = None
-        self._assembler = FrameAssembler()
+        self._assembler = FrameAssembler(self.config.max_frame_bytes)
         self._edges: dict[PacketType, ButtonEdges] = {}
         self._last_command_ns: int | None = None
         self._last_pose_ned: tuple[float, float, float] | None = None
@@ -773,7 +780,10 @@ class FlightRecorder:
                 self._sink.abandon()
         finally:
             self.closed = True
-        self.stats.frames_incomplete = self._assembler.incomplete
+        a = self._assembler
+        self.stats.frames_incomplete = a.incomplete
+        self.stats.frames_dropped_by_reason = dict(sorted(a.frames_dropped_by_reason.items()))
+        self.stats.fragments_rejected = dict(sorted(a.rejected_by_reason.items()))
         return self.stats
 
     def __enter__(self) -> FlightRecorder:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from airobots.clock import wall_time_ns
+from airobots.codecs import frame_limit_bytes
 from airobots.recorder.flight_recorder import INFO, FlightRecorder, RecorderConfig, default_metadata
 
 
@@ -26,8 +27,14 @@ def sim_recorder(
 
     mount = tuple(float(v) for v in vehicle.manipulator.mount_frd_m)
     base = config or RecorderConfig()
+    cams = vehicle.cameras
+    limit = frame_limit_bytes([(c.width_px, c.height_px) for c in (cams.stereo, cams.operator)])
     cfg = RecorderConfig(
-        **{**base.__dict__, "manipulator_offset_flu_m": (mount[0], -mount[1], -mount[2])}
+        **{
+            **base.__dict__,
+            "manipulator_offset_flu_m": (mount[0], -mount[1], -mount[2]),
+            "max_frame_bytes": limit,
+        }
     )
     attachments: list[Any] = [("vehicle.toml", vehicle_toml.encode())]
     if scene_file is None:

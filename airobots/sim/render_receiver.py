@@ -20,11 +20,12 @@ import cv2
 import numpy as np
 
 from airobots.codecs import DEFAULT_HOST, Frame, FrameAssembler, TimestampUnwrapper
-from airobots.codecs.images import CAMERA_NAMES
+from airobots.codecs.images import CAMERA_NAMES, HARD_MAX_FRAME_BYTES
 from airobots.errors import SimError
 from airobots.net import bind_udp
 
 MAX_DATAGRAM = 65536
+DRAIN_LIMIT = 4096  # datagrams per poll
 
 
 @dataclass
@@ -32,6 +33,9 @@ class CameraCounts:
     """What one camera delivered; times in ns (wall: monotonic; sim: from the timestamps)."""
 
     frames: int = 0
+    streams: int = 0  # a sender restart starts a new stream (FrameSeq from 0 again)
+    lost_before: int = 0  # lost in the streams before this one
+    stream_frames: int = 0  # frames of this stream
     first_seq: int = -1
     last_seq: int = -1
     first_wall_ns: int = 0
@@ -47,7 +51,7 @@ class CameraCounts:
         """FrameSeq numbers between the first and the last frame that never arrived whole."""
         if self.frames == 0:
             return 0
-        return (self.last_seq - self.first_seq + 1) - self.frames
+        return self.lost_before + (self.last_seq - self.first_seq + 1) - self.stream_frames
 
     @property
     def fps_wall(self) -> float:
@@ -81,13 +85,14 @@ class ImageReceiver:
         host: str = DEFAULT_HOST,
         save_dir: Path | None = None,
         on_frame: Callable[[Frame], None] | None = None,
+        max_frame_bytes: int = HARD_MAX_FRAME_BYTES,
     ) -> None:
         try:
             self.sock = bind_udp(port, host)
         except OSError as err:
             raise SimError(f"cannot listen on {host}:{port}: {err.strerror or err}") from err
         self.port = int(self.sock.getsockname()[1])
-        self.assembler = FrameAssembler()
+        self.assembler = FrameAssembler(max_frame_bytes)
         self.cameras: dict[int, CameraCounts] = {}
         self.save_dir = save_dir
         if save_dir is not None:
@@ -101,10 +106,17 @@ class ImageReceiver:
 
     def _take(self, frame: Frame, now_ns: int) -> None:
         c = self.cameras.setdefault(frame.camera, CameraCounts())
+        if c.frames and frame.frame_seq <= c.last_seq:  # the sender restarted: a new stream
+            c.lost_before = c.lost
+            c.first_seq, c.stream_frames = frame.frame_seq, 0
+            c.unwrap = TimestampUnwrapper(32)
+            c.streams += 1
         sim_ns = c.unwrap.unwrap_ns(frame.timestamp)
         if c.frames == 0:
             c.first_seq, c.first_wall_ns, c.first_sim_ns = frame.frame_seq, now_ns, sim_ns
+            c.streams = 1
         c.frames += 1
+        c.stream_frames += 1
         c.last_seq, c.last_wall_ns, c.last_sim_ns = frame.frame_seq, now_ns, sim_ns
         c.width_px, c.height_px = frame.width, frame.height
         if self.save_dir is not None:
@@ -114,12 +126,13 @@ class ImageReceiver:
             self._on_frame(frame)
 
     def poll(self, timeout_s: float) -> int:
-        """Wait up to `timeout_s` for datagrams and take all that are there; frames completed."""
+        """Wait up to `timeout_s` for datagrams and take what is there (at most
+        `DRAIN_LIMIT`, so a flood cannot hold the loop); frames completed."""
         ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
         if not ready:
             return 0
         done = 0
-        while True:
+        for _ in range(DRAIN_LIMIT):
             try:
                 data = self.sock.recv(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -128,6 +141,7 @@ class ImageReceiver:
             if frame is not None:
                 self._take(frame, time.monotonic_ns())
                 done += 1
+        return done
 
     def run(
         self,
@@ -170,14 +184,13 @@ class ImageReceiver:
             lines.append(
                 f"camera {cam} {CAMERA_NAMES.get(cam, '?')}: {c.width_px}x{c.height_px}, "
                 f"{c.frames} frames, {c.fps_wall:.2f} fps (wall), {c.fps_sim:.2f} fps (sim time), "
-                f"lost {c.lost}"
+                f"lost {c.lost}" + (f", {c.streams} streams" if c.streams > 1 else "")
             )
         if not lines:
             lines.append("no frames received")
         a = self.assembler
-        reasons = ", ".join(f"{k} {v}" for k, v in sorted(a.rejected_by_reason.items())) or "none"
         lines.append(
-            f"fragments rejected {a.fragments_rejected} ({reasons}), incomplete at the end "
-            f"{a.incomplete}" + (f", {self.saved} PNGs in {self.save_dir}" if self.save_dir else "")
+            f"{a.summary()}; incomplete at the end {a.incomplete}"
+            + (f", {self.saved} PNGs in {self.save_dir}" if self.save_dir else "")
         )
         return lines

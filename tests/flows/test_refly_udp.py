@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import socket
 import threading
 import time
@@ -85,18 +86,20 @@ def test_simctl_pause_step_reset_and_reset_buttons_re_fly(tmp_path: Path) -> Non
         server = SimServer(sim, ServerOptions(ports=ports, lockstep=True), packet_tap=rec)
         server.start()
         try:
+            stamps = itertools.count(1)  # a lockstep command with the last one's stamp is a repeat
 
             def fly(n: int, buttons: int = 0, push_n: float = 0.0) -> None:
                 for _ in range(n):
-                    client.send(EEForce(push_n, 0.0, 0.0, 0.0, 0), manipulator=True)
-                    client.send(Wrench(0.0, 0.0, lift, 0.01, 0.0, 0.0, buttons, 0))
+                    ts = next(stamps)
+                    client.send(EEForce(push_n, 0.0, 0.0, 0.0, ts), manipulator=True)
+                    client.send(Wrench(0.0, 0.0, lift, 0.01, 0.0, 0.0, buttons, ts))
                     client.wait_steps(1)
 
             fly(30, push_n=0.5)
             client.send(SimCtl(SimCommand.RESET, 0, 0))
             fly(10)
             client.send(SimCtl(SimCommand.PAUSE, 0, 0))
-            client.send(Wrench(0.0, 0.0, lift, 0.0, 0.02, 0.0, 0, 0))  # held, no step
+            client.send(Wrench(0.0, 0.0, lift, 0.0, 0.02, 0.0, 0, next(stamps)))  # held, no step
             client.send(SimCtl(SimCommand.STEP, 4, 0))
             client.wait_steps(4)
             client.send(SimCtl(SimCommand.RESUME, 0, 0))

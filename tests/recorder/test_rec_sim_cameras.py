@@ -35,7 +35,9 @@ def test_camera_frames_recorded(tmp_path: Path, render_in: str) -> None:
             gs.bind(("127.0.0.1", ports.telemetry))
             gs.settimeout(0.5)
             deadline = time.monotonic() + 90
-            hover = Wrench(0, 0, -10, 0, 0, 0, 0, 0).pack()
+            hover = Wrench(
+                0, 0, -10, 0, 0, 0, 0, 0
+            ).pack()  # a re-send (the same stamp) is a repeat
             gs.sendto(hover, ("127.0.0.1", ports.vehicle))
             answered = 0
             while answered < STEPS and time.monotonic() < deadline:
@@ -47,7 +49,8 @@ def test_camera_frames_recorded(tmp_path: Path, render_in: str) -> None:
                 if data[4:6] == (601).to_bytes(2, "little"):  # a POSE: the step is done
                     answered += 1
                     if answered < STEPS:
-                        gs.sendto(hover, ("127.0.0.1", ports.vehicle))
+                        step = Wrench(0, 0, -10, 0, 0, 0, 0, answered).pack()
+                        gs.sendto(step, ("127.0.0.1", ports.vehicle))
         _, err = sim.communicate(timeout=60)
     finally:
         sim.kill()

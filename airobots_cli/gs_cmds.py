@@ -14,6 +14,7 @@ from airobots.control.setup import make_station
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
     NON_NEGATIVE,
+    POSITIVE,
     handle_errors,
     parse_host_port,
     spin_us_option,
@@ -85,6 +86,20 @@ def _stop_on_signals(stop: Any) -> None:
     help="The simulator runs in lockstep: send the first command to start it.",
 )
 @click.option("--duration", type=NON_NEGATIVE, default=None, help="Stop after S s of telemetry.")
+@click.option(
+    "--mission-timeout",
+    type=POSITIVE,
+    default=300.0,
+    show_default=True,
+    help="--autopilot: a mission not done after S s of flight ends with exit 1.",
+)
+@click.option(
+    "--resend-ms",
+    type=POSITIVE,
+    default=30.0,
+    show_default=True,
+    help="--lockstep: send the last command again when its telemetry has not come in MS ms.",
+)
 @spin_us_option("telemetry")
 @handle_errors
 def command(
@@ -99,11 +114,15 @@ def command(
     autopilot: bool,
     lockstep: bool,
     duration: float | None,
+    mission_timeout: float = 300.0,
+    resend_ms: float = 30.0,
     spin_us: int = DEFAULT_SPIN_US,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
     from airobots.control.pilot import MissionPilot
     from airobots.control.udp import GroundStation, GroundStationOptions
+    from airobots.control.watch import WatchLimits
+    from airobots.errors import ControlError
 
     core, mission = make_station(
         vehicle_file, gains_file, mission_file, output, tool_output, mission_default=autopilot
@@ -115,6 +134,9 @@ def command(
         listen_host=listen_host,
         duration_ns=None if duration is None else int(duration * 1e9),
         spin_ns=spin_us * 1000,
+        resend_ns=max(1, round(resend_ms * 1e6)),
+        watch=WatchLimits(mission_timeout_ns=round(mission_timeout * 1e9) if autopilot else None),
+        abort_on_fatal=autopilot,  # a mission flown alone must not go on after a fatal event
     )
     pilot = MissionPilot(land=mission.land) if autopilot and mission is not None else None
     gs = GroundStation(core, options, pilot=pilot, log=click.echo)
@@ -132,6 +154,8 @@ def command(
     finally:
         gs.close()
     click.echo(json.dumps(stats.as_dict()))
+    if stats.aborted is not None:
+        raise ControlError(f"mission aborted: {stats.aborted}")
 
 
 @click.command("joystick")

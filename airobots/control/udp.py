@@ -17,6 +17,16 @@ Library API::
     gs.close()
 
 `on_step(step, telemetry)` (optional) sees every period, for logs and tests.
+
+Lossy links: in lockstep, when a step's telemetry (POSE, OMEGA and MSTATE)
+has not all come `resend_ns` after the command went, the ground station
+sends the same EEFORCE|MINPUTS and WRENCH|CINPUTS again (same Timestamp);
+the simulator answers a re-sent command with that step's telemetry, not a
+new step. Each re-send is an event; a POSE already used is a duplicate and
+ignored. `airobots.control.watch.FlightWatch` turns telemetry gaps, engine
+cuts, pose jumps and attitudes past the limit into events, printed through
+`log` and kept in the stats; with `abort_on_fatal` (an autopilot mission)
+the first fatal one ends `run` and is `stats().aborted`.
 """
 
 from __future__ import annotations
@@ -26,7 +36,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from airobots.codecs import (
@@ -51,6 +61,7 @@ from airobots.control.station import (
     pilot_input,
 )
 from airobots.control.sticks import CENTRED
+from airobots.control.watch import FlightWatch, WatchEvent, WatchLimits
 from airobots.errors import ControlError, PacketError
 from airobots.net import ReadyWait, bind_udp
 
@@ -81,8 +92,14 @@ class GroundStationOptions:
     # lockstep: poll this long for telemetry before sleeping (airobots.net.ReadyWait);
     # only for a ground station in its own process, never beside the simulator's thread
     spin_ns: int = 0
+    # lockstep: re-send the last command when its step's telemetry has not come this long after
+    resend_ns: int = 30_000_000
+    watch: WatchLimits = field(default_factory=WatchLimits)
+    abort_on_fatal: bool = False  # an autopilot mission ends at the first fatal event
 
     def __post_init__(self) -> None:
+        if self.resend_ns <= 0:
+            raise ControlError(f"resend_ns must be > 0, got {self.resend_ns}")
         for name in ("companion_wait_ns", "telemetry_timeout_ns", "joystick_timeout_ns", "spin_ns"):
             value = getattr(self, name)
             if value is not None and value < 0:
@@ -99,6 +116,10 @@ class GroundStationStats:
     steps: int
     missing_omega: int
     missing_mstate: int
+    resends: int = 0  # lockstep: commands sent again after their telemetry did not come
+    duplicates: int = 0  # POSEs of a step already run (the answer to a re-send)
+    events: tuple[dict[str, object], ...] = ()
+    aborted: str | None = None  # the fatal event that ended an autopilot mission
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
@@ -144,6 +165,12 @@ class GroundStation:
         self._start_ns: int | None = None
         self._kicked_ns = 0
         self._lockstep_joystick = False  # lockstep: the last JOYSTICK holds however old
+        self.watch = FlightWatch(o.watch)
+        self.resends = 0
+        self.duplicates = 0
+        self._sent_ns = 0  # when the last command went (or went again)
+        self._pending_ns = 0  # when the pending POSE came
+        self._last_pose_ts: int | None = None
 
     def _bind(self, port: int, name: str) -> socket.socket:
         try:
@@ -171,7 +198,20 @@ class GroundStation:
             self.steps,
             self.missing_omega,
             self.missing_mstate,
+            self.resends,
+            self.duplicates,
+            tuple(e.as_dict() for e in self.watch.events),
+            None if self.aborted is None else self.aborted.line(),
         )
+
+    @property
+    def aborted(self) -> WatchEvent | None:
+        """The fatal event that ended the mission (with `abort_on_fatal`), else None."""
+        return self.watch.fatal if self.options.abort_on_fatal else None
+
+    def _tell(self, events: list[WatchEvent]) -> None:
+        for event in events:
+            self._log(event.line())
 
     # --- sending ----------------------------------------------------------
 
@@ -222,9 +262,16 @@ class GroundStation:
     def _take_telemetry(self) -> None:
         for packet in self._drain(self._telemetry_sock, (Pose, Omega)):
             if isinstance(packet, Pose):
-                if self._pending_pose is not None:
+                pending = self._pending_pose
+                if packet.timestamp == self._last_pose_ts or (
+                    pending is not None and packet.timestamp == pending.timestamp
+                ):
+                    self.duplicates += 1  # the simulator's answer to a re-send, once more
+                    continue
+                if pending is not None:
                     self._run_period()  # a newer POSE: the last one's companions are not coming
                 self._pending_pose = packet
+                self._pending_ns = time.monotonic_ns()
             elif isinstance(packet, Omega):
                 self._omegas[packet.timestamp] = packet
         for packet in self._drain(self._mstate_sock, (MState,)):
@@ -264,11 +311,14 @@ class GroundStation:
         self._omegas.clear()
         self._mstates.clear()
         telemetry = Telemetry(pose, omega, mstate)
+        self._last_pose_ts = pose.timestamp
         self._take_joystick()
         step = self.core.step(telemetry, self._pilot_input())
         self._send(step.tool_packet, self.manipulator_dst)
         self._send(step.vehicle_packet, self.vehicle_dst)
+        self._sent_ns = time.monotonic_ns()
         self.steps += 1
+        self._tell(self.watch.period(pose))
         if step.transition is not None:
             tr = step.transition
             self._log(
@@ -281,8 +331,27 @@ class GroundStation:
         if self.on_step is not None:
             self.on_step(step, telemetry)
 
+    def _resend(self, now_ns: int) -> None:
+        """Lockstep: the last step's command again, its telemetry having not come."""
+        last = self.last_step
+        assert last is not None
+        waited_ms = (now_ns - self._sent_ns) / 1e6
+        self._send(last.tool_packet, self.manipulator_dst)
+        self._send(last.vehicle_packet, self.vehicle_dst)
+        self._sent_ns = now_ns
+        self.resends += 1
+        what = "its companions" if self._pending_pose is not None else "telemetry"
+        self._tell(
+            [
+                self.watch.note(
+                    "resend",
+                    f"command of step {self.steps} sent again (no {what} for {waited_ms:.0f} ms)",
+                )
+            ]
+        )
+
     def _done(self) -> bool:
-        if self._stop.is_set():
+        if self._stop.is_set() or self.aborted is not None:
             return True
         if self.pilot is not None and self.pilot.done:
             return True
@@ -302,6 +371,7 @@ class GroundStation:
         since telemetry time is not wall time.
         """
         self._lockstep_joystick = lockstep
+        self.watch.lockstep = lockstep
         socks = [self._telemetry_sock, self._mstate_sock, self._joystick_sock]
         o = self.options
         waiter = ReadyWait(socks, o.spin_ns if lockstep else 0)
@@ -311,17 +381,29 @@ class GroundStation:
             companion_wait_ns = 1_000_000_000 if lockstep else 3_000_000
         while not self._done():
             wait_ns = 50_000_000
+            now = time.monotonic_ns()
             if self._pending_pose is not None:
-                wait_ns = companion_wait_ns
+                wait_ns = max(0, self._pending_ns + companion_wait_ns - now)
+            if lockstep and self.steps > 0:
+                wait_ns = min(wait_ns, max(0, self._sent_ns + o.resend_ns - now))
             ready = waiter.wait(wait_ns)
             now = time.monotonic_ns()
             if self._joystick_sock in ready:
                 self._take_joystick()
             if self._telemetry_sock in ready or self._mstate_sock in ready:
+                if self.steps > 0:
+                    self._tell(self.watch.arrived(now))
                 self._take_telemetry()
                 last_telemetry_ns = now
-            if self._pending_pose is not None and (self._complete() or not ready):
+            elif self.steps > 0:
+                self._tell(self.watch.silent(now))
+            pending = self._pending_pose
+            if pending is not None and (
+                self._complete() or now - self._pending_ns >= companion_wait_ns
+            ):
                 self._run_period()
+            elif lockstep and self.steps > 0 and now - self._sent_ns >= o.resend_ns:
+                self._resend(now)
             if self.steps == 0:
                 # nothing yet: the simulator may still be starting, and a lockstep one
                 # needs a command to take its first step, so knock again

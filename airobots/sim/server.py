@@ -416,6 +416,10 @@ class SimServer:
             s.last_command = key
             return False
         s.repeats += 1
+        self._emit(
+            f"repeat: {pkt.TYPE.name} of step {self.sim.steps} came again (a re-send); "
+            "that step's telemetry sent again"
+        )
         e = self.endpoints
         pose, omega, mstate = s.last_telemetry
         e.send(pose, e.telemetry_dst)

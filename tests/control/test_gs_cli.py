@@ -49,8 +49,11 @@ def test_gs_autopilot_flies_the_mission_against_the_sim_process(tmp_path: Path) 
     assert "mission inspection" in lines[0]
     assert any("landing -> idle" in line for line in lines)
     stats = json.loads(lines[-1])
-    assert stats["sent"]["CINPUTS"] == stats["steps"]  # one command per period
-    assert stats["received"]["POSE"] == stats["steps"] > 3000
+    # one command per period, and one per re-send (a slow step on a loaded machine)
+    assert stats["sent"]["CINPUTS"] == stats["steps"] + stats["resends"]
+    assert stats["aborted"] is None
+    assert stats["received"]["POSE"] == stats["steps"] + stats["duplicates"]
+    assert stats["steps"] > 3000
     assert stats["rejected"] == {} and stats["missing_mstate"] == 0
     sim_stats = json.loads(stats_file.read_text())
     assert sim_stats["received"]["CINPUTS"] >= stats["steps"]

@@ -13,7 +13,14 @@ from typing import Any
 
 import click
 
-from airobots_cli.common import NON_NEGATIVE, PORT, POSITIVE, handle_errors, parse_host_port
+from airobots_cli.common import (
+    NON_NEGATIVE,
+    PORT,
+    POSITIVE,
+    Finite,
+    handle_errors,
+    parse_host_port,
+)
 
 _RELAY = re.compile(r"^(?P<listen>.+):(?P<host>\[[^\]]+\]|[^:\[\]]+):(?P<port>\d+)$")
 
@@ -149,6 +156,14 @@ def _print_summary(
     metavar="LISTEN:HOST:PORT",
     help="bind LISTEN, forward to HOST:PORT, relay replies back (repeatable)",
 )
+@click.option(
+    "--relay-drop",
+    type=Finite(min=0.0, max=0.99),
+    default=0.0,
+    metavar="FRACTION",
+    help="fault injection: each relay drops this fraction of what it forwards, at random",
+)
+@click.option("--relay-seed", type=int, default=None, help="seed of --relay-drop's choices")
 @click.option("--duration", type=NON_NEGATIVE, metavar="S", help="stop after S seconds")
 @click.option("--json", "as_json", is_flag=True, help="print the summary as JSON")
 @click.argument("more", nargs=-1, metavar="[PORT|LISTEN:HOST:PORT]...")
@@ -159,6 +174,8 @@ def record(
     listen: tuple[str, ...],
     relay: tuple[str, ...],
     more: tuple[str, ...],
+    relay_drop: float,
+    relay_seed: int | None,
     duration: float | None,
     as_json: bool,
     image_format: str,
@@ -189,7 +206,14 @@ def record(
         else:
             raise click.UsageError(f"unexpected argument {more[0]!r}")
     listen_addrs = [parse_host_port(p) for p in listen]
-    relays = [RelaySpec(*parse_relay(r)) for r in relay]
+    relays = [
+        RelaySpec(
+            *parse_relay(r),
+            drop_fraction=relay_drop,
+            seed=None if relay_seed is None else relay_seed + i,
+        )
+        for i, r in enumerate(relay)
+    ]
     if not listen_addrs and not relays:
         raise click.UsageError("give at least one --listen PORT or --relay LISTEN:HOST:PORT")
     mode = "relay" if relays else "listen"
@@ -224,6 +248,7 @@ def record(
         click.echo(
             f"capture: {c.received} received, {c.forwarded} forwarded, {c.replies} replies, "
             f"{c.kernel_drops} dropped by the kernel, {c.send_errors} send errors"
+            + (f", {c.injected_drops} dropped by --relay-drop" if relay_drop else "")
         )
 
 

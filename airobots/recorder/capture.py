@@ -3,7 +3,10 @@
 One selectors loop over non-blocking sockets, in the calling thread. A relay
 forwards each datagram before recording it, so recording never delays the
 datagram; replies that come back from the target go to the last client that
-sent through the relay, and are recorded as the other direction.
+sent through the relay, and are recorded as the other direction. Every
+socket is read through `airobots.recorder.relay.OrderedReader`, so
+datagrams are forwarded and recorded in the order they arrived across all
+ports (a step's EEFORCE before its WRENCH).
 
 Receive times are UTC wall time in ns (`time.time_ns`), so logs of real
 flights carry real dates.
@@ -14,33 +17,22 @@ from __future__ import annotations
 import contextlib
 import selectors
 import socket
-import struct
-import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 from airobots.codecs import peek_type
 from airobots.errors import LogError
 from airobots.recorder import layout
 from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.recorder.relay import Arrival, OrderedReader, Relay, RelaySpec, family, udp_socket
+
+__all__ = ["CaptureStats", "RelaySpec", "UdpCapture"]
 
 Address = tuple[str, int]
-RECV_BUFFER_BYTES = 8 << 20
-MAX_DATAGRAM = 65535
-# Linux: the kernel reports, with each datagram, how many it dropped on that socket
-SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)
-_ANCILLARY = socket.CMSG_SPACE(4)
-_U32 = struct.Struct("=I")
-
-
-@dataclass(frozen=True)
-class RelaySpec:
-    """Bind `listen`, forward what arrives to `target`, relay replies back."""
-
-    listen: Address
-    target: Address
+FINAL_DRAIN_S = 2.0  # at the end, what already came is still recorded, for this long at most
 
 
 @dataclass
@@ -52,44 +44,14 @@ class CaptureStats:
     replies: int = 0
     send_errors: int = 0
     kernel_drops: int = 0  # datagrams the kernel dropped (full socket buffer), Linux only
+    injected_drops: int = 0  # datagrams a relay's drop_fraction did not forward
     by_port: dict[int, int] = field(default_factory=dict)
-
-
-def _family(host: str) -> socket.AddressFamily:
-    return socket.AF_INET6 if ":" in host else socket.AF_INET
 
 
 def _direction(data: bytes, unknown: str) -> str:
     """The nominal direction of a datagram's packet type; `unknown` when it has none."""
     ptype = peek_type(data)
     return layout.NOMINAL_DIRECTION[ptype] if ptype is not None else unknown
-
-
-def _udp_socket(bind: Address | None, family: socket.AddressFamily) -> socket.socket:
-    sock = socket.socket(family, socket.SOCK_DGRAM)
-    with contextlib.suppress(OSError):  # the kernel's cap applies; not fatal
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
-    if bind is not None:
-        try:
-            sock.bind(bind)
-        except OSError as err:
-            sock.close()
-            raise LogError(f"cannot bind UDP {bind[0]}:{bind[1]}: {err.strerror or err}") from err
-    sock.setblocking(False)
-    return sock
-
-
-class _Relay:
-    def __init__(self, spec: RelaySpec) -> None:
-        self.spec = spec
-        self.front = _udp_socket(spec.listen, _family(spec.listen[0]))
-        self.back = _udp_socket(None, _family(spec.target[0]))
-        self.back.connect(spec.target)  # replies arrive only from the target
-        self.client: Address | None = None
-        self.local_back: Address = self.back.getsockname()[:2]
 
 
 class UdpCapture:
@@ -115,25 +77,23 @@ class UdpCapture:
         self._clock_ns = clock_ns
         self._on_datagram = on_datagram
         self._stop = threading.Event()
-        self._drops: dict[int, int] = {}
+        self._reader = OrderedReader()
         self._sel = selectors.DefaultSelector()
         self._sockets: list[socket.socket] = []
+        self._keyed: list[tuple[socket.socket, object]] = []
         self.bound: list[Address] = []
-        self.relays: list[_Relay] = []
+        self.relays: list[Relay] = []
         try:
             for addr in listen:
-                sock = _udp_socket(addr, _family(addr[0]))
-                self._sockets.append(sock)
-                local = sock.getsockname()[:2]
-                self.bound.append(local)
-                self._sel.register(sock, selectors.EVENT_READ, ("listen", sock, local))
+                sock = udp_socket(addr, family(addr[0]))
+                self._add(sock, ("listen", sock, sock.getsockname()[:2]))
+                self.bound.append(sock.getsockname()[:2])
             for spec in relays:
-                relay = _Relay(spec)
+                relay = Relay(spec)
                 self.relays.append(relay)
-                self._sockets += [relay.front, relay.back]
+                self._add(relay.front, ("front", relay, None))
+                self._add(relay.back, ("back", relay, None))
                 self.bound.append(relay.front.getsockname()[:2])
-                self._sel.register(relay.front, selectors.EVENT_READ, ("front", relay, None))
-                self._sel.register(relay.back, selectors.EVENT_READ, ("back", relay, None))
         except BaseException:
             self.close()
             raise
@@ -142,35 +102,50 @@ class UdpCapture:
         """Ask `run()` to return (thread- and signal-safe)."""
         self._stop.set()
 
+    def _add(self, sock: socket.socket, key: tuple[str, object, Address | None]) -> None:
+        self._sockets.append(sock)
+        self._keyed.append((sock, key))
+        self._sel.register(sock, selectors.EVENT_READ, key)
+
     def run(self, duration_s: float | None = None, poll_s: float = 0.05) -> CaptureStats:
         """Capture until stopped; the recorder's errors (a full disk) end it with LogError."""
         deadline = None if duration_s is None else time.monotonic() + duration_s
         recorder = self.recorder
+        reader = self._reader
         while not self._stop.is_set():
             if deadline is not None and time.monotonic() >= deadline:
                 break
-            for key, _ in self._sel.select(poll_s):
-                kind, obj, local = key.data
-                if kind == "listen":
-                    self._drain_listen(obj, local)
-                elif kind == "front":
-                    self._drain_front(obj)
-                else:
-                    self._drain_back(obj)
+            # held datagrams go with the next sweep, which must come at once
+            if self._sel.select(0.0 if reader.holding else poll_s) or reader.holding:
+                for arrival in reader.sweep(self._keyed):
+                    self._handle(arrival)
+                self.stats.kernel_drops = reader.kernel_drops
             recorder.tick(self._clock_ns())
+        self._drain_backlog()
         return self.stats
 
-    def _receive(self, sock: socket.socket) -> tuple[bytes, Address]:
-        """One datagram and its sender; keeps the kernel's drop counter of the socket."""
-        data, ancdata, _, src = sock.recvmsg(MAX_DATAGRAM, _ANCILLARY)
-        for level, kind, value in ancdata:
-            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(value) >= 4:
-                total = _U32.unpack_from(value)[0]  # cumulative for the socket
-                previous = self._drops.get(sock.fileno(), 0)
-                if total > previous:
-                    self.stats.kernel_drops += total - previous
-                    self._drops[sock.fileno()] = total
-        return data, (src[0], src[1]) if src else ("", 0)
+    def _drain_backlog(self, limit_s: float = FINAL_DRAIN_S) -> None:
+        """At the end, take what had arrived already (a backlog the bounded sweeps left
+        behind), for at most `limit_s`, so that a flood cannot keep the capture running."""
+        end = time.monotonic() + limit_s
+        reader = self._reader
+        while time.monotonic() < end:
+            arrivals = reader.sweep(self._keyed)
+            for arrival in arrivals:
+                self._handle(arrival)
+            self.stats.kernel_drops = reader.kernel_drops
+            if not arrivals and not reader.holding:
+                break
+        self.recorder.tick(self._clock_ns())
+
+    def _handle(self, arrival: Arrival) -> None:
+        kind, obj, local = cast(tuple[str, Any, Address], arrival.key)
+        if kind == "listen":
+            self._note(_direction(arrival.data, layout.IN), arrival.data, arrival.src, local)
+        elif kind == "front":
+            self._forward(obj, arrival.data, arrival.src)
+        else:
+            self._reply(obj, arrival.data)
 
     def _note(self, direction: str, data: bytes, src: Address, dst: Address) -> None:
         self.stats.received += 1
@@ -179,46 +154,32 @@ class UdpCapture:
         if self._on_datagram is not None:
             self._on_datagram(direction, data, src, dst)
 
-    def _drain_listen(self, sock: socket.socket, local: Address) -> None:
-        while True:
-            try:
-                data, src = self._receive(sock)
-            except (BlockingIOError, InterruptedError):
-                return
-            self._note(_direction(data, layout.IN), data, src, local)
-
-    def _drain_front(self, relay: _Relay) -> None:
-        while True:
-            try:
-                data, src = self._receive(relay.front)
-            except (BlockingIOError, InterruptedError):
-                return
+    def _forward(self, relay: Relay, data: bytes, src: Address) -> None:
+        if relay.keep():
             try:
                 relay.back.send(data)
                 self.stats.forwarded += 1
             except OSError:
                 self.stats.send_errors += 1  # target down: still record what came
-            relay.client = src
-            self._note(_direction(data, layout.IN), data, src, relay.spec.target)
+        else:
+            self.stats.injected_drops += 1
+        relay.client = src
+        self._note(_direction(data, layout.IN), data, src, relay.spec.target)
 
-    def _drain_back(self, relay: _Relay) -> None:
-        while True:
-            try:
-                data, _ = self._receive(relay.back)
-            except (BlockingIOError, InterruptedError):
-                return
-            except ConnectionRefusedError:
-                continue  # ICMP port unreachable from the target: nothing to read
-            client = relay.client
-            if client is not None:
+    def _reply(self, relay: Relay, data: bytes) -> None:
+        client = relay.client
+        if client is not None:
+            if relay.keep():
                 try:
                     relay.front.sendto(data, client)
                     self.stats.replies += 1
                 except OSError:
                     self.stats.send_errors += 1
-            self._note(
-                _direction(data, layout.OUT), data, relay.spec.target, client or relay.local_back
-            )
+            else:
+                self.stats.injected_drops += 1
+        self._note(
+            _direction(data, layout.OUT), data, relay.spec.target, client or relay.local_back
+        )
 
     def close(self) -> None:
         """Close every socket."""

@@ -1,0 +1,177 @@
+"""Relaying UDP between two hosts, in arrival order across every port.
+
+A lockstep ground station sends a step's EEFORCE (port 9021) and then its
+WRENCH (9020); a relay has one socket per port, and a loop that drains
+whichever socket the selector names first can forward the WRENCH before
+the EEFORCE, so the simulator steps with the old manipulator command.
+`OrderedReader` reads every socket with the kernel's receive timestamp
+(SO_TIMESTAMPNS) and hands the datagrams on in timestamp order across all
+of them. A datagram stamped after the sweep began may have a predecessor on
+a socket the sweep had already read, so it is held to the next sweep;
+so is one newer than the last datagram read from a socket whose backlog
+the per-socket bound cut short (a flood). The next sweep then has its
+predecessors, and order holds however the sockets' queues interleave.
+
+`RelaySpec.drop_fraction` drops that fraction of forwarded datagrams at
+random (still recorded as received): fault injection, to fly a lossy link.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import random
+import socket
+import struct
+import sys
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from airobots.errors import LogError
+
+Address = tuple[str, int]
+RECV_BUFFER_BYTES = 8 << 20
+MAX_DATAGRAM = 65535
+READS_PER_SOCKET = 256  # per sweep, so that a flood on one port cannot hold the loop
+HOLD_SWEEPS = 100  # a datagram is held no longer than this (a wall clock stepped back)
+# Linux: the kernel reports, with each datagram, how many it dropped on that socket
+SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_ANCILLARY = socket.CMSG_SPACE(4) + socket.CMSG_SPACE(16)
+_U32 = struct.Struct("=I")
+_TIMESPEC = struct.Struct("=qq")
+
+
+@dataclass(frozen=True)
+class RelaySpec:
+    """Bind `listen`, forward what arrives to `target`, relay replies back."""
+
+    listen: Address
+    target: Address
+    drop_fraction: float = 0.0  # fault injection: forward only 1 - this, at random
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.drop_fraction < 1.0:
+            raise LogError(f"the relay's drop fraction must be in [0, 1), got {self.drop_fraction}")
+
+
+def family(host: str) -> socket.AddressFamily:
+    """AF_INET6 for an address with a colon, else AF_INET."""
+    return socket.AF_INET6 if ":" in host else socket.AF_INET
+
+
+def udp_socket(bind: Address | None, fam: socket.AddressFamily) -> socket.socket:
+    """A non-blocking UDP socket with a large buffer, drop counts and receive timestamps."""
+    sock = socket.socket(fam, socket.SOCK_DGRAM)
+    with contextlib.suppress(OSError):  # the kernel's cap applies; not fatal
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    if bind is not None:
+        try:
+            sock.bind(bind)
+        except OSError as err:
+            sock.close()
+            raise LogError(f"cannot bind UDP {bind[0]}:{bind[1]}: {err.strerror or err}") from err
+    sock.setblocking(False)
+    return sock
+
+
+class Relay:
+    """One relay: the front socket the client sends to, the back socket facing the target."""
+
+    def __init__(self, spec: RelaySpec) -> None:
+        self.spec = spec
+        self.front = udp_socket(spec.listen, family(spec.listen[0]))
+        try:
+            self.back = udp_socket(None, family(spec.target[0]))
+            self.back.connect(spec.target)  # replies arrive only from the target
+        except BaseException:
+            self.front.close()
+            raise
+        self.client: Address | None = None
+        self.local_back: Address = self.back.getsockname()[:2]
+        self._rng = random.Random(spec.seed)
+        self.dropped = 0
+
+    def keep(self) -> bool:
+        """False for a datagram the fault injection drops."""
+        if self.spec.drop_fraction and self._rng.random() < self.spec.drop_fraction:
+            self.dropped += 1
+            return False
+        return True
+
+
+@dataclass(frozen=True, slots=True)
+class Arrival:
+    """One datagram read: kernel receive time (UTC ns), read order, the socket's key, data."""
+
+    stamp_ns: int
+    order: int
+    key: object
+    data: bytes
+    src: Address
+
+
+class OrderedReader:
+    """Reads a set of sockets and returns their datagrams in arrival order across all of them."""
+
+    def __init__(self, clock_ns: Callable[[], int] = time.time_ns) -> None:
+        self._clock_ns = clock_ns  # the clock of the kernel's stamps (CLOCK_REALTIME)
+        self._held: list[tuple[Arrival, int]] = []  # and the sweeps it has been held
+        self._order = 0
+        self._drops: dict[int, int] = {}
+        self.kernel_drops = 0  # datagrams the kernel dropped (full buffer), Linux only
+
+    @property
+    def holding(self) -> bool:
+        """Datagrams wait for the next sweep (call it soon, without waiting for the selector)."""
+        return bool(self._held)
+
+    def _receive(self, sock: socket.socket) -> tuple[bytes, Address, int | None]:
+        data, ancdata, _, src = sock.recvmsg(MAX_DATAGRAM, _ANCILLARY)
+        stamp: int | None = None
+        for level, kind, value in ancdata:
+            if level != socket.SOL_SOCKET:
+                continue
+            if kind == SO_RXQ_OVFL and len(value) >= 4:
+                total = _U32.unpack_from(value)[0]  # cumulative for the socket
+                previous = self._drops.get(sock.fileno(), 0)
+                if total > previous:
+                    self.kernel_drops += total - previous
+                    self._drops[sock.fileno()] = total
+            elif kind == SO_TIMESTAMPNS and len(value) >= _TIMESPEC.size:
+                sec, nsec = _TIMESPEC.unpack_from(value)
+                stamp = sec * 1_000_000_000 + nsec
+        return data, (src[0], src[1]) if src else ("", 0), stamp
+
+    def sweep(self, sockets: Iterable[tuple[socket.socket, object]]) -> list[Arrival]:
+        """Read every socket (at most READS_PER_SOCKET each); the datagrams now safe to hand
+        on, oldest first. Sockets come with a key returned in each `Arrival`."""
+        start_ns = self._clock_ns()
+        cutoff = start_ns
+        fresh: list[Arrival] = []
+        for sock, key in sockets:
+            last: int | None = None
+            for _ in range(READS_PER_SOCKET):
+                try:
+                    data, src, stamp = self._receive(sock)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except ConnectionRefusedError:
+                    continue  # ICMP port unreachable from an earlier send: nothing to read
+                self._order += 1
+                last = start_ns if stamp is None else stamp
+                fresh.append(Arrival(last, self._order, key, data, src))
+            else:
+                if last is not None:  # backlog left behind: nothing newer than `last` is safe
+                    cutoff = min(cutoff, last)
+        pool = [(a, n + 1) for a, n in self._held] + [(a, 0) for a in fresh]
+        pool.sort(key=lambda item: (item[0].stamp_ns, item[0].order))
+        ready = [a for a, n in pool if a.stamp_ns < cutoff or n >= HOLD_SWEEPS]
+        self._held = [(a, n) for a, n in pool if not (a.stamp_ns < cutoff or n >= HOLD_SWEEPS)]
+        return ready

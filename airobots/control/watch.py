@@ -3,7 +3,7 @@
 `FlightWatch` sees each telemetry arrival (wall clock) and each control
 period's POSE, and turns what no healthy flight does into `WatchEvent`s:
 
-- `gap`: telemetry stopped for `gap_ns` or more (reported when it resumes);
+- `gap`: telemetry stopped for `gap_ns` (reported then, and again when it resumes);
 - `engine_cut`: in real time, a silence longer than the simulator's watchdog
   (`watchdog_ns`, 0.5 s): no command can have reached it either (the link is
   down both ways, as through a dead relay), so its watchdog has stopped the
@@ -93,6 +93,7 @@ class FlightWatch:
     fatal: WatchEvent | None = None
     _last_arrival_ns: int | None = None
     _engine_cut_reported: bool = False
+    _gap_reported: bool = False
     _last_pose: Pose | None = None
     _time_s: float = 0.0
     _periods: int = 0
@@ -110,31 +111,40 @@ class FlightWatch:
         return self._add(kind, text)
 
     def silent(self, now_ns: int) -> list[WatchEvent]:
-        """No telemetry this turn of the loop: an engine cut once the silence passes the
-        simulator's watchdog (real time only; a lockstep simulator waits)."""
+        """No telemetry this turn of the loop: a gap once the silence reaches `gap_ns`, and
+        in real time an engine cut once it passes the simulator's watchdog (a lockstep
+        simulator waits instead)."""
         last = self._last_arrival_ns
-        if self.lockstep or last is None or self._engine_cut_reported:
+        if last is None:
             return []
         silence_ns = now_ns - last
-        if silence_ns <= self.limits.watchdog_ns:
-            return []
-        self._engine_cut_reported = True
-        return [
-            self._add(
-                "engine_cut",
-                f"no telemetry for {silence_ns / 1e9:.2f} s: no command reached the simulator "
-                f"either, and its {self.limits.watchdog_ns / 1e9:g} s watchdog stopped the engine",
+        out: list[WatchEvent] = []
+        if not self._gap_reported and silence_ns >= self.limits.gap_ns:
+            self._gap_reported = True
+            out.append(self._add("gap", f"no telemetry for {silence_ns / 1e9:.2f} s"))
+        cut = not self.lockstep and silence_ns > self.limits.watchdog_ns
+        if cut and not self._engine_cut_reported:
+            self._engine_cut_reported = True
+            out.append(
+                self._add(
+                    "engine_cut",
+                    f"no telemetry for {silence_ns / 1e9:.2f} s: no command reached the "
+                    f"simulator either, and its {self.limits.watchdog_ns / 1e9:g} s "
+                    "watchdog stopped the engine",
+                )
             )
-        ]
+        return out
 
     def arrived(self, now_ns: int) -> list[WatchEvent]:
-        """Telemetry came at `now_ns` (monotonic): a gap event if it had stopped for long."""
+        """Telemetry came at `now_ns` (monotonic): the end of a gap, if there was one."""
         out = self.silent(now_ns)
         last = self._last_arrival_ns
         self._last_arrival_ns = now_ns
-        if last is not None and now_ns - last >= self.limits.gap_ns:
-            out.append(self._add("gap", f"telemetry gap of {(now_ns - last) / 1e9:.2f} s"))
-        self._engine_cut_reported = False
+        if self._gap_reported and last is not None:
+            out.append(
+                self._add("gap", f"telemetry back after a {(now_ns - last) / 1e9:.2f} s gap")
+            )
+        self._gap_reported = self._engine_cut_reported = False
         return out
 
     def period(self, pose: Pose) -> list[WatchEvent]:

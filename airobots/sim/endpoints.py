@@ -155,7 +155,9 @@ class SimEndpoints:
         now = self._clock_ns()
         learnt = self._learnt.get(channel)
         if learnt is None or (learnt[0] != port and now - learnt[1] > self.relearn_ns):
-            if learnt is not None:
+            if learnt is None:
+                self.events.append(f"{channel} commands from port {port} (learnt)")
+            else:
                 self.events.append(
                     f"{channel} commands now from port {port} "
                     f"(port {learnt[0]} silent for {(now - learnt[1]) / 1e9:.2f} s)"

@@ -128,7 +128,7 @@ def _fly_lockstep(tmp: Path, name: str, relay_extra: tuple[str, ...] | None = No
         flood_dst = DEFAULT_PORTS.with_offset(gs_offset).vehicle
         if kw.get("flood"):
             garbage = lambda k: b"\x2c\x00\x35\x02garbage%d" % k  # noqa: E731
-            threads.append(_spray(stopper, flood_dst, garbage, every_ms=2))
+            threads.append(_spray(stopper, flood_dst, garbage, burst=2))
         gs_run: list[subprocess.CompletedProcess[str]] = []
         flying = threading.Thread(target=lambda: gs_run.append(_gs(gs_offset, "--lockstep")))
         flying.start()
@@ -162,10 +162,10 @@ def _spray(
     make: object,
     count: int | None = None,
     start_s: float = 0.0,
-    every_ms: int = 20,
+    burst: int = 20,
 ) -> threading.Thread:
     """Send make(k) to 127.0.0.1:port from one socket until `stop` (or `count` datagrams),
-    resting 1 ms after every `every_ms` datagrams."""
+    resting 1 ms after every `burst` datagrams."""
 
     def run() -> None:
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -176,7 +176,7 @@ def _spray(
             while not stop.is_set() and (count is None or k < count):
                 tx.sendto(make(k), ("127.0.0.1", port))  # type: ignore[operator]
                 k += 1
-                if k % every_ms == 0:
+                if k % burst == 0:
                     time.sleep(0.001)
         finally:
             tx.close()

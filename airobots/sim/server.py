@@ -475,7 +475,7 @@ class SimServer:
         for _ in range(DRAIN_LIMIT):
             rec = e.recv_vehicle()
             if rec is False:
-                return
+                break
             if rec is None or isinstance(rec, bool):
                 continue
             if isinstance(rec.packet, SimCtl):

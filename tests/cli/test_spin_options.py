@@ -36,6 +36,8 @@ def test_sim_spin_us_sets_the_lockstep_poll(
 
 
 class _Stats:
+    aborted = None  # no fatal event ended the mission
+
     def as_dict(self) -> dict[str, int]:
         return {}
 

@@ -14,6 +14,7 @@ from airobots.control.station_files import make_station
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
     NON_NEGATIVE,
+    POSITIVE,
     handle_errors,
     parse_host_port,
     spin_us_option,
@@ -95,6 +96,20 @@ def _stop_on_signals(stop: Any) -> None:
     "udp:127.0.0.1:9050) or render it on an SDL2 force-feedback device or rumble pad "
     "(sdl[:INDEX]); HAPTICDEV on the hapticdev port (9011) then drives the tool in free flight.",
 )
+@click.option(
+    "--mission-timeout",
+    type=POSITIVE,
+    default=300.0,
+    show_default=True,
+    help="--autopilot: a mission not done after S s of flight ends with exit 1.",
+)
+@click.option(
+    "--resend-ms",
+    type=POSITIVE,
+    default=30.0,
+    show_default=True,
+    help="--lockstep: send the last command again when its telemetry has not come in MS ms.",
+)
 @spin_us_option("telemetry")
 @handle_errors
 def command(
@@ -110,11 +125,15 @@ def command(
     lockstep: bool,
     duration: float | None,
     haptic_spec: str | None = None,
+    mission_timeout: float = 300.0,
+    resend_ms: float = 30.0,
     spin_us: int = DEFAULT_SPIN_US,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
     from airobots.control.pilot import MissionPilot
     from airobots.control.udp import GroundStation, GroundStationOptions
+    from airobots.control.watch import WatchLimits
+    from airobots.errors import ControlError
 
     core, mission = make_station(
         vehicle_file, gains_file, mission_file, output, tool_output, mission_default=autopilot
@@ -126,6 +145,9 @@ def command(
         listen_host=listen_host,
         duration_ns=None if duration is None else int(duration * 1e9),
         spin_ns=spin_us * 1000,
+        resend_ns=max(1, round(resend_ms * 1e6)),
+        watch=WatchLimits(mission_timeout_ns=round(mission_timeout * 1e9) if autopilot else None),
+        abort_on_fatal=autopilot,  # a mission flown alone must not go on after a fatal event
     )
     pilot = MissionPilot(land=mission.land) if autopilot and mission is not None else None
     haptic = open_haptic(core, haptic_spec, ports.hapticdev, listen_host)
@@ -148,14 +170,17 @@ def command(
     try:
         if lockstep:
             gs.kick()
-        stats = gs.run(lockstep=lockstep).as_dict()
+        run = gs.run(lockstep=lockstep)
     finally:
         gs.close()
         if haptic is not None:
             haptic.close()
+    stats = run.as_dict()
     if haptic is not None:
         stats["haptic"] = haptic.stats()
     click.echo(json.dumps(stats))
+    if run.aborted is not None:
+        raise ControlError(f"mission aborted: {run.aborted}")
 
 
 @click.command("joystick")

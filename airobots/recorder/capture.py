@@ -25,7 +25,7 @@ from typing import Any, cast
 
 from airobots.codecs import peek_type
 from airobots.errors import LogError
-from airobots.recorder import layout
+from airobots.log import layout
 from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.relay import (
     Arrival,
@@ -37,9 +37,15 @@ from airobots.recorder.relay import (
     udp_socket,
 )
 
-__all__ = ["CaptureStats", "KernelDrops", "RelaySpec", "UdpCapture"]  # KernelDrops: `listen` counts like `record`
+__all__ = [
+    "CaptureStats",
+    "KernelDrops",
+    "RelaySpec",
+    "UdpCapture",
+]  # KernelDrops: `listen` counts like `record`
 
-__all__ = ["CaptureStats", "RelaySpec", "UdpCapture"]
+# KernelDrops: `listen` counts drops like `record`
+__all__ = ["CaptureStats", "KernelDrops", "RelaySpec", "UdpCapture"]
 
 Address = tuple[str, int]
 FINAL_DRAIN_S = 2.0  # at the end, what already came is still recorded, for this long at most

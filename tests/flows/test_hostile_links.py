@@ -23,8 +23,8 @@ from pathlib import Path
 import pytest
 
 from airobots.codecs import DEFAULT_PORTS, Ports, Wrench
+from airobots.log.reader import open_log
 from airobots.net import free_port_offset
-from airobots.recorder.reader import open_log
 
 pytestmark = pytest.mark.slow
 AIROBOTS = str(Path(sys.executable).parent / "airobots")

@@ -8,9 +8,9 @@ import time
 from pathlib import Path
 
 from airobots.codecs import EEForce, Wrench
+from airobots.log.reader import open_log
 from airobots.recorder.capture import RelaySpec, UdpCapture
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.reader import open_log
 from airobots.recorder.relay import READS_PER_SOCKET
 
 

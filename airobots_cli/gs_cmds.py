@@ -217,12 +217,25 @@ def print_summary(r: dict[str, Any]) -> None:
 @click.option("--realtime", is_flag=True, help="Fly in real time instead of lockstep.")
 @click.option("--gui", is_flag=True, help="Show PyBullet's window.")
 @click.option("--no-replay", is_flag=True, help="Skip writing the Rerun recording.")
+@click.option(
+    "--cameras",
+    is_flag=True,
+    help="Fly with the stereo pair and the operator view on; their frames go into the log.",
+)
 @handle_errors
 def demo(
-    out_dir: str, output: str, tool_output: str, realtime: bool, gui: bool, no_replay: bool
+    out_dir: str,
+    output: str,
+    tool_output: str,
+    realtime: bool,
+    gui: bool,
+    no_replay: bool,
+    cameras: bool,
 ) -> None:
     """Fly the default inspection mission end to end: simulator, ground station, recorder."""
     from airobots.flows.demo import fly_demo
 
-    result = fly_demo(Path(out_dir), output, tool_output, realtime, gui, replay=not no_replay)
+    result = fly_demo(
+        Path(out_dir), output, tool_output, realtime, gui, replay=not no_replay, cameras=cameras
+    )
     print_summary(result)

@@ -19,6 +19,15 @@ from airobots.codecs import DEFAULT_PORTS
 from airobots.control.setup import make_station
 
 
+def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:
+    """The stereo pair and the operator view, hooked into the simulator's steps; their
+    fragments go to the (unheard) operator port and, through the tap, into the log."""
+    from airobots.sim.render_stream import CameraStreamOptions, attach_cameras
+
+    options = CameraStreamOptions(port=port, lockstep=not realtime, tap=recorder)
+    return attach_cameras(sim, options, lambda line: None)
+
+
 def fly_demo(
     out_dir: Path,
     output: str,
@@ -27,10 +36,13 @@ def fly_demo(
     gui: bool,
     record: bool = True,
     replay: bool = True,
+    cameras: bool = False,
 ) -> dict[str, Any]:
     """Simulator, ground station and recorder in one process, flying the default mission.
 
-    Real UDP on 127.0.0.1 at a free port offset; returns the summary as a dict.
+    Real UDP on 127.0.0.1 at a free port offset; returns the summary as a dict. With
+    `cameras` the stereo pair and the operator view stream IMAGE frames that the
+    recorder taps, so the log holds pose and camera frames together.
     """
     from airobots.control.flight_log import FlightTrace, planned_path_csv
     from airobots.control.pilot import MissionPilot
@@ -103,6 +115,7 @@ def fly_demo(
         pilot=MissionPilot(land=mission.land),
         on_step=on_step,
     )
+    streamer = _start_cameras(sim, ports.image, realtime, recorder) if cameras else None
     thread = server.start()
     wall_start = time.monotonic()
     try:
@@ -114,6 +127,9 @@ def fly_demo(
         thread.join(5.0)
         server.close()
         gs.close()
+        if streamer is not None:
+            notes.extend(streamer.stats().lines())
+            streamer.close()
         sim.close()
     wall_s = time.monotonic() - wall_start
     if gs.pilot is not None and not gs.pilot.done:

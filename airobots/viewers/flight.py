@@ -6,8 +6,9 @@ everything once: raw datagrams (decoded in bulk by `decode_batch`), the
 assembled camera images, the events, and the attachments.
 
 Two clocks per sample: `time_ns`, the MCAP log time (receive time), and
-`sim_ns`, the packet's own Timestamp unwrapped (the sender's clock; in a
-simulated flight, simulation time).
+`sim_ns`, the packet's own Timestamp unwrapped and anchored to POSE (the
+flight's clock; in a simulated flight, simulation time), by the one time
+base of `airobots.log.timebase`.
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ import numpy as np
 import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
-from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
-from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
+from airobots.codecs import PacketType, Waypoints, decode, decode_batch
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
+from airobots.log.timebase import Anchor, ImageClock, anchor_of, channel_sim_ns, unwrap_ticks
 from airobots.models.vehicle import VehicleParams, load_vehicle
 from airobots.recorder import layout, schemas
 from airobots.recorder.reader import Event
@@ -68,7 +69,7 @@ class Images:
 
     camera: str
     time_ns: IntArray
-    sim_ns: IntArray  # log time plus the sim offset of the latest POSE before the frame
+    sim_ns: IntArray  # the frame's IMAGE Timestamp (airobots.log.timebase.ImageClock)
     width: int
     height: int
     encoding: str  # 'rgba8', 'png' or 'jpeg'
@@ -115,6 +116,12 @@ class Flight:
         return (self.end_ns - self.start_ns) / 1e9
 
     @property
+    def anchor(self) -> Anchor | None:
+        """The flight's clock (its POSE samples' log and sim times), None without POSE."""
+        pose = self.channel(PacketType.POSE)
+        return anchor_of(pose.time_ns, pose.sim_ns) if pose is not None else None
+
+    @property
     def first_pose_sim_ns(self) -> int:
         """Sim time of the first POSE, the origin of plan times; 0 without POSE samples."""
         pose = self.channel(PacketType.POSE)
@@ -144,29 +151,6 @@ class Flight:
         return load_vehicle(None)
 
 
-def unwrap_ticks(ticks: npt.ArrayLike, bits: int) -> IntArray:
-    """Wire timestamps (ticks of 1e-4 s, wrapped at `bits`) in arrival order -> ns, monotonic
-    across wraps (a step back by more than half the range is a wrap)."""
-    t = np.asarray(ticks, dtype=np.int64)
-    if not t.size:
-        return t
-    span = 1 << bits
-    steps = np.diff(t)
-    wraps = np.concatenate([[0], np.cumsum(steps < -(span // 2))])
-    return (t + wraps * span) * TICK_NS
-
-
-def _align_epoch(sim_ns: IntArray, time_ns: IntArray, ref: Channel | None, bits: int) -> IntArray:
-    """Shift a 16-bit series by whole wrap periods to sit next to the 32-bit reference clock."""
-    if ref is None or not len(ref) or not len(sim_ns) or bits != 16:
-        return sim_ns
-    period = (1 << 16) * TICK_NS
-    offset = int(np.median(ref.sim_ns - ref.time_ns))  # sim clock minus log clock
-    expected = int(time_ns[0]) + offset
-    k = round((expected - int(sim_ns[0])) / period)
-    return sim_ns + k * period
-
-
 ImageSink = Callable[["Frame"], None]
 
 
@@ -183,24 +167,39 @@ class Frame:
     data: bytes | memoryview
 
 
-class _SimOffset:
-    """Sim minus log time (ns) of the latest POSE, for samples without a Timestamp of their
-    own (images); the log's POSE timestamps are unwrapped in the order they come."""
-
-    def __init__(self) -> None:
-        self._unwrap = TimestampUnwrapper(32)
-        self.offset_ns = 0
-
-    def update(self, time_ns: int, datagram: bytes) -> None:
-        try:
-            packet = decode(datagram)
-        except PacketError:
-            return
-        if isinstance(packet, Pose):
-            self.offset_ns = self._unwrap.unwrap_ns(packet.timestamp) - time_ns
-
-
 _RAW_CLASS: Any = None
+
+
+def _camera_name(camera: int) -> str:
+    return layout.camera_topic(camera).split("/")[2]
+
+
+def _read_order(cid: int, pose_cids: set[int], kinds: dict[int, tuple[str, str]]) -> int:
+    if cid in pose_cids:
+        return 0
+    return 1 if kinds.get(cid, ("", ""))[1] == "fragment" else 2
+
+
+def _pose_clock(clock: ImageClock, time_ns: int, datagram: bytes) -> None:
+    """Tell the image clock of a POSE datagram (its Timestamp is the uint32 at bytes 32..36)."""
+    if len(datagram) == 40:
+        clock.pose(time_ns, int.from_bytes(datagram[32:36], "little"))
+
+
+def _raw_head(payload: memoryview) -> memoryview:
+    """The first bytes of a serialized airobots.RawDatagram's `data` (field 1, written
+    first): enough for an IMAGE fragment's header, without copying its pixels."""
+    if len(payload) < 2 or payload[0] != 0x0A:
+        return memoryview(b"")
+    n, shift, i = 0, 0, 1
+    while i < len(payload) and i < 6:
+        b = payload[i]
+        n |= (b & 0x7F) << shift
+        shift += 7
+        i += 1
+        if b < 0x80:
+            return payload[i : i + n]
+    return memoryview(b"")
 
 
 def _raw_data(payload: memoryview) -> bytes:
@@ -292,14 +291,18 @@ def _load(
     by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]] = {
         r: ([], []) for r in routes.values()
     }
+    if images:  # the fragments' headers give each frame its IMAGE Timestamp
+        for cid, (topic, _) in summary.channels.items():
+            if layout.parse_raw_topic(topic) == (layout.OUT, PacketType.IMAGE.name):
+                kinds[cid] = ("", "fragment")
     pose_cids = {c for c, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
-    sim_offset = _SimOffset()
+    clock = ImageClock(_camera_name)
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None
     for chunk in scan_chunks(mm, summary, set(routes) | set(kinds), start, end, str(path)):
-        # POSE first: the images of this chunk take their sim offset from its last pose
-        for cid in sorted(chunk, key=lambda c: c not in pose_cids):
+        # POSE, then IMAGE fragments: the frames of this chunk take their times from them
+        for cid in sorted(chunk, key=lambda c: _read_order(c, pose_cids, kinds)):
             times, payloads = chunk[cid]
             last = times[-1] if last is None else max(last, times[-1])
             route = routes.get(cid)
@@ -308,16 +311,20 @@ def _load(
                 entry[0].extend(times)
                 entry[1].extend(_raw_data(p) for p in payloads)
                 if cid in pose_cids:
-                    sim_offset.update(times[-1], entry[1][-1])
+                    _pose_clock(clock, times[-1], entry[1][-1])
                 continue
             camera, schema = kinds[cid]
+            if schema == "fragment":
+                for t, p in zip(times, payloads, strict=True):
+                    clock.fragment(t, _raw_head(p))
+                continue
             if schema == "event":
                 for t, p in zip(times, payloads, strict=True):
                     msg: Any = schemas.decode_message("foxglove.Log", bytes(p))
                     events.append(Event(t, int(msg.level), msg.name, msg.message))
                 continue
             for t, p in zip(times, payloads, strict=True):
-                frame = _frame(camera, t, t + sim_offset.offset_ns, schema, p)
+                frame = _frame(camera, t, clock.sim_of(camera, t), schema, p)
                 _add_frame(frames, frame, image_sink)
         if progress is not None:
             progress(1, len(summary.chunks))
@@ -422,12 +429,15 @@ def _decode_routes(
         bits = 16 if ptype in _BITS_16 else 32
         sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
         channels[(ptype, direction)] = Channel(ptype, t[order], sim, records)
+    # every channel on the flight's clock: anchored to POSE at each sample's moment
     ref = channels.get((PacketType.POSE, layout.OUT))
+    anchor = anchor_of(ref.time_ns, ref.sim_ns) if ref is not None else None
     for key, ch in list(channels.items()):
-        if ch.ptype in _BITS_16:
-            channels[key] = Channel(
-                ch.ptype, ch.time_ns, _align_epoch(ch.sim_ns, ch.time_ns, ref, 16), ch.records
-            )
+        if ch is ref:
+            continue
+        bits = 16 if ch.ptype in _BITS_16 else 32
+        sim = channel_sim_ns(ch.records["timestamp"], bits, ch.time_ns, anchor)
+        channels[key] = Channel(ch.ptype, ch.time_ns, sim, ch.records)
     waypoint_lists.sort(key=lambda w: w.time_ns)
     return channels, waypoint_lists
 

@@ -1,0 +1,182 @@
+"""The one time base of a flight log: every sample on the simulation clock (ns).
+
+A packet's Timestamp is its sender's clock in 1e-4 s ticks, wrapped at 2^16
+(JOYSTICK, CINPUTS, OMEGA, MINPUTS: every 6.5536 s) or 2^32. Two steps put
+each sample on the flight's clock:
+
+1. Unwrap the ticks against the channel's own sequence (a step back by more
+   than half the range is a wrap), so a continuous stream stays monotonic.
+2. Anchor the result to POSE, the clock of the flight: the sim-minus-log
+   offset of the latest POSE at each sample's log (receive) time says where
+   the sample should sit; the channel is shifted by the whole number of wrap
+   periods that puts it there, separately for each stretch between gaps in
+   which a whole wrap could hide. The offset is taken at that moment, not as
+   one median over the flight, because it drifts whenever the simulator does
+   not run at real time (lockstep at any speed, pauses, imports).
+
+A channel whose clock is not the flight's (a joypad stamping its own
+monotonic clock) stays more than `FOREIGN_CLOCK_NS` off its anchor after the
+shift; its samples are placed at their receive time mapped through POSE.
+Samples with no Timestamp (events) take the same mapping, clipped to the
+span of the POSE samples. Camera frames take their IMAGE Timestamp, unwrapped
+per camera (`ImageClock`), with the POSE mapping only where a log lacks the
+IMAGE fragments.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
+
+IntArray = npt.NDArray[np.int64]
+FOREIGN_CLOCK_NS = 1_000_000_000  # a channel further than 1 s from POSE runs its own clock
+IMAGE_TYPE = 606  # PROTOCOL.md: IMAGE fragments
+_IMAGE_HEADER = 44  # Length .. Timestamp, the bytes read from a fragment
+
+
+def wrap_period_ns(bits: int) -> int:
+    """How long a `bits`-wide Timestamp takes to wrap, in ns (6.5536 s for 16 bits)."""
+    return (1 << bits) * TICK_NS
+
+
+def unwrap_ticks(ticks: npt.ArrayLike, bits: int) -> IntArray:
+    """Wire timestamps (ticks of 1e-4 s, wrapped at `bits`) in arrival order -> ns, monotonic
+    across wraps (a step back by more than half the range is a wrap)."""
+    t = np.asarray(ticks, dtype=np.int64)
+    if not t.size:
+        return t
+    span = 1 << bits
+    steps = np.diff(t)
+    wraps = np.concatenate([[0], np.cumsum(steps < -(span // 2))])
+    return (t + wraps * span) * TICK_NS
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """The flight's clock: the POSE samples' log (receive) and sim times, ns, log order."""
+
+    log_ns: IntArray
+    sim_ns: IntArray
+
+    def __post_init__(self) -> None:
+        if len(self.log_ns) != len(self.sim_ns) or not len(self.log_ns):
+            raise ValueError("an anchor needs as many sim as log times, and at least one")
+
+    @property
+    def start_ns(self) -> int:
+        """The first POSE sim time (ns): where the flight starts."""
+        return int(self.sim_ns.min())
+
+    @property
+    def end_ns(self) -> int:
+        """The last POSE sim time (ns): where the flight ends."""
+        return int(self.sim_ns.max())
+
+    def offset_at(self, log_ns: npt.ArrayLike) -> IntArray:
+        """Sim minus log time (ns) of the latest POSE received at or before each log time
+        (the first POSE's for earlier times)."""
+        t = np.asarray(log_ns, dtype=np.int64)
+        k = np.clip(np.searchsorted(self.log_ns, t, side="right") - 1, 0, len(self.log_ns) - 1)
+        return (self.sim_ns - self.log_ns)[k]
+
+    def sim_at(self, log_ns: npt.ArrayLike, clip: bool = True) -> IntArray:
+        """Sim time (ns) of samples received at `log_ns`, through the POSE offset of that
+        moment; `clip` keeps them inside the span of the POSE samples."""
+        t = np.asarray(log_ns, dtype=np.int64)
+        sim = t + self.offset_at(t)
+        return np.clip(sim, self.start_ns, self.end_ns) if clip else sim
+
+    def log_at(self, sim_ns: npt.ArrayLike) -> IntArray:
+        """Log time (ns) at sim times: the inverse of `sim_at`, through the offset of the
+        latest POSE at or before each sim time."""
+        t = np.asarray(sim_ns, dtype=np.int64)
+        order = np.argsort(self.sim_ns, kind="stable")
+        sims = self.sim_ns[order]
+        k = np.clip(np.searchsorted(sims, t, side="right") - 1, 0, len(sims) - 1)
+        return t - (self.sim_ns - self.log_ns)[order][k]
+
+
+def anchor_of(log_ns: npt.ArrayLike, sim_ns: npt.ArrayLike) -> Anchor | None:
+    """The anchor of a POSE channel's times (ns), None when it has no samples."""
+    log = np.asarray(log_ns, dtype=np.int64)
+    sim = np.asarray(sim_ns, dtype=np.int64)
+    return Anchor(log, sim) if len(log) else None
+
+
+def channel_sim_ns(
+    ticks: npt.ArrayLike, bits: int, log_ns: npt.ArrayLike, anchor: Anchor | None
+) -> IntArray:
+    """Sim times (ns) of one channel's samples: wire `ticks` (arrival order) unwrapped
+    against the channel's own sequence, then shifted by whole wrap periods onto `anchor`
+    stretch by stretch; a channel on a clock of its own gets its receive times mapped
+    through `anchor`. Without an anchor the unwrapped ticks are returned."""
+    own = unwrap_ticks(ticks, bits)
+    if anchor is None or not len(own):
+        return own
+    log = np.asarray(log_ns, dtype=np.int64)
+    expected = anchor.sim_at(log, clip=False)
+    period = wrap_period_ns(bits)
+    # a gap of half a period or more (on either clock) may hide a wrap: a new stretch
+    gaps = (np.abs(np.diff(expected)) >= period // 2) | (np.abs(np.diff(own)) >= period // 2)
+    starts = np.concatenate([[0], np.flatnonzero(gaps) + 1, [len(own)]])
+    out = own.copy()
+    for a, b in itertools.pairwise(int(s) for s in starts):
+        k = np.round(np.median((expected[a:b] - own[a:b]) / period))
+        out[a:b] = own[a:b] + int(k) * period
+    if np.median(np.abs(expected - out)) > FOREIGN_CLOCK_NS:
+        return anchor.sim_at(log)
+    return out
+
+
+def image_header(datagram: bytes | memoryview) -> tuple[int, int, int] | None:
+    """(camera, frame seq, timestamp ticks) of an IMAGE fragment's header, None when the
+    bytes are no IMAGE fragment (a frame that assembled has only whole fragments)."""
+    if len(datagram) < _IMAGE_HEADER:
+        return None
+    head = np.frombuffer(datagram, dtype="<u4", count=_IMAGE_HEADER // 4)
+    if int(head[0]) != len(datagram) or int(head[1]) != IMAGE_TYPE:
+        return None
+    return int(head[2]), int(head[3]), int(head[10])
+
+
+class ImageClock:
+    """Sim times of camera frames as a log is read in order: each frame at the IMAGE
+    Timestamp of the fragment that completed it (unwrapped per camera), else at its log
+    time plus the offset of the latest POSE."""
+
+    def __init__(self, name_of: Callable[[int], str] = str) -> None:
+        self._name_of = name_of  # an IMAGE Camera id -> the name frames are asked by
+        self._pose = TimestampUnwrapper(32)
+        self._pose_offset_ns: int | None = None
+        self._cameras: dict[str, TimestampUnwrapper] = {}
+        self._latest: dict[tuple[str, int], int] = {}  # (camera, log time) -> sim ns
+
+    def pose(self, log_ns: int, ticks: int) -> None:
+        """A POSE received at `log_ns` with Timestamp `ticks`."""
+        self._pose_offset_ns = self._pose.unwrap_ns(ticks) - log_ns
+
+    def fragment(self, log_ns: int, datagram: bytes | memoryview) -> None:
+        """An IMAGE fragment received at `log_ns` (the recorder writes an assembled frame at
+        the log time of the fragment that completed it)."""
+        head = image_header(datagram)
+        if head is None:
+            return
+        camera = self._name_of(head[0])
+        ticks = head[2]
+        unwrap = self._cameras.setdefault(camera, TimestampUnwrapper(32))
+        if len(self._latest) > 4096:  # frames are matched within a chunk or two
+            self._latest.clear()
+        self._latest[(camera, log_ns)] = unwrap.unwrap_ns(ticks)
+
+    def sim_of(self, camera: str, log_ns: int) -> int:
+        """Sim time (ns) of camera `camera`'s frame written at `log_ns`."""
+        stamped = self._latest.get((camera, log_ns))
+        if stamped is not None:
+            return stamped
+        return log_ns + (self._pose_offset_ns or 0)

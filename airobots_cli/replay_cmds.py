@@ -140,7 +140,7 @@ def compare(
             raise ViewerError("--plot needs a planned path; give one with --planned")
         from airobots.viewers.plot import plot_comparison
 
-        plot_comparison(report, series, plan, plot)
+        plot_comparison(report, series, plan, plot, flight)
         if not as_json:
             click.echo(f"figure: {plot}")
     if max_error is not None:

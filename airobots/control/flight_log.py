@@ -96,3 +96,14 @@ def planned_path_csv(planned_path_ned_m: npt.ArrayLike) -> bytes:
     path = np.asarray(planned_path_ned_m, dtype=np.float64).reshape(-1, 3)
     lines = ["t,x,y,z"] + [f",{x:.6f},{y:.6f},{z:.6f}" for x, y, z in path]
     return ("\n".join(lines) + "\n").encode()
+
+
+def reference_csv(time_ns: npt.ArrayLike, ref_ned_m: npt.ArrayLike) -> bytes:
+    """The ground station's own timed reference as the log attachment
+    (`trajectory.REFERENCE_ATTACHMENT`): rows t,x,y,z, t the sim time (s) of each period."""
+    t = np.asarray(time_ns, dtype=np.int64)
+    ref = np.asarray(ref_ned_m, dtype=np.float64).reshape(-1, 3)
+    lines = ["t,x,y,z"] + [
+        f"{ti / 1e9:.4f},{x:.6f},{y:.6f},{z:.6f}" for ti, (x, y, z) in zip(t, ref, strict=True)
+    ]
+    return ("\n".join(lines) + "\n").encode()

@@ -44,14 +44,14 @@ def fly_demo(
     `cameras` the stereo pair and the operator view stream IMAGE frames that the
     recorder taps, so the log holds pose and camera frames together.
     """
-    from airobots.control.flight_log import FlightTrace, planned_path_csv
+    from airobots.control.flight_log import FlightTrace, planned_path_csv, reference_csv
     from airobots.control.pilot import MissionPilot
     from airobots.control.udp import GroundStation, GroundStationOptions
     from airobots.errors import ControlError
     from airobots.flows.flightfiles import attach_sim_options
     from airobots.models.mission import DEFAULT_MISSION_PATH
     from airobots.models.scene import load_scene, scene_to_toml
-    from airobots.models.trajectory import PLAN_ATTACHMENT
+    from airobots.models.trajectory import PLAN_ATTACHMENT, REFERENCE_ATTACHMENT
     from airobots.models.vehicle import vehicle_to_toml
     from airobots.net import free_port_offset
     from airobots.sim.server import ServerOptions, SimServer
@@ -139,6 +139,10 @@ def fly_demo(
     outputs: dict[str, str] = {}
     if recorder is not None:
         recorder.attach(PLAN_ATTACHMENT, "text/csv", planned_path_csv(planned))
+        # `compare` holds the flight against this, time for time
+        recorder.attach(
+            REFERENCE_ATTACHMENT, "text/csv", reference_csv(trace.time_ns, trace.ref_ned_m)
+        )
         recorder.close()
         outputs["log"] = str(log_path)
         if replay:

@@ -246,6 +246,9 @@ def flight_time_s(time_ns: npt.ArrayLike, z_ned_m: npt.ArrayLike, landed_z_ned_m
 # from the flight's first POSE, x, y, z world NED in m, yaw in rad (t empty: untimed path).
 PLAN_ATTACHMENT = "planned_path.csv"
 ATTITUDE_PLAN_ATTACHMENT = "planned_attitude.csv"  # rows t,roll,pitch,yaw (s, rad)
+# The ground station's timed reference, period by period: rows t,x,y,z with t the sim time in
+# s (the POSE clock itself, not from the first POSE), x, y, z world NED in m.
+REFERENCE_ATTACHMENT = "reference.csv"
 
 
 def plan_csv(header: str, columns: list[npt.ArrayLike]) -> bytes:

@@ -1,9 +1,13 @@
 """Planned against flown: the numbers of `airobots compare`.
 
 Times in the report are seconds from the flight's first POSE sample on the
-sim clock (the packets' own Timestamps, as the ground station sees them);
-lengths in m, forces in N. The error that `--max-error` checks is the time-aligned one
-when the plan has times, else the cross-track distance to the planned path.
+sim clock (the packets' own Timestamps, as the ground station sees them,
+through `airobots.log.timebase`); lengths in m, forces in N. The error that
+`--max-error` checks is the time-aligned one when the plan has times or the
+log carries the ground station's timed reference, else the cross-track
+distance to the planned path. Waypoints are counted in mission order (each
+one only after the one before it was reached), and contact segments are
+debounced (CONTACT_GAP_S, CONTACT_MIN_S).
 """
 
 from __future__ import annotations
@@ -25,6 +29,10 @@ from airobots.viewers.plan import Plan
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 REACH_RADIUS_M = 0.10  # a waypoint counts as reached within this distance
+# Contact segments are debounced: touches separated by less than CONTACT_GAP_S are one
+# segment, and a segment shorter than CONTACT_MIN_S (a brush or a bounce) is no contact.
+CONTACT_GAP_S = 0.25
+CONTACT_MIN_S = 0.25
 SIMPLIFY_ABOVE = 2000  # plans with more vertices are simplified for the cross-track distance
 SIMPLIFY_TOLERANCE_M = 1e-4  # so the cross-track distance moves by at most 0.1 mm
 
@@ -146,9 +154,11 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     cross = tr.cross_track_m(pos, path) if plan.has_path else np.full(len(t), np.nan)
     if plan.time_ns is not None and plan.has_path:
         timed = tr.time_aligned_error(t, pos, plan.time_ns, plan.pos_ned_m)
+    elif plan.reference_time_ns is not None and plan.reference_ned_m is not None:
+        timed = tr.time_aligned_error(t, pos, plan.reference_time_ns, plan.reference_ned_m)
     else:
         timed = tr.TimedError(np.empty(0, np.int64), np.empty((0, 3)), np.empty(0))
-    approaches = tr.closest_approaches(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)
+    approaches = approaches_in_order(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)
     waypoints = tuple(
         WaypointResult(
             label,
@@ -165,9 +175,9 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
         ContactSegment(
             (int(ft[a]) - origin) / 1e9,
             (int(ft[b - 1]) - origin) / 1e9,
-            tr.force_stats(force[a:b]),
+            tr.force_stats(force[a:b], touching[a:b]),
         )
-        for a, b in tr.segments(touching)
+        for a, b in contact_segments(ft, touching)
     )
     report = Comparison(
         log=str(flight.path),
@@ -196,6 +206,35 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     pose = flight.channel(PacketType.POSE)
     assert pose is not None
     return report, ErrorSeries(t, pose.time_ns, pos, cross, timed.time_ns, timed.error_m)
+
+
+def approaches_in_order(
+    time_ns: IntArray, pos_ned_m: FloatArray, waypoints_ned_m: FloatArray, radius_m: float
+) -> list[tr.Approach]:
+    """Closest approach to each waypoint in mission order: each one is looked for only after
+    the one before it was reached (never reached: after its closest approach), so a
+    waypoint that lies on an earlier leg (the climb) is not counted before its turn."""
+    out: list[tr.Approach] = []
+    start = 0
+    for w in np.asarray(waypoints_ned_m, dtype=np.float64).reshape(-1, 3):
+        a = tr.closest_approaches(time_ns[start:], pos_ned_m[start:], w[None, :], radius_m)[0]
+        out.append(a)
+        mark = a.reached_ns if a.reached_ns is not None else a.time_ns
+        if mark is not None:
+            start = int(np.searchsorted(time_ns, mark, side="left"))
+    return out
+
+
+def contact_segments(time_ns: IntArray, touching: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Debounced runs of contact as (first index, last index + 1): runs apart by less than
+    CONTACT_GAP_S merge, and merged runs shorter than CONTACT_MIN_S are dropped."""
+    merged: list[tuple[int, int]] = []
+    for a, b in tr.segments(touching):
+        if merged and time_ns[a] - time_ns[merged[-1][1] - 1] < CONTACT_GAP_S * 1e9:
+            merged[-1] = (merged[-1][0], b)
+        else:
+            merged.append((a, b))
+    return [(a, b) for a, b in merged if time_ns[b - 1] - time_ns[a] >= CONTACT_MIN_S * 1e9]
 
 
 PHASE_EVENT = re.compile(r"^(\S+) at (-?\d+) ns$")

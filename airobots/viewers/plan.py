@@ -25,14 +25,20 @@ import numpy as np
 import numpy.typing as npt
 
 from airobots.codecs import PacketType
-from airobots.errors import ConfigError, ViewerError
+from airobots.errors import AirobotsError, ConfigError, ViewerError
 from airobots.models.mission import Mission, WaypointStep, mission_from_dict
-from airobots.models.trajectory import ATTITUDE_PLAN_ATTACHMENT, PLAN_ATTACHMENT
+from airobots.models.scene import Scene, load_scene
+from airobots.models.trajectory import (
+    ATTITUDE_PLAN_ATTACHMENT,
+    PLAN_ATTACHMENT,
+    REFERENCE_ATTACHMENT,
+)
 from airobots.viewers.flight import Flight, load_flight
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 DEFAULT_APPROACH_GAP_M = 0.025  # when no gains file can be read
+_SCENE_KEYS = {"floor", "arena", "box", "mesh", "urdf", "gravity_m_s2"}
 
 
 @dataclass(frozen=True)
@@ -47,6 +53,10 @@ class Plan:
     waypoint_labels: tuple[str, ...]
     attitude_time_ns: IntArray | None = None  # planned attitude (roll, pitch, yaw), if known
     attitude_rad: FloatArray | None = None  # (L, 3)
+    # the ground station's own timed reference (sim clock ns, NED m), when the log has it
+    reference_time_ns: IntArray | None = None
+    reference_ned_m: FloatArray | None = None  # (R, 3)
+    contact_force_n: tuple[float, ...] = ()  # the mission's target force of each contact, N
 
     @property
     def has_path(self) -> bool:
@@ -162,7 +172,7 @@ def _mission_plan(text: str, source: str, flight: Flight) -> Plan:
     # the tool tip at home, from the CoM: mount + rest position + the tip sphere's radius
     tip = np.asarray(m.mount_frd_m) + np.asarray(m.home_base_m) + np.array([m.ee_radius_m, 0, 0])
     path, wps = mission_path(mission, _home(flight), tip, _approach_gap_m(flight))
-    labels, n_wp, n_contact = [], 0, 0
+    labels, n_wp, n_contact, forces = [], 0, 0, []
     for step in mission.steps:
         if isinstance(step, WaypointStep):
             n_wp += 1
@@ -170,7 +180,23 @@ def _mission_plan(text: str, source: str, flight: Flight) -> Plan:
         else:
             n_contact += 1
             labels.append(f"contact {n_contact}")
-    return Plan(f"mission {source}", path, None, None, wps, tuple(labels))
+            forces.append(step.force_n)
+    return Plan(
+        f"mission {source}", path, None, None, wps, tuple(labels), contact_force_n=tuple(forces)
+    )
+
+
+def scene_of(flight: Flight) -> Scene:
+    """The scene file attached to the log (a *.toml with scene tables), else the default."""
+    table = flight.attached_table(
+        lambda t: bool(t.keys() & _SCENE_KEYS and not t.keys() & {"body", "step"})
+    )
+    if table is not None:
+        try:
+            return load_scene(None, table)
+        except AirobotsError:
+            pass
+    return load_scene(None)
 
 
 def _home(flight: Flight) -> FloatArray:
@@ -221,10 +247,13 @@ def log_plan(flight: Flight) -> Plan | None:
     data = flight.attachments.get(PLAN_ATTACHMENT)
     if data is not None:
         plan = parse_plan_csv(data.decode("utf-8"), flight.first_pose_sim_ns, PLAN_ATTACHMENT)
-        marks = released or mission
+        marks = mission or released  # the mission's labels name the contacts too
         if marks is not None:
             plan = replace(
-                plan, waypoints_ned_m=marks.waypoints_ned_m, waypoint_labels=marks.waypoint_labels
+                plan,
+                waypoints_ned_m=marks.waypoints_ned_m,
+                waypoint_labels=marks.waypoint_labels,
+                contact_force_n=marks.contact_force_n,
             )
     att = flight.attachments.get(ATTITUDE_PLAN_ATTACHMENT)
     if att is not None:
@@ -234,7 +263,24 @@ def log_plan(flight: Flight) -> Plan | None:
                 ATTITUDE_PLAN_ATTACHMENT, np.empty((0, 3)), None, None, np.empty((0, 3)), ()
             )
         plan = replace(plan, attitude_time_ns=t, attitude_rad=rpy)
-    return plan
+    return with_reference(flight, plan)
+
+
+def with_reference(flight: Flight, plan: Plan | None) -> Plan | None:
+    """`plan` with the ground station's timed reference the log carries (the
+    REFERENCE_ATTACHMENT, on the sim clock); the reference is the plan when there is none."""
+    data = flight.attachments.get(REFERENCE_ATTACHMENT)
+    if data is None:
+        return plan
+    try:
+        ref = parse_plan_csv(data.decode("utf-8"), 0, REFERENCE_ATTACHMENT)
+    except (UnicodeDecodeError, ViewerError):
+        return plan  # a damaged attachment: the plan without it
+    if ref.time_ns is None:
+        return plan
+    if plan is None:
+        return replace(ref, source=f"{REFERENCE_ATTACHMENT} (ground station reference)")
+    return replace(plan, reference_time_ns=ref.time_ns, reference_ned_m=ref.pos_ned_m)
 
 
 def load_plan(flight: Flight, planned: str | os.PathLike[str] | None = None) -> Plan | None:
@@ -258,5 +304,5 @@ def load_plan(flight: Flight, planned: str | os.PathLike[str] | None = None) -> 
             "expected a mission .toml or a .csv"
         ) from err
     if ext == ".toml":
-        return _mission_plan(text, str(p), flight)
-    return parse_plan_csv(text, flight.first_pose_sim_ns, str(p))
+        return with_reference(flight, _mission_plan(text, str(p), flight))
+    return with_reference(flight, parse_plan_csv(text, flight.first_pose_sim_ns, str(p)))

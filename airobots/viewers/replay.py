@@ -32,13 +32,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from airobots.codecs import PacketType
-from airobots.errors import AirobotsError, ViewerError
-from airobots.models.scene import Scene, arena_wall_boxes, load_scene
+from airobots.errors import ViewerError
+from airobots.models.scene import Scene, arena_wall_boxes
 from airobots.models.vehicle import VehicleParams
 from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.viewers.compare import compare_flight
 from airobots.viewers.flight import Channel, Flight, Frame, Images, camera_names, load_flight
-from airobots.viewers.plan import Plan
+from airobots.viewers.plan import Plan, scene_of
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -46,7 +46,6 @@ APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.05  # contact force arrows: 5 cm per newton
 IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
-_SCENE_KEYS = {"floor", "arena", "box", "mesh", "urdf", "gravity_m_s2"}
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
 
@@ -173,19 +172,6 @@ class _Sender:
 
 def _stack(records: np.ndarray, names: list[str]) -> FloatArray:
     return np.stack([np.asarray(records[n], dtype=np.float64) for n in names], axis=-1)
-
-
-def _scene(flight: Flight) -> Scene:
-    """The scene file attached to the log (a *.toml with scene tables), else the default."""
-    table = flight.attached_table(
-        lambda t: bool(t.keys() & _SCENE_KEYS and not t.keys() & {"body", "step"})
-    )
-    if table is not None:
-        try:
-            return load_scene(None, table)
-        except AirobotsError:
-            pass
-    return load_scene(None)
 
 
 def _log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
@@ -550,7 +536,7 @@ def log_flight(
     stats = stats or ReplayStats()
     s = _Sender(rec, _Clock.of(flight), stats)
     vehicle = flight.vehicle()
-    _log_scene(rec, _scene(flight))
+    _log_scene(rec, scene_of(flight))
     base_flu = _log_body(rec, vehicle)
     if (pose := _nonempty(flight, PacketType.POSE)) is not None:
         _log_pose(s, pose)

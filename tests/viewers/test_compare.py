@@ -122,7 +122,7 @@ def test_cli_plot_writes_a_png(logs: dict[str, Path], tmp_path: Path) -> None:
     data = png.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    assert (width, height) == (1500, 480)
+    assert (width, height) == (1400, 900)
 
 
 def test_no_pose_and_bad_plans_are_errors(tmp_path: Path, logs: dict[str, Path]) -> None:

@@ -28,6 +28,29 @@ def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:
     return attach_cameras(sim, options, lambda line: None)
 
 
+def _scene_geometry(recorder: Any, scene: Any, core: Any, mission: Any) -> Any:
+    """Foxglove scene geometry on /scene (recorder.scene_geometry): the scene's boxes, the
+    planned path, the mission's waypoints and touch points now; the flown path as it goes."""
+    if recorder is None:
+        return None
+    from airobots.models.mission import WaypointStep
+    from airobots.recorder.scene_geometry import SceneGeometry
+
+    points, labels, n_wp, n_contact = [], [], 0, 0
+    for step in mission.steps:
+        if isinstance(step, WaypointStep):
+            n_wp += 1
+            points.append(step.pos_ned_m)
+            labels.append(f"wp {n_wp}")
+        else:
+            n_contact += 1
+            points.append(step.wall_point_ned_m)
+            labels.append(f"contact {n_contact}")
+    geometry = SceneGeometry(recorder)
+    geometry.start(wall_time_ns(), scene, core.planned_path_ned_m(), points, labels)
+    return geometry
+
+
 def fly_demo(
     out_dir: Path,
     output: str,
@@ -92,9 +115,12 @@ def fly_demo(
     )
     trace = FlightTrace()
     phase: list[str] = [""]
+    geometry = _scene_geometry(recorder, scene, core, mission)
 
     def on_step(step: Any, telemetry: Any) -> None:
         trace(step, telemetry)
+        if geometry is not None:
+            geometry.step(wall_time_ns(), step.time_ns, step.state.pos_ned_m)
         if recorder is not None and step.phase != phase[0]:
             # `compare` finds the sliding samples by these (sim time of the step, in ns)
             phase[0] = step.phase
@@ -138,6 +164,8 @@ def fly_demo(
     summary = trace.summary(planned, mission)
     outputs: dict[str, str] = {}
     if recorder is not None:
+        if geometry is not None:
+            geometry.finish(wall_time_ns())
         recorder.attach(PLAN_ATTACHMENT, "text/csv", planned_path_csv(planned))
         # `compare` holds the flight against this, time for time
         recorder.attach(

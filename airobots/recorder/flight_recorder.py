@@ -350,6 +350,14 @@ class FlightRecorder:
             self._guarded(self._process)
             self._guarded(lambda: self._event(time_ns, level, name, message))
 
+    def publish(self, topic: str, schema_name: str, time_ns: int, data: bytes) -> None:
+        """Write one message of a known schema (`schemas.schema_blob`) that no datagram
+        carries, such as the scene geometry of `recorder.scene_geometry`."""
+        with self._lock:
+            if self.error is None and not self.closed:
+                self._guarded(self._process)  # keep the log in time order
+                self._guarded(lambda: self._emit(topic, schema_name, time_ns, data))
+
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int | None = None) -> None:
         """Store a file made in memory (an importer's plan, ...) in the log and any split file."""
         if self.error is not None or self.closed:

@@ -34,6 +34,7 @@ TOPIC_TF = "/tf"
 TOPIC_WAYPOINTS = "/waypoints"
 TOPIC_PLANNED_PATH = "/planned_path"
 TOPIC_EVENTS = "/events"
+TOPIC_SCENE = "/scene"  # foxglove.SceneUpdate: boxes, planned and flown paths, waypoints
 RAW_PREFIX = "/raw/"
 DECODED_PREFIX = "/airobots/"
 METADATA_NAME = "airobots"

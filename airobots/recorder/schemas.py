@@ -25,6 +25,7 @@ from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import Message
 
@@ -163,6 +164,7 @@ FOXGLOVE_CLASSES: dict[str, Any] = {
     "foxglove.RawImage": RawImage,
     "foxglove.CompressedImage": CompressedImage,
     "foxglove.Log": Log,
+    "foxglove.SceneUpdate": SceneUpdate,  # recorder.scene_geometry
 }
 
 

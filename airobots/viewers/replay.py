@@ -33,21 +33,38 @@ import rerun.blueprint as rrb
 
 from airobots.codecs import PacketType
 from airobots.errors import ViewerError
+from airobots.log.timebase import Anchor
 from airobots.models.scene import Scene, arena_wall_boxes
 from airobots.models.vehicle import VehicleParams
 from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
-from airobots.viewers.compare import compare_flight
+from airobots.viewers.compare import PHASE_EVENT, compare_flight, phases
 from airobots.viewers.flight import Channel, Flight, Frame, Images, camera_names, load_flight
 from airobots.viewers.plan import Plan, scene_of
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 APPLICATION_ID = "airobots"
-FORCE_ARROW_M_PER_N = 0.05  # contact force arrows: 5 cm per newton
+FORCE_ARROW_M_PER_N = 0.1  # contact force arrows: 10 cm per newton, 20 cm at the demo's 2 N
 IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
+# series colours: x, y, z (red, green, blue as the axes), then a norm or a fourth (black) and
+# more, so that the series of one plot never look alike
+PALETTE = (
+    (228, 26, 28),
+    (77, 175, 74),
+    (55, 126, 184),
+    (40, 40, 40),
+    (255, 127, 0),
+    (152, 78, 163),
+    (166, 86, 40),
+    (247, 129, 191),
+    (0, 190, 190),
+)
+MEASURED, COMMANDED, TARGET = (228, 26, 28), (55, 126, 184), (40, 40, 40)
+CONTACT_PHASES = ("touch", "press", "slide")  # the phases in which the tool holds a force
+PHASE_MARKERS = "/plots/phases"  # a marker at each mission phase change, shown on every plot
 
 
 @dataclass
@@ -67,27 +84,18 @@ def ned_to_zup(pos_ned_m: npt.ArrayLike) -> FloatArray:
     return np.stack([p[:, 0], -p[:, 1], -p[:, 2]], axis=-1)
 
 
-def _offset_at(pose: Channel, t: IntArray, axis: IntArray) -> IntArray:
-    """The POSE samples' sim minus log offset (ns), interpolated at times `t` on `axis`
-    (the samples' log or sim times, ns)."""
-    offset = pose.sim_ns - pose.time_ns
-    base = int(axis[0])
-    x = (t - base).astype(np.float64)
-    xp = (axis - base).astype(np.float64)
-    return np.round(np.interp(x, xp, offset.astype(np.float64))).astype(np.int64)
-
-
 class _Clock:
-    """Maps log times onto sim time through the POSE samples (sim minus log offset)."""
+    """Maps log times onto sim time through the flight's POSE anchor (airobots.log.timebase):
+    the offset of the latest POSE at each moment, clipped to the flight's span."""
 
-    def __init__(self, pose: Channel | None, wall: bool | None) -> None:
-        self._pose = pose if pose is not None and len(pose) else None
+    def __init__(self, anchor: Anchor | None, wall: bool | None) -> None:
+        self.anchor = anchor
         self.wall = wall  # None: decided by each batch's first time
 
     @classmethod
     def of(cls, flight: Flight) -> _Clock:
         """The clock of a loaded flight."""
-        return cls(flight.channel(PacketType.POSE), flight.start_ns >= WALL_CLOCK_NS)
+        return cls(flight.anchor, flight.start_ns >= WALL_CLOCK_NS)
 
     @classmethod
     def empty(cls) -> _Clock:
@@ -97,16 +105,19 @@ class _Clock:
     def sim_of(self, log_ns: IntArray) -> IntArray:
         """Sim time (ns) at log times (ns); the log time itself without POSE samples."""
         t = np.asarray(log_ns, dtype=np.int64)
-        if self._pose is None:
-            return t
-        return t + _offset_at(self._pose, t, self._pose.time_ns)
+        return t if self.anchor is None else self.anchor.sim_at(t)
 
     def log_of(self, sim_ns: IntArray) -> IntArray:
         """Log time (ns) at sim times (ns), the inverse of `sim_of`."""
         t = np.asarray(sim_ns, dtype=np.int64)
-        if self._pose is None:
-            return t
-        return t - _offset_at(self._pose, t, self._pose.sim_ns)
+        return t if self.anchor is None else self.anchor.log_at(t)
+
+    def inside(self, sim_ns: IntArray) -> npt.NDArray[np.bool_]:
+        """Which sim times (ns) lie inside the flight (all of them without POSE)."""
+        t = np.asarray(sim_ns, dtype=np.int64)
+        if self.anchor is None:
+            return np.ones(len(t), dtype=bool)
+        return (t >= self.anchor.start_ns) & (t <= self.anchor.end_ns)
 
     def indexes(self, log_ns: IntArray, sim_ns: IntArray | None = None) -> list[rr.TimeColumn]:
         """The two time columns of a batch of samples."""
@@ -146,13 +157,17 @@ class _Sender:
         ch_sim: IntArray | None,
         values: FloatArray,
         names: list[str],
+        colors: Sequence[Sequence[int]] | None = None,
     ) -> None:
-        """A (N, k) block of scalars as k series of one plot entity."""
+        """A (N, k) block of scalars as k series of one plot entity, in distinct colours."""
         if not len(ch_log):
             return
         v = np.asarray(values, dtype=np.float64).reshape(len(ch_log), -1)
         k = v.shape[1]
-        self.rec.log(entity, rr.SeriesLines(names=names), static=True)
+        palette = (
+            list(colors) if colors is not None else [PALETTE[i % len(PALETTE)] for i in range(k)]
+        )
+        self.rec.log(entity, rr.SeriesLines(names=names, colors=palette), static=True)
         cols = rr.Scalars.columns(scalars=v.reshape(-1)).partition([k] * len(ch_log))
         self.columns(entity, ch_log, cols, ch_sim)
 
@@ -299,7 +314,9 @@ def _log_mstate(s: _Sender, ms: Channel, base_flu: tuple[float, float, float]) -
         ms.sim_ns,
     )
     s.rec.log(
-        "/world/vehicle/ee_force", rr.Arrows3D.from_fields(colors=[[230, 30, 30]]), static=True
+        "/world/vehicle/ee_force",
+        rr.Arrows3D.from_fields(colors=[[230, 30, 30]], radii=[0.008]),
+        static=True,
     )
     force = _stack(r, ["fx_n", "fy_n", "fz_n"])
     s.scalars(
@@ -343,14 +360,23 @@ def _log_commands(s: _Sender, flight: Flight, omega_fs_rad_s: float) -> None:
         s.fields("/plots/eeforce", e, ["fx_n", "fy_n", "fz_n", "tau_z_nm"])
 
 
+def _timed(s: _Sender, entity: str, time_ns: IntArray, columns: Callable[[Any], Any]) -> None:
+    """Plan samples at their sim times, those outside the flight left out (a plan may run
+    on after a flight cut short); `columns(mask)` builds the columns of the kept rows."""
+    keep = s.clock.inside(time_ns)
+    if keep.any():
+        s.columns(entity, s.clock.log_of(time_ns[keep]), columns(keep), time_ns[keep])
+
+
 def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
     rec = s.rec
     if plan.attitude_time_ns is not None and plan.attitude_rad is not None:
+        keep = s.clock.inside(plan.attitude_time_ns)
         s.scalars(
             "/plots/pose/attitude_planned",
-            s.clock.log_of(plan.attitude_time_ns),
-            plan.attitude_time_ns,
-            plan.attitude_rad,
+            s.clock.log_of(plan.attitude_time_ns[keep]),
+            plan.attitude_time_ns[keep],
+            plan.attitude_rad[keep],
             ["roll sp (rad)", "pitch sp (rad)", "yaw sp (rad)"],
         )
     if not plan.has_path:
@@ -371,14 +397,21 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
             ),
             static=True,
         )
+    # the moving setpoint: the plan's own times, else the ground station's reference
     if plan.time_ns is not None:
-        s.columns(
+        times, points = plan.time_ns, plan.pos_ned_m
+    elif plan.reference_time_ns is not None and plan.reference_ned_m is not None:
+        times, points = plan.reference_time_ns, plan.reference_ned_m
+    else:
+        times, points = None, None
+    if times is not None and points is not None:
+        pts = ned_to_zup(points)
+        _timed(s, "/world/plan/setpoint", times, lambda k: rr.Points3D.columns(positions=pts[k]))
+        rec.log(
             "/world/plan/setpoint",
-            s.clock.log_of(plan.time_ns),
-            rr.Points3D.columns(positions=ned_to_zup(plan.pos_ned_m)),
-            plan.time_ns,
+            rr.Points3D.from_fields(radii=[0.03], colors=[[255, 140, 0]]),
+            static=True,
         )
-        rec.log("/world/plan/setpoint", rr.Points3D.from_fields(radii=[0.03]), static=True)
     if flight.channel(PacketType.POSE) is None:
         return
     _, series = compare_flight(flight, plan)
@@ -388,15 +421,49 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
         series.time_ns,
         series.cross_track_m,
         ["cross-track (m)"],
+        [PALETTE[1]],
     )
     if len(series.timed_time_ns):
+        keep = s.clock.inside(series.timed_time_ns)
         s.scalars(
             "/plots/error/time_aligned",
-            s.clock.log_of(series.timed_time_ns),
-            series.timed_time_ns,
-            series.timed_error_m,
+            s.clock.log_of(series.timed_time_ns[keep]),
+            series.timed_time_ns[keep],
+            series.timed_error_m[keep],
             ["time-aligned (m)"],
+            [PALETTE[5]],
         )
+
+
+def _log_force_review(s: _Sender, flight: Flight, plan: Plan | None) -> None:
+    """Measured tool force (MSTATE |F|) against the commanded one (EEFORCE |F|) and the
+    mission's target over its contact phases, in one plot."""
+    ms = _nonempty(flight, PacketType.MSTATE)
+    if ms is None:
+        return
+    r = ms.records
+    measured = np.sqrt(r["fx_n"] ** 2 + r["fy_n"] ** 2 + r["fz_n"] ** 2).astype(np.float64)
+    s.scalars(
+        "/plots/force/measured", ms.time_ns, ms.sim_ns, measured, ["measured |F| (N)"], [MEASURED]
+    )
+    if (e := _nonempty(flight, PacketType.EEFORCE)) is not None:
+        c = e.records
+        commanded = np.sqrt(c["fx_n"] ** 2 + c["fy_n"] ** 2 + c["fz_n"] ** 2).astype(np.float64)
+        s.scalars(
+            "/plots/force/commanded",
+            e.time_ns,
+            e.sim_ns,
+            commanded,
+            ["commanded |F| (N)"],
+            [COMMANDED],
+        )
+    times, names = phases(flight)
+    if plan is None or not plan.contact_force_n or not len(times):
+        return
+    k = np.searchsorted(times, ms.sim_ns, side="right") - 1
+    named = np.array([*names, ""], dtype=object)[np.where(k >= 0, k, len(names))]
+    target = np.where(np.isin(named, CONTACT_PHASES), plan.contact_force_n[0], np.nan)
+    s.scalars("/plots/force/target", ms.time_ns, ms.sim_ns, target, ["target (N)"], [TARGET])
 
 
 def _batches(n: int, size: int) -> Iterator[slice]:
@@ -490,12 +557,40 @@ class _ImageStream:
 
 
 def _log_events(s: _Sender, flight: Flight) -> None:
+    """The events as a text log; a mission phase at the sim time the ground station gave it,
+    in seconds from the first POSE, and as a marker on the plots."""
     if not flight.events:
         return
-    t = np.array([e.time_ns for e in flight.events], dtype=np.int64)
-    text = [f"[{e.name}] {e.message}" for e in flight.events]
-    levels = [_LEVELS.get(e.level, "INFO") for e in flight.events]
-    s.columns("/events", t, rr.TextLog.columns(text=text, level=levels))
+    log_ns = np.array([e.time_ns for e in flight.events], dtype=np.int64)
+    sim_ns = s.clock.sim_of(log_ns)
+    origin = flight.first_pose_sim_ns
+    text, levels = [], []
+    for i, e in enumerate(flight.events):
+        m = PHASE_EVENT.match(e.message) if e.name == "phase" else None
+        if m is not None:
+            sim_ns[i] = int(m.group(2))
+        t_s = (int(sim_ns[i]) - origin) / 1e9
+        text.append(
+            f"phase {m.group(1)} from {t_s:.2f} s" if m is not None else f"[{e.name}] {e.message}"
+        )
+        levels.append(_LEVELS.get(e.level, "INFO"))
+    s.columns("/events", log_ns, rr.TextLog.columns(text=text, level=levels), sim_ns)
+    times, _ = phases(flight)
+    keep = s.clock.inside(times)
+    if keep.any():
+        s.rec.log(
+            PHASE_MARKERS,
+            rr.SeriesPoints(
+                names=["phase change"], colors=[[0, 0, 0]], markers=["diamond"], marker_sizes=[5.0]
+            ),
+            static=True,
+        )
+        s.columns(
+            PHASE_MARKERS,
+            s.clock.log_of(times[keep]),
+            rr.Scalars.columns(scalars=np.zeros(int(keep.sum()))),
+            times[keep],
+        )
 
 
 def blueprint(cameras: list[str]) -> rrb.Blueprint:
@@ -528,6 +623,146 @@ def blueprint(cameras: list[str]) -> rrb.Blueprint:
     return rrb.Blueprint(root, rrb.TimePanel(timeline="sim_time"), collapse_panels=True)
 
 
+def _framing(flight: Flight, plan: Plan | None) -> tuple[FloatArray, float] | None:
+    """Centre (z-up world, m) and size (m) of what the mission covers: the flown path, the
+    planned path and its waypoints; None without any."""
+    parts = []
+    if (pose := _nonempty(flight, PacketType.POSE)) is not None:
+        r = pose.records
+        parts.append(ned_to_zup(np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1)))
+    if plan is not None and plan.has_path:
+        parts += [ned_to_zup(plan.pos_ned_m), ned_to_zup(plan.waypoints_ned_m)]
+    pts = np.vstack([p for p in parts if len(p)]) if any(len(p) for p in parts) else None
+    if pts is None:
+        return None
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo + hi) / 2, float(np.max(hi - lo))
+
+
+def _tool_at_contact(flight: Flight) -> tuple[FloatArray, FloatArray] | None:
+    """Where the tool tip is (z-up world, m) while it touches, and the vehicle's forward
+    direction then (unit, z-up): the median over the contact samples; None without contact."""
+    pose, ms = _nonempty(flight, PacketType.POSE), _nonempty(flight, PacketType.MSTATE)
+    if pose is None or ms is None:
+        return None
+    r = ms.records
+    force = np.sqrt(r["fx_n"] ** 2 + r["fy_n"] ** 2 + r["fz_n"] ** 2)
+    touching = ms.sim_ns[force > 0.1]
+    if not len(touching):
+        return None
+    k = np.clip(np.searchsorted(pose.sim_ns, touching), 0, len(pose) - 1)
+    p = pose.records[k]
+    yaw = float(np.median(p["yaw_rad"]))
+    centre = ned_to_zup(np.median(np.stack([p["x_m"], p["y_m"], p["z_m"]], axis=-1), axis=0))[0]
+    forward = np.array([np.cos(yaw), -np.sin(yaw), 0.0])  # NED yaw about z down
+    m = flight.vehicle().manipulator
+    reach = m.mount_frd_m[0] + m.home_base_m[0] + m.ee_radius_m
+    return centre + reach * forward, forward
+
+
+def _eye(target: FloatArray, from_dir: npt.ArrayLike, distance_m: float) -> rrb.EyeControls3D:
+    d = np.asarray(from_dir, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital,
+        position=(target + distance_m * d).tolist(),
+        look_target=target.tolist(),
+        eye_up=[0.0, 0.0, 1.0],
+    )
+
+
+def review_blueprint(flight: Flight, plan: Plan | None) -> rrb.Blueprint:
+    """The layout for a post-flight review, with views only for the channels the log has.
+
+    Tab "review": the 3D view framed on the mission (from the south-east, above), a close-up
+    of the tool at the wall during contact, the measured against commanded and target
+    force, the position error, position, torque, the events; tab "cameras": the camera
+    images, large; tab "telemetry": every other channel's plot. Phase changes are markers
+    on every plot."""
+    has = {p for p in PacketType if _nonempty(flight, p) is not None}
+    markers = [PHASE_MARKERS] if flight.events else []
+
+    def plot(name: str, *origins: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            origin="/plots", contents=[f"{o}/**" for o in origins] + markers, name=name
+        )
+
+    framing = _framing(flight, plan)
+    main_eye = None
+    if framing is not None:
+        centre, size = framing
+        main_eye = _eye(centre, (-0.55, -0.65, 0.5), 1.1 * size + 1.5)
+    world = "/world/**"
+    views3d: list[Any] = [
+        rrb.Spatial3DView(
+            origin="/world",
+            contents=[world, "- /world/scene/floor"],
+            name="mission",
+            eye_controls=main_eye,
+            line_grid=rrb.LineGrid3D(visible=False),
+        )
+    ]
+    contact = _tool_at_contact(flight)
+    if contact is not None:
+        tip, forward = contact
+        side = np.cross([0.0, 0.0, 1.0], forward)
+        views3d.append(
+            rrb.Spatial3DView(
+                origin="/world",
+                contents=[world, "- /world/scene/floor", "- /world/scene/arena"],
+                name="tool at the wall",
+                eye_controls=_eye(tip, -0.9 * forward + 1.0 * side + [0.0, 0.0, 0.45], 1.0),
+                line_grid=rrb.LineGrid3D(visible=False),
+            )
+        )
+    left = (
+        rrb.Vertical(views3d[0], rrb.Horizontal(*views3d[1:]), row_shares=[3, 2])
+        if len(views3d) > 1
+        else views3d[0]
+    )
+    plots: list[Any] = []
+    if PacketType.MSTATE in has:
+        plots.append(plot("tool force: measured, commanded, target (N)", "/plots/force"))
+    if plan is not None and plan.has_path and PacketType.POSE in has:
+        plots.append(plot("position error (m)", "/plots/error"))
+    if PacketType.POSE in has:
+        plots.append(plot("position NED (m)", "/plots/pose/position"))
+    if PacketType.WRENCH in has:
+        plots.append(plot("torque command (N m)", "/plots/wrench/torque"))
+    right = rrb.Vertical(
+        *plots, rrb.TextLogView(origin="/events", name="events"), row_shares=[2] * len(plots) + [1]
+    )
+    review = rrb.Horizontal(left, right, column_shares=[3, 2], name="review")
+    telemetry: list[Any] = []
+    if PacketType.POSE in has:
+        telemetry.append(plot("attitude (rad)", "/plots/pose/attitude"))
+    if PacketType.MSTATE in has:
+        telemetry.append(plot("MSTATE force (N)", "/plots/mstate/force"))
+        telemetry.append(plot("MSTATE tool position (m)", "/plots/mstate/position"))
+    if PacketType.WRENCH in has:
+        telemetry.append(plot("WRENCH force (N)", "/plots/wrench/force"))
+    for ptype, name, origin in (
+        (PacketType.EEFORCE, "EEFORCE (N, N m)", "/plots/eeforce"),
+        (PacketType.CINPUTS, "CINPUTS (counts)", "/plots/cinputs"),
+        (PacketType.MINPUTS, "MINPUTS (N m)", "/plots/minputs"),
+        (PacketType.OMEGA, "OMEGA (rad/s)", "/plots/omega"),
+        (PacketType.JOYSTICK, "JOYSTICK (counts)", "/plots/joystick"),
+    ):
+        if ptype in has:
+            telemetry.append(plot(name, origin))
+    tabs: list[Any] = [review]
+    cams = [
+        rrb.Spatial2DView(origin=f"/camera/{name}", name=name)
+        for name in sorted(n for n, im in flight.images.items() if len(im))
+    ]
+    if cams:
+        tabs.append(rrb.Grid(*cams, name="cameras"))
+    if telemetry:
+        tabs.append(rrb.Grid(*telemetry, name="telemetry"))
+    root = rrb.Tabs(*tabs, active_tab=0) if len(tabs) > 1 else review
+    return rrb.Blueprint(root, rrb.TimePanel(timeline="sim_time"), collapse_panels=True)
+
+
 def log_flight(
     rec: rr.RecordingStream, flight: Flight, plan: Plan | None, stats: ReplayStats | None = None
 ) -> ReplayStats:
@@ -545,6 +780,7 @@ def log_flight(
     _log_commands(s, flight, vehicle.gyro.omega_fs_rad_s)
     if plan is not None:
         _log_plan(s, flight, plan)
+    _log_force_review(s, flight, plan)
     for images in flight.images.values():
         if images.data:
             _log_images(s, images)
@@ -583,13 +819,15 @@ def replay_file(
     end_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Flight, Plan | None, ReplayStats]:
-    """A flight log into an .rrd file with the default blueprint."""
+    """A flight log into an .rrd file with the review blueprint (`review_blueprint`), sent
+    once the whole flight is known."""
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
     try:
-        rec.save(os.fspath(out), default_blueprint=blueprint(camera_names(log)))
+        rec.save(os.fspath(out))
     except Exception as err:  # the bindings raise plain exceptions for I/O failures
         raise ViewerError(f"cannot write {out}: {err}") from err
     result = stream_log(rec, log, planned, start_s, end_s, progress)
+    rec.send_blueprint(review_blueprint(result[0], result[1]))
     rec.disconnect()
     if not Path(out).is_file():
         raise ViewerError(f"Rerun did not write {out}")
@@ -619,4 +857,6 @@ def replay_live(
         where = sink.uri
     else:
         raise ViewerError(f"replay mode must be spawn or serve, got {mode!r}")
-    return rec, stream_log(rec, log, planned, start_s, end_s, progress), where
+    result = stream_log(rec, log, planned, start_s, end_s, progress)
+    rec.send_blueprint(review_blueprint(result[0], result[1]))
+    return rec, result, where

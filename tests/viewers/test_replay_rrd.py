@@ -76,7 +76,7 @@ def test_rrd_verifies_and_matches_the_log(
         "/plots/minputs": n["/raw/in/MINPUTS"],
         "/camera/left": n["/camera/left/image"],
         "/events": n["/events"],
-        "/world/plan/setpoint": 2,
+        "/world/plan/setpoint": 1,  # the plan point at 5 s lies past the last POSE (4.99 s)
     }
     assert n["/camera/left/image"] == counts["frames"]
     assert {e: rows[e] for e in expected} == expected

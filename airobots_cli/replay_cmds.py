@@ -104,8 +104,9 @@ def command(
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
     click.echo(
-        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.duration_s:.2f} s "
-        f"of flight ({plan_text}) in {time.perf_counter() - t0:.2f} s"
+        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.sim_duration_s:.2f} s "
+        f"of flight on its own clock, {flight.duration_s:.2f} s of log ({plan_text}) "
+        f"in {time.perf_counter() - t0:.2f} s"
     )
 
 

@@ -116,6 +116,13 @@ class Flight:
         return (self.end_ns - self.start_ns) / 1e9
 
     @property
+    def sim_duration_s(self) -> float:
+        """Simulated (or the vehicle's own) flight time, first to last POSE, in s; the log's
+        duration without POSE samples."""
+        a = self.anchor
+        return (a.end_ns - a.start_ns) / 1e9 if a is not None else self.duration_s
+
+    @property
     def anchor(self) -> Anchor | None:
         """The flight's clock (its POSE samples' log and sim times), None without POSE."""
         pose = self.channel(PacketType.POSE)

@@ -307,10 +307,13 @@ def _log_mstate(s: _Sender, ms: Channel, base_flu: tuple[float, float, float]) -
         static=True,
     )
     force_flu = np.stack([r["fx_n"], -r["fy_n"], -r["fz_n"]], axis=-1).astype(np.float64)
+    # the arrow ends at the tool tip: the force it presses into the wall with, drawn on the
+    # near side of the wall, where it can be seen
+    vectors = force_flu * FORCE_ARROW_M_PER_N
     s.columns(
         "/world/vehicle/ee_force",
         ms.time_ns,
-        rr.Arrows3D.columns(origins=pos, vectors=force_flu * FORCE_ARROW_M_PER_N),
+        rr.Arrows3D.columns(origins=pos - vectors, vectors=vectors),
         ms.sim_ns,
     )
     s.rec.log(
@@ -711,7 +714,8 @@ def review_blueprint(flight: Flight, plan: Plan | None) -> rrb.Blueprint:
                 origin="/world",
                 contents=[world, "- /world/scene/floor", "- /world/scene/arena"],
                 name="tool at the wall",
-                eye_controls=_eye(tip, -0.9 * forward + 1.0 * side + [0.0, 0.0, 0.45], 1.0),
+                # from the side and above: the vehicle, the tool and the wall in profile
+                eye_controls=_eye(tip, -0.35 * forward + 1.0 * side + [0.0, 0.0, 0.55], 1.4),
                 line_grid=rrb.LineGrid3D(visible=False),
             )
         )
@@ -730,7 +734,9 @@ def review_blueprint(flight: Flight, plan: Plan | None) -> rrb.Blueprint:
     if PacketType.WRENCH in has:
         plots.append(plot("torque command (N m)", "/plots/wrench/torque"))
     right = rrb.Vertical(
-        *plots, rrb.TextLogView(origin="/events", name="events"), row_shares=[2] * len(plots) + [1]
+        *plots,
+        rrb.TextLogView(origin="/events", name="events"),
+        row_shares=[2] * len(plots) + [max(2, len(plots) - 1)],
     )
     review = rrb.Horizontal(left, right, column_shares=[3, 2], name="review")
     telemetry: list[Any] = []

@@ -148,4 +148,5 @@ def test_demo_compare_json(demo_dir: Path) -> None:
     assert reached[-1] > reached[-2]  # wp 4 after the contact, not on the climb
     (segment,) = report["contact_segments"]  # one slide
     assert segment["end_s"] - segment["start_s"] > 5.0
-    assert abs(segment["force"]["max_n"] - 2.0) < 0.1
+    assert segment["force"]["max_n"] > 1.9
+    assert abs(report["slide_force"]["mean_n"] - 2.0) < 0.1  # the mission's target

@@ -1,0 +1,128 @@
+"""Rerun's web viewer in headless Chromium: serve an .rrd, open it, seek, take a screenshot.
+
+Playwright drives the system Chromium (`/usr/bin/chromium`, Debian's package) through
+`executable_path`: no browser download. WebGL runs on SwiftShader. Everything stays on
+127.0.0.1, on ports the OS picks.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import urllib.request
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+CHROMIUM = os.environ.get("AIROBOTS_CHROMIUM", "/usr/bin/chromium")
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+VIEWPORT = {"width": 1400, "height": 860}
+# where the viewer draws what we look for, at VIEWPORT (x0, y0, x1, y1, px): the 3D view of
+# the mission, and the time field of the time panel (typing a time there seeks)
+MISSION_VIEW = (10, 95, 830, 445)
+TIME_FIELD = (395, 725)
+RERUN = str(Path(sys.executable).with_name("rerun"))
+
+
+def chromium_available() -> bool:
+    """True when the system Chromium and the Playwright package are both there."""
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return False
+    return Path(CHROMIUM).is_file() or shutil.which(CHROMIUM) is not None
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass(frozen=True)
+class Shot:
+    """What the screenshot shows of the mission view, and how long the steps took (s)."""
+
+    path: Path
+    distinct_colours: int  # in the mission view
+    std: float  # of its grey levels
+    load_s: float
+    total_s: float
+
+
+def region_stats(png: Path, box: tuple[int, int, int, int]) -> tuple[int, float]:
+    """Distinct colours and grey-level standard deviation of a region of a PNG."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        rgb = np.asarray(im.convert("RGB").crop(box))
+    flat = rgb.reshape(-1, 3)
+    distinct = len(np.unique(flat[:, 0].astype(np.int64) << 16 | flat[:, 1] << 8 | flat[:, 2]))
+    return distinct, float(rgb.mean(axis=2).std())
+
+
+def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0) -> Shot:
+    """Serve `rrd` with `rerun --serve-web`, open it in headless Chromium, wait `wait_s` for
+    the data to arrive (SwiftShader on a loaded machine is slow), seek to `seek_s` on
+    sim_time and save a screenshot to `out`."""
+    from playwright.sync_api import sync_playwright
+
+    grpc, web = _free_port(), _free_port()
+    t0 = time.monotonic()
+    server = subprocess.Popen(
+        [RERUN, "--serve-web", str(rrd), "--bind", "127.0.0.1", "--port", str(grpc),
+         "--web-viewer-port", str(web), "--renderer", "webgl"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        page_url = f"http://127.0.0.1:{web}/"
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with urllib.request.urlopen(page_url, timeout=2):
+                    break
+            except OSError:
+                if time.monotonic() > deadline or server.poll() is not None:
+                    raise RuntimeError("rerun --serve-web did not come up") from None
+                time.sleep(0.5)
+        source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+            try:
+                page = browser.new_page(viewport=VIEWPORT)
+                page.goto(f"{page_url}?url={source}&renderer=webgl", timeout=120_000)
+                time.sleep(wait_s)
+                load_s = time.monotonic() - t0
+                page.mouse.click(*TIME_FIELD)
+                time.sleep(2)
+                page.keyboard.press("Control+A")
+                page.keyboard.type(f"{seek_s:.3f}s")
+                page.keyboard.press("Enter")
+                time.sleep(20)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=str(out), timeout=300_000)
+            finally:
+                browser.close()
+    finally:
+        server.terminate()
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+    distinct, std = region_stats(out, MISSION_VIEW)
+    return Shot(out, distinct, std, load_s, time.monotonic() - t0)

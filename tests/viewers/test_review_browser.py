@@ -1,0 +1,54 @@
+"""The review in a real browser: Rerun's web viewer, headless Chromium, at the slide."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from browser_review import MISSION_VIEW, chromium_available, region_stats, review_screenshot
+
+from airobots.viewers.compare import phases
+from airobots.viewers.flight import load_flight
+
+DOCS_SHOT = Path(__file__).resolve().parents[2] / "docs" / "review-slide.png"
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.skipif(not chromium_available(), reason="no /usr/bin/chromium or playwright")
+def test_demo_review_at_the_slide(tmp_path: Path) -> None:
+    from airobots.flows.demo import fly_demo
+
+    fly_demo(tmp_path, "wrench", "eeforce", realtime=False, gui=False)
+    flight = load_flight(tmp_path / "flight.mcap", images=False)
+    times, names = phases(flight)
+    k = names.index("slide")
+    mid_s = (int(times[k]) + int(times[k + 1])) / 2e9  # the sim time halfway through the slide
+    wait_s = float(os.environ.get("AIROBOTS_BROWSER_WAIT_S", "150"))
+    shot = review_screenshot(tmp_path / "flight.rrd", tmp_path / "review.png", mid_s, wait_s)
+    print(
+        f"browser review: {shot.distinct_colours} colours, std {shot.std:.1f} in the 3D view; "
+        f"loaded in {shot.load_s:.0f} s, {shot.total_s:.0f} s in all"
+    )
+    # a blank (or still loading) 3D view is one flat colour, or a few of an empty grid
+    assert shot.distinct_colours > 200 and shot.std > 10.0
+    if os.environ.get("AIROBOTS_UPDATE_DOCS"):
+        shutil.copyfile(shot.path, DOCS_SHOT)
+
+
+def test_blank_region_counts_as_blank(tmp_path: Path) -> None:
+    """The non-blank check itself: a flat image fails it, a varied one passes."""
+    from PIL import Image
+
+    flat = tmp_path / "flat.png"
+    Image.new("RGB", (1400, 860), (250, 250, 250)).save(flat)
+    distinct, std = region_stats(flat, MISSION_VIEW)
+    assert distinct == 1 and std == 0.0
+    noisy = tmp_path / "noisy.png"
+    rng = np.random.default_rng(1)
+    Image.fromarray(rng.integers(0, 255, (860, 1400, 3), dtype=np.uint8)).save(noisy)
+    distinct, std = region_stats(noisy, MISSION_VIEW)
+    assert distinct > 200 and std > 10.0

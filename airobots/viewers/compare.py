@@ -237,7 +237,7 @@ def contact_segments(time_ns: IntArray, touching: npt.NDArray[np.bool_]) -> list
     return [(a, b) for a, b in merged if time_ns[b - 1] - time_ns[a] >= CONTACT_MIN_S * 1e9]
 
 
-PHASE_EVENT = re.compile(r"^(\S+) at (-?\d+) ns$")
+PHASE_EVENT = re.compile(r"^(.+?) at (-?\d+) ns$")  # phase names may have spaces
 
 
 def phases(flight: Flight) -> tuple[IntArray, list[str]]:

@@ -271,6 +271,11 @@ def print_summary(r: dict[str, Any]) -> None:
     is_flag=True,
     help="Lockstep over real UDP on 127.0.0.1 (default: direct calls, same log).",
 )
+@click.option(
+    "--cameras",
+    is_flag=True,
+    help="Fly with the stereo pair and the operator view on; their frames go into the log.",
+)
 @handle_errors
 def demo(
     out_dir: str,
@@ -280,11 +285,19 @@ def demo(
     gui: bool,
     no_replay: bool,
     udp: bool,
+    cameras: bool,
 ) -> None:
     """Fly the default inspection mission end to end: simulator, ground station, recorder."""
     from airobots.flows.demo import fly_demo
 
     result = fly_demo(
-        Path(out_dir), output, tool_output, realtime, gui, replay=not no_replay, udp=udp
+        Path(out_dir),
+        output,
+        tool_output,
+        realtime,
+        gui,
+        replay=not no_replay,
+        udp=udp,
+        cameras=cameras,
     )
     print_summary(result)

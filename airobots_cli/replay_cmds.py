@@ -114,8 +114,9 @@ def command(
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
     click.echo(
-        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.duration_s:.2f} s "
-        f"of log time ({plan_text}) in {time.perf_counter() - t0:.2f} s wall"
+        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.sim_duration_s:.2f} s "
+        f"of flight on its own clock, {flight.duration_s:.2f} s of log ({plan_text}) "
+        f"in {time.perf_counter() - t0:.2f} s"
     )
 
 
@@ -156,7 +157,7 @@ def compare(
         from airobots.viewers.plot import plot_comparison
 
         with prepare_output(plot, [log, planned], force) as tmp:
-            plot_comparison(report, series, plan, tmp)
+            plot_comparison(report, series, plan, tmp, flight)
         if not as_json:
             click.echo(f"figure: {plot}")
     if max_error is not None:

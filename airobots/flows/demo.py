@@ -32,6 +32,38 @@ if TYPE_CHECKING:
     from airobots.sim.simulator import Simulator
 
 
+def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:
+    """The stereo pair and the operator view, hooked into the simulator's steps; their
+    fragments go to the (unheard) operator port and, through the tap, into the log."""
+    from airobots.sim.render_stream import CameraStreamOptions, attach_cameras
+
+    options = CameraStreamOptions(port=port, lockstep=not realtime, tap=recorder)
+    return attach_cameras(sim, options, lambda line: None)
+
+
+def _scene_geometry(recorder: Any, scene: Any, core: Any, mission: Any) -> Any:
+    """Foxglove scene geometry on /scene (recorder.scene_geometry): the scene's boxes, the
+    planned path, the mission's waypoints and touch points now; the flown path as it goes."""
+    if recorder is None:
+        return None
+    from airobots.models.mission import WaypointStep
+    from airobots.recorder.scene_geometry import SceneGeometry
+
+    points, labels, n_wp, n_contact = [], [], 0, 0
+    for step in mission.steps:
+        if isinstance(step, WaypointStep):
+            n_wp += 1
+            points.append(step.pos_ned_m)
+            labels.append(f"wp {n_wp}")
+        else:
+            n_contact += 1
+            points.append(step.wall_point_ned_m)
+            labels.append(f"contact {n_contact}")
+    geometry = SceneGeometry(recorder)
+    geometry.start(wall_time_ns(), scene, core.planned_path_ned_m(), points, labels)
+    return geometry
+
+
 def fly_demo(
     out_dir: Path,
     output: str,
@@ -41,19 +73,22 @@ def fly_demo(
     record: bool = True,
     replay: bool = True,
     udp: bool = False,
+    cameras: bool = False,
 ) -> dict[str, Any]:
     """Simulator, ground station and recorder in one process, flying the default mission.
 
     Lockstep: direct calls (see the module doc); `udp` or `realtime`: real UDP
-    on 127.0.0.1 at a free port offset. Returns the summary as a dict.
+    on 127.0.0.1 at a free port offset. With `cameras` (over UDP too) the stereo
+    pair and the operator view stream IMAGE frames that the recorder taps, so the
+    log holds pose and camera frames together. Returns the summary as a dict.
     """
-    from airobots.control.flight_log import FlightTrace, planned_path_csv
+    from airobots.control.flight_log import FlightTrace, planned_path_csv, reference_csv
     from airobots.control.pilot import MissionPilot
     from airobots.errors import ControlError
     from airobots.flows.flightfiles import attach_sim_options
     from airobots.models.mission import DEFAULT_MISSION_PATH
     from airobots.models.scene import load_scene, scene_to_toml
-    from airobots.models.trajectory import PLAN_ATTACHMENT
+    from airobots.models.trajectory import PLAN_ATTACHMENT, REFERENCE_ATTACHMENT
     from airobots.models.vehicle import vehicle_to_toml
     from airobots.sim.simulator import SimOptions, Simulator
 
@@ -64,7 +99,7 @@ def fly_demo(
     log_path = out_dir / "flight.mcap"
     recorder: FlightRecorder | RecorderProcess | None = None
     notes: list[str] = []
-    direct = not (realtime or udp)
+    direct = not (realtime or udp or cameras)  # cameras stream IMAGE over UDP
     if record:
         try:
             from airobots.control.gains import DEFAULT_GAINS_PATH
@@ -91,6 +126,7 @@ def fly_demo(
         attach_sim_options(recorder, sim.options)
     trace = FlightTrace()
     phase: list[str] = [""]
+    geometry = _scene_geometry(recorder, scene, core, mission)
 
     epoch_ns = wall_time_ns()
 
@@ -100,6 +136,8 @@ def fly_demo(
 
     def on_step(step: Any, telemetry: Any) -> None:
         trace(step, telemetry)
+        if geometry is not None:
+            geometry.step(stamp(step), step.time_ns, step.state.pos_ned_m)
         if recorder is not None and step.phase != phase[0]:
             # `compare` finds the sliding samples by these (sim time of the step, in ns)
             phase[0] = step.phase
@@ -119,7 +157,9 @@ def fly_demo(
     if direct:
         _fly_direct(sim, core, recorder, pilot, on_step, max_sim_s, epoch_ns)
     else:
-        _fly_udp(sim, core, recorder, pilot, on_step, not realtime, max_sim_s)
+        notes.extend(
+            _fly_udp(sim, core, recorder, pilot, on_step, not realtime, max_sim_s, cameras)
+        )
     wall_s = time.monotonic() - wall_start
     if not pilot.done:
         raise ControlError(f"the mission did not finish within {max_sim_s:g} s of flight")
@@ -127,7 +167,14 @@ def fly_demo(
     summary = trace.summary(planned, mission)
     outputs: dict[str, str] = {}
     if recorder is not None:
+        if geometry is not None:
+            end_ns = int(trace.time_ns[-1]) if len(trace) else 0
+            geometry.finish(epoch_ns + end_ns if direct else wall_time_ns())
         recorder.attach(PLAN_ATTACHMENT, "text/csv", planned_path_csv(planned))
+        # `compare` holds the flight against this, time for time
+        recorder.attach(
+            REFERENCE_ATTACHMENT, "text/csv", reference_csv(trace.time_ns, trace.ref_ned_m)
+        )
         recorder.close()
         outputs["log"] = str(log_path)
         if replay:
@@ -156,7 +203,7 @@ def fly_demo(
         "mission": mission.name,
         "output": output,
         "tool_output": tool_output,
-        "mode": "real time" if realtime else ("lockstep over UDP" if udp else "lockstep"),
+        "mode": "real time" if realtime else ("lockstep" if direct else "lockstep over UDP"),
         "wall_time_s": wall_s,
         "sim_time_s": (int(trace.time_ns[-1]) - int(trace.time_ns[0])) / 1e9 if len(trace) else 0.0,
         "flight_time_s": summary.flight_time_s,
@@ -178,8 +225,10 @@ def _fly_udp(
     on_step: Callable[[StationStep, Telemetry], None],
     lockstep: bool,
     max_sim_s: float,
-) -> None:
-    """The simulator server in a thread and the ground station here, over real UDP."""
+    cameras: bool = False,
+) -> list[str]:
+    """The simulator server in a thread and the ground station here, over real UDP;
+    with `cameras` the camera streamer too. Returns the streamer's summary lines."""
     from airobots.control.udp import GroundStation, GroundStationOptions
     from airobots.net import free_port_offset
     from airobots.sim.server import ServerOptions, SimServer
@@ -196,6 +245,8 @@ def _fly_udp(
         pilot=pilot,
         on_step=on_step,
     )
+    streamer = _start_cameras(sim, ports.image, not lockstep, recorder) if cameras else None
+    notes: list[str] = []
     thread = server.start()
     try:
         if lockstep:
@@ -206,7 +257,11 @@ def _fly_udp(
         thread.join(5.0)
         server.close()
         gs.close()
+        if streamer is not None:
+            notes.extend(streamer.stats().lines())
+            streamer.close()
         sim.close()
+    return notes
 
 
 def _fly_direct(

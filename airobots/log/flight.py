@@ -6,8 +6,9 @@ everything once: raw datagrams (decoded in bulk by `decode_batch`), the
 assembled camera images, the events, and the attachments.
 
 Two clocks per sample: `time_ns`, the MCAP log time (receive time), and
-`sim_ns`, the packet's own Timestamp unwrapped (the sender's clock; in a
-simulated flight, simulation time).
+`sim_ns`, the packet's own Timestamp unwrapped and anchored to POSE (the
+flight's clock; in a simulated flight, simulation time), by the one time
+base of `airobots.log.timebase`.
 """
 
 from __future__ import annotations
@@ -22,15 +23,14 @@ import numpy as np
 import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
-from airobots.codecs import PacketType, Pose, Waypoints, decode, decode_batch
+from airobots.codecs import PacketType, Waypoints, decode, decode_batch
 from airobots.codecs.facts import PACKET_FACTS
-from airobots.codecs.timestamps import TimestampUnwrapper
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.log import layout, schemas
 from airobots.log.attachments import Attachment, by_role, toml_table
 from airobots.log.mcap_scan import proto_fields
 from airobots.log.reader import Event, FlightLog, open_log
-from airobots.log.timebase import sim_clocks
+from airobots.log.timebase import Anchor, ImageClock, anchor_of, channel_sim_ns, unwrap_ticks
 from airobots.models.vehicle import VehicleParams, load_vehicle
 
 IntArray = npt.NDArray[np.int64]
@@ -62,7 +62,7 @@ class Images:
 
     camera: str
     time_ns: IntArray
-    sim_ns: IntArray  # log time plus the sim offset of the latest POSE before the frame
+    sim_ns: IntArray  # the frame's IMAGE Timestamp (airobots.log.timebase.ImageClock)
     width: int
     height: int
     encoding: str  # 'rgba8', 'png' or 'jpeg'
@@ -109,6 +109,19 @@ class Flight:
         return (self.end_ns - self.start_ns) / 1e9
 
     @property
+    def sim_duration_s(self) -> float:
+        """Simulated (or the vehicle's own) flight time, first to last POSE, in s; the log's
+        duration without POSE samples."""
+        a = self.anchor
+        return (a.end_ns - a.start_ns) / 1e9 if a is not None else self.duration_s
+
+    @property
+    def anchor(self) -> Anchor | None:
+        """The flight's clock (its POSE samples' log and sim times), None without POSE."""
+        pose = self.channel(PacketType.POSE)
+        return anchor_of(pose.time_ns, pose.sim_ns) if pose is not None else None
+
+    @property
     def first_pose_sim_ns(self) -> int:
         """Sim time of the first POSE, the origin of plan times; 0 without POSE samples."""
         pose = self.channel(PacketType.POSE)
@@ -151,24 +164,39 @@ class LoggedImage:
     data: bytes | memoryview
 
 
-class _SimOffset:
-    """Sim minus log time (ns) of the latest POSE, for samples without a Timestamp of their
-    own (images); the log's POSE timestamps are unwrapped in the order they come."""
-
-    def __init__(self) -> None:
-        self._unwrap = TimestampUnwrapper(32)
-        self.offset_ns = 0
-
-    def update(self, time_ns: int, datagram: bytes) -> None:
-        try:
-            packet = decode(datagram)
-        except PacketError:
-            return
-        if isinstance(packet, Pose):
-            self.offset_ns = self._unwrap.unwrap_ns(packet.timestamp) - time_ns
-
-
 _RAW_CLASS: Any = None
+
+
+def _camera_name(camera: int) -> str:
+    return layout.camera_topic(camera).split("/")[2]
+
+
+def _read_order(topic: str, pose_topics: set[str], kinds: dict[str, tuple[str, str]]) -> int:
+    if topic in pose_topics:
+        return 0
+    return 1 if kinds.get(topic, ("", ""))[1] == "fragment" else 2
+
+
+def _pose_clock(clock: ImageClock, time_ns: int, datagram: bytes) -> None:
+    """Tell the image clock of a POSE datagram (its Timestamp is the uint32 at bytes 32..36)."""
+    if len(datagram) == 40:
+        clock.pose(time_ns, int.from_bytes(datagram[32:36], "little"))
+
+
+def _raw_head(payload: memoryview) -> memoryview:
+    """The first bytes of a serialized airobots.RawDatagram's `data` (field 1, written
+    first): enough for an IMAGE fragment's header, without copying its pixels."""
+    if len(payload) < 2 or payload[0] != 0x0A:
+        return memoryview(b"")
+    n, shift, i = 0, 0, 1
+    while i < len(payload) and i < 6:
+        b = payload[i]
+        n |= (b & 0x7F) << shift
+        shift += 7
+        i += 1
+        if b < 0x80:
+            return payload[i : i + n]
+    return memoryview(b"")
 
 
 def _raw_data(payload: memoryview) -> bytes:
@@ -250,15 +278,19 @@ def _load(
     by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]] = {
         r: ([], []) for r in routes.values()
     }
+    if images:  # the fragments' headers give each frame its IMAGE Timestamp
+        for ch in log.channels.values():
+            if layout.parse_raw_topic(ch.topic) == (layout.OUT, PacketType.IMAGE.name):
+                kinds[ch.topic] = ("", "fragment")
     pose_topics = {t for t, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
-    sim_offset = _SimOffset()
+    clock = ImageClock(_camera_name)
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None
     n_chunks = len(log.summary.chunks)
     for chunk in log.chunks(set(routes) | set(kinds), start, end):
-        # POSE first: the images of this chunk take their sim offset from its last pose
-        for topic in sorted(chunk, key=lambda t: t not in pose_topics):
+        # POSE, then IMAGE fragments: the frames of this chunk take their times from them
+        for topic in sorted(chunk, key=lambda t: _read_order(t, pose_topics, kinds)):
             times, payloads = chunk[topic].times, chunk[topic].payloads
             last = times[-1] if last is None else max(last, times[-1])
             route = routes.get(topic)
@@ -267,16 +299,20 @@ def _load(
                 entry[0].extend(times)
                 entry[1].extend(_raw_data(p) for p in payloads)
                 if topic in pose_topics:
-                    sim_offset.update(times[-1], entry[1][-1])
+                    _pose_clock(clock, times[-1], entry[1][-1])
                 continue
             camera, schema = kinds[topic]
+            if schema == "fragment":
+                for t, p in zip(times, payloads, strict=True):
+                    clock.fragment(t, _raw_head(p))
+                continue
             if schema == "event":
                 for t, p in zip(times, payloads, strict=True):
                     msg: Any = schemas.decode_message("foxglove.Log", bytes(p))
                     events.append(Event(t, int(msg.level), msg.name, msg.message))
                 continue
             for t, p in zip(times, payloads, strict=True):
-                frame = _frame(camera, t, t + sim_offset.offset_ns, schema, p)
+                frame = _frame(camera, t, clock.sim_of(camera, t), schema, p)
                 _add_frame(frames, frame, image_sink)
         if progress is not None:
             progress(1, n_chunks)
@@ -364,7 +400,6 @@ def _decode_routes(
     by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]],
 ) -> tuple[dict[tuple[PacketType, str], Channel], list[WaypointList]]:
     channels: dict[tuple[PacketType, str], Channel] = {}
-    decoded: dict[tuple[PacketType, str], tuple[IntArray, np.ndarray]] = {}
     waypoint_lists: list[WaypointList] = []
     for (type_name, direction), (times, data) in by_route.items():
         if type_name not in PacketType.__members__:
@@ -378,15 +413,19 @@ def _decode_routes(
         batch = decode_batch(ptype, data)
         t = np.asarray(times, dtype=np.int64)[batch.index]
         order = np.argsort(t, kind="stable")
-        decoded[(ptype, direction)] = (t[order], batch.records[order])
-    series = {
-        key: (t, records["timestamp"], PACKET_FACTS[key[0]].width)
-        for key, (t, records) in decoded.items()
-    }
-    ref = (PacketType.POSE, layout.OUT)
-    sims = sim_clocks(series, ref if ref in series else None)
-    for key, (t, records) in decoded.items():
-        channels[key] = Channel(key[0], t, sims[key], records)
+        records = batch.records[order]
+        bits = PACKET_FACTS[ptype].width
+        sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
+        channels[(ptype, direction)] = Channel(ptype, t[order], sim, records)
+    # every channel on the flight's clock: anchored to POSE at each sample's moment
+    ref = channels.get((PacketType.POSE, layout.OUT))
+    anchor = anchor_of(ref.time_ns, ref.sim_ns) if ref is not None else None
+    for key, ch in list(channels.items()):
+        if ch is ref:
+            continue
+        bits = PACKET_FACTS[ch.ptype].width
+        sim = channel_sim_ns(ch.records["timestamp"], bits, ch.time_ns, anchor)
+        channels[key] = Channel(ch.ptype, ch.time_ns, sim, ch.records)
     waypoint_lists.sort(key=lambda w: w.time_ns)
     return channels, waypoint_lists
 

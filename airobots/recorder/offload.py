@@ -1,7 +1,7 @@
 """A FlightRecorder in a child process: recording off the flight loop's critical path.
 
 `RecorderProcess(path, ...)` takes the same calls as `FlightRecorder`
-(`record`, `log_event`, `attach`, `close`) and forwards them, in order and in
+(`record`, `log_event`, `publish`, `attach`, `close`) and forwards them, in order and in
 batches, through a pipe to a FlightRecorder running in a child process, so
 decoding, protobuf encoding, compression and fsync run on another core while
 the simulator and the ground station fly. The file is the same as the one a
@@ -67,6 +67,8 @@ def _serve(conn: Connection, args: dict[str, Any]) -> None:
                     record(call[1], call[2], call[3], call[4], call[5])
                 elif kind == "e":
                     log_event(call[1], call[2], call[3], call[4])
+                elif kind == "p":
+                    recorder.publish(call[1], call[2], call[3], call[4])
                 else:
                     attach(call[1], call[2], call[3], call[4])
     finally:
@@ -149,6 +151,11 @@ class RecorderProcess:
         """As FlightRecorder.log_event."""
         if not self.closed:
             self._push(("e", time_ns, level, name, message))
+
+    def publish(self, topic: str, schema_name: str, time_ns: int, data: bytes) -> None:
+        """As FlightRecorder.publish (the scene geometry)."""
+        if not self.closed:
+            self._push(("p", topic, schema_name, time_ns, bytes(data)))
 
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int | None = None) -> None:
         """As FlightRecorder.attach."""

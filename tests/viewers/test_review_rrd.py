@@ -56,7 +56,8 @@ def assert_inside_the_flight(times: dict[str, np.ndarray]) -> None:
 
 def fly_with_cameras(log_path: Path, steps: int) -> None:
     """`airobots sim --lockstep --cameras --record` driven step by step from a socket that
-    stamps its WRENCH with a clock of its own (0): a lockstep log with camera frames."""
+    stamps its WRENCH with a clock of its own (a step count from 50000; a new Timestamp
+    each step, or the simulator takes it for a re-send): a lockstep log with camera frames."""
     offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     sim = subprocess.Popen(
@@ -70,19 +71,22 @@ def fly_with_cameras(log_path: Path, steps: int) -> None:
             gs.bind(("127.0.0.1", ports.telemetry))
             gs.settimeout(0.5)
             deadline = time.monotonic() + 240
-            hover = Wrench(0, 0, -10, 0, 0, 0, 0, 0).pack()
-            gs.sendto(hover, ("127.0.0.1", ports.vehicle))
+
+            def hover(step: int) -> bytes:
+                return Wrench(0, 0, -10, 0, 0, 0, 0, 50_000 + step).pack()
+
+            gs.sendto(hover(0), ("127.0.0.1", ports.vehicle))
             answered = 0
             while answered < steps and time.monotonic() < deadline:
                 try:
                     data, _ = gs.recvfrom(65535)
                 except TimeoutError:  # the simulator was still starting: knock again
-                    gs.sendto(hover, ("127.0.0.1", ports.vehicle))
+                    gs.sendto(hover(answered), ("127.0.0.1", ports.vehicle))
                     continue
                 if data[4:6] == (601).to_bytes(2, "little"):  # a POSE: the step is done
                     answered += 1
                     if answered < steps:
-                        gs.sendto(hover, ("127.0.0.1", ports.vehicle))
+                        gs.sendto(hover(answered), ("127.0.0.1", ports.vehicle))
         _, err = sim.communicate(timeout=120)
     finally:
         sim.kill()

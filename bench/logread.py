@@ -5,16 +5,18 @@
 The flight (every command and telemetry channel at 100 Hz, waypoints every 2 s) is
 synthesised once through the flight recorder and cached. Each command runs as a
 subprocess with PYTHONPATH set to each tree in turn, so a tree before a change and
-one after it are timed on the same file. Prints the median wall time of `diff A A`,
-of `check A` and of the reading that check does before it re-flies (the command and
-telemetry datagrams plus the events, through `open_log`), then the ratios first tree /
-each tree. The verdicts are only printed: this is a timing, not a test.
+one after it are timed on the same file. Prints the median CPU time of `diff A A`,
+of `check A` and the wall time of the reading that check does before it re-flies (the
+command and telemetry datagrams plus the events, through `open_log`; on a loaded machine
+it is CPU-bound but shared), then the ratios first tree / each tree. The verdicts are
+only printed: this is a timing, not a test.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -83,14 +85,23 @@ def synthesise(path: Path, minutes: float) -> None:
     )
 
 
+def _children_cpu_s() -> float:
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return kids.ru_utime + kids.ru_stime
+
+
 def _run(tree: Path, argv: list[str]) -> tuple[float, int, str]:
+    """(CPU seconds of the command, exit code, its last line of output); CPU time, not
+    wall time, since the shared machine's load makes wall times meaningless."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     proc = subprocess.run(
         [sys.executable, *argv], env=env, cwd=tree, capture_output=True, text=True, check=False
     )
     last = (proc.stdout.strip().splitlines() or [""])[-1]
-    return time.perf_counter() - t0, proc.returncode, last
+    cpu = _children_cpu_s() - c0
+    print(f"  {' '.join(argv[:3])[:60]}: {cpu:.2f} s CPU, {time.perf_counter() - t0:.2f} s wall")
+    return cpu, proc.returncode, last
 
 
 def main() -> int:
@@ -126,9 +137,9 @@ def main() -> int:
         for k in medians:
             medians[k].append(statistics.median(runs[k]) if runs[k] else float("nan"))
         print(
-            f"{tree}: diff median {medians['diff'][-1]:.2f} s ({diff_note}); check's read "
-            f"median {medians['read'][-1]:.2f} s ({read_note}); check median "
-            f"{medians['check'][-1]:.2f} s"
+            f"{tree}: diff median {medians['diff'][-1]:.2f} s CPU ({diff_note}); check's read "
+            f"median {medians['read'][-1]:.2f} s wall ({read_note}); check median "
+            f"{medians['check'][-1]:.2f} s CPU"
             + ("" if args.skip_check else f" ({check_note}, re-fly included)")
         )
     for i, tree in enumerate(args.trees[1:], start=1):

@@ -26,8 +26,9 @@ IMAGE fragments.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +36,7 @@ import numpy.typing as npt
 from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
 
 IntArray = npt.NDArray[np.int64]
+K = TypeVar("K", bound=Hashable)
 FOREIGN_CLOCK_NS = 1_000_000_000  # a channel further than 1 s from POSE runs its own clock
 IMAGE_TYPE = 606  # PROTOCOL.md: IMAGE fragments
 _IMAGE_HEADER = 44  # Length .. Timestamp, the bytes read from a fragment
@@ -132,6 +134,22 @@ def channel_sim_ns(
     if np.median(np.abs(expected - out)) > FOREIGN_CLOCK_NS:
         return anchor.sim_at(log)
     return out
+
+
+def sim_clocks(
+    series: Mapping[K, tuple[IntArray, npt.ArrayLike, int]], reference: K | None
+) -> dict[K, IntArray]:
+    """Per channel key: (log times ns, wire ticks, timestamp bits) -> sim times (ns): the
+    `reference` channel (POSE) unwrapped, every other one by `channel_sim_ns` against it."""
+    if reference is None or reference not in series:
+        return {k: unwrap_ticks(ticks, bits) for k, (_, ticks, bits) in series.items()}
+    ref_log, ref_ticks, ref_bits = series[reference]
+    ref_sim = unwrap_ticks(ref_ticks, ref_bits)
+    anchor = anchor_of(ref_log, ref_sim)
+    return {
+        k: ref_sim if k == reference else channel_sim_ns(ticks, bits, log, anchor)
+        for k, (log, ticks, bits) in series.items()
+    }
 
 
 def image_header(datagram: bytes | memoryview) -> tuple[int, int, int] | None:

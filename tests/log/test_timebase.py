@@ -15,6 +15,7 @@ from airobots.log.timebase import (
     anchor_of,
     channel_sim_ns,
     image_header,
+    sim_clocks,
     unwrap_ticks,
     wrap_period_ns,
 )
@@ -141,3 +142,19 @@ def test_image_header_rejects_what_is_no_fragment() -> None:
     assert image_header(b"\x00" * 10) is None
     pose_like = struct.pack("<11I", 44, 601, *range(9))
     assert image_header(pose_like) is None
+
+
+def test_sim_clocks_anchors_every_channel_to_the_reference() -> None:
+    """The reader's hook: channels by key, POSE the reference."""
+    anchor = _lockstep(3000, PERIOD_NS // 50)
+    series = {
+        "pose": (anchor.log_ns, _ticks(anchor.sim_ns, 32), 32),
+        # first heard 20 s in: its own sequence alone starts three wraps early
+        "omega": (anchor.log_ns[2000:] + 10_000, _ticks(anchor.sim_ns[2000:], 16), 16),
+    }
+    clocks = sim_clocks(series, "pose")
+    np.testing.assert_array_equal(clocks["pose"], anchor.sim_ns)
+    np.testing.assert_array_equal(clocks["omega"], anchor.sim_ns[2000:])
+    np.testing.assert_array_equal(
+        clocks["omega"], sim_clocks(series, None)["omega"] + 3 * WRAP16_NS
+    )

@@ -14,7 +14,12 @@ Entities (the 3D world is the log's z-up NWU world, the body FLU):
   /world/plan/{path,waypoints,setpoint} planned path, labelled waypoints, timed setpoint
   /camera/<name>                        camera images
   /plots/<channel>/...                  time series
-  /events                               text log
+  /plots/force/{measured,commanded,target}  tool force |F| (MSTATE, EEFORCE, the mission's)
+  /plots/phases                         a marker at each mission phase change
+  /events                               text log (mission phases in s)
+
+`review_blueprint` lays them out once the flight is read; every time is on the flight's
+clock of `airobots.log.timebase`.
 """
 
 from __future__ import annotations

@@ -56,7 +56,7 @@ def test_lockstep_frames_over_udp_show_the_wall_and_follow_the_buttons(render_in
         try:
             presses = {11: Button.AMBIENT_CAMERA, 21: Button.FRONT_CAMERA}
             for step in range(1, 31):
-                client.step(wrench(buttons=int(presses.get(step, 0))))
+                client.step(wrench(buttons=int(presses.get(step, 0)), ts=step))  # stamped: a repeat
                 receiver.poll(0.0)
             while receiver.poll(0.3):
                 pass

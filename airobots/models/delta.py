@@ -37,6 +37,7 @@ set raises `DeltaUnreachableError` from `inverse_kinematics` (test first with
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,12 @@ TOOL_AXIS_BASE = (1.0, 0.0, 0.0)
 _X = np.array([1.0, 0.0, 0.0])
 _E = np.array([[0.0, math.cos(a), math.sin(a)] for a in ARM_ANGLES_RAD])  # radial e_i, rows
 _T = np.cross(_X, _E)  # tangential t_i = x_hat x e_i, rows
-_SINGULAR_REL = 1e-9
+# Near a singular configuration the forward kinematics is only sqrt(eps) precise: the
+# spheres' intersection height is sqrt(h2), and h2's few-ulp rounding error (whose sign
+# depends on the CPU's float kernels) becomes sqrt(eps) ~ 1.5e-8 of the arm length. A test
+# for singular A or D finer than that noise floor passes or not by the last bit, so the
+# threshold (relative to the arm lengths) sits well above it: 64 sqrt(eps) ~ 1e-6.
+_SINGULAR_REL = 64.0 * math.sqrt(sys.float_info.epsilon)
 
 
 class DeltaUnreachableError(ConfigError):

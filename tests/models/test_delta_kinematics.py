@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -120,7 +121,14 @@ def test_singular_configurations_raise() -> None:
     # all three lower arms straight along the platform direction: the constraint's
     # normals s_i have no x component; A is singular and D is zero
     flat = dl.DeltaGeometry(0.5, 0.25, 0.25, 0.5, -1.0, 1.0, 0.1, 0.2, 0.01, (0.15, 0.0, 0.0))
-    assert dl.forward_kinematics([0.0, 0.0, 0.0], flat) == pytest.approx([0.0, 0.0, 0.0])
+    # the three spheres only touch there: the platform's height along x is sqrt(h2) with
+    # h2 = Lb^2 - x^2 - y^2 exactly 0, so a rounding error of a few ulps of Lb^2 in h2
+    # (its sign is the CPU's float kernels') comes out as up to sqrt(8 eps) Lb (~2e-8 m)
+    # along +x, never behind the base; off-axis there is no square root, only rounding
+    tangency_m = math.sqrt(8 * sys.float_info.epsilon) * flat.lower_arm_m
+    p = dl.forward_kinematics([0.0, 0.0, 0.0], flat)
+    assert 0.0 <= p[0] <= tangency_m
+    assert p[1:] == pytest.approx([0.0, 0.0], abs=64 * sys.float_info.epsilon * flat.lower_arm_m)
     with pytest.raises(dl.DeltaSingularError, match="parallel singularity"):
         dl.jacobian([0.0, 0.0, 0.0], flat)
     with pytest.raises(dl.DeltaSingularError, match="serial singularity"):

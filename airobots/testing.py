@@ -14,7 +14,8 @@ or without the fixture::
         assert report.channels[0].compared > 100
 
 `assert_refly` re-flies the log in a fresh lockstep simulator (as
-`airobots check` does) and raises AssertionError with the check's summary,
+`airobots check` does: closed loop, ground station included, where the log
+carries it) and raises AssertionError with the check's summary,
 first divergence included, when it goes past the tolerances.
 """
 
@@ -36,22 +37,31 @@ GoldenCheck = Callable[..., "CheckReport"]
 def assert_refly(
     path: str | os.PathLike[str],
     *,
-    tolerance_pos_m: float = 1e-3,
-    tolerance_att_rad: float = 1e-3,
-    tolerance_rate_rad_s: float = 0.02,
-    tolerance_force_n: float = 0.01,
+    tolerance_pos_m: float | None = None,
+    tolerance_att_rad: float | None = None,
+    tolerance_rate_rad_s: float | None = None,
+    tolerance_force_n: float | None = None,
     exact: bool = False,
     vehicle: str | os.PathLike[str] | None = None,
+    route: str = "auto",
 ) -> CheckReport:
     """Re-fly the log at `path`; raise AssertionError unless it matches (m, rad, rad/s, N).
 
-    A log that cannot be re-flown (unreadable, nothing to compare) fails too.
-    Returns the report for further assertions.
+    A tolerance left None is `airobots check`'s default (`flows.check.Tolerances`);
+    `route` is 'auto', 'closed' or 'open' as `airobots check --route`. A log that
+    cannot be re-flown (unreadable, nothing to compare) fails too. Returns the
+    report for further assertions.
     """
     from airobots.flows.check import Tolerances, check_log
 
-    tol = Tolerances(tolerance_pos_m, tolerance_att_rad, tolerance_rate_rad_s, tolerance_force_n)
-    report = check_log(path, tol, exact=exact, vehicle=vehicle)
+    given = {
+        "pos_m": tolerance_pos_m,
+        "att_rad": tolerance_att_rad,
+        "rate_rad_s": tolerance_rate_rad_s,
+        "force_n": tolerance_force_n,
+    }
+    tol = Tolerances(**{k: v for k, v in given.items() if v is not None})
+    report = check_log(path, tol, exact=exact, vehicle=vehicle, route=route)
     if report.exit_code != 0:
         raise AssertionError("\n".join(report.lines()))
     return report

@@ -20,10 +20,34 @@ def _echo_json(payload: object) -> None:
 
 @click.command("check")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--tolerance-pos", type=NON_NEGATIVE, default=1e-3, show_default=True, help="m")
-@click.option("--tolerance-att", type=NON_NEGATIVE, default=1e-3, show_default=True, help="rad")
-@click.option("--tolerance-rate", type=NON_NEGATIVE, default=0.02, show_default=True, help="rad/s")
-@click.option("--tolerance-force", type=NON_NEGATIVE, default=0.01, show_default=True, help="N")
+# the defaults are flows.check.Tolerances' (what each stands for: docs/golden-logs.md)
+@click.option("--tolerance-pos", type=NON_NEGATIVE, default=5e-3, show_default=True, help="m")
+@click.option("--tolerance-att", type=NON_NEGATIVE, default=5e-3, show_default=True, help="rad")
+@click.option("--tolerance-rate", type=NON_NEGATIVE, default=0.05, show_default=True, help="rad/s")
+@click.option(
+    "--tolerance-force", type=NON_NEGATIVE, default=2.0, show_default=True, help="N (MSTATE)"
+)
+@click.option(
+    "--tolerance-command-force",
+    type=NON_NEGATIVE,
+    default=0.25,
+    show_default=True,
+    help="N (WRENCH, EEFORCE; closed route)",
+)
+@click.option(
+    "--tolerance-command-torque",
+    type=NON_NEGATIVE,
+    default=0.2,
+    show_default=True,
+    help="N m (WRENCH, EEFORCE, MINPUTS; closed route)",
+)
+@click.option(
+    "--tolerance-servo",
+    type=NON_NEGATIVE,
+    default=96.0,
+    show_default=True,
+    help="counts (CINPUTS; closed route)",
+)
 @click.option("--exact", is_flag=True, help="Demand identical bytes.")
 @click.option("--json", "as_json", is_flag=True, help="Print the reports as JSON.")
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True)
@@ -38,31 +62,56 @@ def _echo_json(payload: object) -> None:
     help="Real-flight log: re-simulate short windows from the measured states.",
 )
 @click.option("--every", type=POSITIVE, default=1.0, show_default=True, help="--open-loop: s")
+@click.option(
+    "--route",
+    type=click.Choice(["auto", "closed", "open"]),
+    default="auto",
+    show_default=True,
+    help="closed: simulator and ground station re-fly the recorded pilot input; open: the "
+    "recorded commands into the simulator; auto: closed where the log carries its ground station.",
+)
 def command(
     logs: tuple[Path, ...],
     tolerance_pos: float,
     tolerance_att: float,
     tolerance_rate: float,
     tolerance_force: float,
+    tolerance_command_force: float,
+    tolerance_command_torque: float,
+    tolerance_servo: float,
     exact: bool,
     as_json: bool,
     jobs: int,
     vehicle: Path | None,
     open_loop: bool,
     every: float,
+    route: str,
 ) -> None:
     """Re-fly each LOG in a fresh lockstep simulator and compare POSE, OMEGA and MSTATE.
+
+    Closed route (the default where the log carries its ground station): the
+    ground station flies too, fed the recorded JOYSTICK, and its commands are
+    compared as well. Open route: the recorded commands into the simulator.
 
     Exit 0 within the tolerances, 1 past them, 2 for bad input.
     """
     if open_loop:
         _open_loop(logs, vehicle, every, as_json)
         return
+    from airobots.fingerprint import platform_fingerprint
     from airobots.flows.check import Tolerances, check_logs
 
     try:
-        tol = Tolerances(tolerance_pos, tolerance_att, tolerance_rate, tolerance_force)
-        run = check_logs(logs, tol, exact=exact, vehicle=vehicle, jobs=jobs)
+        tol = Tolerances(
+            tolerance_pos,
+            tolerance_att,
+            tolerance_rate,
+            tolerance_force,
+            tolerance_command_force,
+            tolerance_command_torque,
+            tolerance_servo,
+        )
+        run = check_logs(logs, tol, exact=exact, vehicle=vehicle, jobs=jobs, route=route)
     except AirobotsError as err:
         fail(str(err), BAD_INPUT)
         return
@@ -73,6 +122,8 @@ def command(
                 "jobs": run.jobs,
                 "wall_time_s": run.wall_time_s,
                 "exit_code": run.exit_code,
+                # the checking machine's numerics (each log's own are in its metadata)
+                "platform": platform_fingerprint(),
             }
         )
     else:

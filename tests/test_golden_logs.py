@@ -54,7 +54,9 @@ def test_golden_logs_hold_what_they_claim() -> None:
         ]
     with open_log(GOLDEN / "joystick.mcap") as log:
         assert log.raw_topics(direction="in") == ["/raw/in/JOYSTICK"]
-    assert check_log(GOLDEN / "joystick.mcap").route == "joystick"
+    # every golden carries its ground station: re-flown closed loop, the station's commands compared
+    report = check_log(GOLDEN / "joystick.mcap")
+    assert report.route == "closed" and "JOYSTICK" in report.route_reason
 
 
 def _heavier_vehicle(tmp_path: Path, log_name: str, factor: float) -> Path:

@@ -1,12 +1,16 @@
-"""`airobots check`: re-fly a log and compare what the simulator makes with what was recorded.
+"""`airobots check`: re-fly a log and compare what it makes with what was recorded.
 
 Every recorded POSE, OMEGA and MSTATE is matched with the packet the fresh
-simulator produced at the same simulation time (its timestamp). Errors per
-channel: POSE position (m, Euclidean) and attitude (rad, largest wrapped
-Euler difference); OMEGA body rate (rad/s, largest axis); MSTATE end-effector
-position (m), yaw (rad) and force (N). `exact` compares the packed bytes
-instead. The first divergence is the earliest packet past a tolerance (or,
-exact, with different bytes), with the field that differs most.
+simulator produced at the same simulation time (its timestamp); on the
+closed route (`flows.refly`) every station command (WRENCH, CINPUTS,
+EEFORCE, MINPUTS) is matched with the one the fresh ground station sent for
+the same step. Errors per channel: POSE position (m, Euclidean) and attitude
+(rad, largest wrapped Euler difference); OMEGA body rate (rad/s, largest
+axis); MSTATE end-effector position (m), yaw (rad) and force (N); WRENCH and
+EEFORCE force (N) and torque (N m); CINPUTS servo (counts); MINPUTS joint
+torque (N m). `exact` compares the packed bytes instead. The first
+divergence is the earliest packet past a tolerance (or, exact, with
+different bytes), with the field that differs most.
 """
 
 from __future__ import annotations
@@ -20,21 +24,37 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from airobots.codecs import MState, Omega, Packet, Pose, decode
+from airobots.codecs import CInputs, EEForce, MInputs, MState, Omega, Packet, Pose, Wrench, decode
 from airobots.errors import AirobotsError, PacketError
-from airobots.flows.refly import TELEMETRY_TYPES, Reflight, Sample, packet_timestamp, refly
+from airobots.fingerprint import fingerprint_differences, platform_fingerprint
+from airobots.flows.refly import Reflight, Sample, packet_timestamp, refly
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 @dataclass(frozen=True)
 class Tolerances:
-    """Largest errors still counted as a match."""
+    """Largest errors still counted as the same flight (m, rad, rad/s, N, N m, counts).
 
-    pos_m: float = 1e-3
-    att_rad: float = 1e-3
-    rate_rad_s: float = 0.02  # a little over one OMEGA count at the default 8 rad/s full scale
-    force_n: float = 0.01
+    They stand for physics error, not for rounding: a last-bit difference (another
+    CPU's float kernels, another numpy) flown closed loop does not stay a last-bit
+    difference. Where the wire quantises (OMEGA counts of 8/512 rad/s, integer servo
+    counts) the loop takes another step of its limit cycle, and at the wall a
+    stick-slip release comes a step earlier or later. Measured on the golden set
+    re-flown with its start moved 1 nm / 1e-12 rad (five ways; docs/golden-logs.md),
+    the worst were 1.6 mm, 1.8 mrad, 2 OMEGA counts, 1.3 N of contact force at the
+    release, 0.074 N and 0.056 N m of station command, 37 servo counts; each default
+    is about three times that, and a 5 % heavier vehicle still fails on several.
+    --exact is the sharp test.
+    """
+
+    pos_m: float = 5e-3
+    att_rad: float = 5e-3
+    rate_rad_s: float = 0.05  # three OMEGA counts at the default 8 rad/s full scale
+    force_n: float = 2.0  # the measured end-effector force; a contact's release dominates
+    command_force_n: float = 0.25  # WRENCH and EEFORCE force; 5 % more weight is 0.9 N
+    command_torque_nm: float = 0.2  # WRENCH, EEFORCE and MINPUTS torques
+    servo_counts: float = 96.0  # CINPUTS, of 4096; 5 % more weight is ~130 on the fan
 
 
 # channel -> error name -> (unit, tolerance attribute)
@@ -46,6 +66,10 @@ METRICS: dict[str, dict[str, tuple[str, str]]] = {
         "yaw": ("rad", "att_rad"),
         "force": ("N", "force_n"),
     },
+    "WRENCH": {"force": ("N", "command_force_n"), "torque": ("N m", "command_torque_nm")},
+    "EEFORCE": {"force": ("N", "command_force_n"), "torque": ("N m", "command_torque_nm")},
+    "CINPUTS": {"servo": ("counts", "servo_counts")},
+    "MINPUTS": {"torque": ("N m", "command_torque_nm")},
 }
 
 
@@ -90,6 +114,8 @@ class CheckReport:
     warnings: tuple[str, ...] = ()
     wall_time_s: float = 0.0
     error: str | None = None  # bad input: nothing was compared
+    route_reason: str = ""
+    platform: str | None = None  # an exact failure: whether the platform differs from the log's
 
     @property
     def exit_code(self) -> int:
@@ -113,6 +139,8 @@ class CheckReport:
             f"{name}: {verdict} ({mode}; {self.route} route, {self.commands} inputs, "
             f"{self.steps} steps, vehicle from {self.vehicle_source}, {self.wall_time_s:.2f} s)"
         ]
+        if self.route_reason:
+            out.append(f"  route: {self.route} ({self.route_reason})")
         for w in self.warnings:
             out.append(f"  warning: {w}")
         for ch in self.channels:
@@ -135,6 +163,8 @@ class CheckReport:
                 f"  first divergence: {d.channel} at {d.sim_time_s:.2f} s, {d.field}: "
                 f"{values} ({d.error})"
             )
+        if self.platform is not None:
+            out.append(f"  platform: {self.platform}")
         return out
 
 
@@ -180,6 +210,29 @@ def packet_errors(
                 _largest(a, b, force_names),
             ),
         }
+    if isinstance(recorded, (Wrench, EEForce)) and isinstance(reflown, (Wrench, EEForce)):
+        a, b = recorded.fields(), reflown.fields()
+        forces = ("fx_n", "fy_n", "fz_n")
+        torques = tuple(n for n in ("tau_x_nm", "tau_y_nm", "tau_z_nm") if n in a)
+        return {
+            "force": (
+                math.dist([a[n] for n in forces], [b[n] for n in forces]),
+                _largest(a, b, forces),
+            ),
+            "torque": (
+                math.dist([a[n] for n in torques], [b[n] for n in torques]),
+                _largest(a, b, torques),
+            ),
+        }
+    if isinstance(recorded, CInputs) and isinstance(reflown, CInputs):
+        a, b = recorded.fields(), reflown.fields()
+        names = tuple(f"servo{i}" for i in range(1, 10))
+        worst = _largest(a, b, names)
+        return {"servo": (float(abs(a[worst] - b[worst])), worst)}
+    if isinstance(recorded, MInputs) and isinstance(reflown, MInputs):
+        a, b = recorded.fields(), reflown.fields()
+        worst = _largest(a, b, ("tau1_nm", "tau2_nm", "tau3_nm", "tau4_nm"))
+        return {"torque": (abs(a[worst] - b[worst]), worst)}
     raise AirobotsError(f"cannot compare {channel} packets {recorded!r} and {reflown!r}")
 
 
@@ -202,7 +255,7 @@ def compare(flight: Reflight, tolerances: Tolerances, exact: bool = False) -> Ch
     omega_fs = flight.files.vehicle.gyro.omega_fs_rad_s
     results: list[ChannelResult] = []
     candidates: list[tuple[int, int, Divergence]] = []
-    for order, ptype in enumerate(TELEMETRY_TYPES):
+    for order, ptype in enumerate(flight.compared):
         name = ptype.name
         samples: list[Sample] = flight.recorded.get(ptype, [])
         produced = flight.produced.get(ptype, {})
@@ -281,6 +334,21 @@ def compare(flight: Reflight, tolerances: Tolerances, exact: bool = False) -> Ch
         tolerances=tolerances,
         vehicle_source=flight.files.sources.get("vehicle", "default"),
         warnings=tuple(warnings),
+        route_reason=flight.route_reason,
+        platform=None if first_div is None or not exact else platform_note(flight.fingerprint),
+    )
+
+
+def platform_note(logged: dict[str, str] | None) -> str:
+    """One line on why an exact re-fly may differ: the recording platform against this one."""
+    if logged is None:
+        return "the log records no platform fingerprint: it may come from other numerics"
+    diffs = fingerprint_differences(logged, platform_fingerprint())
+    if not diffs:
+        return "same as the log's (numpy CPU features, BLAS core, versions): not the platform"
+    return (
+        f"differs from the log's ({'; '.join(diffs)}): float kernels may differ in the "
+        f"last bit, so --exact may fail; check within tolerance"
     )
 
 
@@ -293,12 +361,17 @@ def check_log(
     tolerances: Tolerances | None = None,
     exact: bool = False,
     vehicle: str | os.PathLike[str] | None = None,
+    route: str = "auto",
 ) -> CheckReport:
-    """Re-fly one log and compare; a bad input comes back as a report with `error` set."""
+    """Re-fly one log and compare; a bad input comes back as a report with `error` set.
+
+    `route`: 'auto' (closed loop where the log carries its ground station, else
+    open), 'closed' or 'open' (see `flows.refly`).
+    """
     tol = tolerances or Tolerances()
     t0 = time.perf_counter()
     try:
-        flight = refly(path, vehicle)
+        flight = refly(path, vehicle, route)
     except AirobotsError as err:
         return _bad(str(path), exact, tol, str(err))
     report = compare(flight, tol, exact)
@@ -316,7 +389,7 @@ def _size(path: str) -> int:
         return 0
 
 
-def _check_args(args: tuple[str, Tolerances, bool, str | None]) -> CheckReport:
+def _check_args(args: tuple[str, Tolerances, bool, str | None, str]) -> CheckReport:
     return check_log(*args)
 
 
@@ -344,11 +417,12 @@ def check_logs(
     exact: bool = False,
     vehicle: str | os.PathLike[str] | None = None,
     jobs: int = 1,
+    route: str = "auto",
 ) -> CheckRun:
     """Check many logs; `jobs` > 1 spreads them over processes (PyBullet is per process)."""
     tol = tolerances or Tolerances()
     veh = None if vehicle is None else str(vehicle)
-    args = [(str(p), tol, exact, veh) for p in paths]
+    args = [(str(p), tol, exact, veh, route) for p in paths]
     t0 = time.perf_counter()
     jobs = max(1, min(jobs, len(args)))
     if jobs == 1:

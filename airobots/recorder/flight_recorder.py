@@ -40,6 +40,7 @@ from airobots.codecs import (
     record_dtype,
 )
 from airobots.errors import LogError, PacketError
+from airobots.fingerprint import FINGERPRINT_METADATA, platform_fingerprint
 from airobots.recorder import layout, schemas, wire_pb
 from airobots.recorder.mcap_out import ChunkPolicy, McapSink
 from airobots.recorder.pose import ee_pose_flu, pose_zup_from_ned
@@ -254,6 +255,8 @@ class FlightRecorder:
         self._schema_ids: dict[str, int] = {}
         meta = dict(self._metadata, file_index=str(self._file_index))
         sink.add_metadata(layout.METADATA_NAME, meta)
+        # the machine's numerics, so that an exact re-fly elsewhere can tell why it differs
+        sink.add_metadata(FINGERPRINT_METADATA, platform_fingerprint())
         now = wall_time_ns()
         for name_, media, data, created in self._attachments:
             sink.add_attachment(name_, media, data, log_time_ns=now, create_time_ns=created)

@@ -47,10 +47,12 @@ def _shift_pose(index_wanted: int, dx_m: float):  # type: ignore[no-untyped-def]
     return edit, hit
 
 
-def test_a_moved_pose_is_the_first_divergence_with_both_values(tmp_path: Path) -> None:
+@pytest.mark.parametrize("route", ["closed", "open"])
+def test_a_moved_pose_is_the_first_divergence_with_both_values(tmp_path: Path, route: str) -> None:
     edit, hit = _shift_pose(300, 0.01)
     log = copy_log(HOVER, tmp_path / "moved.mcap", edit)
-    report = check_log(log)
+    report = check_log(log, route=route)
+    assert report.route == route
     assert report.exit_code == 1
     d = report.first_divergence
     assert d is not None
@@ -61,7 +63,7 @@ def test_a_moved_pose_is_the_first_divergence_with_both_values(tmp_path: Path) -
     pose = report.channels[0]
     assert pose.max_error["position"] == pytest.approx(0.01, abs=2e-6)
     assert pose.identical == pose.compared - 1
-    # the re-flight flies the recorded commands, so OMEGA and MSTATE stay identical
+    # the station re-flown saw the re-flown POSE, not the moved one: all else stays identical
     assert all(ch.identical == ch.compared for ch in report.channels[1:])
 
 
@@ -102,10 +104,13 @@ def test_an_imported_log_points_at_the_open_loop_check(tmp_path: Path) -> None:
 
 
 def test_stale_gains_do_not_stop_a_re_flight_of_commands(tmp_path: Path) -> None:
-    """Recorded commands need no ground station: a gains file of an older schema is not read."""
+    """Recorded commands need no ground station: with a gains file of an older schema the
+    check falls back to the open route and says why."""
     stale = {"default.toml": b"[position]\nno_longer_a_key = 1.0\n"}
     log = copy_log(HOVER, tmp_path / "old_gains.mcap", replace_files=stale)
-    assert check_log(log, exact=True).exit_code == 0
+    report = check_log(log, exact=True)
+    assert report.exit_code == 0
+    assert report.route == "open" and "station files do not load" in report.route_reason
     joy = copy_log(GOLDEN / "joystick.mcap", tmp_path / "old_joy.mcap", replace_files=stale)
     report = check_log(joy)
     assert report.exit_code == EXIT_BAD_INPUT
@@ -186,7 +191,8 @@ def test_a_lockstep_flight_recorded_over_udp_re_flies_exactly(tmp_path: Path) ->
     assert report.exit_code == 0, "\n".join(report.lines())
     pose = report.channels[0]
     assert pose.compared >= 240 and pose.identical == pose.compared
-    assert report.route == "commands"
+    # the ground station's pilot input was not on the simulator's tap: the recorded commands
+    assert report.route == "open" and "no pilot input (JOYSTICK)" in report.route_reason
 
 
 @pytest.mark.slow
@@ -205,4 +211,4 @@ def test_json_on_stdout_is_json_alone(tmp_path: Path) -> None:
         check=False,
     )
     assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["reports"][0]["route"] == "joystick"
+    assert json.loads(out.stdout)["reports"][0]["route"] == "closed"

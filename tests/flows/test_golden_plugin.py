@@ -12,7 +12,7 @@ from airobots.testing import assert_refly
 
 def test_the_fixture_comes_with_the_package(airobots_golden) -> None:  # type: ignore[no-untyped-def]
     report = airobots_golden(GOLDEN / "waypoints.mcap", exact=True)
-    assert report.ok and report.route == "commands"
+    assert report.ok and report.route == "closed"
 
 
 def test_a_diverging_log_fails_with_the_first_divergence(tmp_path: Path) -> None:

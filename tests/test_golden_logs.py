@@ -4,20 +4,32 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
+from airobots.control.station import StationConfig, ToolOutput, VehicleOutput
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
+from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
+from airobots.models.mission import DEFAULT_MISSION_PATH, load_mission
 from airobots.recorder.reader import open_log
 from airobots.testing import assert_refly
 from airobots_cli.main import cli
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 NAMES = ("hover", "waypoints", "contact", "cinputs", "joystick")
+# numpy dispatch limits that make this machine take another CPU's float64 kernels (numpy reads
+# the variable when it is imported, so they only act in a fresh process): no AVX2/FMA
+# (X86_V3) and no AVX-512 at all, and AVX2 without AVX-512 (an AVX-512 machine then proves
+# the goldens for the machines without it)
+DISPATCH_LIMITS = ("X86_V3 X86_V4 AVX512_ICL AVX512_SPR", "X86_V4 AVX512_ICL AVX512_SPR")
+AIROBOTS = Path(sys.executable).parent / "airobots"
 
 
 def _make_golden():  # type: ignore[no-untyped-def]
@@ -41,6 +53,67 @@ def test_golden_log_passes_check_exact(name: str) -> None:
     assert report.warnings == ()  # vehicle and scene came from the log itself
     for ch in report.channels:
         assert ch.compared > 400 and ch.missing == 0 and ch.identical == ch.compared
+
+
+def _check_json(args: list[str], disabled: str) -> dict:  # type: ignore[type-arg]
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=disabled)
+    out = subprocess.run(
+        [str(AIROBOTS), "check", *args, "--json"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        check=False,
+    )
+    assert out.returncode in (0, 1), out.stderr
+    payload: dict = json.loads(out.stdout)  # type: ignore[type-arg]
+    # the limit took: the checking process dispatched without the disabled extensions
+    features = set(payload["platform"]["numpy_cpu_features"].split())
+    assert not features & set(disabled.split())
+    return payload
+
+
+def _summary(payload: dict) -> str:  # type: ignore[type-arg]
+    return json.dumps(
+        [(Path(r["path"]).name, r["first_divergence"], r["platform"]) for r in payload["reports"]]
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("disabled", DISPATCH_LIMITS)
+def test_golden_logs_pass_exact_under_numpy_dispatch_limits(disabled: str) -> None:
+    logs = [str(GOLDEN / f"{n}.mcap") for n in NAMES]
+    payload = _check_json([*logs, "--exact", "--jobs", "2"], disabled)
+    assert payload["exit_code"] == 0, _summary(payload)
+    assert [r["route"] for r in payload["reports"]] == ["closed"] * len(NAMES)
+
+
+@pytest.mark.slow
+def test_the_cinputs_inspection_mission_re_flown_closed_loop_stays_within_1_mm(
+    tmp_path: Path,
+) -> None:
+    """The default inspection mission (waypoints, wall contact, slide, landing) flown on servo
+    commands, recorded here, re-flown closed loop with numpy's dispatch limited."""
+    mission = load_mission(DEFAULT_MISSION_PATH)
+    station = StationConfig.for_mission(mission, VehicleOutput.CINPUTS, ToolOutput.MINPUTS)
+    log = tmp_path / "inspection_cinputs.mcap"
+    flown = fly_lockstep(
+        log,
+        mission_pilot(land=mission.land),
+        120.0,
+        files={"mission": DEFAULT_MISSION_PATH},
+        station=station,
+        stop_when=lambda step: step.mission_done,
+    )
+    assert flown.sim_time_ns < 120e9  # the mission finished
+    payload = _check_json([str(log), "--route", "closed"], DISPATCH_LIMITS[0])
+    (report,) = payload["reports"]
+    assert report["route"] == "closed"
+    channels = {ch["channel"]: ch for ch in report["channels"]}
+    assert channels["POSE"]["compared"] == flown.steps and channels["POSE"]["missing"] == 0
+    assert channels["POSE"]["max_error"]["position"] <= 1e-3, _summary(payload)
+    assert channels["MSTATE"]["max_error"]["position"] <= 1e-3, _summary(payload)
+    assert channels["CINPUTS"]["compared"] == flown.steps - 1  # all but the kick's WRENCH
 
 
 def test_golden_logs_hold_what_they_claim() -> None:

@@ -52,7 +52,10 @@ def test_golden_log_passes_check_exact(name: str) -> None:
     assert report.exit_code == 0, "\n".join([stale, *report.lines()])
     assert report.warnings == ()  # vehicle and scene came from the log itself
     for ch in report.channels:
-        assert ch.compared > 400 and ch.missing == 0 and ch.identical == ch.compared
+        assert ch.missing == 0 and ch.identical == ch.compared
+    # telemetry and the station's commands of every step (a CINPUTS flight's kick is its one
+    # WRENCH and EEFORCE)
+    assert sum(ch.compared > 400 for ch in report.channels) == (3 if name == "joystick" else 5)
 
 
 def _check_json(args: list[str], disabled: str) -> dict:  # type: ignore[type-arg]
@@ -147,7 +150,8 @@ def test_five_percent_more_mass_fails_and_names_the_first_divergence(tmp_path: P
     line = next(x for x in result.output.splitlines() if "first divergence" in x)
     # the take-off is the first time the thrust has to carry the weight
     channel, time_s = line.split("first divergence: ")[1].split(" at ")[:2]
-    assert channel in ("POSE", "OMEGA", "MSTATE")
+    # closed loop the station answers the weight first: more thrust, or the state it flies
+    assert channel in ("POSE", "OMEGA", "MSTATE", "WRENCH", "EEFORCE")
     assert 0.0 < float(time_s.split(" s")[0]) < 6.0
     assert "vehicle from " + str(heavy) in result.output
     # and the same file with the log's own mass passes

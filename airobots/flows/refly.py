@@ -379,10 +379,9 @@ def _fly_closed(
     for t in flight.compared:
         flight.recorded.setdefault(t, rec.commands.get(t, []))
         flight.produced[t] = {}
-    if not any(rec.commands.values()):
-        flight.warnings.append(
-            "the log records no station commands: only the simulator's outputs are compared"
-        )
+    if not any(rec.commands.values()):  # a JOYSTICK-only log: nothing wrong, but say so
+        flight.route_reason += "; it records no station commands, so only the simulator's"
+        flight.route_reason += " outputs are compared"
     with tempfile.TemporaryDirectory(prefix="airobots-refly-") as tmp_name:
         tmp = Path(tmp_name)
         paths: dict[str, str | os.PathLike[str] | None] = {}

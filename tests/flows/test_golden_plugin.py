@@ -18,7 +18,9 @@ def test_the_fixture_comes_with_the_package(airobots_golden) -> None:  # type: i
 def test_a_diverging_log_fails_with_the_first_divergence(tmp_path: Path) -> None:
     heavy = tmp_path / "heavy.toml"
     heavy.write_text("[body]\nmass_kg = 2.2\n", encoding="utf-8")
-    with pytest.raises(AssertionError, match=r"first divergence: (POSE|OMEGA|MSTATE|CINPUTS|MINPUTS) at"):
+    # closed loop the station's servo commands or the flight show it first
+    first = r"first divergence: (POSE|OMEGA|MSTATE|CINPUTS|MINPUTS) at"
+    with pytest.raises(AssertionError, match=first):
         assert_refly(GOLDEN / "cinputs.mcap", vehicle=heavy)
 
 

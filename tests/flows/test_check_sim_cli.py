@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 import subprocess
 import sys
@@ -77,4 +78,5 @@ def test_check_flies_the_recorded_vehicle_not_the_default(tmp_path: Path) -> Non
             timeout=120,
         )
     assert default.returncode == 1, default.stdout + default.stderr
-    assert "first divergence: POSE at" in default.stdout
+    # the lighter default body climbs faster: its pitch rate or its position shows it first
+    assert re.search(r"first divergence: (POSE|OMEGA) at 0\.\d\d s", default.stdout)

@@ -183,7 +183,6 @@ def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
     import socket
     import subprocess
     import sys
-    import time
 
     from airobots.net import free_udp_port
 
@@ -194,7 +193,10 @@ def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
          "--listen", str(ports[0]), str(ports[1]), "--duration", "3"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    time.sleep(1.5)
+    # wait until it says it is bound (a loaded machine takes seconds to start Python)
+    assert proc.stderr is not None
+    while "recording listen on" not in (line := proc.stderr.readline()):
+        assert line, "the recorder ended before it listened"
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         for port in ports:
             tx.sendto(Wrench(0, 0, -1, 0, 0, 0, 0, port % 1000).pack(), ("127.0.0.1", port))

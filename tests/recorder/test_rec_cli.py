@@ -193,7 +193,10 @@ def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
          "--listen", str(ports[0]), str(ports[1]), "--duration", "3"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    assert "recording" in proc.stderr.readline()  # bound (a fixed sleep loses on a busy machine)
+    # wait until it says it is bound (a loaded machine takes seconds to start Python)
+    assert proc.stderr is not None
+    while "recording listen on" not in (line := proc.stderr.readline()):
+        assert line, "the recorder ended before it listened"
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         for port in ports:
             tx.sendto(Wrench(0, 0, -1, 0, 0, 0, 0, port % 1000).pack(), ("127.0.0.1", port))

@@ -198,3 +198,111 @@ def nwu_quat_from_attitude_ned(
     attitude `(roll, pitch, yaw)` in rad (NED/FRD, ZYX)."""
     r = r_nwu_flu_from_r_ned_frd(euler_zyx_to_matrix(roll_rad, pitch_rad, yaw_rad))
     return matrix_to_quat_xyzw(r)
+
+
+# -- ROS (REP-103/105): world ENU (x east, y north, z up), body FLU ----------------------------
+#
+# NED -> ENU swaps x and y and negates z: a rotation by pi about (1, 1, 0)/sqrt(2), so
+# R_enu_flu = P R_ned_frd M with P = R_ENU_NED and M = ROT_MATRIX (FLU <-> FRD, pi about x).
+# In quaternions: q_enu_flu = q_P * q_ned_frd * q_M.
+
+R_ENU_NED: FloatArray = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+R_ENU_NED.setflags(write=False)
+
+_Q_ENU_NED = np.array([math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0])  # xyzw of R_ENU_NED
+_Q_FRD_FLU = np.array([1.0, 0.0, 0.0, 0.0])  # xyzw of ROT_MATRIX
+
+
+def _vec3(v: ArrayLike) -> FloatArray:
+    arr = np.asarray(v, dtype=np.float64)
+    if arr.shape[-1:] != (3,):
+        raise ValueError(f"expected a 3-vector or an (N, 3) array, got shape {arr.shape}")
+    return arr
+
+
+def ned_to_enu(v: ArrayLike) -> FloatArray:
+    """World vector(s) NED -> ENU (ROS `map`): (x, y, z) -> (y, x, -z); (3,) or (N, 3)."""
+    arr = _vec3(v)
+    return np.stack([arr[..., 1], arr[..., 0], -arr[..., 2]], axis=-1)
+
+
+def enu_to_ned(v: ArrayLike) -> FloatArray:
+    """World vector(s) ENU -> NED: (x, y, z) -> (y, x, -z); (3,) or (N, 3)."""
+    return ned_to_enu(v)
+
+
+def quat_multiply_xyzw(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Hamilton product `a * b` of quaternions (x, y, z, w), (4,) or (N, 4), broadcast:
+    the rotation `b` first, then `a`."""
+    p, q = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    ax, ay, az, aw = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    bx, by, bz, bw = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate_xyzw(q: ArrayLike) -> FloatArray:
+    """Inverse of unit quaternion(s) (x, y, z, w), (4,) or (N, 4)."""
+    arr = np.asarray(q, dtype=np.float64)
+    return arr * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def quats_xyzw_from_euler_zyx(
+    roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike
+) -> FloatArray:
+    """(N, 4) (or (4,)) quaternions (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll), rad."""
+    r, p, y = (np.asarray(a, dtype=np.float64) / 2 for a in (roll_rad, pitch_rad, yaw_rad))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ],
+        axis=-1,
+    )
+
+
+def euler_zyx_from_quats_xyzw(q_xyzw: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(roll, pitch, yaw) arrays in rad of quaternion(s) (x, y, z, w), normalised first;
+    pitch in [-pi/2, pi/2], roll and yaw in [-pi, pi]."""
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def quat_enu_flu_from_ned_frd(q_ned_frd_xyzw: ArrayLike) -> FloatArray:
+    """Body attitude quaternion(s) FRD-in-NED -> FLU-in-ENU (ROS `base_link` in `map`)."""
+    return quat_multiply_xyzw(quat_multiply_xyzw(_Q_ENU_NED, q_ned_frd_xyzw), _Q_FRD_FLU)
+
+
+def quat_ned_frd_from_enu_flu(q_enu_flu_xyzw: ArrayLike) -> FloatArray:
+    """Body attitude quaternion(s) FLU-in-ENU -> FRD-in-NED (the wire's frames)."""
+    # both fixed rotations are half turns, each its own inverse: the same product
+    return quat_enu_flu_from_ned_frd(q_enu_flu_xyzw)
+
+
+def quat_enu_flu_from_euler_ned(
+    roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike
+) -> FloatArray:
+    """Wire attitude (ZYX Euler angles, rad, FRD in NED) -> FLU-in-ENU quaternion(s) xyzw."""
+    return quat_enu_flu_from_ned_frd(quats_xyzw_from_euler_zyx(roll_rad, pitch_rad, yaw_rad))
+
+
+def euler_ned_from_quat_enu_flu(
+    q_enu_flu_xyzw: ArrayLike,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """FLU-in-ENU quaternion(s) xyzw -> wire attitude (roll, pitch, yaw) in rad, FRD in NED."""
+    return euler_zyx_from_quats_xyzw(quat_ned_frd_from_enu_flu(q_enu_flu_xyzw))

@@ -11,23 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from airobots.models.frames import quats_xyzw_from_euler_zyx
+
 
 def quat_xyzw_from_euler_zyx(
     roll_rad: np.ndarray, pitch_rad: np.ndarray, yaw_rad: np.ndarray
 ) -> np.ndarray:
     """(N, 4) quaternions (x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll), angles in rad."""
-    cr, sr = np.cos(roll_rad / 2), np.sin(roll_rad / 2)
-    cp, sp = np.cos(pitch_rad / 2), np.sin(pitch_rad / 2)
-    cy, sy = np.cos(yaw_rad / 2), np.sin(yaw_rad / 2)
-    return np.stack(
-        [
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy,
-        ],
-        axis=-1,
-    )
+    return quats_xyzw_from_euler_zyx(roll_rad, pitch_rad, yaw_rad)
 
 
 def pose_zup_from_ned(

@@ -220,8 +220,20 @@ def record(
         )
 
 
+def _is_ros2(source: str) -> bool:
+    return os.path.isdir(source) or source.lower().endswith(".mcap")
+
+
+def _ros2_options(source: str, pose_topic: str | None, frame: str | None) -> dict[str, Any]:
+    """The ROS 2 importer's options: a progress bar on a terminal, the pose choice."""
+    options: dict[str, Any] = {k: v for k, v in (("pose_topic", pose_topic), ("frame", frame)) if v}
+    if _is_ros2(source):
+        options["progress"] = sys.stderr.isatty()
+    return options
+
+
 @click.command("import")
-@click.argument("source", type=click.Path(exists=True, dir_okay=False))
+@click.argument("source", type=click.Path(exists=True))
 @click.option(
     "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write"
 )
@@ -233,6 +245,9 @@ def record(
 @click.option(
     "--up-axis", type=click.Choice(["y", "z"]), help="OptiTrack CSV: Motive's up axis (default y)"
 )
+@click.option("--pose-topic", help="ROS 2 bag: the pose topic (default: the one pose-like topic)")
+@click.option("--frame", help="ROS 2 bag: the TF child frame to take as the vehicle pose")
+@click.option("--force", is_flag=True, help="replace an existing output")
 @recording_options
 @handle_errors
 def import_(
@@ -242,6 +257,9 @@ def import_(
     ports: tuple[int, ...],
     rigid_body: str | None,
     up_axis: str | None,
+    pose_topic: str | None,
+    frame: str | None,
+    force: bool,
     image_format: str,
     compression: str,
     include: tuple[str, ...],
@@ -251,13 +269,20 @@ def import_(
     raw_only: bool,
     attach: tuple[str, ...],
 ) -> None:
-    """Import a capture (.pcap, .pcapng) or a foreign log into a flight MCAP file."""
+    """Import a capture (.pcap, .pcapng), a ROS 2 bag (folder or .mcap) or a foreign log
+    into a flight MCAP file."""
     from airobots.recorder.importers import import_file
+    from airobots.recorder.output_guard import check_output
+
+    if _is_ros2(source):
+        check_output([source], output, force)
 
     config = _config(
         image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
     )
-    options = {k: v for k, v in (("rigid_body", rigid_body), ("up_axis", up_axis)) if v}
+    given = (("rigid_body", rigid_body), ("up_axis", up_axis))
+    options: dict[str, Any] = {k: v for k, v in given if v}
+    options.update(_ros2_options(source, pose_topic, frame))
     report, recorder = import_file(
         source, output, dataclasses.replace(config, ports=frozenset(ports)), list(attach), options
     )

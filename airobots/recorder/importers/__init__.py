@@ -102,6 +102,22 @@ def _optitrack(path: Path, recorder: FlightRecorder, **options: Any) -> ImportRe
     return import_optitrack(path, recorder, **options)
 
 
+def _ros2(path: Path, recorder: FlightRecorder, **options: Any) -> ImportReport:
+    from airobots.recorder.importers.ros2 import import_ros2
+
+    return import_ros2(path, recorder, **options)
+
+
+def _ros2_check(path: Path, **options: Any) -> None:
+    from airobots.recorder.importers.ros2 import check_ros2
+
+    check_ros2(path, **options)
+
+
+ROS2_FOLDER = ".ros2"  # the key of a rosbag2 folder (metadata.yaml and its storage files)
+# extension -> a check run before the output is opened, so a bad choice writes no file
+PREFLIGHT: dict[str, Callable[..., None]] = {".mcap": _ros2_check, ROS2_FOLDER: _ros2_check}
+
 # extension -> importer; the viewers layer registers ".ulg" and ".csv"
 IMPORTERS: dict[str, Importer] = {
     ".pcap": _pcap,
@@ -109,6 +125,8 @@ IMPORTERS: dict[str, Importer] = {
     ".cap": _pcap,
     ".ulg": _ulog,
     ".csv": _optitrack,
+    ".mcap": _ros2,  # a ROS 2 .mcap file (an airobots log has no ROS 2 topic to import)
+    ROS2_FOLDER: _ros2,
 }
 
 
@@ -120,17 +138,22 @@ def import_file(
     options: dict[str, Any] | None = None,
 ) -> tuple[ImportReport, FlightRecorder]:
     """Import `source` into the MCAP file `output` with the importer of its extension;
-    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis)."""
+    `options` go to the importer as keywords (OptiTrack: rigid_body, up_axis; ROS 2:
+    pose_topic, frame, progress). A folder is a rosbag2 bag."""
     src = Path(source)
-    ext = src.suffix.lower()
+    ext = ROS2_FOLDER if src.is_dir() else src.suffix.lower()
     importer = IMPORTERS.get(ext)
     if importer is None:
         known = ", ".join(sorted(IMPORTERS))
         raise LogError(
             f"cannot import {src.name}: unknown extension {ext or '(none)'}; known: {known}"
         )
-    if not src.is_file():
-        raise LogError(f"cannot import {src}: no such file")
+    if not (src.is_file() or (ext == ROS2_FOLDER and (src / "metadata.yaml").is_file())):
+        what = "no metadata.yaml in the folder" if src.is_dir() else "no such file"
+        raise LogError(f"cannot import {src}: {what}")
+    preflight = PREFLIGHT.get(ext)
+    if preflight is not None:
+        preflight(src, **(options or {}))
     recorder = FlightRecorder(
         output,
         config,

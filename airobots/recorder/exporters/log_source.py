@@ -1,0 +1,46 @@
+"""The one place where the exporters read a flight log.
+
+Everything an exporter needs from a log goes through `open_source`: the
+reader (today `airobots.recorder.reader.open_log`; when the log package
+moves, re-point the import below and nothing else) and the vehicle the
+flight was flown with (its attached TOML, else the shipped default).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from airobots.errors import AirobotsError
+from airobots.models.vehicle import VehicleParams, load_vehicle
+from airobots.recorder.reader import FlightLog, open_log
+
+__all__ = ["FlightLog", "attached_vehicle", "open_source"]
+
+
+def attached_vehicle(log: FlightLog) -> VehicleParams:
+    """The vehicle file attached to `log` (a *.toml with [body] and [manipulator]) that
+    loads, else the shipped default vehicle."""
+    for name, att in log.attachments.items():
+        if not name.endswith(".toml"):
+            continue
+        try:
+            table: dict[str, Any] = tomllib.loads(att.data.decode("utf-8"))
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+            continue
+        if "body" in table and "manipulator" in table:
+            try:
+                return load_vehicle(None, table)
+            except AirobotsError:
+                continue
+    return load_vehicle(None)
+
+
+@contextmanager
+def open_source(path: str | os.PathLike[str]) -> Iterator[FlightLog]:
+    """Open the flight log at `path` for an export (LogError if missing or unreadable)."""
+    with open_log(path) as log:
+        yield log

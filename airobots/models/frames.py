@@ -284,8 +284,10 @@ def euler_zyx_from_quats_xyzw(q_xyzw: ArrayLike) -> tuple[FloatArray, FloatArray
 
 
 def quat_enu_flu_from_ned_frd(q_ned_frd_xyzw: ArrayLike) -> FloatArray:
-    """Body attitude quaternion(s) FRD-in-NED -> FLU-in-ENU (ROS `base_link` in `map`)."""
-    return quat_multiply_xyzw(quat_multiply_xyzw(_Q_ENU_NED, q_ned_frd_xyzw), _Q_FRD_FLU)
+    """Body attitude quaternion(s) FRD-in-NED -> FLU-in-ENU (ROS `base_link` in `map`),
+    with w >= 0 (q and -q are the same rotation)."""
+    q = quat_multiply_xyzw(quat_multiply_xyzw(_Q_ENU_NED, q_ned_frd_xyzw), _Q_FRD_FLU)
+    return np.where(q[..., 3:] < 0.0, -q, q)
 
 
 def quat_ned_frd_from_enu_flu(q_enu_flu_xyzw: ArrayLike) -> FloatArray:

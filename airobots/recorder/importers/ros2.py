@@ -23,7 +23,6 @@ free ones in topic order. Times: a message's header stamp when it has one
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,7 +87,11 @@ def open_bag(path: Path) -> Any:
 
 
 def _messages(reader: Any, conns: list[Any]) -> Iterator[tuple[Any, int, Any]]:
+    """(connection, bag time ns, message) of `conns` (none: no messages, not all of them)."""
     from rosbags.highlevel import AnyReaderError
+
+    if not conns:
+        return
 
     try:
         for conn, t, raw in reader.messages(connections=conns):
@@ -179,40 +182,53 @@ def choose_pose(
     return None
 
 
-def _pose_ned(
-    msgtype: str, msg: Any, frame: str | None
-) -> Iterator[tuple[tuple[float, float, float], tuple[float, float, float], bool]]:
-    """Every pose one message holds as (NED position in m, wire (roll, pitch, yaw) in rad,
-    whether its header stamp is the pose's time)."""
-    if msgtype == VEHICLE_ODOMETRY:
-        w, x, y, z = (float(v) for v in msg.q)
-        pos = tuple(float(v) for v in msg.position)
-        roll, pitch, yaw = frames.euler_zyx_from_quats_xyzw((x, y, z, w))
-        yield (pos[0], pos[1], pos[2]), (float(roll), float(pitch), float(yaw)), False
+@dataclass
+class _Poses:
+    """The pose source's samples as read: times (ns), positions and quaternions (x, y, z, w)
+    in their own frames, and whether each is NED/FRD already (else ENU/FLU)."""
+
+    time_ns: list[int]
+    pos: list[tuple[float, float, float]]
+    quat: list[tuple[float, float, float, float]]
+    ned: list[bool]
+
+    def add(self, t: int, pos: Any, q_xyzw: Any, ned: bool) -> None:
+        self.time_ns.append(t)
+        self.pos.append((float(pos[0]), float(pos[1]), float(pos[2])))
+        self.quat.append((float(q_xyzw[0]), float(q_xyzw[1]), float(q_xyzw[2]), float(q_xyzw[3])))
+        self.ned.append(ned)
+
+    def in_ned(self) -> tuple[np.ndarray, np.ndarray]:
+        """((N, 3) NED positions in m, (N, 3) wire roll, pitch, yaw in rad), in one go."""
+        if not self.time_ns:
+            return np.empty((0, 3)), np.empty((0, 3))
+        pos, quat = np.array(self.pos), np.array(self.quat)
+        ned = np.array(self.ned)[:, None]
+        pos_ned = np.where(ned, pos, frames.enu_to_ned(pos))
+        with np.errstate(invalid="ignore", divide="ignore"):  # a zero quaternion: skipped
+            q_ned = np.where(ned, quat, frames.quat_ned_frd_from_enu_flu(quat))
+            euler = np.stack(frames.euler_zyx_from_quats_xyzw(q_ned), axis=-1)
+        return pos_ned, euler
+
+
+def _read_poses(msgtype: str, msg: Any, bag_ns: int, frame: str | None, out: _Poses) -> None:
+    """Add every pose one message holds to `out`."""
+    if msgtype == VEHICLE_ODOMETRY:  # the autopilot's boot clock: take the bag's time
+        w, x, y, z = msg.q
+        out.add(bag_ns, msg.position, (x, y, z, w), True)
         return
     if msgtype == TF_MESSAGE:
         for tr in msg.transforms:
             if tr.child_frame_id == frame:
                 p, q = tr.transform.translation, tr.transform.rotation
-                yield _from_world(tr.header.frame_id, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+                ned = str(tr.header.frame_id).endswith("_ned")
+                out.add(_stamp_ns(tr, bag_ns), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), ned)
         return
     # Odometry and PoseWithCovarianceStamped hold a PoseWithCovariance
     pose = msg.pose if msgtype == POSE_STAMPED else msg.pose.pose
     p, q = pose.position, pose.orientation
-    yield _from_world(msg.header.frame_id, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
-
-
-def _from_world(
-    frame_id: str, pos: tuple[float, float, float], q_xyzw: tuple[float, float, float, float]
-) -> tuple[tuple[float, float, float], tuple[float, float, float], bool]:
-    if str(frame_id).endswith("_ned"):  # already NED/FRD
-        roll, pitch, yaw = frames.euler_zyx_from_quats_xyzw(q_xyzw)
-        ned = np.asarray(pos, dtype=np.float64)
-    else:
-        roll, pitch, yaw = frames.euler_ned_from_quat_enu_flu(q_xyzw)
-        ned = frames.enu_to_ned(pos)
-    x, y, z = (float(v) for v in ned)
-    return (x, y, z), (float(roll), float(pitch), float(yaw)), True
+    ned = str(msg.header.frame_id).endswith("_ned")
+    out.add(_stamp_ns(msg, bag_ns), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), ned)
 
 
 def to_rgba(msg: Any) -> bytes | None:
@@ -301,29 +317,52 @@ def import_ros2(
         for topic in image_topics:
             if topic not in cameras:
                 report.skip("image_topic_beyond_three_cameras")
-        seq = dict.fromkeys(cameras.values(), 0)
-        messages: Any = _messages(reader, wanted)
+        bar: Any = None
         if progress:
             from tqdm import tqdm
 
             total = sum(c.msgcount for c in wanted)
-            messages = tqdm(messages, total=total, unit="msg", desc="import", leave=False)
-        for conn, bag_ns, msg in messages:
+            bar = tqdm(total=total, unit="msg", desc="import", leave=False)
+        # poses first, converted in one numpy pass; then merged in time with the images
+        poses = _Poses([], [], [], [])
+        pose_conns = [c for c in wanted if source is not None and c.topic == source.topic]
+        for conn, bag_ns, msg in _messages(reader, pose_conns):
             report.frames_read += 1
-            if source is not None and conn.topic == source.topic:
-                for pos, euler, stamped in _pose_ned(conn.msgtype, msg, source.frame):
-                    t = _stamp_ns(msg, bag_ns) if stamped else bag_ns
-                    if not (all(map(math.isfinite, pos)) and all(map(math.isfinite, euler))):
-                        report.skip("not_finite")
-                        continue
-                    record_pose(recorder, report, t, pos, euler)
-                continue
+            assert source is not None
+            _read_poses(conn.msgtype, msg, bag_ns, source.frame, poses)
+            if bar is not None:
+                bar.update()
+        pos_ned, euler = poses.in_ned()
+        finite = np.isfinite(pos_ned).all(axis=1) & np.isfinite(euler).all(axis=1)
+        next_pose = 0
+
+        def poses_until(t_end: int | None) -> None:
+            nonlocal next_pose
+            while next_pose < len(poses.time_ns) and (
+                t_end is None or poses.time_ns[next_pose] <= t_end
+            ):
+                k = next_pose
+                next_pose += 1
+                if not finite[k]:
+                    report.skip("not_finite")
+                    continue
+                x, y, z = pos_ned[k].tolist()
+                roll, pitch, yaw = euler[k].tolist()
+                record_pose(recorder, report, poses.time_ns[k], (x, y, z), (roll, pitch, yaw))
+
+        seq = dict.fromkeys(cameras.values(), 0)
+        image_conns = [c for c in wanted if c.topic in cameras]
+        for conn, bag_ns, msg in _messages(reader, image_conns):
+            report.frames_read += 1
+            if bar is not None:
+                bar.update()
             cam = cameras[conn.topic]
             rgba = to_rgba(msg)
             if rgba is None:
                 report.skip("unsupported_image")
                 continue
             t = _stamp_ns(msg, bag_ns)
+            poses_until(t)
             try:
                 fragments = fragment_frame(
                     cam, seq[cam], int(msg.width), int(msg.height), rgba, ticks_from_ns(t, 32)
@@ -335,6 +374,9 @@ def import_ros2(
             for fragment in fragments:
                 recorder.record("out", fragment.pack(), time_ns=t)
                 report.recorded(t)
+        poses_until(None)
+        if bar is not None:
+            bar.close()
     finally:
         reader.close()
     return report

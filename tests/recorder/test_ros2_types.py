@@ -6,7 +6,13 @@ import dataclasses
 import typing
 
 from airobots.codecs import PACKET_CLASSES, PacketType, Waypoint
-from airobots.recorder.ros2_types import decoded_msgtype, msg_definitions, typestore
+from airobots.recorder.ros2_types import (
+    decoded_msg_text,
+    decoded_msgtype,
+    msg_definitions,
+    typestore,
+    waypoint_msg_text,
+)
 
 
 def _fields(text: str) -> list[tuple[str, str]]:
@@ -19,7 +25,8 @@ def test_every_packet_type_has_a_decoded_message_with_the_codec_fields() -> None
     for ptype in PacketType:
         cls = PACKET_CLASSES[ptype]
         name = decoded_msgtype(ptype, cls.__name__)
-        assert name in defs, f"no .msg for {ptype.name}: add airobots/data/msg/{name}.msg"
+        assert name in defs, f"no .msg for {ptype.name}: python -m airobots.recorder.ros2_types"
+        assert defs[name] == decoded_msg_text(ptype), "python -m airobots.recorder.ros2_types"
         hints = typing.get_type_hints(cls)
         want = [("std_msgs/Header", "header")]
         for f in dataclasses.fields(cls):
@@ -33,6 +40,7 @@ def test_every_packet_type_has_a_decoded_message_with_the_codec_fields() -> None
         for n, t in typing.get_type_hints(Waypoint).items()
     ]
     assert _fields(defs["airobots_msgs/msg/Waypoint"]) == wp
+    assert defs["airobots_msgs/msg/Waypoint"] == waypoint_msg_text()
 
 
 def test_the_typestore_registers_ours_and_px4s_with_ros2_definitions() -> None:

@@ -28,19 +28,41 @@ from airobots_cli.common import handle_errors
     show_default=True,
     help="rosbag2 storage plugin",
 )
+@click.option(
+    "--time",
+    "time_base",
+    type=click.Choice(["log", "sim"]),
+    default="log",
+    show_default=True,
+    help="bag time and header stamps: the log's (receive) time or the simulator's clock (POSE)",
+)
 @click.option("--clock", is_flag=True, help="also write /clock (rosgraph_msgs/Clock) at every POSE")
 @click.option("--force", is_flag=True, help="replace an existing output folder")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @handle_errors
 def command(
-    log: str, output: str, fmt: str, storage: str, clock: bool, force: bool, as_json: bool
+    log: str,
+    output: str,
+    fmt: str,
+    storage: str,
+    time_base: str,
+    clock: bool,
+    force: bool,
+    as_json: bool,
 ) -> None:
     """Export a flight log as a ROS 2 bag: /tf, /tf_static, poses, wrenches, /joy, joint
     states, paths, camera images and every packet raw and decoded (airobots_msgs)."""
     from airobots.recorder.exporters import export_log
 
     report = export_log(
-        fmt, log, output, storage=storage, force=force, clock=clock, progress=sys.stderr.isatty()
+        fmt,
+        log,
+        output,
+        storage=storage,
+        force=force,
+        clock=clock,
+        time_base=time_base,
+        progress=sys.stderr.isatty(),
     )
     if as_json:
         click.echo(json.dumps(report.as_dict()))

@@ -256,3 +256,30 @@ def test_cli_export_prints_one_line_and_refuses_bad_input(flight: Path, tmp_path
     res = runner.invoke(cli, ["export", str(junk), "-o", str(tmp_path / "c")])
     assert res.exit_code == 1 and res.output.count("\n") == 1 and "error:" in res.output
     assert not (tmp_path / "c").exists()
+
+
+def test_time_sim_stamps_with_the_simulators_clock(flight: Path, tmp_path: Path) -> None:
+    export_ros2(flight, tmp_path / "bag", time_base="sim", clock=True)
+    bag = read_bag(tmp_path / "bag", {"/airobots/pose", "/airobots/raw/in/WRENCH", "/clock"})
+    with open_log(flight) as log:
+        pose = log.packets("POSE")
+        wrench = list(log.datagrams(["WRENCH"], "in"))
+    # the golden flight's POSE ticks are the simulator's time, 1e-4 s each, from 0
+    sim_ns = pose.records["timestamp"].astype(np.int64) * 100_000
+    stamps = [
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        for _, m in bag.messages["/airobots/pose"]
+    ]
+    assert stamps == sim_ns.tolist()
+    assert [t for t, _ in bag.messages["/airobots/pose"]] == sim_ns.tolist()
+    assert [m.clock.nanosec + m.clock.sec * 10**9 for _, m in bag.messages["/clock"]] == stamps
+    raws = bag.messages["/airobots/raw/in/WRENCH"]
+    assert [m.receive_time_ns for _, m in raws] == [dg.receive_time_ns for dg in wrench]
+    times = [t for t, _ in raws]
+    assert times == sorted(times) and 0 <= times[0] < 10**9
+    with pytest.raises(LogError, match="no POSE"):
+        empty = tmp_path / "nopose.mcap"
+        from airobots.recorder.flight_recorder import FlightRecorder
+
+        FlightRecorder(empty).close()
+        export_ros2(empty, tmp_path / "bag2", time_base="sim")

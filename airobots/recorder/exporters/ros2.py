@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -32,7 +33,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from airobots.codecs import CAMERA_NAMES, FrameAssembler, PacketType, decode
+from airobots.codecs import CAMERA_NAMES, FrameAssembler, PacketType, TimestampUnwrapper, decode
 from airobots.errors import LogError, PacketError
 from airobots.recorder.exporters import ros2_messages as rm
 from airobots.recorder.exporters.log_source import attached_vehicle, open_source
@@ -188,8 +189,15 @@ class _BagOut:
 class _Exporter:
     """The per-datagram work of one export."""
 
-    def __init__(self, bag: _BagOut, factory: rm.MessageFactory, clock: bool) -> None:
+    def __init__(
+        self,
+        bag: _BagOut,
+        factory: rm.MessageFactory,
+        clock: bool,
+        time_of: Callable[[int], int],
+    ) -> None:
         self.bag = bag
+        self.time_of = time_of
         self.f = factory
         self.decoded = rm.DecodedFactory(bag.store, factory)
         self.clock = clock
@@ -211,9 +219,11 @@ class _Exporter:
         self.bag.write(topic, TOPICS[topic][0], t, msg)
 
     def datagram(self, dg: Any) -> None:
+        t = self.time_of(dg.receive_time_ns)
         msg = self.bag.store.types[RAW_DATAGRAM](
-            header=self.f.header(dg.receive_time_ns),
+            header=self.f.header(t),
             data=self._bytes(dg.data),
+            receive_time_ns=int(dg.receive_time_ns),
             src_host=dg.src[0],
             src_port=int(dg.src[1]),
             dst_host=dg.dst[0],
@@ -223,7 +233,6 @@ class _Exporter:
             direction=dg.direction,
             packet_type=dg.packet_type,
         )
-        t = dg.receive_time_ns
         self.bag.write(raw_topic(dg.direction, dg.packet_type), RAW_DATAGRAM, t, msg)
         if not dg.valid:
             return
@@ -249,8 +258,6 @@ class _Exporter:
 
     @staticmethod
     def _bytes(data: bytes) -> Any:
-        import numpy as np
-
         return np.frombuffer(data, dtype=np.uint8)
 
     def _pose(self, t: int, p: Any) -> None:
@@ -310,6 +317,59 @@ class _Exporter:
         self.bag.write(info_topic, "sensor_msgs/msg/CameraInfo", t, info)
 
 
+TIMES = ("log", "sim")
+
+
+def sim_clock(log: Any) -> Callable[[int], int]:
+    """Log time (ns) -> the simulator's clock (ns), interpolated between POSE packets (their
+    32-bit wire ticks, unwrapped), at 1:1 beyond the first and last (never below 0);
+    LogError without POSE.
+    Lockstep flights run faster than the recorder's clock, so no one offset would do."""
+    pose = log.packets("POSE")
+    if len(pose) == 0:
+        raise LogError(f"{log.path} has no POSE to read the simulator's clock from; use --time log")
+    unwrap = TimestampUnwrapper(32)
+    sim = np.array([unwrap.unwrap_ns(int(k)) for k in pose.records["timestamp"]], dtype=np.int64)
+    log_ns = pose.time_ns
+    keep = np.concatenate([[True], (np.diff(log_ns) > 0) & (np.diff(sim) >= 0)])
+    log_ns, sim = log_ns[keep], sim[keep]  # strictly increasing for np.interp
+    first, last = int(log_ns[0]), int(log_ns[-1])
+    rel_ns = (log_ns - first).astype(np.float64)
+
+    def to_sim(t_ns: int) -> int:
+        if t_ns <= first:  # a bag's times cannot go below 0
+            return max(0, int(sim[0]) + (t_ns - first))
+        if t_ns >= last:
+            return int(sim[-1]) + (t_ns - last)
+        # from the first POSE, so that float64 keeps the ns (the log's clock is ~1.8e18 ns)
+        return round(float(np.interp(t_ns - first, rel_ns, sim)))
+
+    return to_sim
+
+
+def _write(
+    bag: _BagOut,
+    log: Any,
+    factory: rm.MessageFactory,
+    clock: bool,
+    time_of: Callable[[int], int],
+    progress: bool,
+) -> None:
+    """/tf_static at the start, then every datagram of `log` in arrival order."""
+    t0 = time_of(log.start_ns)
+    static = factory.tf_message(factory.static_transforms(t0))
+    bag.write(TOPIC_TF_STATIC, TOPICS[TOPIC_TF_STATIC][0], t0, static, QOS_LATCHED)
+    exporter = _Exporter(bag, factory, clock, time_of)
+    datagrams: Any = log.datagrams()
+    if progress:
+        from tqdm import tqdm
+
+        datagrams = tqdm(datagrams, total=_raw_count(log), unit="dg", desc="export", leave=False)
+    for dg in datagrams:
+        bag.report.datagrams += 1
+        exporter.datagram(dg)
+
+
 def _raw_count(log: Any) -> int:
     return sum(c.message_count for c in log.channels.values() if c.topic.startswith("/raw/"))
 
@@ -335,18 +395,24 @@ def export_ros2(
     *,
     force: bool = False,
     clock: bool = False,
+    time_base: str = "log",
     progress: bool = False,
 ) -> ExportReport:
     """Write the flight log `log_path` as a rosbag2 folder `out_dir` (`storage` mcap or
-    sqlite3). The bag is written beside `out_dir` and renamed into place when complete;
-    an existing `out_dir` is replaced only with `force`, the input never."""
+    sqlite3). Bag time and header stamps are the log's time (`time_base` "log") or the
+    simulator's clock ("sim", from POSE). The bag is written beside `out_dir` and renamed
+    into place when complete; an existing `out_dir` is replaced only with `force`, the
+    input never."""
     if storage not in STORAGES:
         raise LogError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+    if time_base not in TIMES:
+        raise LogError(f"time must be one of {', '.join(TIMES)}, got {time_base!r}")
     out = check_output([log_path], out_dir, force)
     report = ExportReport(str(log_path), str(out), storage)
     started = time.perf_counter()
     with open_source(log_path) as log:
         factory = rm.MessageFactory(typestore(), attached_vehicle(log))
+        time_of: Callable[[int], int] = sim_clock(log) if time_base == "sim" else int
         parent = out.parent if str(out.parent) else Path(".")
         parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix=f".{out.name}.", dir=parent) as tmp:
@@ -355,26 +421,7 @@ def export_ros2(
                 with Writer(
                     staged, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[storage]
                 ) as writer:
-                    bag = _BagOut(writer, report)
-                    static = factory.tf_message(factory.static_transforms(log.start_ns))
-                    bag.write(
-                        TOPIC_TF_STATIC,
-                        TOPICS[TOPIC_TF_STATIC][0],
-                        log.start_ns,
-                        static,
-                        QOS_LATCHED,
-                    )
-                    exporter = _Exporter(bag, factory, clock)
-                    datagrams = log.datagrams()
-                    if progress:
-                        from tqdm import tqdm
-
-                        datagrams = tqdm(
-                            datagrams, total=_raw_count(log), unit="dg", desc="export", leave=False
-                        )
-                    for dg in datagrams:
-                        report.datagrams += 1
-                        exporter.datagram(dg)
+                    _write(_BagOut(writer, report), log, factory, clock, time_of, progress)
             except OSError as err:
                 raise LogError(f"cannot write {out}: {err.strerror or err}") from err
             _replace(staged, out)

@@ -1,7 +1,10 @@
 # One datagram exactly as it crossed the wire (the log's airobots.RawDatagram).
-# header.stamp: the receive time (ns, = the bag's log time).
+# header.stamp: the bag's time of the message (the receive time, or the simulator's
+# clock with `export --time sim`).
 std_msgs/Header header
 uint8[] data
+# ns on the recorder's clock (the log's time)
+uint64 receive_time_ns
 string src_host
 uint32 src_port
 string dst_host

@@ -132,6 +132,12 @@ def test_errors_are_one_red_line(tmp_path):
     assert result.exit_code == 1 and result.output.count("\n") == 1 and "error:" in result.output
     result = CliRunner().invoke(
         cli, ["import", str(tmp_path / "junk.mcap"), "-o", str(tmp_path / "o.mcap")]
+    )  # a .mcap is a ROS 2 bag to import
+    assert result.exit_code == 1 and result.output.count("\n") == 1
+    assert "not a readable ROS 2 bag" in result.output and not (tmp_path / "o.mcap").exists()
+    (tmp_path / "junk.xyz").write_bytes(b"junk")
+    result = CliRunner().invoke(
+        cli, ["import", str(tmp_path / "junk.xyz"), "-o", str(tmp_path / "o.mcap")]
     )
     assert result.exit_code == 1 and "unknown extension" in result.output
 

@@ -173,6 +173,7 @@ class _BagOut:
     def write(
         self, topic: str, msgtype: str, time_ns: int, msg: Any, qos: Qos = QOS_STREAM
     ) -> None:
+        """Serialize `msg` (CDR) onto `topic` at bag time `time_ns` (ns)."""
         entry = self._conns.get(topic)
         if entry is None:
             conn = self.writer.add_connection(
@@ -219,6 +220,7 @@ class _Exporter:
         self.bag.write(topic, TOPICS[topic][0], t, msg)
 
     def datagram(self, dg: Any) -> None:
+        """One recorded datagram: raw, decoded, and the standard messages it makes."""
         t = self.time_of(dg.receive_time_ns)
         msg = self.bag.store.types[RAW_DATAGRAM](
             header=self.f.header(t),

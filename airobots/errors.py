@@ -43,3 +43,7 @@ class LogError(AirobotsError):
 
 class ViewerError(AirobotsError):
     """Replay or comparison failed."""
+
+
+class ClusterError(AirobotsError):
+    """The Ray cluster of a sweep or a check cannot be started, joined or used."""

@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("replay_cmds", "A flight log into a Rerun recording (.rrd, viewer or server)."),
     "compare": ("replay_cmds", "Planned against flown: errors, waypoints, contact force."),
     "check": ("check_cmds", "Re-fly logs in a fresh simulator and compare (golden logs)."),
+    "sweep": ("sweep_cmd", "Fly a mission at every point of a parameter sweep, on Ray."),
     "diff": ("check_cmds", "Per channel and field, what differs between two logs."),
     "view": ("view_cmd", "Receive camera frames (IMAGE): save PNGs, print fps and lost frames."),
     "gs": ("gs_cmds", "Ground station: joypad or mission in, vehicle and tool commands out."),

@@ -155,6 +155,21 @@ class _Tap:
         self.recorder.record(direction, packet.pack(), src, dst, t)
 
 
+class _PhaseEvents:
+    """Logs a 'phase' event (which `compare` reads) when a step starts a new phase, on the log
+    clock (epoch + simulated time), with the message `airobots demo` writes."""
+
+    def __init__(self, recorder: FlightRecorder) -> None:
+        self.recorder = recorder
+        self.phase: str | None = None
+
+    def __call__(self, step: StationStep) -> None:
+        if step.phase != self.phase:
+            self.phase = step.phase
+            text = f"{step.phase} at {step.time_ns} ns"
+            self.recorder.log_event(EPOCH_NS + step.time_ns, 2, "phase", text)
+
+
 def fly_lockstep(
     out: str | os.PathLike[str],
     pilot: Pilot,
@@ -166,6 +181,7 @@ def fly_lockstep(
     metadata: Mapping[str, str] | None = None,
     stop_when: Callable[[StationStep], bool] | None = None,
     sim_options: SimOptions | None = None,
+    phase_events: bool = False,
 ) -> FlightResult:
     """Fly `duration_s` simulated seconds (or until `stop_when(step)`) and record it to `out`.
 
@@ -174,7 +190,9 @@ def fly_lockstep(
     False leaves the vehicle and manipulator packets out of the log, so that
     only JOYSTICK and the simulator's outputs remain (a log to re-fly through
     the ground station). `sim_options` (default: the simulator's) are stored in
-    the log as its `sim_options.json` attachment.
+    the log as its `sim_options.json` attachment. `phase_events` logs the
+    station's phase changes as 'phase' events, as `airobots demo` does, so that
+    `compare` finds the slide (off by default: the golden logs have none).
     """
     if duration_s <= 0:
         raise ConfigError(f"the flight duration must be > 0 s, got {duration_s}")
@@ -211,6 +229,7 @@ def fly_lockstep(
     with recorder, sim:
         attach_sim_options(recorder, sim.options)
         tap = _Tap(recorder)
+        phases = _PhaseEvents(recorder) if phase_events else None
         ee, wrench = kick_packets()
         last: StationStep | None = None
         tool_packet: Packet = ee
@@ -229,6 +248,8 @@ def fly_lockstep(
             last = core.step(station_telemetry(tel), pilot_input(over_the_wire(joy), gains))
             if not modes or modes[-1] is not last.mode:
                 modes.append(last.mode)
+            if phases is not None:
+                phases(last)
             if sim.time_ns >= end_ns or (stop_when is not None and stop_when(last)):
                 break
             tool_packet, vehicle_packet = last.tool_packet, last.vehicle_packet

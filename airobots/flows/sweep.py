@@ -1,0 +1,346 @@
+"""`airobots sweep`: fly a mission at every point of a parameter sweep, on Ray, and tabulate.
+
+Each point is one Ray task: the mission flown in lockstep in the worker's
+process (`flows.lockstep_flight.fly_lockstep`) with the point's effective
+vehicle and gains files, then held against its plan by `viewers.compare`.
+The task returns the row and the log's bytes, and the driver writes the log
+under DIR, so logs come back whatever node flew them. `results.json` and
+`results.csv` are rewritten (beside, then renamed) after every point, so a
+Ctrl-C or a lost driver keeps every finished row. Rows are sorted by point
+index and hold no wall-clock figure: the same sweep gives the same rows on 1
+worker, 2 workers or a cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from airobots.control.station import StationConfig, StationStep, VehicleOutput
+from airobots.errors import AirobotsError, ConfigError
+from airobots.flows.cluster import ray_session, run_tasks
+from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
+from airobots.flows.sweep_points import Axis, SweepPoint, point_files, sweep_points
+from airobots.models.mission import DEFAULT_MISSION_PATH, load_mission
+from airobots.models.scene import load_scene, scene_to_toml
+
+RESULTS_JSON = "results.json"
+RESULTS_CSV = "results.csv"
+RESULTS_PLOT = "results.png"
+MAX_FLIGHT_S = 300.0  # simulated: a mission that never finishes stops here (mission_done false)
+SETTLE_S = 0.5  # simulated, flown on after the mission reports done
+# the compare figures of a row, in column order (units in the names)
+FIGURES = (
+    "cross_track_max_m",
+    "time_aligned_max_m",
+    "waypoint_misses",
+    "slide_force_mean_n",
+    "slide_force_std_n",
+    "flight_time_s",
+    "error_m",
+)
+
+
+@dataclass(frozen=True)
+class PointTask:
+    """What a worker needs to fly one point: texts only, so any node can fly it."""
+
+    index: int
+    params: tuple[tuple[str, float | int], ...]
+    vehicle_toml: str
+    gains_toml: str
+    mission_toml: str
+    scene_toml: str
+    output: str
+    max_error_m: float | None
+
+
+@dataclass(frozen=True)
+class PointResult:
+    """A flown point: its row (parameters, compare figures, pass/fail) and its log."""
+
+    index: int
+    row: dict[str, Any]
+    log: bytes
+
+
+def log_name(index: int) -> str:
+    """The file name of point `index`'s log under the sweep's directory."""
+    return f"point-{index:03d}.mcap"
+
+
+def _stop_after_done(settle_s: float) -> Callable[[StationStep], bool]:
+    """Stop `settle_s` simulated seconds after the mission reports done."""
+    done_ns: list[int] = []
+
+    def stop(step: StationStep) -> bool:
+        if step.mission_done and not done_ns:
+            done_ns.append(step.time_ns)
+        return bool(done_ns) and step.time_ns - done_ns[0] >= settle_s * 1e9
+
+    return stop
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def fly_point(task: PointTask) -> PointResult:
+    """Fly one sweep point in this process and compare it with its plan (a Ray task)."""
+    from airobots.viewers.compare import compare_flight
+    from airobots.viewers.flight import load_flight
+    from airobots.viewers.plan import log_plan
+
+    with tempfile.TemporaryDirectory(prefix="airobots-point-") as tmp_name:
+        tmp = Path(tmp_name)
+        files: dict[str, Path] = {}
+        for role, text in (
+            ("vehicle", task.vehicle_toml),
+            ("gains", task.gains_toml),
+            ("mission", task.mission_toml),
+            ("scene", task.scene_toml),
+        ):
+            path = tmp / f"{role}.toml"
+            path.write_text(text, encoding="utf-8")
+            files[role] = path
+        mission = load_mission(files["mission"])
+        log = tmp / log_name(task.index)
+        meta = {"sweep_point": str(task.index)}
+        meta.update({f"sweep.{k}": repr(v) for k, v in task.params})
+        flight = fly_lockstep(
+            log,
+            mission_pilot(land=mission.land),
+            MAX_FLIGHT_S,
+            files=files,
+            station=StationConfig.for_mission(mission, VehicleOutput(task.output)),
+            metadata=meta,
+            stop_when=_stop_after_done(SETTLE_S),
+            phase_events=True,
+        )
+        loaded = load_flight(log, images=False)
+        report, _ = compare_flight(loaded, log_plan(loaded))
+        data = log.read_bytes()
+    slide = report.slide_force
+    has_slide = slide is not None and slide.samples > 0
+    error = _finite(report.error_m)
+    row: dict[str, Any] = {"index": task.index, **dict(task.params)}
+    row.update(
+        cross_track_max_m=_finite(report.cross_track_max_m),
+        time_aligned_max_m=_finite(report.timed_max_m) if report.timed_samples else None,
+        waypoint_misses=sum(w.reached_at_s is None for w in report.waypoints),
+        slide_force_mean_n=_finite(slide.mean_n) if has_slide and slide else None,
+        slide_force_std_n=_finite(slide.std_n) if has_slide and slide else None,
+        flight_time_s=_finite(report.flight_time_s),
+        error_m=error,
+        error_kind=report.error_kind,
+        passed=None
+        if task.max_error_m is None
+        else error is not None and error <= task.max_error_m,
+        mission_done=flight.sim_time_ns < round(MAX_FLIGHT_S * 1e9),
+        sim_time_s=flight.sim_time_ns / 1e9,
+        final_mode=flight.final_mode.value,
+        log=log_name(task.index),
+        error=None,
+    )
+    return PointResult(task.index, row, data)
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A sweep as the command line gives it."""
+
+    axes: tuple[Axis, ...]
+    out_dir: Path
+    zip_axes: bool = False
+    mission: Path | None = None
+    vehicle: Path | None = None
+    gains: Path | None = None
+    scene: Path | None = None
+    output: str = "wrench"
+    max_error_m: float | None = None
+    workers: int = 1
+    ray_address: str | None = None
+    force: bool = False
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What a sweep did: its rows (by point index), points planned, Ctrl-C, where written."""
+
+    rows: tuple[dict[str, Any], ...]
+    points: int
+    interrupted: bool
+    cpus: int
+    wall_time_s: float
+    out_dir: Path
+
+    @property
+    def failed(self) -> int:
+        """Rows that did not fly, or flew past --max-error."""
+        return sum(r["error"] is not None or r["passed"] is False for r in self.rows)
+
+
+def _read(path: Path | None, default: Path, what: str) -> str:
+    source = path if path is not None else default
+    try:
+        return source.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"cannot read the {what} file {source}: {err}") from err
+
+
+def plan_tasks(cfg: SweepConfig) -> tuple[list[SweepPoint], list[PointTask]]:
+    """Every point's task, every file read and every value checked (ConfigError) first."""
+    if cfg.output not in ("wrench", "cinputs"):
+        raise ConfigError(f"--output must be wrench or cinputs, got {cfg.output!r}")
+    points = sweep_points(cfg.axes, cfg.zip_axes)
+    mission_text = _read(cfg.mission, DEFAULT_MISSION_PATH, "mission")
+    load_mission(cfg.mission)  # named errors before anything flies
+    scene_text = scene_to_toml(load_scene(cfg.scene))
+    tasks = []
+    for p in points:
+        files = point_files(p, cfg.axes, cfg.vehicle, cfg.gains)
+        tasks.append(
+            PointTask(
+                p.index,
+                p.params,
+                files.vehicle_toml,
+                files.gains_toml,
+                mission_text,
+                scene_text,
+                cfg.output,
+                cfg.max_error_m,
+            )
+        )
+    return points, tasks
+
+
+def _check_out_dir(out: Path, force: bool, inputs: Sequence[Path | None], points: int) -> None:
+    """Refuse a DIR that is a file or already holds a sweep (without --force), and any
+    output that would overwrite an input file, even with --force."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} exists and is not a directory")
+    outputs = [out / n for n in (RESULTS_JSON, RESULTS_CSV, RESULTS_PLOT)]
+    outputs += [out / log_name(i) for i in range(points)]
+    written = {p.resolve() for p in outputs}
+    for given in inputs:
+        if given is not None and given.resolve() in written:
+            raise ConfigError(f"the sweep would overwrite its input {given}; choose another --out")
+    if out.is_dir() and not force:
+        taken = [p.name for p in outputs if p.exists()]
+        taken += sorted(p.name for p in out.glob("point-*.mcap") if p.name not in taken)
+        if taken:
+            raise ConfigError(
+                f"--out {out} already holds a sweep ({taken[0]}); give --force to replace it"
+            )
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write `path` beside (a temporary name in the same folder), then rename over it."""
+    tmp = path.with_name(f".{path.name}.part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _columns(axes: Sequence[Axis]) -> list[str]:
+    return ["index", *(a.name for a in axes), *FIGURES, "passed", "error_kind",
+            "mission_done", "sim_time_s", "final_mode", "log", "error"]  # fmt: skip
+
+
+def results_csv(rows: Sequence[dict[str, Any]], axes: Sequence[Axis]) -> bytes:
+    """The rows as CSV (empty cells for missing figures)."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=_columns(axes), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in writer.fieldnames})
+    return buf.getvalue().encode()
+
+
+def write_results(
+    cfg: SweepConfig,
+    rows: Sequence[dict[str, Any]],
+    points: int,
+    interrupted: bool,
+    extra: dict[str, Any],
+) -> None:
+    """results.json and results.csv of the rows so far (sorted by point index)."""
+    ordered = sorted(rows, key=lambda r: r["index"])
+    doc = {
+        "sweep": {
+            "keys": [a.name for a in cfg.axes],
+            "values": {a.name: list(a.values) for a in cfg.axes},
+            "mode": "zip" if cfg.zip_axes else "grid",
+            "mission": str(cfg.mission or DEFAULT_MISSION_PATH),
+            "vehicle": str(cfg.vehicle) if cfg.vehicle else "default",
+            "gains": str(cfg.gains) if cfg.gains else "default",
+            "output": cfg.output,
+            "max_error_m": cfg.max_error_m,
+        },
+        "points": points,
+        "done": len(ordered),
+        "interrupted": interrupted,
+        **extra,
+        "rows": ordered,
+    }
+    write_atomic(cfg.out_dir / RESULTS_JSON, (json.dumps(doc, indent=2) + "\n").encode())
+    write_atomic(cfg.out_dir / RESULTS_CSV, results_csv(ordered, cfg.axes))
+
+
+def _failed_row(point: SweepPoint, message: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"index": point.index, **dict(point.params)}
+    row.update({k: None for k in FIGURES})
+    row.update(passed=False, error_kind=None, mission_done=False, sim_time_s=None,
+               final_mode=None, log=None, error=message)  # fmt: skip
+    return row
+
+
+def run_sweep(cfg: SweepConfig) -> SweepRun:
+    """Check everything, then fly every point on Ray and write DIR's logs and results."""
+    points, tasks = plan_tasks(cfg)
+    _check_out_dir(
+        cfg.out_dir, cfg.force, [cfg.mission, cfg.vehicle, cfg.gains, cfg.scene], len(points)
+    )
+    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    rows: dict[int, dict[str, Any]] = {}
+    t0 = time.perf_counter()
+    with ray_session(cfg.workers, cfg.ray_address) as session:
+        extra: dict[str, Any] = {"cpus": session.cpus}
+
+        def save(index: int, result: PointResult) -> None:
+            if result.log:  # a point that could not fly has no log
+                write_atomic(cfg.out_dir / log_name(index), result.log)
+            rows[index] = result.row
+            write_results(cfg, list(rows.values()), len(points), False, extra)
+
+        run = run_tasks(_fly_or_error, tasks, save, progress=cfg.progress)
+    for index, message in run.failures.items():
+        rows[index] = _failed_row(points[index], message)
+    wall = time.perf_counter() - t0
+    extra["wall_time_s"] = wall
+    ordered = tuple(sorted(rows.values(), key=lambda r: r["index"]))
+    write_results(cfg, ordered, len(points), run.interrupted, extra)
+    if ordered:
+        from airobots.viewers.sweep_plot import plot_sweep
+
+        png = plot_sweep(ordered, [a.name for a in cfg.axes], FIGURES)
+        write_atomic(cfg.out_dir / RESULTS_PLOT, png)
+    return SweepRun(ordered, len(points), run.interrupted, session.cpus, wall, cfg.out_dir)
+
+
+def _fly_or_error(task: PointTask) -> PointResult:
+    """`fly_point`, with an AirobotsError turned into a failed row instead of a lost task."""
+    try:
+        return fly_point(task)
+    except AirobotsError as err:
+        point = SweepPoint(task.index, task.params)
+        return PointResult(task.index, _failed_row(point, str(err)), b"")

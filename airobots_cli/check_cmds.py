@@ -26,7 +26,14 @@ def _echo_json(payload: object) -> None:
 @click.option("--tolerance-force", type=NON_NEGATIVE, default=0.01, show_default=True, help="N")
 @click.option("--exact", is_flag=True, help="Demand identical bytes.")
 @click.option("--json", "as_json", is_flag=True, help="Print the reports as JSON.")
-@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Re-fly on a local Ray cluster of this many processes.",
+)
+@click.option("--ray-address", help="Re-fly on this Ray cluster (default: $RAY_ADDRESS).")
 @click.option(
     "--vehicle",
     type=click.Path(path_type=Path, dir_okay=False),
@@ -47,6 +54,7 @@ def command(
     exact: bool,
     as_json: bool,
     jobs: int,
+    ray_address: str | None,
     vehicle: Path | None,
     open_loop: bool,
     every: float,
@@ -62,7 +70,9 @@ def command(
 
     try:
         tol = Tolerances(tolerance_pos, tolerance_att, tolerance_rate, tolerance_force)
-        run = check_logs(logs, tol, exact=exact, vehicle=vehicle, jobs=jobs)
+        run = check_logs(
+            logs, tol, exact=exact, vehicle=vehicle, jobs=jobs, ray_address=ray_address
+        )
     except AirobotsError as err:
         fail(str(err), BAD_INPUT)
         return

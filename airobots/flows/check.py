@@ -15,7 +15,6 @@ import math
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -344,19 +343,35 @@ def check_logs(
     exact: bool = False,
     vehicle: str | os.PathLike[str] | None = None,
     jobs: int = 1,
+    ray_address: str | None = None,
 ) -> CheckRun:
-    """Check many logs; `jobs` > 1 spreads them over processes (PyBullet is per process)."""
+    """Check many logs; `jobs` > 1 spreads them over a local Ray cluster of that many
+    processes (PyBullet is per process), `ray_address` over an existing cluster."""
     tol = tolerances or Tolerances()
     veh = None if vehicle is None else str(vehicle)
     args = [(str(p), tol, exact, veh) for p in paths]
     t0 = time.perf_counter()
-    jobs = max(1, min(jobs, len(args)))
-    if jobs == 1:
-        reports = [_check_args(a) for a in args]
-    else:
-        # longest first (file size stands for flight length), so the workers finish together
-        order = sorted(range(len(args)), key=lambda i: -_size(args[i][0]))
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {i: pool.submit(_check_args, args[i]) for i in order}
-            reports = [futures[i].result() for i in range(len(args))]
+    reports, jobs = _dispatch(args, jobs, ray_address)
     return CheckRun(tuple(reports), time.perf_counter() - t0, jobs)
+
+
+def _dispatch(
+    args: list[tuple[str, Tolerances, bool, str | None]], jobs: int, ray_address: str | None
+) -> tuple[list[CheckReport], int]:
+    """Map check over the logs: in this process (one job, no cluster), else on Ray, the one
+    engine of sweeps and checks; returns the reports in the order given and the parallelism."""
+    jobs = max(1, min(jobs, len(args)))
+    if jobs == 1 and ray_address is None and not os.environ.get("RAY_ADDRESS"):
+        return [_check_args(a) for a in args], 1
+    from airobots.flows.cluster import ray_session, run_tasks
+
+    found: dict[int, CheckReport] = {}
+    # longest first (file size stands for flight length), so the workers finish together
+    order = sorted(range(len(args)), key=lambda i: -_size(args[i][0]))
+    with ray_session(jobs, ray_address) as session:
+        run = run_tasks(_check_args, args, found.__setitem__, order=order, label="logs")
+    if run.interrupted:
+        raise KeyboardInterrupt
+    for i, message in run.failures.items():
+        found[i] = _bad(args[i][0], args[i][2], args[i][1], f"the re-flight failed: {message}")
+    return [found[i] for i in range(len(args))], session.cpus

@@ -1,0 +1,150 @@
+"""Sweep keys, values, grids and zips, and the checks made before anything flies."""
+
+from __future__ import annotations
+
+import csv
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from airobots.errors import ConfigError
+from airobots.flows.sweep import results_csv
+from airobots.flows.sweep_points import Axis, parse_set, point_files, sweep_points
+
+
+def test_values_and_ranges() -> None:
+    a = parse_set("body.mass_kg=1.8,2,2.25")
+    assert (a.role, a.key, a.values) == ("vehicle", "body.mass_kg", (1.8, 2, 2.25))
+    r = parse_set("body.mass_kg=1:2:5")
+    assert r.values == pytest.approx((1.0, 1.25, 1.5, 1.75, 2.0))
+    assert parse_set("body.mass_kg=3:4:1").values == (3.0,)
+
+
+def test_keys_resolve_to_the_vehicle_first_then_the_gains() -> None:
+    # both files have a [manipulator] table
+    assert parse_set("manipulator.ee_mass_kg=0.1").role == "vehicle"
+    g = parse_set("manipulator.position_wn_rad_s=5,6")
+    assert (g.role, g.key, g.name) == ("gains", "manipulator.position_wn_rad_s", "gains." + g.key)
+    assert parse_set("gains.position.horizontal_wn_rad_s=1").role == "gains"
+    assert parse_set("vehicle.body.mass_kg=2").key == "body.mass_kg"
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("body.mas_kg=1,2", r"unknown sweep key 'body.mas_kg'"),
+        ("gains.body.mass_kg=1", r"unknown sweep key 'gains.body.mass_kg'"),
+        ("body=1", r"'body' is not a number"),
+        ("body.inertia_kg_m2=1", r"not a number \(a table or a vector\)"),
+        ("body.mass_kg=1,heavy", r"'heavy' is not a number"),
+        ("body.mass_kg=nan", r"not a finite number"),
+        ("body.mass_kg", r"KEY=V1,V2"),
+        ("body.mass_kg=1:2", r"START:STOP:COUNT"),
+        ("body.mass_kg=1:2:0", r"COUNT must be an integer"),
+        ("body.mass_kg=1:2:2.5", r"COUNT must be an integer"),
+    ],
+)
+def test_bad_sets_are_named(text: str, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        parse_set(text)
+
+
+def test_grid_and_zip() -> None:
+    m = Axis("vehicle", "body.mass_kg", (1.8, 2.0))
+    e = Axis("vehicle", "manipulator.ee_mass_kg", (0.1, 0.2))
+    grid = sweep_points([m, e])
+    assert [p.params for p in grid] == [
+        (("body.mass_kg", 1.8), ("manipulator.ee_mass_kg", 0.1)),
+        (("body.mass_kg", 1.8), ("manipulator.ee_mass_kg", 0.2)),
+        (("body.mass_kg", 2.0), ("manipulator.ee_mass_kg", 0.1)),
+        (("body.mass_kg", 2.0), ("manipulator.ee_mass_kg", 0.2)),
+    ]
+    assert [p.index for p in grid] == [0, 1, 2, 3]
+    zipped = sweep_points([m, e], zip_axes=True)
+    assert [dict(p.params) for p in zipped] == [
+        {"body.mass_kg": 1.8, "manipulator.ee_mass_kg": 0.1},
+        {"body.mass_kg": 2.0, "manipulator.ee_mass_kg": 0.2},
+    ]
+    with pytest.raises(ConfigError, match="same number of values"):
+        sweep_points([m, Axis("vehicle", "manipulator.ee_mass_kg", (0.1,))], zip_axes=True)
+    with pytest.raises(ConfigError, match="swept twice"):
+        sweep_points([m, m])
+    with pytest.raises(ConfigError, match="nothing to sweep"):
+        sweep_points([])
+
+
+def test_point_files_carry_the_overrides() -> None:
+    axes = [parse_set("body.mass_kg=2.5"), parse_set("gains.position.vertical_zeta=0.9")]
+    (point,) = sweep_points(axes)
+    files = point_files(point, axes)
+    assert "mass_kg = 2.5" in files.vehicle_toml
+    assert "vertical_zeta = 0.9" in files.gains_toml
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("body.mass_kg=2,-1", r"sweep point 1 \(body.mass_kg=-1\): 'body.mass_kg' .* > 0"),
+        ("body.mass_kg=40", r"sweep point 0 .*'aero.thrust_max_n' .* hover thrust"),
+        ("gains.position.vertical_zeta=-0.5", r"'position.vertical_zeta' in the sweep overrides"),
+    ],
+)
+def test_values_out_of_range_are_named(text: str, match: str) -> None:
+    axes = [parse_set(text)]
+    with pytest.raises(ConfigError, match=match):
+        for point in sweep_points(axes):
+            point_files(point, axes)
+
+
+def test_csv_rows_match_the_columns() -> None:
+    axes = [parse_set("body.mass_kg=2")]
+    row = {"index": 0, "body.mass_kg": 2.0, "cross_track_max_m": 0.1, "passed": None}
+    rows = list(csv.DictReader(io.StringIO(results_csv([row], axes).decode())))
+    assert rows[0]["body.mass_kg"] == "2.0" and rows[0]["passed"] == ""
+    assert list(rows[0])[:3] == ["index", "body.mass_kg", "cross_track_max_m"]
+
+
+def _sweep(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "airobots_cli", "sweep", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--set", "body.mas_kg=1,2"], "unknown sweep key 'body.mas_kg'"),
+        (["--set", "body.mass_kg=2,0"], "'body.mass_kg' in overrides must be > 0.0, got 0"),
+        (["--set", "body.mass_kg=2", "--mission", "/nonexistent.toml"], "nonexistent.toml"),
+    ],
+)
+def test_cli_bad_sweep_is_one_line_before_anything_flies(
+    tmp_path: Path, args: list[str], match: str
+) -> None:
+    out = tmp_path / "sweep"
+    result = _sweep(*args, "--out", str(out))
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and match in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+    assert not out.exists()  # nothing flew, nothing was written
+
+
+def test_cli_refuses_a_directory_holding_a_sweep(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / "results.json").write_text("{}\n")
+    result = _sweep("--set", "body.mass_kg=2", "--out", str(out))
+    assert result.returncode == 2
+    assert "already holds a sweep (results.json); give --force" in result.stderr
+    assert (out / "results.json").read_text() == "{}\n"
+    file_out = tmp_path / "file"
+    file_out.write_text("x")
+    result = _sweep("--set", "body.mass_kg=2", "--out", str(file_out))
+    assert result.returncode == 2 and "is not a directory" in result.stderr

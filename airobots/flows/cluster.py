@@ -51,6 +51,8 @@ class TaskRun:
 def _quiet_ray() -> None:
     """Ray's usage report off and its loggers at ERROR, before it is imported."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    # the C++ core's INFO lines (a first run's "Generated new authentication token", ...)
+    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
     # the "accelerator env var override" notice of Ray 2.4x+ on every ray.init
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
     for name in ("ray", "ray._private", "ray.worker"):

@@ -181,7 +181,8 @@ class SweepRun:
     points: int
     interrupted: bool
     cpus: int
-    wall_time_s: float
+    wall_time_s: float  # Ray's start and stop included
+    points_wall_time_s: float  # first point submitted to last result
     out_dir: Path
 
     @property
@@ -322,7 +323,9 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
             rows[index] = result.row
             write_results(cfg, list(rows.values()), len(points), False, extra)
 
+        t1 = time.perf_counter()
         run = run_tasks(_fly_or_error, tasks, save, progress=cfg.progress)
+        extra["points_wall_time_s"] = time.perf_counter() - t1
     for index, message in run.failures.items():
         rows[index] = _failed_row(points[index], message)
     wall = time.perf_counter() - t0
@@ -334,7 +337,10 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
 
         png = plot_sweep(ordered, [a.name for a in cfg.axes], FIGURES)
         write_atomic(cfg.out_dir / RESULTS_PLOT, png)
-    return SweepRun(ordered, len(points), run.interrupted, session.cpus, wall, cfg.out_dir)
+    points_wall = float(extra["points_wall_time_s"])
+    return SweepRun(
+        ordered, len(points), run.interrupted, session.cpus, wall, points_wall, cfg.out_dir
+    )
 
 
 def _fly_or_error(task: PointTask) -> PointResult:

@@ -76,6 +76,9 @@ def command(
     except AirobotsError as err:
         fail(str(err), BAD_INPUT)
         return
+    except KeyboardInterrupt:
+        fail("interrupted", 130)
+        return
     if as_json:
         _echo_json(
             {

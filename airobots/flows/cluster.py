@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -51,13 +52,28 @@ class TaskRun:
 def _quiet_ray() -> None:
     """Ray's usage report off and its loggers at ERROR, before it is imported."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    # the C++ core's INFO lines (a first run's "Generated new authentication token", ...)
-    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
     # the "accelerator env var override" notice of Ray 2.4x+ on every ray.init
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
     for name in ("ray", "ray._private", "ray.worker"):
         logging.getLogger(name).setLevel(logging.ERROR)
     warnings.filterwarnings("ignore", module=r"ray(\..*)?")
+
+
+CONNECT_TIMEOUT_S = 10.0  # ray.init waits minutes on an address where nothing listens
+
+
+def _probe(address: str) -> None:
+    """ClusterError unless something accepts TCP at a 'HOST:PORT' address (others: Ray's)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # 'auto', 'ray://...': left to Ray
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), CONNECT_TIMEOUT_S):
+            pass
+    except OSError as err:
+        raise ClusterError(
+            f"no Ray cluster at {address}: {err.strerror or err} (is `ray start --head` running?)"
+        ) from err
 
 
 @contextmanager
@@ -76,6 +92,8 @@ def ray_session(workers: int = 1, address: str | None = None) -> Iterator[Sessio
         "include_dashboard": False,
         "configure_logging": True,
     }
+    if target is not None:
+        _probe(target)
     try:
         if target is not None:
             ray.init(address=target, **common)

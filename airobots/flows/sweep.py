@@ -311,10 +311,10 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
     _check_out_dir(
         cfg.out_dir, cfg.force, [cfg.mission, cfg.vehicle, cfg.gains, cfg.scene], len(points)
     )
-    cfg.out_dir.mkdir(parents=True, exist_ok=True)
     rows: dict[int, dict[str, Any]] = {}
     t0 = time.perf_counter()
     with ray_session(cfg.workers, cfg.ray_address) as session:
+        cfg.out_dir.mkdir(parents=True, exist_ok=True)  # once there is a cluster to fly on
         extra: dict[str, Any] = {"cpus": session.cpus}
 
         def save(index: int, result: PointResult) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -148,3 +149,19 @@ def test_cli_refuses_a_directory_holding_a_sweep(tmp_path: Path) -> None:
     file_out.write_text("x")
     result = _sweep("--set", "body.mass_kg=2", "--out", str(file_out))
     assert result.returncode == 2 and "is not a directory" in result.stderr
+
+
+def test_cli_names_an_address_where_no_cluster_listens(tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    out = tmp_path / "sweep"
+    result = _sweep(
+        "--set", "body.mass_kg=2", "--out", str(out), "--ray-address", f"127.0.0.1:{port}"
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        f"error: no Ray cluster at 127.0.0.1:{port}: Connection refused "
+        "(is `ray start --head` running?)"
+    )
+    assert not out.exists()

@@ -7,7 +7,7 @@ submitted to last result) and of the whole sweep (Ray's start and stop
 included), the speed-up 1 worker / 2 workers (goal >= 1.6 on 2 free
 cores), and the throughput per worker in simulated seconds per wall second.
 The two sweeps' rows must be identical (exit 1 if not). The default mission
-flies two waypoints (about 12 simulated s a point).
+flies two waypoints (about 7.5 simulated s a point).
 """
 
 from __future__ import annotations

@@ -129,16 +129,15 @@ def fly_point(task: PointTask) -> PointResult:
         loaded = load_flight(log, images=False)
         report, _ = compare_flight(loaded, log_plan(loaded))
         data = log.read_bytes()
-    slide = report.slide_force
-    has_slide = slide is not None and slide.samples > 0
+    slide = report.slide_force if report.slide_force and report.slide_force.samples else None
     error = _finite(report.error_m)
     row: dict[str, Any] = {"index": task.index, **dict(task.params)}
     row.update(
         cross_track_max_m=_finite(report.cross_track_max_m),
         time_aligned_max_m=_finite(report.timed_max_m) if report.timed_samples else None,
         waypoint_misses=sum(w.reached_at_s is None for w in report.waypoints),
-        slide_force_mean_n=_finite(slide.mean_n) if has_slide and slide else None,
-        slide_force_std_n=_finite(slide.std_n) if has_slide and slide else None,
+        slide_force_mean_n=None if slide is None else _finite(slide.mean_n),
+        slide_force_std_n=None if slide is None else _finite(slide.std_n),
         flight_time_s=_finite(report.flight_time_s),
         error_m=error,
         error_kind=report.error_kind,

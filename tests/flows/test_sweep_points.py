@@ -1,4 +1,4 @@
-"""Sweep keys, values, grids and zips, and the checks made before anything flies."""
+"""Sweep keys, values, grids and zips, the checks before anything flies, one point flown."""
 
 from __future__ import annotations
 
@@ -7,13 +7,17 @@ import io
 import socket
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
+from airobots.codecs import PacketType
 from airobots.errors import ConfigError
-from airobots.flows.sweep import results_csv
+from airobots.flows.sweep import PointTask, fly_point, results_csv
 from airobots.flows.sweep_points import Axis, parse_set, point_files, sweep_points
+from airobots.viewers.compare import phases
+from airobots.viewers.flight import load_flight
 
 
 def test_values_and_ranges() -> None:
@@ -165,3 +169,58 @@ def test_cli_names_an_address_where_no_cluster_listens(tmp_path: Path) -> None:
         "(is `ray start --head` running?)"
     )
     assert not out.exists()
+
+
+CONTACT_SCENE = """\
+[[box]]
+name = "mockup_wall"
+size_m = [0.1, 2.0, 2.5]
+center_ned_m = [1.05, 0.0, -1.25]
+yaw_rad = 0.0
+friction = 0.3
+texture = "mockup"
+rgba = [0.75, 0.72, 0.68, 1.0]
+"""
+
+CONTACT_MISSION = """\
+name = "sweep contact"
+cruise_speed_mps = 0.5
+climb_speed_mps = 0.5
+descent_speed_mps = 0.3
+takeoff_altitude_m = 0.8
+land = false
+
+[[step]]
+kind = "contact"
+wall_point_ned_m = [1.0, 0.0, -1.0]
+normal_ned = [-1.0, 0.0, 0.0]
+force_n = 1.5
+slide_ned_m = [0.0, 0.2, 0.0]
+slide_speed_mps = 0.1
+dwell_s = 0.5
+retract_m = 0.2
+"""
+
+
+@pytest.mark.slow
+def test_a_contact_point_reports_the_slide_force_and_logs_its_phases() -> None:
+    axes = [parse_set("manipulator.ee_mass_kg=0.08")]
+    (point,) = sweep_points(axes)
+    files = point_files(point, axes)
+    task = PointTask(
+        0, point.params, files.vehicle_toml, files.gains_toml, CONTACT_MISSION,
+        CONTACT_SCENE, "cinputs", 0.5,
+    )  # fmt: skip
+    result = fly_point(task)
+    row = result.row
+    assert row["mission_done"] and row["error"] is None and row["passed"] is True
+    # the station holds 1.5 N on the wall while sliding
+    assert row["slide_force_mean_n"] == pytest.approx(1.5, abs=0.3)
+    assert 0.0 < row["slide_force_std_n"] < 0.5
+    assert row["manipulator.ee_mass_kg"] == 0.08
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "point.mcap"
+        log.write_bytes(result.log)
+        flight = load_flight(log, images=False)
+        assert "slide" in phases(flight)[1]
+        assert flight.channel(PacketType.CINPUTS) is not None

@@ -6,7 +6,7 @@ workers' output not forwarded), or joins an existing cluster by address
 (`--ray-address`, else `RAY_ADDRESS`). `run_tasks` submits one task per item
 (each one CPU: one PyBullet client per worker process), retries a task whose
 worker died, hands each result to the caller as it arrives (so results are
-saved as they come), shows a tqdm bar with the items done and the ETA, and
+saved as they come), shows a tqdm bar with the items done and the ETA (on a terminal), and
 on Ctrl-C cancels what is left and returns what is done.
 
 Workers import `airobots` themselves: on a cluster it must be installed (the
@@ -135,7 +135,7 @@ def run_tasks(
     pending: list[Any] = []
     bar = tqdm(
         total=len(items), unit=label[:-1] if label.endswith("s") else label, desc=label,
-        file=sys.stderr, disable=not progress, dynamic_ncols=True,
+        file=sys.stderr, disable=not progress or not _is_terminal(sys.stderr), dynamic_ncols=True,
     )  # fmt: skip
     try:
         for i in order if order is not None else range(len(items)):
@@ -161,6 +161,14 @@ def run_tasks(
     finally:
         bar.close()
     return run
+
+
+def _is_terminal(stream: Any) -> bool:
+    """Whether `stream` is a terminal: a bar in a pipe or a CI log is only noise."""
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
 
 
 def _task_error(err: Exception) -> str:

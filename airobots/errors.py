@@ -51,3 +51,7 @@ class OutputError(AirobotsError):
 
 class InputError(AirobotsError):
     """A file given to a command is missing, a folder or unreadable."""
+
+
+class ClusterError(AirobotsError):
+    """The Ray cluster of a sweep or a check cannot be started, joined or used."""

@@ -33,5 +33,5 @@ def check_output(
         if same or _inside(src_real, out_real) or _inside(out_real, src_real):
             raise LogError(f"{out} would overwrite the input {src}; choose another output")
     if out.exists() and not force:
-        raise LogError(f"{out} exists; pass --force to replace it")
+        raise LogError(f"output {out} exists; give --force to replace it")
     return out

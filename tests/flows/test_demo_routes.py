@@ -30,11 +30,17 @@ def _payload(body: bytes) -> bytes:
 
 
 def _raw(path: Path) -> dict[str, list[bytes]]:
+    """Each raw topic's datagrams, a re-send dropped: over UDP a ground station that waits
+    past --resend-ms (a loaded machine) sends its command again, byte for byte, and the
+    simulator answers with that step's telemetry again; no step repeats its bytes else."""
     out: dict[str, list[bytes]] = {}
     with path.open("rb") as f:
         for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
             if channel.topic.startswith("/raw/"):
-                out.setdefault(channel.topic, []).append(_payload(message.data))
+                seen = out.setdefault(channel.topic, [])
+                data = _payload(message.data)
+                if not seen or seen[-1] != data:
+                    seen.append(data)
     return out
 
 

@@ -11,13 +11,13 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from airobots.viewers.flight import load_flight
 
 from airobots.codecs import PacketType
 from airobots.errors import ConfigError
 from airobots.flows.sweep import PointTask, fly_point, results_csv
 from airobots.flows.sweep_points import Axis, parse_set, point_files, sweep_points
 from airobots.viewers.compare import phases
-from airobots.viewers.flight import load_flight
 
 
 def test_values_and_ranges() -> None:

@@ -225,7 +225,7 @@ def test_export_never_overwrites_without_force_nor_the_input(flight: Path, tmp_p
     out = tmp_path / "bag"
     export_ros2(flight, out)
     first = (out / "metadata.yaml").read_bytes()
-    with pytest.raises(LogError, match="exists; pass --force"):
+    with pytest.raises(LogError, match="exists; give --force"):
         export_ros2(flight, out)
     export_ros2(flight, out, "sqlite3", force=True)
     assert (out / "bag.db3").is_file() and not (out / "bag.mcap").exists()

@@ -245,7 +245,7 @@ def test_odometry_tf_and_px4_odometry_each_import_as_the_same_pose(
     res = runner.invoke(
         cli, ["import", str(multi), "-o", str(tmp_path / "tf.mcap"), "--frame", "base_link"]
     )
-    assert res.exit_code == 1 and "exists; pass --force" in res.output
+    assert res.exit_code == 1 and "exists; give --force" in res.output
 
 
 def test_images_become_camera_frames(tmp_path: Path) -> None:

@@ -23,6 +23,7 @@ from airobots_cli.common import (
     input_file,
     parse_host_port,
 )
+from airobots_cli.live_opts import echo_live, live_flush_types, live_options, open_live
 
 _RELAY = re.compile(r"^(?P<listen>.+):(?P<host>\[[^\]]+\]|[^:\[\]]+):(?P<port>\d+)$")
 
@@ -171,6 +172,7 @@ def _print_summary(
 @click.option("--json", "as_json", is_flag=True, help="print the summary as JSON")
 @click.argument("more", nargs=-1, metavar="[PORT|LISTEN:HOST:PORT]...")
 @recording_options
+@live_options
 @handle_errors
 def record(
     output: str,
@@ -190,6 +192,10 @@ def record(
     raw_only: bool,
     attach: tuple[str, ...],
     force: bool,
+    live: tuple[str, ...] = (),
+    rerun_url: str = "",
+    foxglove_host: str = "127.0.0.1",
+    foxglove_port: int = 8765,
 ) -> None:
     """Record UDP traffic to MCAP: listen on ports, or sit between two hosts as a relay.
 
@@ -222,15 +228,25 @@ def record(
     if not listen_addrs and not relays:
         raise click.UsageError("give at least one --listen PORT or --relay LISTEN:HOST:PORT")
     mode = "relay" if relays else "listen"
-    recorder = FlightRecorder(
-        output,
-        _config(
-            image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
-        ),
-        metadata=default_metadata(mode),
-        attachments=attach,
-        force=force,
+    config = _config(
+        image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
     )
+    hub = open_live(live, rerun_url, foxglove_host, foxglove_port)
+    if hub is not None:
+        config = dataclasses.replace(config, flush_types=live_flush_types())
+    try:
+        recorder = FlightRecorder(
+            output,
+            config,
+            metadata=default_metadata(mode),
+            attachments=attach,
+            force=force,
+            live=hub,
+        )
+    except BaseException:
+        if hub is not None:
+            hub.close()
+        raise
     try:
         capture = UdpCapture(recorder, listen_addrs, relays)
     except BaseException:
@@ -257,6 +273,7 @@ def record(
             f"{c.kernel_drops} dropped by the kernel, {c.send_errors} send errors"
             + (f", {c.injected_drops} dropped by --relay-drop" if relay_drop else "")
         )
+        echo_live(stats.as_dict())
 
 
 @click.command("import")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
@@ -22,6 +23,7 @@ from airobots_cli.common import (
     handle_errors,
     spin_us_option,
 )
+from airobots_cli.live_opts import echo_live, live_flush_types, live_options, open_live
 
 
 def _format_counts(counts: dict[str, int]) -> str:
@@ -158,6 +160,7 @@ def _start_cameras(
 )
 @spin_us_option("the next command")
 @FORCE
+@live_options
 @handle_errors
 def command(
     vehicle_file: Path | None,
@@ -182,6 +185,10 @@ def command(
     render_in: str = "auto",
     spin_us: int = DEFAULT_SPIN_US,
     force: bool = False,
+    live: tuple[str, ...] = (),
+    rerun_url: str = "",
+    foxglove_host: str = "127.0.0.1",
+    foxglove_port: int = 8765,
 ) -> None:
     """Run the simulator: WRENCH/CINPUTS/SIMCTL on 9020, MINPUTS/EEFORCE on 9021;
     POSE+OMEGA to 9030, MSTATE to 9031, WAYPOINTS to 9032 of the ground station."""
@@ -228,17 +235,38 @@ def command(
     )
     recorder = None
     log = lambda line: click.echo(line, err=True)  # noqa: E731
+    hub = open_live(live, rerun_url, foxglove_host, foxglove_port, vehicle, scene)
+    live_config = None
+    if hub is not None:
+        from airobots.recorder.flight_recorder import RecorderConfig
+
+        live_config = RecorderConfig(flush_types=live_flush_types())
+    # --live without --record: the recorder decodes for the viewers and writes nowhere
+    scratch = (
+        tempfile.TemporaryDirectory(prefix="airobots-live-") if hub and not record_file else None
+    )
+    if scratch is not None:
+        from airobots.recorder.sim_recording import live_only_recorder
+
+        recorder = live_only_recorder(scratch.name, vehicle, hub, live_config)
     if record_file is not None:
         from airobots.recorder.sim_recording import sim_log, sim_recorder
 
-        recorder = sim_recorder(
-            record_file,
-            vehicle,
-            vehicle_to_toml(vehicle),
-            scene_file,
-            force=force,
-            inputs=[vehicle_file, stats_json],
-        )
+        try:
+            recorder = sim_recorder(
+                record_file,
+                vehicle,
+                vehicle_to_toml(vehicle),
+                scene_file,
+                config=live_config,
+                force=force,
+                inputs=[vehicle_file, stats_json],
+                live=hub,
+            )
+        except BaseException:
+            if hub is not None:
+                hub.close()
+            raise
         from airobots.flows.flightfiles import attach_sim_options  # `airobots check` steps alike
 
         attach_sim_options(recorder, sim.options)
@@ -273,7 +301,13 @@ def command(
         sim.close()
         if recorder is not None and not recorder.closed:
             rec_stats = recorder.close().as_dict()
-            click.echo(f"recorded {rec_stats['datagrams']} datagrams into {record_file}", err=True)
+            if record_file is not None:
+                click.echo(
+                    f"recorded {rec_stats['datagrams']} datagrams into {record_file}", err=True
+                )
+            echo_live(rec_stats)
+        if scratch is not None:
+            scratch.cleanup()
     print_stats(stats)
     if stats_json is not None:
         with prepare_output(stats_json, [*inputs, record_file], force) as tmp:

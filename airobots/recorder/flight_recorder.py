@@ -44,6 +44,7 @@ from airobots.codecs import (
 from airobots.codecs.images import HARD_MAX_FRAME_BYTES
 from airobots.errors import LogError, PacketError
 from airobots.log import layout, schemas, wire_pb
+from airobots.log.live import JPEG_QUALITY, LiveBatch, LiveFrame, LiveHub
 from airobots.log.mcap_out import ChunkPolicy, McapSink
 from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.recorder.derived import (
@@ -79,6 +80,8 @@ _TIME_RANGE = "0 .. 2^64-1 ns since 1970, up to the year 2554"
 # a piece of a --split-size recording is written in about this many chunks and batches
 SPLIT_STEPS = 50
 
+LIVE_METADATA_NAME = "airobots.live"  # what the live views dropped, per sink and topic
+
 # foxglove.Log levels
 DEBUG, INFO, WARNING, ERROR = 1, 2, 3, 4
 
@@ -103,6 +106,8 @@ class RecorderConfig:
     rejection_events_per_s: int = 20  # per reason, so a flood cannot fill the log with text
     manipulator_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     max_frame_bytes: int = HARD_MAX_FRAME_BYTES  # camera frames above this are rejected
+    # a datagram of these types processes its batch at once: live views get POSE within ms
+    flush_types: frozenset[PacketType] = frozenset()
 
     def __post_init__(self) -> None:
         if self.image_format not in IMAGE_FORMATS:
@@ -128,6 +133,9 @@ class RecordStats:
     fragments_rejected: dict[str, int] = field(default_factory=dict)
     events: int = 0
     files: list[str] = field(default_factory=list)
+    # live views (recorder.live): messages dropped per sink and topic, why a sink stopped
+    live_dropped: dict[str, dict[str, int]] = field(default_factory=dict)
+    live_errors: dict[str, str] = field(default_factory=dict)
     first_ns: int | None = None
     last_ns: int | None = None
 
@@ -151,6 +159,8 @@ class RecordStats:
             "fragments_rejected": dict(self.fragments_rejected),
             "events": self.events,
             "files": list(self.files),
+            **({"live_dropped": self.live_dropped} if self.live_dropped else {}),
+            **({"live_errors": self.live_errors} if self.live_errors else {}),
         }
 
 
@@ -221,8 +231,12 @@ class FlightRecorder:
         sink_factory: Callable[[str], McapSink] | None = None,
         force: bool = False,
         inputs: Iterable[str | os.PathLike[str]] = (),
+        live: LiveHub | None = None,
     ) -> None:
         self.config = config or RecorderConfig()
+        # live views: handed every batch without waiting; closed with the recorder
+        self.live = live
+        self._live_frames: list[LiveFrame] = []
         self.path = Path(path)
         attachments = list(attachments)
         # airobots.outputs: each file is written beside its name and renamed when
@@ -283,6 +297,8 @@ class FlightRecorder:
         # the simulator's loop and a controller thread may both feed one recorder
         self._lock = threading.RLock()
         self._sink: McapSink = self._open_sink()
+        if live is not None:
+            live.start()
 
     # -- files -----------------------------------------------------------------------
 
@@ -321,6 +337,7 @@ class FlightRecorder:
         if isinstance(sink, McapSink) and sink.path is not None:
             sink.path = name  # its errors name the log, where close() puts what it holds
         self._channels: dict[str, int] = {}
+        self._channel_names: dict[int, tuple[str, str]] = {}  # id -> topic, schema (live)
         self._schema_ids: dict[str, int] = {}
         meta = dict(self._metadata, file_index=str(self._file_index))
         sink.add_metadata(layout.METADATA_NAME, meta)
@@ -381,12 +398,15 @@ class FlightRecorder:
             self._schema_ids[schema_name] = sid
         cid = self._sink.add_channel(topic, sid, "protobuf")
         self._channels[topic] = cid
+        self._channel_names[cid] = (topic, schema_name)
         return cid
 
     def _emit(self, topic: str, schema_name: str, time_ns: int, data: bytes) -> None:
         cid = self._channel(topic, schema_name)
         if cid:
             self._sink.add_message(cid, time_ns, data)
+            if self.live is not None:
+                self.live.offer(LiveBatch(messages=[(topic, schema_name, time_ns, data)]))
 
     # -- input -----------------------------------------------------------------------
 
@@ -418,6 +438,7 @@ class FlightRecorder:
                 len(pending) >= self.config.batch_max
                 or t - pending[0].time_ns >= self.config.batch_age_ns
                 or self._pending_bytes >= self._batch_bytes
+                or (self.config.flush_types and claimed_type(data) in self.config.flush_types)
             ):
                 self._guarded(self._process)
 
@@ -585,6 +606,14 @@ class FlightRecorder:
         if frame is None:
             return
         self.stats.frames += 1
+        if self.live is not None and self.live.want_frame(frame.camera, time_ns):
+            self._live_frames.append(
+                LiveFrame(
+                    frame,
+                    time_ns,
+                    lambda: image_message(frame, time_ns, "jpeg", JPEG_QUALITY).data,
+                )
+            )
         if publish:
             out.append(self._image_message(frame, time_ns))
 
@@ -764,6 +793,29 @@ class FlightRecorder:
             stats.last_ns = last
         stats.bytes_in += size
         stats.datagrams += len(batch)
+        if self.live is not None:
+            self._offer_live(out, batch, types, reasons)
+
+    def _offer_live(
+        self,
+        out: list[tuple[int, int, bytes]],
+        batch: list[Pending],
+        types: list[PacketType | None],
+        reasons: list[str | None],
+    ) -> None:
+        assert self.live is not None
+        names = self._channel_names
+        live = LiveBatch(
+            messages=[(*names[cid], t, payload) for cid, t, payload in out],
+            datagrams=[
+                (ptype, item.time_ns, item.data)
+                for item, ptype, reason in zip(batch, types, reasons, strict=True)
+                if ptype is not None and reason is None
+            ],
+            frames=self._live_frames,
+        )
+        self._live_frames = []
+        self.live.offer(live)
 
     def _flow(
         self, src: Address, dst: Address, direction: str | None, ptype: PacketType | None
@@ -805,9 +857,11 @@ class FlightRecorder:
         try:
             if self.error is None:
                 self._guarded(self._process)
+                self._close_live()
                 self._count_topics()
                 self._sink.close()
             else:
+                self._close_live()
                 self._sink.abandon()
             # a failed recording keeps what it wrote, under its name, for `recover`
             self._commit_file()
@@ -823,6 +877,23 @@ class FlightRecorder:
         self.stats.fragments_rejected = dict(sorted(a.rejected_by_reason.items()))
         return self.stats
 
+    def _close_live(self) -> None:
+        """Stop the live views; their drop counts go into the stats and the log's metadata."""
+        if self.live is None:
+            return
+        self.live.close()
+        self.stats.live_dropped = self.live.dropped()
+        self.stats.live_errors = self.live.errors()
+        if self.error is None and not self._sink.closed:
+            meta = {
+                f"dropped.{sink}.{topic}": str(n)
+                for sink, counts in self.stats.live_dropped.items()
+                for topic, n in counts.items()
+            }
+            meta.update({f"error.{sink}": text for sink, text in self.stats.live_errors.items()})
+            meta["sinks"] = ",".join(self.stats.live_dropped)
+            self._sink.add_metadata(LIVE_METADATA_NAME, meta)
+
     def _commit_file(self) -> None:
         if self._out is not None:
             out, self._out = self._out, None
@@ -837,6 +908,8 @@ class FlightRecorder:
                 return
             self.closed = True
             self._pending.clear()
+            if self.live is not None:
+                self.live.close()
             try:
                 self._sink.abandon()
             finally:

@@ -2,14 +2,32 @@
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 from airobots.clock import wall_time_ns
 from airobots.codecs import frame_limit_bytes
+from airobots.log.live import LiveHub
+from airobots.log.mcap_out import ChunkPolicy, McapSink
 from airobots.recorder.flight_recorder import INFO, FlightRecorder, RecorderConfig, default_metadata
+
+
+def sim_config(vehicle: Any, config: RecorderConfig | None = None) -> RecorderConfig:
+    """`config` with the vehicle's end-effector mount and camera frame bound."""
+    mount = tuple(float(v) for v in vehicle.manipulator.mount_frd_m)
+    base = config or RecorderConfig()
+    cams = vehicle.cameras
+    limit = frame_limit_bytes([(c.width_px, c.height_px) for c in (cams.stereo, cams.operator)])
+    return RecorderConfig(
+        **{
+            **base.__dict__,
+            "manipulator_offset_flu_m": (mount[0], -mount[1], -mount[2]),
+            "max_frame_bytes": limit,
+        }
+    )
 
 
 def sim_recorder(
@@ -21,23 +39,14 @@ def sim_recorder(
     config: RecorderConfig | None = None,
     force: bool = False,
     inputs: Iterable[str | os.PathLike[str] | None] = (),
+    live: LiveHub | None = None,
 ) -> FlightRecorder:
     """A recorder for a simulated flight: the effective vehicle file attached as
     vehicle.toml, the scene (and mission) files as given or the packaged defaults,
     the end-effector frame placed at the manipulator mount."""
     from importlib import resources
 
-    mount = tuple(float(v) for v in vehicle.manipulator.mount_frd_m)
-    base = config or RecorderConfig()
-    cams = vehicle.cameras
-    limit = frame_limit_bytes([(c.width_px, c.height_px) for c in (cams.stereo, cams.operator)])
-    cfg = RecorderConfig(
-        **{
-            **base.__dict__,
-            "manipulator_offset_flu_m": (mount[0], -mount[1], -mount[2]),
-            "max_frame_bytes": limit,
-        }
-    )
+    cfg = sim_config(vehicle, config)
     attachments: list[Any] = [("vehicle.toml", vehicle_toml.encode())]
     if scene_file is None:
         scene = resources.files("airobots") / "data" / "scene" / "arena.toml"
@@ -53,6 +62,7 @@ def sim_recorder(
         attachments=attachments,
         force=force,
         inputs=[p for p in inputs if p is not None],
+        live=live,
     )
 
 
@@ -64,3 +74,32 @@ def sim_log(recorder: FlightRecorder, echo: Callable[[str], None]) -> Callable[[
         recorder.log_event(wall_time_ns(), INFO, "sim", line)
 
     return log
+
+
+class _Discard(io.RawIOBase):
+    """A stream that keeps nothing: the log of a flight shown live but not recorded."""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data: Any) -> int:
+        return len(data)
+
+
+def live_only_recorder(
+    folder: str | os.PathLike[str],
+    vehicle: Any,
+    live: LiveHub,
+    config: RecorderConfig | None = None,
+) -> FlightRecorder:
+    """`airobots sim --live` without --record: the recorder's decoding feeds the live views
+    and its MCAP goes nowhere (a placeholder file in `folder`, a scratch folder)."""
+    return FlightRecorder(
+        Path(folder) / "live.mcap",
+        sim_config(vehicle, config),
+        metadata=default_metadata("sim"),
+        sink_factory=lambda _: McapSink(
+            stream=cast(IO[bytes], _Discard()), compression="none", policy=ChunkPolicy(fsync=False)
+        ),
+        live=live,
+    )

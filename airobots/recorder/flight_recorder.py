@@ -80,6 +80,7 @@ _TIME_RANGE = "0 .. 2^64-1 ns since 1970, up to the year 2554"
 # a piece of a --split-size recording is written in about this many chunks and batches
 SPLIT_STEPS = 50
 
+CAMERA_PREFIX = "/camera/"
 LIVE_METADATA_NAME = "airobots.live"  # what the live views dropped, per sink and topic
 
 # foxglove.Log levels
@@ -806,7 +807,12 @@ class FlightRecorder:
         assert self.live is not None
         names = self._channel_names
         live = LiveBatch(
-            messages=[(*names[cid], t, payload) for cid, t, payload in out],
+            # camera frames go live thinned and as JPEG (the batch's frames), not as recorded
+            messages=[
+                (*names[cid], t, payload)
+                for cid, t, payload in out
+                if not names[cid][0].startswith(CAMERA_PREFIX)
+            ],
             datagrams=[
                 (ptype, item.time_ns, item.data)
                 for item, ptype, reason in zip(batch, types, reasons, strict=True)

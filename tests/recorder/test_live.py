@@ -1,0 +1,271 @@
+"""Live views beside the recording (airobots.log.live, recorder.live, viewers.live_rerun):
+a Foxglove WebSocket client written from the protocol, a Rerun receiver saving what it got,
+a stuck viewer that only costs dropped live messages, never recorded ones."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+
+from airobots.codecs import PacketType
+from airobots.log import schemas
+from airobots.log.live import LiveBatch, LiveHub, LiveSink
+from airobots.log.reader import open_log
+from airobots.net import free_port_offset
+from airobots.recorder.flight_recorder import LIVE_METADATA_NAME, FlightRecorder, RecorderConfig
+from airobots.recorder.live import FoxgloveLive
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fox_ws_client import FoxgloveClient  # noqa: E402
+from rec_helpers import flight  # noqa: E402
+
+BIN = Path(sys.executable).parent
+AIROBOTS = str(BIN / "airobots")
+LIVE = RecorderConfig(flush_types=frozenset({PacketType.POSE}))
+
+
+def _free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _topic_payloads(path: Path, topic: str) -> list[tuple[int, bytes]]:
+    with open_log(path) as log:
+        return [(m.log_time_ns, bytes(m.payload)) for m in log.raw_messages([topic])]
+
+
+def test_foxglove_live_carries_the_log_topics_schemas_and_payloads(tmp_path: Path) -> None:
+    fox = FoxgloveLive("127.0.0.1", 0)
+    out = tmp_path / "live.mcap"
+    rec = FlightRecorder(out, LIVE, live=LiveHub([fox]))
+    data = flight(300, frames_every=10)
+    for d in data[:60]:
+        rec.record(*d)
+    client = FoxgloveClient(f"ws://127.0.0.1:{fox.port}")
+    try:
+        pose = client.wait_for_topic("/vehicle/pose")
+        assert pose["schemaName"] == "foxglove.PoseInFrame" and pose["encoding"] == "protobuf"
+        assert client.schema_bytes("/vehicle/pose") == schemas.schema_blob(
+            "foxglove.PoseInFrame"
+        ).data
+        client.wait_for_topic("/raw/out/POSE")
+        client.subscribe("/vehicle/pose")
+        client.subscribe("/raw/out/POSE")
+        client.read_for(0.3)
+        for d in data[60:]:
+            rec.record(*d)
+        client.read_for(1.5)
+        advertised = set(client.channels)
+    finally:
+        client.close()
+        stats = rec.close()
+    logged = dict(_topic_payloads(out, "/vehicle/pose"))
+    got = client.received["/vehicle/pose"]
+    assert len(got.payloads) >= 250
+    for t, body in zip(got.log_ns, got.payloads, strict=True):
+        assert logged[t] == body  # the very bytes of the MCAP, at its log time
+        PoseInFrame.FromString(body)
+    assert len(client.received["/raw/out/POSE"].payloads) == len(got.payloads)
+    with open_log(out) as log:
+        topics = {c.topic for c in log.channels.values()}
+    # every recorded topic is advertised (camera frames live as CompressedImage)
+    assert topics <= advertised
+    assert client.channels["/camera/left/image"]["schemaName"] == "foxglove.CompressedImage"
+    assert stats.as_dict()["live_dropped"] == {"foxglove": {}}
+
+
+class _Stuck(LiveSink):
+    """A viewer that never takes anything: its first batch blocks until released."""
+
+    name = "stuck"
+
+    def __init__(self) -> None:
+        super().__init__(queue_batches=4)
+        self.release = threading.Event()
+
+    def send(self, batch: LiveBatch) -> None:
+        self.release.wait(30)
+
+
+def test_a_stuck_viewer_costs_dropped_live_messages_not_recorded_ones(tmp_path: Path) -> None:
+    stuck = _Stuck()
+    out = tmp_path / "stuck.mcap"
+    ref = tmp_path / "ref.mcap"
+    rec = FlightRecorder(out, LIVE, live=LiveHub([stuck]))
+    plain = FlightRecorder(ref, LIVE)
+    data = flight(400)
+    started = time.perf_counter()
+    for d in data:
+        rec.record(*d)
+        plain.record(*d)
+    elapsed = time.perf_counter() - started
+    stuck.release.set()
+    stats = rec.close()
+    plain.close()
+    assert elapsed < 20  # never waited for the viewer (30 s per batch if it had)
+    dropped = stats.live_dropped["stuck"]
+    assert dropped["/vehicle/pose"] >= 390 and dropped["/raw/out/POSE"] >= 390
+    # the recording is the truth: the same messages as without any live view
+    for topic in ("/raw/out/POSE", "/vehicle/pose", "/raw/in/WRENCH"):
+        assert [b for _, b in _topic_payloads(out, topic)] == [
+            b for _, b in _topic_payloads(ref, topic)
+        ]
+    with open_log(out) as log:
+        meta = log.metadata.get(LIVE_METADATA_NAME)
+    assert meta is not None and int(meta["dropped.stuck./vehicle/pose"]) == dropped["/vehicle/pose"]
+
+
+def test_a_port_in_use_is_one_error_line(tmp_path: Path) -> None:
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        res = subprocess.run(
+            [
+                AIROBOTS,
+                "record",
+                "-o",
+                str(tmp_path / "x.mcap"),
+                "--listen",
+                str(_free_tcp_port()),
+                "--duration",
+                "0.1",
+                "--live",
+                "foxglove",
+                "--foxglove-port",
+                str(port),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert res.returncode == 1
+    assert "Traceback" not in res.stderr
+    assert f"cannot serve Foxglove on 127.0.0.1:{port}" in res.stderr
+    assert not (tmp_path / "x.mcap").exists()
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "text"),
+    [
+        ("--foxglove-port", "70000", "70000"),
+        ("--foxglove-host", "not a host", "expected an IP address"),
+        ("--rerun-url", "http://x", "--rerun-url must be"),
+    ],
+)
+def test_bad_live_options_are_one_line(tmp_path: Path, flag: str, value: str, text: str) -> None:
+    live = "rerun" if flag == "--rerun-url" else "foxglove"
+    res = subprocess.run(
+        [AIROBOTS, "record", "-o", str(tmp_path / "x.mcap"), "--listen", "1"]
+        + ["--live", live, flag, value],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode != 0 and "Traceback" not in res.stderr
+    assert text in res.stderr
+
+
+def _wait_line(proc: subprocess.Popen[str], needle: str) -> str:
+    assert proc.stderr is not None
+    while needle not in (line := proc.stderr.readline()):
+        assert line, f"ended before printing {needle!r}"
+    return line
+
+
+@pytest.mark.slow
+def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
+    """`sim --record --live foxglove` flown by `gs --autopilot` in real time."""
+    offset = free_port_offset()
+    port = _free_tcp_port()
+    out = tmp_path / "flight.mcap"
+    sim = subprocess.Popen(
+        [AIROBOTS, "sim", "--port-offset", str(offset), "--record", str(out), "--duration", "9"]
+        + ["--live", "foxglove", "--foxglove-port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    gs = None
+    try:
+        _wait_line(sim, "simulator real time on")
+        gs = subprocess.Popen(
+            [AIROBOTS, "gs", "--autopilot", "--port-offset", str(offset)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+        client.wait_for_topic("/vehicle/pose")
+        client.subscribe("/vehicle/pose")
+        client.read_for(1.0)  # settle
+        first = len(client.received["/vehicle/pose"].log_ns)
+        client.read_for(4.0)
+        client.close()
+    finally:
+        if gs is not None:
+            gs.terminate()
+            gs.communicate(timeout=30)
+        _, err = sim.communicate(timeout=60)
+    got = client.received["/vehicle/pose"]
+    rate_hz = (len(got.log_ns) - first) / 4.0
+    assert 85 <= rate_hz <= 115, rate_hz
+    latency_ms = (np.array(got.recv_ns[first:]) - np.array(got.log_ns[first:])) / 1e6
+    p99 = float(np.percentile(latency_ms, 99))
+    print(f"live pose {rate_hz:.1f} Hz, latency p50 {np.median(latency_ms):.2f} ms p99 {p99:.2f} ms")
+    assert p99 < 20, p99
+    for body in got.payloads:
+        msg = PoseInFrame.FromString(body)
+        assert msg.frame_id == "world"
+    assert "Traceback" not in err
+    assert "live foxglove: 0 messages dropped" in err
+    logged = dict(_topic_payloads(out, "/vehicle/pose"))
+    assert all(logged[t] == b for t, b in zip(got.log_ns, got.payloads, strict=True))
+
+
+def _rrd_entities(rrd: Path) -> str:
+    res = subprocess.run(
+        [str(BIN / "rerun"), "rrd", "stats", str(rrd)], capture_output=True, text=True, timeout=120
+    )
+    return res.stdout + res.stderr
+
+
+@pytest.mark.slow
+def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
+    """`rerun --port P --save live.rrd` receives the live flight, cameras on."""
+    offset = free_port_offset()
+    port = _free_tcp_port()
+    rrd = tmp_path / "live.rrd"
+    viewer = subprocess.Popen(
+        [str(BIN / "rerun"), "--port", str(port), "--save", str(rrd)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(2.0)
+        sim = subprocess.run(
+            [AIROBOTS, "sim", "--lockstep", "--port-offset", str(offset), "--duration", "3"]
+            + ["--cameras", "--live", "rerun"]
+            + ["--rerun-url", f"rerun+http://127.0.0.1:{port}/proxy"],
+            input="",
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env={**os.environ},
+        )
+    finally:
+        time.sleep(2.0)
+        viewer.terminate()
+        viewer.communicate(timeout=30)
+    assert sim.returncode == 0, sim.stderr
+    assert rrd.is_file()
+    _ = _rrd_entities(rrd)

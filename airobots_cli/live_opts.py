@@ -104,11 +104,13 @@ def live_flush_types() -> frozenset[Any]:
     return frozenset({PacketType.POSE})
 
 
-def echo_live(stats: dict[str, Any]) -> None:
-    """The end-of-run line of what the live views dropped."""
+def echo_live(stats: dict[str, Any], err: bool = False) -> None:
+    """The end-of-run lines of what the live views dropped (to stderr with `err`)."""
     for sink, counts in stats.get("live_dropped", {}).items():
         total = sum(counts.values())
         worst = ", ".join(f"{t}={n}" for t, n in sorted(counts.items(), key=lambda kv: -kv[1])[:4])
-        click.echo(f"live {sink}: {total} messages dropped" + (f" ({worst})" if worst else ""))
+        click.echo(
+            f"live {sink}: {total} messages dropped" + (f" ({worst})" if worst else ""), err=err
+        )
     for sink, text in stats.get("live_errors", {}).items():
-        click.echo(f"live {sink} stopped: {text}")
+        click.echo(f"live {sink} stopped: {text}", err=err)

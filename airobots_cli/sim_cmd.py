@@ -305,7 +305,7 @@ def command(
                 click.echo(
                     f"recorded {rec_stats['datagrams']} datagrams into {record_file}", err=True
                 )
-            echo_live(rec_stats)
+            echo_live(rec_stats, err=True)
         if scratch is not None:
             scratch.cleanup()
     print_stats(stats)

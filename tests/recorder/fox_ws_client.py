@@ -35,7 +35,9 @@ class FoxgloveClient:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self.ws: ClientConnection = connect(url, subprotocols=list(SUBPROTOCOLS))  # type: ignore[list-item]
+                self.ws: ClientConnection = connect(
+                    url, subprotocols=list(SUBPROTOCOLS), legacy=True
+                )  # type: ignore[list-item]
                 break
             except OSError:
                 if time.monotonic() > deadline:

@@ -25,8 +25,8 @@ from airobots.recorder.flight_recorder import LIVE_METADATA_NAME, FlightRecorder
 from airobots.recorder.live import FoxgloveLive
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fox_ws_client import FoxgloveClient  # noqa: E402
-from rec_helpers import flight  # noqa: E402
+from fox_ws_client import FoxgloveClient
+from rec_helpers import flight
 
 BIN = Path(sys.executable).parent
 AIROBOTS = str(BIN / "airobots")
@@ -55,9 +55,9 @@ def test_foxglove_live_carries_the_log_topics_schemas_and_payloads(tmp_path: Pat
     try:
         pose = client.wait_for_topic("/vehicle/pose")
         assert pose["schemaName"] == "foxglove.PoseInFrame" and pose["encoding"] == "protobuf"
-        assert client.schema_bytes("/vehicle/pose") == schemas.schema_blob(
-            "foxglove.PoseInFrame"
-        ).data
+        assert (
+            client.schema_bytes("/vehicle/pose") == schemas.schema_blob("foxglove.PoseInFrame").data
+        )
         client.wait_for_topic("/raw/out/POSE")
         client.subscribe("/vehicle/pose")
         client.subscribe("/raw/out/POSE")
@@ -190,7 +190,7 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
     port = _free_tcp_port()
     out = tmp_path / "flight.mcap"
     sim = subprocess.Popen(
-        [AIROBOTS, "sim", "--port-offset", str(offset), "--record", str(out), "--duration", "9"]
+        [AIROBOTS, "sim", "--port-offset", str(offset), "--record", str(out), "--duration", "10"]
         + ["--live", "foxglove", "--foxglove-port", str(port)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
@@ -207,7 +207,7 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
         client = FoxgloveClient(f"ws://127.0.0.1:{port}")
         client.wait_for_topic("/vehicle/pose")
         client.subscribe("/vehicle/pose")
-        client.read_for(1.0)  # settle
+        client.read_for(2.0)  # settle while the ground station starts
         first = len(client.received["/vehicle/pose"].log_ns)
         client.read_for(4.0)
         client.close()
@@ -217,11 +217,14 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
             gs.communicate(timeout=30)
         _, err = sim.communicate(timeout=60)
     got = client.received["/vehicle/pose"]
+    print(f"live pose messages {len(got.log_ns)}, {first} in the first 2 s")
     rate_hz = (len(got.log_ns) - first) / 4.0
     assert 85 <= rate_hz <= 115, rate_hz
     latency_ms = (np.array(got.recv_ns[first:]) - np.array(got.log_ns[first:])) / 1e6
     p99 = float(np.percentile(latency_ms, 99))
-    print(f"live pose {rate_hz:.1f} Hz, latency p50 {np.median(latency_ms):.2f} ms p99 {p99:.2f} ms")
+    print(
+        f"live pose {rate_hz:.1f} Hz, latency p50 {np.median(latency_ms):.2f} ms p99 {p99:.2f} ms"
+    )
     assert p99 < 20, p99
     for body in got.payloads:
         msg = PoseInFrame.FromString(body)

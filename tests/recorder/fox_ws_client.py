@@ -1,6 +1,7 @@
 """A Foxglove WebSocket client written from the protocol (`foxglove.websocket.v1`, which
-foxglove-sdk's server announces as `foxglove.sdk.v1`), not the SDK's: JSON text frames for serverInfo/advertise/subscribe, binary MessageData frames
-(opcode 0x01, uint32 subscription id, uint64 log time ns, payload)."""
+foxglove-sdk's server announces as `foxglove.sdk.v1`), not the SDK's: JSON text frames for
+serverInfo/advertise/subscribe, binary MessageData frames (opcode 0x01, uint32
+subscription id, uint64 log time ns, payload)."""
 
 from __future__ import annotations
 

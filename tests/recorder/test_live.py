@@ -166,8 +166,10 @@ def test_a_port_in_use_is_one_error_line(tmp_path: Path) -> None:
 def test_bad_live_options_are_one_line(tmp_path: Path, flag: str, value: str, text: str) -> None:
     live = "rerun" if flag == "--rerun-url" else "foxglove"
     res = subprocess.run(
-        [AIROBOTS, "record", "-o", str(tmp_path / "x.mcap"), "--listen", "1"]
-        + ["--live", live, flag, value],
+        [
+            *(AIROBOTS, "record", "-o", str(tmp_path / "x.mcap"), "--listen", "1"),
+            *("--live", live, flag, value),
+        ],
         capture_output=True,
         text=True,
         timeout=60,
@@ -190,8 +192,10 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
     port = _free_tcp_port()
     out = tmp_path / "flight.mcap"
     sim = subprocess.Popen(
-        [AIROBOTS, "sim", "--port-offset", str(offset), "--record", str(out), "--duration", "10"]
-        + ["--live", "foxglove", "--foxglove-port", str(port)],
+        [
+            *(AIROBOTS, "sim", "--port-offset", str(offset), "--record", str(out)),
+            *("--duration", "10", "--live", "foxglove", "--foxglove-port", str(port)),
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -235,11 +239,17 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
     assert all(logged[t] == b for t, b in zip(got.log_ns, got.payloads, strict=True))
 
 
-def _rrd_entities(rrd: Path) -> str:
+def _rrd_print(rrd: Path, home: Path) -> list[str]:
+    env = dict(os.environ, HOME=str(home))
     res = subprocess.run(
-        [str(BIN / "rerun"), "rrd", "stats", str(rrd)], capture_output=True, text=True, timeout=120
+        [str(BIN / "rerun"), "rrd", "print", str(rrd)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
     )
-    return res.stdout + res.stderr
+    assert res.returncode == 0, res.stderr
+    return res.stdout.splitlines()
 
 
 @pytest.mark.slow
@@ -248,27 +258,47 @@ def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
     offset = free_port_offset()
     port = _free_tcp_port()
     rrd = tmp_path / "live.rrd"
+    env = dict(os.environ, HOME=str(tmp_path))
     viewer = subprocess.Popen(
         [str(BIN / "rerun"), "--port", str(port), "--save", str(rrd)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        env=env,
     )
+    gs = None
     try:
-        time.sleep(2.0)
-        sim = subprocess.run(
-            [AIROBOTS, "sim", "--lockstep", "--port-offset", str(offset), "--duration", "3"]
-            + ["--cameras", "--live", "rerun"]
-            + ["--rerun-url", f"rerun+http://127.0.0.1:{port}/proxy"],
-            input="",
-            capture_output=True,
+        sim = subprocess.Popen(
+            [
+                *(AIROBOTS, "sim", "--port-offset", str(offset), "--duration", "8", "--cameras"),
+                *("--live", "rerun", "--rerun-url", f"rerun+http://127.0.0.1:{port}/proxy"),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             text=True,
-            timeout=300,
-            env={**os.environ},
         )
+        _wait_line(sim, "simulator real time on")
+        gs = subprocess.Popen(
+            [AIROBOTS, "gs", "--autopilot", "--port-offset", str(offset)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        _, err = sim.communicate(timeout=120)
     finally:
-        time.sleep(2.0)
+        if gs is not None:
+            gs.terminate()
+            gs.communicate(timeout=30)
+        time.sleep(1.0)
         viewer.terminate()
         viewer.communicate(timeout=30)
-    assert sim.returncode == 0, sim.stderr
-    assert rrd.is_file()
-    _ = _rrd_entities(rrd)
+    assert sim.returncode == 0, err
+    assert "Traceback" not in err and "live rerun stopped" not in err
+    lines = _rrd_print(rrd, tmp_path)
+
+    def columns(entity: str) -> str:
+        return " ".join(ln for ln in lines if f" - {entity} - " in ln or f" {entity} " in ln)
+
+    text = "\n".join(lines)
+    assert "/world/vehicle" in text and "Transform3D" in columns("/world/vehicle"), text[:3000]
+    assert "Scalars" in columns("/plots/pose/position")
+    assert "Scalars" in columns("/plots/mstate/force")
+    assert "EncodedImage" in columns("/camera/left")

@@ -8,9 +8,11 @@ Prints three figures (goals in brackets):
 2. the median latency a relay adds, `airobots record --relay` as its own
    process between a client and an echo server on loopback [< 100 us];
 3. datagrams dropped while `airobots record --listen` records a full-rate
-   flight (100 Hz control and telemetry) with stereo frames at 20 Hz [0].
+   flight (100 Hz control and telemetry) with stereo frames at 20 Hz [0];
+   with --live, the same with both live views on (`--live foxglove --live rerun`, a
+   headless `rerun --port P --save` receiving, killed half-way through) [0].
 
-Run: .venv/bin/python bench/recorder.py [--quick]
+Run: .venv/bin/python bench/recorder.py [--quick] [--live]
 """
 
 from __future__ import annotations
@@ -159,19 +161,57 @@ def relay_latency(n: int) -> tuple[float, float]:
     return direct, via
 
 
-def drops_at_full_rate(seconds: float, width: int, height: int) -> tuple[int, int, int]:
-    """(sent, recorded, frames recorded) for a real-time flight with two cameras at 20 Hz."""
+def _free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def drops_at_full_rate(
+    seconds: float, width: int, height: int, live: bool = False
+) -> tuple[int, int, int, str]:
+    """(sent, recorded, frames recorded, the recorder's live lines) for a real-time flight
+    with two cameras at 20 Hz; `live`: both live views on, the Rerun one killed half-way."""
     ports = [_free_udp_port() for _ in range(3)]  # vehicle, telemetry, image
     rgba = np.random.default_rng(0).integers(0, 255, width * height * 4, dtype=np.uint8).tobytes()
     with tempfile.TemporaryDirectory() as tmp:
         out = f"{tmp}/full.mcap"
+        live_args: list[str] = []
+        viewer = None
+        if live:
+            rerun_port = _free_tcp_port()
+            viewer = subprocess.Popen(
+                [
+                    str(Path(sys.executable).parent / "rerun"),
+                    "--port",
+                    str(rerun_port),
+                    "--save",
+                    f"{tmp}/live.rrd",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                env=dict(os.environ, HOME=tmp),
+            )
+            time.sleep(1.0)
+            live_args = [
+                *("--live", "foxglove", "--foxglove-port", str(_free_tcp_port())),
+                *("--live", "rerun", "--rerun-url", f"rerun+http://127.0.0.1:{rerun_port}/proxy"),
+            ]
         rec = subprocess.Popen(
-            [AIROBOTS, "record", "-o", out, *[arg for p in ports for arg in ("--listen", str(p))]],
-            stdout=subprocess.DEVNULL,
+            [
+                AIROBOTS,
+                "record",
+                "-o",
+                out,
+                *[arg for p in ports for arg in ("--listen", str(p))],
+                *live_args,
+            ],
+            stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
         )
-        rec.stderr.readline()
+        while "recording" not in rec.stderr.readline():
+            pass
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         tx.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
         sent = 0
@@ -195,15 +235,19 @@ def drops_at_full_rate(seconds: float, width: int, height: int) -> tuple[int, in
                     for frag in fragment_frame(camera, k // 5, width, height, rgba, k):
                         tx.sendto(frag.pack(), ("127.0.0.1", ports[2]))
                         sent += 1
+            if viewer is not None and k == steps // 2:
+                viewer.kill()  # a viewer that vanishes mid-flight
+                viewer.communicate()
         time.sleep(0.5)
         rec.send_signal(signal.SIGINT)
-        rec.communicate(timeout=60)
+        summary, _ = rec.communicate(timeout=60)
+        live_lines = "\n".join(ln for ln in summary.splitlines() if ln.startswith("live "))
         with open_log(out) as log:
             recorded = sum(1 for _ in log.datagrams())
             frames = sum(
                 c.message_count for t, c in log.channels.items() if t.startswith("/camera/")
             )
-    return sent, recorded, frames
+    return sent, recorded, frames, live_lines
 
 
 def _print_relay(n: int) -> None:
@@ -223,7 +267,24 @@ def main() -> None:
     )
     parser.add_argument("--quick", action="store_true", help="shorter runs")
     parser.add_argument("--relay-only", action="store_true", help="only the relay latency")
+    parser.add_argument(
+        "--live", action="store_true", help="only the full-rate flight, both live views on"
+    )
     args = parser.parse_args()
+    if args.live:
+        print(f"load average while measuring: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+        w, h = 320, 240
+        sent, recorded, frames, lines = drops_at_full_rate(
+            3.0 if args.quick else 10.0, w, h, live=True
+        )
+        print(
+            f"full-rate flight with --live foxglove --live rerun (viewer killed half-way), "
+            f"stereo {w}x{h} at 20 Hz: sent {sent}, recorded {recorded}, frames {frames}, "
+            f"dropped {sent - recorded} (goal 0)"
+        )
+        print(lines)
+        sys.stdout.flush()
+        os._exit(0)
     if args.relay_only:
         _print_relay(500 if args.quick else 2000)
         sys.stdout.flush()
@@ -241,7 +302,7 @@ def main() -> None:
     )
     _print_relay(500 if args.quick else 2000)
     w, h = 320, 240
-    sent, recorded, frames = drops_at_full_rate(3.0 if args.quick else 10.0, w, h)
+    sent, recorded, frames, _ = drops_at_full_rate(3.0 if args.quick else 10.0, w, h)
     print(
         f"full-rate flight, stereo {w}x{h} RGBA at 20 Hz: sent {sent}, recorded {recorded}, "
         f"frames {frames}, dropped {sent - recorded} (goal 0)"

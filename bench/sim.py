@@ -14,14 +14,19 @@
    period jitter |dt - 10 ms| p50 / p99 / max at the client (goal p99 < 1 ms).
 4. In-process steps per second, free flight beside the end-effector in
    sliding contact with the mockup wall.
+5. (--live-stuck) 3. with `--record --live foxglove` and a viewer that subscribes to every
+   topic, then never reads its socket again (goal: POSE jitter p99 still < 1 ms).
 
-Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 1000]`
+Run: `.venv/bin/python bench/sim.py [--seconds 30] [--steps 3000] [--physics-hz 1000]
+[--live-stuck]`
 """
 
 from __future__ import annotations
 
 import argparse
+import base64
 import itertools
+import json
 import math
 import os
 import socket
@@ -29,6 +34,7 @@ import statistics
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import replace
 
@@ -299,15 +305,61 @@ def _jitter_line(label: str, stamps: list[float]) -> str:
     )
 
 
-def bench_realtime(seconds: float, physics_hz: int) -> None:
-    """POSE period jitter |dt - 10 ms| of `airobots sim` in real time with a hover client."""
+def _ws_frame(text: str) -> bytes:
+    """One masked WebSocket text frame, as a client sends it (RFC 6455)."""
+    payload = text.encode()
+    mask = os.urandom(4)
+    n = len(payload)
+    head = bytes([0x81]) + (
+        bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack(">H", n)
+    )
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def stuck_foxglove_client(port: int, settle_s: float = 3.0) -> socket.socket:
+    """A Foxglove WebSocket client over a raw socket that subscribes to the first 300 channel
+    ids and then never reads again (a frozen viewer); keep the socket open while measuring."""
+    sock = socket.create_connection(("127.0.0.1", port), timeout=20)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall(
+        (
+            f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+            "Sec-WebSocket-Protocol: foxglove.websocket.v1, foxglove.sdk.v1\r\n\r\n"
+        ).encode()
+    )
+    head = b""
+    while b"\r\n\r\n" not in head:
+        head += sock.recv(1)
+    if b" 101 " not in head.split(b"\r\n", 1)[0]:
+        raise RuntimeError(f"the Foxglove server refused the client: {head[:80]!r}")
+    time.sleep(settle_s)  # the channels are advertised as the recorder first writes them
+    subs = [{"id": i, "channelId": i} for i in range(1, 301)]
+    sock.sendall(_ws_frame(json.dumps({"op": "subscribe", "subscriptions": subs})))
+    return sock
+
+
+def bench_realtime(seconds: float, physics_hz: int, stuck_viewer: bool = False) -> None:
+    """POSE period jitter |dt - 10 ms| of `airobots sim` in real time with a hover client;
+    `stuck_viewer`: recording, with a Foxglove live view whose client never reads."""
     offset = free_port_offset()
     ports = DEFAULT_PORTS.with_offset(offset)
     rx = telemetry_socket(ports)
     rx.telemetry.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dst = ("127.0.0.1", ports.vehicle)
-    proc = start_sim(offset, ["--physics-hz", str(physics_hz)])
+    extra = ["--physics-hz", str(physics_hz)]
+    tmp = tempfile.TemporaryDirectory()
+    fox_port = 0
+    if stuck_viewer:
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            fox_port = probe.getsockname()[1]
+        extra += ["--record", f"{tmp.name}/rt.mcap", "--live", "foxglove"]
+        extra += ["--foxglove-port", str(fox_port)]
+    proc = start_sim(offset, extra)
+    viewer = None
     params = load_vehicle()
     hover = Hover(params.body.mass_kg + params.manipulator.ee_mass_kg)
     arrivals: list[float] = []
@@ -315,6 +367,18 @@ def bench_realtime(seconds: float, physics_hz: int) -> None:
     try:
         rx.settimeout(20.0)
         pose = next_pose(rx)
+        if stuck_viewer:
+            viewer = stuck_foxglove_client(fox_port)
+            # what queued while the viewer connected is no jitter of the loop
+            rx.telemetry.setblocking(False)
+            try:
+                while True:
+                    rx.telemetry.recv(65536)
+            except BlockingIOError:
+                pass
+            rx.telemetry.setblocking(True)
+            rx.settimeout(20.0)
+            pose = next_pose(rx)
         end = time.perf_counter() + seconds
         k = 0
         while time.perf_counter() < end:
@@ -334,11 +398,15 @@ def bench_realtime(seconds: float, physics_hz: int) -> None:
     finally:
         proc.terminate()
         proc.wait(10)
+        if viewer is not None:
+            viewer.close()
+        tmp.cleanup()
         rx.close()
         tx.close()
     rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+    what = ", recording, Foxglove viewer that never reads" if stuck_viewer else ""
     print(
-        f"real time, {seconds:.0f} s: {len(arrivals)} POSE at {rate:.2f} Hz; "
+        f"real time{what}, {seconds:.0f} s: {len(arrivals)} POSE at {rate:.2f} Hz; "
         "period jitter |dt - 10 ms| (goal p99 < 1 ms)"
     )
     if len(kernel) == len(arrivals):
@@ -408,8 +476,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="lockstep and in-process steps")
     parser.add_argument("--repeats", type=int, default=3, help="lockstep runs (medians)")
     parser.add_argument("--physics-hz", type=int, default=1000)
+    parser.add_argument(
+        "--live-stuck",
+        action="store_true",
+        help="only 3. and 5.: real time without and with a stuck Foxglove viewer",
+    )
     args = parser.parse_args()
     print(f"start: {load()}")
+    if args.live_stuck:
+        bench_realtime(args.seconds, args.physics_hz)
+        bench_realtime(args.seconds, args.physics_hz, stuck_viewer=True)
+        print(f"end: {load()}")
+        return
     bench_wake()
     bench_lockstep(args.steps, args.physics_hz, args.repeats)
     bench_lockstep(args.steps, args.physics_hz, args.repeats, spin=False)

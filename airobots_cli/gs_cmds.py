@@ -20,6 +20,7 @@ from airobots_cli.common import (
     spin_us_option,
 )
 from airobots_cli.haptic_cmd import open_haptic
+from airobots_cli.live_opts import live_options, open_live
 
 OUTPUTS = click.Choice(["wrench", "cinputs"])
 TOOL_OUTPUTS = click.Choice(["eeforce", "minputs"])
@@ -276,6 +277,7 @@ def print_summary(r: dict[str, Any]) -> None:
     is_flag=True,
     help="Fly with the stereo pair and the operator view on; their frames go into the log.",
 )
+@live_options
 @handle_errors
 def demo(
     out_dir: str,
@@ -286,10 +288,20 @@ def demo(
     no_replay: bool,
     udp: bool,
     cameras: bool,
+    live: tuple[str, ...] = (),
+    rerun_url: str = "",
+    foxglove_host: str = "127.0.0.1",
+    foxglove_port: int = 8765,
 ) -> None:
     """Fly the default inspection mission end to end: simulator, ground station, recorder."""
     from airobots.flows.demo import fly_demo
 
+    hub = None
+    if live:
+        from airobots.models.scene import load_scene
+        from airobots.models.vehicle import load_vehicle
+
+        hub = open_live(live, rerun_url, foxglove_host, foxglove_port, load_vehicle(), load_scene())
     result = fly_demo(
         Path(out_dir),
         output,
@@ -299,5 +311,6 @@ def demo(
         replay=not no_replay,
         udp=udp,
         cameras=cameras,
+        live=hub,
     )
     print_summary(result)

@@ -27,6 +27,7 @@ from airobots.control.station_files import make_station
 
 if TYPE_CHECKING:
     from airobots.control.pilot import MissionPilot
+    from airobots.log.live import LiveHub
     from airobots.recorder.flight_recorder import FlightRecorder
     from airobots.recorder.offload import RecorderProcess
     from airobots.sim.simulator import Simulator
@@ -74,13 +75,15 @@ def fly_demo(
     replay: bool = True,
     udp: bool = False,
     cameras: bool = False,
+    live: LiveHub | None = None,
 ) -> dict[str, Any]:
     """Simulator, ground station and recorder in one process, flying the default mission.
 
     Lockstep: direct calls (see the module doc); `udp` or `realtime`: real UDP
     on 127.0.0.1 at a free port offset. With `cameras` (over UDP too) the stereo
     pair and the operator view stream IMAGE frames that the recorder taps, so the
-    log holds pose and camera frames together. Returns the summary as a dict.
+    log holds pose and camera frames together. `live`: the live views (airobots.log.live),
+    fed by a recorder in this process. Returns the summary as a dict.
     """
     from airobots.control.flight_log import FlightTrace, planned_path_csv, reference_csv
     from airobots.control.pilot import MissionPilot
@@ -110,8 +113,20 @@ def fly_demo(
         else:
             # direct calls: the recorder works in a child process, off the loop's path;
             # over UDP it is the simulator server's packet tap, in this process
-            recorder = (RecorderProcess if direct else FlightRecorder)(
+            # live views are threads beside a recorder in this process
+            in_process = not direct or live is not None
+            extra: dict[str, Any] = {}
+            if live is not None:
+                from airobots.codecs import PacketType
+                from airobots.recorder.flight_recorder import RecorderConfig
+
+                extra = {
+                    "live": live,
+                    "config": RecorderConfig(flush_types=frozenset({PacketType.POSE})),
+                }
+            recorder = (FlightRecorder if in_process else RecorderProcess)(
                 log_path,
+                **extra,
                 metadata={"mode": "demo", "mission": mission.name, "output": output},
                 force=True,  # demo replaces the files of its own --out folder, as documented
                 attachments=[
@@ -175,7 +190,11 @@ def fly_demo(
         recorder.attach(
             REFERENCE_ATTACHMENT, "text/csv", reference_csv(trace.time_ns, trace.ref_ned_m)
         )
-        recorder.close()
+        rec_stats = recorder.close()
+        for sink, counts in rec_stats.live_dropped.items():
+            notes.append(f"live {sink}: {sum(counts.values())} messages dropped")
+        for sink, text in rec_stats.live_errors.items():
+            notes.append(f"live {sink} stopped: {text}")
         outputs["log"] = str(log_path)
         if replay:
             try:

@@ -302,3 +302,39 @@ def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
     assert "Scalars" in columns("/plots/pose/position")
     assert "Scalars" in columns("/plots/mstate/force")
     assert "EncodedImage" in columns("/camera/left")
+
+
+@pytest.mark.slow
+def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -> None:
+    """`demo --live rerun` flies at lockstep speed: the viewer gets what it can take, the log
+    is the same as without it, and the drops are in the summary."""
+    port = _free_tcp_port()
+    rrd = tmp_path / "live.rrd"
+    viewer = subprocess.Popen(
+        [str(BIN / "rerun"), "--port", str(port), "--save", str(rrd)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=dict(os.environ, HOME=str(tmp_path)),
+    )
+    try:
+        time.sleep(1.0)
+        res = subprocess.run(
+            [
+                *(AIROBOTS, "demo", "--out", str(tmp_path / "demo"), "--no-replay"),
+                *("--live", "rerun", "--rerun-url", f"rerun+http://127.0.0.1:{port}/proxy"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+    finally:
+        time.sleep(1.0)
+        viewer.terminate()
+        viewer.communicate(timeout=30)
+    assert res.returncode == 0, res.stderr
+    assert "note: live rerun:" in res.stdout and "messages dropped" in res.stdout
+    assert "4/4" in res.stdout  # the mission itself is unchanged
+    lines = _rrd_print(rrd, tmp_path)
+    assert any(" - /world/vehicle - " in ln and "Transform3D" in ln for ln in lines)
+    with open_log(tmp_path / "demo" / "flight.mcap") as log:
+        assert log.channels["/raw/out/POSE"].message_count > 1000

@@ -338,3 +338,32 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
     assert any(" - /world/vehicle - " in ln and "Transform3D" in ln for ln in lines)
     with open_log(tmp_path / "demo" / "flight.mcap") as log:
         assert log.channels["/raw/out/POSE"].message_count > 1000
+
+
+@pytest.mark.slow
+def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
+    """`sim --live foxglove` alone: the viewer gets the poses, no file is left anywhere."""
+    port = _free_tcp_port()
+    sim = subprocess.Popen(
+        [
+            *(AIROBOTS, "sim", "--port-offset", str(free_port_offset()), "--duration", "4"),
+            *("--live", "foxglove", "--foxglove-port", str(port)),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    try:
+        _wait_line(sim, "simulator real time on")
+        client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+        client.wait_for_topic("/vehicle/pose")
+        client.subscribe("/vehicle/pose")
+        client.read_for(1.5)
+        client.close()
+    finally:
+        _, err = sim.communicate(timeout=60)
+    assert sim.returncode == 0, err
+    assert len(client.received["/vehicle/pose"].payloads) >= 100
+    assert "live foxglove: 0 messages dropped" in err
+    assert list(tmp_path.iterdir()) == []

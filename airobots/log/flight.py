@@ -13,7 +13,7 @@ simulated flight, simulation time).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -186,7 +186,7 @@ def _raw_data(payload: memoryview) -> bytes:
 
 
 def load_flight(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     start_s: float | None = None,
     end_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -210,7 +210,7 @@ def load_flight(
             ) from err
 
 
-def camera_names(path: str | os.PathLike[str]) -> list[str]:
+def camera_names(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[str]:
     """The cameras whose images a log holds, sorted."""
     with open_log(path, warn=None) as log:
         channels = log.channels.values()
@@ -255,7 +255,7 @@ def _load(
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None
-    n_chunks = len(log.summary.chunks)
+    n_chunks = log.chunk_count
     for chunk in log.chunks(set(routes) | set(kinds), start, end):
         # POSE first: the images of this chunk take their sim offset from its last pose
         for topic in sorted(chunk, key=lambda t: t not in pose_topics):

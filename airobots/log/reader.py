@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +39,7 @@ from airobots.log.mcap_scan import (
     scan_chunks,
     select_chunks,
 )
+from airobots.log.pieces import describe, flight_files, series_path
 
 Address = tuple[str, int]
 Warn = Callable[[str], None]
@@ -110,25 +111,20 @@ def _empty_packets(ptype: PacketType) -> PacketArrays:
     )
 
 
-class FlightLog:
-    """An MCAP flight log opened for reading. Use as a context manager or call close().
+class _Piece:
+    """One MCAP file of a flight: mapped, its summary read (or rebuilt from its chunks)."""
 
-    `warn` takes the one warning line of a file without summary (default: stderr)."""
-
-    def __init__(self, path: str | os.PathLike[str], warn: Warn | None = _stderr) -> None:
-        self.path = Path(path)
+    def __init__(self, path: Path, warn: Warn | None) -> None:
+        self.path = path
         self.name = str(path)
-        if not self.path.is_file():
-            what = "is a folder, not a file" if self.path.is_dir() else "no such file"
-            raise LogError(f"cannot open {self.path}: {what}")
-        self._mm = open_mapped(self.path)
+        self.mm = open_mapped(path)
         self.complete = True
         self.warning: str | None = None
         try:
             try:
-                self.summary: Summary = read_summary(self._mm, self.name)
+                self.summary: Summary = read_summary(self.mm, self.name)
             except NoSummary:
-                self.summary, cut = read_linear(self._mm, self.name)
+                self.summary, cut = read_linear(self.mm, self.name)
                 self.complete = False
                 span = (self.summary.end_ns - self.summary.start_ns) / 1e9
                 self.warning = (
@@ -143,17 +139,88 @@ class FlightLog:
             self.close()
             raise
         s = self.summary
-        self.start_ns: int = s.start_ns
-        self.end_ns: int = s.end_ns
-        self.message_count: int = s.message_count
-        self.channels: dict[str, ChannelInfo] = {
-            topic: ChannelInfo(cid, topic, schema, s.channel_counts.get(cid, 0))
-            for cid, (topic, schema) in s.channels.items()
-        }
-        self._topic_ids = {topic: cid for cid, (topic, _) in s.channels.items()}
-        self._topic_of = {cid: topic for cid, (topic, _) in s.channels.items()}
-        self.metadata: dict[str, dict[str, str]] = dict(s.metadata)
-        self.attachments: dict[str, Attachment] = dict(s.attachments)
+        self.topic_ids = {topic: cid for cid, (topic, _) in s.channels.items()}
+        self.topic_of = {cid: topic for cid, (topic, _) in s.channels.items()}
+
+    def ids(self, topics: Iterable[str] | None) -> set[int]:
+        if topics is None:
+            return set(self.topic_ids.values())
+        return {self.topic_ids[t] for t in topics if t in self.topic_ids}
+
+    def close(self) -> None:
+        # a damaged chunk's traceback may still hold views into the map: it closes when
+        # they go; that error, not a BufferError, is what the user must see
+        with contextlib.suppress(BufferError):
+            self.mm.close()
+
+
+class FlightLog:
+    """An MCAP flight log opened for reading. Use as a context manager or call close().
+
+    `path` is one file or the set of one flight (the pieces of a split recording, a
+    folder, a glob: `airobots.log.pieces`), read as one log: pieces in the order of
+    their first message, channels merged by topic, counts summed, metadata of the first
+    piece, attachments of all. `warn` takes the one warning line of each file without
+    summary (default: stderr)."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+        warn: Warn | None = _stderr,
+    ) -> None:
+        files = flight_files(path)
+        self.paths: list[Path] = files
+        self.name = describe(files) if len(files) > 1 else str(files[0])
+        pieces: list[_Piece] = []
+        try:
+            for f in files:
+                pieces.append(_Piece(f, warn))
+        except Exception:
+            for p in pieces:
+                p.close()
+            raise
+        # the order of the flight, whatever the order given; empty pieces last
+        order = sorted(
+            range(len(pieces)),
+            key=lambda i: (pieces[i].summary.message_count == 0, pieces[i].summary.start_ns, i),
+        )
+        self._pieces = [pieces[i] for i in order]
+        self.path = self._pieces[0].path if len(files) == 1 else series_path(files)
+        self.complete = all(p.complete for p in self._pieces)
+        warnings = [p.warning for p in self._pieces if p.warning is not None]
+        self.warning: str | None = "; ".join(warnings) if warnings else None
+        full = [p.summary for p in self._pieces if p.summary.message_count]
+        self.start_ns: int = min((s.start_ns for s in full), default=self._pieces[0].summary.start_ns)
+        self.end_ns: int = max((s.end_ns for s in full), default=self._pieces[0].summary.end_ns)
+        self.message_count: int = sum(p.summary.message_count for p in self._pieces)
+        self.channels: dict[str, ChannelInfo] = {}
+        for piece in self._pieces:
+            s = piece.summary
+            for cid, (topic, schema) in s.channels.items():
+                count = s.channel_counts.get(cid, 0)
+                known = self.channels.get(topic)
+                if known is None:
+                    self.channels[topic] = ChannelInfo(cid, topic, schema, count)
+                    continue
+                if known.schema_name != schema:
+                    self.close()
+                    raise LogError(
+                        f"{piece.name}: {topic} is {schema} here but {known.schema_name} in an "
+                        "earlier piece: not one flight"
+                    )
+                self.channels[topic] = ChannelInfo(
+                    known.channel_id, topic, schema, known.message_count + count
+                )
+        self.metadata: dict[str, dict[str, str]] = dict(self._pieces[0].summary.metadata)
+        self.attachments: dict[str, Attachment] = {}
+        for piece in self._pieces:
+            for name, att in piece.summary.attachments.items():
+                self.attachments.setdefault(name, att)
+
+    @property
+    def chunk_count(self) -> int:
+        """How many MCAP chunks the flight's files hold (the unit of progress)."""
+        return sum(len(p.summary.chunks) for p in self._pieces)
 
     def _corrupt(self, err: Exception, what: str) -> LogError:
         detail = str(err) or type(err).__name__
@@ -182,16 +249,13 @@ class FlightLog:
         """The streaming core: per chunk, in file order, topic -> ChannelSlice (log times,
         payloads, offsets) of the messages of `topics` (all when None) with
         start_ns <= log time < end_ns. Payloads are views into the chunk."""
-        ids = self._ids(topics)
-        if not ids:
-            return
-        for chunk in scan_chunks(self._mm, self.summary, ids, start_ns, end_ns, self.name):
-            yield {self._topic_of[cid]: part for cid, part in chunk.items()}
-
-    def _ids(self, topics: Iterable[str] | None) -> set[int]:
-        if topics is None:
-            return set(self._topic_ids.values())
-        return {self._topic_ids[t] for t in topics if t in self._topic_ids}
+        for piece in self._pieces:
+            ids = piece.ids(topics)
+            if not ids:
+                continue
+            topic_of = piece.topic_of
+            for chunk in scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name):
+                yield {topic_of[cid]: part for cid, part in chunk.items()}
 
     def raw_messages(
         self,
@@ -200,16 +264,27 @@ class FlightLog:
         end_ns: int | None = None,
     ) -> Iterator[RawMessage]:
         """Stored messages in log-time order (ties in file order, as the `mcap` library),
-        one chunk (or one run of chunks whose times overlap) in memory at a time."""
-        ids = self._ids(topics)
+        one chunk (or one run of chunks whose times overlap) in memory at a time; the
+        pieces of a split flight one after the other."""
+        for piece in self._pieces:
+            yield from self._piece_messages(piece, topics, start_ns, end_ns)
+
+    def _piece_messages(
+        self,
+        piece: _Piece,
+        topics: Iterable[str] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[RawMessage]:
+        ids = piece.ids(topics)
         if not ids:
             return
-        topic_of = self._topic_of
+        topic_of = piece.topic_of
         pending: list[tuple[int, int, int, int, memoryview]] = []
         pending_end = -1
         for ref, chunk in zip(
-            select_chunks(self.summary, ids, start_ns, end_ns),
-            scan_chunks(self._mm, self.summary, ids, start_ns, end_ns, self.name),
+            select_chunks(piece.summary, ids, start_ns, end_ns),
+            scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name),
             strict=True,
         ):
             if pending and ref.start_ns > pending_end:
@@ -238,11 +313,10 @@ class FlightLog:
 
     def message_times(self) -> dict[str, np.ndarray]:
         """Topic -> sorted int64 log times (ns) of all its messages."""
-        topic_of = self._topic_of
         times: dict[str, list[int]] = {t: [] for t in self.channels}
-        for chunk in scan_chunks(self._mm, self.summary, set(topic_of), name=self.name):
-            for cid, part in chunk.items():
-                times[topic_of[cid]].extend(part.times)
+        for chunk in self.chunks():
+            for topic, part in chunk.items():
+                times[topic].extend(part.times)
         return {t: np.sort(np.asarray(v, dtype=np.int64)) for t, v in times.items()}
 
     # -- raw datagrams ---------------------------------------------------------------
@@ -350,11 +424,9 @@ class FlightLog:
     # -- lifetime --------------------------------------------------------------------
 
     def close(self) -> None:
-        """Unmap the file."""
-        # a damaged chunk's traceback may still hold views into the map: it closes when
-        # they go; that error, not a BufferError, is what the user must see
-        with contextlib.suppress(BufferError):
-            self._mm.close()
+        """Unmap the files."""
+        for piece in self._pieces:
+            piece.close()
 
     def __enter__(self) -> FlightLog:
         return self
@@ -386,8 +458,11 @@ def _drain(
         yield RawMessage(topic_of[cid], t, p)
 
 
-def open_log(path: str | os.PathLike[str], warn: Warn | None = _stderr) -> FlightLog:
-    """Open an MCAP flight log; raises LogError if it is missing or unreadable. A file
+def open_log(
+    path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], warn: Warn | None = _stderr
+) -> FlightLog:
+    """Open an MCAP flight log (a file or the set of one flight: `airobots.log.pieces`);
+    raises LogError if it is missing or unreadable. A file
     without its summary section is read up to its last complete chunk, with one warning
     line through `warn` (`log.complete` is then False)."""
     return FlightLog(path, warn)

@@ -1,0 +1,93 @@
+"""Which files make one flight: a file, the pieces of a split recording, a folder or a glob.
+
+`airobots record --split-size/--split-duration -o flight.mcap` writes
+`flight_000.mcap`, `flight_001.mcap`, ... (each a complete MCAP). Every reading
+command takes the set as one flight, named any of these ways:
+
+- one file, or several files (the pieces, in any order);
+- a folder: every `.mcap` file in it;
+- a glob (`'flights/run_*.mcap'`), expanded here so that quoting it works everywhere;
+- the name the recording was asked for (`flight.mcap`) when only its pieces exist.
+
+The reader orders the pieces by their first message (`FlightLog`); here they are only
+found, deduplicated by file identity and named.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from airobots.errors import LogError
+
+Spec = str | os.PathLike[str]
+_GLOB_CHARS = re.compile(r"[*?\[]")
+_PIECE = re.compile(r"^(?P<stem>.+)_(?P<index>\d{3,})$")
+
+
+def pieces_of(path: Spec) -> list[Path]:
+    """The numbered pieces `STEM_NNN.EXT` a split recording asked to write `path` made."""
+    p = Path(path)
+    suffix = p.suffix or ".mcap"
+    found = p.parent.glob(f"{glob.escape(p.stem)}_[0-9][0-9][0-9]*{suffix}")
+    return sorted(q for q in found if q.is_file() and q.stem[len(p.stem) + 1 :].isdigit())
+
+
+def flight_files(specs: Spec | Sequence[Spec]) -> list[Path]:
+    """The files of one flight, in the order given (a folder's and a glob's sorted by name).
+
+    Raises LogError naming what matched nothing."""
+    items: Iterable[Spec] = [specs] if isinstance(specs, str | os.PathLike) else specs
+    out: list[Path] = []
+    seen: set[tuple[int, int]] = set()
+    for spec in items:
+        for f in _expand(spec):
+            st = f.stat()
+            key = (st.st_dev, st.st_ino)
+            if key not in seen:  # the same file twice (or a link to it) is read once
+                seen.add(key)
+                out.append(f)
+    if not out:
+        raise LogError("no flight log given")
+    return out
+
+
+def _expand(spec: Spec) -> list[Path]:
+    p = Path(spec)
+    if p.is_file():
+        return [p]
+    if p.is_dir():
+        found = sorted(q for q in p.glob("*.mcap") if q.is_file())
+        if not found:
+            raise LogError(f"cannot open {p}: it is a folder with no .mcap file in it")
+        return found
+    text = os.fspath(spec)
+    if _GLOB_CHARS.search(text):
+        matched = sorted(Path(m) for m in glob.glob(text) if Path(m).is_file())
+        if not matched:
+            raise LogError(f"cannot open {text}: no file matches")
+        return matched
+    pieces = pieces_of(p)
+    if pieces:
+        return pieces
+    raise LogError(f"cannot open {p}: no such file")
+
+
+def series_path(files: Sequence[Path]) -> Path:
+    """The name of the flight the files make: the file itself, or for pieces `STEM_NNN.EXT`
+    the name the recording was asked for (`STEM.EXT`), for the outputs derived from it."""
+    first = files[0]
+    if len(files) == 1:
+        return first
+    m = _PIECE.match(first.stem)
+    return first.with_name(f"{m.group('stem')}{first.suffix}") if m else first
+
+
+def describe(files: Sequence[Path]) -> str:
+    """How messages name the flight: the file, or `STEM_000..003.mcap (4 files)`."""
+    if len(files) == 1:
+        return str(files[0])
+    return f"{files[0]} .. {files[-1].name} ({len(files)} files)"

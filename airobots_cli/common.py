@@ -45,6 +45,39 @@ class Finite(click.ParamType):
         return number
 
 
+class FlightArg(click.ParamType):
+    """One flight: a log file, the pieces of a split recording (a folder, a glob, the name
+    the recording was asked for). Checked here (exit 2 when nothing matches); the value
+    stays the text given, which the one reader resolves (`airobots.log.pieces`)."""
+
+    name = "flight"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        from airobots.errors import LogError
+        from airobots.log.pieces import flight_files
+
+        try:
+            flight_files(value)
+        except LogError as err:
+            self.fail(str(err), param, ctx)
+        return os.fspath(value)
+
+
+def flight_inputs(spec: str) -> list[Path]:
+    """The files of a flight argument, for the output policy (never write over a piece)."""
+    from airobots.log.pieces import flight_files
+
+    return flight_files(spec)
+
+
+def flight_name(spec: str) -> Path:
+    """The flight's own name: its file, or the series' for pieces (outputs derive from it)."""
+    from airobots.log.pieces import flight_files, series_path
+
+    return series_path(flight_files(spec))
+
+
+FLIGHT = FlightArg()
 FINITE = Finite()
 NON_NEGATIVE = Finite(min=0.0)  # durations, times into a log, tolerances
 POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates, split sizes

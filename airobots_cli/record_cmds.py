@@ -14,10 +14,12 @@ from typing import Any
 import click
 
 from airobots_cli.common import (
+    FLIGHT,
     FORCE,
     NON_NEGATIVE,
     PORT,
     POSITIVE,
+    flight_inputs,
     handle_errors,
     input_file,
     parse_host_port,
@@ -342,7 +344,7 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
 
 
 @click.command("info")
-@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.argument("file", type=FLIGHT)
 @click.option("--json", "as_json", is_flag=True, help="print as JSON")
 @handle_errors
 def info(file: str, as_json: bool) -> None:
@@ -387,7 +389,7 @@ def _print_info(result: Any, as_json: bool) -> None:
 
 
 @click.command("dump")
-@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.argument("file", type=FLIGHT)
 @click.option(
     "--type", "types", metavar="T,...", help="packet types, comma-separated (e.g. WRENCH,POSE)"
 )
@@ -430,7 +432,7 @@ def dump(
         if output is not None:
             n = 0
             with (
-                prepare_output(output, [file], force) as tmp,
+                prepare_output(output, flight_inputs(file), force) as tmp,
                 open(tmp, "w", encoding="utf-8", newline="\n") as f,
             ):
                 for line in format_rows(rows, fmt, with_hex):

@@ -12,13 +12,21 @@ from typing import TYPE_CHECKING
 
 import click
 
-from airobots_cli.common import FORCE, NON_NEGATIVE, PORT, handle_errors
+from airobots_cli.common import (
+    FLIGHT,
+    FORCE,
+    NON_NEGATIVE,
+    PORT,
+    flight_inputs,
+    flight_name,
+    handle_errors,
+)
 
 if TYPE_CHECKING:
     from airobots.log.flight import Flight
     from airobots.viewers.plan import Plan
 
-LOG = click.Path(exists=True, dir_okay=False)
+LOG = FLIGHT  # a file, or the pieces of a split recording (a folder, a glob)
 PLANNED_HELP = "plan: a mission .toml, a CSV of t,x,y,z[,yaw] (NED), or another .mcap log"
 
 
@@ -47,7 +55,7 @@ def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | No
     from airobots.log.flight import load_flight
     from airobots.viewers.plan import load_plan
 
-    with _progress(quiet, f"reading {Path(log).name}") as progress:
+    with _progress(quiet, f"reading {flight_name(log).name}") as progress:
         flight = load_flight(log, progress=progress, images=False)
     return flight, load_plan(flight, planned)
 
@@ -85,13 +93,13 @@ def command(
     t0 = time.perf_counter()
     if spawn or serve:
         mode = "spawn" if spawn else "serve"
-        with _progress(quiet, f"replaying {Path(log).name}") as progress:
+        with _progress(quiet, f"replaying {flight_name(log).name}") as progress:
             rec, (flight, plan, stats), where = replay_live(
                 log, mode, port, planned, start, end, progress
             )
         plan_text = plan.source if plan is not None else "no plan"
         rows = sum(stats.rows.values())
-        click.echo(f"sent {rows} rows of {Path(log).name} ({plan_text}) to {where}")
+        click.echo(f"sent {rows} rows of {flight_name(log).name} ({plan_text}) to {where}")
         if serve:
             click.echo("serving on 127.0.0.1; Ctrl-C to stop", err=True)
             try:
@@ -103,10 +111,10 @@ def command(
         return
     from airobots.outputs import prepare_output
 
-    out = save or str(Path(log).with_suffix(".rrd"))
+    out = save or str(flight_name(log).with_suffix(".rrd"))
     with (
-        prepare_output(out, [log, planned], force) as tmp,
-        _progress(quiet, f"replaying {Path(log).name}") as progress,
+        prepare_output(out, [*flight_inputs(log), planned], force) as tmp,
+        _progress(quiet, f"replaying {flight_name(log).name}") as progress,
     ):
         flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
         if not flight.channels and not flight.images and not flight.events:
@@ -143,7 +151,7 @@ def compare(
     from airobots.viewers.compare import compare_flight, format_table
 
     if plot is not None:  # refused before the work, not after
-        OutputPolicy.of([log, planned], force).check(plot)
+        OutputPolicy.of([*flight_inputs(log), planned], force).check(plot)
     flight, plan = _load(log, planned, quiet)
     report, series = compare_flight(flight, plan)
     if as_json:
@@ -155,7 +163,7 @@ def compare(
             raise ViewerError("--plot needs a planned path; give one with --planned")
         from airobots.viewers.plot import plot_comparison
 
-        with prepare_output(plot, [log, planned], force) as tmp:
+        with prepare_output(plot, [*flight_inputs(log), planned], force) as tmp:
             plot_comparison(report, series, plan, tmp)
         if not as_json:
             click.echo(f"figure: {plot}")

@@ -159,6 +159,7 @@ def fly_lockstep(
     metadata: Mapping[str, str] | None = None,
     stop_when: Callable[[StationStep], bool] | None = None,
     sim_options: SimOptions | None = None,
+    recorder_config: RecorderConfig | None = None,
 ) -> FlightResult:
     """Fly `duration_s` simulated seconds (or until `stop_when(step)`) and record it to `out`.
 
@@ -167,7 +168,8 @@ def fly_lockstep(
     False leaves the vehicle and manipulator packets out of the log, so that
     only JOYSTICK and the simulator's outputs remain (a log to re-fly through
     the ground station). `sim_options` (default: the simulator's) are stored in
-    the log as its `sim_options.json` attachment.
+    the log as its `sim_options.json` attachment. `recorder_config` (default:
+    RecorderConfig()) may split the log (`split_bytes`, `split_duration_ns`).
     """
     if duration_s <= 0:
         raise ConfigError(f"the flight duration must be > 0 s, got {duration_s}")
@@ -197,7 +199,7 @@ def fly_lockstep(
     try:
         recorder = FlightRecorder(
             out,
-            RecorderConfig(),
+            recorder_config or RecorderConfig(),
             metadata=meta,
             attachments=list(given.values()),
             force=True,  # a library call: the caller chose `out` (golden logs are remade)

@@ -1,0 +1,114 @@
+"""A split recording is one flight: its pieces read back datagram for datagram as the unsplit
+log, through the one reader, whichever way the set is named (pieces, folder, glob, stem)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from airobots.errors import LogError
+from airobots.flows.diff import diff_logs
+from airobots.flows.lockstep_flight import StickEvent, fly_lockstep, script_pilot
+from airobots.log.flight import load_flight
+from airobots.log.pieces import flight_files, series_path
+from airobots.log.reader import open_log
+from airobots.recorder.flight_recorder import RecorderConfig
+from airobots_cli.main import cli
+
+STICKS = (StickEvent(0.0, 8), StickEvent(0.1, 0), StickEvent(0.2, 160))
+
+
+def _wire(log_spec: object) -> list[tuple[object, ...]]:
+    with open_log(log_spec) as log:  # type: ignore[arg-type]
+        return [
+            (d.receive_time_ns, d.direction, d.packet_type, d.data, d.src, d.dst, d.valid)
+            for d in log.datagrams()
+        ]
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("split")
+    whole = fly_lockstep(root / "whole.mcap", script_pilot(STICKS), 3.0).path
+    (root / "by_time").mkdir()
+    (root / "by_size").mkdir()
+    fly_lockstep(
+        root / "by_time" / "f.mcap",
+        script_pilot(STICKS),
+        3.0,
+        recorder_config=RecorderConfig(split_duration_ns=700_000_000),
+    )
+    fly_lockstep(
+        root / "by_size" / "f.mcap",
+        script_pilot(STICKS),
+        3.0,
+        recorder_config=RecorderConfig(split_bytes=40_000),
+    )
+    return {"whole": whole, "by_time": root / "by_time", "by_size": root / "by_size"}
+
+
+@pytest.mark.parametrize("split", ["by_time", "by_size"])
+def test_split_lockstep_flight_reads_back_datagram_for_datagram(
+    flights: dict[str, Path], split: str
+) -> None:
+    folder = flights[split]
+    pieces = sorted(folder.glob("f_*.mcap"))
+    assert len(pieces) >= 3, pieces
+    unsplit = _wire(flights["whole"])
+    assert len(unsplit) > 1000
+    # every piece is a complete MCAP on its own
+    for piece in pieces:
+        with open_log(piece, warn=None) as log:
+            assert log.complete and log.message_count > 0
+    # the set, named every way, is the unsplit flight: nothing lost, nothing twice
+    for spec in (folder, folder / "f.mcap", str(folder / "f_*.mcap"), list(reversed(pieces))):
+        assert _wire(spec) == unsplit, spec
+    assert diff_logs(flights["whole"], folder).identical
+
+
+def test_split_flight_loads_as_the_unsplit_one(flights: dict[str, Path]) -> None:
+    a, b = load_flight(flights["whole"]), load_flight(flights["by_time"])
+    assert (a.start_ns, a.end_ns) == (b.start_ns, b.end_ns)
+    assert a.channels.keys() == b.channels.keys()
+    for key, ch in a.channels.items():
+        assert np.array_equal(ch.time_ns, b.channels[key].time_ns)
+        assert np.array_equal(ch.sim_ns, b.channels[key].sim_ns)
+        assert np.array_equal(ch.records, b.channels[key].records)
+    assert a.attachments.keys() == b.attachments.keys()
+
+
+def test_info_and_dump_of_the_set(flights: dict[str, Path]) -> None:
+    runner = CliRunner()
+    whole = json.loads(runner.invoke(cli, ["info", "--json", str(flights["whole"])]).output)
+    result = runner.invoke(cli, ["info", "--json", str(flights["by_size"] / "f.mcap")])
+    assert result.exit_code == 0, result.output
+    split = json.loads(result.output)
+    assert split["datagrams"] == whole["datagrams"]
+    assert split["duration_s"] == whole["duration_s"]
+    counts = {c["topic"]: c["count"] for c in split["channels"]}
+    assert counts == {c["topic"]: c["count"] for c in whole["channels"]}
+    dumped = runner.invoke(cli, ["dump", "--type", "POSE", str(flights["by_size"])])
+    plain = runner.invoke(cli, ["dump", "--type", "POSE", str(flights["whole"])])
+    assert dumped.exit_code == 0 and dumped.output == plain.output
+
+
+def test_names_of_a_set(tmp_path: Path) -> None:
+    with pytest.raises(LogError, match="no such file"):
+        flight_files(tmp_path / "none.mcap")
+    with pytest.raises(LogError, match="no file matches"):
+        flight_files(str(tmp_path / "x_*.mcap"))
+    with pytest.raises(LogError, match="is a folder"):
+        flight_files(tmp_path)
+    for i in range(3):
+        (tmp_path / f"run_{i:03d}.mcap").write_bytes(b"")
+    (tmp_path / "run_notes.mcap").write_bytes(b"")  # not a piece of run.mcap
+    pieces = flight_files(tmp_path / "run.mcap")
+    assert [p.name for p in pieces] == ["run_000.mcap", "run_001.mcap", "run_002.mcap"]
+    assert series_path(pieces) == tmp_path / "run.mcap"
+    assert flight_files([pieces[0], pieces[0], pieces[1]]) == pieces[:2]  # read once each
+    result = CliRunner().invoke(cli, ["info", str(tmp_path / "nothing_*.mcap")])
+    assert result.exit_code == 2 and "no file matches" in result.output

@@ -364,20 +364,26 @@ def _print_info(result: Any, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps(result.as_dict()))
         return
-    click.echo(
-        f"{result.path}: {result.duration_s:.3f} s of log time, {result.messages} messages, "
-        f"{result.datagrams} datagrams"
+    sim = (
+        f" ({result.sim_duration_s:.3f} s of sim time)" if result.sim_duration_s is not None else ""
     )
     click.echo(
-        f"{'topic':<28} {'schema':<30} {'count':>8} {'min Hz':>8} {'mean Hz':>8} {'max Hz':>8} gaps"
+        f"{result.path}: {result.duration_s:.3f} s of log time{sim}, {result.messages} messages, "
+        f"{result.datagrams} datagrams"
+    )
+    if result.files:
+        click.echo(f"files: {len(result.files)} pieces, {result.files[0]} .. {result.files[-1]}")
+    click.echo(
+        f"{'topic':<28} {'schema':<30} {'count':>8} {'min Hz':>8} {'mean Hz':>8} {'max Hz':>8} "
+        "clock gaps"
     )
     for c in result.channels:
         click.echo(
             f"{c.topic:<28} {c.schema:<30} {c.count:>8} {c.rate_min_hz:>8.1f} "
-            f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {len(c.gaps)}"
+            f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {c.clock:<5} {len(c.gaps)}"
         )
         for start, length in c.gaps[:5]:
-            click.echo(f"    gap at {start:.3f} s for {length:.3f} s (log time)")
+            click.echo(f"    gap at {start:.3f} s (log time) for {length:.3f} s ({c.clock} time)")
     click.echo(f"rejections: {_counts(result.rejections, 'none')}")
     click.echo(f"frames: {result.frames_complete} complete, {result.frames_incomplete} incomplete")
     for name, meta in result.metadata.items():

@@ -1,8 +1,20 @@
-"""`airobots info`: what a flight log holds, computed from its messages.
+"""`airobots info`: what a flight log holds, computed from its messages, in one streaming pass.
 
 Rates, gaps, rejections and incomplete frames are recomputed from the
 records rather than trusted from a summary the recorder wrote at the end, so
 a recovered log reports the same way as a cleanly closed one.
+
+Two clocks (see `airobots.log.flight`): log time, when each datagram was
+received, and sim time, the sender's own Timestamp (simulation time in a
+simulated flight). A lockstep flight runs many times faster than real time and
+an imported one was written long after it flew, so rates, gaps and the flight's
+duration are given in sim time wherever the log has it (a channel's own
+Timestamps, else the latest POSE's sim minus log offset), with the log-time
+rate beside; every figure names its clock.
+
+Memory is bounded whatever the flight's length: a chunk at a time, per channel
+only counts per second, a histogram of intervals and the intervals longer
+than GAP_MIN_NS.
 """
 
 from __future__ import annotations
@@ -11,18 +23,25 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from airobots.codecs import FrameAssembler, PacketType
-from airobots.log import layout
+from airobots.codecs import FrameAssembler, PacketType, decode_batch
+from airobots.codecs.facts import PACKET_FACTS
+from airobots.log import layout, schemas
 from airobots.log.reader import FlightLog
+from airobots.log.timebase import TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
 GAP_MIN_NS = 50_000_000  # and at least this long
+SIM, LOG = "sim", "log"
+_BINS_PER_OCTAVE = 256  # interval histogram: the median within 0.3 %
+_OCTAVES = 48  # 1 ns .. 3 days
+IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)
 class ChannelStats:
-    """Counts and rates of one channel. Rates in Hz over 1 s windows."""
+    """Counts and rates of one channel. Rates in Hz over 1 s windows of `clock`."""
 
     topic: str
     schema: str
@@ -30,7 +49,9 @@ class ChannelStats:
     rate_min_hz: float
     rate_mean_hz: float
     rate_max_hz: float
-    gaps: list[tuple[float, float]]  # (start s from log start, length s)
+    gaps: list[tuple[float, float]]  # (start s from log start in log time, length s in `clock`)
+    clock: str = LOG  # 'sim' (the sender's clock) or 'log' (receive time)
+    rate_log_hz: float = 0.0  # mean rate in log time
 
 
 @dataclass
@@ -38,7 +59,7 @@ class LogInfo:
     """Everything `airobots info` prints."""
 
     path: str
-    duration_s: float
+    duration_s: float  # log time
     start_ns: int
     end_ns: int
     messages: int
@@ -49,13 +70,18 @@ class LogInfo:
     frames_incomplete: int = 0
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, int] = field(default_factory=dict)  # name -> bytes
+    sim_duration_s: float | None = None  # first to last POSE, sim time; None without POSE
+    files: list[str] = field(default_factory=list)  # the pieces of a split flight
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {
             "path": self.path,
+            "files": list(self.files),
             "duration_s": self.duration_s,
-            "duration_clock": "log",  # MCAP log time: when each datagram was received
+            "duration_clock": LOG,  # MCAP log time: when each datagram was received
+            "sim_duration_s": self.sim_duration_s,
+            "sim_duration_clock": SIM,  # the POSE Timestamps: simulation time
             "start_ns": self.start_ns,
             "end_ns": self.end_ns,
             "messages": self.messages,
@@ -65,8 +91,13 @@ class LogInfo:
                     "topic": c.topic,
                     "schema": c.schema,
                     "count": c.count,
+                    "clock": c.clock,
                     "rate_hz": {"min": c.rate_min_hz, "mean": c.rate_mean_hz, "max": c.rate_max_hz},
-                    "gaps": [{"start_s": s, "length_s": d} for s, d in c.gaps],
+                    "rate_log_hz": c.rate_log_hz,
+                    "gaps": [
+                        {"start_s": s, "start_clock": LOG, "length_s": d, "length_clock": c.clock}
+                        for s, d in c.gaps
+                    ],
                 }
                 for c in self.channels
             ],
@@ -77,45 +108,162 @@ class LogInfo:
         }
 
 
-def channel_rates(times_ns: np.ndarray, start_ns: int, end_ns: int) -> tuple[float, float, float]:
-    """(min, mean, max) message rate in Hz: mean over the channel's span, min and
-    max over the whole 1 s windows between its first and last message."""
-    n = len(times_ns)
-    if n < 2:
-        return 0.0, 0.0, 0.0
-    span = (times_ns[-1] - times_ns[0]) / 1e9
-    mean = (n - 1) / span if span > 0 else 0.0
-    whole = int(span)
-    if whole < 1:
-        return mean, mean, mean
-    edges = times_ns[0] + np.arange(whole + 1, dtype=np.int64) * 1_000_000_000
-    counts = np.diff(np.searchsorted(times_ns, edges, side="left"))
-    # windows count whole messages; keep min <= mean <= max for a fractional mean
-    return min(float(counts.min()), mean), mean, max(float(counts.max()), mean)
+class RateCounter:
+    """One channel's times on one clock, fed batch by batch (ns, in order): the count, the
+    messages in each whole second from the first, the interval histogram, long intervals."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first: int | None = None
+        self.last: int | None = None
+        self._per_second = np.zeros(0, np.int64)
+        self._hist = np.zeros(_BINS_PER_OCTAVE * _OCTAVES + 1, np.int64)
+        self._long_at: list[IntArray] = []  # log time of the message before a long interval
+        self._long_ns: list[IntArray] = []
+        self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
+
+    def add(self, t: IntArray, log_ns: IntArray | None = None) -> None:
+        """A batch of times (ns) and, for gaps, the same messages' log times."""
+        if not len(t):
+            return
+        if self.first is None:
+            self.first = int(t[0])
+        sec = np.maximum((t - self.first) // 1_000_000_000, 0)
+        counts = np.bincount(sec)
+        if len(counts) > len(self._per_second):
+            self._per_second = np.concatenate(
+                [self._per_second, np.zeros(len(counts) - len(self._per_second), np.int64)]
+            )
+        self._per_second[: len(counts)] += counts
+        prev = t[:1] if self.last is None else np.asarray([self.last], np.int64)
+        dt = np.diff(np.concatenate([prev, t]))[0 if self.last is not None else 1 :]
+        dt = np.maximum(dt, 0)
+        bins = np.zeros(len(dt), np.int64)
+        pos = dt > 0
+        bins[pos] = 1 + np.minimum(
+            (np.log2(dt[pos]) * _BINS_PER_OCTAVE).astype(np.int64), len(self._hist) - 2
+        )
+        self._hist += np.bincount(bins, minlength=len(self._hist))
+        long = np.flatnonzero(dt > GAP_MIN_NS)
+        if len(long):
+            at = log_ns if log_ns is not None else t
+            offset = 0 if self.last is not None else 1  # dt[i] ends at message i (+1)
+            before = long + offset - 1
+            self._long_at.append(
+                np.where(before >= 0, at[np.maximum(before, 0)], self._prev_log).astype(np.int64)
+            )
+            self._long_ns.append(dt[long])
+        self.count += len(t)
+        self.last = int(t[-1])
+        self._prev_log = int((log_ns if log_ns is not None else t)[-1])
+
+    def rates(self) -> tuple[float, float, float]:
+        """(min, mean, max) rate in Hz: mean over the span, min and max over the whole
+        1 s windows between the first message and the last."""
+        if self.count < 2 or self.first is None or self.last is None:
+            return 0.0, 0.0, 0.0
+        span = (self.last - self.first) / 1e9
+        mean = (self.count - 1) / span if span > 0 else 0.0
+        whole = int(span)
+        if whole < 1:
+            return mean, mean, mean
+        counts = self._per_second[:whole]
+        # windows count whole messages; keep min <= mean <= max for a fractional mean
+        return min(float(counts.min()), mean), mean, max(float(counts.max()), mean)
+
+    def median_interval_ns(self) -> float:
+        """The median interval, from the histogram (within 0.3 %)."""
+        total = int(self._hist.sum())
+        if not total:
+            return 0.0
+        b = int(np.searchsorted(np.cumsum(self._hist), (total + 1) // 2))
+        return 0.0 if b == 0 else float(2.0 ** ((b - 1 + 0.5) / _BINS_PER_OCTAVE))
+
+    def gaps(self, start_ns: int) -> list[tuple[float, float]]:
+        """Intervals longer than GAP_FACTOR times the median and GAP_MIN_NS: (start s after
+        `start_ns` in log time, length s on this counter's clock)."""
+        if self.count < 3 or not self._long_ns:
+            return []
+        limit = max(GAP_FACTOR * self.median_interval_ns(), GAP_MIN_NS)
+        at, dt = np.concatenate(self._long_at), np.concatenate(self._long_ns)
+        return [
+            ((int(a) - start_ns) / 1e9, int(d) / 1e9)
+            for a, d in zip(at, dt, strict=True)
+            if d > limit
+        ]
 
 
-def channel_gaps(times_ns: np.ndarray, start_ns: int) -> list[tuple[float, float]]:
-    """Intervals longer than GAP_FACTOR times the median period (and GAP_MIN_NS)."""
-    if len(times_ns) < 3:
-        return []
-    dt = np.diff(times_ns)
-    limit = max(GAP_FACTOR * float(np.median(dt)), GAP_MIN_NS)
-    where = np.flatnonzero(dt > limit)
-    return [((int(times_ns[i]) - start_ns) / 1e9, int(dt[i]) / 1e9) for i in where]
+class _Channel:
+    """The two clocks of one topic while the log streams past."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        parsed = layout.parse_raw_topic(topic)
+        name = parsed[1] if parsed is not None else ""
+        self.ptype = PacketType[name] if name in PacketType.__members__ else None
+        self.ticks = TickClock(PACKET_FACTS[self.ptype].width) if self.ptype else None
+        self.log = RateCounter()
+        self.sim = RateCounter()
+        self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
+
+
+def _sorted(times: list[int]) -> IntArray:
+    t = np.asarray(times, dtype=np.int64)
+    return t if len(t) < 2 or bool(np.all(t[1:] >= t[:-1])) else np.sort(t)
 
 
 def log_info(log: FlightLog) -> LogInfo:
-    """Compute the `info` figures of an open log (reads it once)."""
-    times = log.message_times()
+    """Compute the `info` figures of an open log (reads it once, a chunk at a time)."""
+    raw_cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
+    msg = raw_cls()
     rejections: dict[str, int] = {}
     assembler = FrameAssembler()
     datagrams = 0
-    for dg in log.datagrams():
-        datagrams += 1
-        if not dg.valid:
-            rejections[dg.reject_reason] = rejections.get(dg.reject_reason, 0) + 1
-        elif dg.packet_type == PacketType.IMAGE.name:
-            assembler.feed_datagram(dg.data)
+    chans = {t: _Channel(t) for t in log.channels}
+    pose_topic = layout.raw_topic(layout.OUT, PacketType.POSE.name)
+    has_pose = pose_topic in log.channels
+    pose_log: IntArray = np.zeros(0, np.int64)  # this chunk's POSE, for the offset
+    pose_sim: IntArray = np.zeros(0, np.int64)
+    for chunk in log.chunks():
+        for topic in sorted(chunk, key=lambda t: t != pose_topic):
+            part = chunk[topic]
+            ch = chans[topic]
+            log_ns = _sorted(part.times)
+            ch.log.add(log_ns)
+            if ch.ptype is None:
+                _add_mapped(ch, log_ns, pose_log, pose_sim, has_pose)
+                continue
+            valid_t: list[int] = []
+            data: list[bytes] = []
+            for t, payload in zip(part.times, part.payloads, strict=True):
+                msg.ParseFromString(payload)
+                datagrams += 1
+                if not msg.valid:
+                    rejections[msg.reject_reason] = rejections.get(msg.reject_reason, 0) + 1
+                    continue
+                if ch.ptype == PacketType.IMAGE:
+                    assembler.feed_datagram(msg.data)
+                valid_t.append(t)
+                data.append(msg.data)
+            batch = decode_batch(ch.ptype, data)
+            t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index]
+            assert ch.ticks is not None
+            sim_ns = ch.ticks.ns(batch.records["timestamp"])
+            order = np.argsort(t_valid, kind="stable")
+            ch.sim.add(sim_ns[order], t_valid[order])
+            if topic == pose_topic and len(t_valid):
+                keep_l, keep_s = pose_log[-1:], pose_sim[-1:]
+                pose_log = np.concatenate([keep_l, t_valid[order]])
+                pose_sim = np.concatenate([keep_s, sim_ns[order]])
+                for other in chans.values():  # what came before the first POSE
+                    if other.held:
+                        held, other.held = other.held, []
+                        for h in held:
+                            _add_mapped(other, h, pose_log, pose_sim, True)
+    pose = chans.get(pose_topic)
+    sim_span = None
+    if pose is not None and pose.sim.count and pose.sim.first is not None:
+        sim_span = ((pose.sim.last or pose.sim.first) - pose.sim.first) / 1e9
     info = LogInfo(
         path=str(log.path),
         duration_s=log.duration_s,
@@ -128,19 +276,44 @@ def log_info(log: FlightLog) -> LogInfo:
         frames_incomplete=assembler.frames_dropped + assembler.incomplete,
         metadata=log.metadata,
         attachments={name: len(a.data) for name, a in log.attachments.items()},
+        sim_duration_s=sim_span,
+        files=[str(p) for p in log.paths] if len(log.paths) > 1 else [],
     )
-    for topic in sorted(times):
-        arr = times[topic]
-        lo, mean, hi = channel_rates(arr, log.start_ns, log.end_ns)
+    for topic in sorted(chans):
+        ch = chans[topic]
+        on_sim = ch.sim.count >= max(2, ch.log.count // 2)  # valid packets, or mapped by POSE
+        counter = ch.sim if on_sim else ch.log
+        lo, mean, hi = counter.rates()
+        is_raw = topic.startswith(layout.RAW_PREFIX)
         info.channels.append(
             ChannelStats(
                 topic,
                 log.channels[topic].schema_name,
-                len(arr),
+                ch.log.count,
                 lo,
                 mean,
                 hi,
-                channel_gaps(arr, log.start_ns) if topic.startswith(layout.RAW_PREFIX) else [],
+                counter.gaps(log.start_ns) if is_raw else [],
+                SIM if on_sim else LOG,
+                ch.log.rates()[1],
             )
         )
     return info
+
+
+def _add_mapped(
+    ch: _Channel, log_ns: IntArray, pose_log: IntArray, pose_sim: IntArray, has_pose: bool
+) -> None:
+    """A topic without Timestamps of its own: its log times shifted by the POSE's sim minus
+    log offset (interpolated between poses, held at the ends); held until a POSE comes."""
+    if not has_pose or not len(log_ns):
+        return
+    if not len(pose_log):
+        ch.held.append(log_ns)
+        return
+    offset = np.interp(
+        (log_ns - pose_log[0]).astype(np.float64),
+        (pose_log - pose_log[0]).astype(np.float64),
+        (pose_sim - pose_log).astype(np.float64),
+    )
+    ch.sim.add(log_ns + np.round(offset).astype(np.int64), log_ns)

@@ -60,3 +60,24 @@ def sim_clocks(
         k: align_epoch(unwrapped[k], time_ns, ref_sim, ref_time, bits)
         for k, (time_ns, _, bits) in series.items()
     }
+
+
+class TickClock:
+    """`unwrap_ticks` batch by batch: the wraps carried from one batch to the next, so a
+    flight of any length is unwrapped a chunk at a time (streaming readers)."""
+
+    def __init__(self, bits: int) -> None:
+        self._span = 1 << bits
+        self._last: int | None = None
+        self._wraps = 0
+
+    def ns(self, ticks: npt.ArrayLike) -> IntArray:
+        """The next batch of wire timestamps (arrival order) -> ns."""
+        t = np.asarray(ticks, dtype=np.int64)
+        if not t.size:
+            return t
+        head = t[:1] if self._last is None else np.asarray([self._last], dtype=np.int64)
+        steps = np.diff(np.concatenate([head, t]))
+        wraps = self._wraps + np.cumsum(steps < -(self._span // 2))
+        self._wraps, self._last = int(wraps[-1]), int(t[-1])
+        return (t + wraps * self._span) * TICK_NS

@@ -53,6 +53,11 @@ def test_demo_flies_the_mission_and_writes_log_recording_and_summary(tmp_path: P
     )
     assert info.returncode == 0, info.stderr
     assert "POSE" in info.stdout and "WRENCH" in info.stdout
+    # flown in lockstep many times faster than real time: POSE at its 100 Hz of sim time
+    pose = next(c for c in json.loads(info.stdout)["channels"] if c["topic"] == "/raw/out/POSE")
+    assert pose["clock"] == "sim"
+    assert pose["rate_hz"]["mean"] == pytest.approx(100.0, rel=0.01)
+    assert pose["rate_hz"]["max"] == pytest.approx(100.0, abs=1.0)
 
 
 def test_demo_fails_with_one_line_on_a_bad_output_directory(tmp_path: Path) -> None:

@@ -2,7 +2,8 @@
 
 The recorder's chunks mix every channel, so each read of a topic decompresses
 the whole file; replaying a long flight with stereo frames therefore reads
-everything once: raw datagrams (decoded in bulk by `decode_batch`), the
+everything once: raw datagrams (decoded in bulk by `decode_batch`, a chunk at a
+time, so the flight is held as numpy records and never as datagrams), the
 assembled camera images, the events, and the attachments.
 
 Two clocks per sample: `time_ns`, the MCAP log time (receive time), and
@@ -247,9 +248,8 @@ def _load(
             kinds[topic] = ("", "event")
         elif images and topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS:
             kinds[topic] = (topic.split("/")[2], schema)
-    by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]] = {
-        r: ([], []) for r in routes.values()
-    }
+    # decoded a chunk at a time: the flight is held as numpy records, never as datagrams
+    by_route = {r: _Route(r) for r in routes.values()}
     pose_topics = {t for t, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
     sim_offset = _SimOffset()
     frames: dict[str, dict[str, Any]] = {}
@@ -263,11 +263,10 @@ def _load(
             last = times[-1] if last is None else max(last, times[-1])
             route = routes.get(topic)
             if route is not None:
-                entry = by_route[route]
-                entry[0].extend(times)
-                entry[1].extend(_raw_data(p) for p in payloads)
+                data = [_raw_data(p) for p in payloads]
+                by_route[route].add(times, data)
                 if topic in pose_topics:
-                    sim_offset.update(times[-1], entry[1][-1])
+                    sim_offset.update(times[-1], data[-1])
                 continue
             camera, schema = kinds[topic]
             if schema == "event":
@@ -360,25 +359,48 @@ def _add_frame(
         f["data"].append(bytes(frame.data))
 
 
+class _Route:
+    """One (packet type, direction) while the chunks stream past: each chunk's datagrams
+    decoded in bulk at once (columnar batches), the waypoint lists as they change."""
+
+    def __init__(self, route: tuple[str, str]) -> None:
+        type_name, self.direction = route
+        known = type_name in PacketType.__members__
+        self.ptype = PacketType[type_name] if known else None
+        self.times: list[IntArray] = []
+        self.records: list[np.ndarray] = []
+        self.waypoint_lists: list[WaypointList] = []
+        self._last_list: tuple[Any, ...] | None = None
+
+    def add(self, times: list[int], data: list[bytes]) -> None:
+        if self.ptype == PacketType.WAYPOINTS:
+            lists, self._last_list = _waypoint_lists(times, data, self._last_list)
+            self.waypoint_lists.extend(lists)
+        elif self.ptype in BULK_TYPES:
+            batch = decode_batch(self.ptype, data)
+            self.times.append(np.asarray(times, dtype=np.int64)[batch.index])
+            self.records.append(batch.records)
+
+
 def _decode_routes(
-    by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]],
+    by_route: dict[tuple[str, str], _Route],
 ) -> tuple[dict[tuple[PacketType, str], Channel], list[WaypointList]]:
     channels: dict[tuple[PacketType, str], Channel] = {}
     decoded: dict[tuple[PacketType, str], tuple[IntArray, np.ndarray]] = {}
     waypoint_lists: list[WaypointList] = []
-    for (type_name, direction), (times, data) in by_route.items():
-        if type_name not in PacketType.__members__:
+    for r in by_route.values():
+        waypoint_lists.extend(r.waypoint_lists)
+        if r.ptype is None or r.ptype not in BULK_TYPES:
             continue
-        ptype = PacketType[type_name]
-        if ptype == PacketType.WAYPOINTS:
-            waypoint_lists.extend(_waypoint_lists(times, data))
-            continue
-        if ptype not in BULK_TYPES:
-            continue
-        batch = decode_batch(ptype, data)
-        t = np.asarray(times, dtype=np.int64)[batch.index]
+        ptype = r.ptype
+        if r.times:
+            t = np.concatenate(r.times)
+            records = np.concatenate(r.records)
+        else:
+            t, records = np.zeros(0, np.int64), decode_batch(ptype, []).records
+        r.times, r.records = [], []
         order = np.argsort(t, kind="stable")
-        decoded[(ptype, direction)] = (t[order], batch.records[order])
+        decoded[(ptype, r.direction)] = (t[order], records[order])
     series = {
         key: (t, records["timestamp"], PACKET_FACTS[key[0]].width)
         for key, (t, records) in decoded.items()
@@ -391,9 +413,11 @@ def _decode_routes(
     return channels, waypoint_lists
 
 
-def _waypoint_lists(times: list[int], data: list[bytes]) -> list[WaypointList]:
+def _waypoint_lists(
+    times: list[int], data: list[bytes], previous: tuple[Any, ...] | None
+) -> tuple[list[WaypointList], tuple[Any, ...] | None]:
+    """The lists that differ from the one before (`previous`, carried across chunks)."""
     out = []
-    previous: tuple[Any, ...] | None = None
     for t, d in zip(times, data, strict=True):
         try:
             packet = decode(d)
@@ -415,4 +439,4 @@ def _waypoint_lists(times: list[int], data: list[bytes]) -> list[WaypointList]:
                 np.array([w.hold_s for w in wps], dtype=np.float64),
             )
         )
-    return out
+    return out, previous

@@ -52,11 +52,15 @@ def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | N
 
 
 def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
+    from airobots.codecs import PacketType
     from airobots.log.flight import load_flight
     from airobots.viewers.plan import load_plan
 
     with _progress(quiet, f"reading {flight_name(log).name}") as progress:
-        flight = load_flight(log, progress=progress, images=False)
+        # the comparison reads POSE and MSTATE (with the waypoints and events) only
+        flight = load_flight(
+            log, progress=progress, images=False, types=(PacketType.POSE, PacketType.MSTATE)
+        )
     return flight, load_plan(flight, planned)
 
 

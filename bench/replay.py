@@ -1,13 +1,21 @@
-"""Replay speed: a 10-minute lockstep flight (every channel, stereo frames at 10 Hz) into .rrd.
+"""Reading long flights: time and peak memory of every reading command, beside `rerun mcap convert`.
 
-Goal on the 2-core machine: under 10 s. The flight is synthesised through the
-real FlightRecorder (100 Hz WRENCH, CINPUTS, MINPUTS, EEFORCE, JOYSTICK in;
-POSE, OMEGA, MSTATE out; WAYPOINTS every 2 s; two 320x240 RGBA cameras at
-10 Hz cut into IMAGE fragments) and cached. Each repeat runs `airobots replay`
-in a fresh process; prints the median wall time (whole command, imports
-included) and the child's peak resident memory.
+The flight is synthesised through the real FlightRecorder (100 Hz WRENCH, CINPUTS,
+MINPUTS, EEFORCE, JOYSTICK in; POSE, OMEGA, MSTATE out; WAYPOINTS every 2 s; two
+320x240 RGBA cameras at 10 Hz cut into IMAGE fragments) and cached; with
+`--split-duration S` it is recorded as a split series and read as one flight. For
+each length, each command runs in a fresh process (imports included): `replay`
+(into .rrd), `compare`, `info`, `dump` (POSE and WRENCH to a file), `diff` (the log
+against itself) and, in the same run, `rerun mcap convert` of the same file. Prints
+the median wall time, the CPU time and the peak resident memory of each (the
+child's own, from wait4), and with two or more lengths the memory ratio of each
+command between the longest and the shortest (goal: within 1.3x).
 
-Run: python bench/replay.py [--minutes 10] [--repeats 3] [--cache FILE]
+Goals on the 2-core machine: a 60-minute flight with stereo at 10 Hz replays in
+under 60 s, ahead of `rerun mcap convert` in both time and memory.
+
+Run: python bench/replay.py [--minutes 5 30 60] [--repeats 1] [--no-images]
+     [--split-duration S] [--commands replay,compare,info,dump,diff,rerun]
 """
 
 from __future__ import annotations
@@ -15,12 +23,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +46,7 @@ from airobots.codecs import (
     Wrench,
     fragment_frame,
 )
-from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 
 PERIOD_NS = 10_000_000
 T0_NS = 1_765_000_000_000_000_000
@@ -61,12 +69,17 @@ def _scene_image() -> np.ndarray:
     return img
 
 
-def synthesise(path: Path, minutes: float) -> None:
+def synthesise(
+    path: Path, minutes: float, images: bool = True, split_duration_s: float | None = None
+) -> None:
     """Write the flight; prints how long it took."""
     steps = int(minutes * 60 * 100)
     base = _scene_image()
     t_start = time.perf_counter()
-    with FlightRecorder(path) as rec:
+    cfg = RecorderConfig(
+        split_duration_ns=None if split_duration_s is None else round(split_duration_s * 1e9)
+    )
+    with FlightRecorder(path, cfg, force=True) as rec:
         for k in range(steps):
             t = T0_NS + k * PERIOD_NS
             t_s = k * 0.01
@@ -89,52 +102,118 @@ def synthesise(path: Path, minutes: float) -> None:
                     ts32,
                 )
                 rec.record("out", wps.pack(), time_ns=t + 300_000)
-            if k % FRAME_EVERY == 0:
+            if images and k % FRAME_EVERY == 0:
                 rgba = np.roll(base, k // FRAME_EVERY, axis=1).tobytes()
                 for camera in (0, 1):
                     for frag in fragment_frame(camera, k, WIDTH, HEIGHT, rgba, ts32):
                         rec.record("out", frag.pack(), time_ns=t + 400_000)
+    size = sum(Path(f).stat().st_size for f in rec.stats.files)
     print(
         f"synthesised {minutes:g} min ({steps} steps) in {time.perf_counter() - t_start:.1f} s: "
-        f"{path} ({path.stat().st_size / 1e6:.0f} MB)"
+        f"{path} ({size / 1e6:.0f} MB in {len(rec.stats.files)} file(s))",
+        flush=True,
     )
+
+
+@dataclass(frozen=True)
+class Run:
+    """One command on one flight: medians over the repeats."""
+
+    wall_s: float
+    cpu_s: float
+    peak_mb: float
+
+
+def run_child(argv: list[str]) -> tuple[float, float, float]:
+    """(wall s, CPU s, peak resident MB) of one child process, its own (wait4)."""
+    start = time.perf_counter()
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - start
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+    if proc.returncode not in (0, 1):  # diff and compare may exit 1 on a finding
+        raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}): {err.strip()}")
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+
+
+def commands(log: Path, series: str, tmp: Path) -> dict[str, list[str]]:
+    """Each reading command's argv; `series` names the flight (a file or its pieces)."""
+    airobots = str(Path(sys.executable).with_name("airobots"))
+    rerun = str(Path(sys.executable).with_name("rerun"))
+    return {
+        "replay": [airobots, "replay", series, "--save", str(tmp / "flight.rrd"), "-q", "--force"],
+        "compare": [airobots, "compare", series, "-q", "--json"],
+        "info": [airobots, "info", series, "--json"],
+        "dump": [
+            airobots,
+            "dump",
+            series,
+            "--type",
+            "POSE,WRENCH",
+            "-o",
+            str(tmp / "d.txt"),
+            "--force",
+        ],
+        "diff": [airobots, "diff", series, series],
+        "rerun": [rerun, "mcap", "convert", str(log), "-o", str(tmp / "rerun.rrd")],
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=float, default=10.0)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--cache", type=Path, default=None, help="flight MCAP to (re)use")
+    parser.add_argument("--minutes", type=float, nargs="+", default=[10.0])
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--no-images", action="store_true", help="no camera frames")
+    parser.add_argument("--split-duration", type=float, default=None, metavar="S")
+    parser.add_argument("--commands", default="replay,compare,info,dump,diff,rerun")
+    parser.add_argument("--cache-dir", type=Path, default=Path(tempfile.gettempdir()))
     args = parser.parse_args()
-    cache = (
-        args.cache
-        or Path(tempfile.gettempdir()) / f"airobots_bench_replay_{args.minutes:g}min.mcap"
+    args.cache_dir.mkdir(parents=True, exist_ok=True)
+    wanted = [c.strip() for c in args.commands.split(",") if c.strip()]
+    results: dict[float, dict[str, Run]] = {}
+    tag = ("_noimg" if args.no_images else "") + (
+        f"_split{args.split_duration:g}" if args.split_duration else ""
     )
-    if not cache.is_file():
-        synthesise(cache, args.minutes)
-    airobots = Path(sys.executable).with_name("airobots")
-    times = []
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "flight.rrd"
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            subprocess.run(
-                [str(airobots), "replay", str(cache), "--save", str(out), "-q"], check=True
+    for minutes in args.minutes:
+        cache = args.cache_dir / f"airobots_bench_replay_{minutes:g}min{tag}.mcap"
+        pieces = sorted(cache.parent.glob(f"{cache.stem}_[0-9][0-9][0-9].mcap"))
+        if not (cache.is_file() or pieces):
+            synthesise(cache, minutes, not args.no_images, args.split_duration)
+            pieces = sorted(cache.parent.glob(f"{cache.stem}_[0-9][0-9][0-9].mcap"))
+        # rerun converts one file: the first piece of a split series stands in
+        log = cache if cache.is_file() else pieces[0]
+        series = str(cache)
+        results[minutes] = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            argvs = commands(log, series, Path(tmp))
+            for name in wanted:
+                runs = [run_child(argvs[name]) for _ in range(args.repeats)]
+                r = Run(*(statistics.median(x) for x in zip(*runs, strict=True)))
+                results[minutes][name] = r
+                note = " (first piece only)" if name == "rerun" and pieces else ""
+                print(
+                    f"{minutes:g} min  {name:<8} {r.wall_s:7.2f} s wall {r.cpu_s:7.2f} s CPU "
+                    f"{r.peak_mb:7.0f} MB peak{note}  (load average {os.getloadavg()[0]:.1f})",
+                    flush=True,
+                )
+    longest, shortest = max(results), min(results)
+    if "replay" in wanted and "rerun" in wanted:
+        for minutes, by in results.items():
+            ours, theirs = by["replay"], by["rerun"]
+            print(
+                f"{minutes:g} min: replay {ours.wall_s:.1f} s / {ours.peak_mb:.0f} MB against "
+                f"rerun mcap convert {theirs.wall_s:.1f} s / {theirs.peak_mb:.0f} MB: "
+                f"time x{theirs.wall_s / ours.wall_s:.2f}, "
+                f"memory x{theirs.peak_mb / ours.peak_mb:.2f} in our favour; replay < 60 s: {'met' if ours.wall_s < 60 else 'NOT met'}"
             )
-            times.append(time.perf_counter() - start)
-            size_mb = out.stat().st_size / 1e6
-            out.unlink()
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    peak_mb = usage.ru_maxrss / 1024
-    cpu_s = (usage.ru_utime + usage.ru_stime) / args.repeats
-    median = statistics.median(times)
-    load = os.getloadavg()[0]
-    print(
-        f"replay {args.minutes:g} min flight -> .rrd ({size_mb:.0f} MB): median {median:.2f} s "
-        f"over {args.repeats} runs (min {min(times):.2f} s), {cpu_s:.2f} s CPU a run, "
-        f"peak memory {peak_mb:.0f} MB, load average {load:.1f}; "
-        f"goal < 10 s: {'met' if median < 10 else 'NOT met'}"
-    )
+    if longest != shortest:
+        for name in wanted:
+            ratio = results[longest][name].peak_mb / results[shortest][name].peak_mb
+            print(
+                f"peak memory of {name}: {longest:g} min / {shortest:g} min = {ratio:.2f} "
+                f"(goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})"
+            )
 
 
 if __name__ == "__main__":

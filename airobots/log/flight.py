@@ -14,7 +14,7 @@ simulated flight, simulation time).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -193,8 +193,13 @@ def load_flight(
     progress: Callable[[int, int], None] | None = None,
     image_sink: ImageSink | None = None,
     images: bool = True,
+    types: Iterable[PacketType] | None = None,
 ) -> Flight:
     """Read a flight log (MCAP) into arrays; `start_s`/`end_s` crop it (s from the log start).
+
+    `types` (default: all) are the packet types whose channels are decoded; a command that
+    needs a few (compare: POSE and MSTATE) holds only those, a few dozen bytes a period.
+    WAYPOINTS lists and events are always read.
 
     `progress(n, total)` is called after each MCAP chunk with n = 1 and the log's chunk
     count. With `image_sink`, camera frames go to it as they are read
@@ -203,7 +208,8 @@ def load_flight(
     """
     with open_log(path) as log:
         try:
-            return _load(log, start_s, end_s, progress, image_sink, images)
+            wanted = None if types is None else {t.name for t in types} | {"WAYPOINTS"}
+            return _load(log, start_s, end_s, progress, image_sink, images, wanted)
         except DecodeError as err:  # a payload of a chunk that decompressed but is damaged
             raise LogError(
                 f"{path}: a message does not parse, the file is damaged ({err}); "
@@ -231,6 +237,7 @@ def _load(
     progress: Callable[[int, int], None] | None,
     image_sink: ImageSink | None,
     images: bool,
+    wanted: set[str] | None = None,
 ) -> Flight:
     start = log.start_ns + round(start_s * 1e9) if start_s is not None else None
     end = log.start_ns + round(end_s * 1e9) if end_s is not None else None
@@ -243,7 +250,8 @@ def _load(
         topic, schema = ch.topic, ch.schema_name
         parsed = layout.parse_raw_topic(topic)
         if parsed is not None and parsed[1] != PacketType.IMAGE.name:
-            routes[topic] = (parsed[1], parsed[0])
+            if wanted is None or parsed[1] in wanted:
+                routes[topic] = (parsed[1], parsed[0])
         elif topic == layout.TOPIC_EVENTS:
             kinds[topic] = ("", "event")
         elif images and topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS:

@@ -13,6 +13,7 @@ Messages come in file order, which the recorder writes in log-time order.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
 import struct
@@ -443,6 +444,22 @@ def scan_chunks(
                 f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
             ) from err
         yield messages
+        # the chunk and its message indexes, which follow it
+        _release(mm, ref.offset, max([ref.offset + ref.length, *ref.index_offsets.values()]))
+
+
+_PAGE = mmap.PAGESIZE
+
+
+def _release(mm: mmap.mmap, start: int, end: int) -> None:
+    """Drop the pages of a chunk read from this process's resident set: the file stays in
+    the page cache, but a long flight's mapping no longer grows the reader's memory (RSS)
+    with every chunk read. A no-op where madvise is missing."""
+    lo = start - start % _PAGE
+    hi = end - end % _PAGE
+    if hi > lo and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        with contextlib.suppress(OSError, ValueError):
+            mm.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
 
 def _messages(

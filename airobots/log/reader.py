@@ -14,6 +14,7 @@ to its last complete chunk, with one warning line saying how much is there
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import os
 import sys
@@ -280,21 +281,28 @@ class FlightLog:
         if not ids:
             return
         topic_of = piece.topic_of
+        refs = select_chunks(piece.summary, ids, start_ns, end_ns)
+        # a message is final once no later chunk can start before it: the earliest start of
+        # the chunks still to come bounds what may be yielded, so consecutive chunks that
+        # overlap in time hold only their overlap, never a run of the whole file
+        later_start = [0] * len(refs)
+        bound = 1 << 64
+        for i in range(len(refs) - 1, -1, -1):
+            later_start[i] = bound
+            bound = min(bound, refs[i].start_ns)
         pending: list[tuple[int, int, int, int, memoryview]] = []
-        pending_end = -1
-        for ref, chunk in zip(
-            select_chunks(piece.summary, ids, start_ns, end_ns),
-            scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name),
-            strict=True,
-        ):
-            if pending and ref.start_ns > pending_end:
-                yield from _drain(pending, topic_of)
-                pending = []
+        chunks = scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name)
+        for i, (ref, chunk) in enumerate(zip(refs, chunks, strict=True)):
             for cid, part in chunk.items():
                 for t, p, o in zip(part.times, part.payloads, part.offsets, strict=True):
                     pending.append((t, ref.offset, o, cid, p))
-            pending_end = max(pending_end, ref.end_ns)
-        yield from _drain(pending, topic_of)
+            pending.sort(key=lambda m: (m[0], m[1], m[2]))
+            cut = bisect.bisect_left(pending, later_start[i], key=lambda m: m[0])
+            for t, _, _, cid, p in pending[:cut]:
+                yield RawMessage(topic_of[cid], t, p)
+            del pending[:cut]
+        for t, _, _, cid, p in pending:
+            yield RawMessage(topic_of[cid], t, p)
 
     def messages(
         self,
@@ -447,15 +455,6 @@ def _batch(pt: PacketType, times: list[int], dirs: list[str], data: list[bytes])
         batch.records,
         np.asarray(dirs, dtype="<U3")[idx],
     )
-
-
-def _drain(
-    pending: list[tuple[int, int, int, int, memoryview]], topic_of: dict[int, str]
-) -> Iterator[RawMessage]:
-    """Messages of a run of chunks by (log time, chunk offset, record offset)."""
-    pending.sort(key=lambda m: (m[0], m[1], m[2]))
-    for t, _, _, cid, p in pending:
-        yield RawMessage(topic_of[cid], t, p)
 
 
 def open_log(

@@ -244,7 +244,8 @@ def load_plan(flight: Flight, planned: str | os.PathLike[str] | None = None) -> 
     p = Path(planned)
     ext = p.suffix.lower()
     if ext == ".mcap":
-        return _log_plan(load_flight(p, images=False), flight, p.name)
+        other = load_flight(p, images=False, types=(PacketType.POSE,))  # a flown path
+        return _log_plan(other, flight, p.name)
     if ext not in (".toml", ".csv", ".txt"):
         raise ViewerError(f"plan {p.name}: expected a mission .toml, a .csv or a .mcap log")
     try:

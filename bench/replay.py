@@ -205,7 +205,8 @@ def main() -> None:
                 f"{minutes:g} min: replay {ours.wall_s:.1f} s / {ours.peak_mb:.0f} MB against "
                 f"rerun mcap convert {theirs.wall_s:.1f} s / {theirs.peak_mb:.0f} MB: "
                 f"time x{theirs.wall_s / ours.wall_s:.2f}, "
-                f"memory x{theirs.peak_mb / ours.peak_mb:.2f} in our favour; replay < 60 s: {'met' if ours.wall_s < 60 else 'NOT met'}"
+                f"memory x{theirs.peak_mb / ours.peak_mb:.2f} in our favour; "
+                f"replay < 60 s: {'met' if ours.wall_s < 60 else 'NOT met'}"
             )
     if longest != shortest:
         for name in wanted:

@@ -12,14 +12,14 @@ shift shows too. Angles (`*_rad`) are compared wrapped to (-pi, pi].
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from airobots.codecs import PacketType
+from airobots.codecs import PacketType, record_dtype
 from airobots.errors import LogError
 from airobots.log import layout
 from airobots.log.reader import FlightLog, PacketArrays, open_log
@@ -125,40 +125,88 @@ def _channels(log: FlightLog) -> dict[str, tuple[str, str]]:
     return out
 
 
-def _arrays(log: FlightLog, direction: str, type_name: str) -> PacketArrays | None:
+def _batches(log: FlightLog, direction: str, type_name: str) -> Iterator[PacketArrays]:
     if type_name not in PacketType.__members__:
-        return None
-    return log.packets(PacketType[type_name], direction)
+        return iter(())
+    return log.packet_batches(PacketType[type_name], direction)
 
 
-def _field_diff(
-    name: str,
-    a: np.ndarray,
-    b: np.ndarray,
-    times_a_s: np.ndarray,
-    tolerance: float,
-) -> FieldDiff:
-    n = min(len(a), len(b))
-    av = a[:n].astype(np.float64)
-    bv = b[:n].astype(np.float64)
-    d = bv - av
-    if name.endswith("_rad"):
-        d = wrap_angle(d)
-    if n == 0:
-        return FieldDiff(name, 0.0, 0.0, 0, None, None, None, None)
-    absd = np.abs(d)
-    over = absd > tolerance
-    k = int(np.argmax(over)) if over.any() else None
-    return FieldDiff(
-        name,
-        float(absd.max()),
-        float(d.mean()),
-        int(over.sum()),
-        k,
-        None if k is None else float(times_a_s[k]),
-        None if k is None else float(av[k]),
-        None if k is None else float(bv[k]),
+def _paired(
+    ia: Iterator[PacketArrays], ib: Iterator[PacketArrays], counts: list[int]
+) -> Iterator[tuple[PacketArrays, PacketArrays]]:
+    """The k-th packet of A beside the k-th of B, in equal-length slices of their columnar
+    batches (a few batches in memory, whatever the flight's length); `counts` ends as
+    [packets of A, packets of B]."""
+    sides: list[list[Any]] = [[ia, None, 0], [ib, None, 0]]  # iterator, batch, position
+
+    def refill(side: list[Any], k: int) -> bool:
+        while side[1] is None or side[2] >= len(side[1]):
+            batch = next(side[0], None)
+            if batch is None:
+                return False
+            side[1], side[2] = batch, 0
+            counts[k] += len(batch)
+        return True
+
+    while refill(sides[0], 0) and refill(sides[1], 1):
+        (_, pa, ka), (_, pb, kb) = sides
+        n = min(len(pa) - ka, len(pb) - kb)
+        yield _part(pa, ka, n), _part(pb, kb, n)
+        sides[0][2] += n
+        sides[1][2] += n
+    for k, side in enumerate(sides):  # what the other log does not have: counted only
+        for batch in side[0]:
+            counts[k] += len(batch)
+
+
+def _part(p: PacketArrays, start: int, n: int) -> PacketArrays:
+    return PacketArrays(
+        p.ptype,
+        p.time_ns[start : start + n],
+        p.records[start : start + n],
+        p.direction[start : start + n],
     )
+
+
+class _FieldAcc:
+    """One field's differences, accumulated slice by slice."""
+
+    def __init__(self, name: str, tolerance: float) -> None:
+        self.name, self.tolerance = name, tolerance
+        self.n = 0
+        self.max_abs = 0.0
+        self.total = 0.0
+        self.differing = 0
+        self.first: tuple[int, float, float, float] | None = None
+
+    def add(self, a: np.ndarray, b: np.ndarray, times_a_s: np.ndarray) -> None:
+        av, bv = a.astype(np.float64), b.astype(np.float64)
+        d = bv - av
+        if self.name.endswith("_rad"):
+            d = wrap_angle(d)
+        if not len(d):
+            return
+        absd = np.abs(d)
+        over = absd > self.tolerance
+        if self.first is None and over.any():
+            k = int(np.argmax(over))
+            self.first = (self.n + k, float(times_a_s[k]), float(av[k]), float(bv[k]))
+        self.max_abs = max(self.max_abs, float(absd.max()))
+        self.total += float(d.sum())
+        self.differing += int(over.sum())
+        self.n += len(d)
+
+    def result(self) -> FieldDiff:
+        if not self.n:
+            return FieldDiff(self.name, 0.0, 0.0, 0, None, None, None, None)
+        first = self.first
+        return FieldDiff(
+            self.name,
+            self.max_abs,
+            self.total / self.n,
+            self.differing,
+            *((None, None, None, None) if first is None else first),
+        )
 
 
 def diff_logs(
@@ -180,22 +228,33 @@ def diff_logs(
         results: list[ChannelDiff] = []
         for name in sorted(set(ca) | set(cb)):
             direction, type_name = ca.get(name) or cb[name]
-            pa = _arrays(la, direction, type_name) if name in ca else None
-            pb = _arrays(lb, direction, type_name) if name in cb else None
-            count_a = 0 if pa is None else len(pa)
-            count_b = 0 if pb is None else len(pb)
-            fields: list[FieldDiff] = []
-            if pa is not None and pb is not None:
+            counts = [0, 0]
+            ia = _batches(la, direction, type_name) if name in ca else iter(())
+            ib = _batches(lb, direction, type_name) if name in cb else iter(())
+            accs: list[_FieldAcc] | None = None
+            for pa, pb in _paired(ia, ib, counts):
                 ta = (pa.time_ns - la.start_ns) / 1e9
                 tb = (pb.time_ns - lb.start_ns) / 1e9
-                names = [n for n in (pa.records.dtype.names or ()) if n != "timestamp"]
-                for field_name in (*names, "timestamp", LOG_TIME_FIELD):
-                    if field_name == LOG_TIME_FIELD:
-                        col_a, col_b = ta, tb
+                if accs is None:
+                    names = [n for n in (pa.records.dtype.names or ()) if n != "timestamp"]
+                    accs = [
+                        _FieldAcc(f, tol.get(f"{name}:{f}", tol.get(f, default_tolerance)))
+                        for f in (*names, "timestamp", LOG_TIME_FIELD)
+                    ]
+                for acc in accs:
+                    if acc.name == LOG_TIME_FIELD:
+                        acc.add(ta, tb, ta)
                     else:
-                        col_a, col_b = pa.records[field_name], pb.records[field_name]
-                    t = tol.get(f"{name}:{field_name}", tol.get(field_name, default_tolerance))
-                    fields.append(_field_diff(field_name, col_a, col_b, ta, t))
+                        acc.add(pa.records[acc.name], pb.records[acc.name], ta)
+            count_a, count_b = counts
+            fields: list[FieldDiff] = []
+            if accs is not None:
+                fields = [acc.result() for acc in accs]
+            elif name in ca and name in cb and type_name in PacketType.__members__:
+                # both hold the channel, one has no valid packet: every field, none compared
+                dtype_names = record_dtype(PacketType[type_name]).names or ()
+                names = [n for n in dtype_names if n != "timestamp"]
+                fields = [_FieldAcc(f, 0.0).result() for f in (*names, "timestamp", LOG_TIME_FIELD)]
             results.append(ChannelDiff(name, count_a, count_b, tuple(fields)))
     return DiffReport(str(a), str(b), tuple(results), tol | {"*": default_tolerance})
 

@@ -191,7 +191,9 @@ class FlightLog:
         warnings = [p.warning for p in self._pieces if p.warning is not None]
         self.warning: str | None = "; ".join(warnings) if warnings else None
         full = [p.summary for p in self._pieces if p.summary.message_count]
-        self.start_ns: int = min((s.start_ns for s in full), default=self._pieces[0].summary.start_ns)
+        self.start_ns: int = min(
+            (s.start_ns for s in full), default=self._pieces[0].summary.start_ns
+        )
         self.end_ns: int = max((s.end_ns for s in full), default=self._pieces[0].summary.end_ns)
         self.message_count: int = sum(p.summary.message_count for p in self._pieces)
         self.channels: dict[str, ChannelInfo] = {}

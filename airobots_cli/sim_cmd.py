@@ -130,6 +130,20 @@ def _start_cameras(
     help="Record every datagram, raw and decoded, into this MCAP file.",
 )
 @click.option(
+    "--split-size",
+    "split_size_mb",
+    type=POSITIVE,
+    metavar="MB",
+    help="--record: start a new numbered file (NAME_000.mcap, ...) after this many MB.",
+)
+@click.option(
+    "--split-duration",
+    "split_duration_s",
+    type=POSITIVE,
+    metavar="S",
+    help="--record: start a new numbered file after this many seconds of log time.",
+)
+@click.option(
     "--cameras",
     is_flag=True,
     help="Render the stereo pair and the operator view; IMAGE frames to the ground station's 9040.",
@@ -173,6 +187,8 @@ def command(
     render_in: str = "auto",
     spin_us: int = DEFAULT_SPIN_US,
     force: bool = False,
+    split_size_mb: float | None = None,
+    split_duration_s: float | None = None,
 ) -> None:
     """Run the simulator: WRENCH/CINPUTS/SIMCTL on 9020, MINPUTS/EEFORCE on 9021;
     POSE+OMEGA to 9030, MSTATE to 9031, WAYPOINTS to 9032 of the ground station."""
@@ -181,6 +197,8 @@ def command(
     from airobots.outputs import OutputPolicy, prepare_output
 
     inputs = [vehicle_file, scene_file]
+    if record_file is None and (split_size_mb is not None or split_duration_s is not None):
+        raise click.UsageError("--split-size and --split-duration split the --record file")
     # outputs refused now, before PyBullet starts, not after the flight
     if record_file is not None:
         OutputPolicy.of([*inputs, stats_json], force).check(record_file)
@@ -219,13 +237,19 @@ def command(
     recorder = None
     log = lambda line: click.echo(line, err=True)  # noqa: E731
     if record_file is not None:
+        from airobots.recorder.flight_recorder import RecorderConfig
         from airobots.recorder.sim_recording import sim_log, sim_recorder
 
+        split = RecorderConfig(
+            split_bytes=None if split_size_mb is None else int(split_size_mb * 1e6),
+            split_duration_ns=None if split_duration_s is None else round(split_duration_s * 1e9),
+        )
         recorder = sim_recorder(
             record_file,
             vehicle,
             vehicle_to_toml(vehicle),
             scene_file,
+            config=split,
             force=force,
             inputs=[vehicle_file, stats_json],
         )

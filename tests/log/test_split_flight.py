@@ -112,3 +112,57 @@ def test_names_of_a_set(tmp_path: Path) -> None:
     assert flight_files([pieces[0], pieces[0], pieces[1]]) == pieces[:2]  # read once each
     result = CliRunner().invoke(cli, ["info", str(tmp_path / "nothing_*.mcap")])
     assert result.exit_code == 2 and "no file matches" in result.output
+
+
+@pytest.mark.slow
+def test_sim_record_split_duration_pieces_read_as_one_flight(tmp_path: Path) -> None:
+    """`airobots sim --lockstep --record F --split-duration S` over real UDP: every WRENCH
+    sent and every POSE answered is in the set, once, in order."""
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from airobots.codecs import DEFAULT_PORTS, Wrench
+
+    steps = 120
+    offset = 20000 + (os.getpid() * 7) % 20000
+    ports = DEFAULT_PORTS.with_offset(offset)
+    rx = {}
+    for name in ("telemetry", "mstate"):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", getattr(ports, name)))
+        sock.settimeout(20)
+        rx[name] = sock
+    out = tmp_path / "sim.mcap"
+    airobots = str(Path(sys.executable).parent / "airobots")
+    sim = subprocess.Popen(
+        [
+            *(airobots, "sim", "--lockstep", "--port-offset", str(offset)),
+            *("--record", str(out), "--split-duration", "0.05", "--duration", str(steps / 100)),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert sim.stderr is not None
+    while "simulator lockstep on" not in (line := sim.stderr.readline()):
+        assert line, "the simulator ended before it listened"
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sent = []
+    for k in range(steps):
+        data = Wrench(0.0, 0.0, -30.0, 0.0, 0.0, 0.0, 0, k * 100).pack()
+        tx.sendto(data, ("127.0.0.1", ports.vehicle))
+        sent.append(data)
+        rx["telemetry"].recvfrom(65535)  # POSE
+        rx["telemetry"].recvfrom(65535)  # OMEGA
+        rx["mstate"].recvfrom(65535)
+    sim.communicate(timeout=30)
+    for sock in (*rx.values(), tx):
+        sock.close()
+    assert sim.returncode == 0
+    pieces = sorted(tmp_path.glob("sim_*.mcap"))
+    assert len(pieces) >= 2 and not out.exists()
+    with open_log(out) as log:
+        assert [d.data for d in log.datagrams(["WRENCH"], "in")] == sent
+        assert len(log.packets("POSE", "out")) == steps

@@ -42,6 +42,8 @@ BULK_TYPES = tuple(
     p for p in PacketType if p not in (PacketType.IMAGE, PacketType.WAYPOINTS, PacketType.SIMCTL)
 )
 _IMAGE_SCHEMAS = ("foxglove.RawImage", "foxglove.CompressedImage")
+# datagrams of one channel decoded per decode_batch call: few numpy calls, bounded memory
+DECODE_BATCH = 16384
 
 
 @dataclass(frozen=True)
@@ -379,15 +381,27 @@ class _Route:
         self.records: list[np.ndarray] = []
         self.waypoint_lists: list[WaypointList] = []
         self._last_list: tuple[Any, ...] | None = None
+        self._pending_t: list[int] = []
+        self._pending: list[bytes] = []
 
     def add(self, times: list[int], data: list[bytes]) -> None:
         if self.ptype == PacketType.WAYPOINTS:
             lists, self._last_list = _waypoint_lists(times, data, self._last_list)
             self.waypoint_lists.extend(lists)
         elif self.ptype in BULK_TYPES:
-            batch = decode_batch(self.ptype, data)
-            self.times.append(np.asarray(times, dtype=np.int64)[batch.index])
-            self.records.append(batch.records)
+            self._pending_t.extend(times)
+            self._pending.extend(data)
+            if len(self._pending) >= DECODE_BATCH:
+                self.flush()
+
+    def flush(self) -> None:
+        """Decode what is pending (one decode_batch call for many chunks' datagrams)."""
+        if not self._pending or self.ptype is None:
+            return
+        batch = decode_batch(self.ptype, self._pending)
+        self.times.append(np.asarray(self._pending_t, dtype=np.int64)[batch.index])
+        self.records.append(batch.records)
+        self._pending_t, self._pending = [], []
 
 
 def _decode_routes(
@@ -397,6 +411,7 @@ def _decode_routes(
     decoded: dict[tuple[PacketType, str], tuple[IntArray, np.ndarray]] = {}
     waypoint_lists: list[WaypointList] = []
     for r in by_route.values():
+        r.flush()
         waypoint_lists.extend(r.waypoint_lists)
         if r.ptype is None or r.ptype not in BULK_TYPES:
             continue

@@ -120,7 +120,7 @@ def command(
         _progress(quiet, f"replaying {flight_name(log).name}") as progress,
     ):
         flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
-        if not flight.channels and not flight.images and not flight.events:
+        if not stats.rows:  # no message on any timeline: nothing to replay
             raise ViewerError(f"{log} holds no messages: nothing to replay; no file written")
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())

@@ -196,19 +196,21 @@ def load_flight(
     image_sink: ImageSink | None = None,
     images: bool = True,
     types: Iterable[PacketType] | None = None,
+    warn_incomplete: bool = True,
 ) -> Flight:
     """Read a flight log (MCAP) into arrays; `start_s`/`end_s` crop it (s from the log start).
 
     `types` (default: all) are the packet types whose channels are decoded; a command that
     needs a few (compare: POSE and MSTATE) holds only those, a few dozen bytes a period.
-    WAYPOINTS lists and events are always read.
+    WAYPOINTS lists and events are always read. `warn_incomplete` false: no warning line
+    for a file without summary (a caller reading it in windows warns once).
 
     `progress(n, total)` is called after each MCAP chunk with n = 1 and the log's chunk
     count. With `image_sink`, camera frames go to it as they are read
     (so that a long flight's images never sit in memory) and `Flight.images` keeps
     only their times; with `images` false they are not read at all.
     """
-    with open_log(path) as log:
+    with open_log(path) if warn_incomplete else open_log(path, warn=None) as log:
         try:
             wanted = None if types is None else {t.name for t in types} | {"WAYPOINTS"}
             return _load(log, start_s, end_s, progress, image_sink, images, wanted)

@@ -28,7 +28,7 @@ import numpy.typing as npt
 from airobots.codecs import FrameAssembler, PacketType, decode_batch
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.log import layout, schemas
-from airobots.log.reader import FlightLog
+from airobots.log.reader import PARSES_PER_MESSAGE, FlightLog
 from airobots.log.timebase import TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
@@ -236,8 +236,10 @@ def log_info(log: FlightLog) -> LogInfo:
             valid_t: list[int] = []
             data: list[bytes] = []
             for t, payload in zip(part.times, part.payloads, strict=True):
-                msg.ParseFromString(payload)
                 datagrams += 1
+                if datagrams % PARSES_PER_MESSAGE == 0:
+                    msg = raw_cls()  # its arena only grows (see the reader)
+                msg.ParseFromString(payload)
                 if not msg.valid:
                     rejections[msg.reject_reason] = rejections.get(msg.reject_reason, 0) + 1
                     continue

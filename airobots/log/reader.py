@@ -359,7 +359,9 @@ class FlightLog:
             return
         cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
         msg = cls()
-        for m in self.raw_messages(topics, start_ns, end_ns):
+        for n, m in enumerate(self.raw_messages(topics, start_ns, end_ns), 1):
+            if n % PARSES_PER_MESSAGE == 0:
+                msg = cls()  # a parsed message's arena only grows: renew it (bounded memory)
             try:
                 msg.ParseFromString(m.payload)
             except DecodeError as err:
@@ -445,6 +447,9 @@ class FlightLog:
         self.close()
 
 
+# a protobuf message re-parsed keeps every earlier payload in its arena (upb): one object
+# serves this many parses, then a new one
+PARSES_PER_MESSAGE = 1024
 _BATCH = 65536  # packets per columnar batch: bounded memory, still a few big numpy calls
 
 

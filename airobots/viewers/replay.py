@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ import rerun.blueprint as rrb
 from airobots.codecs import PacketType
 from airobots.errors import AirobotsError, ViewerError
 from airobots.log.flight import Channel, Flight, Images, LoggedImage, camera_names, load_flight
+from airobots.log.reader import open_log
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.models.scene import Scene, arena_wall_boxes, load_scene
 from airobots.models.vehicle import VehicleParams
@@ -47,6 +48,7 @@ IntArray = npt.NDArray[np.int64]
 APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.05  # contact force arrows: 5 cm per newton
 IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
+WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight's length
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
@@ -262,7 +264,20 @@ def _log_body(rec: rr.RecordingStream, vehicle: VehicleParams) -> tuple[float, f
     return base_flu
 
 
-def _log_pose(s: _Sender, pose: Channel) -> FloatArray:
+def _log_flown_path(rec: rr.RecordingStream, pose: Channel) -> None:
+    """The whole flown path as one static line strip."""
+    r = pose.records
+    pos, _ = pose_zup_from_ned(
+        r["x_m"], r["y_m"], r["z_m"], r["roll_rad"], r["pitch_rad"], r["yaw_rad"]
+    )
+    rec.log(
+        "/world/trajectory/flown",
+        rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),
+        static=True,
+    )
+
+
+def _log_pose(s: _Sender, pose: Channel, flown_path: bool = True) -> FloatArray:
     r = pose.records
     pos, quat = pose_zup_from_ned(
         r["x_m"], r["y_m"], r["z_m"], r["roll_rad"], r["pitch_rad"], r["yaw_rad"]
@@ -273,11 +288,8 @@ def _log_pose(s: _Sender, pose: Channel) -> FloatArray:
         rr.Transform3D.columns(translation=pos, quaternion=quat),
         pose.sim_ns,
     )
-    s.rec.log(
-        "/world/trajectory/flown",
-        rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),
-        static=True,
-    )
+    if flown_path:  # a streamed replay draws it once, from the whole flight
+        _log_flown_path(s.rec, pose)
     s.fields(
         "/plots/pose/position", pose, ["x_m", "y_m", "z_m"], ["north (m)", "east (m)", "down (m)"]
     )
@@ -576,19 +588,71 @@ def stream_log(
     end_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Flight, Plan | None, ReplayStats]:
-    """Read a log into `rec` (connected to its sink): images streamed as they are read, so
-    a long flight's frames never sit in memory at once, then everything else."""
+    """Read a log into `rec` (connected to its sink) in bounded memory, whatever the flight's
+    length: a first pass holds only POSE and MSTATE (the flown path, the plan and its
+    errors, the events), then the time series go out window by window (WINDOW_S of log
+    time), images streamed as they are read. Returns the first pass's flight (with the
+    streamed images' times), the plan and the rows sent."""
     from airobots.viewers.plan import load_plan
 
     stats = ReplayStats()
+    overview = load_flight(
+        log, start_s, end_s, images=False, types=(PacketType.POSE, PacketType.MSTATE)
+    )
+    plan = load_plan(overview, planned)
+    vehicle = overview.vehicle()
+    _log_scene(rec, _scene(overview))
+    base_flu = _log_body(rec, vehicle)
     # images carry their own sim times, so they need no clock from the whole flight
     stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
-    flight = load_flight(log, start_s, end_s, progress, image_sink=stream)
+    frames: dict[str, list[Images]] = {}
+    # the windows span the whole log (its first to its last message of any channel);
+    # load_flight's --start and --end count from the log's own start
+    with open_log(log, warn=None) as whole:  # the summary only (warned about above)
+        origin_ns, last_ns = whole.start_ns, whole.end_ns
+    limit_ns = origin_ns + round(end_s * 1e9) if end_s is not None else last_ns + 1
+    window_ns = round(WINDOW_S * 1e9)
+    t0 = overview.start_ns
+    while t0 < limit_ns:
+        t1 = min(t0 + window_ns, limit_ns)
+        start, end = (t0 - origin_ns) / 1e9, (t1 - origin_ns) / 1e9
+        part = load_flight(log, start, end, progress, stream, warn_incomplete=False)
+        s = _Sender(rec, _Clock.of(part), stats)
+        if (pose := _nonempty(part, PacketType.POSE)) is not None:
+            _log_pose(s, pose, flown_path=False)
+        if (ms := _nonempty(part, PacketType.MSTATE)) is not None:
+            _log_mstate(s, ms, base_flu)
+        _log_commands(s, part, vehicle.gyro.omega_fs_rad_s)
+        log_haptic(s, part, base_flu)  # HAPTIC and HAPTICDEV, when the log has them
+        for name, images in part.images.items():
+            frames.setdefault(name, []).append(images)
+        t0 = t1
     stream.flush()
-    plan = load_plan(flight, planned)
-    log_flight(rec, flight, plan, stats)
+    s = _Sender(rec, _Clock.of(overview), stats)
+    if (pose := _nonempty(overview, PacketType.POSE)) is not None:
+        _log_flown_path(s.rec, pose)
+    if plan is not None:
+        _log_plan(s, overview, plan)
+    _log_events(s, overview)
     rec.flush()
-    return flight, plan, stats
+    return replace(overview, images=_joined(frames)), plan, stats
+
+
+def _joined(frames: dict[str, list[Images]]) -> dict[str, Images]:
+    """The windows' image times of each camera as one Images (no pixels: they were sent)."""
+    out = {}
+    for name, parts in frames.items():
+        f0 = parts[0]
+        out[name] = Images(
+            name,
+            np.concatenate([p.time_ns for p in parts]),
+            np.concatenate([p.sim_ns for p in parts]),
+            f0.width,
+            f0.height,
+            f0.encoding,
+            [],
+        )
+    return out
 
 
 def replay_file(

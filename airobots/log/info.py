@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from airobots.codecs import FrameAssembler, PacketType, decode_batch
+from airobots.codecs import FrameAssembler, ImageFragment, PacketType, decode_batch
 from airobots.codecs.facts import PACKET_FACTS
+from airobots.errors import PacketError
 from airobots.log import layout, schemas
 from airobots.log.reader import PARSES_PER_MESSAGE, FlightLog
 from airobots.log.timebase import TickClock
@@ -121,6 +122,20 @@ class RateCounter:
         self._long_at: list[IntArray] = []  # log time of the message before a long interval
         self._long_ns: list[IntArray] = []
         self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
+        self._pending_dt: list[IntArray] = []
+        self._pending_n = 0
+
+    def _histogram(self) -> None:
+        if not self._pending_dt:
+            return
+        dt = np.concatenate(self._pending_dt)
+        self._pending_dt, self._pending_n = [], 0
+        bins = np.zeros(len(dt), np.int64)
+        pos = dt > 0
+        bins[pos] = 1 + np.minimum(
+            (np.log2(dt[pos]) * _BINS_PER_OCTAVE).astype(np.int64), len(self._hist) - 2
+        )
+        self._hist += np.bincount(bins, minlength=len(self._hist))
 
     def add(self, t: IntArray, log_ns: IntArray | None = None) -> None:
         """A batch of times (ns) and, for gaps, the same messages' log times."""
@@ -138,12 +153,10 @@ class RateCounter:
         prev = t[:1] if self.last is None else np.asarray([self.last], np.int64)
         dt = np.diff(np.concatenate([prev, t]))[0 if self.last is not None else 1 :]
         dt = np.maximum(dt, 0)
-        bins = np.zeros(len(dt), np.int64)
-        pos = dt > 0
-        bins[pos] = 1 + np.minimum(
-            (np.log2(dt[pos]) * _BINS_PER_OCTAVE).astype(np.int64), len(self._hist) - 2
-        )
-        self._hist += np.bincount(bins, minlength=len(self._hist))
+        self._pending_dt.append(dt)  # histogrammed many batches at once (few numpy calls)
+        self._pending_n += len(dt)
+        if self._pending_n >= 65536:
+            self._histogram()
         long = np.flatnonzero(dt > GAP_MIN_NS)
         if len(long):
             at = log_ns if log_ns is not None else t
@@ -173,6 +186,7 @@ class RateCounter:
 
     def median_interval_ns(self) -> float:
         """The median interval, from the histogram (within 0.3 %)."""
+        self._histogram()
         total = int(self._hist.sum())
         if not total:
             return 0.0
@@ -235,6 +249,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 continue
             valid_t: list[int] = []
             data: list[bytes] = []
+            image_ticks: list[int] = []
             for t, payload in zip(part.times, part.payloads, strict=True):
                 datagrams += 1
                 if datagrams % PARSES_PER_MESSAGE == 0:
@@ -243,14 +258,26 @@ def log_info(log: FlightLog) -> LogInfo:
                 if not msg.valid:
                     rejections[msg.reject_reason] = rejections.get(msg.reject_reason, 0) + 1
                     continue
-                if ch.ptype == PacketType.IMAGE:
-                    assembler.feed_datagram(msg.data)
+                if ch.ptype == PacketType.IMAGE:  # decoded once, for the frames and the clock
+                    try:
+                        fragment = ImageFragment.unpack(msg.data)
+                    except PacketError:
+                        continue
+                    assembler.feed(fragment)
+                    image_ticks.append(fragment.timestamp)
+                    valid_t.append(t)
+                    continue
                 valid_t.append(t)
                 data.append(msg.data)
-            batch = decode_batch(ch.ptype, data)
-            t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index]
+            if ch.ptype == PacketType.IMAGE:
+                t_valid = np.asarray(valid_t, dtype=np.int64)
+                ticks = np.asarray(image_ticks, dtype=np.int64)
+            else:
+                batch = decode_batch(ch.ptype, data)
+                t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index]
+                ticks = batch.records["timestamp"]
             assert ch.ticks is not None
-            sim_ns = ch.ticks.ns(batch.records["timestamp"])
+            sim_ns = ch.ticks.ns(ticks)
             order = np.argsort(t_valid, kind="stable")
             ch.sim.add(sim_ns[order], t_valid[order])
             if topic == pose_topic and len(t_valid):

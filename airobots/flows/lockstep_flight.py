@@ -256,6 +256,7 @@ def fly_lockstep(
     stop_when: Callable[[StationStep], bool] | None = None,
     sim_options: SimOptions | None = None,
     phase_events: bool = False,
+    recorder_config: RecorderConfig | None = None,
 ) -> FlightResult:
     """Fly `duration_s` simulated seconds (or until `stop_when(step)`) and record it to `out`.
 
@@ -267,6 +268,8 @@ def fly_lockstep(
     the log as its `sim_options.json` attachment. `phase_events` logs the
     station's phase changes as 'phase' events, as `airobots demo` does, so that
     `compare` finds the slide (off by default: the golden logs have none).
+    `recorder_config` (default: RecorderConfig()) may split the log (`split_bytes`,
+    `split_duration_ns`).
     """
     if duration_s <= 0:
         raise ConfigError(f"the flight duration must be > 0 s, got {duration_s}")
@@ -296,7 +299,7 @@ def fly_lockstep(
     try:
         recorder = FlightRecorder(
             out,
-            RecorderConfig(),
+            recorder_config or RecorderConfig(),
             metadata=meta,
             attachments=list(given.values()),
             force=True,  # a library call: the caller chose `out` (golden logs are remade)

@@ -96,8 +96,8 @@ def _finite(x: float | None) -> float | None:
 
 def fly_point(task: PointTask) -> PointResult:
     """Fly one sweep point in this process and compare it with its plan (a Ray task)."""
+    from airobots.log.flight import load_flight
     from airobots.viewers.compare import compare_flight
-    from airobots.viewers.flight import load_flight
     from airobots.viewers.plan import log_plan
 
     with tempfile.TemporaryDirectory(prefix="airobots-point-") as tmp_name:

@@ -2,7 +2,8 @@
 
 The recorder's chunks mix every channel, so each read of a topic decompresses
 the whole file; replaying a long flight with stereo frames therefore reads
-everything once: raw datagrams (decoded in bulk by `decode_batch`), the
+everything once: raw datagrams (decoded in bulk by `decode_batch`, a chunk at a
+time, so the flight is held as numpy records and never as datagrams), the
 assembled camera images, the events, and the attachments.
 
 Two clocks per sample: `time_ns`, the MCAP log time (receive time), and
@@ -14,7 +15,7 @@ base of `airobots.log.timebase`.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,8 @@ BULK_TYPES = tuple(
     p for p in PacketType if p not in (PacketType.IMAGE, PacketType.WAYPOINTS, PacketType.SIMCTL)
 )
 _IMAGE_SCHEMAS = ("foxglove.RawImage", "foxglove.CompressedImage")
+# datagrams of one channel decoded per decode_batch call: few numpy calls, bounded memory
+DECODE_BATCH = 16384
 
 
 @dataclass(frozen=True)
@@ -214,23 +217,31 @@ def _raw_data(payload: memoryview) -> bytes:
 
 
 def load_flight(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     start_s: float | None = None,
     end_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     image_sink: ImageSink | None = None,
     images: bool = True,
+    types: Iterable[PacketType] | None = None,
+    warn_incomplete: bool = True,
 ) -> Flight:
     """Read a flight log (MCAP) into arrays; `start_s`/`end_s` crop it (s from the log start).
+
+    `types` (default: all) are the packet types whose channels are decoded; a command that
+    needs a few (compare: POSE and MSTATE) holds only those, a few dozen bytes a period.
+    WAYPOINTS lists and events are always read. `warn_incomplete` false: no warning line
+    for a file without summary (a caller reading it in windows warns once).
 
     `progress(n, total)` is called after each MCAP chunk with n = 1 and the log's chunk
     count. With `image_sink`, camera frames go to it as they are read
     (so that a long flight's images never sit in memory) and `Flight.images` keeps
     only their times; with `images` false they are not read at all.
     """
-    with open_log(path) as log:
+    with open_log(path) if warn_incomplete else open_log(path, warn=None) as log:
         try:
-            return _load(log, start_s, end_s, progress, image_sink, images)
+            wanted = None if types is None else {t.name for t in types} | {"WAYPOINTS"}
+            return _load(log, start_s, end_s, progress, image_sink, images, wanted)
         except DecodeError as err:  # a payload of a chunk that decompressed but is damaged
             raise LogError(
                 f"{path}: a message does not parse, the file is damaged ({err}); "
@@ -238,7 +249,7 @@ def load_flight(
             ) from err
 
 
-def camera_names(path: str | os.PathLike[str]) -> list[str]:
+def camera_names(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[str]:
     """The cameras whose images a log holds, sorted."""
     with open_log(path, warn=None) as log:
         channels = log.channels.values()
@@ -258,6 +269,7 @@ def _load(
     progress: Callable[[int, int], None] | None,
     image_sink: ImageSink | None,
     images: bool,
+    wanted: set[str] | None = None,
 ) -> Flight:
     start = log.start_ns + round(start_s * 1e9) if start_s is not None else None
     end = log.start_ns + round(end_s * 1e9) if end_s is not None else None
@@ -270,14 +282,14 @@ def _load(
         topic, schema = ch.topic, ch.schema_name
         parsed = layout.parse_raw_topic(topic)
         if parsed is not None and parsed[1] != PacketType.IMAGE.name:
-            routes[topic] = (parsed[1], parsed[0])
+            if wanted is None or parsed[1] in wanted:
+                routes[topic] = (parsed[1], parsed[0])
         elif topic == layout.TOPIC_EVENTS:
             kinds[topic] = ("", "event")
         elif images and topic.startswith("/camera/") and schema in _IMAGE_SCHEMAS:
             kinds[topic] = (topic.split("/")[2], schema)
-    by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]] = {
-        r: ([], []) for r in routes.values()
-    }
+    # decoded a chunk at a time: the flight is held as numpy records, never as datagrams
+    by_route = {r: _Route(r) for r in routes.values()}
     if images:  # the fragments' headers give each frame its IMAGE Timestamp
         for ch in log.channels.values():
             if layout.parse_raw_topic(ch.topic) == (layout.OUT, PacketType.IMAGE.name):
@@ -287,7 +299,7 @@ def _load(
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None
-    n_chunks = len(log.summary.chunks)
+    n_chunks = log.chunk_count
     for chunk in log.chunks(set(routes) | set(kinds), start, end):
         # POSE, then IMAGE fragments: the frames of this chunk take their times from them
         for topic in sorted(chunk, key=lambda t: _read_order(t, pose_topics, kinds)):
@@ -295,11 +307,10 @@ def _load(
             last = times[-1] if last is None else max(last, times[-1])
             route = routes.get(topic)
             if route is not None:
-                entry = by_route[route]
-                entry[0].extend(times)
-                entry[1].extend(_raw_data(p) for p in payloads)
+                data = [_raw_data(p) for p in payloads]
+                by_route[route].add(times, data)
                 if topic in pose_topics:
-                    _pose_clock(clock, times[-1], entry[1][-1])
+                    _pose_clock(clock, times[-1], data[-1])
                 continue
             camera, schema = kinds[topic]
             if schema == "fragment":
@@ -396,27 +407,63 @@ def _add_frame(
         f["data"].append(bytes(frame.data))
 
 
+class _Route:
+    """One (packet type, direction) while the chunks stream past: each chunk's datagrams
+    decoded in bulk at once (columnar batches), the waypoint lists as they change."""
+
+    def __init__(self, route: tuple[str, str]) -> None:
+        type_name, self.direction = route
+        known = type_name in PacketType.__members__
+        self.ptype = PacketType[type_name] if known else None
+        self.times: list[IntArray] = []
+        self.records: list[np.ndarray] = []
+        self.waypoint_lists: list[WaypointList] = []
+        self._last_list: tuple[Any, ...] | None = None
+        self._pending_t: list[int] = []
+        self._pending: list[bytes] = []
+
+    def add(self, times: list[int], data: list[bytes]) -> None:
+        if self.ptype == PacketType.WAYPOINTS:
+            lists, self._last_list = _waypoint_lists(times, data, self._last_list)
+            self.waypoint_lists.extend(lists)
+        elif self.ptype in BULK_TYPES:
+            self._pending_t.extend(times)
+            self._pending.extend(data)
+            if len(self._pending) >= DECODE_BATCH:
+                self.flush()
+
+    def flush(self) -> None:
+        """Decode what is pending (one decode_batch call for many chunks' datagrams)."""
+        if not self._pending or self.ptype is None:
+            return
+        batch = decode_batch(self.ptype, self._pending)
+        self.times.append(np.asarray(self._pending_t, dtype=np.int64)[batch.index])
+        self.records.append(batch.records)
+        self._pending_t, self._pending = [], []
+
+
 def _decode_routes(
-    by_route: dict[tuple[str, str], tuple[list[int], list[bytes]]],
+    by_route: dict[tuple[str, str], _Route],
 ) -> tuple[dict[tuple[PacketType, str], Channel], list[WaypointList]]:
     channels: dict[tuple[PacketType, str], Channel] = {}
     waypoint_lists: list[WaypointList] = []
-    for (type_name, direction), (times, data) in by_route.items():
-        if type_name not in PacketType.__members__:
+    for r in by_route.values():
+        r.flush()
+        waypoint_lists.extend(r.waypoint_lists)
+        if r.ptype is None or r.ptype not in BULK_TYPES:
             continue
-        ptype = PacketType[type_name]
-        if ptype == PacketType.WAYPOINTS:
-            waypoint_lists.extend(_waypoint_lists(times, data))
-            continue
-        if ptype not in BULK_TYPES:
-            continue
-        batch = decode_batch(ptype, data)
-        t = np.asarray(times, dtype=np.int64)[batch.index]
+        ptype = r.ptype
+        if r.times:
+            t = np.concatenate(r.times)
+            records = np.concatenate(r.records)
+        else:
+            t, records = np.zeros(0, np.int64), decode_batch(ptype, []).records
+        r.times, r.records = [], []
         order = np.argsort(t, kind="stable")
-        records = batch.records[order]
+        records = records[order]
         bits = PACKET_FACTS[ptype].width
         sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
-        channels[(ptype, direction)] = Channel(ptype, t[order], sim, records)
+        channels[(ptype, r.direction)] = Channel(ptype, t[order], sim, records)
     # every channel on the flight's clock: anchored to POSE at each sample's moment
     ref = channels.get((PacketType.POSE, layout.OUT))
     anchor = anchor_of(ref.time_ns, ref.sim_ns) if ref is not None else None
@@ -430,9 +477,11 @@ def _decode_routes(
     return channels, waypoint_lists
 
 
-def _waypoint_lists(times: list[int], data: list[bytes]) -> list[WaypointList]:
+def _waypoint_lists(
+    times: list[int], data: list[bytes], previous: tuple[Any, ...] | None
+) -> tuple[list[WaypointList], tuple[Any, ...] | None]:
+    """The lists that differ from the one before (`previous`, carried across chunks)."""
     out = []
-    previous: tuple[Any, ...] | None = None
     for t, d in zip(times, data, strict=True):
         try:
             packet = decode(d)
@@ -454,4 +503,4 @@ def _waypoint_lists(times: list[int], data: list[bytes]) -> list[WaypointList]:
                 np.array([w.hold_s for w in wps], dtype=np.float64),
             )
         )
-    return out
+    return out, previous

@@ -7,8 +7,10 @@ Playwright drives the system Chromium (`/usr/bin/chromium`, Debian's package) th
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -88,6 +90,7 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
         [RERUN, "--serve-web", str(rrd), "--bind", "127.0.0.1", "--port", str(grpc),
          "--web-viewer-port", str(web), "--renderer", "webgl"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,  # the `rerun` script runs the viewer binary as a child
     )  # fmt: skip
     try:
         page_url = f"http://127.0.0.1:{web}/"
@@ -119,10 +122,13 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
             finally:
                 browser.close()
     finally:
-        server.terminate()
+        # the whole group: terminating the wrapper script alone leaves the binary serving
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(server.pid, signal.SIGTERM)
         try:
             server.wait(10)
         except subprocess.TimeoutExpired:
-            server.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(server.pid, signal.SIGKILL)
     distinct, std = region_stats(out, MISSION_VIEW)
     return Shot(out, distinct, std, load_s, time.monotonic() - t0)

@@ -125,7 +125,8 @@ def test_sim_record_split_duration_pieces_read_as_one_flight(tmp_path: Path) -> 
 
     from airobots.codecs import DEFAULT_PORTS, Wrench
 
-    steps = 120
+    # long enough in wall time for several batches (the recorder rotates when it writes one)
+    steps = 2000
     offset = 20000 + (os.getpid() * 7) % 20000
     ports = DEFAULT_PORTS.with_offset(offset)
     rx = {}

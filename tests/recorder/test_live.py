@@ -4,7 +4,9 @@ a stuck viewer that only costs dropped live messages, never recorded ones."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -178,6 +180,19 @@ def test_bad_live_options_are_one_line(tmp_path: Path, flag: str, value: str, te
     assert text in res.stderr
 
 
+def _stop_group(proc: subprocess.Popen[bytes]) -> None:
+    """End a process started with start_new_session and every child of it (the `rerun`
+    wrapper script alone would leave the viewer binary running)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=10)
+
+
 def _wait_line(proc: subprocess.Popen[str], needle: str) -> str:
     assert proc.stderr is not None
     while needle not in (line := proc.stderr.readline()):
@@ -261,6 +276,7 @@ def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
     env = dict(os.environ, HOME=str(tmp_path))
     viewer = subprocess.Popen(
         [str(BIN / "rerun"), "--port", str(port), "--save", str(rrd)],
+        start_new_session=True,  # the `rerun` script runs the viewer binary as a child
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env=env,
@@ -288,8 +304,7 @@ def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
             gs.terminate()
             gs.communicate(timeout=30)
         time.sleep(1.0)
-        viewer.terminate()
-        viewer.communicate(timeout=30)
+        _stop_group(viewer)
     assert sim.returncode == 0, err
     assert "Traceback" not in err and "live rerun stopped" not in err
     lines = _rrd_print(rrd, tmp_path)
@@ -312,6 +327,7 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
     rrd = tmp_path / "live.rrd"
     viewer = subprocess.Popen(
         [str(BIN / "rerun"), "--port", str(port), "--save", str(rrd)],
+        start_new_session=True,  # the `rerun` script runs the viewer binary as a child
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env=dict(os.environ, HOME=str(tmp_path)),
@@ -329,8 +345,7 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
         )
     finally:
         time.sleep(1.0)
-        viewer.terminate()
-        viewer.communicate(timeout=30)
+        _stop_group(viewer)
     assert res.returncode == 0, res.stderr
     assert "note: live rerun:" in res.stdout and "messages dropped" in res.stdout
     assert "4/4" in res.stdout  # the mission itself is unchanged

@@ -10,6 +10,7 @@ reports of the in-process check.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -150,9 +151,14 @@ class Cluster:
         self.logs.append(log)
 
     def start(self) -> None:
-        client = str(_free_port())
-        self._start("--head", "--port", str(self.port), "--include-dashboard=false",
-                    "--temp-dir", self.temp_dir, "--ray-client-server-port", client)  # fmt: skip
+        head = ["--head", "--port", str(self.port), "--include-dashboard=false",
+                "--temp-dir", self.temp_dir]  # fmt: skip
+        if importlib.util.find_spec("grpc") is not None:
+            # with grpc installed (ray[client]) the head also starts a Ray Client server, on
+            # 10001 unless told: give it a free port. Plain `ray` (what we depend on) refuses
+            # the flag, and starts no such server.
+            head += ["--ray-client-server-port", str(_free_port())]
+        self._start(*head)
         self._wait_cpus(1)
         self._start("--address", self.address)
         self._wait_cpus(2)

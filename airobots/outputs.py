@@ -185,6 +185,25 @@ class OutputPolicy:
         return PendingOutput(out, temp, self.force)
 
 
+def _inside(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def check_output_tree(inputs: Iterable[PathLike], output: PathLike, force: bool) -> Path:
+    """`output`, a folder written whole (a ROS 2 bag), as a Path once it is safe to write:
+    refused if it is, holds or lies inside one of `inputs`, or if it exists without `force`."""
+    out = Path(output)
+    out_real = _resolved(out)
+    for item in inputs:
+        src = Path(item)
+        src_real = _resolved(src)
+        if same_file(out, src) or _inside(src_real, out_real) or _inside(out_real, src_real):
+            raise OutputError(f"{out} would overwrite the input {src}; choose another output")
+    if out.exists() and not force:
+        raise OutputError(f"output {out} exists; give --force to replace it")
+    return out
+
+
 def check_folder(folder: PathLike, pattern: str, force: bool = False) -> Path:
     """A folder of outputs named by `pattern` (a glob): refused if it is a file, or
     (without `force`) if it already holds such files; created if missing."""

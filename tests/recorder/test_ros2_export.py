@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from rosbags.interfaces import QosDurability
 
 from airobots.codecs import CAMERA_NAMES, PacketType
-from airobots.errors import LogError
+from airobots.errors import LogError, OutputError
 from airobots.log.reader import open_log
 from airobots.recorder.exporters.ros2 import export_ros2
 from airobots_cli.main import cli
@@ -225,17 +225,17 @@ def test_export_never_overwrites_without_force_nor_the_input(flight: Path, tmp_p
     out = tmp_path / "bag"
     export_ros2(flight, out)
     first = (out / "metadata.yaml").read_bytes()
-    with pytest.raises(LogError, match="exists; give --force"):
+    with pytest.raises(OutputError, match="exists; give --force"):
         export_ros2(flight, out)
     export_ros2(flight, out, "sqlite3", force=True)
     assert (out / "bag.db3").is_file() and not (out / "bag.mcap").exists()
     assert (out / "metadata.yaml").read_bytes() != first
-    with pytest.raises(LogError, match="would overwrite the input"):
+    with pytest.raises(OutputError, match="would overwrite the input"):
         export_ros2(flight, flight, force=True)
     inside = tmp_path / "holder"
     inside.mkdir()
     shutil.copy(flight, inside / "f.mcap")
-    with pytest.raises(LogError, match="would overwrite the input"):
+    with pytest.raises(OutputError, match="would overwrite the input"):
         export_ros2(inside / "f.mcap", inside, force=True)
     assert (inside / "f.mcap").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "holder"]  # nothing left behind

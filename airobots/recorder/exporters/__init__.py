@@ -2,7 +2,7 @@
 
 `FORMATS` maps a format name to its module's export function; each reads the
 log through `log_source` (the one read boundary) and guards its output with
-`airobots.recorder.output_guard`.
+`airobots.outputs.check_output_tree` (the output policy of every command).
 """
 
 from __future__ import annotations

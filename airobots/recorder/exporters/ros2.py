@@ -35,9 +35,9 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from airobots.codecs import CAMERA_NAMES, FrameAssembler, PacketType, TimestampUnwrapper, decode
 from airobots.errors import LogError, PacketError
+from airobots.outputs import check_output_tree
 from airobots.recorder.exporters import ros2_messages as rm
 from airobots.recorder.exporters.log_source import attached_vehicle, open_source
-from airobots.recorder.output_guard import check_output
 from airobots.recorder.ros2_types import RAW_DATAGRAM, decoded_msgtype, msg_definitions, typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -409,7 +409,7 @@ def export_ros2(
         raise LogError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
     if time_base not in TIMES:
         raise LogError(f"time must be one of {', '.join(TIMES)}, got {time_base!r}")
-    out = check_output([log_path], out_dir, force)
+    out = check_output_tree([log_path], out_dir, force)
     report = ExportReport(str(log_path), str(out), storage)
     started = time.perf_counter()
     with open_source(log_path) as log:

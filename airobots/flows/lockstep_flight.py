@@ -21,6 +21,7 @@ from typing import TypeVar, cast
 from airobots.codecs import DEFAULT_PORTS, Joystick, Packet, PacketType, Waypoints, decode
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.timestamps import ticks_from_ns
+from airobots.control.flight_log import reference_csv
 from airobots.control.gains import load_gains
 from airobots.control.modes import FlightMode
 from airobots.control.pilot import MissionPilot
@@ -37,6 +38,8 @@ from airobots.errors import ConfigError
 from airobots.flows.flightfiles import META_TOOL_OUTPUT, META_VEHICLE_OUTPUT, attach_sim_options
 from airobots.models.mission import load_mission
 from airobots.models.scene import load_scene
+from airobots.models.trajectory import REFERENCE_ATTACHMENT
+from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.offload import RecorderProcess
@@ -257,6 +260,7 @@ def fly_lockstep(
     sim_options: SimOptions | None = None,
     phase_events: bool = False,
     recorder_config: RecorderConfig | None = None,
+    reference: bool = False,
 ) -> FlightResult:
     """Fly `duration_s` simulated seconds (or until `stop_when(step)`) and record it to `out`.
 
@@ -269,7 +273,8 @@ def fly_lockstep(
     station's phase changes as 'phase' events, as `airobots demo` does, so that
     `compare` finds the slide (off by default: the golden logs have none).
     `recorder_config` (default: RecorderConfig()) may split the log (`split_bytes`,
-    `split_duration_ns`).
+    `split_duration_ns`). `reference` attaches the station's own timed reference
+    (`REFERENCE_ATTACHMENT`, as `airobots demo` does), so `compare` gives the time-aligned error.
     """
     if duration_s <= 0:
         raise ConfigError(f"the flight duration must be > 0 s, got {duration_s}")
@@ -311,6 +316,7 @@ def fly_lockstep(
         attach_sim_options(recorder, sim.options)
         link = DirectLink(sim, recorder, record_commands=record_commands)
         phases = _PhaseEvents(recorder) if phase_events else None
+        refs: list[tuple[int, Vec3]] = []
         ee, wrench = kick_packets()
         last: StationStep | None = None
         tool_packet: Packet = ee
@@ -326,8 +332,14 @@ def fly_lockstep(
                 modes.append(last.mode)
             if phases is not None:
                 phases(last)
+            if reference:
+                refs.append((last.time_ns, last.reference.pos_ned_m))
             if sim.time_ns >= end_ns or (stop_when is not None and stop_when(last)):
                 break
             tool_packet, vehicle_packet = last.tool_packet, last.vehicle_packet
+        if reference:
+            t_ns, ref_m = zip(*refs, strict=True)
+            csv_ = reference_csv(t_ns, ref_m)
+            recorder.attach(REFERENCE_ATTACHMENT, "text/csv", csv_, EPOCH_NS + sim.time_ns)
         result = FlightResult(Path(out), sim.steps, sim.time_ns, last.mode, tuple(modes))
     return result

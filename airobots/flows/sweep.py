@@ -125,6 +125,7 @@ def fly_point(task: PointTask) -> PointResult:
             metadata=meta,
             stop_when=_stop_after_done(SETTLE_S),
             phase_events=True,
+            reference=True,  # the station's timed reference: the time-aligned error
         )
         loaded = load_flight(log, images=False)
         report, _ = compare_flight(loaded, log_plan(loaded))

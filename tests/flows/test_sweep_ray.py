@@ -93,6 +93,9 @@ def test_one_and_two_local_workers_give_identical_rows(one_worker: Path, mission
     for r in rows:
         assert r["error"] is None and r["mission_done"] and r["passed"] is True
         assert 0.0 < r["cross_track_max_m"] < 0.5 and r["waypoint_misses"] == 0
+        # the log carries the station's timed reference: every row has the time-aligned error
+        assert 0.0 < r["time_aligned_max_m"] < 0.5
+        assert r["error_kind"] == "time-aligned" and r["error_m"] == r["time_aligned_max_m"]
         assert r["flight_time_s"] > 3.0
         log = one_worker / r["log"]
         assert log.stat().st_size > 10_000
@@ -117,7 +120,9 @@ def test_a_point_log_is_a_log_compare_reads(one_worker: Path) -> None:
     result = _cli("compare", str(one_worker / "point-001.mcap"), "--json", timeout=300)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert report["cross_track_max_m"] == _rows(one_worker)[1]["cross_track_max_m"]
+    row = _rows(one_worker)[1]
+    assert report["cross_track_max_m"] == row["cross_track_max_m"]
+    assert report["timed_max_m"] == row["time_aligned_max_m"] and report["timed_samples"] > 300
 
 
 def _free_port() -> int:

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -58,22 +59,33 @@ def test_golden_log_passes_check_exact(name: str) -> None:
     assert sum(ch.compared > 400 for ch in report.channels) == (3 if name == "joystick" else 5)
 
 
-def _check_json(args: list[str], disabled: str) -> dict:  # type: ignore[type-arg]
+def _start_check(args: list[str], disabled: str) -> subprocess.Popen[str]:
     env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=disabled)
-    out = subprocess.run(
+    return subprocess.Popen(
         [str(AIROBOTS), "check", *args, "--json"],
         env=env,
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=1800,
-        check=False,
     )
-    assert out.returncode in (0, 1), out.stderr
-    payload: dict = json.loads(out.stdout)  # type: ignore[type-arg]
+
+
+def _check_result(proc: subprocess.Popen[str], disabled: str) -> dict:  # type: ignore[type-arg]
+    try:
+        stdout, stderr = proc.communicate(timeout=1800)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    assert proc.returncode in (0, 1), stderr
+    payload: dict = json.loads(stdout)  # type: ignore[type-arg]
     # the limit took: the checking process dispatched without the disabled extensions
     features = set(payload["platform"]["numpy_cpu_features"].split())
     assert not features & set(disabled.split())
     return payload
+
+
+def _check_json(args: list[str], disabled: str) -> dict:  # type: ignore[type-arg]
+    return _check_result(_start_check(args, disabled), disabled)
 
 
 def _summary(payload: dict) -> str:  # type: ignore[type-arg]
@@ -82,11 +94,27 @@ def _summary(payload: dict) -> str:  # type: ignore[type-arg]
     )
 
 
+@pytest.fixture(scope="module")
+def dispatch_checks() -> Iterator[dict[str, subprocess.Popen[str]]]:
+    """One `check --exact` process per dispatch limit, started together: the two run side by
+    side on two cores, in their own processes (no Ray cluster to start for each)."""
+    logs = [str(GOLDEN / f"{n}.mcap") for n in NAMES]
+    procs = {d: _start_check([*logs, "--exact", "--jobs", "1"], d) for d in DISPATCH_LIMITS}
+    try:
+        yield procs
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:  # a test that did not run, or failed early
+                proc.kill()
+                proc.communicate()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("disabled", DISPATCH_LIMITS)
-def test_golden_logs_pass_exact_under_numpy_dispatch_limits(disabled: str) -> None:
-    logs = [str(GOLDEN / f"{n}.mcap") for n in NAMES]
-    payload = _check_json([*logs, "--exact", "--jobs", "2"], disabled)
+def test_golden_logs_pass_exact_under_numpy_dispatch_limits(
+    disabled: str, dispatch_checks: dict[str, subprocess.Popen[str]]
+) -> None:
+    payload = _check_result(dispatch_checks[disabled], disabled)
     assert payload["exit_code"] == 0, _summary(payload)
     assert [r["route"] for r in payload["reports"]] == ["closed"] * len(NAMES)
 

@@ -184,6 +184,7 @@ class SweepRun:
     wall_time_s: float  # Ray's start and stop included
     points_wall_time_s: float  # first point submitted to last result
     out_dir: Path
+    ray_start_s: float = 0.0  # starting (or joining) the cluster: serial, whatever the CPUs
 
     @property
     def failed(self) -> int:
@@ -315,7 +316,7 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
     t0 = time.perf_counter()
     with ray_session(cfg.workers, cfg.ray_address) as session:
         cfg.out_dir.mkdir(parents=True, exist_ok=True)  # once there is a cluster to fly on
-        extra: dict[str, Any] = {"cpus": session.cpus}
+        extra: dict[str, Any] = {"cpus": session.cpus, "ray_start_s": time.perf_counter() - t0}
 
         def save(index: int, result: PointResult) -> None:
             if result.log:  # a point that could not fly has no log
@@ -339,7 +340,14 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
         write_atomic(cfg.out_dir / RESULTS_PLOT, png)
     points_wall = float(extra["points_wall_time_s"])
     return SweepRun(
-        ordered, len(points), run.interrupted, session.cpus, wall, points_wall, cfg.out_dir
+        ordered,
+        len(points),
+        run.interrupted,
+        session.cpus,
+        wall,
+        points_wall,
+        cfg.out_dir,
+        float(extra["ray_start_s"]),
     )
 
 

@@ -19,6 +19,7 @@ import urllib.parse
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +39,7 @@ VIEWPORT = {"width": 1400, "height": 860}
 # the mission, and the time field of the time panel (typing a time there seeks)
 MISSION_VIEW = (10, 95, 830, 445)
 TIME_FIELD = (395, 725)
+BLANK_COLOURS = 200  # a blank (or still loading) 3D view shows at most a few colours
 RERUN = str(Path(sys.executable).with_name("rerun"))
 
 
@@ -78,10 +80,31 @@ def region_stats(png: Path, box: tuple[int, int, int, int]) -> tuple[int, float]
     return distinct, float(rgb.mean(axis=2).std())
 
 
+POLL_S = 1.0  # between two looks at the 3D view while waiting for it to settle
+SEEK_WAIT_S = 60.0  # at most, for the view to settle after the seek
+
+
+def _settle(page: Any, probe: Path, timeout_s: float, seen: tuple[int, float] | None) -> None:
+    """Screenshot the page every POLL_S until the mission view shows something (not blank)
+    and two looks in a row are the same (the data has arrived and is drawn) and differ from
+    `seen` (the view before a seek), or `timeout_s` has passed (the caller's check fails then,
+    on a blank view). SwiftShader on a loaded machine is slow: the wait is a condition,
+    not a fixed sleep."""
+    deadline = time.monotonic() + timeout_s
+    last: tuple[int, float] | None = None
+    while time.monotonic() < deadline:
+        page.screenshot(path=str(probe), timeout=300_000)
+        now = region_stats(probe, MISSION_VIEW)
+        if now[0] > BLANK_COLOURS and now == last and now != seen:
+            return
+        last = now
+        time.sleep(POLL_S)
+
+
 def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0) -> Shot:
-    """Serve `rrd` with `rerun --serve-web`, open it in headless Chromium, wait `wait_s` for
-    the data to arrive (SwiftShader on a loaded machine is slow), seek to `seek_s` on
-    sim_time and save a screenshot to `out`."""
+    """Serve `rrd` with `rerun --serve-web`, open it in headless Chromium, wait (at most
+    `wait_s`) for the data to arrive and be drawn, seek to `seek_s` on sim_time, wait for
+    the view to settle again and save a screenshot to `out`."""
     from playwright.sync_api import sync_playwright
 
     grpc, web = _free_port(), _free_port()
@@ -109,15 +132,17 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
             try:
                 page = browser.new_page(viewport=VIEWPORT)
                 page.goto(f"{page_url}?url={source}&renderer=webgl", timeout=120_000)
-                time.sleep(wait_s)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                probe = out.with_name(f"{out.stem}-probe.png")
+                _settle(page, probe, wait_s, None)
                 load_s = time.monotonic() - t0
+                before = region_stats(probe, MISSION_VIEW)
                 page.mouse.click(*TIME_FIELD)
-                time.sleep(2)
+                time.sleep(1)
                 page.keyboard.press("Control+A")
                 page.keyboard.type(f"{seek_s:.3f}s")
                 page.keyboard.press("Enter")
-                time.sleep(20)
-                out.parent.mkdir(parents=True, exist_ok=True)
+                _settle(page, probe, SEEK_WAIT_S, before)
                 page.screenshot(path=str(out), timeout=300_000)
             finally:
                 browser.close()

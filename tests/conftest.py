@@ -30,3 +30,14 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.fail(f"the real logs in {SHARED_DATA} are missing")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def demo_flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`airobots demo`'s output folder (flight.mcap, flight.rrd, summary.json), flown once for
+    every test that reads it (read only: a test writes its own files under its tmp_path)."""
+    from airobots.flows.demo import fly_demo
+
+    out = tmp_path_factory.mktemp("demo")
+    fly_demo(out, "wrench", "eeforce", realtime=False, gui=False)
+    return out

@@ -4,8 +4,6 @@ figures the demo summary prints."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -53,13 +51,8 @@ def test_mission_plan_and_figures_match_the_station(
 
 
 @pytest.mark.slow
-def test_compare_reports_what_the_demo_summary_reports(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
-    airobots = str(Path(sys.executable).with_name("airobots"))
-    run = subprocess.run(
-        [airobots, "demo", "--out", str(out)], capture_output=True, text=True, timeout=300
-    )
-    assert run.returncode == 0, run.stderr
+def test_compare_reports_what_the_demo_summary_reports(demo_flight: Path) -> None:
+    out = demo_flight  # the session's one demo flight (tests/conftest.py)
     summary = json.loads((out / "summary.json").read_text())
     res = CliRunner().invoke(cli, ["compare", str(out / "flight.mcap"), "--json", "-q"])
     assert res.exit_code == 0, res.output

@@ -19,16 +19,13 @@ DOCS_SHOT = Path(__file__).resolve().parents[2] / "docs" / "review-slide.png"
 @pytest.mark.browser
 @pytest.mark.slow
 @pytest.mark.skipif(not chromium_available(), reason="no /usr/bin/chromium or playwright")
-def test_demo_review_at_the_slide(tmp_path: Path) -> None:
-    from airobots.flows.demo import fly_demo
-
-    fly_demo(tmp_path, "wrench", "eeforce", realtime=False, gui=False)
-    flight = load_flight(tmp_path / "flight.mcap", images=False)
+def test_demo_review_at_the_slide(demo_flight: Path, tmp_path: Path) -> None:
+    flight = load_flight(demo_flight / "flight.mcap", images=False)
     times, names = phases(flight)
     k = names.index("slide")
     mid_s = (int(times[k]) + int(times[k + 1])) / 2e9  # the sim time halfway through the slide
     wait_s = float(os.environ.get("AIROBOTS_BROWSER_WAIT_S", "150"))
-    shot = review_screenshot(tmp_path / "flight.rrd", tmp_path / "review.png", mid_s, wait_s)
+    shot = review_screenshot(demo_flight / "flight.rrd", tmp_path / "review.png", mid_s, wait_s)
     print(
         f"browser review: {shot.distinct_colours} colours, std {shot.std:.1f} in the 3D view; "
         f"loaded in {shot.load_s:.0f} s, {shot.total_s:.0f} s in all"

@@ -119,12 +119,8 @@ def test_lockstep_camera_log_on_one_clock(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def demo_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from airobots.flows.demo import fly_demo
-
-    out = tmp_path_factory.mktemp("demo")
-    fly_demo(out, "wrench", "eeforce", realtime=False, gui=False)
-    return out
+def demo_dir(demo_flight: Path) -> Path:
+    return demo_flight  # the session's one demo flight (tests/conftest.py)
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -164,9 +165,21 @@ class Cluster:
             # the flag, and starts no such server.
             head += ["--ray-client-server-port", str(_free_port())]
         self._start(*head)
-        self._wait_cpus(1)
+        self._wait_started(0)
         self._start("--address", self.address)
+        self._wait_started(1)
         self._wait_cpus(2)
+
+    def _wait_started(self, node: int) -> None:
+        """Until `ray start` says the node runs (its raylet registered with the GCS): a look
+        at its log every 0.2 s, not a `ray status` process (seconds each on a loaded machine)."""
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            if b"Ray runtime started" in self.logs[node].read_bytes():
+                return
+            assert self.nodes[node].poll() is None, self.logs[node].read_text()
+            time.sleep(0.2)
+        pytest.fail(f"ray start of node {node} never said it started")
 
     def _wait_cpus(self, cpus: int) -> None:
         deadline = time.monotonic() + 300
@@ -204,6 +217,7 @@ class Cluster:
         _, alive = psutil.wait_procs(procs, timeout=20)
         for p in alive:
             p.kill()
+        shutil.rmtree(self.temp_dir, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
@@ -266,11 +280,12 @@ def test_golden_set_on_the_cluster_equals_the_local_check(cluster: Cluster) -> N
     assert json.loads(remote.stdout)["jobs"] == 2
 
 
-def test_ctrl_c_keeps_the_finished_points(mission: Path, tmp_path: Path) -> None:
+def test_ctrl_c_keeps_the_finished_points(cluster: Cluster, mission: Path, tmp_path: Path) -> None:
+    # on the running cluster: Ctrl-C is the driver's (a local cluster would only add a start)
     out = tmp_path / "interrupted"
     sweep = subprocess.Popen(
         [sys.executable, "-m", "airobots_cli", "sweep", "--mission", str(mission), "--set",
-         "body.mass_kg=1.8:2.4:8", "--out", str(out), "--workers", "1"],
+         "body.mass_kg=1.8:2.4:8", "--out", str(out), "--ray-address", cluster.address],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
     )  # fmt: skip
     deadline = time.monotonic() + TIMEOUT_S

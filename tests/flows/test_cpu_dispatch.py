@@ -40,14 +40,25 @@ fly_lockstep(
 """
 
 
-def _fly(out: Path, output: str, tool: str, seconds: float, env: dict[str, str]) -> None:
+def _fly(
+    out: Path, output: str, tool: str, seconds: float, env: dict[str, str]
+) -> subprocess.Popen[bytes]:
+    """Start the flight in a child process (the dispatch variables act at numpy's import)."""
     full = {**os.environ, "PYTHONPATH": str(ROOT), **env}
-    subprocess.run(
-        [sys.executable, "-c", FLY, str(out), output, tool, str(seconds)],
-        check=True,
-        env=full,
-        timeout=1800,
+    return subprocess.Popen(
+        [sys.executable, "-c", FLY, str(out), output, tool, str(seconds)], env=full
     )
+
+
+def _wait(*flights: subprocess.Popen[bytes]) -> None:
+    try:
+        for proc in flights:
+            assert proc.wait(timeout=1800) == 0, proc.args
+    finally:
+        for proc in flights:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
 
 
 def _datagrams(path: Path) -> list[tuple[str, bytes]]:
@@ -66,8 +77,8 @@ def test_the_mission_flies_the_same_bytes_without_avx2_or_avx512(
     tmp_path: Path, output: str, tool: str
 ) -> None:
     native, limited = tmp_path / "native.mcap", tmp_path / "limited.mcap"
-    _fly(native, output, tool, 60.0, {})
-    _fly(limited, output, tool, 60.0, LIMITED)
+    # side by side: two processes, two cores
+    _wait(_fly(native, output, tool, 60.0, {}), _fly(limited, output, tool, 60.0, LIMITED))
     a, b = _datagrams(native), _datagrams(limited)
     assert len(a) > 20_000  # the whole mission: ~4200 periods of 5-6 datagrams
     first = next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), None)

@@ -100,8 +100,15 @@ def _poses(log: Path) -> list[bytes]:
     return out
 
 
-def _fly_lockstep(tmp: Path, name: str, relay_extra: tuple[str, ...] | None = None, **kw: object):  # type: ignore[no-untyped-def]
-    """One lockstep mission; with `relay_extra`, through relays given those options.
+def _fly_lockstep(
+    tmp: Path,
+    name: str,
+    relay_extra: tuple[str, ...] | None = None,
+    gs_extra: tuple[str, ...] = (),
+    **kw: object,
+) -> tuple[subprocess.CompletedProcess[str], tuple[str, str], tuple[str, str] | None, Path]:
+    """One lockstep mission; with `relay_extra`, through relays given those options; `gs_extra`:
+    more `gs` options (another --mission).
 
     `flood`: garbage datagrams to the relay's (or the sim's) vehicle port while flying;
     `foreign`: valid WRENCH from another port of the gs host, straight to the sim."""
@@ -130,7 +137,9 @@ def _fly_lockstep(tmp: Path, name: str, relay_extra: tuple[str, ...] | None = No
             garbage = lambda k: b"\x2c\x00\x35\x02garbage%d" % k  # noqa: E731
             threads.append(_spray(stopper, flood_dst, garbage, burst=2))
         gs_run: list[subprocess.CompletedProcess[str]] = []
-        flying = threading.Thread(target=lambda: gs_run.append(_gs(gs_offset, "--lockstep")))
+        flying = threading.Thread(
+            target=lambda: gs_run.append(_gs(gs_offset, "--lockstep", *gs_extra))
+        )
         flying.start()
         if kw.get("foreign"):
             # once the simulator has learnt the ground station's port, from the mid-flight on
@@ -201,9 +210,32 @@ def direct(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[bytes]]:
     yield _poses(log)
 
 
+# take off, one waypoint, land: about 9 simulated s (the inspection mission flies 40), enough
+# periods for the relays' 1 % drops to come many times
+SHORT_MISSION = """\
+name = "short landing"
+cruise_speed_mps = 0.6
+climb_speed_mps = 0.6
+descent_speed_mps = 0.4
+takeoff_altitude_m = 0.5
+land = true
+
+[[step]]
+kind = "waypoint"
+pos_ned_m = [0.3, 0.0, -0.6]
+yaw_rad = 0.0
+hold_s = 0.3
+"""
+
+
 def test_a_lossy_relay_mission_lands_and_every_resend_is_logged(tmp_path: Path) -> None:
+    mission = tmp_path / "short.toml"
+    mission.write_text(SHORT_MISSION, encoding="utf-8")
     gs, sim_out, relay_out, sim_log = _fly_lockstep(
-        tmp_path, "lossy", ("--relay-drop", "0.01", "--relay-seed", "15")
+        tmp_path,
+        "lossy",
+        ("--relay-drop", "0.01", "--relay-seed", "15"),
+        gs_extra=("--mission", str(mission)),
     )
     stats = _landed(gs)
     assert stats["aborted"] is None

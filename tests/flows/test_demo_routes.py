@@ -8,6 +8,7 @@ receive times and the port numbers differ).
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -45,8 +46,9 @@ def _raw(path: Path) -> dict[str, list[bytes]]:
 
 
 @pytest.mark.slow
-def test_direct_and_udp_routes_log_the_same_datagrams(tmp_path: Path) -> None:
-    direct = fly_demo(tmp_path / "direct", "wrench", "eeforce", False, False, replay=False)
+def test_direct_and_udp_routes_log_the_same_datagrams(tmp_path: Path, demo_flight: Path) -> None:
+    # the direct route: the session's demo flight (tests/conftest.py), its summary as written
+    direct = json.loads((demo_flight / "summary.json").read_text())
     udp = fly_demo(tmp_path / "udp", "wrench", "eeforce", False, False, replay=False, udp=True)
     assert direct["mode"] == "lockstep" and udp["mode"] == "lockstep over UDP"
     assert direct["flight_time_s"] == udp["flight_time_s"]

@@ -23,15 +23,16 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from airobots.control.station import StationConfig, StationStep, VehicleOutput
 from airobots.errors import AirobotsError, ConfigError
 from airobots.flows.cluster import ray_session, run_tasks
-from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
 from airobots.flows.sweep_points import Axis, SweepPoint, point_files, sweep_points
 from airobots.models.mission import DEFAULT_MISSION_PATH, load_mission
 from airobots.models.scene import load_scene, scene_to_toml
+
+if TYPE_CHECKING:
+    from airobots.control.station import StationStep
 
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
@@ -96,6 +97,10 @@ def _finite(x: float | None) -> float | None:
 
 def fly_point(task: PointTask) -> PointResult:
     """Fly one sweep point in this process and compare it with its plan (a Ray task)."""
+    # the flight stack (PyBullet, the station, the recorder) is the workers' to import: the
+    # driver, which only plans and writes, starts the cluster that much sooner
+    from airobots.control.station import StationConfig, VehicleOutput
+    from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
     from airobots.log.flight import load_flight
     from airobots.viewers.compare import compare_flight
     from airobots.viewers.plan import log_plan

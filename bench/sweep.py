@@ -8,8 +8,10 @@ default, so that a point is as long as a real one and the fixed costs weigh
 what they weigh in use. Prints, for 1 and 2 workers, the median wall time of
 the points (first submitted to last result) and of the whole sweep (Ray's
 start and stop included), Ray's start alone, the speed-ups 1 worker / 2
-workers (goal >= 1.6 on 2 free cores) and the throughput per worker in
-simulated seconds per wall second. The two sweeps' rows must be identical
+workers (goal >= 1.6 on 2 free cores), the throughput per worker in
+simulated seconds per wall second, and the workers' CPU time for the points
+with the share of a core each worker had (on a loaded machine the wall
+figures say more about the load than about the sweep). The two sweeps' rows must be identical
 (exit 1 if not).
 """
 
@@ -51,6 +53,7 @@ def main() -> int:
     points: dict[int, list[float]] = {1: [], 2: []}
     total: dict[int, list[float]] = {1: [], 2: []}
     start: dict[int, list[float]] = {1: [], 2: []}
+    cpu: dict[int, list[float]] = {1: [], 2: []}
     rows: dict[int, object] = {}
     sim_s = 0.0
     with tempfile.TemporaryDirectory(prefix="airobots-bench-sweep-") as tmp_name:
@@ -61,6 +64,7 @@ def main() -> int:
                 points[workers].append(run.points_wall_time_s)
                 total[workers].append(run.wall_time_s)
                 start[workers].append(run.ray_start_s)
+                cpu[workers].append(run.points_cpu_s)
                 rows[workers] = run.rows
                 sim_s = sum(float(r["sim_time_s"] or 0.0) for r in run.rows)
     mission = args.mission or "the demo mission"
@@ -71,6 +75,16 @@ def main() -> int:
             f"{w} worker(s): points {p:.2f} s, whole sweep {t:.2f} s (Ray's start {s:.2f} s), "
             f"median of {args.runs}; {sim_s / p / w:.2f} simulated s per wall s per worker"
         )
+    for w in (1, 2):
+        c, p = statistics.median(cpu[w]), statistics.median(points[w])
+        print(
+            f"{w} worker(s): the points took {c:.1f} CPU s ({c / sim_s * 1e3:.0f} ms per "
+            f"simulated s); each worker had {c / p / w:.0%} of a core"
+        )
+    print(
+        "  (the same CPU on 1 and 2 workers: the sweep adds no work when spread; a worker "
+        "short of a full core is the machine's load)"
+    )
     one, two = statistics.median(points[1]), statistics.median(points[2])
     whole = statistics.median(total[1]) / statistics.median(total[2])
     print(f"speed-up 1 worker / 2 workers: points {one / two:.2f}, whole sweep {whole:.2f} "

@@ -72,6 +72,7 @@ class PointResult:
     index: int
     row: dict[str, Any]
     log: bytes
+    cpu_s: float = 0.0  # the worker's CPU time for the point (outside the row: not repeatable)
 
 
 def log_name(index: int) -> str:
@@ -97,6 +98,7 @@ def _finite(x: float | None) -> float | None:
 
 def fly_point(task: PointTask) -> PointResult:
     """Fly one sweep point in this process and compare it with its plan (a Ray task)."""
+    cpu0 = time.process_time()
     # the flight stack (PyBullet, the station, the recorder) is the workers' to import: the
     # driver, which only plans and writes, starts the cluster that much sooner
     from airobots.control.station import StationConfig, VehicleOutput
@@ -156,7 +158,7 @@ def fly_point(task: PointTask) -> PointResult:
         log=log_name(task.index),
         error=None,
     )
-    return PointResult(task.index, row, data)
+    return PointResult(task.index, row, data, time.process_time() - cpu0)
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,7 @@ class SweepRun:
     points_wall_time_s: float  # first point submitted to last result
     out_dir: Path
     ray_start_s: float = 0.0  # starting (or joining) the cluster: serial, whatever the CPUs
+    points_cpu_s: float = 0.0  # the workers' CPU time for the points, all together
 
     @property
     def failed(self) -> int:
@@ -327,6 +330,7 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
             if result.log:  # a point that could not fly has no log
                 write_atomic(cfg.out_dir / log_name(index), result.log)
             rows[index] = result.row
+            extra["points_cpu_s"] = extra.get("points_cpu_s", 0.0) + result.cpu_s
             write_results(cfg, list(rows.values()), len(points), False, extra)
 
         t1 = time.perf_counter()
@@ -353,6 +357,7 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
         points_wall,
         cfg.out_dir,
         float(extra["ray_start_s"]),
+        float(extra.get("points_cpu_s", 0.0)),
     )
 
 

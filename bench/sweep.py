@@ -81,9 +81,10 @@ def main() -> int:
             f"{w} worker(s): the points took {c:.1f} CPU s ({c / sim_s * 1e3:.0f} ms per "
             f"simulated s); each worker had {c / p / w:.0%} of a core"
         )
+    c1, c2 = statistics.median(cpu[1]), statistics.median(cpu[2])
     print(
-        "  (the same CPU on 1 and 2 workers: the sweep adds no work when spread; a worker "
-        "short of a full core is the machine's load)"
+        f"CPU 2 workers / 1 worker: {c2 / c1:.2f} (about 1: spreading the points adds no work; "
+        "a worker short of a full core is the machine's load)"
     )
     one, two = statistics.median(points[1]), statistics.median(points[2])
     whole = statistics.median(total[1]) / statistics.median(total[2])

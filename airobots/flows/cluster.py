@@ -99,7 +99,9 @@ def ray_session(workers: int = 1, address: str | None = None) -> Iterator[Sessio
             ray.init(address=target, **common)
         else:
             ray.init(address="local", num_cpus=workers, **common)
-    except (ConnectionError, RuntimeError, ValueError, TimeoutError) as err:
+    except Exception as err:
+        # Ray raises a bare Exception when its node does not come up in 30 s (fixed in Ray; a
+        # heavily loaded machine): one line, not a traceback
         where = f"the Ray cluster at {target}" if target else "a local Ray cluster"
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ClusterError(f"cannot start or join {where}: {first}") from err

@@ -81,24 +81,31 @@ def region_stats(png: Path, box: tuple[int, int, int, int]) -> tuple[int, float]
 
 
 POLL_S = 1.0  # between two looks at the 3D view while waiting for it to settle
-SEEK_WAIT_S = 60.0  # at most, for the view to settle after the seek
+# a screenshot waits for a frame: an idle viewer gives one in about 1 s even at load 15, one
+# still taking in the recording in 15-50 s (a view can sit still for that long meanwhile)
+IDLE_SHOT_S = 5.0
+SEEK_WAIT_S = 60.0  # at most, for the view to settle after a seek
+SEEKS = 3  # a seek that left the view as it was (typed while the viewer was busy): again
 
 
-def _settle(page: Any, probe: Path, timeout_s: float, seen: tuple[int, float] | None) -> None:
+def _settle(page: Any, probe: Path, timeout_s: float) -> bool:
     """Screenshot the page every POLL_S until the mission view shows something (not blank)
-    and two looks in a row are the same (the data has arrived and is drawn) and differ from
-    `seen` (the view before a seek), or `timeout_s` has passed (the caller's check fails then,
-    on a blank view). SwiftShader on a loaded machine is slow: the wait is a condition,
-    not a fixed sleep."""
+    and two looks in a row are the same, the second one quick (the data has arrived and is
+    drawn, the viewer idle), or `timeout_s`
+    has passed (the caller's check fails then, on a blank view). SwiftShader on a loaded
+    machine is slow: the wait is a condition, not a fixed sleep. True when the view settled."""
     deadline = time.monotonic() + timeout_s
     last: tuple[int, float] | None = None
     while time.monotonic() < deadline:
+        shot_s = time.monotonic()
         page.screenshot(path=str(probe), timeout=300_000)
+        idle = time.monotonic() - shot_s < IDLE_SHOT_S
         now = region_stats(probe, MISSION_VIEW)
-        if now[0] > BLANK_COLOURS and now == last and now != seen:
-            return
+        if now[0] > BLANK_COLOURS and now == last and idle:
+            return True
         last = now
         time.sleep(POLL_S)
+    return False
 
 
 def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0) -> Shot:
@@ -134,15 +141,18 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
                 page.goto(f"{page_url}?url={source}&renderer=webgl", timeout=120_000)
                 out.parent.mkdir(parents=True, exist_ok=True)
                 probe = out.with_name(f"{out.stem}-probe.png")
-                _settle(page, probe, wait_s, None)
+                _settle(page, probe, wait_s)
                 load_s = time.monotonic() - t0
-                before = region_stats(probe, MISSION_VIEW)
-                page.mouse.click(*TIME_FIELD)
-                time.sleep(1)
-                page.keyboard.press("Control+A")
-                page.keyboard.type(f"{seek_s:.3f}s")
-                page.keyboard.press("Enter")
-                _settle(page, probe, SEEK_WAIT_S, before)
+                loaded = region_stats(probe, MISSION_VIEW)
+                for _ in range(SEEKS):
+                    page.mouse.click(*TIME_FIELD)
+                    time.sleep(1)
+                    page.keyboard.press("Control+A")
+                    page.keyboard.type(f"{seek_s:.3f}s")
+                    page.keyboard.press("Enter")
+                    _settle(page, probe, SEEK_WAIT_S)
+                    if region_stats(probe, MISSION_VIEW) != loaded:
+                        break  # the view moved to seek_s and is drawn
                 page.screenshot(path=str(out), timeout=300_000)
             finally:
                 browser.close()

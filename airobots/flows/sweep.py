@@ -23,15 +23,16 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from airobots.control.station import StationConfig, StationStep, VehicleOutput
 from airobots.errors import AirobotsError, ConfigError
 from airobots.flows.cluster import ray_session, run_tasks
-from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
 from airobots.flows.sweep_points import Axis, SweepPoint, point_files, sweep_points
 from airobots.models.mission import DEFAULT_MISSION_PATH, load_mission
 from airobots.models.scene import load_scene, scene_to_toml
+
+if TYPE_CHECKING:
+    from airobots.control.station import StationStep
 
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
@@ -71,6 +72,7 @@ class PointResult:
     index: int
     row: dict[str, Any]
     log: bytes
+    cpu_s: float = 0.0  # the worker's CPU time for the point (outside the row: not repeatable)
 
 
 def log_name(index: int) -> str:
@@ -96,6 +98,11 @@ def _finite(x: float | None) -> float | None:
 
 def fly_point(task: PointTask) -> PointResult:
     """Fly one sweep point in this process and compare it with its plan (a Ray task)."""
+    cpu0 = time.process_time()
+    # the flight stack (PyBullet, the station, the recorder) is the workers' to import: the
+    # driver, which only plans and writes, starts the cluster that much sooner
+    from airobots.control.station import StationConfig, VehicleOutput
+    from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
     from airobots.log.flight import load_flight
     from airobots.viewers.compare import compare_flight
     from airobots.viewers.plan import log_plan
@@ -125,6 +132,7 @@ def fly_point(task: PointTask) -> PointResult:
             metadata=meta,
             stop_when=_stop_after_done(SETTLE_S),
             phase_events=True,
+            reference=True,  # the station's timed reference: the time-aligned error
         )
         loaded = load_flight(log, images=False)
         report, _ = compare_flight(loaded, log_plan(loaded))
@@ -150,7 +158,7 @@ def fly_point(task: PointTask) -> PointResult:
         log=log_name(task.index),
         error=None,
     )
-    return PointResult(task.index, row, data)
+    return PointResult(task.index, row, data, time.process_time() - cpu0)
 
 
 @dataclass(frozen=True)
@@ -183,6 +191,8 @@ class SweepRun:
     wall_time_s: float  # Ray's start and stop included
     points_wall_time_s: float  # first point submitted to last result
     out_dir: Path
+    ray_start_s: float = 0.0  # starting (or joining) the cluster: serial, whatever the CPUs
+    points_cpu_s: float = 0.0  # the workers' CPU time for the points, all together
 
     @property
     def failed(self) -> int:
@@ -314,12 +324,13 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
     t0 = time.perf_counter()
     with ray_session(cfg.workers, cfg.ray_address) as session:
         cfg.out_dir.mkdir(parents=True, exist_ok=True)  # once there is a cluster to fly on
-        extra: dict[str, Any] = {"cpus": session.cpus}
+        extra: dict[str, Any] = {"cpus": session.cpus, "ray_start_s": time.perf_counter() - t0}
 
         def save(index: int, result: PointResult) -> None:
             if result.log:  # a point that could not fly has no log
                 write_atomic(cfg.out_dir / log_name(index), result.log)
             rows[index] = result.row
+            extra["points_cpu_s"] = extra.get("points_cpu_s", 0.0) + result.cpu_s
             write_results(cfg, list(rows.values()), len(points), False, extra)
 
         t1 = time.perf_counter()
@@ -338,7 +349,15 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
         write_atomic(cfg.out_dir / RESULTS_PLOT, png)
     points_wall = float(extra["points_wall_time_s"])
     return SweepRun(
-        ordered, len(points), run.interrupted, session.cpus, wall, points_wall, cfg.out_dir
+        ordered,
+        len(points),
+        run.interrupted,
+        session.cpus,
+        wall,
+        points_wall,
+        cfg.out_dir,
+        float(extra["ray_start_s"]),
+        float(extra.get("points_cpu_s", 0.0)),
     )
 
 

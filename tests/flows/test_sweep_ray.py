@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -93,6 +94,9 @@ def test_one_and_two_local_workers_give_identical_rows(one_worker: Path, mission
     for r in rows:
         assert r["error"] is None and r["mission_done"] and r["passed"] is True
         assert 0.0 < r["cross_track_max_m"] < 0.5 and r["waypoint_misses"] == 0
+        # the log carries the station's timed reference: every row has the time-aligned error
+        assert 0.0 < r["time_aligned_max_m"] < 0.5
+        assert r["error_kind"] == "time-aligned" and r["error_m"] == r["time_aligned_max_m"]
         assert r["flight_time_s"] > 3.0
         log = one_worker / r["log"]
         assert log.stat().st_size > 10_000
@@ -117,7 +121,9 @@ def test_a_point_log_is_a_log_compare_reads(one_worker: Path) -> None:
     result = _cli("compare", str(one_worker / "point-001.mcap"), "--json", timeout=300)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert report["cross_track_max_m"] == _rows(one_worker)[1]["cross_track_max_m"]
+    row = _rows(one_worker)[1]
+    assert report["cross_track_max_m"] == row["cross_track_max_m"]
+    assert report["timed_max_m"] == row["time_aligned_max_m"] and report["timed_samples"] > 300
 
 
 def _free_port() -> int:
@@ -159,9 +165,21 @@ class Cluster:
             # the flag, and starts no such server.
             head += ["--ray-client-server-port", str(_free_port())]
         self._start(*head)
-        self._wait_cpus(1)
+        self._wait_started(0)
         self._start("--address", self.address)
+        self._wait_started(1)
         self._wait_cpus(2)
+
+    def _wait_started(self, node: int) -> None:
+        """Until `ray start` says the node runs (its raylet registered with the GCS): a look
+        at its log every 0.2 s, not a `ray status` process (seconds each on a loaded machine)."""
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            if b"Ray runtime started" in self.logs[node].read_bytes():
+                return
+            assert self.nodes[node].poll() is None, self.logs[node].read_text()
+            time.sleep(0.2)
+        pytest.fail(f"ray start of node {node} never said it started")
 
     def _wait_cpus(self, cpus: int) -> None:
         deadline = time.monotonic() + 300
@@ -199,6 +217,7 @@ class Cluster:
         _, alive = psutil.wait_procs(procs, timeout=20)
         for p in alive:
             p.kill()
+        shutil.rmtree(self.temp_dir, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
@@ -261,11 +280,12 @@ def test_golden_set_on_the_cluster_equals_the_local_check(cluster: Cluster) -> N
     assert json.loads(remote.stdout)["jobs"] == 2
 
 
-def test_ctrl_c_keeps_the_finished_points(mission: Path, tmp_path: Path) -> None:
+def test_ctrl_c_keeps_the_finished_points(cluster: Cluster, mission: Path, tmp_path: Path) -> None:
+    # on the running cluster: Ctrl-C is the driver's (a local cluster would only add a start)
     out = tmp_path / "interrupted"
     sweep = subprocess.Popen(
         [sys.executable, "-m", "airobots_cli", "sweep", "--mission", str(mission), "--set",
-         "body.mass_kg=1.8:2.4:8", "--out", str(out), "--workers", "1"],
+         "body.mass_kg=1.8:2.4:8", "--out", str(out), "--ray-address", cluster.address],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
     )  # fmt: skip
     deadline = time.monotonic() + TIMEOUT_S

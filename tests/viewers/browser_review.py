@@ -19,6 +19,7 @@ import urllib.parse
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +39,7 @@ VIEWPORT = {"width": 1400, "height": 860}
 # the mission, and the time field of the time panel (typing a time there seeks)
 MISSION_VIEW = (10, 95, 830, 445)
 TIME_FIELD = (395, 725)
+BLANK_COLOURS = 200  # a blank (or still loading) 3D view shows at most a few colours
 RERUN = str(Path(sys.executable).with_name("rerun"))
 
 
@@ -78,10 +80,38 @@ def region_stats(png: Path, box: tuple[int, int, int, int]) -> tuple[int, float]
     return distinct, float(rgb.mean(axis=2).std())
 
 
+POLL_S = 1.0  # between two looks at the 3D view while waiting for it to settle
+# a screenshot waits for a frame: an idle viewer gives one in about 1 s even at load 15, one
+# still taking in the recording in 15-50 s (a view can sit still for that long meanwhile)
+IDLE_SHOT_S = 5.0
+SEEK_WAIT_S = 60.0  # at most, for the view to settle after a seek
+SEEKS = 3  # a seek that left the view as it was (typed while the viewer was busy): again
+
+
+def _settle(page: Any, probe: Path, timeout_s: float) -> bool:
+    """Screenshot the page every POLL_S until the mission view shows something (not blank)
+    and two looks in a row are the same, the second one quick (the data has arrived and is
+    drawn, the viewer idle), or `timeout_s`
+    has passed (the caller's check fails then, on a blank view). SwiftShader on a loaded
+    machine is slow: the wait is a condition, not a fixed sleep. True when the view settled."""
+    deadline = time.monotonic() + timeout_s
+    last: tuple[int, float] | None = None
+    while time.monotonic() < deadline:
+        shot_s = time.monotonic()
+        page.screenshot(path=str(probe), timeout=300_000)
+        idle = time.monotonic() - shot_s < IDLE_SHOT_S
+        now = region_stats(probe, MISSION_VIEW)
+        if now[0] > BLANK_COLOURS and now == last and idle:
+            return True
+        last = now
+        time.sleep(POLL_S)
+    return False
+
+
 def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0) -> Shot:
-    """Serve `rrd` with `rerun --serve-web`, open it in headless Chromium, wait `wait_s` for
-    the data to arrive (SwiftShader on a loaded machine is slow), seek to `seek_s` on
-    sim_time and save a screenshot to `out`."""
+    """Serve `rrd` with `rerun --serve-web`, open it in headless Chromium, wait (at most
+    `wait_s`) for the data to arrive and be drawn, seek to `seek_s` on sim_time, wait for
+    the view to settle again and save a screenshot to `out`."""
     from playwright.sync_api import sync_playwright
 
     grpc, web = _free_port(), _free_port()
@@ -109,15 +139,20 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
             try:
                 page = browser.new_page(viewport=VIEWPORT)
                 page.goto(f"{page_url}?url={source}&renderer=webgl", timeout=120_000)
-                time.sleep(wait_s)
-                load_s = time.monotonic() - t0
-                page.mouse.click(*TIME_FIELD)
-                time.sleep(2)
-                page.keyboard.press("Control+A")
-                page.keyboard.type(f"{seek_s:.3f}s")
-                page.keyboard.press("Enter")
-                time.sleep(20)
                 out.parent.mkdir(parents=True, exist_ok=True)
+                probe = out.with_name(f"{out.stem}-probe.png")
+                _settle(page, probe, wait_s)
+                load_s = time.monotonic() - t0
+                loaded = region_stats(probe, MISSION_VIEW)
+                for _ in range(SEEKS):
+                    page.mouse.click(*TIME_FIELD)
+                    time.sleep(1)
+                    page.keyboard.press("Control+A")
+                    page.keyboard.type(f"{seek_s:.3f}s")
+                    page.keyboard.press("Enter")
+                    _settle(page, probe, SEEK_WAIT_S)
+                    if region_stats(probe, MISSION_VIEW) != loaded:
+                        break  # the view moved to seek_s and is drawn
                 page.screenshot(path=str(out), timeout=300_000)
             finally:
                 browser.close()

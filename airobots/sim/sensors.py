@@ -92,7 +92,24 @@ class PoseSensor:
         rate_world_rad_s: Sequence[float],
     ) -> tuple[Vec3, Quat]:
         """(position, quaternion) at t from the simulator's (positions at t + h/2, velocities)."""
-        return _advance(position_m, quat_xyzw, velocity_m_s, rate_world_rad_s, -self.half_step_s)
+        # `_advance` by -h/2, inlined (the same operations in the same order): 100 Hz path
+        dt_s = -self.half_step_s
+        px, py, pz = position_m
+        vx, vy, vz = velocity_m_s
+        position = (px + vx * dt_s, py + vy * dt_s, pz + vz * dt_s)
+        wx, wy, wz = rate_world_rad_s
+        angle = math.sqrt(wx * wx + wy * wy + wz * wz) * dt_s
+        if angle == 0.0:
+            return position, quat_xyzw
+        k = math.sin(0.5 * angle) / (angle / dt_s)
+        ax, ay, az, aw = wx * k, wy * k, wz * k, math.cos(0.5 * angle)
+        bx, by, bz, bw = quat_xyzw
+        return position, (
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        )
 
     def to_internal(
         self,
@@ -182,11 +199,15 @@ class Gyro:
     ) -> tuple[int, int, int]:
         """OMEGA counts of a rate: v = 512 + omega * 512 / omega_fs, rounded, clamped to 0..1024."""
         scale = OMEGA_CENTRE / self.params.omega_fs_rad_s
-        out = []
-        for w in rate_frd_rad_s:
-            v = math.floor(OMEGA_CENTRE + float(w) * scale + 0.5)
-            out.append(min(OMEGA_MAX, max(0, v)))
-        return out[0], out[1], out[2]
+        floor = math.floor
+        x = floor(OMEGA_CENTRE + float(rate_frd_rad_s[0]) * scale + 0.5)
+        y = floor(OMEGA_CENTRE + float(rate_frd_rad_s[1]) * scale + 0.5)
+        z = floor(OMEGA_CENTRE + float(rate_frd_rad_s[2]) * scale + 0.5)
+        return (
+            min(OMEGA_MAX, max(0, x)),
+            min(OMEGA_MAX, max(0, y)),
+            min(OMEGA_MAX, max(0, z)),
+        )
 
     def measure(self, rate_frd_rad_s: Vec3, timestamp: int) -> Omega:
         """The OMEGA packet of one sample of the true body rate (FRD, rad/s)."""

@@ -69,9 +69,9 @@ from airobots.codecs import (
     Pose,
     Waypoint,
     Wrench,
-    ticks_from_ns,
 )
 from airobots.codecs.timestamps import PERIOD_NS
+from airobots.codecs.timestamps import TICK_NS as TICK_WIRE_NS
 from airobots.errors import SimError
 from airobots.models import aero, frames
 from airobots.models.scene import Scene
@@ -239,6 +239,14 @@ class Simulator:
         self.manipulator = ManipulatorModel(vehicle.manipulator)
         self.ee_geometry = EeGeometry.from_params(vehicle)
         self.joint_stops = self.ee_geometry.joint_stops()
+        stops = self.joint_stops
+        # advance()'s constants, looked up once
+        self._soft_bounds = (*stops.lower[1:4], *stops.upper[1:4])
+        self._soft_damping = stops.damping[1:4]
+        self._sensor_k = vehicle.manipulator.sensor_stiffness_n_m
+        self._sensor_c = vehicle.manipulator.sensor_damping_n_s_m
+        self._damper_scale = float(self.options.physics_substeps)
+        self._dampers_set: tuple[float, ...] | None = None  # the damper motors' last setting
         self.has_manipulator = self.options.manipulator
         self._files = BodyFiles(vehicle, self.ee_geometry, self.has_manipulator)
         self.gyro = Gyro(vehicle.gyro, self.options.period_ns)
@@ -292,6 +300,7 @@ class Simulator:
             quat,
             self.options.fixed_base,
         )
+        self._dampers_set = None  # a new body: its motors as load_body left them
         if landed:
             margin_m = c.getDynamicsInfo(self.body_id, -1)[11]
             lifted = (float(pos_nwu[0]), float(pos_nwu[1]), float(pos_nwu[2]) + margin_m)
@@ -475,29 +484,18 @@ class Simulator:
         held = self._held
         f_frd = held.vehicle.force_frd_n
         t_frd = held.vehicle.torque_frd_nm
-        f_flu = _flip(f_frd)
-        t_flu = _flip(t_frd)
+        f_flu = (f_frd[0], -f_frd[1], -f_frd[2])  # frames.ROT_MATRIX's flip, inlined
+        t_flu = (t_frd[0], -t_frd[1], -t_frd[2])
         wrench_on = any(f_frd) or any(t_frd)
         ee = held.ee
         # prismatic joint axes follow the FRD axes of the manipulator base (see body.py)
-        ee_forces = (
-            ee.force_base_n[0],
-            ee.force_base_n[1],
-            ee.force_base_n[2],
-            ee.tau_tool_nm,
-            0.0,
-        )
-        joint_forces = list(ee_forces)
-        f_y, f_z, tau = ee_forces[1], ee_forces[2], ee_forces[3]
-        k_s = self.vehicle.manipulator.sensor_stiffness_n_m
-        c_s = self.vehicle.manipulator.sensor_damping_n_s_m
-        stops = self.joint_stops
-        lower, upper = stops.lower, stops.upper
-        spring = stops.spring
-        damping = stops.damping
-        dampers = [0.0, 0.0, 0.0, 0.0]
+        f_x, f_y, f_z = ee.force_base_n
+        tau = ee.tau_tool_nm
+        k_s, c_s, damper_scale = self._sensor_k, self._sensor_c, self._damper_scale
+        lo_y, lo_z, lo_yaw, hi_y, hi_z, hi_yaw = self._soft_bounds
+        spring = self.joint_stops.spring
+        c_y, c_z, c_yaw = self._soft_damping
         floor_n = DAMPER_FLOOR_N
-        velocity_mode = pb.VELOCITY_CONTROL
         # pybullet's functions with the client id, not BulletClient's attributes: the
         # wrapper builds a partial on every access and costs 1.5-3 us a call, 5 calls a tick
         cid = self._cid
@@ -509,11 +507,6 @@ class Simulator:
         torque_mode = pb.TORQUE_CONTROL
         # LINK_FRAME: PyBullet turns the body-frame wrench into world axes when applied
         link_frame = pb.LINK_FRAME
-        # PyBullet gives a velocity motor the impulse `force * fixedTimeStep` per step. The
-        # world was stepped with fixedTimeStep = the tick and `physics_substeps` steps a
-        # call, so each damper's limit was c |v| x substeps; now that a call is one step,
-        # the scale keeps that strength (and every flight) as it was
-        damper_scale = float(self.options.physics_substeps)
         manipulator = self.has_manipulator
         substeps = range(self.options.physics_substeps - 1)
         for _ in range(self.options.ticks_per_period):
@@ -521,43 +514,54 @@ class Simulator:
                 # x and the sensor have Bullet limits; y, z and yaw soft stops (body.JointStops)
                 y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, physicsClientId=cid)
                 q = y[0]
-                if q < lower[1] or q > upper[1]:
-                    joint_forces[1] = f_y + spring(1, q)
-                    c = damping[1] * abs(y[1])
-                    dampers[0] = c if c > floor_n else 0.0
+                if q < lo_y or q > hi_y:
+                    j_y = f_y + spring(1, q)
+                    c = c_y * abs(y[1])
+                    damp_y = c if c > floor_n else 0.0
                 else:
-                    joint_forces[1] = f_y
-                    dampers[0] = 0.0
+                    j_y = f_y
+                    damp_y = 0.0
                 q = z[0]
-                if q < lower[2] or q > upper[2]:
-                    joint_forces[2] = f_z + spring(2, q)
-                    c = damping[2] * abs(z[1])
-                    dampers[1] = c if c > floor_n else 0.0
+                if q < lo_z or q > hi_z:
+                    j_z = f_z + spring(2, q)
+                    c = c_z * abs(z[1])
+                    damp_z = c if c > floor_n else 0.0
                 else:
-                    joint_forces[2] = f_z
-                    dampers[1] = 0.0
+                    j_z = f_z
+                    damp_z = 0.0
                 q = yaw[0]
-                if q < lower[3] or q > upper[3]:
-                    joint_forces[3] = tau + spring(3, q)
-                    c = damping[3] * abs(yaw[1])
-                    dampers[2] = c if c > floor_n else 0.0
+                if q < lo_yaw or q > hi_yaw:
+                    j_yaw = tau + spring(3, q)
+                    c = c_yaw * abs(yaw[1])
+                    damp_yaw = c if c > floor_n else 0.0
                 else:
-                    joint_forces[3] = tau
-                    dampers[2] = 0.0
-                joint_forces[4] = -k_s * d
+                    j_yaw = tau
+                    damp_yaw = 0.0
+                joint_forces = (f_x, j_y, j_z, j_yaw, -k_s * d)
                 # dampers as velocity motors: c |v|, never more than stops the joint (module doc)
                 c = c_s * abs(d_rate)
-                dampers[3] = c if c > floor_n else 0.0
-                dampers_impulse = [x * damper_scale for x in dampers]
-                set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid)
-                set_joints(
-                    body,
-                    SOFT_AND_SENSOR,
-                    velocity_mode,
-                    targetVelocities=ZERO4,
-                    forces=dampers_impulse,
-                    physicsClientId=cid,
+                # PyBullet gives a velocity motor the impulse `force * fixedTimeStep`
+                # per step; the scale keeps the strength the dampers had when a call
+                # was a whole tick (`physics_substeps` steps of fixedTimeStep = tick)
+                impulses = (
+                    damp_y * damper_scale,
+                    damp_z * damper_scale,
+                    damp_yaw * damper_scale,
+                    (c if c > floor_n else 0.0) * damper_scale,
                 )
+                set_joints(body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid)
+                # a motor keeps its setting: send it only when it changes (a still arm
+                # has every damper off, period after period)
+                if impulses != self._dampers_set:
+                    set_joints(
+                        body,
+                        SOFT_AND_SENSOR,
+                        pb.VELOCITY_CONTROL,
+                        targetVelocities=ZERO4,
+                        forces=impulses,
+                        physicsClientId=cid,
+                    )
+                    self._dampers_set = impulses
             # PyBullet clears external forces and joint torques after every step: the
             # wrench goes on again before each one, in body axes at the attitude of that
             # step (LINK_FRAME), and the tick's joint forces are held through the tick
@@ -605,19 +609,18 @@ class Simulator:
         home = self.ee_geometry.home_base_m
         if not self.has_manipulator:
             return EeState(home, ZERO3, 0.0, ZERO3)
-        states = pb.getJointStates(self.body_id, ALL_JOINTS, physicsClientId=self._cid)
-        at_t = self.pose_sensor.joint  # joint positions lead by half a step too
-        d_rate = states[4][1]
-        force = self.manipulator.sensor_force_n(at_t(states[4][0], d_rate), d_rate)
+        x, y, z, yaw, (d, d_rate, *_) = pb.getJointStates(
+            self.body_id, ALL_JOINTS, physicsClientId=self._cid
+        )
+        # joint positions lead by half a step too: PoseSensor.joint, inlined (100 Hz path)
+        h = self.pose_sensor.half_step_s
+        vx, vy, vz = x[1], y[1], z[1]
+        force = self.manipulator.sensor_force_n(d - d_rate * h, d_rate)
         return EeState(
-            position_base_m=(
-                home[0] + at_t(states[0][0], states[0][1]),
-                home[1] + at_t(states[1][0], states[1][1]),
-                home[2] + at_t(states[2][0], states[2][1]),
-            ),
-            velocity_base_m_s=(states[0][1], states[1][1], states[2][1]),
-            yaw_rad=at_t(states[3][0], states[3][1]),
-            force_base_n=(force, 0.0, 0.0),
+            (home[0] + (x[0] - vx * h), home[1] + (y[0] - vy * h), home[2] + (z[0] - vz * h)),
+            (vx, vy, vz),
+            yaw[0] - yaw[1] * h,
+            (force, 0.0, 0.0),
         )
 
     def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> Telemetry:
@@ -626,17 +629,18 @@ class Simulator:
         `on_pose` (optional) gets the POSE before the rest is computed.
         """
         v = self.vehicle_state()
-        ts32 = ticks_from_ns(self.time_ns, 32)
+        time_ns = self.time_ns
+        ticks = time_ns // TICK_WIRE_NS  # ticks_from_ns, inlined
+        ts32 = ticks & 0xFFFFFFFF
         x, y, z = v.position_ned_m
         pose = Pose(x, y, z, v.roll_rad, v.pitch_rad, v.yaw_rad, ts32)
         if on_pose is not None:
             on_pose(pose)
         e = self.ee_state()
-        omega = self.gyro.measure(v.rate_frd_rad_s, ticks_from_ns(self.time_ns, 16))
+        omega = self.gyro.measure(v.rate_frd_rad_s, ticks & 0xFFFF)
         px, py, pz = e.position_base_m
-        fx, fy, fz = e.force_base_n
-        mstate = MState(px, py, pz, e.yaw_rad, fx, fy, fz, ts32)
-        return Telemetry(self.time_ns, pose, omega, mstate, v, e)
+        mstate = MState(px, py, pz, e.yaw_rad, e.force_base_n[0], 0.0, 0.0, ts32)
+        return Telemetry(time_ns, pose, omega, mstate, v, e)
 
     def contact_normal_force_n(self, link: int = LINKS.sensor) -> float:
         """Sum of PyBullet's contact normal forces (N) on a link of the vehicle body.

@@ -103,6 +103,11 @@ class Packet:
         """Parse one datagram; raises PacketError with a reason."""
         raise NotImplementedError
 
+    def wire(self) -> tuple[bytes, Self]:
+        """The datagram bytes and the packet its receiver decodes from them (quantised)."""
+        data = self.pack()
+        return data, type(self).unpack(data)
+
     def raw(self) -> tuple[int, ...]:
         """The wire integers between Type and CRC."""
         raise NotImplementedError
@@ -145,8 +150,17 @@ class FixedPacket(Packet):
         return cls._from_wire((cls.SIZE, int(cls.TYPE), *values, 0))  # type: ignore[no-any-return,unused-ignore]
 
     def pack(self) -> bytes:
+        return self._pack_values(type(self)._to_wire(self))
+
+    def wire(self) -> tuple[bytes, Self]:
+        # the receiver's packet straight from the wire integers: the same values that
+        # unpack would read back from the bytes, without parsing and checking them again
         cls = type(self)
         values = cls._to_wire(self)
+        return self._pack_values(values), cls._from_wire((0, 0, *values))  # type: ignore[no-any-return,unused-ignore]
+
+    def _pack_values(self, values: tuple[int, ...]) -> bytes:
+        cls = type(self)
         if not cls._values_ok(values):
             for index, spec in cls._CHECKS:
                 _check_range(cls.TYPE.name, spec, values[index - 2])
@@ -204,6 +218,9 @@ def _bind(width: int, wire: tuple[WireField, ...]) -> Callable[[type], type]:
         # much faster than a generic loop over field specs.
         from_parts = []
         to_parts = []
+        # _to_wire: `quantize` inlined per field (a call a field was most of a pack);
+        # a non-finite value (round raises) goes through `quantize` for its error
+        fast = []
         for i, spec in enumerate(wire):
             w = f"w[{i + 2}]"
             if spec.per_unit:
@@ -213,13 +230,30 @@ def _bind(width: int, wire: tuple[WireField, ...]) -> Callable[[type], type]:
                     else f"{w} / {spec.per_unit}"
                 )
                 to_parts.append(f"quantize(p.{spec.name}, {spec.per_unit}) + {spec.offset}")
+                fast.append(
+                    f"    x = p.{spec.name} * {spec.per_unit}\n    n = round(x)\n"
+                    f"    q{i} = int(n) if abs(x - n) <= 4 * ulp(x) + 1e-9 else trunc(x)\n"
+                )
             else:
                 from_parts.append(w)
                 to_parts.append(f"int(p.{spec.name})")
-        namespace: dict[str, Any] = {"cls": cls, "quantize": quantize}
+                fast.append(f"    q{i} = int(p.{spec.name})\n")
+        fast_parts = [
+            f"q{i} + {spec.offset}" if spec.per_unit else f"q{i}" for i, spec in enumerate(wire)
+        ]
+        namespace: dict[str, Any] = {
+            "cls": cls,
+            "quantize": quantize,
+            "ulp": math.ulp,
+            "trunc": math.trunc,
+        }
         exec(
             f"def _from_wire(w):\n    return cls({', '.join(from_parts)})\n"
-            f"def _to_wire(p):\n    return ({', '.join(to_parts)},)\n",
+            f"def _to_wire_checked(p):\n    return ({', '.join(to_parts)},)\n"
+            "def _to_wire(p):\n    try:\n"
+            + "".join("    " + line + "\n" for f in fast for line in f.splitlines())
+            + f"    except (OverflowError, ValueError):\n        return _to_wire_checked(p)\n"
+            f"    return ({', '.join(fast_parts)},)\n",
             namespace,
         )
         cls.WIDTH = width  # type: ignore[attr-defined]

@@ -57,6 +57,10 @@ _TO: dict[PacketType, Address] = {
 _FROM_SIM: dict[PacketType, Address] = {
     t: (_HOST, getattr(_PORTS, f.sim_port)) for t, f in PACKET_FACTS.items() if f.sim_port
 }
+# (source, destination) of each datagram the tap records, by direction and type
+_ROUTES: dict[tuple[str, PacketType], tuple[Address, Address]] = {
+    ("in", t): (JOYPAD_ADDR if t is PacketType.JOYSTICK else GS_ADDR, dst) for t, dst in _TO.items()
+} | {("out", t): (src, _TO[t]) for t, src in _FROM_SIM.items()}
 WAYPOINTS_PERIOD_NS = 2_000_000_000  # as the simulator server sends them (sim/server.py)
 
 # the pilot: what the joypad sends this period, given the station's last step
@@ -136,21 +140,19 @@ class _Tap:
         self, recorder: FlightRecorder | RecorderProcess, epoch_ns: int = EPOCH_NS
     ) -> None:
         self.recorder = recorder
+        self._record = recorder.record
         self.epoch_ns = epoch_ns
         self._last_ns = -1
 
     def __call__(
         self, direction: str, packet: Packet, sim_time_ns: int, data: bytes | None = None
     ) -> None:
-        t = max(self.epoch_ns + sim_time_ns, self._last_ns + SPACING_NS)
+        t = self.epoch_ns + sim_time_ns
+        last = self._last_ns + SPACING_NS
+        t = t if t > last else last
         self._last_ns = t
-        ptype = packet.TYPE
-        if direction == "in":
-            src = JOYPAD_ADDR if ptype == PacketType.JOYSTICK else GS_ADDR
-            dst = _TO[ptype]
-        else:
-            src, dst = _FROM_SIM[ptype], _TO[ptype]
-        self.recorder.record(direction, packet.pack() if data is None else data, src, dst, t)
+        src, dst = _ROUTES[direction, packet.TYPE]
+        self._record(direction, packet.pack() if data is None else data, src, dst, t)
 
 
 class DirectLink:
@@ -184,16 +186,16 @@ class DirectLink:
         self.events: list[str] = []  # the simulator's button events, as they happen
 
     def _in(self, packet: P) -> P:
-        data = packet.pack()
+        data, received = packet.wire()  # the bytes, and the packet decoded from them
         if self.tap is not None and self.record_commands:
             self.tap("in", packet, self.sim.time_ns, data)
-        return cast(P, decode(data))
+        return received
 
     def _out(self, packet: P) -> P:
-        data = packet.pack()
+        data, received = packet.wire()
         if self.tap is not None:
             self.tap("out", packet, self.sim.time_ns, data)
-        return cast(P, decode(data))
+        return received
 
     def exchange(
         self, tool_packet: Packet, vehicle_packet: Packet, joystick: Joystick | None = None
@@ -214,10 +216,9 @@ class DirectLink:
         tel = sim.telemetry()
         joy = None
         if joystick is not None:
-            data = joystick.pack()
+            data, joy = joystick.wire()
             if self.tap is not None:
                 self.tap("in", joystick, sim.time_ns, data)
-            joy = cast(Joystick, decode(data))
         station = Telemetry(self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate))
         if self.waypoints and (
             sim.waypoints_version != self._waypoints_version

@@ -142,8 +142,12 @@ class RecorderProcess:
         time_ns: int | None = None,
     ) -> None:
         """As FlightRecorder.record (`time_ns` None: stamped in the child on arrival)."""
-        if not self.closed:
-            self._push(("r", direction, bytes(data), src, dst, time_ns))
+        if not self.closed:  # _push, inlined: one call a datagram
+            batch = self._batch
+            batch.append(("r", direction, bytes(data), src, dst, time_ns))
+            if len(batch) >= BATCH_CALLS:
+                self._conn.send(batch)
+                self._batch = []
 
     __call__ = record
 

@@ -127,17 +127,17 @@ class ToolController:
             error = force_goal_n - measured
             # the integral only trims: bounded to a fraction of the goal
             bound = 0.5 * force_goal_n
-            self.force_integral_n = vec3.clip(
-                self.force_integral_n + g.force_integral_per_s * error * dt_s, -bound, bound
+            self.force_integral_n = min(
+                max(self.force_integral_n + g.force_integral_per_s * error * dt_s, -bound), bound
             )
             fx = -mass * gx + force_goal_n + g.force_proportional * error + self.force_integral_n
             self._target_x_m = pos[0]
         elif goal is ToolGoal.PRESS:
             # extending: feed the approach speed forward so the tool does not lag
             fx += kd * g.extend_speed_mps
-        lim = g.max_force_n
-        force = (vec3.clip(fx, -lim, lim), vec3.clip(fy, -lim, lim), vec3.clip(fz, -lim, lim))
+        lim = g.max_force_n  # vec3.clip, inlined (100 Hz path)
+        force = (min(max(fx, -lim), lim), min(max(fy, -lim), lim), min(max(fz, -lim), lim))
         # hold the tool's own rotation still; its axis carries no task here
         tau_max = self.params.tool_torque_max_nm
-        tau = vec3.clip(-0.02 * reading.yaw_rad - 0.002 * yaw_rate, -tau_max, tau_max)
+        tau = min(max(-0.02 * reading.yaw_rad - 0.002 * yaw_rate, -tau_max), tau_max)
         return ToolCommand(force, tau, self.in_contact)

@@ -108,20 +108,22 @@ def attitude_torque(
     """
     r = vec3.mat(rot)
     r_d = vec3.mat(rot_desired)
-    w = vec3.vec(omega_frd_rad_s)
-    j = vec3.vec(inertia_kg_m2)
-    wn = (gains.roll_pitch_wn_rad_s, gains.roll_pitch_wn_rad_s, gains.yaw_wn_rad_s)
-    zeta = (gains.roll_pitch_zeta, gains.roll_pitch_zeta, gains.yaw_zeta)
-    e_r = attitude_error(r, r_d)
+    w0, w1, w2 = w = vec3.vec(omega_frd_rad_s)
+    j0, j1, j2 = vec3.vec(inertia_kg_m2)
+    wn_rp, wn_y = gains.roll_pitch_wn_rad_s, gains.yaw_wn_rad_s
+    z_rp, z_y = gains.roll_pitch_zeta, gains.yaw_zeta
+    e = vec3.skew_vee(r_d, r)  # attitude_error, inlined
+    e_r = (0.5 * e[0], 0.5 * e[1], 0.5 * e[2])
     e_w = w
     if omega_desired_rad_s is not None:
-        e_w = vec3.sub(w, vec3.mat_t_vec(r, vec3.mat_vec(r_d, vec3.vec(omega_desired_rad_s))))
-    j_omega = (j[0] * w[0], j[1] * w[1], j[2] * w[2])
-    gyro = vec3.cross(w, j_omega)
+        d = vec3.mat_t_vec(r, vec3.mat_vec(r_d, vec3.vec(omega_desired_rad_s)))
+        e_w = (w0 - d[0], w1 - d[1], w2 - d[2])
+    # w x J w
+    jw0, jw1, jw2 = j0 * w0, j1 * w1, j2 * w2
     return (
-        -j[0] * (wn[0] ** 2 * e_r[0] + 2.0 * zeta[0] * wn[0] * e_w[0]) + gyro[0],
-        -j[1] * (wn[1] ** 2 * e_r[1] + 2.0 * zeta[1] * wn[1] * e_w[1]) + gyro[1],
-        -j[2] * (wn[2] ** 2 * e_r[2] + 2.0 * zeta[2] * wn[2] * e_w[2]) + gyro[2],
+        -j0 * (wn_rp**2 * e_r[0] + 2.0 * z_rp * wn_rp * e_w[0]) + (w1 * jw2 - w2 * jw1),
+        -j1 * (wn_rp**2 * e_r[1] + 2.0 * z_rp * wn_rp * e_w[1]) + (w2 * jw0 - w0 * jw2),
+        -j2 * (wn_y**2 * e_r[2] + 2.0 * z_y * wn_y * e_w[2]) + (w0 * jw1 - w1 * jw0),
     )
 
 
@@ -176,16 +178,18 @@ class FlightController:
         self, state: VehicleState, ref: Reference, dt_s: float, integrate: bool = True
     ) -> Vec3:
         """Desired acceleration (m/s^2, NED): PID on position plus the reference's feed-forward."""
-        err = vec3.sub(vec3.vec(ref.pos_ned_m), vec3.vec(state.pos_ned_m))
+        rp, sp = vec3.vec(ref.pos_ned_m), vec3.vec(state.pos_ned_m)
+        err = (rp[0] - sp[0], rp[1] - sp[1], rp[2] - sp[2])
         if integrate:
             # integrate only near the reference: a step or a lag would wind it up
             band = self.position.integral_band_m
             limit = self.position.integral_limit_m_s2
             ki, i = self.ki_per_s3, self.integral_m_s2
+            # vec3.clip, inlined (100 Hz path)
             self.integral_m_s2 = (
-                vec3.clip(i[0] + ki[0] * err[0] * float(abs(err[0]) < band) * dt_s, -limit, limit),
-                vec3.clip(i[1] + ki[1] * err[1] * float(abs(err[1]) < band) * dt_s, -limit, limit),
-                vec3.clip(i[2] + ki[2] * err[2] * float(abs(err[2]) < band) * dt_s, -limit, limit),
+                min(max(i[0] + ki[0] * err[0] * float(abs(err[0]) < band) * dt_s, -limit), limit),
+                min(max(i[1] + ki[1] * err[1] * float(abs(err[1]) < band) * dt_s, -limit), limit),
+                min(max(i[2] + ki[2] * err[2] * float(abs(err[2]) < band) * dt_s, -limit), limit),
             )
         kp, kd, i = self.kp_per_s2, self.kd_per_s, self.integral_m_s2
         rv, sv, ra = vec3.vec(ref.vel_ned_mps), vec3.vec(state.vel_ned_mps), ref.acc_ned_mps2
@@ -226,21 +230,23 @@ class FlightController:
         rot_d = attitude_from_force(force, ref.yaw_rad)
         # the desired attitude's own rate, smoothed, so the inner loop does not lag a turn
         if self._last_rot_d is not None and dt_s > 0:
-            raw = vec3.scale(vec3.skew_vee(self._last_rot_d, rot_d), 1.0 / (2.0 * dt_s))
+            e = vec3.skew_vee(self._last_rot_d, rot_d)
+            k = 1.0 / (2.0 * dt_s)
             o = self._omega_d
             self._omega_d = (
-                o[0] + RATE_SMOOTHING * (raw[0] - o[0]),
-                o[1] + RATE_SMOOTHING * (raw[1] - o[1]),
-                o[2] + RATE_SMOOTHING * (raw[2] - o[2]),
+                o[0] + RATE_SMOOTHING * (e[0] * k - o[0]),
+                o[1] + RATE_SMOOTHING * (e[1] * k - o[1]),
+                o[2] + RATE_SMOOTHING * (e[2] * k - o[2]),
             )
         self._last_rot_d = rot_d
         rot = vec3.mat(state.rot_ned_frd)
-        body_z = vec3.column(rot, 2)
-        # only the part of the force along the current thrust axis is made now
-        thrust = vec3.clip(-vec3.dot(force, body_z), 0.0, self.thrust_max_n)
+        # only the part of the force along the current thrust axis (column 2) is made now
+        along = force[0] * rot[0][2] + force[1] * rot[1][2] + force[2] * rot[2][2]
+        thrust = min(max(-along, 0.0), self.thrust_max_n)
         torque = attitude_torque(
             rot, state.omega_frd_rad_s, rot_d, self.attitude, self.inertia_kg_m2, self._omega_d
         )
         if external_torque_frd_nm is not None:
-            torque = vec3.add(torque, vec3.vec(external_torque_frd_nm))
+            t = vec3.vec(external_torque_frd_nm)
+            torque = (torque[0] + t[0], torque[1] + t[1], torque[2] + t[2])
         return BodyCommand(thrust, torque, rot_d)

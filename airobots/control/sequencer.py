@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -166,6 +167,14 @@ def expand_mission(
     return segments
 
 
+class _MoveGeometry(NamedTuple):
+    target: Vec3
+    distance_m: float
+    unit: Vec3
+    turn_rad: float
+    duration_s: float
+
+
 class Sequencer:
     """Runs the segments; `update` once per control period while in automatic mode."""
 
@@ -184,6 +193,7 @@ class Sequencer:
         self._origin_yaw = yaw_rad
         self._elapsed_s = 0.0
         self._settled_s = 0.0
+        self._move: _MoveGeometry | None = None  # the current Move's, made on its first period
 
     @property
     def done(self) -> bool:
@@ -199,6 +209,19 @@ class Sequencer:
         target = vec3.vec(seg.target_ned_m)
         return vec3.add(self._origin, target) if seg.relative else target
 
+    def _move_geometry(self, seg: Move) -> _MoveGeometry:
+        target = self._target(seg)
+        delta = vec3.sub(target, self._origin)
+        distance = vec3.norm(delta)
+        duration = trapezoid_duration(distance, seg.speed_mps, ACCEL_M_S2)
+        unit = vec3.ZERO
+        if distance > 0:
+            unit = (delta[0] / distance, delta[1] / distance, delta[2] / distance)
+        turn = wrap_angle_float(seg.yaw_rad - self._origin_yaw)
+        # a pure turn still takes time: at most 0.5 rad/s
+        duration = max(duration, abs(turn) / 0.5)
+        return _MoveGeometry(target, distance, unit, turn, duration)
+
     def _advance(self, pos: Vec3, yaw: float) -> None:
         self.index += 1
         self.resume(pos, yaw)
@@ -209,19 +232,13 @@ class Sequencer:
             seg = self.segments[self.index]
             self._elapsed_s += dt_s
             if isinstance(seg, Move):
-                target = self._target(seg)
-                delta = vec3.sub(target, self._origin)
-                distance = vec3.norm(delta)
-                duration = trapezoid_duration(distance, seg.speed_mps, ACCEL_M_S2)
+                move = self._move
+                if move is None:  # what stays the same through the segment
+                    move = self._move = self._move_geometry(seg)
+                target, distance, unit, turn, duration = move
                 s, v, a = trapezoid(distance, seg.speed_mps, ACCEL_M_S2, self._elapsed_s)
-                unit = vec3.ZERO
-                if distance > 0:
-                    unit = (delta[0] / distance, delta[1] / distance, delta[2] / distance)
-                turn = wrap_angle_float(seg.yaw_rad - self._origin_yaw)
                 progress = s / distance if distance > 0 else 1.0
                 yaw = self._origin_yaw + turn * progress
-                # a pure turn still takes time: at most 0.5 rad/s
-                duration = max(duration, abs(turn) / 0.5)
                 if distance == 0.0 and duration > 0:
                     yaw = self._origin_yaw + turn * min(self._elapsed_s / duration, 1.0)
                 if self._elapsed_s >= duration:

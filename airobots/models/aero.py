@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -209,8 +210,26 @@ def _maps(aero: AeroParams) -> _VaneMaps:
     return maps
 
 
+_LAST_MAPS: list[tuple[AeroParams, _VaneMaps]] = []  # the last vehicle's, by identity
+
+
+def _maps_of(aero: AeroParams) -> _VaneMaps:
+    """`_maps(aero)` without hashing the whole AeroParams a call (the 100 Hz path asks for
+    the same vehicle's maps every period; `_maps`' cache hashes every field)."""
+    last = _LAST_MAPS
+    if last and last[0][0] is aero:
+        return last[0][1]
+    maps = _maps(aero)
+    last[:] = [(aero, maps)]
+    return maps
+
+
 def _row_dot(row: tuple[float, ...], v: Sequence[float]) -> float:
     """Sum of row[i] * v[i], left to right."""
+    if len(row) == 8 and len(v) == 8:  # the vanes: the same sum, written out
+        r0, r1, r2, r3, r4, r5, r6, r7 = row
+        v0, v1, v2, v3, v4, v5, v6, v7 = v
+        return 0.0 + r0 * v0 + r1 * v1 + r2 * v2 + r3 * v3 + r4 * v4 + r5 * v5 + r6 * v6 + r7 * v7
     total = 0.0
     for a, b in zip(row, v, strict=True):
         total += a * b
@@ -220,7 +239,7 @@ def _row_dot(row: tuple[float, ...], v: Sequence[float]) -> float:
 def _drag_wrench(thrust_n: float, a: Sequence[float], params: VehicleParams) -> tuple[Vec3, Vec3]:
     k = params.aero.vane_drag_coeff_per_rad2 * thrust_n
     d = [k * x * x for x in a]  # (8,) along +z
-    rows = _maps(params.aero).drag_torque_rows
+    rows = _maps_of(params.aero).drag_torque_rows
     total = 0.0
     for x in d:
         total += x
@@ -241,7 +260,7 @@ def body_wrench_vec3(
 ) -> tuple[Vec3, Vec3]:
     """`body_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
     a = alphas_rad if type(alphas_rad) is tuple and len(alphas_rad) == 8 else _eight(alphas_rad)
-    maps = _maps(params.aero)
+    maps = _maps_of(params.aero)
     drag_f, drag_t = _drag_wrench(thrust_n, a, params)
     lf, lt = maps.lift_force_rows, maps.lift_torque_rows
     force = (
@@ -309,8 +328,10 @@ def allocate_floats(
     a_max = params.servo.alpha_max_rad
     k_d = params.aero.vane_drag_coeff_per_rad2
     fan = params.aero.fan_torque_per_thrust_m
-    maps = _maps(params.aero)
+    maps = _maps_of(params.aero)
     pinv, lateral, lf = maps.pinv_rows, maps.lateral_rows, maps.lift_force_rows
+    t0, t1, t2 = tau
+    dr0, dr1, dr2 = maps.drag_torque_rows
     alphas: tuple[float, ...] = (0.0,) * 8
     thrust = 0.0
     for _ in range(_ALLOC_MAX_ITERATIONS):
@@ -321,21 +342,25 @@ def allocate_floats(
         thrust = min(max(-f[2] / loss if loss > 0.0 else t_max, 0.0), t_max)
         if thrust <= 0.0:
             return 0.0, (0.0,) * 8
-        _, drag_t = _drag_wrench(thrust, alphas, params)
-        tau_lift = (tau[0] - drag_t[0], tau[1] - drag_t[1], tau[2] - drag_t[2] - fan * thrust)
-        # lift = T * map @ alpha: solve for alpha at this thrust
-        a = [_row_dot(row, tau_lift) / thrust for row in pinv]
+        # the drag torque of _drag_wrench, inlined (its force is not needed here)
+        k = k_d * thrust
+        d = [k * x * x for x in alphas]
+        l0 = t0 - _row_dot(dr0, d)
+        l1 = t1 - _row_dot(dr1, d)
+        l2 = t2 - _row_dot(dr2, d) - fan * thrust
+        # lift = T * map @ alpha: solve for alpha at this thrust (_row_dot, written out)
+        a = [(0.0 + r[0] * l0 + r[1] * l1 + r[2] * l2) / thrust for r in pinv]
         if lateral is not None:
             residual = (
                 f[0] - thrust * _row_dot(lf[0], a),
                 f[1] - thrust * _row_dot(lf[1], a),
             )
             a = [x + _row_dot(row, residual) / thrust for x, row in zip(a, lateral, strict=True)]
-        peak = max(abs(x) for x in a)
+        peak = max(map(abs, a))
         if peak > a_max:
             k = a_max / peak
             a = [x * k for x in a]
-        converged = max(abs(x - y) for x, y in zip(a, alphas, strict=True)) <= _ALLOC_TOL_RAD
+        converged = max(map(abs, map(operator.sub, a, alphas))) <= _ALLOC_TOL_RAD
         alphas = tuple(a)
         if converged:
             break

@@ -133,13 +133,17 @@ def skew_vee(a: Mat3, b: Mat3) -> Vec3:
     from two samples; only the three entries the vee reads are computed.
     """
 
-    def entry(i: int, j: int) -> float:
-        # (a^T b)[i][j] - (b^T a)[i][j]
-        return (a[0][i] * b[0][j] + a[1][i] * b[1][j] + a[2][i] * b[2][j]) - (
-            b[0][i] * a[0][j] + b[1][i] * a[1][j] + b[2][i] * a[2][j]
-        )
-
-    return (entry(2, 1), entry(0, 2), entry(1, 0))
+    # entry (i, j) is (a^T b)[i][j] - (b^T a)[i][j]; written out for (2, 1), (0, 2), (1, 0)
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (
+        (a0[2] * b0[1] + a1[2] * b1[1] + a2[2] * b2[1])
+        - (b0[2] * a0[1] + b1[2] * a1[1] + b2[2] * a2[1]),
+        (a0[0] * b0[2] + a1[0] * b1[2] + a2[0] * b2[2])
+        - (b0[0] * a0[2] + b1[0] * a1[2] + b2[0] * a2[2]),
+        (a0[1] * b0[0] + a1[1] * b1[0] + a2[1] * b2[0])
+        - (b0[1] * a0[0] + b1[1] * a1[0] + b2[1] * a2[0]),
+    )
 
 
 def clip(x: float, lo: float, hi: float) -> float:

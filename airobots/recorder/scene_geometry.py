@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
@@ -27,6 +28,16 @@ FLOWN_MIN_STEP_M = 0.01  # a flown vertex only once the vehicle moved this far
 PLANNED_RGBA = (1.0, 0.55, 0.0, 1.0)
 FLOWN_RGBA = (0.16, 0.47, 1.0, 1.0)
 WAYPOINT_RGBA = (1.0, 0.24, 0.24, 1.0)
+
+
+# LinePrimitive.points entries: key, length, then Point3's x, y, z as keyed doubles
+_POINTS_KEY = (LinePrimitive.DESCRIPTOR.fields_by_name["points"].number << 3) | 2
+_POINT_WIRE = np.dtype(
+    [("key", "u1"), ("size", "u1")]
+    + [(k, t) for axis in "xyz" for k, t in ((f"k{axis}", "u1"), (axis, "<f8"))]
+)
+_POINT_SIZE = _POINT_WIRE.itemsize - 2
+assert _POINTS_KEY < 0x80 and _POINT_SIZE < 0x80  # one-byte varints
 
 
 def _zup(pos_ned_m: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -52,8 +63,16 @@ def _line(
     line = e.lines.add(type=0, thickness=thickness_m, scale_invariant=False)  # LINE_STRIP
     line.pose.orientation.w = 1.0
     line.color.r, line.color.g, line.color.b, line.color.a = rgba
-    for x, y, z in _zup(pos_ned_m):
-        line.points.add(x=float(x), y=float(y), z=float(z))
+    # the points as their wire bytes, made by numpy and parsed in one call: the flown path
+    # is re-sent whole every second, and points.add() a vertex was most of a demo period's
+    # recorder cost by the end of the flight. The parsed message is the same (proto3 drops
+    # the zeros again when it serializes)
+    p = _zup(pos_ned_m)
+    wire = np.empty(len(p), dtype=_POINT_WIRE)
+    wire["key"], wire["size"] = _POINTS_KEY, _POINT_SIZE
+    wire["kx"], wire["ky"], wire["kz"] = 0x09, 0x11, 0x19  # fields 1-3, 64-bit
+    wire["x"], wire["y"], wire["z"] = p[:, 0], p[:, 1], p[:, 2]
+    line.MergeFromString(wire.tobytes())
 
 
 def scene_update(

@@ -13,7 +13,7 @@ station, I/O = packing and decoding the datagrams, recorder), beside PyBullet's 
 simulator's overhead above it. Figures depend on the machine and its load: the
 load average is printed with them.
 
-    .venv/bin/python bench/loop.py [--repeat 3] [--output wrench|cinputs] [--skip-two]
+    .venv/bin/python bench/loop.py [--repeat 3] [--output wrench|cinputs] [--skip-two] [--split-only]
 """
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pybullet as pb
 
@@ -135,63 +137,72 @@ def _varint(b: bytes, i: int) -> tuple[int, int]:
 
 def period_split(output: str) -> dict[str, float]:
     """Mean us per period of each part of the direct route (the recorder in this
-    process, as `fly_lockstep` has it), and PyBullet's bare ten steps (median)."""
+    process, as `fly_lockstep` has it), PyBullet's own steps within the simulator's
+    share, and PyBullet's bare ten steps (median).
+
+    Each part is timed on the wall clock and on this thread's CPU clock: on a loaded
+    machine the wall figures take in other processes' time slices, the CPU ones much less.
+    """
     core, mission = make_station(
         None, None, None, output, tool_output_for(output), mission_default=True
     )
     assert mission is not None
     sim = Simulator(core.vehicle, load_scene())
-    parts: dict[str, list[int]] = {"simulator": [], "ground station": [], "I/O": [], "recorder": []}
-    clock = time.perf_counter_ns
-    with tempfile.TemporaryDirectory() as tmp:
-        recorder = FlightRecorder(Path(tmp) / "split.mcap")
-        link = DirectLink(sim, recorder, waypoints=True)
-        tap = link.tap
-        assert tap is not None
-        spent = {"recorder": 0}
-        record = recorder.record
+    names = ("simulator", "of which PyBullet steps", "ground station", "I/O", "recorder")
+    wall = dict.fromkeys(names, 0)
+    cpu = dict.fromkeys(names, 0)
+    clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
+    spent = {"recorder": [0, 0], "simulator": [0, 0], "steps": [0, 0]}
 
-        def timed_record(*args: object) -> None:
-            t = clock()
-            record(*args)  # type: ignore[arg-type]
-            spent["recorder"] += clock() - t
+    def timed(key: str, f: Callable[..., Any]) -> Callable[..., Any]:
+        acc = spent[key]
 
-        recorder.record = timed_record  # type: ignore[method-assign]
-        advance, telemetry = sim.advance, sim.telemetry
-        spent_sim = {"ns": 0}
-
-        def timed_advance() -> None:
-            t = clock()
-            advance()
-            spent_sim["ns"] += clock() - t
-
-        def timed_telemetry(*args: object) -> object:
-            t = clock()
-            out = telemetry(*args)  # type: ignore[arg-type]
-            spent_sim["ns"] += clock() - t
+        def run(*args: Any, **kwargs: Any) -> Any:
+            t, c = clock(), cpu_clock()
+            out = f(*args, **kwargs)
+            acc[0] += clock() - t
+            acc[1] += cpu_clock() - c
             return out
 
-        sim.advance = timed_advance  # type: ignore[method-assign]
-        sim.telemetry = timed_telemetry  # type: ignore[method-assign,assignment]
-        pilot = MissionPilot(land=mission.land)
-        tool, vehicle = kick_packets()
-        last = None
-        while not pilot.done and sim.time_ns < 120_000_000_000:
-            spent["recorder"] = 0
-            spent_sim["ns"] = 0
-            t0 = clock()
-            tel, _ = link.exchange(tool, vehicle)
-            t1 = clock()
-            last = core.step(tel, pilot.update(last))
-            t2 = clock()
-            tool, vehicle = last.tool_packet, last.vehicle_packet
-            parts["simulator"].append(spent_sim["ns"])
-            parts["recorder"].append(spent["recorder"])
-            parts["I/O"].append(t1 - t0 - spent_sim["ns"] - spent["recorder"])
-            parts["ground station"].append(t2 - t1)
+        return run
+
+    periods = 0
+    bare_step = pb.stepSimulation
+    with tempfile.TemporaryDirectory() as tmp:
+        recorder = FlightRecorder(Path(tmp) / "split.mcap")
+        recorder.record = timed("recorder", recorder.record)  # type: ignore[method-assign]
+        link = DirectLink(sim, recorder, waypoints=True)
+        sim.advance = timed("simulator", sim.advance)  # type: ignore[method-assign]
+        sim.telemetry = timed("simulator", sim.telemetry)  # type: ignore[method-assign]
+        # Simulator.advance looks pybullet's functions up at each call
+        pb.stepSimulation = timed("steps", bare_step)
+        try:
+            pilot = MissionPilot(land=mission.land)
+            tool, vehicle = kick_packets()
+            last = None
+            while not pilot.done and sim.time_ns < 120_000_000_000:
+                t0, c0 = clock(), cpu_clock()
+                tel, _ = link.exchange(tool, vehicle)
+                t1, c1 = clock(), cpu_clock()
+                last = core.step(tel, pilot.update(last))
+                t2, c2 = clock(), cpu_clock()
+                tool, vehicle = last.tool_packet, last.vehicle_packet
+                wall["ground station"] += t2 - t1
+                cpu["ground station"] += c2 - c1
+                wall["I/O"] += t1 - t0
+                cpu["I/O"] += c1 - c0
+                periods += 1
+        finally:
+            pb.stepSimulation = bare_step
         recorder.close()
+    for key, name in (("simulator", "simulator"), ("steps", "of which PyBullet steps")):
+        wall[name], cpu[name] = spent[key]
+    wall["recorder"], cpu["recorder"] = spent["recorder"]
+    for d in (wall, cpu):
+        d["I/O"] -= d["simulator"] + d["recorder"]
     # means, not medians: the recorder works in batches, one period in ~170
-    out = {k: statistics.fmean(v) / 1e3 for k, v in parts.items()}
+    out = {f"{k} (wall)": v / periods / 1e3 for k, v in wall.items()}
+    out.update({f"{k} (CPU)": v / periods / 1e3 for k, v in cpu.items()})
     out["bare stepSimulation x10"] = bare_step_us(sim) * 10
     sim.close()
     return out
@@ -216,6 +227,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--output", choices=("wrench", "cinputs", "both"), default="both")
     ap.add_argument("--skip-two", action="store_true", help="skip the two-process route")
+    ap.add_argument(
+        "--split-only", action="store_true", help="only the per-period split (no routes)"
+    )
     args = ap.parse_args()
     outputs = ("wrench", "cinputs") if args.output == "both" else (args.output,)
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}; {os.cpu_count()} CPUs")
@@ -226,6 +240,8 @@ def main() -> None:
         }
         if not args.skip_two:
             routes["two processes (sim --record + gs)"] = lambda o=output: two_process_speed(o)
+        if args.split_only:
+            routes = {}
         for name, run in routes.items():
             runs = [run() for _ in range(args.repeat)]
             shown = ", ".join(f"{x:.1f}" for x in runs)
@@ -233,16 +249,22 @@ def main() -> None:
                 f"{output:8} {name:36} median {statistics.median(runs):6.1f}x real time ({shown})"
             )
         split = period_split(output)
-        total = sum(v for k, v in split.items() if not k.startswith("bare"))
-        print(
-            f"{output:8} per period (mean us): "
-            + ", ".join(f"{k} {v:.0f}" for k, v in split.items())
-            + f"; sum {total:.0f} us = {10_000 / total:.1f}x"
-        )
         bare = split["bare stepSimulation x10"]
+        for clock_name in ("wall", "CPU"):
+            parts = {k.rsplit(" (", 1)[0]: v for k, v in split.items() if f"({clock_name})" in k}
+            total = sum(v for k, v in parts.items() if not k.startswith("of which"))
+            print(
+                f"{output:8} per period, {clock_name:4} (mean us): "
+                + ", ".join(f"{k} {v:.0f}" for k, v in parts.items())
+                + f"; sum {total:.0f} us = {10_000 / total:.1f}x"
+            )
+        sim_cpu = split["simulator (CPU)"]
+        steps_cpu = split["of which PyBullet steps (CPU)"]
         print(
-            f"{output:8} simulator {split['simulator']:.0f} us per period = "
-            f"{split['simulator'] / bare:.2f} x PyBullet's bare 10 steps ({bare:.0f} us)"
+            f"{output:8} simulator {sim_cpu:.0f} us CPU per period: its PyBullet steps "
+            f"{steps_cpu:.0f} us (ten a period, in this flight), the rest "
+            f"{sim_cpu - steps_cpu:.0f} us; PyBullet's bare 10 steps {bare:.0f} us "
+            f"(no forces, the start pose); simulator / bare = {sim_cpu / bare:.2f}"
         )
     print(f"load average {os.getloadavg()[0]:.2f} after")
 

@@ -382,7 +382,9 @@ def _ik_float(p: Vec3, geom: DeltaGeometry) -> Vec3:
     qs: list[float] = []
     for e, t in zip(_E_ROWS, _T_ROWS, strict=True):
         rel = (p[0] - off * e[0], p[1] - off * e[1], p[2] - off * e[2])
-        a, b, c = vec3.dot(rel, e), rel[0], vec3.dot(rel, t)
+        a = rel[0] * e[0] + rel[1] * e[1] + rel[2] * e[2]  # vec3.dot, written out
+        b = rel[0]
+        c = rel[0] * t[0] + rel[1] * t[1] + rel[2] * t[2]
         k = (a * a + b * b + c * c + la * la - lb * lb) / (2.0 * la)
         rho = math.hypot(a, b)
         if rho == 0.0 or abs(k) > rho:
@@ -406,18 +408,27 @@ def _a_d_float(q: Vec3, geom: DeltaGeometry) -> tuple[Mat3, Vec3]:
         (la * s, rb * e[1] + la * (c * e[1]), rb * e[2] + la * (c * e[2]))
         for (c, s), e in zip(cs, _E_ROWS, strict=True)
     ]
-    centres = [vec3.sub(el, vec3.scale(e, rp)) for el, e in zip(elbows, _E_ROWS, strict=True)]
-    c1, c2, c3 = centres
-    d12 = vec3.sub(c2, c1)
-    d = vec3.norm(d12)
-    ex = vec3.scale(d12, 1.0 / d) if d >= 1e-12 else d12
-    d13 = vec3.sub(c3, c1)
-    i = vec3.dot(ex, d13)
-    ey_raw = vec3.sub(d13, vec3.scale(ex, i))
-    j = vec3.norm(ey_raw)
+    # vec3's sub, scale, norm, dot and cross written out (the same operations in the
+    # same order): this runs twice a period on the MINPUTS path, station and simulator
+    c1, c2, c3 = [
+        (el[0] - e[0] * rp, el[1] - e[1] * rp, el[2] - e[2] * rp)
+        for el, e in zip(elbows, _E_ROWS, strict=True)
+    ]
+    d12 = (c2[0] - c1[0], c2[1] - c1[1], c2[2] - c1[2])
+    d = math.sqrt(d12[0] * d12[0] + d12[1] * d12[1] + d12[2] * d12[2])
+    if d >= 1e-12:
+        k = 1.0 / d
+        ex = (d12[0] * k, d12[1] * k, d12[2] * k)
+    else:
+        ex = d12
+    d13 = (c3[0] - c1[0], c3[1] - c1[1], c3[2] - c1[2])
+    i = ex[0] * d13[0] + ex[1] * d13[1] + ex[2] * d13[2]
+    ey_raw = (d13[0] - ex[0] * i, d13[1] - ex[1] * i, d13[2] - ex[2] * i)
+    j = math.sqrt(ey_raw[0] * ey_raw[0] + ey_raw[1] * ey_raw[1] + ey_raw[2] * ey_raw[2])
     if d < 1e-12 or j < 1e-12:
         raise DeltaSingularError(f"delta elbows are collinear at q = {list(q)}")
-    ey = vec3.scale(ey_raw, 1.0 / j)
+    k = 1.0 / j
+    ey = (ey_raw[0] * k, ey_raw[1] * k, ey_raw[2] * k)
     ez = vec3.cross(ex, ey)
     x = d / 2.0
     y = (i * i + j * j) / (2.0 * j) - (i / j) * x
@@ -427,14 +438,23 @@ def _a_d_float(q: Vec3, geom: DeltaGeometry) -> tuple[Mat3, Vec3]:
     if h2 < 0.0:
         raise DeltaUnreachableError(f"delta lower arms cannot meet at q = {list(q)} rad")
     h = math.sqrt(h2) if ez[0] >= 0.0 else -math.sqrt(h2)
-    p = vec3.add(vec3.add(vec3.add(c1, vec3.scale(ex, x)), vec3.scale(ey, y)), vec3.scale(ez, h))
+    p = (
+        ((c1[0] + ex[0] * x) + ey[0] * y) + ez[0] * h,
+        ((c1[1] + ex[1] * x) + ey[1] * y) + ez[1] * h,
+        ((c1[2] + ex[2] * x) + ey[2] * y) + ez[2] * h,
+    )
     rows = []
     diag = []
     for (c, s), e, el in zip(cs, _E_ROWS, elbows, strict=True):
-        s_i = vec3.sub(vec3.add(p, vec3.scale(e, rp)), el)
-        de_dq = (la * c, la * (-s * e[1]), la * (-s * e[2]))  # L_a (-sin q e_i + cos q x)
+        s_i = (
+            (p[0] + e[0] * rp) - el[0],
+            (p[1] + e[1] * rp) - el[1],
+            (p[2] + e[2] * rp) - el[2],
+        )
+        # L_a (-sin q e_i + cos q x)
+        de0, de1, de2 = la * c, la * (-s * e[1]), la * (-s * e[2])
         rows.append(s_i)
-        diag.append(vec3.dot(s_i, de_dq))
+        diag.append(s_i[0] * de0 + s_i[1] * de1 + s_i[2] * de2)
     return (rows[0], rows[1], rows[2]), (diag[0], diag[1], diag[2])
 
 

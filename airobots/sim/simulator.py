@@ -497,7 +497,8 @@ class Simulator:
         c_y, c_z, c_yaw = self._soft_damping
         floor_n = DAMPER_FLOOR_N
         # pybullet's functions with the client id, not BulletClient's attributes: the
-        # wrapper builds a partial on every access and costs 1.5-3 us a call, 5 calls a tick
+        # wrapper builds a partial on every access and costs 1.5-3 us a call, 5 calls a tick;
+        # the id passed by position where the signature allows (a keyword costs ~0.5 us)
         cid = self._cid
         apply_force = pb.applyExternalForce
         apply_torque = pb.applyExternalTorque
@@ -512,7 +513,7 @@ class Simulator:
         for _ in range(self.options.ticks_per_period):
             if manipulator:
                 # x and the sensor have Bullet limits; y, z and yaw soft stops (body.JointStops)
-                y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, physicsClientId=cid)
+                y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, cid)
                 q = y[0]
                 if q < lo_y or q > hi_y:
                     j_y = f_y + spring(1, q)
@@ -566,18 +567,18 @@ class Simulator:
             # wrench goes on again before each one, in body axes at the attitude of that
             # step (LINK_FRAME), and the tick's joint forces are held through the tick
             if wrench_on:
-                apply_force(body, -1, f_flu, ZERO3, link_frame, physicsClientId=cid)
-                apply_torque(body, -1, t_flu, link_frame, physicsClientId=cid)
-            step(physicsClientId=cid)
+                apply_force(body, -1, f_flu, ZERO3, link_frame, cid)
+                apply_torque(body, -1, t_flu, link_frame, cid)
+            step(cid)
             for _ in substeps:
                 if manipulator:
                     set_joints(
                         body, ALL_JOINTS, torque_mode, forces=joint_forces, physicsClientId=cid
                     )
                 if wrench_on:
-                    apply_force(body, -1, f_flu, ZERO3, link_frame, physicsClientId=cid)
-                    apply_torque(body, -1, t_flu, link_frame, physicsClientId=cid)
-                step(physicsClientId=cid)
+                    apply_force(body, -1, f_flu, ZERO3, link_frame, cid)
+                    apply_torque(body, -1, t_flu, link_frame, cid)
+                step(cid)
         self.time_ns += self.options.period_ns
         self.steps += 1
 
@@ -591,8 +592,8 @@ class Simulator:
     def vehicle_state(self) -> VehicleState:
         """The vehicle state at the current time, in wire frames (pose read by the pose sensor)."""
         cid = self._cid
-        pos_sim, quat_sim = pb.getBasePositionAndOrientation(self.body_id, physicsClientId=cid)
-        vel, ang = pb.getBaseVelocity(self.body_id, physicsClientId=cid)
+        pos_sim, quat_sim = pb.getBasePositionAndOrientation(self.body_id, cid)
+        vel, ang = pb.getBaseVelocity(self.body_id, cid)
         pos, quat = self.pose_sensor.read(pos_sim, quat_sim, vel, ang)
         roll, pitch, yaw, m = attitude_ned_and_matrix(quat)
         return VehicleState(
@@ -609,9 +610,7 @@ class Simulator:
         home = self.ee_geometry.home_base_m
         if not self.has_manipulator:
             return EeState(home, ZERO3, 0.0, ZERO3)
-        x, y, z, yaw, (d, d_rate, *_) = pb.getJointStates(
-            self.body_id, ALL_JOINTS, physicsClientId=self._cid
-        )
+        x, y, z, yaw, (d, d_rate, *_) = pb.getJointStates(self.body_id, ALL_JOINTS, self._cid)
         # joint positions lead by half a step too: PoseSensor.joint, inlined (100 Hz path)
         h = self.pose_sensor.half_step_s
         vx, vy, vz = x[1], y[1], z[1]

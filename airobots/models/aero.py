@@ -216,11 +216,11 @@ _LAST_MAPS: list[tuple[AeroParams, _VaneMaps]] = []  # the last vehicle's, by id
 def _maps_of(aero: AeroParams) -> _VaneMaps:
     """`_maps(aero)` without hashing the whole AeroParams a call (the 100 Hz path asks for
     the same vehicle's maps every period; `_maps`' cache hashes every field)."""
-    last = _LAST_MAPS
-    if last and last[0][0] is aero:
-        return last[0][1]
+    for last_aero, maps in _LAST_MAPS[-1:]:  # one read: threads share it
+        if last_aero is aero:
+            return maps
     maps = _maps(aero)
-    last[:] = [(aero, maps)]
+    _LAST_MAPS[:] = [(aero, maps)]
     return maps
 
 
@@ -282,10 +282,21 @@ def cinputs_wrench(servos: Sequence[int], params: VehicleParams) -> tuple[FloatA
     return np.array(force), np.array(torque)
 
 
+# the last CINPUTS wrench: in one process the station (for its side-force estimate) and
+# the simulator ask for the same packet's wrench in turn
+_LAST_CINPUTS: list[tuple[tuple[int, ...], VehicleParams, tuple[Vec3, Vec3]]] = []
+
+
 def cinputs_wrench_vec3(servos: Sequence[int], params: VehicleParams) -> tuple[Vec3, Vec3]:
     """`cinputs_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
+    key = tuple(servos)
+    for last_key, last_params, wrench in _LAST_CINPUTS[-1:]:  # one read: threads share it
+        if last_params is params and last_key == key:
+            return wrench
     thrust, alphas = servo_inputs(servos, params)
-    return body_wrench_vec3(thrust, alphas, params)
+    wrench = body_wrench_vec3(thrust, alphas, params)
+    _LAST_CINPUTS[:] = [(key, params, wrench)]
+    return wrench
 
 
 def _pinv(m: FloatArray, atol: float) -> FloatArray:

@@ -7,13 +7,16 @@ Prints, for each route, simulated seconds per wall second (median of `--repeat` 
 3. two processes: `airobots sim --lockstep --record F` + `airobots gs --lockstep
    --autopilot`, timed from the recording's first to last datagram (start-up excluded).
 
-Then the per-period split of route 1 (mean us per 10 ms period: simulator, ground
-station, I/O = packing and decoding the datagrams, recorder), beside PyBullet's bare
-`stepSimulation` for this body (10 steps per period at 1 kHz physics), and the
-simulator's overhead above it. Figures depend on the machine and its load: the
+Then route 1's CPU per period (this thread's clock, which other processes' slices do
+not inflate: the figure to compare on a loaded machine) and PyBullet's share of it;
+the per-period split of route 1 (mean us per 10 ms period: simulator and its PyBullet
+steps, ground station, I/O = packing and decoding the datagrams, recorder), on the
+wall and the CPU clocks, beside PyBullet's bare `stepSimulation` for this body (10
+steps per period at 1 kHz physics). Figures depend on the machine and its load: the
 load average is printed with them.
 
-    .venv/bin/python bench/loop.py [--repeat 3] [--output wrench|cinputs] [--skip-two] [--split-only]
+    .venv/bin/python bench/loop.py [--repeat 3] [--output wrench|cinputs|both]
+                                   [--skip-two] [--split-only]
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from typing import Any
 
 import pybullet as pb
 
+from airobots.codecs import Packet
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import kick_packets
 from airobots.control.station_files import make_station
@@ -41,6 +45,7 @@ from airobots.models.mission import DEFAULT_MISSION_PATH
 from airobots.models.scene import load_scene
 from airobots.net import free_port_offset
 from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.recorder.offload import RecorderProcess
 from airobots.sim.simulator import Simulator
 
 PERIOD_S = 0.01
@@ -178,6 +183,8 @@ def period_split(output: str) -> dict[str, float]:
         pb.stepSimulation = timed("steps", bare_step)
         try:
             pilot = MissionPilot(land=mission.land)
+            tool: Packet
+            vehicle: Packet
             tool, vehicle = kick_packets()
             last = None
             while not pilot.done and sim.time_ns < 120_000_000_000:
@@ -206,6 +213,52 @@ def period_split(output: str) -> dict[str, float]:
     out["bare stepSimulation x10"] = bare_step_us(sim) * 10
     sim.close()
     return out
+
+
+def loop_cpu_us(output: str) -> tuple[float, float]:
+    """This thread's CPU per period of the direct loop as `airobots demo` flies it (the
+    recorder in its child process), and of it PyBullet's `stepSimulation` calls.
+
+    Load-robust where the wall routes are not: other processes' time slices are
+    not counted (only their cache and memory traffic is felt)."""
+    core, mission = make_station(
+        None, None, None, output, tool_output_for(output), mission_default=True
+    )
+    assert mission is not None
+    sim = Simulator(core.vehicle, load_scene())
+    cpu_clock = time.thread_time_ns
+    step_ns = [0]
+    bare_step = pb.stepSimulation
+
+    def timed_step(*args: Any, **kwargs: Any) -> Any:
+        t = cpu_clock()
+        out = bare_step(*args, **kwargs)
+        step_ns[0] += cpu_clock() - t
+        return out
+
+    periods = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        recorder = RecorderProcess(Path(tmp) / "cpu.mcap")
+        link = DirectLink(sim, recorder, waypoints=True)
+        pb.stepSimulation = timed_step  # Simulator.advance looks it up at each call
+        try:
+            pilot = MissionPilot(land=mission.land)
+            tool: Packet
+            vehicle: Packet
+            tool, vehicle = kick_packets()
+            last = None
+            start = cpu_clock()
+            while not pilot.done and sim.time_ns < 120_000_000_000:
+                tel, _ = link.exchange(tool, vehicle)
+                last = core.step(tel, pilot.update(last))
+                tool, vehicle = last.tool_packet, last.vehicle_packet
+                periods += 1
+            spent = cpu_clock() - start
+        finally:
+            pb.stepSimulation = bare_step
+        recorder.close()
+    sim.close()
+    return spent / periods / 1e3, step_ns[0] / periods / 1e3
 
 
 def bare_step_us(sim: Simulator, steps: int = 3000) -> float:
@@ -248,6 +301,12 @@ def main() -> None:
             print(
                 f"{output:8} {name:36} median {statistics.median(runs):6.1f}x real time ({shown})"
             )
+        loop_us, steps_us = loop_cpu_us(output)
+        print(
+            f"{output:8} direct loop, this thread's CPU: {loop_us:.0f} us per period "
+            f"= {10_000 / loop_us:.1f}x, of which stepSimulation {steps_us:.0f} us, "
+            f"the rest {loop_us - steps_us:.0f} us (the recorder's child apart)"
+        )
         split = period_split(output)
         bare = split["bare stepSimulation x10"]
         for clock_name in ("wall", "CPU"):

@@ -342,23 +342,36 @@ def allocate_floats(
     maps = _maps_of(params.aero)
     pinv, lateral, lf = maps.pinv_rows, maps.lateral_rows, maps.lift_force_rows
     t0, t1, t2 = tau
-    dr0, dr1, dr2 = maps.drag_torque_rows
+    # the eight vanes' drag-torque rows, as locals for the sums written out below
+    drag_x, drag_y, drag_z = maps.drag_torque_rows
+    p0, p1, p2, p3, p4, p5, p6, p7 = drag_x
+    q0, q1, q2, q3, q4, q5, q6, q7 = drag_y
+    r0, r1, r2, r3, r4, r5, r6, r7 = drag_z
     alphas: tuple[float, ...] = (0.0,) * 8
     thrust = 0.0
     for _ in range(_ALLOC_MAX_ITERATIONS):
-        sq = 0.0
-        for x in alphas:
-            sq += x * x
+        # every sum left to right from 0.0, as the loops and _row_dot they replace
+        x0, x1, x2, x3, x4, x5, x6, x7 = alphas
+        sq = 0.0 + x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + x6 * x6 + x7 * x7
         loss = 1.0 - k_d * sq
         thrust = min(max(-f[2] / loss if loss > 0.0 else t_max, 0.0), t_max)
         if thrust <= 0.0:
             return 0.0, (0.0,) * 8
         # the drag torque of _drag_wrench, inlined (its force is not needed here)
         k = k_d * thrust
-        d = [k * x * x for x in alphas]
-        l0 = t0 - _row_dot(dr0, d)
-        l1 = t1 - _row_dot(dr1, d)
-        l2 = t2 - _row_dot(dr2, d) - fan * thrust
+        d0, d1, d2, d3 = k * x0 * x0, k * x1 * x1, k * x2 * x2, k * x3 * x3
+        d4, d5, d6, d7 = k * x4 * x4, k * x5 * x5, k * x6 * x6, k * x7 * x7
+        l0 = t0 - (
+            0.0 + p0 * d0 + p1 * d1 + p2 * d2 + p3 * d3 + p4 * d4 + p5 * d5 + p6 * d6 + p7 * d7
+        )
+        l1 = t1 - (
+            0.0 + q0 * d0 + q1 * d1 + q2 * d2 + q3 * d3 + q4 * d4 + q5 * d5 + q6 * d6 + q7 * d7
+        )
+        l2 = (
+            t2
+            - (0.0 + r0 * d0 + r1 * d1 + r2 * d2 + r3 * d3 + r4 * d4 + r5 * d5 + r6 * d6 + r7 * d7)
+            - fan * thrust
+        )
         # lift = T * map @ alpha: solve for alpha at this thrust (_row_dot, written out)
         a = [(0.0 + r[0] * l0 + r[1] * l1 + r[2] * l2) / thrust for r in pinv]
         if lateral is not None:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -209,8 +210,26 @@ def _maps(aero: AeroParams) -> _VaneMaps:
     return maps
 
 
+_LAST_MAPS: list[tuple[AeroParams, _VaneMaps]] = []  # the last vehicle's, by identity
+
+
+def _maps_of(aero: AeroParams) -> _VaneMaps:
+    """`_maps(aero)` without hashing the whole AeroParams a call (the 100 Hz path asks for
+    the same vehicle's maps every period; `_maps`' cache hashes every field)."""
+    for last_aero, maps in _LAST_MAPS[-1:]:  # one read: threads share it
+        if last_aero is aero:
+            return maps
+    maps = _maps(aero)
+    _LAST_MAPS[:] = [(aero, maps)]
+    return maps
+
+
 def _row_dot(row: tuple[float, ...], v: Sequence[float]) -> float:
     """Sum of row[i] * v[i], left to right."""
+    if len(row) == 8 and len(v) == 8:  # the vanes: the same sum, written out
+        r0, r1, r2, r3, r4, r5, r6, r7 = row
+        v0, v1, v2, v3, v4, v5, v6, v7 = v
+        return 0.0 + r0 * v0 + r1 * v1 + r2 * v2 + r3 * v3 + r4 * v4 + r5 * v5 + r6 * v6 + r7 * v7
     total = 0.0
     for a, b in zip(row, v, strict=True):
         total += a * b
@@ -220,7 +239,7 @@ def _row_dot(row: tuple[float, ...], v: Sequence[float]) -> float:
 def _drag_wrench(thrust_n: float, a: Sequence[float], params: VehicleParams) -> tuple[Vec3, Vec3]:
     k = params.aero.vane_drag_coeff_per_rad2 * thrust_n
     d = [k * x * x for x in a]  # (8,) along +z
-    rows = _maps(params.aero).drag_torque_rows
+    rows = _maps_of(params.aero).drag_torque_rows
     total = 0.0
     for x in d:
         total += x
@@ -241,7 +260,7 @@ def body_wrench_vec3(
 ) -> tuple[Vec3, Vec3]:
     """`body_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
     a = alphas_rad if type(alphas_rad) is tuple and len(alphas_rad) == 8 else _eight(alphas_rad)
-    maps = _maps(params.aero)
+    maps = _maps_of(params.aero)
     drag_f, drag_t = _drag_wrench(thrust_n, a, params)
     lf, lt = maps.lift_force_rows, maps.lift_torque_rows
     force = (
@@ -263,10 +282,21 @@ def cinputs_wrench(servos: Sequence[int], params: VehicleParams) -> tuple[FloatA
     return np.array(force), np.array(torque)
 
 
+# the last CINPUTS wrench: in one process the station (for its side-force estimate) and
+# the simulator ask for the same packet's wrench in turn
+_LAST_CINPUTS: list[tuple[tuple[int, ...], VehicleParams, tuple[Vec3, Vec3]]] = []
+
+
 def cinputs_wrench_vec3(servos: Sequence[int], params: VehicleParams) -> tuple[Vec3, Vec3]:
     """`cinputs_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
+    key = tuple(servos)
+    for last_key, last_params, wrench in _LAST_CINPUTS[-1:]:  # one read: threads share it
+        if last_params is params and last_key == key:
+            return wrench
     thrust, alphas = servo_inputs(servos, params)
-    return body_wrench_vec3(thrust, alphas, params)
+    wrench = body_wrench_vec3(thrust, alphas, params)
+    _LAST_CINPUTS[:] = [(key, params, wrench)]
+    return wrench
 
 
 def _pinv(m: FloatArray, atol: float) -> FloatArray:
@@ -309,33 +339,52 @@ def allocate_floats(
     a_max = params.servo.alpha_max_rad
     k_d = params.aero.vane_drag_coeff_per_rad2
     fan = params.aero.fan_torque_per_thrust_m
-    maps = _maps(params.aero)
+    maps = _maps_of(params.aero)
     pinv, lateral, lf = maps.pinv_rows, maps.lateral_rows, maps.lift_force_rows
+    t0, t1, t2 = tau
+    # the eight vanes' drag-torque rows, as locals for the sums written out below
+    drag_x, drag_y, drag_z = maps.drag_torque_rows
+    p0, p1, p2, p3, p4, p5, p6, p7 = drag_x
+    q0, q1, q2, q3, q4, q5, q6, q7 = drag_y
+    r0, r1, r2, r3, r4, r5, r6, r7 = drag_z
     alphas: tuple[float, ...] = (0.0,) * 8
     thrust = 0.0
     for _ in range(_ALLOC_MAX_ITERATIONS):
-        sq = 0.0
-        for x in alphas:
-            sq += x * x
+        # every sum left to right from 0.0, as the loops and _row_dot they replace
+        x0, x1, x2, x3, x4, x5, x6, x7 = alphas
+        sq = 0.0 + x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + x6 * x6 + x7 * x7
         loss = 1.0 - k_d * sq
         thrust = min(max(-f[2] / loss if loss > 0.0 else t_max, 0.0), t_max)
         if thrust <= 0.0:
             return 0.0, (0.0,) * 8
-        _, drag_t = _drag_wrench(thrust, alphas, params)
-        tau_lift = (tau[0] - drag_t[0], tau[1] - drag_t[1], tau[2] - drag_t[2] - fan * thrust)
-        # lift = T * map @ alpha: solve for alpha at this thrust
-        a = [_row_dot(row, tau_lift) / thrust for row in pinv]
+        # the drag torque of _drag_wrench, inlined (its force is not needed here)
+        k = k_d * thrust
+        d0, d1, d2, d3 = k * x0 * x0, k * x1 * x1, k * x2 * x2, k * x3 * x3
+        d4, d5, d6, d7 = k * x4 * x4, k * x5 * x5, k * x6 * x6, k * x7 * x7
+        l0 = t0 - (
+            0.0 + p0 * d0 + p1 * d1 + p2 * d2 + p3 * d3 + p4 * d4 + p5 * d5 + p6 * d6 + p7 * d7
+        )
+        l1 = t1 - (
+            0.0 + q0 * d0 + q1 * d1 + q2 * d2 + q3 * d3 + q4 * d4 + q5 * d5 + q6 * d6 + q7 * d7
+        )
+        l2 = (
+            t2
+            - (0.0 + r0 * d0 + r1 * d1 + r2 * d2 + r3 * d3 + r4 * d4 + r5 * d5 + r6 * d6 + r7 * d7)
+            - fan * thrust
+        )
+        # lift = T * map @ alpha: solve for alpha at this thrust (_row_dot, written out)
+        a = [(0.0 + r[0] * l0 + r[1] * l1 + r[2] * l2) / thrust for r in pinv]
         if lateral is not None:
             residual = (
                 f[0] - thrust * _row_dot(lf[0], a),
                 f[1] - thrust * _row_dot(lf[1], a),
             )
             a = [x + _row_dot(row, residual) / thrust for x, row in zip(a, lateral, strict=True)]
-        peak = max(abs(x) for x in a)
+        peak = max(map(abs, a))
         if peak > a_max:
             k = a_max / peak
             a = [x * k for x in a]
-        converged = max(abs(x - y) for x, y in zip(a, alphas, strict=True)) <= _ALLOC_TOL_RAD
+        converged = max(map(abs, map(operator.sub, a, alphas))) <= _ALLOC_TOL_RAD
         alphas = tuple(a)
         if converged:
             break

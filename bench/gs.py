@@ -22,9 +22,9 @@ from airobots.codecs import Button
 from airobots.control.gains import load_gains
 from airobots.control.station import (
     PilotInput,
+    ReceivedTelemetry,
     StationConfig,
     StationCore,
-    Telemetry,
     VehicleOutput,
 )
 from airobots.flows.demo import fly_demo
@@ -47,7 +47,7 @@ def step_times(output: str, periods: int = 1500) -> np.ndarray:
     for k in range(periods):
         held = script.get(k, held if k < 400 else 0)
         t0 = time.perf_counter()
-        step = core.step(Telemetry(tel.pose, tel.omega, tel.mstate), PilotInput(int(held)))
+        step = core.step(ReceivedTelemetry(tel.pose, tel.omega, tel.mstate), PilotInput(int(held)))
         times.append(time.perf_counter() - t0)
         sim.apply(step.tool_packet)
         tel = sim.step(step.vehicle_packet)

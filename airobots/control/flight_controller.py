@@ -33,7 +33,7 @@ MIN_THRUST_FRACTION = 0.2  # of the weight: never command a dive through zero th
 
 
 @dataclass(frozen=True, slots=True)
-class VehicleState:
+class VehicleEstimate:
     """What the ground station knows of the vehicle (world NED, body FRD)."""
 
     pos_ned_m: Vec3
@@ -173,7 +173,7 @@ class FlightController:
         self._omega_d: Vec3 = vec3.ZERO
 
     def desired_acceleration(
-        self, state: VehicleState, ref: Reference, dt_s: float, integrate: bool = True
+        self, state: VehicleEstimate, ref: Reference, dt_s: float, integrate: bool = True
     ) -> Vec3:
         """Desired acceleration (m/s^2, NED): PID on position plus the reference's feed-forward."""
         err = vec3.sub(vec3.vec(ref.pos_ned_m), vec3.vec(state.pos_ned_m))
@@ -200,7 +200,7 @@ class FlightController:
 
     def update(
         self,
-        state: VehicleState,
+        state: VehicleEstimate,
         ref: Reference,
         dt_s: float,
         external_force_ned_n: Vec3 | None = None,

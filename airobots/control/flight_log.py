@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from airobots.control.metrics import FlightSummary, summarize
-from airobots.control.station import StationStep, Telemetry
+from airobots.control.station import ReceivedTelemetry, StationStep
 from airobots.models.mission import Mission
 from airobots.models.vec3 import Vec3
 
@@ -23,7 +23,7 @@ FloatArray = npt.NDArray[np.float64]
 
 
 class FlightTrace:
-    """Per-period record of a flight; call it with each (StationStep, Telemetry)."""
+    """Per-period record of a flight; call it with each (StationStep, ReceivedTelemetry)."""
 
     def __init__(self) -> None:
         self._time_ns: list[int] = []
@@ -34,7 +34,7 @@ class FlightTrace:
         self.modes: list[str] = []
         self.events: list[tuple[int, str]] = []  # (time ns, text) of every mode change
 
-    def __call__(self, step: StationStep, telemetry: Telemetry) -> None:
+    def __call__(self, step: StationStep, telemetry: ReceivedTelemetry) -> None:
         self._time_ns.append(step.time_ns)
         self._pos.append(step.state.pos_ned_m)
         self._ref.append(step.reference.pos_ned_m)

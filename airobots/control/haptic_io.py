@@ -39,7 +39,7 @@ from airobots.codecs.timestamps import ticks_from_ns
 from airobots.control.gains import HapticGains
 from airobots.control.haptic import ForceFeedback, Telemanipulation, force_limit_n
 from airobots.control.modes import FlightMode
-from airobots.control.station import StationCore, StationStep, Telemetry
+from airobots.control.station import ReceivedTelemetry, StationCore, StationStep
 from airobots.errors import ControlError, PacketError
 from airobots.net import bind_udp, send_socket
 
@@ -320,7 +320,7 @@ class HapticLink:
             self.received[PacketType.HAPTICDEV.name] += 1
             self.teleop.take(packet)
 
-    def on_step(self, step: StationStep, telemetry: Telemetry) -> None:
+    def on_step(self, step: StationStep, telemetry: ReceivedTelemetry) -> None:
         """One period: that period's HAPTIC out, then the handle for the next period."""
         self.output.render(self.feedback.update(telemetry.mstate, ticks_from_ns(step.time_ns, 32)))
         self.sent += 1

@@ -41,7 +41,7 @@ from airobots.control.flight_controller import (
     FlightController,
     FloatArray,
     Reference,
-    VehicleState,
+    VehicleEstimate,
 )
 from airobots.control.gains import Gains
 from airobots.control.modes import Action, FlightMode, ModeMachine, Transition
@@ -86,7 +86,7 @@ class ToolOutput(enum.Enum):
 
 
 @dataclass(frozen=True, slots=True)
-class Telemetry:
+class ReceivedTelemetry:
     """One control period's telemetry (OMEGA and MSTATE may be missing)."""
 
     pose: Pose
@@ -152,7 +152,7 @@ class StationStep:
     mode: FlightMode
     phase: str
     reference: Reference
-    state: VehicleState
+    state: VehicleEstimate
     body: BodyCommand
     tool: ToolCommand
     transition: Transition | None
@@ -251,7 +251,7 @@ class StationCore:
 
     # --- estimation -------------------------------------------------------
 
-    def _estimate(self, tel: Telemetry, time_ns: int) -> tuple[VehicleState, float]:
+    def _estimate(self, tel: ReceivedTelemetry, time_ns: int) -> tuple[VehicleEstimate, float]:
         p = tel.pose
         pos = (p.x_m, p.y_m, p.z_m)
         rot = euler_zyx_to_rows(p.roll_rad, p.pitch_rad, p.yaw_rad)
@@ -276,13 +276,13 @@ class StationCore:
             omega = vec3.ZERO
             self._gyro_raw = omega
         self._last_pos, self._last_rot, self._last_time_ns = pos, rot, time_ns
-        return VehicleState(pos, vel, rot, omega), dt
+        return VehicleEstimate(pos, vel, rot, omega), dt
 
     def _home_reading(self) -> ToolReading:
         """The tool at rest: what is assumed before and between MSTATEs."""
         return ToolReading(vec3.vec(self.vehicle.manipulator.home_base_m), vec3.ZERO, 0.0)
 
-    def _tool_reading(self, tel: Telemetry) -> ToolReading:
+    def _tool_reading(self, tel: ReceivedTelemetry) -> ToolReading:
         if tel.mstate is None:
             return self._home_reading()
         m = tel.mstate
@@ -290,12 +290,12 @@ class StationCore:
 
     # --- modes and references -------------------------------------------
 
-    def _hold_here(self, state: VehicleState, yaw: float) -> None:
+    def _hold_here(self, state: VehicleEstimate, yaw: float) -> None:
         self.ref_pos_ned_m = state.pos_ned_m
         self.ref_yaw_rad = yaw
         self.ref_vel_ned_mps = vec3.ZERO
 
-    def _apply(self, transition: Transition | None, state: VehicleState, yaw: float) -> None:
+    def _apply(self, transition: Transition | None, state: VehicleEstimate, yaw: float) -> None:
         if transition is None:
             return
         for action in transition.actions:
@@ -333,7 +333,7 @@ class StationCore:
             else:
                 self.sequencer.resume(self.ref_pos_ned_m, self.ref_yaw_rad)
 
-    def _touched_down(self, state: VehicleState, dt: float) -> bool:
+    def _touched_down(self, state: VehicleEstimate, dt: float) -> bool:
         if self.modes.mode is not FlightMode.LANDING or self.ground_z_ned_m is None:
             self._touchdown_s = 0.0
             return False
@@ -348,7 +348,7 @@ class StationCore:
         self._touchdown_s = self._touchdown_s + dt if down else 0.0
         return self._touchdown_s >= g.touchdown_time_s
 
-    def _references(self, state: VehicleState, pilot: PilotInput, dt: float) -> Setpoint:
+    def _references(self, state: VehicleEstimate, pilot: PilotInput, dt: float) -> Setpoint:
         mode = self.modes.mode
         assert self.ref_pos_ned_m is not None
         hold = ToolGoal.HOME
@@ -405,7 +405,7 @@ class StationCore:
 
     # --- one period -------------------------------------------------------
 
-    def step(self, tel: Telemetry, pilot: PilotInput) -> StationStep:
+    def step(self, tel: ReceivedTelemetry, pilot: PilotInput) -> StationStep:
         """One control period: telemetry and pilot input in, packets out."""
         time_ns = self._pose_clock.unwrap_ns(tel.pose.timestamp)
         state, dt = self._estimate(tel, time_ns)

@@ -54,9 +54,9 @@ from airobots.codecs import (
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import (
     PilotInput,
+    ReceivedTelemetry,
     StationCore,
     StationStep,
-    Telemetry,
     kick_packets,
     pilot_input,
 )
@@ -66,7 +66,7 @@ from airobots.errors import ControlError, PacketError
 from airobots.net import ReadyWait, bind_udp
 
 Address = tuple[str, int]
-StepHook = Callable[[StationStep, Telemetry], None]
+StepHook = Callable[[StationStep, ReceivedTelemetry], None]
 Log = Callable[[str], None]
 MAX_DATAGRAM = 65536
 SOCKET_BUFFER_BYTES = 1 << 20
@@ -310,7 +310,7 @@ class GroundStation:
         # anything older than this step will not be used
         self._omegas.clear()
         self._mstates.clear()
-        telemetry = Telemetry(pose, omega, mstate)
+        telemetry = ReceivedTelemetry(pose, omega, mstate)
         self._last_pose_ts = pose.timestamp
         self._take_joystick()
         step = self.core.step(telemetry, self._pilot_input())

@@ -22,7 +22,7 @@ import numpy as np
 
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_PORTS, Packet
-from airobots.control.station import StationCore, StationStep, Telemetry, kick_packets
+from airobots.control.station import ReceivedTelemetry, StationCore, StationStep, kick_packets
 from airobots.control.station_files import make_station
 
 if TYPE_CHECKING:
@@ -241,7 +241,7 @@ def _fly_udp(
     core: StationCore,
     recorder: FlightRecorder | RecorderProcess | None,
     pilot: MissionPilot,
-    on_step: Callable[[StationStep, Telemetry], None],
+    on_step: Callable[[StationStep, ReceivedTelemetry], None],
     lockstep: bool,
     max_sim_s: float,
     cameras: bool = False,
@@ -288,7 +288,7 @@ def _fly_direct(
     core: StationCore,
     recorder: FlightRecorder | RecorderProcess | None,
     pilot: MissionPilot,
-    on_step: Callable[[StationStep, Telemetry], None],
+    on_step: Callable[[StationStep, ReceivedTelemetry], None],
     max_sim_s: float,
     epoch_ns: int,
 ) -> None:

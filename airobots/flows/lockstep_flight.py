@@ -25,10 +25,10 @@ from airobots.control.gains import load_gains
 from airobots.control.modes import FlightMode
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import (
+    ReceivedTelemetry,
     StationConfig,
     StationCore,
     StationStep,
-    Telemetry,
     kick_packets,
     pilot_input,
 )
@@ -40,8 +40,7 @@ from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.offload import RecorderProcess
-from airobots.sim.simulator import SimOptions, Simulator
-from airobots.sim.simulator import Telemetry as SimTelemetry
+from airobots.sim.simulator import SimOptions, SimOutput, Simulator
 
 Address = tuple[str, int]
 EPOCH_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: log times = this + sim time
@@ -113,9 +112,11 @@ def over_the_wire(packet: P) -> P:
     return cast(P, decode(packet.pack()))
 
 
-def station_telemetry(tel: SimTelemetry) -> Telemetry:
+def station_telemetry(tel: SimOutput) -> ReceivedTelemetry:
     """The simulator's step output as the ground station receives it (quantised)."""
-    return Telemetry(over_the_wire(tel.pose), over_the_wire(tel.omega), over_the_wire(tel.mstate))
+    return ReceivedTelemetry(
+        over_the_wire(tel.pose), over_the_wire(tel.omega), over_the_wire(tel.mstate)
+    )
 
 
 @dataclass(frozen=True)
@@ -197,7 +198,7 @@ class DirectLink:
 
     def exchange(
         self, tool_packet: Packet, vehicle_packet: Packet, joystick: Joystick | None = None
-    ) -> tuple[Telemetry, Joystick | None]:
+    ) -> tuple[ReceivedTelemetry, Joystick | None]:
         """Send one period's commands, step, and return the station's telemetry.
 
         `joystick` (optional) is the pilot's JOYSTICK of this period: recorded
@@ -218,7 +219,9 @@ class DirectLink:
             if self.tap is not None:
                 self.tap("in", joystick, sim.time_ns, data)
             joy = cast(Joystick, decode(data))
-        station = Telemetry(self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate))
+        station = ReceivedTelemetry(
+            self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate)
+        )
         if self.waypoints and (
             sim.waypoints_version != self._waypoints_version
             or sim.time_ns - self._waypoints_sent_ns >= WAYPOINTS_PERIOD_NS

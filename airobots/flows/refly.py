@@ -58,7 +58,7 @@ from airobots.flows.flightfiles import (
 )
 from airobots.flows.lockstep_flight import Pilot, centred_joystick, fly_lockstep
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
-from airobots.sim.simulator import Simulator, Telemetry
+from airobots.sim.simulator import SimOutput, Simulator
 
 TELEMETRY_TYPES = (PacketType.POSE, PacketType.OMEGA, PacketType.MSTATE)
 VEHICLE_TYPES = (PacketType.WRENCH, PacketType.CINPUTS, PacketType.SIMCTL)
@@ -115,7 +115,7 @@ def _is_watchdog(event: Event) -> bool:
     return event.name == "sim" and "watchdog" in event.message and "engine off" in event.message
 
 
-def _keep(tel: Telemetry, flight: Reflight) -> None:
+def _keep(tel: SimOutput, flight: Reflight) -> None:
     t = tel.time_ns
     flight.produced[PacketType.POSE][t] = tel.pose
     flight.produced[PacketType.OMEGA][t] = tel.omega

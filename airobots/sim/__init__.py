@@ -3,7 +3,7 @@
 In-process API:
 
 - `Simulator(vehicle, scene, SimOptions())`: the world; `apply(packet)`,
-  `step(command=None) -> Telemetry` (or its parts `advance()`,
+  `step(command=None) -> SimOutput` (or its parts `advance()`,
   `telemetry(on_pose=None)`, `notify_listeners()`), `reset()`, `listeners`
   (per-period hooks `f(time_ns, simulator)`), handles `client`, `body_id`, `LINKS`.
 - `SimServer(simulator, ServerOptions(...), packet_tap=None, log=None)`: the
@@ -26,11 +26,11 @@ from airobots.sim.simulator import (
     ButtonListener,
     EeState,
     SimOptions,
+    SimOutput,
     Simulator,
     StepListener,
-    Telemetry,
+    TrueVehicleState,
     VehicleCommand,
-    VehicleState,
 )
 
 __all__ = [
@@ -46,11 +46,11 @@ __all__ = [
     "ServerOptions",
     "SimEndpoints",
     "SimOptions",
+    "SimOutput",
     "SimServer",
     "SimStats",
     "Simulator",
     "StepListener",
-    "Telemetry",
+    "TrueVehicleState",
     "VehicleCommand",
-    "VehicleState",
 ]

@@ -165,7 +165,7 @@ ENGINE_OFF = VehicleCommand()
 
 
 @dataclass(frozen=True, slots=True)
-class VehicleState:
+class TrueVehicleState:
     """True vehicle state in wire frames: NED world, FRD body, ZYX Euler."""
 
     position_ned_m: Vec3
@@ -187,14 +187,14 @@ class EeState:
 
 
 @dataclass(frozen=True, slots=True)
-class Telemetry:
+class SimOutput:
     """One period's output: the three packets and the true states they came from."""
 
     time_ns: int
     pose: Pose
     omega: Omega
     mstate: MState
-    vehicle: VehicleState
+    vehicle: TrueVehicleState
     ee: EeState
 
 
@@ -456,7 +456,7 @@ class Simulator:
 
     # -- stepping ----------------------------------------------------------
 
-    def step(self, command: Packet | None = None) -> Telemetry:
+    def step(self, command: Packet | None = None) -> SimOutput:
         """Apply `command` (if any), advance one control period, return its telemetry.
 
         The same as `advance()`, `notify_listeners()` and `telemetry()` in turn;
@@ -584,14 +584,14 @@ class Simulator:
 
     # -- state -------------------------------------------------------------
 
-    def vehicle_state(self) -> VehicleState:
+    def vehicle_state(self) -> TrueVehicleState:
         """The vehicle state at the current time, in wire frames (pose read by the pose sensor)."""
         cid = self._cid
         pos_sim, quat_sim = pb.getBasePositionAndOrientation(self.body_id, physicsClientId=cid)
         vel, ang = pb.getBaseVelocity(self.body_id, physicsClientId=cid)
         pos, quat = self.pose_sensor.read(pos_sim, quat_sim, vel, ang)
         roll, pitch, yaw, m = attitude_ned_and_matrix(quat)
-        return VehicleState(
+        return TrueVehicleState(
             position_ned_m=_flip(pos),
             velocity_ned_m_s=_flip(vel),
             roll_rad=roll,
@@ -620,7 +620,7 @@ class Simulator:
             force_base_n=(force, 0.0, 0.0),
         )
 
-    def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> Telemetry:
+    def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> SimOutput:
         """POSE, OMEGA and MSTATE of the current state, stamped with the simulation time.
 
         `on_pose` (optional) gets the POSE before the rest is computed.
@@ -636,7 +636,7 @@ class Simulator:
         px, py, pz = e.position_base_m
         fx, fy, fz = e.force_base_n
         mstate = MState(px, py, pz, e.yaw_rad, fx, fy, fz, ts32)
-        return Telemetry(self.time_ns, pose, omega, mstate, v, e)
+        return SimOutput(self.time_ns, pose, omega, mstate, v, e)
 
     def contact_normal_force_n(self, link: int = LINKS.sensor) -> float:
         """Sum of PyBullet's contact normal forces (N) on a link of the vehicle body.
@@ -707,9 +707,9 @@ __all__ = [
     "ButtonListener",
     "EeState",
     "SimOptions",
+    "SimOutput",
     "Simulator",
     "StepListener",
-    "Telemetry",
+    "TrueVehicleState",
     "VehicleCommand",
-    "VehicleState",
 ]

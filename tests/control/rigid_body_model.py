@@ -16,7 +16,7 @@ import numpy as np
 
 from airobots.codecs.packets import CInputs, MState, Omega, Pose, Wrench
 from airobots.codecs.timestamps import ticks_from_ns
-from airobots.control.station import Telemetry
+from airobots.control.station import ReceivedTelemetry
 from airobots.models import aero
 from airobots.models.frames import matrix_to_euler_zyx
 from airobots.models.vehicle import VehicleParams
@@ -87,7 +87,7 @@ class RigidBody:
             self.rot = self.rot @ expm_so3(self.omega * dt)
         self.time_ns += 10_000_000
 
-    def telemetry(self) -> Telemetry:
+    def telemetry(self) -> ReceivedTelemetry:
         """POSE, OMEGA and a free-air MSTATE, through the wire codecs."""
         roll, pitch, yaw = matrix_to_euler_zyx(self.rot)
         ticks = ticks_from_ns(self.time_ns, 32)
@@ -99,4 +99,4 @@ class RigidBody:
         omega = Omega(counts[0], counts[1], counts[2], ticks & 0xFFFF)
         home = self.vehicle.manipulator.home_base_m
         mstate = MState(home[0], home[1], home[2], 0.0, 0.0, 0.0, 0.0, ticks)
-        return Telemetry(pose, omega, mstate)
+        return ReceivedTelemetry(pose, omega, mstate)

@@ -11,10 +11,10 @@ from airobots.control.flight_log import FlightTrace
 from airobots.control.gains import load_gains
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import (
+    ReceivedTelemetry,
     StationConfig,
     StationCore,
     StationStep,
-    Telemetry,
     ToolOutput,
     VehicleOutput,
 )
@@ -26,7 +26,7 @@ from airobots.net import free_port_offset
 from airobots.sim.server import ServerOptions, SimServer
 from airobots.sim.simulator import Simulator
 
-Hook = Callable[[StationStep, Telemetry, "Flight"], None]
+Hook = Callable[[StationStep, ReceivedTelemetry, "Flight"], None]
 
 
 @dataclass
@@ -79,7 +79,7 @@ def fly(
     trace = FlightTrace()
     flight_box: list[Flight] = []
 
-    def on_step(step: StationStep, telemetry: Telemetry) -> None:
+    def on_step(step: StationStep, telemetry: ReceivedTelemetry) -> None:
         trace(step, telemetry)
         if hook is not None:
             hook(step, telemetry, flight_box[0])

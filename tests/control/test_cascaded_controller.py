@@ -12,7 +12,7 @@ from airobots.codecs.packets import Wrench
 from airobots.control.flight_controller import (
     FlightController,
     Reference,
-    VehicleState,
+    VehicleEstimate,
     attitude_error,
     attitude_from_force,
     attitude_torque,
@@ -35,8 +35,8 @@ def gains():
     return load_gains()
 
 
-def _level_state(pos=(0.0, 0.0, -1.0)) -> VehicleState:
-    return VehicleState(np.array(pos), np.zeros(3), np.eye(3), np.zeros(3))
+def _level_state(pos=(0.0, 0.0, -1.0)) -> VehicleEstimate:
+    return VehicleEstimate(np.array(pos), np.zeros(3), np.eye(3), np.zeros(3))
 
 
 def _controller(gains, vehicle, position: PositionGains | None = None) -> FlightController:
@@ -111,7 +111,9 @@ def _wrench(cmd) -> Wrench:
 def _fly(ctl: FlightController, body: RigidBody, ref: Reference, seconds: float):
     trace = []
     for _ in range(round(seconds / 0.01)):
-        state = VehicleState(body.pos.copy(), body.vel.copy(), body.rot.copy(), body.omega.copy())
+        state = VehicleEstimate(
+            body.pos.copy(), body.vel.copy(), body.rot.copy(), body.omega.copy()
+        )
         body.step(_wrench(ctl.update(state, ref, 0.01)))
         trace.append((body.time_ns, body.pos.copy()))
     return trace

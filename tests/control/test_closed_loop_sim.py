@@ -10,7 +10,7 @@ from airobots.codecs import Joystick
 from airobots.control.gains import load_gains
 from airobots.control.metrics import hold_error_m, settling_time_s
 from airobots.control.modes import FlightMode
-from airobots.control.station import StationStep, Telemetry
+from airobots.control.station import ReceivedTelemetry, StationStep
 from airobots.control.udp import GroundStation
 
 pytestmark = pytest.mark.slow
@@ -35,7 +35,7 @@ TAKE_OFF = [(0.05, 8), (0.1, 0), (0.2, 160), (4.5, 0)]
 def _joystick_pilot(schedule: list[tuple[float, int]], sticks=None):
     """A hook that sends, every period, the JOYSTICK a scripted pilot would."""
 
-    def hook(step: StationStep, telemetry: Telemetry, flight: Flight) -> None:
+    def hook(step: StationStep, telemetry: ReceivedTelemetry, flight: Flight) -> None:
         t = (step.time_ns - flight.trace.time_ns[0]) / S if len(flight.trace) else 0.0
         a, b, c, d = sticks(t) if sticks else (512, 512, 512, 512)
         flight.send_joystick(Joystick(a, b, c, d, _buttons_at(schedule, t), 0))
@@ -63,7 +63,7 @@ def test_altitude_step_settles_within_the_gains_file_time() -> None:
     step_m = GAINS.expect.altitude_step_m
     when = {"ns": None}
 
-    def hook(step: StationStep, telemetry: Telemetry, flight: Flight) -> None:
+    def hook(step: StationStep, telemetry: ReceivedTelemetry, flight: Flight) -> None:
         _joystick_pilot(TAKE_OFF)(step, telemetry, flight)
         t = step.time_ns - flight.trace.time_ns[0]
         if when["ns"] is None and t >= 7 * S:
@@ -128,7 +128,7 @@ def test_a_recorded_joystick_stream_from_a_scripted_pilot_flies_the_vehicle(tmp_
     data = recorded.read_bytes()
     replay = [data[i : i + 18] for i in range(0, len(data), 18)]
 
-    def hook(step: StationStep, telemetry: Telemetry, flight: Flight) -> None:
+    def hook(step: StationStep, telemetry: ReceivedTelemetry, flight: Flight) -> None:
         k = len(flight.trace)
         if k < len(replay):
             assert flight.joystick_sock is not None

@@ -24,7 +24,7 @@ from airobots.codecs import DEFAULT_PORTS, Haptic, HapticDev, Joystick, decode
 from airobots.control.gains import load_gains
 from airobots.control.haptic_io import HapticLink, UdpHapticOutput
 from airobots.control.pilot import MissionPilot
-from airobots.control.station import StationConfig, StationCore, StationStep, Telemetry
+from airobots.control.station import ReceivedTelemetry, StationConfig, StationCore, StationStep
 from airobots.control.udp import GroundStation, GroundStationOptions
 from airobots.models.mission import load_mission
 from airobots.models.scene import load_scene
@@ -90,7 +90,7 @@ def fly_with_haptics(
     rows: list[Row] = []
     box: list[Rig] = []
 
-    def on_step(step: StationStep, tel: Telemetry) -> None:
+    def on_step(step: StationStep, tel: ReceivedTelemetry) -> None:
         m = tel.mstate
         assert m is not None
         target = link.teleop.target_base_m.copy() if link.teleop.active else None

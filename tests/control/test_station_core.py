@@ -12,9 +12,9 @@ from airobots.control.modes import FlightMode
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import (
     PilotInput,
+    ReceivedTelemetry,
     StationConfig,
     StationCore,
-    Telemetry,
     ToolOutput,
     VehicleOutput,
 )
@@ -56,7 +56,7 @@ def test_imu_reset_takes_the_still_gyro_reading_as_its_bias() -> None:
     core = _core()
     body = _landed()
     tel = body.telemetry()
-    biased = Telemetry(tel.pose, Omega(520, 500, 512, tel.omega.timestamp), tel.mstate)
+    biased = ReceivedTelemetry(tel.pose, Omega(520, 500, 512, tel.omega.timestamp), tel.mstate)
     core.step(biased, PilotInput(8))
     core.step(biased, PilotInput(256))
     fs = VEHICLE.gyro.omega_fs_rad_s

@@ -55,6 +55,7 @@ def _start_cameras(
     render_in: str,
     log: Callable[[str], None],
     tap: Any = None,
+    buttons: Any = None,
 ) -> Any:
     """The cameras (airobots.sim.render_stream), hooked into the simulator's steps and buttons."""
     from airobots.sim.render_stream import CameraStreamOptions, attach_cameras
@@ -67,7 +68,7 @@ def _start_cameras(
         lockstep=lockstep,
         tap=tap,
     )
-    return attach_cameras(sim, options, log)
+    return attach_cameras(sim, options, log, buttons)
 
 
 @click.command()
@@ -307,7 +308,15 @@ def command(
         try:
             if cameras:
                 streamer = _start_cameras(
-                    sim, ports.image, gs_host, lockstep, renderer, render_in, log, recorder
+                    sim,
+                    ports.image,
+                    gs_host,
+                    lockstep,
+                    renderer,
+                    render_in,
+                    log,
+                    recorder,
+                    server.buttons,
                 )
 
             def on_signal(signum: int, frame: FrameType | None) -> None:

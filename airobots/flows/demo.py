@@ -33,13 +33,13 @@ if TYPE_CHECKING:
     from airobots.sim.simulator import Simulator
 
 
-def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:
+def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any, buttons: Any) -> Any:
     """The stereo pair and the operator view, hooked into the simulator's steps; their
     fragments go to the (unheard) operator port and, through the tap, into the log."""
     from airobots.sim.render_stream import CameraStreamOptions, attach_cameras
 
     options = CameraStreamOptions(port=port, lockstep=not realtime, tap=recorder)
-    return attach_cameras(sim, options, lambda line: None)
+    return attach_cameras(sim, options, lambda line: None, buttons)
 
 
 def _scene_geometry(recorder: Any, scene: Any, core: Any, mission: Any) -> Any:
@@ -264,7 +264,9 @@ def _fly_udp(
         pilot=pilot,
         on_step=on_step,
     )
-    streamer = _start_cameras(sim, ports.image, not lockstep, recorder) if cameras else None
+    streamer = None
+    if cameras:
+        streamer = _start_cameras(sim, ports.image, not lockstep, recorder, server.buttons)
     notes: list[str] = []
     thread = server.start()
     try:

@@ -40,6 +40,7 @@ from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.offload import RecorderProcess
+from airobots.sim.buttons import SimButtons
 from airobots.sim.simulator import SimOptions, SimOutput, Simulator
 
 Address = tuple[str, int]
@@ -180,9 +181,10 @@ class DirectLink:
         self.tap = _Tap(recorder, epoch_ns) if recorder is not None else None
         self.record_commands = record_commands
         self.waypoints = waypoints
+        self.buttons = SimButtons(sim)  # the WRENCH buttons, as the simulator server has them
         self._waypoints_version = -1
         self._waypoints_sent_ns = -(1 << 62)
-        self.events: list[str] = []  # the simulator's button events, as they happen
+        self.events: list[str] = []  # the button events, as they happen
 
     def _in(self, packet: P) -> P:
         data = packet.pack()
@@ -208,8 +210,9 @@ class DirectLink:
         sim = self.sim
         tool = self._in(tool_packet)
         vehicle = self._in(vehicle_packet)
-        sim.apply(tool)
-        self.events.extend(sim.apply(vehicle))
+        buttons = self.buttons
+        buttons.apply(tool)
+        self.events.extend(buttons.apply(vehicle))
         sim.advance()
         sim.notify_listeners()
         tel = sim.telemetry()
@@ -223,11 +226,11 @@ class DirectLink:
             self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate)
         )
         if self.waypoints and (
-            sim.waypoints_version != self._waypoints_version
+            buttons.waypoints_version != self._waypoints_version
             or sim.time_ns - self._waypoints_sent_ns >= WAYPOINTS_PERIOD_NS
         ):
-            self._out(Waypoints(sim.waypoints, ticks_from_ns(sim.time_ns, 32)))
-            self._waypoints_version = sim.waypoints_version
+            self._out(Waypoints(buttons.waypoints, ticks_from_ns(sim.time_ns, 32)))
+            self._waypoints_version = buttons.waypoints_version
             self._waypoints_sent_ns = sim.time_ns
         return station, joy
 

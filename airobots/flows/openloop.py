@@ -28,6 +28,7 @@ from airobots.flows.flightfiles import flight_files
 from airobots.flows.refly import COMMAND_TYPES, MANIPULATOR_TYPES
 from airobots.log.reader import Datagram, open_log
 from airobots.models.frames import euler_zyx_to_matrix, wrap_angle
+from airobots.sim.buttons import SimButtons
 from airobots.sim.simulator import Simulator
 
 HORIZONS_S = (0.1, 0.5, 1.0)
@@ -233,10 +234,11 @@ def _window(
 ) -> None:
     """One window from pose k: set the measured state, play the commands, sample the errors."""
     sim.reset()
+    buttons = SimButtons(sim)  # recorded WRENCH buttons act as they did in flight
     start_log = int(meas.log_ns[k])
     first = bisect.bisect_right(receive_ns, start_log)  # the datagrams after pose k
     for packet in _held_before(dgs, first):
-        sim.apply(packet)
+        buttons.apply(packet)
     pos, att, vel, rate = measured_state(meas, k)
     sim.set_state(
         (float(pos[0]), float(pos[1]), float(pos[2])),
@@ -265,7 +267,7 @@ def _window(
         t = int(meas.t_ns[j])
         # manipulator packets first, as the lockstep server drains them before stepping
         for packet in sorted(pending, key=lambda q: q.TYPE not in MANIPULATOR_TYPES):
-            sim.apply(packet)
+            buttons.apply(packet)
         pending.clear()
         while sim.time_ns - origin_ns < t:
             sim.step()

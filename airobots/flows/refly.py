@@ -58,6 +58,7 @@ from airobots.flows.flightfiles import (
 )
 from airobots.flows.lockstep_flight import Pilot, centred_joystick, fly_lockstep
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
+from airobots.sim.buttons import SimButtons
 from airobots.sim.simulator import SimOutput, Simulator
 
 TELEMETRY_TYPES = (PacketType.POSE, PacketType.OMEGA, PacketType.MSTATE)
@@ -126,13 +127,13 @@ class _CommandFeeder:
     """Applies the recorded commands in the lockstep server's order."""
 
     def __init__(self, sim: Simulator) -> None:
-        self.sim = sim
+        self.buttons = SimButtons(sim)  # the WRENCH buttons act as the server has them act
         self.deferred: Packet | None = None
 
     def feed(self, packet: Packet) -> None:
         """Take the next recorded command (arrival order)."""
         if packet.TYPE in MANIPULATOR_TYPES:
-            self.sim.apply(packet)  # before the vehicle packet it followed
+            self.buttons.apply(packet)  # before the vehicle packet it followed
             return
         self._flush()
         self.deferred = packet
@@ -145,9 +146,9 @@ class _CommandFeeder:
             # pause, resume, step and rate only change when steps happen, which
             # the recorded telemetry already tells; reset changes the state
             if packet.command == SimCommand.RESET:
-                self.sim.reset()
+                self.buttons.reset()
             return
-        self.sim.apply(packet)
+        self.buttons.apply(packet)
 
     def finish(self) -> None:
         """Apply what is held back: a step is about to happen."""

@@ -55,6 +55,7 @@ from airobots.errors import SimError
 from airobots.models.scene import Scene
 from airobots.models.vehicle import VehicleParams
 from airobots.net import send_socket
+from airobots.sim.buttons import SimButtons
 from airobots.sim.cameras import STEREO, CameraFrame, CameraId, CameraRig
 from airobots.sim.quiet_bullet import quiet_client
 from airobots.sim.render_backend import TINY, resolve_renderer, select_backend
@@ -363,7 +364,8 @@ class _Counts:
 class CameraStreamer:
     """Renders the vehicle's cameras at their rates and streams them; a `Simulator` step listener.
 
-    `attach()` hooks it into the simulator (steps and buttons); `close()`
+    `attach(buttons)` hooks it into the simulator's steps and the buttons'
+    press edges (the operator view switch); `close()`
     stops the workers. Usable as a context manager.
     """
 
@@ -374,6 +376,7 @@ class CameraStreamer:
         log: Log | None = None,
     ) -> None:
         self.sim = sim
+        self.buttons: SimButtons | None = None
         self.options = o = options or CameraStreamOptions()
         self._log = log or (lambda line: None)
         self.rig = CameraRig(sim.vehicle.cameras, period_ns=sim.options.period_ns)
@@ -437,10 +440,12 @@ class CameraStreamer:
 
     # -- hooks -------------------------------------------------------------
 
-    def attach(self) -> CameraStreamer:
-        """Register as the simulator's step and button listener; returns self."""
+    def attach(self, buttons: SimButtons | None = None) -> CameraStreamer:
+        """Register as the simulator's step listener and `buttons`' listener; returns self."""
         self.sim.listeners.append(self)
-        self.sim.button_listeners.append(self.rig.on_button)
+        if buttons is not None:
+            buttons.listeners.append(self.rig.on_button)
+        self.buttons = buttons
         return self
 
     def __call__(self, time_ns: int, sim: Any) -> None:
@@ -545,9 +550,8 @@ class CameraStreamer:
             self._sender = None
         if self in self.sim.listeners:
             self.sim.listeners.remove(self)
-        hooks = getattr(self.sim, "button_listeners", [])
-        if self.rig.on_button in hooks:
-            hooks.remove(self.rig.on_button)
+        if self.buttons is not None and self.rig.on_button in self.buttons.listeners:
+            self.buttons.listeners.remove(self.rig.on_button)
 
     def __enter__(self) -> CameraStreamer:
         return self
@@ -557,7 +561,11 @@ class CameraStreamer:
 
 
 def attach_cameras(
-    sim: Any, options: CameraStreamOptions | None = None, log: Log | None = None
+    sim: Any,
+    options: CameraStreamOptions | None = None,
+    log: Log | None = None,
+    buttons: SimButtons | None = None,
 ) -> CameraStreamer:
-    """Start the cameras of `sim` and hook them into its loop; `close()` the result at the end."""
-    return CameraStreamer(sim, options, log).attach()
+    """Start the cameras of `sim` and hook them into its loop (and `buttons`, the server's or
+    the link's, for the operator view switch); `close()` the result at the end."""
+    return CameraStreamer(sim, options, log).attach(buttons)

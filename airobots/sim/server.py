@@ -86,6 +86,7 @@ from airobots.codecs import (
 )
 from airobots.errors import AirobotsError, SimError
 from airobots.net import ReadyWait
+from airobots.sim.buttons import SimButtons
 from airobots.sim.endpoints import DRAIN_LIMIT, PacketTap, Received, SimEndpoints
 from airobots.sim.simulator import Simulator
 
@@ -213,6 +214,7 @@ class SimServer:
         log: Log | None = None,
     ) -> None:
         self.sim = simulator
+        self.buttons = SimButtons(simulator)  # the WRENCH buttons and the dropped waypoints
         self.options = options or ServerOptions()
         o = self.options
         self.endpoints = SimEndpoints(
@@ -325,17 +327,17 @@ class SimServer:
         s = self._state
         now = self.sim.time_ns
         if (
-            self.sim.waypoints_version != s.waypoints_sent_version
+            self.buttons.waypoints_version != s.waypoints_sent_version
             or now - s.waypoints_sent_ns >= self.options.waypoints_period_ns
         ):
-            pkt = Waypoints(self.sim.waypoints, ticks_from_ns(now, 32))
+            pkt = Waypoints(self.buttons.waypoints, ticks_from_ns(now, 32))
             self.endpoints.send(pkt, self.endpoints.waypoints_dst)
-            s.waypoints_sent_version = self.sim.waypoints_version
+            s.waypoints_sent_version = self.buttons.waypoints_version
             s.waypoints_sent_ns = now
 
     def _apply(self, rec: Received) -> None:
         try:
-            events = self.sim.apply(rec.packet)
+            events = self.buttons.apply(rec.packet)
         except AirobotsError as err:
             # e.g. MINPUTS at a delta singularity: the packet is dropped, the loop goes on
             self.endpoints.rejected.add("unusable")
@@ -358,7 +360,7 @@ class SimServer:
             self._emit("resumed")
         elif cmd == SimCommand.RESET:
             self._end_step_count("RESET")
-            self.sim.reset()
+            self.buttons.reset()
             s.last_command = s.last_telemetry = s.last_tool_ts = None
             self._emit("reset to the initial state")
         elif cmd == SimCommand.STEP:

@@ -7,10 +7,10 @@ Library API (used in-process by `airobots demo`, the recorder and the tests)::
     telemetry = sim.step()          # one period; telemetry.pose / .omega / .mstate are packets
     sim.reset()                     # back to the initial state (PyBullet rebuilt from scratch)
     sim.listeners.append(f)         # f(time_ns, sim) after every period (cameras hook here)
-    sim.button_listeners.append(g)  # g(Button) -> event line or None, on every press edge
     sim.close()
 
-`step(command)` applies an optional packet first, then steps. Time is the
+`step(command)` applies an optional packet first, then steps. WRENCH buttons
+are protocol, not physics: `airobots.sim.buttons.SimButtons` acts on them. Time is the
 simulator's own integer-ns clock; nothing here reads the wall clock, so the
 same inputs give the same outputs bit for bit.
 
@@ -52,14 +52,12 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
 from airobots.codecs import (
-    Button,
-    ButtonEdges,
     CInputs,
     EEForce,
     MInputs,
@@ -67,7 +65,6 @@ from airobots.codecs import (
     Omega,
     Packet,
     Pose,
-    Waypoint,
     Wrench,
     ticks_from_ns,
 )
@@ -199,15 +196,12 @@ class SimOutput:
 
 
 StepListener = Callable[[int, "Simulator"], None]
-# called with every button press edge; may return an event line for the log
-ButtonListener = Callable[[Button], str | None]
 
 
 @dataclass
 class _Held:
     vehicle: VehicleCommand = ENGINE_OFF
     ee: EeCommand = ZERO_EE_COMMAND
-    waypoints: list[Waypoint] = field(default_factory=list)
 
 
 def _rotate_t(m: tuple[float, ...], v: Vec3) -> Vec3:
@@ -244,13 +238,9 @@ class Simulator:
         self.gyro = Gyro(vehicle.gyro, self.options.period_ns)
         self.pose_sensor = PoseSensor(self.options.physics_step_s)
         self.listeners: list[StepListener] = []
-        self.button_listeners: list[ButtonListener] = []
         self.time_ns = 0
         self.steps = 0
-        self.waypoints_version = 0  # bumped on every change of the waypoint list
         self._held = _Held()
-        self._buttons = ButtonEdges()
-        self._next_waypoint_id = 1
         mode = pb.GUI if self.options.gui else pb.DIRECT
         self.client = quiet_client(mode)
         self._cid: int = self.client._client
@@ -299,14 +289,11 @@ class Simulator:
         self.gyro.reset()
 
     def reset(self) -> None:
-        """Back to the initial state: world rebuilt, commands zeroed, waypoints cleared.
+        """Back to the initial state: world rebuilt, commands zeroed.
 
         The simulation clock keeps running, so wire timestamps stay monotonic.
         """
         self._held = _Held()
-        self._buttons.reset()
-        self._next_waypoint_id = 1
-        self.waypoints_version += 1
         self._build(self._start_pos_ned, self._start_yaw_rad, landed=self.vehicle.start.landed)
 
     def landing_reset(self) -> None:
@@ -371,11 +358,6 @@ class Simulator:
         """The held manipulator command."""
         return self._held.ee
 
-    @property
-    def waypoints(self) -> tuple[Waypoint, ...]:
-        """Waypoints dropped so far (button 66)."""
-        return tuple(self._held.waypoints)
-
     def command_wrench(self, force_frd_n: Vec3, torque_frd_nm: Vec3) -> None:
         """Hold a body wrench (FRD, N and N m) at the centre of mass."""
         self._held.vehicle = VehicleCommand(
@@ -401,21 +383,17 @@ class Simulator:
         pos = self.ee_state().position_base_m
         self._held.ee = self.manipulator.from_joint_torques(tau_nm, pos)
 
-    def apply(self, packet: Packet) -> list[str]:
-        """Take one command packet (WRENCH, CINPUTS, EEFORCE, MINPUTS); returns event lines.
+    def apply(self, packet: Packet) -> None:
+        """Hold one command packet (WRENCH, CINPUTS, EEFORCE, MINPUTS) until replaced.
 
-        WRENCH buttons act on their press edge: global reset (32), landing
-        reset (48), drop waypoint (66). Other packet types are a SimError.
+        WRENCH buttons are not read here (see `airobots.sim.buttons`). Other
+        packet types are a SimError.
         """
-        events: list[str] = []
         if isinstance(packet, Wrench):
             self.command_wrench(
                 (packet.fx_n, packet.fy_n, packet.fz_n),
                 (packet.tau_x_nm, packet.tau_y_nm, packet.tau_z_nm),
             )
-            action = self._buttons.update(packet.buttons)
-            if action is not None:
-                events.extend(self._button(action))
         elif isinstance(packet, CInputs):
             self.command_servos(packet.servos)
         elif isinstance(packet, EEForce | MInputs) and not self.has_manipulator:
@@ -431,28 +409,6 @@ class Simulator:
                 "the simulator takes WRENCH, CINPUTS, EEFORCE or MINPUTS, "
                 f"got {type(packet).__name__}"
             )
-        return events
-
-    def _button(self, action: Button) -> list[str]:
-        events = [line for f in self.button_listeners if (line := f(action)) is not None]
-        return events + self._sim_button(action)
-
-    def _sim_button(self, action: Button) -> list[str]:
-        if action == Button.GLOBAL_RESET:
-            self.reset()
-            return ["global reset"]
-        if action == Button.LANDING_RESET:
-            self.landing_reset()
-            return ["landing reset"]
-        if action == Button.DROP_WAYPOINT:
-            s = self.vehicle_state()
-            x, y, z = s.position_ned_m
-            wp = Waypoint(self._next_waypoint_id, x, y, z, s.yaw_rad, 0.0)
-            self._next_waypoint_id += 1
-            self._held.waypoints.append(wp)
-            self.waypoints_version += 1
-            return [f"waypoint {wp.id} dropped at ({x:.3f}, {y:.3f}, {z:.3f}) m NED"]
-        return []
 
     # -- stepping ----------------------------------------------------------
 
@@ -704,7 +660,6 @@ class Simulator:
 __all__ = [
     "ENGINE_OFF",
     "PERIOD_NS",
-    "ButtonListener",
     "EeState",
     "SimOptions",
     "SimOutput",

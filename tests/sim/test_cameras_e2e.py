@@ -51,7 +51,9 @@ def test_lockstep_frames_over_udp_show_the_wall_and_follow_the_buttons(render_in
         got: list[Frame] = []
         receiver._on_frame = got.append
         streamer = attach_cameras(
-            sim, CameraStreamOptions(port=ports.image, lockstep=True, render_in=render_in)
+            sim,
+            CameraStreamOptions(port=ports.image, lockstep=True, render_in=render_in),
+            buttons=server.buttons,
         )
         try:
             presses = {11: Button.AMBIENT_CAMERA, 21: Button.FRONT_CAMERA}

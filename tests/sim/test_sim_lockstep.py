@@ -22,6 +22,7 @@ from airobots.codecs import (
     decode,
 )
 from airobots.models.vehicle import load_vehicle
+from airobots.sim.buttons import SimButtons
 
 
 def _commands(k: int) -> tuple[bytes, bytes | None]:
@@ -236,7 +237,7 @@ def test_landing_reset_button_puts_the_vehicle_down_where_it_is() -> None:
             sim.step()
         above = sim.vehicle_state()
         assert above.position_ned_m[2] < -0.5
-        events = sim.apply(wrench(buttons=Button.LANDING_RESET))
+        events = SimButtons(sim).apply(wrench(buttons=Button.LANDING_RESET))
         for _ in range(20):
             tel = sim.step()
     finally:

@@ -1,27 +1,20 @@
-"""Messages the recorder derives from the datagrams: the z-up poses and transforms of
-the vehicle and the end-effector, the released waypoints as a path, /events records,
-and camera frames encoded as Foxglove images (raw, PNG or JPEG).
+"""Topics the recorder derives from the datagrams: the z-up poses and transforms of
+the vehicle and the end-effector, the released waypoints and the planned path.
 
-Bodies are hand-encoded protobuf (`airobots.log.wire_pb`) on the hot paths; the field
-order of the images is the one `airobots.log.flight` reads back.
+Bodies are hand-encoded protobuf (`airobots.log.wire_pb`) on the hot paths. Events
+are `recorder.events`, camera images `recorder.images`.
 """
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from airobots.codecs import Frame, Waypoints
-from airobots.errors import LogError
-from airobots.log import layout, wire_pb
+from airobots.codecs import PacketType, Waypoints
+from airobots.log import layout, schemas, wire_pb
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned
-
-# foxglove.RawImage width, height and step are fixed32 fields (2, 3, 5)
-_RAW_IMAGE_SIZE = struct.Struct("<BIBI")
-_RAW_IMAGE_STEP = struct.Struct("<BI")
 
 
 class Message(NamedTuple):
@@ -66,55 +59,6 @@ def ee_pose_messages(
     ]
 
 
-def event_message(time_ns: int, level: int, name: str, text: str) -> Message:
-    """A foxglove.Log record for /events (level 1 debug .. 4 error)."""
-    body = (
-        wire_pb.timestamp_field(1, time_ns)
-        + b"\x10"
-        + wire_pb.varint(level)
-        + wire_pb.length_delimited(3, text.encode())
-        + wire_pb.length_delimited(4, name.encode())
-    )
-    return Message(layout.TOPIC_EVENTS, "foxglove.Log", body)
-
-
-def image_message(frame: Frame, time_ns: int, fmt: str, jpeg_quality: int) -> Message:
-    """A reassembled camera frame as foxglove.RawImage (`fmt` 'raw') or CompressedImage."""
-    topic = layout.camera_topic(frame.camera)
-    frame_id = layout.camera_frame(frame.camera)
-    stamp = wire_pb.timestamp_field(1, time_ns)
-    if fmt == "raw":
-        body = (
-            stamp
-            + _RAW_IMAGE_SIZE.pack(0x15, frame.width, 0x1D, frame.height)
-            + wire_pb.length_delimited(4, b"rgba8")
-            + _RAW_IMAGE_STEP.pack(0x2D, frame.width * 4)
-            + wire_pb.length_delimited(6, frame.data)
-            + wire_pb.length_delimited(7, frame_id.encode())
-        )
-        return Message(topic, "foxglove.RawImage", body)
-    import cv2
-
-    rgba = np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 4)
-    if fmt == "png":
-        ok, enc = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
-    else:
-        ok, enc = cv2.imencode(
-            ".jpg",
-            cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
-            [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality],
-        )
-    if not ok:
-        raise LogError(f"OpenCV could not encode a {frame.width}x{frame.height} frame as {fmt}")
-    body = (
-        stamp
-        + wire_pb.length_delimited(2, enc.tobytes())
-        + wire_pb.length_delimited(3, fmt.encode())
-        + wire_pb.length_delimited(4, frame_id.encode())
-    )
-    return Message(topic.replace("/image", "/image/compressed"), "foxglove.CompressedImage", body)
-
-
 def waypoint_poses_message(
     packet: Waypoints, time_ns: int, start_ned: tuple[float, float, float] | None
 ) -> bytes:
@@ -136,3 +80,27 @@ def waypoint_poses_message(
             pose.position.x, pose.position.y, pose.position.z = p
             pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
     return msg.SerializeToString()
+
+
+def waypoints_messages(
+    packet: Waypoints, time_ns: int, last_pose_ned: tuple[float, float, float] | None
+) -> list[Message]:
+    """A WAYPOINTS packet decoded, its waypoints as poses, and the planned path through
+    them from the vehicle's last position."""
+    return [
+        Message(
+            layout.decoded_topic(PacketType.WAYPOINTS),
+            schemas.WAYPOINT_LIST,
+            schemas.waypoints_message(packet),
+        ),
+        Message(
+            layout.TOPIC_WAYPOINTS,
+            "foxglove.PosesInFrame",
+            waypoint_poses_message(packet, time_ns, None),
+        ),
+        Message(
+            layout.TOPIC_PLANNED_PATH,
+            "foxglove.PosesInFrame",
+            waypoint_poses_message(packet, time_ns, last_pose_ned),
+        ),
+    ]

@@ -30,12 +30,8 @@ from airobots.clock import Clock, MonotonicClock, wall_time_ns
 from airobots.codecs import (
     PACKET_CLASSES,
     PACKET_FACTS,
-    ButtonEdges,
-    Frame,
-    FrameAssembler,
     ImageFragment,
     PacketType,
-    SimCommand,
     Waypoints,
     decode,
     decode_batch,
@@ -45,17 +41,17 @@ from airobots.codecs.images import HARD_MAX_FRAME_BYTES
 from airobots.errors import LogError, PacketError
 from airobots.fingerprint import FINGERPRINT_METADATA, platform_fingerprint
 from airobots.log import layout, schemas, wire_pb
-from airobots.log.live import JPEG_QUALITY, LiveBatch, LiveFrame, LiveHub
+from airobots.log.live import LiveBatch, LiveHub
 from airobots.log.mcap_out import ChunkPolicy, McapSink
 from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.recorder.derived import (
     Message,
     ee_pose_messages,
-    event_message,
-    image_message,
     vehicle_pose_messages,
-    waypoint_poses_message,
+    waypoints_messages,
 )
+from airobots.recorder.events import FlightEvents
+from airobots.recorder.images import IMAGE_FORMATS, CameraFrames
 
 Address = tuple[str, int]
 NO_ADDRESS: Address = ("", 0)
@@ -71,7 +67,29 @@ class Pending(NamedTuple):
     time_ns: int  # receive time
 
 
-IMAGE_FORMATS = ("raw", "png", "jpeg")
+@dataclass
+class Batch:
+    """Datagrams processed together and, per datagram, what decoding found."""
+
+    items: list[Pending]
+    types: list[PacketType | None]  # what its Type field claims
+    reasons: list[str | None]  # why it is rejected; None: valid
+    messages: list[str]  # the rejection's text
+    decoded: list[list[Message]]  # what is written beside it
+
+    @classmethod
+    def of(cls, items: list[Pending]) -> Batch:
+        """A batch of `items`, nothing decoded yet."""
+        n = len(items)
+        return cls(
+            items,
+            [claimed_type(item.data) for item in items],
+            [None] * n,
+            [""] * n,
+            [[] for _ in range(n)],
+        )
+
+
 VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
 
 # MCAP log times are uint64 ns since the epoch: up to the year 2554
@@ -83,9 +101,6 @@ SPLIT_STEPS = 50
 
 CAMERA_PREFIX = "/camera/"
 LIVE_METADATA_NAME = "airobots.live"  # what the live views dropped, per sink and topic
-
-# foxglove.Log levels
-DEBUG, INFO, WARNING, ERROR = 1, 2, 3, 4
 
 
 @dataclass(frozen=True)
@@ -238,7 +253,6 @@ class FlightRecorder:
         self.config = config or RecorderConfig()
         # live views: handed every batch without waiting; closed with the recorder
         self.live = live
-        self._live_frames: list[LiveFrame] = []
         self.path = Path(path)
         attachments = list(attachments)
         # airobots.outputs: each file is written beside its name and renamed when
@@ -282,12 +296,12 @@ class FlightRecorder:
         self.stats = RecordStats()
         self._pending: list[Pending] = []
         self._pending_since: int | None = None
-        self._assembler = FrameAssembler(self.config.max_frame_bytes)
-        self._edges: dict[PacketType, ButtonEdges] = {}
-        self._last_command_ns: int | None = None
+        cfg = self.config
+        self._frames = CameraFrames(
+            cfg.max_frame_bytes, cfg.image_format, cfg.jpeg_quality, self.stats, live
+        )
+        self._events = FlightEvents(cfg.watchdog_ns, cfg.rejection_events_per_s, self.stats)
         self._last_pose_ned: tuple[float, float, float] | None = None
-        self._watchdog_fired = False
-        self._reject_window: dict[str, tuple[int, int]] = {}
         self._flows: dict[
             tuple[Address, Address, str | None, PacketType | None], tuple[bytes, str, str, str]
         ] = {}
@@ -495,21 +509,10 @@ class FlightRecorder:
             and now - self._pending_since >= self.config.batch_age_ns
         ):
             self._guarded(self._process)
-        last = self._last_command_ns
-        if (
-            time_ns is not None
-            and last is not None
-            and not self._watchdog_fired
-            and not self._pending
-            and time_ns - last >= self.config.watchdog_ns
-        ):
-            self._watchdog_fired = True
-            silence = self.config.watchdog_ns / 1e9
-            self._guarded(
-                lambda: self._event(
-                    time_ns, WARNING, "watchdog", f"no vehicle command for {silence:g} s"
-                )
-            )
+        if time_ns is not None and not self._pending:
+            watchdog = self._events.idle(time_ns)
+            if watchdog is not None:
+                self._guarded(lambda: self._write_event(time_ns, watchdog))
         self._guarded(lambda: self._sink.tick(now))
 
     def _guarded(self, action: Callable[[], None]) -> None:
@@ -523,69 +526,38 @@ class FlightRecorder:
     # -- batch processing ------------------------------------------------------------
 
     def _process(self) -> None:
-        batch = self._pending
-        if not batch:
+        items = self._pending
+        if not items:
             return
         self._pending = []
         self._pending_bytes = 0
         self._pending_since = None
-        n = len(batch)
-        types: list[PacketType | None] = [claimed_type(item.data) for item in batch]
-        reasons: list[str | None] = [None] * n
-        messages: list[str] = [""] * n
-        decoded: list[list[Message]] = [[] for _ in range(n)]
+        batch = Batch.of(items)
         groups: dict[PacketType | None, list[int]] = {}
-        for i, ptype in enumerate(types):
+        for i, ptype in enumerate(batch.types):
             groups.setdefault(ptype, []).append(i)
         for ptype, positions in groups.items():
             if ptype is None or ptype in (PacketType.WAYPOINTS, PacketType.IMAGE):
-                self._decode_one_by_one(ptype, positions, batch, reasons, messages, decoded)
+                self._decode_one_by_one(positions, batch)
             else:
-                self._decode_vector(ptype, positions, batch, reasons, messages, decoded)
-        self._write_batch(batch, types, reasons, messages, decoded)
+                self._decode_vector(ptype, positions, batch)
+        self._write_batch(batch)
 
-    def _decode_one_by_one(
-        self,
-        ptype: PacketType | None,
-        positions: list[int],
-        batch: list[Pending],
-        reasons: list[str | None],
-        messages: list[str],
-        decoded: list[list[Message]],
-    ) -> None:
+    def _decode_one_by_one(self, positions: list[int], batch: Batch) -> None:
+        items, decoded = batch.items, batch.decoded
         for i in positions:
-            t = batch[i].time_ns
+            t = items[i].time_ns
             try:
-                packet = decode(batch[i].data)
+                packet = decode(items[i].data)
             except PacketError as err:
-                reasons[i], messages[i] = err.reason, str(err)
+                batch.reasons[i], batch.messages[i] = err.reason, str(err)
                 continue
             if not self.config.decoded:
                 if isinstance(packet, ImageFragment):
-                    self._feed_image(packet, t, decoded[i], publish=False)
+                    self._frames.feed(packet, t, decoded[i], publish=False)
                 continue
             if isinstance(packet, Waypoints):
-                decoded[i].append(
-                    Message(
-                        layout.decoded_topic(PacketType.WAYPOINTS),
-                        schemas.WAYPOINT_LIST,
-                        schemas.waypoints_message(packet),
-                    )
-                )
-                decoded[i].append(
-                    Message(
-                        layout.TOPIC_WAYPOINTS,
-                        "foxglove.PosesInFrame",
-                        waypoint_poses_message(packet, t, None),
-                    )
-                )
-                decoded[i].append(
-                    Message(
-                        layout.TOPIC_PLANNED_PATH,
-                        "foxglove.PosesInFrame",
-                        waypoint_poses_message(packet, t, self._last_pose_ned),
-                    )
-                )
+                decoded[i].extend(waypoints_messages(packet, t, self._last_pose_ned))
             elif isinstance(packet, ImageFragment):
                 header = np.array([packet.raw()], dtype=record_dtype(PacketType.IMAGE))
                 decoded[i].append(
@@ -595,78 +567,45 @@ class FlightRecorder:
                         schemas.fixed_layout(PacketType.IMAGE).encode(header)[0],
                     )
                 )
-                self._feed_image(packet, t, decoded[i], publish=True)
+                self._frames.feed(packet, t, decoded[i], publish=True)
 
-    def _feed_image(
-        self,
-        fragment: ImageFragment,
-        time_ns: int,
-        out: list[Message],
-        publish: bool,
-    ) -> None:
-        dropped_before = self._assembler.frames_dropped
-        frame = self._assembler.feed(fragment)
-        self.stats.frames_dropped += self._assembler.frames_dropped - dropped_before
-        if frame is None:
-            return
-        self.stats.frames += 1
-        if self.live is not None and self.live.want_frame(frame.camera, time_ns):
-            self._live_frames.append(
-                LiveFrame(
-                    frame,
-                    time_ns,
-                    lambda: image_message(frame, time_ns, "jpeg", JPEG_QUALITY).data,
-                )
-            )
-        if publish:
-            out.append(self._image_message(frame, time_ns))
-
-    def _image_message(self, frame: Frame, time_ns: int) -> Message:
-        return image_message(frame, time_ns, self.config.image_format, self.config.jpeg_quality)
-
-    def _decode_vector(
-        self,
-        ptype: PacketType,
-        positions: list[int],
-        batch: list[Pending],
-        reasons: list[str | None],
-        messages: list[str],
-        decoded: list[list[Message]],
-    ) -> None:
+    def _decode_vector(self, ptype: PacketType, positions: list[int], batch: Batch) -> None:
+        items, decoded = batch.items, batch.decoded
         size = getattr(PACKET_CLASSES[ptype], "SIZE", None)
-        if not any(len(batch[i].data) == size for i in positions):
+        if not any(len(items[i].data) == size for i in positions):
             # nothing to vectorize (and decode_batch wants at least one row of the right size)
-            self._decode_one_by_one(None, positions, batch, reasons, messages, decoded)
+            self._decode_one_by_one(positions, batch)
             return
-        result = decode_batch(ptype, [batch[i].data for i in positions])
+        result = decode_batch(ptype, [items[i].data for i in positions])
         good = set(result.index.tolist())
         if len(good) != len(positions):
             for k, i in enumerate(positions):
                 if k in good:
                     continue
                 try:
-                    decode(batch[i].data)
-                    reasons[i], messages[i] = "bad_size", "rejected by the batch decoder"
+                    decode(items[i].data)
+                    reason, text = "bad_size", "rejected by the batch decoder"
+                    batch.reasons[i], batch.messages[i] = reason, text
                 except PacketError as err:
-                    reasons[i], messages[i] = err.reason, str(err)
+                    batch.reasons[i], batch.messages[i] = err.reason, str(err)
         if len(result.records) == 0:
             return
         rec = result.records
         where = [positions[k] for k in result.index.tolist()]
+        times = [items[i].time_ns for i in where]
+        events = self._events
         if ptype in VEHICLE_COMMANDS:
-            self._command_seen([batch[i].time_ns for i in where])
+            for t, watchdog in events.commands(times):
+                self._write_event(t, watchdog)
         if ptype in (PacketType.JOYSTICK, PacketType.WRENCH):
-            self._button_edges(
-                ptype, rec["buttons"].tolist(), [batch[i].time_ns for i in where], decoded, where
-            )
+            pressed = events.buttons(ptype, rec["buttons"].tolist(), times)
+            for i, event in zip(where, pressed, strict=True):
+                if event is not None:
+                    decoded[i].append(event)
         elif ptype == PacketType.SIMCTL:
             for k, i in enumerate(where):
-                cmd = int(rec["command"][k])
-                name = SimCommand(cmd).name if cmd in SimCommand._value2member_map_ else str(cmd)
                 decoded[i].append(
-                    self._event_message(
-                        batch[i].time_ns, INFO, "simctl", f"SIMCTL {name} arg={int(rec['arg'][k])}"
-                    )
+                    events.simctl(times[k], int(rec["command"][k]), int(rec["arg"][k]))
                 )
         if not self.config.decoded:
             return
@@ -674,7 +613,6 @@ class FlightRecorder:
         schema = schemas.packet_message_name(ptype)
         for i, payload in zip(where, schemas.fixed_layout(ptype).encode(rec), strict=True):
             decoded[i].append(Message(topic, schema, payload))
-        times = [batch[i].time_ns for i in where]
         if ptype == PacketType.POSE:
             self._last_pose_ned = (
                 float(rec["x_m"][-1]),
@@ -688,69 +626,18 @@ class FlightRecorder:
             for i, extra in zip(where, ee_pose_messages(times, rec, offset), strict=True):
                 decoded[i].extend(extra)
 
-    def _command_seen(self, times: list[int]) -> None:
-        for t in times:
-            last = self._last_command_ns
-            if (
-                last is not None
-                and t - last >= self.config.watchdog_ns
-                and not self._watchdog_fired
-            ):
-                self._event(
-                    t, WARNING, "watchdog", f"no vehicle command for {(t - last) / 1e9:.3f} s"
-                )
-            self._last_command_ns = t
-            self._watchdog_fired = False
-
-    def _button_edges(
-        self,
-        ptype: PacketType,
-        buttons: list[int],
-        times: list[int],
-        decoded: list[list[Message]],
-        where: list[int],
-    ) -> None:
-        edges = self._edges.setdefault(ptype, ButtonEdges())
-        for value, t, i in zip(buttons, times, where, strict=True):
-            action = edges.update(int(value))
-            if action is not None:
-                decoded[i].append(
-                    self._event_message(
-                        t,
-                        INFO,
-                        "button",
-                        f"{ptype.name} button {action.name} ({int(action)}) pressed",
-                    )
-                )
-
-    def _event_message(self, time_ns: int, level: int, name: str, text: str) -> Message:
-        self.stats.events += 1
-        return event_message(time_ns, level, name, text)
+    def _write_event(self, time_ns: int, event: Message) -> None:
+        self._emit(event.topic, event.schema, time_ns, event.data)
 
     def _event(self, time_ns: int, level: int, name: str, text: str) -> None:
-        topic, schema, body = self._event_message(time_ns, level, name, text)
-        self._emit(topic, schema, time_ns, body)
+        self._write_event(time_ns, self._events.message(time_ns, level, name, text))
 
-    def _rejection_event(self, time_ns: int, reason: str, text: str, out: list[Message]) -> None:
-        second, count = self._reject_window.get(reason, (-1, 0))
-        now_s = time_ns // 1_000_000_000
-        count = count + 1 if now_s == second else 1
-        self._reject_window[reason] = (now_s, count)
-        if count <= self.config.rejection_events_per_s:
-            out.append(self._event_message(time_ns, WARNING, "rejected", f"{reason}: {text}"))
-
-    def _write_batch(
-        self,
-        batch: list[Pending],
-        types: list[PacketType | None],
-        reasons: list[str | None],
-        messages: list[str],
-        decoded: list[list[Message]],
-    ) -> None:
+    def _write_batch(self, batch: Batch) -> None:
+        items, types, reasons, decoded = batch.items, batch.types, batch.reasons, batch.decoded
         stats = self.stats
         if stats.first_ns is None:
-            stats.first_ns = batch[0].time_ns
-        self._maybe_split(batch[0].time_ns)
+            stats.first_ns = items[0].time_ns
+        self._maybe_split(items[0].time_ns)
         channels = self._channels
         out: list[tuple[int, int, bytes]] = []
         add = out.append
@@ -758,7 +645,7 @@ class FlightRecorder:
         raw_datagram = wire_pb.raw_datagram
         valid = wire_pb.VALID_TRUE
         size = 0
-        for i, (direction, data, src, dst, t) in enumerate(batch):
+        for i, (direction, data, src, dst, t) in enumerate(items):
             ptype = types[i]
             flow = flows.get((src, dst, direction, ptype))
             if flow is None:
@@ -770,12 +657,10 @@ class FlightRecorder:
             else:
                 validity = wire_pb.raw_validity(reason)
                 stats.rejected[reason] = stats.rejected.get(reason, 0) + 1
-                self._rejection_event(
-                    t,
-                    reason,
-                    f"{type_name} {direction_name} from {src[0]}:{src[1]}: {messages[i]}",
-                    decoded[i],
-                )
+                text = f"{type_name} {direction_name} from {src[0]}:{src[1]}: {batch.messages[i]}"
+                event = self._events.rejection(t, reason, text)
+                if event is not None:
+                    decoded[i].append(event)
             cid = channels.get(topic)
             if cid is None:
                 cid = self._channel(topic, schemas.RAW_DATAGRAM)
@@ -792,21 +677,15 @@ class FlightRecorder:
         before = sink.bytes_written + sink.pending_bytes
         sink.add_messages(out)
         self._batch_guess = max(0, sink.bytes_written + sink.pending_bytes - before)
-        last = max(item.time_ns for item in batch)
+        last = max(item.time_ns for item in items)
         if stats.last_ns is None or last > stats.last_ns:
             stats.last_ns = last
         stats.bytes_in += size
-        stats.datagrams += len(batch)
+        stats.datagrams += len(items)
         if self.live is not None:
-            self._offer_live(out, batch, types, reasons)
+            self._offer_live(out, batch)
 
-    def _offer_live(
-        self,
-        out: list[tuple[int, int, bytes]],
-        batch: list[Pending],
-        types: list[PacketType | None],
-        reasons: list[str | None],
-    ) -> None:
+    def _offer_live(self, out: list[tuple[int, int, bytes]], batch: Batch) -> None:
         assert self.live is not None
         names = self._channel_names
         live = LiveBatch(
@@ -818,12 +697,11 @@ class FlightRecorder:
             ],
             datagrams=[
                 (ptype, item.time_ns, item.data)
-                for item, ptype, reason in zip(batch, types, reasons, strict=True)
+                for item, ptype, reason in zip(batch.items, batch.types, batch.reasons, strict=True)
                 if ptype is not None and reason is None
             ],
-            frames=self._live_frames,
+            frames=self._frames.take_live(),
         )
-        self._live_frames = []
         self.live.offer(live)
 
     def _flow(
@@ -880,7 +758,7 @@ class FlightRecorder:
                     piece.unlink(missing_ok=True)
         finally:
             self.closed = True
-        a = self._assembler
+        a = self._frames.assembler
         self.stats.frames_incomplete = a.incomplete
         self.stats.frames_dropped_by_reason = dict(sorted(a.frames_dropped_by_reason.items()))
         self.stats.fragments_rejected = dict(sorted(a.rejected_by_reason.items()))

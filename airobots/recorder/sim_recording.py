@@ -12,7 +12,8 @@ from airobots.clock import wall_time_ns
 from airobots.codecs import frame_limit_bytes
 from airobots.log.live import LiveHub
 from airobots.log.mcap_out import ChunkPolicy, McapSink
-from airobots.recorder.flight_recorder import INFO, FlightRecorder, RecorderConfig, default_metadata
+from airobots.recorder.events import INFO
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig, default_metadata
 
 
 def sim_config(vehicle: Any, config: RecorderConfig | None = None) -> RecorderConfig:

@@ -19,7 +19,8 @@ from airobots.codecs import (
     fragment_frame,
 )
 from airobots.models.trajectory import PLAN_ATTACHMENT, plan_csv
-from airobots.recorder.flight_recorder import INFO, FlightRecorder
+from airobots.recorder.events import INFO
+from airobots.recorder.flight_recorder import FlightRecorder
 
 T0_NS = 1_765_000_000_000_000_000  # a 2025 wall time
 PERIOD_NS = 10_000_000  # 100 Hz

@@ -27,7 +27,8 @@ import numpy.typing as npt
 
 from airobots.errors import LogError
 from airobots.models.frames import matrix_to_euler_zyx, quat_xyzw_to_matrix
-from airobots.recorder.flight_recorder import INFO, FlightRecorder
+from airobots.recorder.events import INFO
+from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.importers import ImportReport, log_time_ok, record_pose
 
 FloatArray = npt.NDArray[np.float64]

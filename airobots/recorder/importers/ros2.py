@@ -33,7 +33,8 @@ import numpy as np
 from airobots.codecs import CAMERA_NAMES, fragment_frame, ticks_from_ns
 from airobots.errors import LogError, PacketError
 from airobots.models import frames
-from airobots.recorder.flight_recorder import INFO, FlightRecorder
+from airobots.recorder.events import INFO
+from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.importers import ImportReport, record_pose
 from airobots.recorder.ros2_types import VEHICLE_ODOMETRY, our_types, typestore
 

@@ -28,7 +28,8 @@ from airobots.codecs import Waypoint, Waypoints
 from airobots.codecs.timestamps import ticks_from_ns
 from airobots.errors import LogError, PacketError
 from airobots.models.trajectory import ATTITUDE_PLAN_ATTACHMENT, PLAN_ATTACHMENT, plan_csv
-from airobots.recorder.flight_recorder import DEBUG, ERROR, INFO, WARNING, FlightRecorder
+from airobots.recorder.events import DEBUG, ERROR, INFO, WARNING
+from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.recorder.importers import ImportReport, record_pose
 
 FloatArray = npt.NDArray[np.float64]

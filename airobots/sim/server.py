@@ -10,50 +10,30 @@ Library API::
     server.stop(); thread.join(); print(server.stats().as_dict()); server.close()
 
 Real time: steps on absolute deadlines `start + k * period / rtf` of the
-monotonic clock (no drift), holds the last command between packets, and after
-`watchdog_ns` (0.5 s) without a vehicle command turns the engine off and logs
-it. A step that starts more than `late_threshold_ns` after its deadline is
-late; the slowest step's compute time is kept. The loop sleeps in select()
-until `spin_ns` (1 ms) before a deadline and busy-waits the rest, since a
-timed sleep wakes late by a scattered amount; and it asks for a real-time
-scheduling class (SCHED_FIFO, else a nice of -10, else nothing: see
-`raise_priority`), so that other processes do not push the step back. On
-the loaded 2-core machine, 8 s at 100 Hz: 21 late steps and a 2.0 ms worst
-step with neither, 2 and 0.57 ms with both (docs/performance.md).
+monotonic clock (no drift) and holds the last command between packets; after
+`watchdog_ns` (0.5 s) without a vehicle command the engine goes off. The loop
+sleeps in select() until `spin_ns` before a deadline and spins the rest (a
+timed sleep wakes late by a scattered amount), at a real-time priority where
+permitted (`raise_priority`). Late steps and the slowest step are counted.
 
-Lockstep: each accepted WRENCH or CINPUTS advances exactly one period, after
-which POSE, OMEGA and MSTATE of that step are sent; nothing is sent before the
-client's first vehicle command. Manipulator packets only
-replace the held manipulator command; the manipulator channel is drained
-before every step, so a client that sends MINPUTS/EEFORCE before its WRENCH
-gets the same result every time. The loop waits on the vehicle socket
-alone (a manipulator packet changes nothing until the next step) and goes
-recv -> step -> send with no sleep or timeout on the way. The step's camera
-frames (step listeners) go out before its telemetry, so a client that has a
-step's POSE has its frames too; the POSE then leaves as soon as it is known,
-before OMEGA and MSTATE are computed (a POSE-only client computes its next
-command meanwhile). With `lockstep_spin_ns` it polls that
-long for the next command before it sleeps (`airobots.net.ReadyWait`:
-waking a halted vCPU costs 75-92 us a step on a VM; `airobots sim` polls 1 ms
-by default, the library not at all, as its client may be a thread of the
-same process).
-
-Lockstep over a lossy link: a vehicle command with the same type and
-Timestamp as the one that made the last step is the ground station's
-re-send after a lost datagram; it is a repeat, not a new step: the server
-sends that step's POSE, OMEGA and MSTATE again (`repeats` counts them). A
-manipulator packet with the Timestamp of the last one applied is skipped
-alike (MINPUTS depends on the arm's position, so applying it twice would not
-be the same command).
+Lockstep: each accepted WRENCH or CINPUTS advances one period, then that
+step's camera frames (step listeners), POSE (sent as soon as it is known),
+OMEGA and MSTATE go out; nothing is sent before the first vehicle command.
+Manipulator packets only replace the held command; that channel is drained
+before every step, so the order of the two channels never changes a result.
+A vehicle command with the Timestamp of the last step's is a re-send after a
+lost datagram: that step's telemetry goes out again (`repeats`), no new step;
+a manipulator packet with the last one's Timestamp is skipped alike.
+`lockstep_spin_ns` polls for the next command before sleeping
+(`airobots.net.ReadyWait`; 0 in-process, where polling takes the GIL).
 
 Both: SIMCTL pause / resume / reset / step N / real-time factor; WAYPOINTS
-every 2 s of simulated time and whenever the list changes; `duration_ns`
-counts simulated time. SIMCTL STEP N is a background count: one step per
-turn of the loop, back to back, with the sockets served between every two
-steps, so PAUSE, RESET, a new STEP (which replaces the count) and stop()
-end it at once, even for N = 2^32 - 1. RESUME ends it too and goes back
-to real time. No channel is read for more than `DRAIN_LIMIT` datagrams
-before the loop moves on, so a flood cannot hold it.
+every 2 s of simulated time and whenever the list changes (`SimButtons`);
+`duration_ns` counts simulated time. SIMCTL STEP N is a background count,
+one step per turn of the loop with the sockets served in between, so PAUSE,
+RESET, a new STEP and stop() end it at once. No channel is read for more
+than `DRAIN_LIMIT` datagrams in a turn, so a flood cannot hold the loop.
+Figures (jitter, polling, priority): docs/performance.md, Simulator.
 """
 
 from __future__ import annotations

@@ -10,35 +10,19 @@ Library API (used in-process by `airobots demo`, the recorder and the tests)::
     sim.close()
 
 `step(command)` applies an optional packet first, then steps. WRENCH buttons
-are protocol, not physics: `airobots.sim.buttons.SimButtons` acts on them. Time is the
-simulator's own integer-ns clock; nothing here reads the wall clock, so the
-same inputs give the same outputs bit for bit.
+are protocol, not physics: `airobots.sim.buttons.SimButtons` acts on them.
+Time is the simulator's own integer-ns clock; nothing here reads the wall
+clock, so the same inputs give the same outputs bit for bit.
 
-Integration: each period is split into ticks of `tick_ns` (2 ms) at which the
-manipulator forces are re-applied and the force sensor's spring is
-re-evaluated; each tick runs `physics_substeps` PyBullet steps (2, so physics
-at 1 kHz; 1 gives 500 Hz, which every closed-form check passes too), one
-`stepSimulation` call each. The held vehicle wrench is body-axis: it is
-re-applied before every physics step, turned into world axes at that step's
-attitude (which Bullet's staggered scheme holds at the step's midpoint, see
-below), so its direction does not trail a turning vehicle (once per tick it
-did: a lateral-force bias of ~1 % in a spin). What allows so coarse a tick:
-
-- Bullet integrates semi-implicitly, so its positions lead its velocities by
-  half a physics step; the pose sensor (`airobots.sim.sensors.PoseSensor`)
-  reads the state at the period's instant, `x - v h / 2`, exact for a
-  constant acceleration and second order in general (a raw 1 kHz free fall
-  is off by `g h t / 2`, 2.45 mm after 0.5 s; the old default ran 4 kHz).
-- The dampers of the force sensor and of the soft end stops are Bullet
-  velocity motors (target 0, force limit `c |v|`): the constraint solver
-  applies `c |v|` against the motion but never more than what stops it within
-  the step, so the damper is stable at any step, where an explicit `-c v`
-  diverges once `c h / m > 2` (1.2 at 1 ms on the sensor's 0.0125 kg).
-- The joint limits that an idle arm rests on are soft stops (see body.py).
-
-Springs stay explicit: the sensor's, omega = 490 rad/s, is stable up to
-2 / omega = 4.1 ms; at 2.5 ms a vehicle flying into a wall no longer comes to
-rest on it, so the tick is 2 ms.
+Integration: each period is split into ticks of `tick_ns` (2 ms), at which
+the manipulator forces and the force sensor's spring are re-evaluated; each
+tick runs `physics_substeps` PyBullet steps (2: physics at 1 kHz). The held
+body-axis wrench is turned into world axes before every physics step. So
+coarse a tick holds because the pose sensor reads Bullet's staggered state at
+the period's instant (`sensors.PoseSensor`), the dampers are velocity motors
+(stable at any step), the joint limits an idle arm rests on are soft stops
+(body.py), and the stiffest explicit spring (490 rad/s) is stable below
+4.1 ms. Why, with figures: docs/performance.md, Simulator.
 
 Frames: the PyBullet world is NWU (z up) and the body FLU; the wire is NED
 and FRD. Every conversion goes through `airobots.models.frames`.

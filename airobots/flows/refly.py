@@ -108,7 +108,9 @@ class Reflight:
 
 def packet_timestamp(packet: Packet) -> int:
     """The wire timestamp (ticks of 1e-4 s) of a packet."""
-    return int(packet.fields()["timestamp"])
+    # every packet class has the field; fields() would build a dict of all of them
+    stamp: int = packet.timestamp  # type: ignore[attr-defined]
+    return stamp
 
 
 def _is_watchdog(event: Event) -> bool:

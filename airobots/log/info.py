@@ -29,7 +29,8 @@ from airobots.codecs import FrameAssembler, ImageFragment, PacketType, decode_ba
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.errors import PacketError
 from airobots.log import layout, schemas
-from airobots.log.reader import PARSES_PER_MESSAGE, FlightLog
+from airobots.log.raw_datagrams import PARSES_PER_MESSAGE
+from airobots.log.reader import FlightLog
 from airobots.log.timebase import TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap

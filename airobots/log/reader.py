@@ -41,6 +41,7 @@ from airobots.log.mcap_scan import (
     select_chunks,
 )
 from airobots.log.pieces import describe, flight_files, series_path
+from airobots.log.raw_datagrams import RawDatagramReader
 
 Address = tuple[str, int]
 Warn = Callable[[str], None]
@@ -270,7 +271,8 @@ class FlightLog:
         one chunk (or one run of chunks whose times overlap) in memory at a time; the
         pieces of a split flight one after the other."""
         for piece in self._pieces:
-            yield from self._piece_messages(piece, topics, start_ns, end_ns)
+            for topic, t, p in self._piece_messages(piece, topics, start_ns, end_ns):
+                yield RawMessage(topic, t, p)
 
     def _piece_messages(
         self,
@@ -278,7 +280,8 @@ class FlightLog:
         topics: Iterable[str] | None,
         start_ns: int | None,
         end_ns: int | None,
-    ) -> Iterator[RawMessage]:
+    ) -> Iterator[tuple[str, int, memoryview]]:
+        """raw_messages as (topic, log time, payload): no object a message on the fast path."""
         ids = piece.ids(topics)
         if not ids:
             return
@@ -298,13 +301,14 @@ class FlightLog:
             for cid, part in chunk.items():
                 for t, p, o in zip(part.times, part.payloads, part.offsets, strict=True):
                     pending.append((t, ref.offset, o, cid, p))
-            pending.sort(key=lambda m: (m[0], m[1], m[2]))
-            cut = bisect.bisect_left(pending, later_start[i], key=lambda m: m[0])
+            # (time, chunk offset, record offset) never tie, so the tuples sort without a key
+            pending.sort()
+            cut = bisect.bisect_left(pending, (later_start[i],))
             for t, _, _, cid, p in pending[:cut]:
-                yield RawMessage(topic_of[cid], t, p)
+                yield topic_of[cid], t, p
             del pending[:cut]
         for t, _, _, cid, p in pending:
-            yield RawMessage(topic_of[cid], t, p)
+            yield topic_of[cid], t, p
 
     def messages(
         self,
@@ -357,25 +361,32 @@ class FlightLog:
         topics = self.raw_topics(types, direction)
         if not topics:
             return
-        cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
-        msg = cls()
-        for n, m in enumerate(self.raw_messages(topics, start_ns, end_ns), 1):
-            if n % PARSES_PER_MESSAGE == 0:
-                msg = cls()  # a parsed message's arena only grows: renew it (bounded memory)
-            try:
-                msg.ParseFromString(m.payload)
-            except DecodeError as err:
-                raise self._corrupt(err, f"a datagram on {m.topic}") from err
-            yield Datagram(
-                receive_time_ns=msg.receive_time_ns,
-                direction=msg.direction,
-                packet_type=msg.packet_type,
-                data=msg.data,
-                src=(msg.src_host, msg.src_port),
-                dst=(msg.dst_host, msg.dst_port),
-                valid=msg.valid,
-                reject_reason=msg.reject_reason,
-            )
+        read = RawDatagramReader().read
+        # a frozen dataclass's __init__ sets each field through object.__setattr__, 2/3 of
+        # the cost of a datagram here: its instances are built with their __dict__ at once
+        new, set_dict = object.__new__, object.__setattr__
+        for piece in self._pieces:
+            for topic, _, payload in self._piece_messages(piece, topics, start_ns, end_ns):
+                try:
+                    time_ns, data, f = read(payload)
+                except DecodeError as err:
+                    raise self._corrupt(err, f"a datagram on {topic}") from err
+                dg = new(Datagram)
+                set_dict(
+                    dg,
+                    "__dict__",
+                    {
+                        "receive_time_ns": time_ns,
+                        "direction": f.direction,
+                        "packet_type": f.packet_type,
+                        "data": data,
+                        "src": f.src,
+                        "dst": f.dst,
+                        "valid": f.valid,
+                        "reject_reason": f.reject_reason,
+                    },
+                )
+                yield dg
 
     def packet_batches(
         self,
@@ -447,9 +458,6 @@ class FlightLog:
         self.close()
 
 
-# a protobuf message re-parsed keeps every earlier payload in its arena (upb): one object
-# serves this many parses, then a new one
-PARSES_PER_MESSAGE = 1024
 _BATCH = 65536  # packets per columnar batch: bounded memory, still a few big numpy calls
 
 

@@ -6,10 +6,11 @@ The flight (every command and telemetry channel at 100 Hz, waypoints every 2 s) 
 synthesised once through the flight recorder and cached. Each command runs as a
 subprocess with PYTHONPATH set to each tree in turn, so a tree before a change and
 one after it are timed on the same file. Prints the median CPU time of `diff A A`,
-of `check A` and the wall time of the reading that check does before it re-flies (the
-command and telemetry datagrams plus the events, through `open_log`; on a loaded machine
-it is CPU-bound but shared), then the ratios first tree / each tree. The verdicts are
-only printed: this is a timing, not a test.
+of `check A` (`--skip-check`: not run; its re-fly of 60,000 steps takes long) and of
+the reading that check does before it re-flies (the command and telemetry datagrams
+plus the events, through `open_log`, then their decoding into the recording), then
+the ratios first tree / each tree. The verdicts are only printed: this is a timing,
+not a test.
 """
 
 from __future__ import annotations
@@ -33,13 +34,18 @@ try:
     from airobots.log.reader import open_log
 except ImportError:
     from airobots.recorder.reader import open_log
-t0 = time.perf_counter()
+from airobots.codecs import PacketType
+from airobots.flows import refly
+t0, c0 = time.perf_counter(), time.process_time()
 with open_log(sys.argv[1]) as log:
-    n = sum(1 for d in log.datagrams(
+    dgs = [d for d in log.datagrams(
         ["POSE", "OMEGA", "MSTATE", "WRENCH", "CINPUTS", "EEFORCE", "MINPUTS", "JOYSTICK"]
-    ) if d.valid)
+    ) if d.valid]
     e = len(log.events())
-print(f"{time.perf_counter() - t0:.3f} {n} {e}")
+c1 = time.process_time()
+refly._recording(dgs, PacketType.POSE)  # check decodes what it read, before the re-fly
+c2 = time.process_time()
+print(f"{time.perf_counter() - t0:.3f} {len(dgs)} {e} {c1 - c0:.3f} {c2 - c1:.3f}")
 """
 
 
@@ -119,7 +125,7 @@ def main() -> int:
     if not log.is_file():
         synthesise(log, args.minutes)
     print(f"log: {log} ({log.stat().st_size / 1e6:.0f} MB); load average {os.getloadavg()}")
-    medians: dict[str, list[float]] = {"diff": [], "read": [], "check": []}
+    medians: dict[str, list[float]] = {"diff": [], "read": [], "decode": [], "check": []}
     for tree in args.trees:
         tree = tree.resolve()
         runs: dict[str, list[float]] = {k: [] for k in medians}
@@ -128,8 +134,10 @@ def main() -> int:
             runs["diff"].append(t)
             diff_note = f"exit {code}"
             t, code, last = _run(tree, ["-c", READ, str(log)])
-            runs["read"].append(float(last.split()[0]) if code == 0 else float("nan"))
-            read_note = f"{last.split()[1] if code == 0 else '?'} datagrams"
+            fields = last.split() if code == 0 else ["nan"] * 5
+            runs["read"].append(float(fields[3]))
+            runs["decode"].append(float(fields[4]))
+            read_note = f"{fields[1]} datagrams, {fields[0]} s wall"
             if not args.skip_check:
                 t, code, _ = _run(tree, ["-m", "airobots_cli", "check", str(log)])
                 runs["check"].append(t)
@@ -138,7 +146,8 @@ def main() -> int:
             medians[k].append(statistics.median(runs[k]) if runs[k] else float("nan"))
         print(
             f"{tree}: diff median {medians['diff'][-1]:.2f} s CPU ({diff_note}); check's read "
-            f"median {medians['read'][-1]:.2f} s wall ({read_note}); check median "
+            f"median {medians['read'][-1]:.2f} s CPU ({read_note}), its decoding "
+            f"{medians['decode'][-1]:.2f} s CPU; check median "
             f"{medians['check'][-1]:.2f} s CPU"
             + ("" if args.skip_check else f" ({check_note}, re-fly included)")
         )

@@ -41,7 +41,7 @@ from airobots.log.mcap_scan import (
     select_chunks,
 )
 from airobots.log.pieces import describe, flight_files, series_path
-from airobots.log.raw_datagrams import RawDatagramReader
+from airobots.log.raw_datagrams import Flow, RawDatagramReader
 
 Address = tuple[str, int]
 Warn = Callable[[str], None]
@@ -358,35 +358,45 @@ class FlightLog:
         end_ns: int | None = None,
     ) -> Iterator[Datagram]:
         """Every recorded datagram in arrival order, optionally filtered."""
+        # a frozen dataclass's __init__ sets each field through object.__setattr__, 2/3 of
+        # the cost of a datagram here: its instances are built with their __dict__ at once
+        new, set_dict = object.__new__, object.__setattr__
+        for time_ns, data, f in self._raw_datagrams(types, direction, start_ns, end_ns):
+            dg = new(Datagram)
+            set_dict(
+                dg,
+                "__dict__",
+                {
+                    "receive_time_ns": time_ns,
+                    "direction": f.direction,
+                    "packet_type": f.packet_type,
+                    "data": data,
+                    "src": f.src,
+                    "dst": f.dst,
+                    "valid": f.valid,
+                    "reject_reason": f.reject_reason,
+                },
+            )
+            yield dg
+
+    def _raw_datagrams(
+        self,
+        types: Iterable[str] | None,
+        direction: str | None,
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[tuple[int, bytes, Flow]]:
+        """(receive time ns, data, Flow) of each datagram in arrival order: no object each."""
         topics = self.raw_topics(types, direction)
         if not topics:
             return
         read = RawDatagramReader().read
-        # a frozen dataclass's __init__ sets each field through object.__setattr__, 2/3 of
-        # the cost of a datagram here: its instances are built with their __dict__ at once
-        new, set_dict = object.__new__, object.__setattr__
         for piece in self._pieces:
             for topic, _, payload in self._piece_messages(piece, topics, start_ns, end_ns):
                 try:
-                    time_ns, data, f = read(payload)
+                    yield read(payload)
                 except DecodeError as err:
                     raise self._corrupt(err, f"a datagram on {topic}") from err
-                dg = new(Datagram)
-                set_dict(
-                    dg,
-                    "__dict__",
-                    {
-                        "receive_time_ns": time_ns,
-                        "direction": f.direction,
-                        "packet_type": f.packet_type,
-                        "data": data,
-                        "src": f.src,
-                        "dst": f.dst,
-                        "valid": f.valid,
-                        "reject_reason": f.reject_reason,
-                    },
-                )
-                yield dg
 
     def packet_batches(
         self,
@@ -401,14 +411,14 @@ class FlightLog:
         times: list[int] = []
         dirs: list[str] = []
         data: list[bytes] = []
-        for dg in self.datagrams([pt.name], direction, start_ns, end_ns):
-            if dg.valid:
-                times.append(dg.receive_time_ns)
-                dirs.append(dg.direction)
-                data.append(dg.data)
-            if len(data) >= _BATCH:
-                yield _batch(pt, times, dirs, data)
-                times, dirs, data = [], [], []
+        for time_ns, payload, f in self._raw_datagrams([pt.name], direction, start_ns, end_ns):
+            if f.valid:
+                times.append(time_ns)
+                dirs.append(f.direction)
+                data.append(payload)
+                if len(data) >= _BATCH:
+                    yield _batch(pt, times, dirs, data)
+                    times, dirs, data = [], [], []
         if data:
             yield _batch(pt, times, dirs, data)
 

@@ -35,7 +35,7 @@ ROUTE = wire_pb.raw_route(("127.0.0.1", 9020), ("127.0.0.1", 40000), "in", "WREN
 @pytest.mark.parametrize(
     "payload",
     [
-        wire_pb.raw_datagram(b"\x2c\x00" * 22, 1_765_000_000_000_000_000, ROUTE, wire_pb.VALID_TRUE),
+        wire_pb.raw_datagram(b"\x2c\x00" * 22, 1_765 * 10**15, ROUTE, wire_pb.VALID_TRUE),
         wire_pb.raw_datagram(b"", 5, ROUTE, wire_pb.raw_validity("bad_crc")),  # rejected
         wire_pb.raw_datagram(b"x" * 127, (1 << 64) - 1, ROUTE, wire_pb.VALID_TRUE),
         wire_pb.raw_datagram(b"y" * 300, 7, ROUTE, wire_pb.VALID_TRUE),  # 2-byte length: parser

@@ -26,10 +26,10 @@ from airobots.control.gains import load_gains
 from airobots.control.modes import FlightMode
 from airobots.control.pilot import MissionPilot
 from airobots.control.station import (
+    ReceivedTelemetry,
     StationConfig,
     StationCore,
     StationStep,
-    Telemetry,
     kick_packets,
     pilot_input,
 )
@@ -43,8 +43,8 @@ from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import load_vehicle
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.offload import RecorderProcess
-from airobots.sim.simulator import SimOptions, Simulator
-from airobots.sim.simulator import Telemetry as SimTelemetry
+from airobots.sim.buttons import SimButtons
+from airobots.sim.simulator import SimOptions, SimOutput, Simulator
 
 Address = tuple[str, int]
 EPOCH_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z: log times = this + sim time
@@ -120,9 +120,11 @@ def over_the_wire(packet: P) -> P:
     return cast(P, decode(packet.pack()))
 
 
-def station_telemetry(tel: SimTelemetry) -> Telemetry:
+def station_telemetry(tel: SimOutput) -> ReceivedTelemetry:
     """The simulator's step output as the ground station receives it (quantised)."""
-    return Telemetry(over_the_wire(tel.pose), over_the_wire(tel.omega), over_the_wire(tel.mstate))
+    return ReceivedTelemetry(
+        over_the_wire(tel.pose), over_the_wire(tel.omega), over_the_wire(tel.mstate)
+    )
 
 
 @dataclass(frozen=True)
@@ -184,9 +186,10 @@ class DirectLink:
         self.tap = _Tap(recorder, epoch_ns) if recorder is not None else None
         self.record_commands = record_commands
         self.waypoints = waypoints
+        self.buttons = SimButtons(sim)  # the WRENCH buttons, as the simulator server has them
         self._waypoints_version = -1
         self._waypoints_sent_ns = -(1 << 62)
-        self.events: list[str] = []  # the simulator's button events, as they happen
+        self.events: list[str] = []  # the button events, as they happen
 
     def _in(self, packet: P) -> P:
         data, received = packet.wire()  # the bytes, and the packet decoded from them
@@ -202,7 +205,7 @@ class DirectLink:
 
     def exchange(
         self, tool_packet: Packet, vehicle_packet: Packet, joystick: Joystick | None = None
-    ) -> tuple[Telemetry, Joystick | None]:
+    ) -> tuple[ReceivedTelemetry, Joystick | None]:
         """Send one period's commands, step, and return the station's telemetry.
 
         `joystick` (optional) is the pilot's JOYSTICK of this period: recorded
@@ -212,8 +215,9 @@ class DirectLink:
         sim = self.sim
         tool = self._in(tool_packet)
         vehicle = self._in(vehicle_packet)
-        sim.apply(tool)
-        self.events.extend(sim.apply(vehicle))
+        buttons = self.buttons
+        buttons.apply(tool)
+        self.events.extend(buttons.apply(vehicle))
         sim.advance()
         sim.notify_listeners()
         tel = sim.telemetry()
@@ -222,13 +226,15 @@ class DirectLink:
             data, joy = joystick.wire()
             if self.tap is not None:
                 self.tap("in", joystick, sim.time_ns, data)
-        station = Telemetry(self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate))
+        station = ReceivedTelemetry(
+            self._out(tel.pose), self._out(tel.omega), self._out(tel.mstate)
+        )
         if self.waypoints and (
-            sim.waypoints_version != self._waypoints_version
+            buttons.waypoints_version != self._waypoints_version
             or sim.time_ns - self._waypoints_sent_ns >= WAYPOINTS_PERIOD_NS
         ):
-            self._out(Waypoints(sim.waypoints, ticks_from_ns(sim.time_ns, 32)))
-            self._waypoints_version = sim.waypoints_version
+            self._out(Waypoints(buttons.waypoints, ticks_from_ns(sim.time_ns, 32)))
+            self._waypoints_version = buttons.waypoints_version
             self._waypoints_sent_ns = sim.time_ns
         return station, joy
 

@@ -58,7 +58,8 @@ from airobots.flows.flightfiles import (
 )
 from airobots.flows.lockstep_flight import Pilot, centred_joystick, fly_lockstep
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
-from airobots.sim.simulator import Simulator, Telemetry
+from airobots.sim.buttons import SimButtons
+from airobots.sim.simulator import SimOutput, Simulator
 
 TELEMETRY_TYPES = (PacketType.POSE, PacketType.OMEGA, PacketType.MSTATE)
 VEHICLE_TYPES = (PacketType.WRENCH, PacketType.CINPUTS, PacketType.SIMCTL)
@@ -107,7 +108,9 @@ class Reflight:
 
 def packet_timestamp(packet: Packet) -> int:
     """The wire timestamp (ticks of 1e-4 s) of a packet."""
-    return int(packet.fields()["timestamp"])
+    # every packet class has the field; fields() would build a dict of all of them
+    stamp: int = packet.timestamp  # type: ignore[attr-defined]
+    return stamp
 
 
 def _is_watchdog(event: Event) -> bool:
@@ -115,7 +118,7 @@ def _is_watchdog(event: Event) -> bool:
     return event.name == "sim" and "watchdog" in event.message and "engine off" in event.message
 
 
-def _keep(tel: Telemetry, flight: Reflight) -> None:
+def _keep(tel: SimOutput, flight: Reflight) -> None:
     t = tel.time_ns
     flight.produced[PacketType.POSE][t] = tel.pose
     flight.produced[PacketType.OMEGA][t] = tel.omega
@@ -126,13 +129,13 @@ class _CommandFeeder:
     """Applies the recorded commands in the lockstep server's order."""
 
     def __init__(self, sim: Simulator) -> None:
-        self.sim = sim
+        self.buttons = SimButtons(sim)  # the WRENCH buttons act as the server has them act
         self.deferred: Packet | None = None
 
     def feed(self, packet: Packet) -> None:
         """Take the next recorded command (arrival order)."""
         if packet.TYPE in MANIPULATOR_TYPES:
-            self.sim.apply(packet)  # before the vehicle packet it followed
+            self.buttons.apply(packet)  # before the vehicle packet it followed
             return
         self._flush()
         self.deferred = packet
@@ -145,9 +148,9 @@ class _CommandFeeder:
             # pause, resume, step and rate only change when steps happen, which
             # the recorded telemetry already tells; reset changes the state
             if packet.command == SimCommand.RESET:
-                self.sim.reset()
+                self.buttons.reset()
             return
-        self.sim.apply(packet)
+        self.buttons.apply(packet)
 
     def finish(self) -> None:
         """Apply what is held back: a step is about to happen."""

@@ -7,38 +7,22 @@ Library API (used in-process by `airobots demo`, the recorder and the tests)::
     telemetry = sim.step()          # one period; telemetry.pose / .omega / .mstate are packets
     sim.reset()                     # back to the initial state (PyBullet rebuilt from scratch)
     sim.listeners.append(f)         # f(time_ns, sim) after every period (cameras hook here)
-    sim.button_listeners.append(g)  # g(Button) -> event line or None, on every press edge
     sim.close()
 
-`step(command)` applies an optional packet first, then steps. Time is the
-simulator's own integer-ns clock; nothing here reads the wall clock, so the
-same inputs give the same outputs bit for bit.
+`step(command)` applies an optional packet first, then steps. WRENCH buttons
+are protocol, not physics: `airobots.sim.buttons.SimButtons` acts on them.
+Time is the simulator's own integer-ns clock; nothing here reads the wall
+clock, so the same inputs give the same outputs bit for bit.
 
-Integration: each period is split into ticks of `tick_ns` (2 ms) at which the
-manipulator forces are re-applied and the force sensor's spring is
-re-evaluated; each tick runs `physics_substeps` PyBullet steps (2, so physics
-at 1 kHz; 1 gives 500 Hz, which every closed-form check passes too), one
-`stepSimulation` call each. The held vehicle wrench is body-axis: it is
-re-applied before every physics step, turned into world axes at that step's
-attitude (which Bullet's staggered scheme holds at the step's midpoint, see
-below), so its direction does not trail a turning vehicle (once per tick it
-did: a lateral-force bias of ~1 % in a spin). What allows so coarse a tick:
-
-- Bullet integrates semi-implicitly, so its positions lead its velocities by
-  half a physics step; the pose sensor (`airobots.sim.sensors.PoseSensor`)
-  reads the state at the period's instant, `x - v h / 2`, exact for a
-  constant acceleration and second order in general (a raw 1 kHz free fall
-  is off by `g h t / 2`, 2.45 mm after 0.5 s; the old default ran 4 kHz).
-- The dampers of the force sensor and of the soft end stops are Bullet
-  velocity motors (target 0, force limit `c |v|`): the constraint solver
-  applies `c |v|` against the motion but never more than what stops it within
-  the step, so the damper is stable at any step, where an explicit `-c v`
-  diverges once `c h / m > 2` (1.2 at 1 ms on the sensor's 0.0125 kg).
-- The joint limits that an idle arm rests on are soft stops (see body.py).
-
-Springs stay explicit: the sensor's, omega = 490 rad/s, is stable up to
-2 / omega = 4.1 ms; at 2.5 ms a vehicle flying into a wall no longer comes to
-rest on it, so the tick is 2 ms.
+Integration: each period is split into ticks of `tick_ns` (2 ms), at which
+the manipulator forces and the force sensor's spring are re-evaluated; each
+tick runs `physics_substeps` PyBullet steps (2: physics at 1 kHz). The held
+body-axis wrench is turned into world axes before every physics step. So
+coarse a tick holds because the pose sensor reads Bullet's staggered state at
+the period's instant (`sensors.PoseSensor`), the dampers are velocity motors
+(stable at any step), the joint limits an idle arm rests on are soft stops
+(body.py), and the stiffest explicit spring (490 rad/s) is stable below
+4.1 ms. Why, with figures: docs/performance.md, Simulator.
 
 Frames: the PyBullet world is NWU (z up) and the body FLU; the wire is NED
 and FRD. Every conversion goes through `airobots.models.frames`.
@@ -52,14 +36,12 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
 from airobots.codecs import (
-    Button,
-    ButtonEdges,
     CInputs,
     EEForce,
     MInputs,
@@ -67,7 +49,6 @@ from airobots.codecs import (
     Omega,
     Packet,
     Pose,
-    Waypoint,
     Wrench,
 )
 from airobots.codecs.timestamps import PERIOD_NS
@@ -165,7 +146,7 @@ ENGINE_OFF = VehicleCommand()
 
 
 @dataclass(frozen=True, slots=True)
-class VehicleState:
+class TrueVehicleState:
     """True vehicle state in wire frames: NED world, FRD body, ZYX Euler."""
 
     position_ned_m: Vec3
@@ -187,27 +168,24 @@ class EeState:
 
 
 @dataclass(frozen=True, slots=True)
-class Telemetry:
+class SimOutput:
     """One period's output: the three packets and the true states they came from."""
 
     time_ns: int
     pose: Pose
     omega: Omega
     mstate: MState
-    vehicle: VehicleState
+    vehicle: TrueVehicleState
     ee: EeState
 
 
 StepListener = Callable[[int, "Simulator"], None]
-# called with every button press edge; may return an event line for the log
-ButtonListener = Callable[[Button], str | None]
 
 
 @dataclass
 class _Held:
     vehicle: VehicleCommand = ENGINE_OFF
     ee: EeCommand = ZERO_EE_COMMAND
-    waypoints: list[Waypoint] = field(default_factory=list)
 
 
 def _rotate_t(m: tuple[float, ...], v: Vec3) -> Vec3:
@@ -252,13 +230,9 @@ class Simulator:
         self.gyro = Gyro(vehicle.gyro, self.options.period_ns)
         self.pose_sensor = PoseSensor(self.options.physics_step_s)
         self.listeners: list[StepListener] = []
-        self.button_listeners: list[ButtonListener] = []
         self.time_ns = 0
         self.steps = 0
-        self.waypoints_version = 0  # bumped on every change of the waypoint list
         self._held = _Held()
-        self._buttons = ButtonEdges()
-        self._next_waypoint_id = 1
         mode = pb.GUI if self.options.gui else pb.DIRECT
         self.client = quiet_client(mode)
         self._cid: int = self.client._client
@@ -308,14 +282,11 @@ class Simulator:
         self.gyro.reset()
 
     def reset(self) -> None:
-        """Back to the initial state: world rebuilt, commands zeroed, waypoints cleared.
+        """Back to the initial state: world rebuilt, commands zeroed.
 
         The simulation clock keeps running, so wire timestamps stay monotonic.
         """
         self._held = _Held()
-        self._buttons.reset()
-        self._next_waypoint_id = 1
-        self.waypoints_version += 1
         self._build(self._start_pos_ned, self._start_yaw_rad, landed=self.vehicle.start.landed)
 
     def landing_reset(self) -> None:
@@ -380,11 +351,6 @@ class Simulator:
         """The held manipulator command."""
         return self._held.ee
 
-    @property
-    def waypoints(self) -> tuple[Waypoint, ...]:
-        """Waypoints dropped so far (button 66)."""
-        return tuple(self._held.waypoints)
-
     def command_wrench(self, force_frd_n: Vec3, torque_frd_nm: Vec3) -> None:
         """Hold a body wrench (FRD, N and N m) at the centre of mass."""
         self._held.vehicle = VehicleCommand(
@@ -410,21 +376,17 @@ class Simulator:
         pos = self.ee_state().position_base_m
         self._held.ee = self.manipulator.from_joint_torques(tau_nm, pos)
 
-    def apply(self, packet: Packet) -> list[str]:
-        """Take one command packet (WRENCH, CINPUTS, EEFORCE, MINPUTS); returns event lines.
+    def apply(self, packet: Packet) -> None:
+        """Hold one command packet (WRENCH, CINPUTS, EEFORCE, MINPUTS) until replaced.
 
-        WRENCH buttons act on their press edge: global reset (32), landing
-        reset (48), drop waypoint (66). Other packet types are a SimError.
+        WRENCH buttons are not read here (see `airobots.sim.buttons`). Other
+        packet types are a SimError.
         """
-        events: list[str] = []
         if isinstance(packet, Wrench):
             self.command_wrench(
                 (packet.fx_n, packet.fy_n, packet.fz_n),
                 (packet.tau_x_nm, packet.tau_y_nm, packet.tau_z_nm),
             )
-            action = self._buttons.update(packet.buttons)
-            if action is not None:
-                events.extend(self._button(action))
         elif isinstance(packet, CInputs):
             self.command_servos(packet.servos)
         elif isinstance(packet, EEForce | MInputs) and not self.has_manipulator:
@@ -440,32 +402,10 @@ class Simulator:
                 "the simulator takes WRENCH, CINPUTS, EEFORCE or MINPUTS, "
                 f"got {type(packet).__name__}"
             )
-        return events
-
-    def _button(self, action: Button) -> list[str]:
-        events = [line for f in self.button_listeners if (line := f(action)) is not None]
-        return events + self._sim_button(action)
-
-    def _sim_button(self, action: Button) -> list[str]:
-        if action == Button.GLOBAL_RESET:
-            self.reset()
-            return ["global reset"]
-        if action == Button.LANDING_RESET:
-            self.landing_reset()
-            return ["landing reset"]
-        if action == Button.DROP_WAYPOINT:
-            s = self.vehicle_state()
-            x, y, z = s.position_ned_m
-            wp = Waypoint(self._next_waypoint_id, x, y, z, s.yaw_rad, 0.0)
-            self._next_waypoint_id += 1
-            self._held.waypoints.append(wp)
-            self.waypoints_version += 1
-            return [f"waypoint {wp.id} dropped at ({x:.3f}, {y:.3f}, {z:.3f}) m NED"]
-        return []
 
     # -- stepping ----------------------------------------------------------
 
-    def step(self, command: Packet | None = None) -> Telemetry:
+    def step(self, command: Packet | None = None) -> SimOutput:
         """Apply `command` (if any), advance one control period, return its telemetry.
 
         The same as `advance()`, `notify_listeners()` and `telemetry()` in turn;
@@ -589,14 +529,14 @@ class Simulator:
 
     # -- state -------------------------------------------------------------
 
-    def vehicle_state(self) -> VehicleState:
+    def vehicle_state(self) -> TrueVehicleState:
         """The vehicle state at the current time, in wire frames (pose read by the pose sensor)."""
         cid = self._cid
         pos_sim, quat_sim = pb.getBasePositionAndOrientation(self.body_id, cid)
         vel, ang = pb.getBaseVelocity(self.body_id, cid)
         pos, quat = self.pose_sensor.read(pos_sim, quat_sim, vel, ang)
         roll, pitch, yaw, m = attitude_ned_and_matrix(quat)
-        return VehicleState(
+        return TrueVehicleState(
             position_ned_m=_flip(pos),
             velocity_ned_m_s=_flip(vel),
             roll_rad=roll,
@@ -622,7 +562,7 @@ class Simulator:
             (force, 0.0, 0.0),
         )
 
-    def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> Telemetry:
+    def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> SimOutput:
         """POSE, OMEGA and MSTATE of the current state, stamped with the simulation time.
 
         `on_pose` (optional) gets the POSE before the rest is computed.
@@ -639,7 +579,7 @@ class Simulator:
         omega = self.gyro.measure(v.rate_frd_rad_s, ticks & 0xFFFF)
         px, py, pz = e.position_base_m
         mstate = MState(px, py, pz, e.yaw_rad, e.force_base_n[0], 0.0, 0.0, ts32)
-        return Telemetry(time_ns, pose, omega, mstate, v, e)
+        return SimOutput(time_ns, pose, omega, mstate, v, e)
 
     def contact_normal_force_n(self, link: int = LINKS.sensor) -> float:
         """Sum of PyBullet's contact normal forces (N) on a link of the vehicle body.
@@ -707,12 +647,11 @@ class Simulator:
 __all__ = [
     "ENGINE_OFF",
     "PERIOD_NS",
-    "ButtonListener",
     "EeState",
     "SimOptions",
+    "SimOutput",
     "Simulator",
     "StepListener",
-    "Telemetry",
+    "TrueVehicleState",
     "VehicleCommand",
-    "VehicleState",
 ]

@@ -51,15 +51,12 @@ def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | N
 
 
 def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
-    from airobots.codecs import PacketType
     from airobots.log.flight import load_flight
-    from airobots.viewers.plan import load_plan
+    from airobots.viewers.plan import PLAN_TYPES, load_plan
 
     with _progress(quiet, f"reading {flight_name(log).name}") as progress:
-        # the comparison reads POSE and MSTATE (with the waypoints and events) only
-        flight = load_flight(
-            log, progress=progress, images=False, types=(PacketType.POSE, PacketType.MSTATE)
-        )
+        # the comparison reads POSE, MSTATE, REFERENCE (with the waypoints and events) only
+        flight = load_flight(log, progress=progress, images=False, types=PLAN_TYPES)
     return flight, load_plan(flight, planned)
 
 

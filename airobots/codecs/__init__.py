@@ -26,9 +26,11 @@ from airobots.codecs.packets import (
     Omega,
     Packet,
     Pose,
+    Reference,
     SimCtl,
     Wrench,
 )
+from airobots.codecs.phases import phase_code, phase_name
 from airobots.codecs.ports import DEFAULT_HOST, DEFAULT_PORTS, Ports
 from airobots.codecs.rejects import RejectCounter
 from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper, ticks_from_ns
@@ -65,6 +67,7 @@ __all__ = [
     "PacketType",
     "Ports",
     "Pose",
+    "Reference",
     "RejectCounter",
     "SimCommand",
     "SimCtl",
@@ -82,6 +85,8 @@ __all__ = [
     "frame_limit_bytes",
     "packet_class",
     "peek_type",
+    "phase_code",
+    "phase_name",
     "record_dtype",
     "ticks_from_ns",
 ]

@@ -14,6 +14,7 @@ from airobots.codecs.packets import (
     Omega,
     Packet,
     Pose,
+    Reference,
     SimCtl,
     Wrench,
     check_frame,
@@ -36,6 +37,7 @@ PACKET_CLASSES: dict[PacketType, type[Packet]] = {
     PacketType.IMAGE: ImageFragment,
     PacketType.HAPTIC: Haptic,
     PacketType.HAPTICDEV: HapticDev,
+    PacketType.REFERENCE: Reference,
 }
 _BY_ID: dict[int, type[Packet]] = {int(k): v for k, v in PACKET_CLASSES.items()}
 _BY_NAME: dict[str, type[Packet]] = {k.name: v for k, v in PACKET_CLASSES.items()}

@@ -54,6 +54,9 @@ PACKET_FACTS: dict[PacketType, PacketFacts] = {
     PacketType.HAPTIC: PacketFacts(32, OUT, "haptic", "Haptic"),
     # the operator's hand drives the tool, like JOYSTICK
     PacketType.HAPTICDEV: PacketFacts(32, IN, "hapticdev", "HapticDev"),
+    # the ground station's reference, to the simulator's manipulator channel: recorded there
+    # (with the station's plan as WAYPOINTS), never acted on (docs/architecture.md)
+    PacketType.REFERENCE: PacketFacts(32, IN, "manipulator", "Reference"),
 }
 
 

@@ -520,6 +520,31 @@ class HapticDev(FixedPacket):
     timestamp: int
 
 
+@_bind(
+    32,
+    (
+        _micro("x_m", "m"),
+        _micro("y_m", "m"),
+        _micro("z_m", "m"),
+        _micro("yaw_rad", "rad"),
+        count("phase", 0, UINT32_MAX, "phase code"),
+        TS32,
+    ),
+)
+@dataclass(frozen=True, slots=True)
+class Reference(FixedPacket):
+    """The ground station's position and yaw reference of one period (NED world) and its
+    mission phase (`codecs.phases`); Timestamp = that period's POSE Timestamp."""
+
+    TYPE: ClassVar[PacketType] = PacketType.REFERENCE
+    x_m: float
+    y_m: float
+    z_m: float
+    yaw_rad: float
+    phase: int
+    timestamp: int
+
+
 def check_frame(data: bytes | bytearray | memoryview) -> tuple[int, int]:
     """Validate the framing of any datagram; returns (width, type id).
 

@@ -21,6 +21,7 @@ class PacketType(IntEnum):
     IMAGE = 606
     HAPTIC = 607
     HAPTICDEV = 608
+    REFERENCE = 609
 
 
 class SimCommand(IntEnum):

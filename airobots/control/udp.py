@@ -17,6 +17,9 @@ Library API::
     gs.close()
 
 `on_step(step, telemetry)` (optional) sees every period, for logs and tests.
+With `publish_plan` (the default) each period also sends the station's plan
+(WAYPOINTS, every 2 s and on a change) and its REFERENCE to the manipulator
+channel, for the simulator's recording (`control.publish`).
 
 Lossy links: in lockstep, when a step's telemetry (POSE, OMEGA and MSTATE)
 has not all come `resend_ns` after the command went, the ground station
@@ -52,6 +55,7 @@ from airobots.codecs import (
     decode,
 )
 from airobots.control.pilot import MissionPilot
+from airobots.control.publish import StationPublisher
 from airobots.control.station import (
     PilotInput,
     StationCore,
@@ -96,6 +100,9 @@ class GroundStationOptions:
     resend_ns: int = 30_000_000
     watch: WatchLimits = field(default_factory=WatchLimits)
     abort_on_fatal: bool = False  # an autopilot mission ends at the first fatal event
+    # the plan (WAYPOINTS) and each period's REFERENCE to the simulator's manipulator
+    # channel, for its recording (control.publish); the simulator does not act on them
+    publish_plan: bool = True
 
     def __post_init__(self) -> None:
         if self.resend_ns <= 0:
@@ -171,6 +178,7 @@ class GroundStation:
         self._sent_ns = 0  # when the last command went (or went again)
         self._pending_ns = 0  # when the pending POSE came
         self._last_pose_ts: int | None = None
+        self._publisher = StationPublisher(core) if o.publish_plan else None
 
     def _bind(self, port: int, name: str) -> socket.socket:
         try:
@@ -314,6 +322,9 @@ class GroundStation:
         self._last_pose_ts = pose.timestamp
         self._take_joystick()
         step = self.core.step(telemetry, self._pilot_input())
+        if self._publisher is not None:  # ahead of the command: drained with it, no extra wake
+            for packet in self._publisher.packets(step):
+                self._send(packet, self.manipulator_dst)
         self._send(step.tool_packet, self.manipulator_dst)
         self._send(step.vehicle_packet, self.vehicle_dst)
         self._sent_ns = time.monotonic_ns()

@@ -84,6 +84,8 @@ class WaypointList:
     pos_ned_m: FloatArray  # (K, 3)
     yaw_rad: FloatArray
     hold_s: FloatArray
+    # OUT: the simulator's released waypoints; IN: the ground station's plan (control.publish)
+    direction: str = layout.OUT
 
 
 @dataclass(frozen=True)
@@ -424,7 +426,7 @@ class _Route:
 
     def add(self, times: list[int], data: list[bytes]) -> None:
         if self.ptype == PacketType.WAYPOINTS:
-            lists, self._last_list = _waypoint_lists(times, data, self._last_list)
+            lists, self._last_list = _waypoint_lists(times, data, self._last_list, self.direction)
             self.waypoint_lists.extend(lists)
         elif self.ptype in BULK_TYPES:
             self._pending_t.extend(times)
@@ -478,7 +480,7 @@ def _decode_routes(
 
 
 def _waypoint_lists(
-    times: list[int], data: list[bytes], previous: tuple[Any, ...] | None
+    times: list[int], data: list[bytes], previous: tuple[Any, ...] | None, direction: str
 ) -> tuple[list[WaypointList], tuple[Any, ...] | None]:
     """The lists that differ from the one before (`previous`, carried across chunks)."""
     out = []
@@ -501,6 +503,7 @@ def _waypoint_lists(
                 np.array([[w.x_m, w.y_m, w.z_m] for w in wps], dtype=np.float64).reshape(-1, 3),
                 np.array([w.yaw_rad for w in wps], dtype=np.float64),
                 np.array([w.hold_s for w in wps], dtype=np.float64),
+                direction,
             )
         )
     return out, previous

@@ -20,6 +20,7 @@ TOPIC_EE_POSE = "/end_effector/pose"
 TOPIC_TF = "/tf"
 TOPIC_WAYPOINTS = "/waypoints"
 TOPIC_PLANNED_PATH = "/planned_path"
+TOPIC_STATION_PLAN = "/station/plan"  # the ground station's WAYPOINTS (direction in): its path
 TOPIC_EVENTS = "/events"
 TOPIC_SCENE = "/scene"  # foxglove.SceneUpdate: boxes, planned and flown paths, waypoints
 RAW_PREFIX = "/raw/"

@@ -564,7 +564,16 @@ class FlightRecorder:
                 if isinstance(packet, ImageFragment):
                     self._feed_image(packet, t, decoded[i], publish=False)
                 continue
-            if isinstance(packet, Waypoints):
+            if isinstance(packet, Waypoints) and batch[i].direction == layout.IN:
+                # the ground station's plan (control.publish), beside the simulator's list
+                decoded[i].append(
+                    Message(
+                        layout.TOPIC_STATION_PLAN,
+                        "foxglove.PosesInFrame",
+                        waypoint_poses_message(packet, t, None),
+                    )
+                )
+            elif isinstance(packet, Waypoints):
                 decoded[i].append(
                     Message(
                         layout.decoded_topic(PacketType.WAYPOINTS),

@@ -1,7 +1,9 @@
 """The simulator's UDP endpoints: two listening channels, the telemetry destinations, the filter.
 
 - Vehicle channel (PROTOCOL.md port 9020): WRENCH, CINPUTS, SIMCTL.
-- Manipulator channel (9021): MINPUTS, EEFORCE.
+- Manipulator channel (9021): MINPUTS, EEFORCE; and the ground station's plan
+  (WAYPOINTS) and REFERENCE, which are counted and recorded (the tap) and
+  change nothing (docs/architecture.md).
 - Out: POSE and OMEGA to the ground station's 9030, MSTATE to 9031,
   WAYPOINTS to 9032 (every port plus the offset).
 
@@ -44,6 +46,8 @@ PINNED_TYPES = frozenset(
 )
 RELEARN_NS = 1_000_000_000  # a learnt source port silent this long is learnt again
 MANIPULATOR_TYPES = frozenset({PacketType.MINPUTS, PacketType.EEFORCE})
+# the ground station's plan and reference: recorded through the tap, counted, not acted on
+RECORD_ONLY_TYPES = frozenset({PacketType.WAYPOINTS, PacketType.REFERENCE})
 MAX_DATAGRAM = 65536
 # enough to absorb a burst from a fast lockstep client without drops
 SOCKET_BUFFER_BYTES = 1 << 20
@@ -136,6 +140,9 @@ class SimEndpoints:
             packet = decode(data)
         except PacketError as err:
             self.rejected.add(err.reason)
+            return None
+        if packet.TYPE in RECORD_ONLY_TYPES and channel == "manipulator":
+            self.received[packet.TYPE.name] += 1
             return None
         if packet.TYPE not in allowed_types:
             self.rejected.add("wrong_channel")

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from airobots.codecs import PacketType
+from airobots.codecs import PacketType, phase_name
 from airobots.errors import ViewerError
 from airobots.log.flight import Flight
 from airobots.models import trajectory as tr
@@ -243,12 +243,18 @@ PHASE_EVENT = re.compile(r"^(.+?) at (-?\d+) ns$")  # phase names may have space
 
 def phases(flight: Flight) -> tuple[IntArray, list[str]]:
     """Mission phase changes the ground station logged (events named 'phase', message
-    '<phase> at <sim time> ns'): (sim times ns, phase names), in time order."""
+    '<phase> at <sim time> ns'), else those of the REFERENCE packets it published
+    (control.publish): (sim times ns, phase names), in time order."""
     found = []
     for e in flight.events:
         m = PHASE_EVENT.match(e.message) if e.name == "phase" else None
         if m is not None:
             found.append((int(m.group(2)), m.group(1)))
+    ref = flight.channel(PacketType.REFERENCE)
+    if not found and ref is not None and len(ref):
+        codes = ref.records["phase"].astype(np.int64)
+        changes = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+        found = [(int(ref.sim_ns[i]), phase_name(int(codes[i]))) for i in changes]
     found.sort()
     return np.array([t for t, _ in found], dtype=np.int64), [p for _, p in found]
 

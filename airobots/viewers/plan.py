@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from airobots.codecs import PacketType
+from airobots.codecs.facts import IN, OUT
 from airobots.errors import AirobotsError, ConfigError, ViewerError
 from airobots.log.flight import Flight, load_flight
 from airobots.models.mission import Mission, WaypointStep, mission_from_dict
@@ -39,6 +40,8 @@ from airobots.models.trajectory import (
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 DEFAULT_APPROACH_GAP_M = 0.025  # when no gains file can be read
+# what a plan and its errors need of a log: the flown path, the tool's force, the reference
+PLAN_TYPES = (PacketType.POSE, PacketType.MSTATE, PacketType.REFERENCE)
 
 
 @dataclass(frozen=True)
@@ -218,10 +221,22 @@ def _log_plan(other: Flight, flight: Flight, source: str) -> Plan:
     return Plan(f"log {source}", pos, times, np.asarray(r["yaw_rad"], np.float64), wps, labels)
 
 
+def _station_plan(flight: Flight) -> Plan | None:
+    """The ground station's last published plan (its WAYPOINTS, control.publish): the
+    path through every vertex, the vertices that end a mission step as its waypoints."""
+    for wl in reversed(flight.waypoint_lists):
+        if wl.direction == IN and len(wl.ids):
+            step = np.asarray(wl.ids) > 0
+            labels = tuple(f"wp {i}" for i in np.asarray(wl.ids)[step])
+            source = "ground station plan (WAYPOINTS)"
+            return Plan(source, wl.pos_ned_m, None, wl.yaw_rad, wl.pos_ned_m[step], labels)
+    return None
+
+
 def _released(flight: Flight) -> Plan | None:
     """The last non-empty list of released waypoints, flown to from the first pose."""
     for wl in reversed(flight.waypoint_lists):
-        if len(wl.ids):
+        if wl.direction == OUT and len(wl.ids):
             labels = tuple(f"wp {i}" for i in wl.ids)
             path = np.vstack([_home(flight)[None, :], wl.pos_ned_m])
             return Plan("released waypoints", path, None, None, wl.pos_ned_m, labels)
@@ -235,9 +250,10 @@ def _attached_mission(flight: Flight) -> Plan | None:
 
 def log_plan(flight: Flight) -> Plan | None:
     """The plan a log carries: its planned_path.csv attachment (with the waypoints of
-    the released list or the attached mission), else its released waypoints from the
-    first pose, else an attached mission; None if it has none."""
-    released = _released(flight)
+    the attached mission, the station's plan or the released list), else the ground
+    station's published plan, else its released waypoints from the first pose, else an
+    attached mission; None if it has none."""
+    released = _station_plan(flight) or _released(flight)
     mission = _attached_mission(flight)
     plan: Plan | None = released or mission
     data = flight.attachments.get(PLAN_ATTACHMENT)
@@ -264,19 +280,33 @@ def log_plan(flight: Flight) -> Plan | None:
 
 def with_reference(flight: Flight, plan: Plan | None) -> Plan | None:
     """`plan` with the ground station's timed reference the log carries (the
-    REFERENCE_ATTACHMENT, on the sim clock); the reference is the plan when there is none."""
+    REFERENCE_ATTACHMENT, else its REFERENCE packets, on the sim clock); the reference is
+    the plan when there is none."""
     data = flight.attachments.get(REFERENCE_ATTACHMENT)
-    if data is None:
-        return plan
-    try:
-        ref = parse_plan_csv(data.decode("utf-8"), 0, REFERENCE_ATTACHMENT)
-    except (UnicodeDecodeError, ViewerError):
-        return plan  # a damaged attachment: the plan without it
-    if ref.time_ns is None:
+    ref = _reference_packets(flight) if data is None else None
+    if data is not None:
+        try:
+            ref = parse_plan_csv(data.decode("utf-8"), 0, REFERENCE_ATTACHMENT)
+        except (UnicodeDecodeError, ViewerError):
+            return plan  # a damaged attachment: the plan without it
+    if ref is None or ref.time_ns is None:
         return plan
     if plan is None:
-        return replace(ref, source=f"{REFERENCE_ATTACHMENT} (ground station reference)")
+        named = ref.source if data is None else REFERENCE_ATTACHMENT
+        return replace(ref, source=f"{named} (ground station reference)")
     return replace(plan, reference_time_ns=ref.time_ns, reference_ned_m=ref.pos_ned_m)
+
+
+def _reference_packets(flight: Flight) -> Plan | None:
+    """The REFERENCE packets the ground station published (control.publish) as a timed
+    path on the flight's clock; None when the log has none."""
+    ch = flight.channel(PacketType.REFERENCE)
+    if ch is None or not len(ch):
+        return None
+    r = ch.records
+    pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
+    yaw = np.asarray(r["yaw_rad"], np.float64)
+    return Plan("REFERENCE packets", pos, ch.sim_ns, yaw, np.empty((0, 3)), ())
 
 
 def load_plan(flight: Flight, planned: str | os.PathLike[str] | None = None) -> Plan | None:

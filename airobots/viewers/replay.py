@@ -596,8 +596,7 @@ class _ImageStream:
 def _log_events(s: _Sender, flight: Flight) -> None:
     """The events as a text log; a mission phase at the sim time the ground station gave it,
     in seconds from the first POSE, and as a marker on the plots."""
-    if not flight.events:
-        return
+    times, names = phases(flight)
     log_ns = np.array([e.time_ns for e in flight.events], dtype=np.int64)
     sim_ns = s.clock.sim_of(log_ns)
     origin = flight.first_pose_sim_ns
@@ -611,8 +610,16 @@ def _log_events(s: _Sender, flight: Flight) -> None:
             f"phase {m.group(1)} from {t_s:.2f} s" if m is not None else f"[{e.name}] {e.message}"
         )
         levels.append(_LEVELS.get(e.level, "INFO"))
+    if not any(e.name == "phase" for e in flight.events) and len(times):
+        # phases from the station's REFERENCE packets (a two-process log): shown alike
+        log_ns = np.r_[log_ns, s.clock.log_of(times)]
+        sim_ns = np.r_[sim_ns, times]
+        rel_s = (times - origin) / 1e9
+        text += [f"phase {n} from {t:.2f} s" for t, n in zip(rel_s, names, strict=True)]
+        levels += ["INFO"] * len(times)
+    if not len(log_ns):
+        return
     s.columns("/events", log_ns, rr.TextLog.columns(text=text, level=levels), sim_ns)
-    times, _ = phases(flight)
     keep = s.clock.inside(times)
     if keep.any():
         s.rec.log(
@@ -851,12 +858,10 @@ def stream_log(
     errors, the events), then the time series go out window by window (WINDOW_S of log
     time), images streamed as they are read. Returns the first pass's flight (with the
     streamed images' times), the plan and the rows sent."""
-    from airobots.viewers.plan import load_plan
+    from airobots.viewers.plan import PLAN_TYPES, load_plan
 
     stats = ReplayStats()
-    overview = load_flight(
-        log, start_s, end_s, images=False, types=(PacketType.POSE, PacketType.MSTATE)
-    )
+    overview = load_flight(log, start_s, end_s, images=False, types=PLAN_TYPES)
     plan = load_plan(overview, planned)
     vehicle = overview.vehicle()
     _log_scene(rec, scene_of(overview))

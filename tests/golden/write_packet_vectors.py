@@ -133,6 +133,19 @@ VECTORS = [
         p32(608, "3i2I", 30000, -10000, 2500, 1, 4294967295),
         {"px_m": 0.03, "py_m": -0.01, "pz_m": 0.0025, "buttons": 1, "timestamp": 4294967295},
     ),
+    # REFERENCE: the station's reference 2 m north, 1.2 m up, facing east, sliding (11 * 256)
+    (
+        "REFERENCE",
+        p32(609, "4i2I", 2000000, -250000, -1200000, 1570796, 2816, 123456),
+        {
+            "x_m": 2.0,
+            "y_m": -0.25,
+            "z_m": -1.2,
+            "yaw_rad": 1.570796,
+            "phase": 2816,
+            "timestamp": 123456,
+        },
+    ),
 ]
 
 

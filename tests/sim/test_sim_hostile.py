@@ -196,3 +196,31 @@ def _wait_first_pose(client: Client, timeout_s: float = 30.0) -> bool:
         if _arrivals(client, 0.2):
             return True
     return False
+
+
+def test_the_ground_stations_plan_and_reference_are_recorded_not_acted_on() -> None:
+    """WAYPOINTS and REFERENCE on the manipulator channel (control.publish): counted and seen
+    by the tap, never a step nor a change of the held commands: the steps come out alike."""
+    from dataclasses import replace
+
+    from airobots.codecs import Reference, Waypoint, Waypoints
+
+    plan = Waypoints((Waypoint(1, 2.0, 0.0, -1.0, 0.0, 1.0),), 0)
+    with lockstep() as (sim, server, client):
+        tapped: list[str] = []
+        server.endpoints.packet_tap = lambda d, data, *_: tapped.append(d)
+        plain = [client.step(wrench(fz=-5.0, ts=k), EEForce(0.5, 0.0, 0.0, 0.0, k)) for k in (1, 2)]
+        sim.reset()
+        with_plan = []
+        for k in (1, 2):
+            client.send_manipulator(plan)
+            client.send_manipulator(Reference(9.0, 9.0, -9.0, 1.0, 2816, k))
+            with_plan.append(client.step(wrench(fz=-5.0, ts=k), EEForce(0.5, 0.0, 0.0, 0.0, k)))
+        # the same steps (the clock goes on over a reset)
+        assert [replace(t[0], timestamp=0) for t in with_plan] == [
+            replace(t[0], timestamp=0) for t in plain
+        ]
+        stats = server.stats()
+        assert stats.received["WAYPOINTS"] == 2 and stats.received["REFERENCE"] == 2
+        assert stats.rejected == {} and sim.steps == 4
+        assert tapped.count("in") == 4 + 4 + 4  # 2 x (WRENCH, EEFORCE) twice, 2 x (plan, ref)

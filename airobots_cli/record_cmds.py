@@ -475,6 +475,12 @@ def _print_info(result: Any, as_json: bool) -> None:
 @click.option("--bad-only", is_flag=True, help="only rejected datagrams")
 @click.option("--hex", "with_hex", is_flag=True, help="add the datagram bytes in hex")
 @click.option(
+    "--sim-time",
+    "sim",
+    is_flag=True,
+    help="add each packet's sim time (s, its own Timestamp on the POSE clock; reads twice)",
+)
+@click.option(
     "-o", "--output", type=click.Path(dir_okay=False), help="write the lines to this file"
 )
 @FORCE
@@ -490,29 +496,30 @@ def dump(
     with_hex: bool,
     output: str | None,
     force: bool,
+    sim: bool = False,
 ) -> None:
     """List the packets of a log in arrival order, one line a packet."""
-    from airobots.log.dump import DumpFilter, format_rows, row, select
+    from airobots.log.dump import DumpFilter, format_rows, rows_of
     from airobots.log.reader import open_log
     from airobots.outputs import prepare_output
 
     type_list = tuple(t.strip().upper() for t in types.split(",") if t.strip()) if types else None
     flt = DumpFilter(type_list, direction, start, end, bad_only)
     with open_log(file) as log:
-        rows = (row(dg, log.start_ns, with_hex) for dg in select(log, flt))
+        rows = rows_of(log, flt, with_hex, sim)
         if output is not None:
             n = 0
             with (
                 prepare_output(output, flight_inputs(file), force) as tmp,
                 open(tmp, "w", encoding="utf-8", newline="\n") as f,
             ):
-                for line in format_rows(rows, fmt, with_hex):
+                for line in format_rows(rows, fmt, with_hex, sim):
                     f.write(line + "\n")
                     n += 1
             click.echo(f"wrote {n} lines to {output}", err=True)
             return
         try:
-            for line in format_rows(rows, fmt, with_hex):
+            for line in format_rows(rows, fmt, with_hex, sim):
                 click.echo(line)
         except BrokenPipeError:
             _stdout_closed()

@@ -10,11 +10,12 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from airobots.codecs import PacketType, decode
+from airobots.codecs import PACKET_FACTS, PacketType, decode
 from airobots.codecs.text import format_packet, packet_to_json
 from airobots.errors import LogError, PacketError
 from airobots.log import layout
 from airobots.log.reader import Datagram, FlightLog
+from airobots.log.timebase import DatagramClock
 
 FORMATS = ("text", "json", "csv")
 CSV_COLUMNS = (
@@ -68,13 +69,51 @@ def select(log: FlightLog, flt: DumpFilter) -> Iterator[Datagram]:
         yield dg
 
 
+def _with_pose(log: FlightLog, flt: DumpFilter) -> Iterator[Datagram]:
+    """The datagrams of `flt`'s window and types, both directions, POSE among them."""
+    start_ns = None if flt.start_s is None else log.start_ns + round(flt.start_s * 1e9)
+    end_ns = None if flt.end_s is None else log.start_ns + round(flt.end_s * 1e9) + 1
+    types = None if flt.types is None else (*flt.types, PacketType.POSE.name)
+    return log.datagrams(types, None, start_ns, end_ns)
+
+
+def sim_clock(log: FlightLog, flt: DumpFilter) -> DatagramClock:
+    """The sim time of each datagram `select(log, flt)` yields, by the log's one time base
+    (`timebase.sim_clocks`): a first pass over the same window, POSE included (the anchor)."""
+    widths = {t.name: (int(t), f.width) for t, f in PACKET_FACTS.items()}
+    clock = DatagramClock(widths)
+    for dg in _with_pose(log, flt):
+        clock.add(dg.receive_time_ns, dg.direction, dg.packet_type, dg.data, dg.valid)
+    clock.finish()
+    return clock
+
+
+def rows_of(log: FlightLog, flt: DumpFilter, with_hex: bool, sim: bool) -> Iterator[dict[str, Any]]:
+    """The rows of `select(log, flt)`; with `sim`, each with its sim time (`sim_s`)."""
+    if not sim:
+        for dg in select(log, flt):
+            yield row(dg, log.start_ns, with_hex)
+        return
+    clock = sim_clock(log, flt)
+    # the first pass's datagrams again, in its order: the clock answers each in turn
+    for dg in _with_pose(log, flt):
+        sim_ns = clock.sim_ns(dg.receive_time_ns, dg.direction, dg.packet_type, dg.data, dg.valid)
+        if flt.types is not None and dg.packet_type not in flt.types:
+            continue
+        if flt.direction is not None and dg.direction != flt.direction:
+            continue
+        if flt.bad_only and dg.valid:
+            continue
+        yield row(dg, log.start_ns, with_hex, sim_ns)
+
+
 def _addr(a: tuple[str, int]) -> str:
     host, port = a
     return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
 
 
-def row(dg: Datagram, t0_ns: int, with_hex: bool) -> dict[str, Any]:
-    """One datagram as a flat dict (decoded fields when valid)."""
+def row(dg: Datagram, t0_ns: int, with_hex: bool, sim_ns: int | None = None) -> dict[str, Any]:
+    """One datagram as a flat dict (decoded fields when valid; `sim_s` when `sim_ns` given)."""
     fields: Any = None
     text = ""
     if dg.valid:
@@ -97,17 +136,24 @@ def row(dg: Datagram, t0_ns: int, with_hex: bool) -> dict[str, Any]:
         "fields": fields,
         "_text": text,
     }
+    if sim_ns is not None:
+        out["sim_s"] = sim_ns / 1e9
     if with_hex:
         out["hex"] = dg.data.hex()
     return out
 
 
-def format_rows(rows: Iterable[dict[str, Any]], fmt: str, with_hex: bool) -> Iterator[str]:
-    """Lines of text, JSON objects or CSV (with a header line)."""
+def format_rows(
+    rows: Iterable[dict[str, Any]], fmt: str, with_hex: bool, sim: bool = False
+) -> Iterator[str]:
+    """Lines of text, JSON objects or CSV (with a header line); `sim`: the rows' sim times
+    (a `sim_s` column after `t_s`, text 'sim <s>')."""
     if fmt not in FORMATS:
         raise LogError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if fmt == "csv":
         cols = [c for c in CSV_COLUMNS if with_hex or c != "hex"]
+        if sim:
+            cols.insert(1, "sim_s")
         yield ",".join(cols)
         for r in rows:
             buf = io.StringIO()
@@ -125,8 +171,9 @@ def format_rows(rows: Iterable[dict[str, Any]], fmt: str, with_hex: bool) -> Ite
             )
             continue
         status = "ok" if r["valid"] else f"REJECTED {r['reason']}"
+        sim_text = f" sim {r['sim_s']:11.4f}" if "sim_s" in r else ""
         line = (
-            f"{r['t_s']:12.6f} {r['direction']:<3} {r['type']:<9} {r['size']:5d} B "
+            f"{r['t_s']:12.6f}{sim_text} {r['direction']:<3} {r['type']:<9} {r['size']:5d} B "
             f"{r['src']} -> {r['dst']} {status}"
         )
         if r["_text"]:

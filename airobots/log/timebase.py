@@ -219,3 +219,75 @@ class TickClock:
         wraps = self._wraps + np.cumsum(steps < -(self._span // 2))
         self._wraps, self._last = int(wraps[-1]), int(t[-1])
         return (t + wraps * self._span) * TICK_NS
+
+
+def wire_ticks(data: bytes | memoryview, ptype: int, bits: int) -> int | None:
+    """A valid datagram's Timestamp (ticks): the field before the CRC (an IMAGE fragment's
+    header field); None when the bytes are too short to hold one."""
+    if ptype == IMAGE_TYPE:
+        head = image_header(data)
+        return None if head is None else head[2]
+    width = bits // 8
+    if len(data) < 2 * width + 4:
+        return None
+    end = len(data) - width
+    return int.from_bytes(bytes(data[end - width : end]), "little")
+
+
+class DatagramClock:
+    """The sim time of every datagram of a log, read in arrival order, by the one time base
+    (`sim_clocks`: each channel unwrapped and anchored to POSE). Built from a first pass
+    over the same datagrams (`add`), then asked in the same order (`sim_ns`)."""
+
+    POSE_KEY = ("POSE", "out")
+
+    def __init__(self, widths: Mapping[str, tuple[int, int]]) -> None:
+        self._widths = widths  # type name -> (type id, timestamp bits)
+        self._log: dict[tuple[str, str], list[int]] = {}
+        self._ticks: dict[tuple[str, str], list[int]] = {}
+        self._sim: dict[tuple[str, str], IntArray] = {}
+        self._next: dict[tuple[str, str], int] = {}
+        self._anchor: Anchor | None = None
+
+    def _ticks_of(self, packet_type: str, data: bytes, valid: bool) -> int | None:
+        facts = self._widths.get(packet_type)
+        return None if facts is None or not valid else wire_ticks(data, *facts)
+
+    def add(self, log_ns: int, direction: str, packet_type: str, data: bytes, valid: bool) -> None:
+        """First pass: one datagram."""
+        ticks = self._ticks_of(packet_type, data, valid)
+        if ticks is None:
+            return
+        key = (packet_type, direction)
+        self._log.setdefault(key, []).append(log_ns)
+        self._ticks.setdefault(key, []).append(ticks)
+
+    def finish(self) -> None:
+        """Between the passes: every channel on the flight's clock."""
+        series = {
+            k: (np.asarray(t, np.int64), np.asarray(self._ticks[k], np.int64), self._bits(k))
+            for k, t in self._log.items()
+        }
+        ref = self.POSE_KEY if self.POSE_KEY in series else None
+        self._sim = sim_clocks(series, ref)
+        if ref is not None:
+            self._anchor = anchor_of(series[ref][0], self._sim[ref])
+        self._log, self._ticks = {}, {}
+        self._next = dict.fromkeys(self._sim, 0)
+
+    def _bits(self, key: tuple[str, str]) -> int:
+        return self._widths[key[0]][1]
+
+    def sim_ns(
+        self, log_ns: int, direction: str, packet_type: str, data: bytes, valid: bool
+    ) -> int:
+        """Second pass: the sim time (ns) of the next datagram, in the first pass's order; one
+        without a Timestamp (rejected, of no known type) at its receive time through POSE."""
+        key = (packet_type, direction)
+        if self._ticks_of(packet_type, data, valid) is not None and key in self._sim:
+            k = self._next[key]
+            self._next[key] = k + 1
+            return int(self._sim[key][k])
+        if self._anchor is None:
+            return log_ns
+        return int(self._anchor.sim_at(np.asarray([log_ns]))[0])

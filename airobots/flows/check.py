@@ -23,10 +23,25 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from airobots.codecs import CInputs, EEForce, MInputs, MState, Omega, Packet, Pose, Wrench, decode
+import numpy as np
+
+from airobots.codecs import (
+    PACKET_FACTS,
+    CInputs,
+    EEForce,
+    MInputs,
+    MState,
+    Omega,
+    Packet,
+    PacketType,
+    Pose,
+    Wrench,
+    decode,
+)
 from airobots.errors import AirobotsError, PacketError
 from airobots.fingerprint import fingerprint_differences, platform_fingerprint
-from airobots.flows.refly import Reflight, Sample, packet_timestamp, refly
+from airobots.flows.refly import TELEMETRY_TYPES, Reflight, Sample, packet_timestamp, refly
+from airobots.log.timebase import sim_clocks
 from airobots.models.frames import wrap_angle_float
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
@@ -246,14 +261,36 @@ def _first_raw_difference(recorded: Packet, reflown: Packet) -> str:
     return "timestamp"
 
 
+def _recorded_sim_ns(flight: Reflight) -> dict[PacketType, list[int]]:
+    """The recorded telemetry's sim times by the log's one time base (`log.timebase`: each
+    channel unwrapped and anchored to POSE), so a 16-bit channel that starts late or
+    falls silent past a wrap still meets its step; station commands keep their step's."""
+    series = {
+        ptype: (
+            np.array([s.log_time_ns for s in samples], np.int64),
+            np.array([packet_timestamp(s.packet) for s in samples], np.int64),
+            PACKET_FACTS[ptype].width,
+        )
+        for ptype in TELEMETRY_TYPES
+        if (samples := flight.recorded.get(ptype))
+    }
+    clocks = sim_clocks(series, PacketType.POSE if PacketType.POSE in series else None)
+    return {ptype: [int(t) for t in ns] for ptype, ns in clocks.items()}
+
+
 def compare(flight: Reflight, tolerances: Tolerances, exact: bool = False) -> CheckReport:
     """Compare a re-flight with its recording."""
     omega_fs = flight.files.vehicle.gyro.omega_fs_rad_s
     results: list[ChannelResult] = []
     candidates: list[tuple[int, int, Divergence]] = []
+    retimed = _recorded_sim_ns(flight)
     for order, ptype in enumerate(flight.compared):
         name = ptype.name
         samples: list[Sample] = flight.recorded.get(ptype, [])
+        if ptype in retimed:
+            samples = [
+                replace(s, sim_time_ns=t) for s, t in zip(samples, retimed[ptype], strict=True)
+            ]
         produced = flight.produced.get(ptype, {})
         max_err: dict[str, float] = {}
         max_t: dict[str, float] = {}

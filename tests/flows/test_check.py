@@ -212,3 +212,23 @@ def test_json_on_stdout_is_json_alone(tmp_path: Path) -> None:
     )
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["reports"][0]["route"] == "closed"
+
+
+def test_a_16_bit_channel_heard_late_is_matched_on_the_one_time_base(tmp_path: Path) -> None:
+    """OMEGA recorded only from 7 s on (past a 16-bit wrap): its own sequence alone would put
+    it 6.55 s early; anchored to POSE every sample meets its step, and exactly."""
+    seen = {"pose_ts": 0}
+
+    def late_omega(i: int, dg: Datagram) -> list[Datagram]:
+        if dg.packet_type == "POSE":
+            seen["pose_ts"] = decode(dg.data).timestamp  # type: ignore[attr-defined]
+        if dg.packet_type == "OMEGA" and seen["pose_ts"] < 70_000:
+            return []
+        return [dg]
+
+    log = copy_log(GOLDEN / "contact.mcap", tmp_path / "late_omega.mcap", late_omega)
+    report = check_log(log, exact=True)
+    omega = next(c for c in report.channels if c.channel == "OMEGA")
+    assert omega.compared > 600 and omega.missing == 0
+    assert omega.identical == omega.compared
+    assert report.exit_code == 0, report.first_divergence

@@ -272,10 +272,13 @@ def command(
         from airobots.recorder.flight_recorder import RecorderConfig
         from airobots.recorder.sim_recording import sim_log, sim_recorder
 
+        base = live_config or RecorderConfig()
         split = dataclasses.replace(
-            live_config or RecorderConfig(),
+            base,
             split_bytes=None if split_size_mb is None else int(split_size_mb * 1e6),
             split_duration_ns=None if split_duration_s is None else round(split_duration_s * 1e9),
+            # lockstep: a slow step (camera frames) is no silence of the ground station
+            watchdog_ns=None if lockstep else base.watchdog_ns,
         )
         try:
             recorder = sim_recorder(

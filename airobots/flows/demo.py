@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,6 +31,9 @@ if TYPE_CHECKING:
     from airobots.recorder.flight_recorder import FlightRecorder
     from airobots.recorder.offload import RecorderProcess
     from airobots.sim.simulator import Simulator
+
+
+CAMERA_RESEND_NS = 10_000_000_000  # demo --cameras: the ground station re-sends after 10 s
 
 
 def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:
@@ -116,14 +119,16 @@ def fly_demo(
             # live views are threads beside a recorder in this process
             in_process = not direct or live is not None
             extra: dict[str, Any] = {}
+            from airobots.recorder.flight_recorder import RecorderConfig
+
+            # lockstep: a slow step (camera frames) is no silence of the ground station
+            config = RecorderConfig() if realtime else RecorderConfig(watchdog_ns=None)
             if live is not None:
                 from airobots.codecs import PacketType
-                from airobots.recorder.flight_recorder import RecorderConfig
 
-                extra = {
-                    "live": live,
-                    "config": RecorderConfig(flush_types=frozenset({PacketType.POSE})),
-                }
+                config = replace(config, flush_types=frozenset({PacketType.POSE}))
+                extra = {"live": live}
+            extra["config"] = config
             recorder = (FlightRecorder if in_process else RecorderProcess)(
                 log_path,
                 **extra,
@@ -258,9 +263,12 @@ def _fly_udp(
         ServerOptions(ports=ports, lockstep=lockstep, duration_ns=None),
         packet_tap=recorder,
     )
+    # cameras: a lockstep step renders its frames before its telemetry (up to a second on a
+    # loaded machine); loopback loses nothing, so a re-send would only duplicate telemetry
+    resend_ns = CAMERA_RESEND_NS if cameras else GroundStationOptions().resend_ns
     gs = GroundStation(
         core,
-        GroundStationOptions(ports=ports, duration_ns=int(max_sim_s * 1e9)),
+        GroundStationOptions(ports=ports, duration_ns=int(max_sim_s * 1e9), resend_ns=resend_ns),
         pilot=pilot,
         on_step=on_step,
     )

@@ -104,7 +104,9 @@ class RecorderConfig:
     chunk: ChunkPolicy = field(default_factory=ChunkPolicy)
     split_bytes: int | None = None
     split_duration_ns: int | None = None
-    watchdog_ns: int = 500_000_000  # vehicle command silence that counts as a watchdog event
+    # vehicle command silence that counts as a watchdog event; None: none (lockstep, where a
+    # slow step is no silence of the ground station)
+    watchdog_ns: int | None = 500_000_000
     rejection_events_per_s: int = 20  # per reason, so a flood cannot fill the log with text
     manipulator_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     max_frame_bytes: int = HARD_MAX_FRAME_BYTES  # camera frames above this are rejected
@@ -501,6 +503,7 @@ class FlightRecorder:
             and last is not None
             and not self._watchdog_fired
             and not self._pending
+            and self.config.watchdog_ns is not None
             and time_ns - last >= self.config.watchdog_ns
         ):
             self._watchdog_fired = True
@@ -700,9 +703,11 @@ class FlightRecorder:
     def _command_seen(self, times: list[int]) -> None:
         for t in times:
             last = self._last_command_ns
+            watchdog_ns = self.config.watchdog_ns
             if (
                 last is not None
-                and t - last >= self.config.watchdog_ns
+                and watchdog_ns is not None
+                and t - last >= watchdog_ns
                 and not self._watchdog_fired
             ):
                 self._event(

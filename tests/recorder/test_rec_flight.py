@@ -268,3 +268,19 @@ def test_a_split_series_is_replaced_only_with_force_and_then_whole(tmp_path):
     assert all((tmp_path / f"f_{i:03d}.mcap").read_bytes() == b"old" for i in range(5))
     stats = _record(tmp_path / "f.mcap", flight(150), cfg, force=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == [Path(f).name for f in stats.files]
+
+
+def test_no_watchdog_events_in_lockstep(tmp_path):
+    """Lockstep (watchdog_ns None): a slow step, camera frames rendering, is no silence."""
+    from airobots.recorder.flight_recorder import RecorderConfig
+
+    items = flight(30)
+    last = items[-1][4]
+    items.append(("in", Wrench(0, 0, -9.81, 0, 0, 0, 0, 99).pack(), GS, SIM, last + 800_000_000))
+    rec = FlightRecorder(tmp_path / "f.mcap", RecorderConfig(watchdog_ns=None))
+    for item in items:
+        rec.record(*item)
+    rec.tick(last + 2_000_000_000)  # a silence the tick would report
+    rec.close()
+    with open_log(tmp_path / "f.mcap") as log:
+        assert "watchdog" not in [e.name for e in log.events()]

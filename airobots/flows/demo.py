@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from airobots.sim.simulator import Simulator
 
 
-CAMERA_RESEND_NS = 10_000_000_000  # demo --cameras: the ground station re-sends after 10 s
+CAMERA_RESEND_NS = 2_000_000_000  # demo --cameras: re-send after 2 s (within the 5 s timeout)
 
 
 def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:

@@ -733,7 +733,8 @@ def review_blueprint(flight: Flight, plan: Plan | None) -> rrb.Blueprint:
             ptype = PacketType[raw[1]]
             if raw[0] == layout.NOMINAL_DIRECTION[ptype]:
                 has.add(ptype)
-    markers = [PHASE_MARKERS] if flight.events else []
+    # phase markers where the log has phases (events or the station's REFERENCE packets)
+    markers = [PHASE_MARKERS] if len(phases(flight)[0]) else []
 
     def plot(name: str, *origins: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(

@@ -33,7 +33,10 @@ if TYPE_CHECKING:
     from airobots.sim.simulator import Simulator
 
 
-CAMERA_RESEND_NS = 2_000_000_000  # demo --cameras: re-send after 2 s (within the 5 s timeout)
+# demo --cameras: re-send after 2 s, give up after 60 s without telemetry (a frame has been
+# seen to take 5 s to render on a loaded machine)
+CAMERA_RESEND_NS = 2_000_000_000
+CAMERA_TIMEOUT_NS = 60_000_000_000
 
 
 def _start_cameras(sim: Any, port: int, realtime: bool, recorder: Any) -> Any:
@@ -263,12 +266,19 @@ def _fly_udp(
         ServerOptions(ports=ports, lockstep=lockstep, duration_ns=None),
         packet_tap=recorder,
     )
-    # cameras: a lockstep step renders its frames before its telemetry (up to a second on a
-    # loaded machine); loopback loses nothing, so a re-send would only duplicate telemetry
-    resend_ns = CAMERA_RESEND_NS if cameras else GroundStationOptions().resend_ns
+    # cameras: a lockstep step renders its frames before its telemetry (seconds on a loaded
+    # machine); loopback loses nothing, so a re-send would only duplicate telemetry
+    plain = GroundStationOptions()
+    resend_ns = CAMERA_RESEND_NS if cameras else plain.resend_ns
+    timeout_ns = CAMERA_TIMEOUT_NS if cameras else plain.telemetry_timeout_ns
     gs = GroundStation(
         core,
-        GroundStationOptions(ports=ports, duration_ns=int(max_sim_s * 1e9), resend_ns=resend_ns),
+        GroundStationOptions(
+            ports=ports,
+            duration_ns=int(max_sim_s * 1e9),
+            resend_ns=resend_ns,
+            telemetry_timeout_ns=timeout_ns,
+        ),
         pilot=pilot,
         on_step=on_step,
     )

@@ -717,14 +717,16 @@ def _eye(target: FloatArray, from_dir: npt.ArrayLike, distance_m: float) -> rrb.
     )
 
 
-def review_blueprint(flight: Flight, plan: Plan | None) -> rrb.Blueprint:
+def review_blueprint(
+    flight: Flight, plan: Plan | None, cameras: list[str] | None = None
+) -> rrb.Blueprint:
     """The layout for a post-flight review, with views only for the channels the log has.
 
     Tab "review": the 3D view framed on the mission (from the south-east, above), a close-up
     of the tool at the wall during contact, the measured against commanded and target
     force, the position error, position, torque, the events; tab "cameras": the camera
-    images, large; tab "telemetry": every other channel's plot. Phase changes are markers
-    on every plot."""
+    images, large (`cameras`, else those `flight` holds frames of); tab "telemetry": every
+    other channel's plot. Phase changes are markers on every plot."""
     has = {p for p in PacketType if _nonempty(flight, p) is not None}
     # a streamed replay's flight holds only some channels: the summary counts the rest
     for topic, count in flight.topic_counts.items():
@@ -808,10 +810,9 @@ def review_blueprint(flight: Flight, plan: Plan | None) -> rrb.Blueprint:
         if ptype in has:
             telemetry.append(plot(name, origin))
     tabs: list[Any] = [review]
-    cams = [
-        rrb.Spatial2DView(origin=f"/camera/{name}", name=name)
-        for name in sorted(n for n, im in flight.images.items() if len(im))
-    ]
+    if cameras is None:
+        cameras = [n for n, im in flight.images.items() if len(im)]
+    cams = [rrb.Spatial2DView(origin=f"/camera/{name}", name=name) for name in sorted(cameras)]
     if cams:
         tabs.append(rrb.Grid(*cams, name="cameras"))
     if telemetry:
@@ -864,6 +865,9 @@ def stream_log(
     stats = ReplayStats()
     overview = load_flight(log, start_s, end_s, images=False, types=PLAN_TYPES)
     plan = load_plan(overview, planned)
+    # the layout first: a viewer reading a long .rrd (or a stream) lays it out as it comes,
+    # not with its own default until the last byte
+    rec.send_blueprint(review_blueprint(overview, plan, camera_names(log)))
     vehicle = overview.vehicle()
     _log_scene(rec, scene_of(overview))
     base_flu = _log_body(rec, vehicle)
@@ -930,7 +934,7 @@ def replay_file(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Flight, Plan | None, ReplayStats]:
     """A flight log into an .rrd file with the review blueprint (`review_blueprint`), sent
-    once the whole flight is known."""
+    ahead of the data (from the first pass: the channels, the framing, the cameras)."""
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
     camera_names(log)  # reads the log first: its errors are about the log, not the .rrd
     try:
@@ -938,7 +942,6 @@ def replay_file(
     except Exception as err:  # the bindings raise plain exceptions for I/O failures
         raise ViewerError(f"cannot write {out}: {err}") from err
     result = stream_log(rec, log, planned, start_s, end_s, progress)
-    rec.send_blueprint(review_blueprint(result[0], result[1]))
     rec.disconnect()
     if not Path(out).is_file():
         raise ViewerError(f"Rerun did not write {out}")
@@ -969,5 +972,4 @@ def replay_live(
     else:
         raise ViewerError(f"replay mode must be spawn or serve, got {mode!r}")
     result = stream_log(rec, log, planned, start_s, end_s, progress)
-    rec.send_blueprint(review_blueprint(result[0], result[1]))
     return rec, result, where

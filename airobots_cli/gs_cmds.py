@@ -111,6 +111,12 @@ def _stop_on_signals(stop: Any) -> None:
     show_default=True,
     help="--lockstep: send the last command again when its telemetry has not come in MS ms.",
 )
+@click.option(
+    "--no-publish",
+    is_flag=True,
+    help="Do not send the plan (WAYPOINTS) and each period's REFERENCE to the simulator "
+    "(which records them for compare and replay).",
+)
 @spin_us_option("telemetry")
 @handle_errors
 def command(
@@ -129,6 +135,7 @@ def command(
     mission_timeout: float = 300.0,
     resend_ms: float = 30.0,
     spin_us: int = DEFAULT_SPIN_US,
+    no_publish: bool = False,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
     from airobots.control.pilot import MissionPilot
@@ -149,6 +156,7 @@ def command(
         resend_ns=max(1, round(resend_ms * 1e6)),
         watch=WatchLimits(mission_timeout_ns=round(mission_timeout * 1e9) if autopilot else None),
         abort_on_fatal=autopilot,  # a mission flown alone must not go on after a fatal event
+        publish_plan=not no_publish,
     )
     pilot = MissionPilot(land=mission.land) if autopilot and mission is not None else None
     haptic = open_haptic(core, haptic_spec, ports.hapticdev, listen_host)

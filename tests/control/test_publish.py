@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from airobots.codecs import Reference, Waypoints, decode, phase_code, phase_name
 from airobots.control.publish import PLAN_PERIOD_NS, StationPublisher, plan_waypoints
@@ -61,3 +62,44 @@ def test_waypoints_every_two_seconds_and_a_reference_every_period() -> None:
     core.home_ned_m = (0.5, 0.0, 0.0)
     out = pub.packets(_Step(4_510_000_000, core))  # type: ignore[arg-type]
     assert isinstance(out[0], Waypoints) and out[0].waypoints[0].x_m == 0.5
+
+
+@pytest.mark.parametrize("publish", [True, False])
+def test_the_ground_station_publishes_to_the_simulator_unless_told_not_to(publish: bool) -> None:
+    """Over loopback: with publish_plan the simulator counts a REFERENCE every period and the
+    plan once (then every 2 s); without, neither; the flight's telemetry is the same."""
+    from airobots.codecs import DEFAULT_PORTS
+    from airobots.control.pilot import MissionPilot
+    from airobots.control.udp import GroundStation, GroundStationOptions
+    from airobots.models.scene import load_scene
+    from airobots.net import free_port_offset
+    from airobots.sim import ServerOptions, SimServer, Simulator
+
+    core, mission = make_station(None, None, None, "wrench", "eeforce", mission_default=True)
+    assert mission is not None
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
+    sim = Simulator(core.vehicle, load_scene())
+    server = SimServer(sim, ServerOptions(ports=ports, lockstep=True))
+    gs = GroundStation(
+        core,
+        GroundStationOptions(ports=ports, duration_ns=300_000_000, publish_plan=publish),
+        pilot=MissionPilot(land=mission.land),
+    )
+    thread = server.start()
+    try:
+        gs.kick()
+        stats = gs.run(lockstep=True)
+    finally:
+        server.stop()
+        thread.join(5.0)
+        server.close()
+        gs.close()
+        sim.close()
+    received = server.stats().received
+    assert server.stats().rejected == {}
+    if publish:
+        assert received["REFERENCE"] == stats.sent["REFERENCE"] == stats.steps
+        # the plan at the first period, and again once the take-off anchors it
+        assert received["WAYPOINTS"] == stats.sent["WAYPOINTS"] == 2
+    else:
+        assert "REFERENCE" not in received and "WAYPOINTS" not in stats.sent

@@ -278,6 +278,8 @@ def _fly_udp(
             duration_ns=int(max_sim_s * 1e9),
             resend_ns=resend_ns,
             telemetry_timeout_ns=timeout_ns,
+            # the demo attaches its plan and reference itself: both routes log the same datagrams
+            publish_plan=False,
         ),
         pilot=pilot,
         on_step=on_step,

@@ -39,7 +39,8 @@ def event_message(time_ns: int, level: int, name: str, text: str) -> Message:
 class FlightEvents:
     """Turns what the datagrams show into /events messages; each one made is counted."""
 
-    def __init__(self, watchdog_ns: int, rejections_per_s: int, count: EventCount) -> None:
+    def __init__(self, watchdog_ns: int | None, rejections_per_s: int, count: EventCount) -> None:
+        # watchdog_ns None: no watchdog (lockstep, where a slow step is no silence of the station)
         self.watchdog_ns = watchdog_ns
         self.rejections_per_s = rejections_per_s
         self._count = count
@@ -58,7 +59,13 @@ class FlightEvents:
         out = []
         for t in times:
             last = self._last_command_ns
-            if last is not None and t - last >= self.watchdog_ns and not self._watchdog_fired:
+            watchdog_ns = self.watchdog_ns
+            if (
+                last is not None
+                and watchdog_ns is not None
+                and t - last >= watchdog_ns
+                and not self._watchdog_fired
+            ):
                 text = f"no vehicle command for {(t - last) / 1e9:.3f} s"
                 out.append((t, self.message(t, WARNING, "watchdog", text)))
             self._last_command_ns = t
@@ -67,11 +74,13 @@ class FlightEvents:
 
     def idle(self, time_ns: int) -> Message | None:
         """Nothing came until `time_ns`: the watchdog event, once per silence."""
-        last = self._last_command_ns
-        if last is None or self._watchdog_fired or time_ns - last < self.watchdog_ns:
+        last, watchdog_ns = self._last_command_ns, self.watchdog_ns
+        if last is None or watchdog_ns is None or self._watchdog_fired:
+            return None
+        if time_ns - last < watchdog_ns:
             return None
         self._watchdog_fired = True
-        silence = self.watchdog_ns / 1e9
+        silence = watchdog_ns / 1e9
         return self.message(time_ns, WARNING, "watchdog", f"no vehicle command for {silence:g} s")
 
     def buttons(

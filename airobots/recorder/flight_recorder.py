@@ -48,6 +48,7 @@ from airobots.recorder.derived import (
     Message,
     ee_pose_messages,
     vehicle_pose_messages,
+    waypoint_poses_message,
     waypoints_messages,
 )
 from airobots.recorder.events import FlightEvents
@@ -119,7 +120,9 @@ class RecorderConfig:
     chunk: ChunkPolicy = field(default_factory=ChunkPolicy)
     split_bytes: int | None = None
     split_duration_ns: int | None = None
-    watchdog_ns: int = 500_000_000  # vehicle command silence that counts as a watchdog event
+    # vehicle command silence that counts as a watchdog event; None: none (lockstep, where a
+    # slow step is no silence of the ground station)
+    watchdog_ns: int | None = 500_000_000
     rejection_events_per_s: int = 20  # per reason, so a flood cannot fill the log with text
     manipulator_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     max_frame_bytes: int = HARD_MAX_FRAME_BYTES  # camera frames above this are rejected
@@ -556,7 +559,16 @@ class FlightRecorder:
                 if isinstance(packet, ImageFragment):
                     self._frames.feed(packet, t, decoded[i], publish=False)
                 continue
-            if isinstance(packet, Waypoints):
+            if isinstance(packet, Waypoints) and items[i].direction == layout.IN:
+                # the ground station's plan (control.publish), beside the simulator's list
+                decoded[i].append(
+                    Message(
+                        layout.TOPIC_STATION_PLAN,
+                        "foxglove.PosesInFrame",
+                        waypoint_poses_message(packet, t, None),
+                    )
+                )
+            elif isinstance(packet, Waypoints):
                 decoded[i].extend(waypoints_messages(packet, t, self._last_pose_ned))
             elif isinstance(packet, ImageFragment):
                 header = np.array([packet.raw()], dtype=record_dtype(PacketType.IMAGE))

@@ -23,7 +23,18 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from airobots.codecs import CInputs, EEForce, MInputs, MState, Omega, Packet, Pose, Wrench, decode
+from airobots.codecs import (
+    CInputs,
+    EEForce,
+    MInputs,
+    MState,
+    Omega,
+    Packet,
+    PacketType,
+    Pose,
+    Wrench,
+    decode,
+)
 from airobots.errors import AirobotsError, PacketError
 from airobots.fingerprint import fingerprint_differences, platform_fingerprint
 from airobots.flows.refly import Reflight, Sample, packet_timestamp, refly
@@ -238,6 +249,10 @@ def _field_value(packet: Packet, name: str) -> float:
     return float(packet.fields()[name])
 
 
+def _value(packet: Packet, name: str) -> float:
+    return packet_timestamp(packet) if name == "timestamp" else _field_value(packet, name)
+
+
 def _first_raw_difference(recorded: Packet, reflown: Packet) -> str:
     names = [n for n in recorded.fields() if n != "timestamp"]
     for name in names:
@@ -246,93 +261,131 @@ def _first_raw_difference(recorded: Packet, reflown: Packet) -> str:
     return "timestamp"
 
 
-def compare(flight: Reflight, tolerances: Tolerances, exact: bool = False) -> CheckReport:
-    """Compare a re-flight with its recording."""
-    omega_fs = flight.files.vehicle.gyro.omega_fs_rad_s
-    results: list[ChannelResult] = []
-    candidates: list[tuple[int, int, Divergence]] = []
-    for order, ptype in enumerate(flight.compared):
-        name = ptype.name
-        samples: list[Sample] = flight.recorded.get(ptype, [])
-        produced = flight.produced.get(ptype, {})
-        max_err: dict[str, float] = {}
-        max_t: dict[str, float] = {}
-        missing = identical = compared = 0
-        first: Divergence | None = None
-        first_t = 0
-        for s in samples:
-            made = produced.get(s.sim_time_ns)
-            t_s = s.sim_time_ns / 1e9
-            try:
-                wire = made.pack() if made is not None else b""
-            except PacketError:  # the re-flight left the wire's range (flew off, blew up)
-                made = None
-            if made is None:
-                missing += 1
-                if first is None:
-                    first, first_t = (
-                        Divergence(name, t_s, "*", None, None, "missing"),
-                        s.sim_time_ns,
-                    )
-                continue
-            compared += 1
-            same_bytes = wire == s.data
-            new = decode(wire)  # as a receiver would have seen it
-            identical += same_bytes
-            errors = packet_errors(name, s.packet, new, omega_fs)
-            for metric, (err, _) in errors.items():
-                if err > max_err.get(metric, -1.0):
-                    max_err[metric], max_t[metric] = err, t_s
-            if first is not None:
-                continue
-            if exact and not same_bytes:
-                fname = _first_raw_difference(s.packet, new)
-                rec_v = (
-                    packet_timestamp(s.packet)
-                    if fname == "timestamp"
-                    else _field_value(s.packet, fname)
+class _ChannelAcc:
+    """One channel's comparison, packet by packet in any order: the first divergence is
+    the earliest recorded packet (arrival order) past a tolerance, as a walk would find."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.compared = self.missing = self.identical = 0
+        self.max_err: dict[str, float] = {}
+        self.max_t: dict[str, float] = {}
+        self._max_at: dict[str, int] = {}  # the index of each largest error: ties go earlier
+        self.first: tuple[int, int, Divergence] | None = None  # (index, sim ns, divergence)
+
+    def _diverged(self, index: int, sim_ns: int, divergence: Divergence) -> None:
+        if self.first is None or index < self.first[0]:
+            self.first = (index, sim_ns, divergence)
+
+    def add(
+        self,
+        index: int,
+        s: Sample,
+        made: Packet | None,
+        tolerances: Tolerances,
+        exact: bool,
+        omega_fs: float,
+    ) -> None:
+        name = self.name
+        t_s = s.sim_time_ns / 1e9
+        try:
+            wire = made.pack() if made is not None else b""
+        except PacketError:  # the re-flight left the wire's range (flew off, blew up)
+            made = None
+        if made is None:
+            self.missing += 1
+            self._diverged(index, s.sim_time_ns, Divergence(name, t_s, "*", None, None, "missing"))
+            return
+        self.compared += 1
+        same_bytes = wire == s.data
+        new = decode(wire)  # as a receiver would have seen it
+        self.identical += same_bytes
+        errors = packet_errors(name, s.packet, new, omega_fs)
+        for metric, (err, _) in errors.items():
+            best = self.max_err.get(metric, -1.0)
+            if err > best or (err == best and index < self._max_at[metric]):
+                self.max_err[metric], self.max_t[metric] = err, t_s
+                self._max_at[metric] = index
+        if self.first is not None and self.first[0] < index:
+            return
+        if exact and not same_bytes:
+            fname = _first_raw_difference(s.packet, new)
+            rec_v = _value(s.packet, fname)
+            new_v = _value(new, fname)
+            self._diverged(
+                index,
+                s.sim_time_ns,
+                Divergence(name, t_s, fname, float(rec_v), float(new_v), "bytes differ"),
+            )
+            return
+        for metric, (err, fname) in errors.items():
+            unit, attr = METRICS[name][metric]
+            tol = getattr(tolerances, attr)
+            if err > tol:
+                divergence = Divergence(
+                    name,
+                    t_s,
+                    fname,
+                    _field_value(s.packet, fname),
+                    _field_value(new, fname),
+                    f"{metric} error {err:.3g} {unit} > {tol:g} {unit}",
                 )
-                new_v = packet_timestamp(new) if fname == "timestamp" else _field_value(new, fname)
-                first = Divergence(name, t_s, fname, float(rec_v), float(new_v), "bytes differ")
-                first_t = s.sim_time_ns
-                continue
-            for metric, (err, fname) in errors.items():
-                unit, attr = METRICS[name][metric]
-                tol = getattr(tolerances, attr)
-                if err > tol:
-                    first = Divergence(
-                        name,
-                        t_s,
-                        fname,
-                        _field_value(s.packet, fname),
-                        _field_value(new, fname),
-                        f"{metric} error {err:.3g} {unit} > {tol:g} {unit}",
-                    )
-                    first_t = s.sim_time_ns
-                    break
-        if first is not None:
-            candidates.append((first_t, order, first))
-        results.append(ChannelResult(name, compared, missing, identical, max_err, max_t))
-    first_div = min(candidates, key=lambda c: (c[0], c[1]))[2] if candidates else None
-    total = sum(r.compared + r.missing for r in results)
-    warnings = list(flight.warnings)
-    if total == 0:
-        warnings.append("nothing was compared")
-    return CheckReport(
-        path=str(flight.path),
-        ok=first_div is None and total > 0 and flight.incomplete is None,
-        exact=exact,
-        route=flight.route,
-        steps=flight.steps,
-        commands=flight.commands,
-        channels=tuple(results),
-        first_divergence=first_div,
-        tolerances=tolerances,
-        vehicle_source=flight.files.sources.get("vehicle", "default"),
-        warnings=tuple(warnings),
-        route_reason=flight.route_reason,
-        platform=None if first_div is None or not exact else platform_note(flight.fingerprint),
-    )
+                self._diverged(index, s.sim_time_ns, divergence)
+                return
+
+    def result(self) -> ChannelResult:
+        return ChannelResult(
+            self.name, self.compared, self.missing, self.identical, self.max_err, self.max_t
+        )
+
+
+class Comparison:
+    """The re-flight's `PairSink`: each recorded packet against the re-flown one as they
+    come (`flows.refly.Pairing`), so a check holds no more of a flight than that."""
+
+    def __init__(self, tolerances: Tolerances, exact: bool = False) -> None:
+        self.tolerances, self.exact = tolerances, exact
+        self.omega_fs = 0.0
+        self.channels: dict[PacketType, _ChannelAcc] = {}
+
+    def begin(self, flight: Reflight) -> None:
+        """The vehicle's gyro full scale and the channels, in the report's order."""
+        self.omega_fs = flight.files.vehicle.gyro.omega_fs_rad_s
+        self.channels = {t: _ChannelAcc(t.name) for t in flight.compared}
+
+    def pair(self, ptype: PacketType, index: int, sample: Sample, made: Packet | None) -> None:
+        """One recorded packet and its re-flown twin (None: the re-flight made none)."""
+        self.channels[ptype].add(index, sample, made, self.tolerances, self.exact, self.omega_fs)
+
+    def report(self, flight: Reflight) -> CheckReport:
+        """The verdict, once the re-flight is over."""
+        results = [acc.result() for acc in self.channels.values()]
+        candidates = [
+            (acc.first[1], order, acc.first[2])
+            for order, acc in enumerate(self.channels.values())
+            if acc.first is not None
+        ]
+        first_div = min(candidates, key=lambda c: (c[0], c[1]))[2] if candidates else None
+        total = sum(r.compared + r.missing for r in results)
+        warnings = list(flight.warnings)
+        if total == 0:
+            warnings.append("nothing was compared")
+        exact = self.exact
+        return CheckReport(
+            path=str(flight.path),
+            ok=first_div is None and total > 0 and flight.incomplete is None,
+            exact=exact,
+            route=flight.route,
+            steps=flight.steps,
+            commands=flight.commands,
+            channels=tuple(results),
+            first_divergence=first_div,
+            tolerances=self.tolerances,
+            vehicle_source=flight.files.sources.get("vehicle", "default"),
+            warnings=tuple(warnings),
+            route_reason=flight.route_reason,
+            platform=None if first_div is None or not exact else platform_note(flight.fingerprint),
+        )
 
 
 def platform_note(logged: dict[str, str] | None) -> str:
@@ -366,11 +419,12 @@ def check_log(
     """
     tol = tolerances or Tolerances()
     t0 = time.perf_counter()
+    comparison = Comparison(tol, exact)
     try:
-        flight = refly(path, vehicle, route)
+        flight = refly(path, comparison, vehicle, route)
     except AirobotsError as err:
         return _bad(str(path), exact, tol, str(err))
-    report = compare(flight, tol, exact)
+    report = comparison.report(flight)
     return _with_time(report, time.perf_counter() - t0)
 
 

@@ -26,15 +26,24 @@ line on /events (`airobots sim --record`); the re-fly turns it off there too.
 On the vehicle channel the lockstep server drains the manipulator channel
 before it acts on a packet, so a manipulator packet recorded after a vehicle
 packet, before the next, was applied before it; the re-fly does the same.
+
+Memory stays bounded whatever the flight's length: the log is read as a stream (a first
+pass tells the route and the span, a second flies), the pilot's JOYSTICK is read as the
+re-flight asks for it, and each recorded packet is handed to the caller's `PairSink`
+beside the re-flown one of the same channel and simulation time (`Pairing`: the two
+streams meet within PAIR_HORIZON_NS), never collected.
 """
 
 from __future__ import annotations
 
 import bisect
+import heapq
 import os
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 from airobots.codecs import (
     Joystick,
@@ -57,6 +66,7 @@ from airobots.flows.flightfiles import (
     flight_files,
 )
 from airobots.flows.lockstep_flight import Pilot, centred_joystick, fly_lockstep
+from airobots.log import layout
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
 from airobots.sim.simulator import Simulator, Telemetry
 
@@ -70,6 +80,10 @@ ROUTES = ("closed", "open")
 TIMESTAMP_BITS = {t: PACKET_FACTS[t].width for t in TELEMETRY_TYPES}
 # a gap this long before the first telemetry means the log began mid-flight
 MAX_LEAD_STEPS = 50
+# a recorded packet waits this long (simulation time) for its re-flown twin, and a
+# re-flown one for its recorded twin: far more than the streams ever drift apart
+PAIR_HORIZON_NS = 2_000_000_000
+_WANTED = (*TELEMETRY_TYPES, *VEHICLE_TYPES, *MANIPULATOR_TYPES, PacketType.JOYSTICK)
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,8 +112,6 @@ class Reflight:
     incomplete: str | None = None  # why the log is not whole (no summary): check fails it
     # the channels compared, in the report's order: telemetry, then the station's commands
     compared: tuple[PacketType, ...] = TELEMETRY_TYPES
-    recorded: dict[PacketType, list[Sample]] = field(default_factory=dict)
-    produced: dict[PacketType, dict[int, Packet]] = field(default_factory=dict)
     steps: int = 0
     commands: int = 0
     warnings: list[str] = field(default_factory=list)
@@ -115,11 +127,89 @@ def _is_watchdog(event: Event) -> bool:
     return event.name == "sim" and "watchdog" in event.message and "engine off" in event.message
 
 
-def _keep(tel: Telemetry, flight: Reflight) -> None:
+class PairSink(Protocol):
+    """What a re-flight's comparison takes (`flows.check`)."""
+
+    def begin(self, flight: Reflight) -> None:
+        """The flight's files and route are known; pairs follow."""
+
+    def pair(self, ptype: PacketType, index: int, sample: Sample, made: Packet | None) -> None:
+        """The `index`-th recorded packet of a channel (arrival order) and the re-flown one
+        of the same simulation time, None when the re-flight made none."""
+
+
+class Pairing:
+    """Recorded packets meet the re-flown ones of the same channel and simulation time as
+    both streams go past; what waits longer than PAIR_HORIZON_NS behind the other stream
+    is settled (a recorded packet: missing; a re-flown one: dropped), so only that much of
+    either stream is held. A re-flown packet serves every recorded one of its time."""
+
+    def __init__(self, sink: PairSink, channels: tuple[PacketType, ...]) -> None:
+        self.sink = sink
+        self._index = dict.fromkeys(channels, 0)
+        self._made: dict[PacketType, dict[int, Packet]] = {c: {} for c in channels}
+        self._waiting: dict[PacketType, dict[int, list[tuple[int, Sample]]]] = {
+            c: {} for c in channels
+        }
+        self._recorded_at = dict.fromkeys(channels, 0)
+        self._produced_at = dict.fromkeys(channels, 0)
+        self._produced_done = False
+
+    def recorded(self, ptype: PacketType, sample: Sample) -> None:
+        """The next recorded packet of a channel (arrival order)."""
+        if ptype not in self._index:
+            return
+        index = self._index[ptype]
+        self._index[ptype] = index + 1
+        t = sample.sim_time_ns
+        made = self._made[ptype].get(t)
+        if made is not None or self._produced_done:
+            self.sink.pair(ptype, index, sample, made)
+        else:
+            self._waiting[ptype].setdefault(t, []).append((index, sample))
+        self._recorded_at[ptype] = t
+        made_now = self._made[ptype]
+        while made_now:  # re-flown packets no recorded one can still ask for
+            first = next(iter(made_now))
+            if first >= t - PAIR_HORIZON_NS:
+                break
+            del made_now[first]
+
+    def produced(self, ptype: PacketType, time_ns: int, packet: Packet) -> None:
+        """A packet the re-flight made at simulation time `time_ns`."""
+        if ptype not in self._made:
+            return
+        self._made[ptype][time_ns] = packet
+        for index, sample in self._waiting[ptype].pop(time_ns, ()):
+            self.sink.pair(ptype, index, sample, packet)
+        self._produced_at[ptype] = time_ns
+        waiting = self._waiting[ptype]
+        while waiting:  # recorded packets the re-flight has gone past: missing
+            first = next(iter(waiting))
+            if first >= time_ns - PAIR_HORIZON_NS:
+                break
+            for index, sample in waiting.pop(first):
+                self.sink.pair(ptype, index, sample, None)
+
+    def produced_done(self) -> None:
+        """The re-flight is over: what waits is missing, and so is what comes."""
+        self._produced_done = True
+        for ptype, waiting in self._waiting.items():
+            for items in waiting.values():
+                for index, sample in items:
+                    self.sink.pair(ptype, index, sample, None)
+            waiting.clear()
+
+    def count(self, ptype: PacketType) -> int:
+        """Recorded packets of a channel so far."""
+        return self._index.get(ptype, 0)
+
+
+def _keep(tel: Telemetry, pairing: Pairing) -> None:
     t = tel.time_ns
-    flight.produced[PacketType.POSE][t] = tel.pose
-    flight.produced[PacketType.OMEGA][t] = tel.omega
-    flight.produced[PacketType.MSTATE][t] = tel.mstate
+    pairing.produced(PacketType.POSE, t, tel.pose)
+    pairing.produced(PacketType.OMEGA, t, tel.omega)
+    pairing.produced(PacketType.MSTATE, t, tel.mstate)
 
 
 class _CommandFeeder:
@@ -155,41 +245,76 @@ class _CommandFeeder:
 
 
 @dataclass
-class _Recording:
-    """One pass over a log's datagrams: telemetry, station commands and pilot input by step."""
+class _Survey:
+    """The first pass over a log's valid datagrams: what it holds, and its span."""
 
-    telemetry: dict[PacketType, list[Sample]]
-    commands: dict[PacketType, list[Sample]]
-    # clock-telemetry time -> the latest JOYSTICK recorded before that telemetry
-    joystick_at: dict[int, Joystick]
+    inbound: set[PacketType] = field(default_factory=set)
+    outbound: set[PacketType] = field(default_factory=set)
+    clock_first_ns: int | None = None  # the clock telemetry's first and last sim times
+    clock_last_ns: int = 0
+    pilot_steps: int = 0  # clock telemetry steps with a JOYSTICK recorded before them
+    station_commands: set[PacketType] = field(default_factory=set)
 
 
-def _recording(dgs: list[Datagram], clock: PacketType) -> _Recording:
-    rec = _Recording({t: [] for t in TELEMETRY_TYPES}, {t: [] for t in STATION_TYPES}, {})
+def _valid(log: FlightLog, types: tuple[PacketType, ...] = _WANTED) -> Iterator[Datagram]:
+    return (d for d in log.datagrams([t.name for t in types]) if d.valid)
+
+
+def _clock_of(outbound: set[PacketType]) -> PacketType | None:
+    return next((t for t in TELEMETRY_TYPES if t in outbound), None)
+
+
+@dataclass(frozen=True, slots=True)
+class _Tagged:
+    """A recorded packet on its way to the pairing: kind 'tel', 'cmd' or 'joy'."""
+
+    kind: str
+    ptype: PacketType
+    sample: Sample
+
+
+def _samples(dgs: Iterator[Datagram], clock: PacketType | None) -> Iterator[_Tagged]:
+    """Telemetry at its own timestamp, station commands at their step's (the latest clock
+    telemetry before them), JOYSTICK likewise: one pass, in arrival order."""
     unwrappers = {t: TimestampUnwrapper(TIMESTAMP_BITS[t]) for t in TELEMETRY_TYPES}
     step_ns = 0
-    joy: Joystick | None = None
     for dg in dgs:
         ptype = PacketType[dg.packet_type]
         try:
             if dg.direction == "out" and ptype in TELEMETRY_TYPES:
                 packet = decode(dg.data)
                 t = unwrappers[ptype].unwrap_ns(packet_timestamp(packet))
-                rec.telemetry[ptype].append(Sample(t, dg.receive_time_ns, dg.data, packet))
                 if ptype == clock:
                     step_ns = t
-                    if joy is not None:
-                        rec.joystick_at[t] = joy
+                yield _Tagged("tel", ptype, Sample(t, dg.receive_time_ns, dg.data, packet))
             elif dg.direction == "in" and ptype in STATION_TYPES:
                 packet = decode(dg.data)
-                rec.commands[ptype].append(Sample(step_ns, dg.receive_time_ns, dg.data, packet))
+                yield _Tagged("cmd", ptype, Sample(step_ns, dg.receive_time_ns, dg.data, packet))
             elif dg.direction == "in" and ptype == PacketType.JOYSTICK:
                 packet = decode(dg.data)
-                assert isinstance(packet, Joystick)
-                joy = packet
+                yield _Tagged("joy", ptype, Sample(step_ns, dg.receive_time_ns, dg.data, packet))
         except PacketError:  # the recorder validated it; a different codec version may not
             continue
-    return rec
+
+
+def _survey(log: FlightLog) -> _Survey:
+    out = _Survey()
+    for dg in _valid(log):
+        (out.inbound if dg.direction == "in" else out.outbound).add(PacketType[dg.packet_type])
+    clock = _clock_of(out.outbound)
+    joy = False
+    for tag in _samples(_valid(log), clock):
+        if tag.kind == "cmd":
+            out.station_commands.add(tag.ptype)
+        elif tag.kind == "joy":
+            joy = True
+        elif tag.ptype == clock:
+            t = tag.sample.sim_time_ns
+            first = out.clock_first_ns
+            out.clock_first_ns = t if first is None else min(first, t)
+            out.clock_last_ns = max(out.clock_last_ns, t)
+            out.pilot_steps += joy
+    return out
 
 
 def _station_evidence(log: FlightLog) -> list[str]:
@@ -202,9 +327,9 @@ def _station_evidence(log: FlightLog) -> list[str]:
     return found
 
 
-def _choose_route(p: Path, dgs: list[Datagram], log: FlightLog, wanted: str) -> tuple[str, str]:
+def _choose_route(p: Path, survey: _Survey, log: FlightLog, wanted: str) -> tuple[str, str]:
     """(route, why) for the log; `wanted` is 'auto', 'closed' or 'open'."""
-    inbound = {PacketType[d.packet_type] for d in dgs if d.direction == "in"}
+    inbound = survey.inbound
     has_commands = bool(inbound & set(COMMAND_TYPES))
     has_pilot = PacketType.JOYSTICK in inbound
     station = _station_evidence(log)
@@ -234,10 +359,12 @@ def _choose_route(p: Path, dgs: list[Datagram], log: FlightLog, wanted: str) -> 
 
 def refly(
     path: str | os.PathLike[str],
+    sink: PairSink,
     vehicle: str | os.PathLike[str] | None = None,
     route: str = "auto",
 ) -> Reflight:
-    """Fly the log at `path` again; `vehicle` (a TOML file) replaces its attached vehicle.
+    """Fly the log at `path` again, every recorded packet handed to `sink` beside the
+    re-flown one (`PairSink`); `vehicle` (a TOML file) replaces its attached vehicle.
 
     `route` 'auto' flies closed loop where the log allows it, else open loop;
     'closed' or 'open' insists. Raises LogError when the log is unreadable or
@@ -247,25 +374,22 @@ def refly(
         raise ConfigError(f"route must be auto, closed or open, got {route!r}")
     p = Path(path)
     override = None if vehicle is None else Path(vehicle)
-    wanted = (*TELEMETRY_TYPES, *VEHICLE_TYPES, *MANIPULATOR_TYPES, PacketType.JOYSTICK)
     with open_log(p, warn=None) as log:  # the report carries the warning
         incomplete = log.warning
         try:
-            dgs = [d for d in log.datagrams([t.name for t in wanted]) if d.valid]
-            watchdog_ns = [e.time_ns for e in log.events() if _is_watchdog(e)]
+            survey = _survey(log)
+            watchdog_ns = _watchdog_times(log)
             meta = log.metadata.get("airobots", {})
             fingerprint = log.metadata.get(FINGERPRINT_METADATA)
         except LogError:  # the reader names the file and the damage itself
             raise
         except Exception as err:  # anything the reader did not foresee, still one line
             raise LogError(f"{p}: cannot read its datagrams ({err})") from err
-        chosen, reason = _choose_route(p, dgs, log, route)
+        chosen, reason = _choose_route(p, survey, log, route)
         try:
             files = flight_files(log, override, station=chosen == "closed")
         except ConfigError as err:
-            has_commands = any(
-                d.direction == "in" and PacketType[d.packet_type] in COMMAND_TYPES for d in dgs
-            )
+            has_commands = bool(survey.inbound & set(COMMAND_TYPES))
             if route != "auto" or chosen != "closed" or not has_commands:
                 raise
             # the recorded commands need no ground station: an old gains file cannot stop them
@@ -273,8 +397,7 @@ def refly(
             files = flight_files(log, override, station=False)
         roles = attachments_by_role(log)
         attached = {r: (a.name, a.data) for r, a in roles.items()}
-    outbound = {PacketType[d.packet_type] for d in dgs if d.direction == "out"}
-    clock = next((t for t in TELEMETRY_TYPES if t in outbound), None)
+    clock = _clock_of(survey.outbound)
     if clock is None:
         raise LogError(f"{p.name} holds no simulator outputs (POSE, OMEGA, MSTATE) to compare")
     flight = Reflight(
@@ -289,25 +412,38 @@ def refly(
             f"imported from {source}: if its poses are a real vehicle's, "
             f"`airobots check --open-loop` compares the model with it window by window"
         )
-    rec = _recording(dgs, clock)
-    flight.recorded = dict(rec.telemetry)
-    for t in TELEMETRY_TYPES:
-        flight.produced[t] = {}
     if chosen == "closed":
-        _fly_closed(flight, rec, clock, attached, override)
+        flight.compared = (
+            *TELEMETRY_TYPES,
+            *(t for t in STATION_TYPES if t in survey.station_commands),
+        )
+    sink.begin(flight)
+    pairing = Pairing(sink, flight.compared)
+    if chosen == "closed":
+        _fly_closed(flight, survey, pairing, clock, attached, override)
     else:
         sim = Simulator(files.vehicle, files.scene, files.sim_options)
-        with sim:
-            _fly_commands(sim, dgs, clock, flight, watchdog_ns)
+        with sim, open_log(p, warn=None) as log:
+            _fly_commands(sim, log, clock, flight, pairing, watchdog_ns)
             flight.steps = sim.steps
+        pairing.produced_done()
     return flight
 
 
-def _step_to(sim: Simulator, t_ns: int, flight: Reflight) -> int:
+def _watchdog_times(log: FlightLog) -> list[int]:
+    """The log times of the simulator's watchdog engine-offs (only those kept)."""
+    out = []
+    for _, t, msg in log.messages([layout.TOPIC_EVENTS]):
+        if _is_watchdog(Event(t, int(msg.level), msg.name, msg.message)):
+            out.append(t)
+    return out
+
+
+def _step_to(sim: Simulator, t_ns: int, pairing: Pairing) -> int:
     """Step until the simulation clock reads `t_ns`; returns the steps taken."""
     n = 0
     while sim.time_ns < t_ns:
-        _keep(sim.step(), flight)
+        _keep(sim.step(), pairing)
         n += 1
     return n
 
@@ -322,16 +458,19 @@ def _check_lead(steps: int, t_ns: int, period_ns: int, flight: Reflight) -> None
 
 def _fly_commands(
     sim: Simulator,
-    dgs: list[Datagram],
+    log: FlightLog,
     clock: PacketType,
     flight: Reflight,
+    pairing: Pairing,
     watchdog_ns: list[int],
 ) -> None:
+    """The recorded commands into the simulator, in arrival order, one pass over the log:
+    each recorded telemetry packet is paired as it is read, the re-flown ones as made."""
     feeder = _CommandFeeder(sim)
     inputs = set(VEHICLE_TYPES) | set(MANIPULATOR_TYPES)
     trips = sorted(watchdog_ns)
-    unwrap = TimestampUnwrapper(TIMESTAMP_BITS[clock])
-    for dg in dgs:
+    unwrappers = {t: TimestampUnwrapper(TIMESTAMP_BITS[t]) for t in TELEMETRY_TYPES}
+    for dg in _valid(log):
         while trips and trips[0] <= dg.receive_time_ns:
             # the real-time simulator's watchdog: the commands before it, then the engine off
             trips.pop(0)
@@ -342,17 +481,58 @@ def _fly_commands(
             if dg.direction == "in" and ptype in inputs:
                 feeder.feed(decode(dg.data))
                 flight.commands += 1
-            elif dg.direction == "out" and ptype == clock:
-                t = unwrap.unwrap_ns(packet_timestamp(decode(dg.data)))
-                feeder.finish()
-                _check_lead(sim.steps, t, sim.options.period_ns, flight)
-                _step_to(sim, t, flight)
+            elif dg.direction == "out" and ptype in TELEMETRY_TYPES:
+                packet = decode(dg.data)
+                t = unwrappers[ptype].unwrap_ns(packet_timestamp(packet))
+                if ptype == clock:
+                    feeder.finish()
+                    _check_lead(sim.steps, t, sim.options.period_ns, flight)
+                    _step_to(sim, t, pairing)
+                pairing.recorded(ptype, Sample(t, dg.receive_time_ns, dg.data, packet))
         except PacketError:  # the recorder validated it; a different codec version may not
             continue
 
 
+class StreamedPilot:
+    """A pilot that sends, each period, the JOYSTICK recorded for that step, read from the
+    log as the flight asks for it (the re-flight's `lockstep_flight.Pilot`).
+
+    A step with none recorded gets the latest before it; before the first, centred
+    sticks and no buttons. The flight asks in time order; asked for an earlier step, it
+    reads the log again from its start.
+    """
+
+    def __init__(self, log: FlightLog, clock: PacketType) -> None:
+        self.log, self.clock = log, clock
+        self._restart()
+
+    def _restart(self) -> None:
+        self._steps = self._joysticks()
+        self._now: tuple[int, Joystick] | None = None
+        self._next = next(self._steps, None)
+
+    def _joysticks(self) -> Iterator[tuple[int, Joystick]]:
+        """(clock step's sim time, the latest JOYSTICK recorded before it)."""
+        joy: Joystick | None = None
+        for tag in _samples(_valid(self.log), self.clock):
+            if tag.kind == "joy":
+                assert isinstance(tag.sample.packet, Joystick)
+                joy = tag.sample.packet
+            elif tag.kind == "tel" and tag.ptype == self.clock and joy is not None:
+                yield tag.sample.sim_time_ns, joy
+
+    def __call__(self, last: StationStep | None, time_ns: int) -> Joystick:
+        """The recorded JOYSTICK of the step ending at `time_ns` (simulated ns)."""
+        if self._now is not None and time_ns < self._now[0]:
+            self._restart()
+        while self._next is not None and self._next[0] <= time_ns:
+            self._now, self._next = self._next, next(self._steps, None)
+        return self._now[1] if self._now is not None else centred_joystick(0, time_ns)
+
+
 def replay_pilot(joystick_at: dict[int, Joystick]) -> Pilot:
-    """A pilot that sends, each period, the JOYSTICK recorded for that step (lockstep_flight's).
+    """A pilot that sends, each period, the JOYSTICK recorded for that step (lockstep_flight's),
+    from a table of them (`StreamedPilot` reads them from a log).
 
     A step with none recorded gets the latest before it; before the first,
     centred sticks and no buttons.
@@ -370,23 +550,27 @@ def replay_pilot(joystick_at: dict[int, Joystick]) -> Pilot:
     return replay
 
 
+def _tagged(log: FlightLog, clock: PacketType, side: int) -> Iterator[tuple[int, int, _Tagged]]:
+    """(sim time, side, packet) of the telemetry and station commands, for the merge."""
+    for tag in _samples(_valid(log), clock):
+        if tag.kind != "joy":
+            yield tag.sample.sim_time_ns, side, tag
+
+
 def _fly_closed(
     flight: Reflight,
-    rec: _Recording,
+    survey: _Survey,
+    pairing: Pairing,
     clock: PacketType,
     attached: dict[str, tuple[str, bytes]],
     vehicle_override: Path | None,
 ) -> None:
-    """The lockstep flight again, fed the recorded JOYSTICK; its log read back and kept."""
+    """The lockstep flight again, fed the recorded JOYSTICK; its log and the recorded one
+    then read side by side in simulation time, each packet paired as it comes."""
     files = flight.files
-    clock_times = [s.sim_time_ns for s in rec.telemetry[clock]]
-    first_ns, end_ns = min(clock_times), max(clock_times)
+    first_ns, end_ns = survey.clock_first_ns or 0, survey.clock_last_ns
     _check_lead(0, first_ns, files.sim_options.period_ns, flight)
-    flight.compared = (*TELEMETRY_TYPES, *(t for t in STATION_TYPES if rec.commands[t]))
-    for t in flight.compared:
-        flight.recorded.setdefault(t, rec.commands.get(t, []))
-        flight.produced[t] = {}
-    if not any(rec.commands.values()):  # a JOYSTICK-only log: nothing wrong, but say so
+    if not survey.station_commands:  # a JOYSTICK-only log: nothing wrong, but say so
         flight.route_reason += "; it records no station commands, so only the simulator's"
         flight.route_reason += " outputs are compared"
     with tempfile.TemporaryDirectory(prefix="airobots-refly-") as tmp_name:
@@ -399,34 +583,54 @@ def _fly_closed(
         if vehicle_override is not None:
             paths["vehicle"] = vehicle_override
         out = tmp / "reflown.mcap"
-        try:
-            fly_lockstep(
-                out,
-                replay_pilot(rec.joystick_at),
-                end_ns / 1e9,
-                files=paths,
-                station=files.station,
-                metadata={"mode": "closed-loop re-fly", "reflown_from": flight.path.name},
-                sim_options=files.sim_options,
-            )
-        except PacketError as err:  # flew off past the wire's range: what was recorded stands
-            flight.warnings.append(f"the re-flight stopped: {err}")
-        with open_log(out) as log:
-            new = _recording([d for d in log.datagrams() if d.valid], clock)
-    for t in flight.compared:
-        made = new.telemetry[t] if t in TELEMETRY_TYPES else new.commands[t]
-        flight.produced[t] = {s.sim_time_ns: s.packet for s in made}
-    flight.steps = len(new.telemetry[clock])
-    flight.commands = len(rec.joystick_at)
+        with open_log(flight.path, warn=None) as recorded:
+            try:
+                fly_lockstep(
+                    out,
+                    StreamedPilot(recorded, clock),
+                    end_ns / 1e9,
+                    files=paths,
+                    station=files.station,
+                    metadata={"mode": "closed-loop re-fly", "reflown_from": flight.path.name},
+                    sim_options=files.sim_options,
+                )
+            except PacketError as err:  # flew off past the wire's range: what was recorded stands
+                flight.warnings.append(f"the re-flight stopped: {err}")
+            with open_log(out) as reflown:
+                _pair_logs(recorded, reflown, clock, flight, pairing)
+    flight.commands = survey.pilot_steps
+
+
+def _pair_logs(
+    recorded: FlightLog, reflown: FlightLog, clock: PacketType, flight: Reflight, pairing: Pairing
+) -> None:
+    """Both logs in one merged pass, in simulation time: the streams stay side by side."""
+    merged = heapq.merge(
+        _tagged(recorded, clock, 0), _tagged(reflown, clock, 1), key=lambda m: m[0]
+    )
+    steps = 0
+    for _, side, tag in merged:
+        if side == 0:
+            pairing.recorded(tag.ptype, tag.sample)
+            continue
+        if tag.kind == "tel" or tag.ptype in flight.compared:
+            pairing.produced(tag.ptype, tag.sample.sim_time_ns, tag.sample.packet)
+        steps += tag.kind == "tel" and tag.ptype == clock
+    pairing.produced_done()
+    flight.steps = steps
 
 
 __all__ = [
     "COMMAND_TYPES",
+    "PAIR_HORIZON_NS",
     "ROUTES",
     "STATION_TYPES",
     "TELEMETRY_TYPES",
+    "PairSink",
+    "Pairing",
     "Reflight",
     "Sample",
+    "StreamedPilot",
     "packet_timestamp",
     "refly",
     "replay_pilot",

@@ -464,7 +464,14 @@ def _decode_routes(
         bits = PACKET_FACTS[ptype].width
         sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
         channels[(ptype, r.direction)] = Channel(ptype, t[order], sim, records)
-    # every channel on the flight's clock: anchored to POSE at each sample's moment
+    waypoint_lists.sort(key=lambda w: w.time_ns)
+    return _on_clock(channels), waypoint_lists
+
+
+def _on_clock(
+    channels: dict[tuple[PacketType, str], Channel],
+) -> dict[tuple[PacketType, str], Channel]:
+    """Every channel on the flight's clock: anchored to POSE at each sample's moment."""
     ref = channels.get((PacketType.POSE, layout.OUT))
     anchor = anchor_of(ref.time_ns, ref.sim_ns) if ref is not None else None
     for key, ch in list(channels.items()):
@@ -473,8 +480,61 @@ def _decode_routes(
         bits = PACKET_FACTS[ch.ptype].width
         sim = channel_sim_ns(ch.records["timestamp"], bits, ch.time_ns, anchor)
         channels[key] = Channel(ch.ptype, ch.time_ns, sim, ch.records)
-    waypoint_lists.sort(key=lambda w: w.time_ns)
-    return channels, waypoint_lists
+    return channels
+
+
+def joined(
+    parts: Sequence[Flight], types: Iterable[PacketType], start_ns: int, end_ns: int | None
+) -> Flight:
+    """The consecutive windows `parts` of one log (`load_flight` with --start/--end) as one
+    Flight holding only the channels of `types` (their sim times unwrapped over the whole),
+    the events and the waypoint lists; `end_ns` None: the last of these. A reader that
+    streams a flight window by window keeps its overview this way, in the same pass."""
+    keep = set(types)
+    by_key: dict[tuple[PacketType, str], list[Channel]] = {}
+    events: list[Event] = []
+    lists: list[WaypointList] = []
+    for part in parts:
+        for key, ch in part.channels.items():
+            if key[0] in keep:
+                by_key.setdefault(key, []).append(ch)
+        events.extend(part.events)
+        for w in part.waypoint_lists:  # each window starts its own list: the same one again
+            if not lists or not _same_list(lists[-1], w):
+                lists.append(w)
+    channels: dict[tuple[PacketType, str], Channel] = {}
+    for (ptype, direction), chs in by_key.items():
+        t = np.concatenate([c.time_ns for c in chs])
+        records = np.concatenate([c.records for c in chs])
+        bits = PACKET_FACTS[ptype].width
+        sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
+        channels[(ptype, direction)] = Channel(ptype, t, sim, records)
+    if end_ns is None:
+        ends = [int(c.time_ns[-1]) for c in channels.values() if len(c)]
+        ends += [e.time_ns for e in events[-1:]] + [w.time_ns for w in lists[-1:]]
+        end_ns = max(ends, default=parts[-1].end_ns if parts else start_ns)
+    first = parts[0] if parts else None
+    return Flight(
+        path=first.path if first is not None else Path(),
+        start_ns=start_ns,
+        end_ns=end_ns,
+        channels=_on_clock(channels),
+        images={},
+        events=events,
+        waypoint_lists=lists,
+        attachments=dict(first.attachments) if first is not None else {},
+        metadata=dict(first.metadata) if first is not None else {},
+        topic_counts=dict(first.topic_counts) if first is not None else {},
+    )
+
+
+def _same_list(a: WaypointList, b: WaypointList) -> bool:
+    return (
+        a.ids == b.ids
+        and np.array_equal(a.pos_ned_m, b.pos_ned_m)
+        and np.array_equal(a.yaw_rad, b.yaw_rad)
+        and np.array_equal(a.hold_s, b.hold_s)
+    )
 
 
 def _waypoint_lists(

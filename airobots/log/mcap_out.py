@@ -18,7 +18,6 @@ from __future__ import annotations
 import errno
 import os
 import struct
-import zlib
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -44,6 +43,7 @@ from mcap.records import (
 
 from airobots import __version__
 from airobots.errors import LogError
+from airobots.log.fast_crc import crc32
 
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = ""
@@ -343,7 +343,7 @@ class McapSink:
             data=data,
             message_start_time=self._chunk_start_ns,
             message_end_time=self._chunk_end_ns,
-            uncompressed_crc=zlib.crc32(raw),
+            uncompressed_crc=crc32(raw),
             uncompressed_size=len(raw),
         )
         rb = RecordBuilder()
@@ -480,8 +480,8 @@ class McapSink:
         for g in groups:
             g.write(sb)
         summary = sb.end()
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(
+        crc = crc32(summary)
+        crc = crc32(
             struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc
         )
         fb = RecordBuilder()

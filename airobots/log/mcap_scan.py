@@ -17,7 +17,6 @@ import contextlib
 import mmap
 import os
 import struct
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -26,6 +25,7 @@ import numpy as np
 
 from airobots.errors import LogError
 from airobots.log.attachments import Attachment
+from airobots.log.fast_crc import crc32
 
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start, end, uncompressed size, crc
 _U16 = struct.Struct("<H")
@@ -87,7 +87,7 @@ def _chunk_records(raw: bytes) -> bytes:
     (length,) = _U64.unpack_from(raw, pos)
     pos += 8
     records = _decompressor(compression)(raw[pos : pos + length], size)
-    if crc and zlib.crc32(records) != crc:
+    if crc and crc32(records) != crc:
         raise LogError("its CRC does not match")
     return records
 
@@ -164,7 +164,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     if summary_start > footer_at:
         raise LogError(f"{name}: its footer points past the end of the file; {_RECOVER}")
     # the summary CRC covers the summary section and the footer up to the CRC itself
-    if summary_crc and zlib.crc32(mm[summary_start : footer_at + 9 + 16]) != summary_crc:
+    if summary_crc and crc32(mm[summary_start : footer_at + 9 + 16]) != summary_crc:
         raise LogError(f"{name}: its summary section is damaged (CRC); {_RECOVER}")
     _check_data_crc(mm, summary_start, name)
     end = offsets_start or footer_at
@@ -247,7 +247,7 @@ def _check_data_crc(mm: mmap.mmap, summary_start: int, name: str) -> None:
     if at < len(MAGIC) or mm[at] != OP_DATA_END or _U64.unpack_from(mm, at + 1)[0] != 4:
         return
     (crc,) = _U32.unpack_from(mm, at + 9)
-    if crc and zlib.crc32(mm[:at]) != crc:
+    if crc and crc32(mm[:at]) != crc:
         raise LogError(f"{name}: its data section is damaged (CRC); {_RECOVER}")
 
 

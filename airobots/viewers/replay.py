@@ -40,7 +40,15 @@ import rerun.blueprint as rrb
 from airobots.codecs import PacketType
 from airobots.errors import ViewerError
 from airobots.log import layout
-from airobots.log.flight import Channel, Flight, Images, LoggedImage, camera_names, load_flight
+from airobots.log.flight import (
+    Channel,
+    Flight,
+    Images,
+    LoggedImage,
+    camera_names,
+    joined,
+    load_flight,
+)
 from airobots.log.reader import open_log
 from airobots.log.timebase import Anchor
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
@@ -55,6 +63,7 @@ IntArray = npt.NDArray[np.int64]
 APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.1  # contact force arrows: 10 cm per newton, 20 cm at the demo's 2 N
 IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
+OVERVIEW_TYPES = (PacketType.POSE, PacketType.MSTATE)  # held for the whole flight
 WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight's length
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
@@ -847,30 +856,35 @@ def stream_log(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Flight, Plan | None, ReplayStats]:
     """Read a log into `rec` (connected to its sink) in bounded memory, whatever the flight's
-    length: a first pass holds only POSE and MSTATE (the flown path, the plan and its
-    errors, the events), then the time series go out window by window (WINDOW_S of log
-    time), images streamed as they are read. Returns the first pass's flight (with the
-    streamed images' times), the plan and the rows sent."""
+    length: one pass, window by window (WINDOW_S of log time), each window's time series
+    and images sent as they are read, its POSE and MSTATE kept for the overview sent at
+    the end (the flown path, the plan and its errors, the events). Returns the overview
+    (with the streamed images' times), the plan and the rows sent."""
     from airobots.viewers.plan import load_plan
 
     stats = ReplayStats()
-    overview = load_flight(
-        log, start_s, end_s, images=False, types=(PacketType.POSE, PacketType.MSTATE)
-    )
-    plan = load_plan(overview, planned)
-    vehicle = overview.vehicle()
-    _log_scene(rec, scene_of(overview))
+    # the windows span the whole log (its first to its last message of any channel);
+    # --start and --end count from the log's own start
+    with open_log(log) as whole:  # the summary only; a file without one is warned about here
+        origin_ns, last_ns, path = whole.start_ns, whole.end_ns, whole.path
+        attached = {name: a.data for name, a in whole.attachments.items()}
+    if start_s is not None and end_s is not None and end_s < start_s:
+        raise ViewerError(f"--end ({end_s} s) is before --start ({start_s} s)")
+    begin_ns = origin_ns + round(start_s * 1e9) if start_s is not None else origin_ns
+    limit_ns = origin_ns + round(end_s * 1e9) if end_s is not None else last_ns + 1
+    # what the windows need of the whole flight comes from the summary: the vehicle, the scene
+    shell = Flight(path, begin_ns, limit_ns, {}, {}, [], [], attached, {})
+    vehicle = shell.vehicle()
+    _log_scene(rec, scene_of(shell))
     base_flu = _log_body(rec, vehicle)
     # images carry their own sim times, so they need no clock from the whole flight
     stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
     frames: dict[str, list[Images]] = {}
-    # the windows span the whole log (its first to its last message of any channel);
-    # load_flight's --start and --end count from the log's own start
-    with open_log(log, warn=None) as whole:  # the summary only (warned about above)
-        origin_ns, last_ns = whole.start_ns, whole.end_ns
-    limit_ns = origin_ns + round(end_s * 1e9) if end_s is not None else last_ns + 1
+    # one pass: each window's time series go out as it is read, and its POSE and MSTATE
+    # (a few dozen bytes a period) are kept for the overview (flown path, plan, errors)
+    kept: list[Flight] = []
     window_ns = round(WINDOW_S * 1e9)
-    t0 = overview.start_ns
+    t0 = begin_ns
     while t0 < limit_ns:
         t1 = min(t0 + window_ns, limit_ns)
         start, end = (t0 - origin_ns) / 1e9, (t1 - origin_ns) / 1e9
@@ -885,7 +899,18 @@ def stream_log(
         _log_force_review(s, part, None, target=False)
         for name, images in part.images.items():
             frames.setdefault(name, []).append(images)
+        kept.append(replace(part, channels=_only(part, OVERVIEW_TYPES), images={}))
         t0 = t1
+    overview = joined(
+        kept,
+        OVERVIEW_TYPES,
+        begin_ns,
+        limit_ns if end_s is not None else None,
+    )
+    if not kept:  # an empty range: the overview of nothing, still with the log's files
+        overview = replace(overview, attachments=attached)
+    del kept
+    plan = load_plan(overview, planned)
     stream.flush()
     s = _Sender(rec, _Clock.of(overview), stats)
     if (pose := _nonempty(overview, PacketType.POSE)) is not None:
@@ -896,6 +921,10 @@ def stream_log(
     _log_events(s, overview)
     rec.flush()
     return replace(overview, images=_joined(frames)), plan, stats
+
+
+def _only(part: Flight, types: Sequence[PacketType]) -> dict[tuple[PacketType, str], Channel]:
+    return {k: ch for k, ch in part.channels.items() if k[0] in types}
 
 
 def _joined(frames: dict[str, list[Images]]) -> dict[str, Images]:

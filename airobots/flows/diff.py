@@ -1,6 +1,7 @@
 """`airobots diff`: what differs between two logs, per channel and per field.
 
-A channel is one packet type in one direction (a raw topic, `/raw/out/POSE`).
+A channel is one packet type in one direction (a raw topic, `/raw/out/POSE`); both
+logs are read once, side by side (`FlightLog.channel_batches`).
 The k-th packet of a channel in A is compared with the k-th in B; each field
 (physical units, as decoded) gets its largest absolute difference, its mean
 difference B - A (a constant offset shows as mean = max), and the first
@@ -12,6 +13,7 @@ shift shows too. Angles (`*_rad`) are compared wrapped to (-pi, pi].
 from __future__ import annotations
 
 import os
+from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -125,38 +127,61 @@ def _channels(log: FlightLog) -> dict[str, tuple[str, str]]:
     return out
 
 
-def _batches(log: FlightLog, direction: str, type_name: str) -> Iterator[PacketArrays]:
-    if type_name not in PacketType.__members__:
-        return iter(())
-    return log.packet_batches(PacketType[type_name], direction)
+class _Side:
+    """One log's channel batches as they stream past, queued per channel until the
+    other log's packets of the same channel arrive."""
+
+    def __init__(
+        self, log: FlightLog, wanted: set[tuple[str, str]], counts: dict[tuple[str, str], int]
+    ) -> None:
+        self.batches = log.channel_batches()
+        self.wanted = wanted  # channels the other log has too: the others are only counted
+        self.queues: dict[tuple[str, str], deque[PacketArrays]] = {}
+        self.counts = counts
+        self.done = False
+
+    def pull(self) -> None:
+        batch = next(self.batches, None)
+        if batch is None:
+            self.done = True
+            return
+        for key, arrays in batch.items():
+            self.counts[key] = self.counts.get(key, 0) + len(arrays)
+            if key in self.wanted and len(arrays):
+                self.queues.setdefault(key, deque()).append(arrays)
 
 
-def _paired(
-    ia: Iterator[PacketArrays], ib: Iterator[PacketArrays], counts: list[int]
-) -> Iterator[tuple[PacketArrays, PacketArrays]]:
-    """The k-th packet of A beside the k-th of B, in equal-length slices of their columnar
-    batches (a few batches in memory, whatever the flight's length); `counts` ends as
-    [packets of A, packets of B]."""
-    sides: list[list[Any]] = [[ia, None, 0], [ib, None, 0]]  # iterator, batch, position
+def _paired_channels(
+    la: FlightLog,
+    lb: FlightLog,
+    both: set[tuple[str, str]],
+    counts: tuple[dict[tuple[str, str], int], dict[tuple[str, str], int]],
+) -> Iterator[tuple[tuple[str, str], PacketArrays, PacketArrays]]:
+    """Per channel of both logs, the k-th packet of A beside the k-th of B, in equal-length
+    slices of their columnar batches; one pass over each log, side by side, so only what
+    one log is ahead of the other is held (a few batches, whatever the flight's length).
+    `counts` end as each log's packets per channel."""
+    a, b = _Side(la, both, counts[0]), _Side(lb, both, counts[1])
+    while not (a.done and b.done):
+        for side in (a, b):
+            if not side.done:
+                side.pull()
+        for key in list(a.queues):
+            qa, qb = a.queues[key], b.queues.get(key)
+            while qa and qb:
+                pa, pb = qa[0], qb[0]
+                n = min(len(pa), len(pb))
+                yield key, _part(pa, 0, n), _part(pb, 0, n)
+                _advance(qa, n)
+                _advance(qb, n)
 
-    def refill(side: list[Any], k: int) -> bool:
-        while side[1] is None or side[2] >= len(side[1]):
-            batch = next(side[0], None)
-            if batch is None:
-                return False
-            side[1], side[2] = batch, 0
-            counts[k] += len(batch)
-        return True
 
-    while refill(sides[0], 0) and refill(sides[1], 1):
-        (_, pa, ka), (_, pb, kb) = sides
-        n = min(len(pa) - ka, len(pb) - kb)
-        yield _part(pa, ka, n), _part(pb, kb, n)
-        sides[0][2] += n
-        sides[1][2] += n
-    for k, side in enumerate(sides):  # what the other log does not have: counted only
-        for batch in side[0]:
-            counts[k] += len(batch)
+def _advance(queue: deque[PacketArrays], n: int) -> None:
+    head = queue[0]
+    if n >= len(head):
+        queue.popleft()
+    else:
+        queue[0] = _part(head, n, len(head) - n)
 
 
 def _part(p: PacketArrays, start: int, n: int) -> PacketArrays:
@@ -225,37 +250,38 @@ def diff_logs(
             raise LogError(f"tolerance of {key} must be >= 0, got {value}")
     with open_log(a) as la, open_log(b) as lb:
         ca, cb = _channels(la), _channels(lb)
-        results: list[ChannelDiff] = []
-        for name in sorted(set(ca) | set(cb)):
-            direction, type_name = ca.get(name) or cb[name]
-            counts = [0, 0]
-            ia = _batches(la, direction, type_name) if name in ca else iter(())
-            ib = _batches(lb, direction, type_name) if name in cb else iter(())
-            accs: list[_FieldAcc] | None = None
-            for pa, pb in _paired(ia, ib, counts):
-                ta = (pa.time_ns - la.start_ns) / 1e9
-                tb = (pb.time_ns - lb.start_ns) / 1e9
-                if accs is None:
-                    names = [n for n in (pa.records.dtype.names or ()) if n != "timestamp"]
-                    accs = [
-                        _FieldAcc(f, tol.get(f"{name}:{f}", tol.get(f, default_tolerance)))
-                        for f in (*names, "timestamp", LOG_TIME_FIELD)
-                    ]
-                for acc in accs:
-                    if acc.name == LOG_TIME_FIELD:
-                        acc.add(ta, tb, ta)
-                    else:
-                        acc.add(pa.records[acc.name], pb.records[acc.name], ta)
-            count_a, count_b = counts
-            fields: list[FieldDiff] = []
-            if accs is not None:
-                fields = [acc.result() for acc in accs]
-            elif name in ca and name in cb and type_name in PacketType.__members__:
-                # both hold the channel, one has no valid packet: every field, none compared
-                dtype_names = record_dtype(PacketType[type_name]).names or ()
-                names = [n for n in dtype_names if n != "timestamp"]
-                fields = [_FieldAcc(f, 0.0).result() for f in (*names, "timestamp", LOG_TIME_FIELD)]
-            results.append(ChannelDiff(name, count_a, count_b, tuple(fields)))
+        both = {ca[n] for n in ca if n in cb}
+        counts: tuple[dict[tuple[str, str], int], dict[tuple[str, str], int]] = ({}, {})
+        accs: dict[str, list[_FieldAcc]] = {}
+        for (direction, type_name), pa, pb in _paired_channels(la, lb, both, counts):
+            name = f"{direction}/{type_name}"
+            ta = (pa.time_ns - la.start_ns) / 1e9
+            tb = (pb.time_ns - lb.start_ns) / 1e9
+            if name not in accs:
+                names = [n for n in (pa.records.dtype.names or ()) if n != "timestamp"]
+                accs[name] = [
+                    _FieldAcc(f, tol.get(f"{name}:{f}", tol.get(f, default_tolerance)))
+                    for f in (*names, "timestamp", LOG_TIME_FIELD)
+                ]
+            for acc in accs[name]:
+                if acc.name == LOG_TIME_FIELD:
+                    acc.add(ta, tb, ta)
+                else:
+                    acc.add(pa.records[acc.name], pb.records[acc.name], ta)
+    results: list[ChannelDiff] = []
+    for name in sorted(set(ca) | set(cb)):
+        direction, type_name = ca.get(name) or cb[name]
+        count_a = counts[0].get((direction, type_name), 0)
+        count_b = counts[1].get((direction, type_name), 0)
+        fields: list[FieldDiff] = []
+        if name in accs:
+            fields = [acc.result() for acc in accs[name]]
+        elif name in ca and name in cb and type_name in PacketType.__members__:
+            # both hold the channel, one has no valid packet: every field, none compared
+            dtype_names = record_dtype(PacketType[type_name]).names or ()
+            names = [n for n in dtype_names if n != "timestamp"]
+            fields = [_FieldAcc(f, 0.0).result() for f in (*names, "timestamp", LOG_TIME_FIELD)]
+        results.append(ChannelDiff(name, count_a, count_b, tuple(fields)))
     return DiffReport(str(a), str(b), tuple(results), tol | {"*": default_tolerance})
 
 

@@ -390,16 +390,44 @@ class FlightLog:
         times: list[int] = []
         dirs: list[str] = []
         data: list[bytes] = []
+        size = 0
         for dg in self.datagrams([pt.name], direction, start_ns, end_ns):
             if dg.valid:
                 times.append(dg.receive_time_ns)
                 dirs.append(dg.direction)
                 data.append(dg.data)
-            if len(data) >= _BATCH:
+                size += len(dg.data)
+            if len(data) >= _BATCH or size >= _BATCH_BYTES:
                 yield _batch(pt, times, dirs, data)
-                times, dirs, data = [], [], []
+                times, dirs, data, size = [], [], [], 0
         if data:
             yield _batch(pt, times, dirs, data)
+
+    def channel_batches(self) -> Iterator[dict[tuple[str, str], PacketArrays]]:
+        """Every raw channel's valid packets in one pass, as columnar batches keyed by
+        (direction, packet type name): a dict of each channel's packets since the last,
+        whenever _BATCH packets or _BATCH_BYTES of datagrams are pending (IMAGE fragments
+        are large), so memory is bounded by that whatever the flight's length."""
+        known = set(PacketType.__members__)
+        pending: dict[tuple[str, str], tuple[list[int], list[str], list[bytes]]] = {}
+        n = size = 0
+        for dg in self.datagrams():
+            if not dg.valid or dg.packet_type not in known:
+                continue
+            key = (dg.direction, dg.packet_type)
+            lists = pending.get(key)
+            if lists is None:
+                lists = pending[key] = ([], [], [])
+            lists[0].append(dg.receive_time_ns)
+            lists[1].append(dg.direction)
+            lists[2].append(dg.data)
+            n += 1
+            size += len(dg.data)
+            if n >= _BATCH or size >= _BATCH_BYTES:
+                yield {k: _batch(PacketType[k[1]], *v) for k, v in pending.items()}
+                pending, n, size = {}, 0, 0
+        if pending:
+            yield {k: _batch(PacketType[k[1]], *v) for k, v in pending.items()}
 
     def packets(self, ptype: PacketType | str, direction: str | None = None) -> PacketArrays:
         """All valid packets of one type as numpy arrays (through decode_batch)."""
@@ -451,6 +479,7 @@ class FlightLog:
 # serves this many parses, then a new one
 PARSES_PER_MESSAGE = 1024
 _BATCH = 65536  # packets per columnar batch: bounded memory, still a few big numpy calls
+_BATCH_BYTES = 16 << 20  # and datagram bytes: a batch of IMAGE fragments would be ~3 GB
 
 
 def _batch(pt: PacketType, times: list[int], dirs: list[str], data: list[bytes]) -> PacketArrays:

@@ -478,8 +478,8 @@ class FlightLog:
 # a protobuf message re-parsed keeps every earlier payload in its arena (upb): one object
 # serves this many parses, then a new one
 PARSES_PER_MESSAGE = 1024
-_BATCH = 65536  # packets per columnar batch: bounded memory, still a few big numpy calls
-_BATCH_BYTES = 16 << 20  # and datagram bytes: a batch of IMAGE fragments would be ~3 GB
+_BATCH = 8192  # packets per columnar batch: bounded memory, still a few big numpy calls
+_BATCH_BYTES = 16 << 20  # and datagram bytes: IMAGE fragments are ~50 kB each
 
 
 def _batch(pt: PacketType, times: list[int], dirs: list[str], data: list[bytes]) -> PacketArrays:

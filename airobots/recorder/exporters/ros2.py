@@ -17,7 +17,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -325,28 +325,59 @@ TIMES = ("log", "sim")
 def sim_clock(log: Any) -> Callable[[int], int]:
     """Log time (ns) -> the simulator's clock (ns), interpolated between POSE packets (their
     32-bit wire ticks, unwrapped), at 1:1 beyond the first and last (never below 0);
-    LogError without POSE.
-    Lockstep flights run faster than the recorder's clock, so no one offset would do."""
-    pose = log.packets("POSE")
-    if len(pose) == 0:
+    LogError without POSE. Lockstep flights run faster than the recorder's clock, so no
+    one offset would do. The POSE packets are read as the times asked for advance (an
+    export asks in arrival order), so only the two around the time asked are held."""
+    clock = _SimClock(log)
+    if clock.first is None:
         raise LogError(f"{log.path} has no POSE to read the simulator's clock from; use --time log")
-    unwrap = TimestampUnwrapper(32)
-    sim = np.array([unwrap.unwrap_ns(int(k)) for k in pose.records["timestamp"]], dtype=np.int64)
-    log_ns = pose.time_ns
-    keep = np.concatenate([[True], (np.diff(log_ns) > 0) & (np.diff(sim) >= 0)])
-    log_ns, sim = log_ns[keep], sim[keep]  # strictly increasing for np.interp
-    first, last = int(log_ns[0]), int(log_ns[-1])
-    rel_ns = (log_ns - first).astype(np.float64)
+    return clock
 
-    def to_sim(t_ns: int) -> int:
-        if t_ns <= first:  # a bag's times cannot go below 0
-            return max(0, int(sim[0]) + (t_ns - first))
-        if t_ns >= last:
-            return int(sim[-1]) + (t_ns - last)
+
+class _SimClock:
+    """`sim_clock`'s mapping, streamed: POSE samples whose log time strictly increases and
+    whose sim time does not decrease (against the sample before), read on demand."""
+
+    def __init__(self, log: Any) -> None:
+        self.log = log
+        self._restart()
+
+    def _restart(self) -> None:
+        self._points = self._poses()
+        self.first: tuple[int, int] | None = next(self._points, None)
+        self._a = self.first  # the segment [a, b) that holds the time asked
+        self._b = next(self._points, None)
+
+    def _poses(self) -> Iterator[tuple[int, int]]:
+        unwrap = TimestampUnwrapper(32)
+        prev: tuple[int, int] | None = None
+        for batch in self.log.packet_batches("POSE"):
+            for log_ns, tick in zip(
+                batch.time_ns.tolist(), batch.records["timestamp"].tolist(), strict=True
+            ):
+                point = (int(log_ns), unwrap.unwrap_ns(int(tick)))
+                if prev is None or (point[0] > prev[0] and point[1] >= prev[1]):
+                    yield point
+                prev = point
+
+    def __call__(self, t_ns: int) -> int:
+        first = self.first
+        assert first is not None and self._a is not None
+        if t_ns <= first[0]:  # a bag's times cannot go below 0
+            return max(0, first[1] + (t_ns - first[0]))
+        if t_ns < self._a[0]:  # asked for an earlier time: read the poses again
+            self._restart()
+        while self._b is not None and self._b[0] <= t_ns:
+            self._a, self._b = self._b, next(self._points, None)
+        a, b = self._a, self._b
+        assert a is not None
+        if b is None:
+            return a[1] + (t_ns - a[0])
+        if t_ns == a[0]:
+            return a[1]
         # from the first POSE, so that float64 keeps the ns (the log's clock is ~1.8e18 ns)
-        return round(float(np.interp(t_ns - first, rel_ns, sim)))
-
-    return to_sim
+        xp = [float(a[0] - first[0]), float(b[0] - first[0])]
+        return round(float(np.interp(t_ns - first[0], xp, [float(a[1]), float(b[1])])))
 
 
 def _write(

@@ -1,0 +1,152 @@
+"""Every reading command holds a window of the flight, not the flight: the peak of the
+Python heap (tracemalloc, numpy's buffers included) of each command, on a short flight and
+on one five times longer, must not grow with the length (a command that keeps every
+packet grows ~4x). The windows are shrunk (columnar batches of 256 packets, check's
+pairing horizon 0.25 s) so that flights of seconds span many of them."""
+
+from __future__ import annotations
+
+import math
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from airobots.codecs import MState, Omega, Pose, Wrench
+from airobots.flows import refly
+from airobots.flows.check import check_log
+from airobots.flows.diff import diff_logs
+from airobots.log import reader
+from airobots.log.dump import DumpFilter, format_rows, row, select
+from airobots.log.info import log_info
+from airobots.log.reader import open_log
+from airobots.recorder.exporters.ros2 import export_ros2
+from airobots.recorder.flight_recorder import FlightRecorder
+
+PERIOD_NS = 10_000_000
+T0_NS = 1_765_000_000_000_000_000
+SHORT_S, LONG_S = 3.0, 15.0
+CHECK_SHORT_S, CHECK_LONG_S = 1.0, 5.0  # re-flown under tracemalloc: slow
+# the long flight's peak over the short one's; keeping every packet gives 3x and more
+MAX_RATIO = 1.5
+
+
+def _write(path: Path, seconds: float) -> Path:
+    """A flight flown on recorded WRENCH commands (no ground station: check's open route)."""
+    with FlightRecorder(path, force=True) as rec:
+        for k in range(int(seconds * 100)):
+            t = T0_NS + k * PERIOD_NS
+            ts32, ts16 = k * 100, (k * 100) & 0xFFFF
+            rec.record("in", Wrench(0.0, 0.0, -17.0, 0.0, 0.0, 0.0, 0, ts32).pack(), time_ns=t)
+            north = 0.5 * math.sin(0.2 * k * 0.01)
+            pose = Pose(north, 0.0, -1.0, 0.0, 0.0, 0.0, ts32)
+            rec.record("out", pose.pack(), time_ns=t + 200_000)
+            rec.record("out", Omega(512, 512, 512, ts16).pack(), time_ns=t + 200_000)
+            ms = MState(0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ts32)
+            rec.record("out", ms.pack(), time_ns=t + 200_000)
+    return path
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("long")
+    return _write(root / "short.mcap", SHORT_S), _write(root / "long.mcap", LONG_S)
+
+
+@pytest.fixture(autouse=True)
+def small_windows(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(reader, "_BATCH", 256)
+    monkeypatch.setattr(refly, "PAIR_HORIZON_NS", 250_000_000)
+
+
+def _peak(run: Callable[[], object]) -> int:
+    """Peak traced bytes while `run` runs (imports and caches warmed by a first run)."""
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        run()
+        return tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+
+
+def _assert_bounded(
+    name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
+) -> None:
+    short, long = flights
+    make(short)()  # warm: imports, schema caches
+    peak_short, peak_long = _peak(make(short)), _peak(make(long))
+    ratio = peak_long / peak_short
+    assert ratio < MAX_RATIO, (
+        f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one (x{ratio:.2f})"
+    )
+
+
+@pytest.mark.slow
+def test_check_holds_a_window(tmp_path: Path) -> None:
+    flights = (
+        _write(tmp_path / "short.mcap", CHECK_SHORT_S),
+        _write(tmp_path / "long.mcap", CHECK_LONG_S),
+    )
+
+    def make(path: Path) -> Callable[[], object]:
+        def run() -> object:
+            report = check_log(path)
+            assert report.error is None, report.error
+            assert report.route == "open"
+            assert sum(c.compared + c.missing for c in report.channels) > 0
+            return report
+
+        return run
+
+    _assert_bounded("check", make, flights)
+
+
+def test_diff_holds_a_few_batches(flights: tuple[Path, Path]) -> None:
+    def make(path: Path) -> Callable[[], object]:
+        def run() -> object:
+            report = diff_logs(path, path)
+            assert report.identical
+            assert report.channel("out/POSE").count_a == report.channel("out/POSE").count_b > 0
+            return report
+
+        return run
+
+    _assert_bounded("diff", make, flights)
+
+
+def test_export_holds_a_few_messages(flights: tuple[Path, Path], tmp_path: Path) -> None:
+    def make(path: Path) -> Callable[[], object]:
+        def run() -> object:
+            # sqlite3: rosbags' mcap storage holds a chunk of its own (1 MiB) before writing
+            bag = tmp_path / f"{path.stem}_bag"
+            report = export_ros2(path, bag, "sqlite3", force=True, time_base="sim")
+            assert report.counts["/airobots/pose"] == round(
+                (SHORT_S if path.stem == "short" else LONG_S) * 100
+            )
+            return report
+
+        return run
+
+    _assert_bounded("export", make, flights)
+
+
+def _info(path: Path) -> object:
+    with open_log(path) as log:
+        return log_info(log)
+
+
+def _dump(path: Path) -> int:
+    with open_log(path) as log:
+        rows = (row(d, log.start_ns, False) for d in select(log, DumpFilter(("POSE", "WRENCH"))))
+        lines = sum(1 for _ in format_rows(rows, "json", False))
+    assert lines == 2 * round((SHORT_S if path.stem == "short" else LONG_S) * 100)
+    return lines
+
+
+def test_info_and_dump_hold_a_window(flights: tuple[Path, Path]) -> None:
+    _assert_bounded("info", lambda p: lambda: _info(p), flights)
+    _assert_bounded("dump", lambda p: lambda: _dump(p), flights)

@@ -6,7 +6,8 @@ MINPUTS, EEFORCE, JOYSTICK in; POSE, OMEGA, MSTATE out; WAYPOINTS every 2 s; two
 `--split-duration S` it is recorded as a split series and read as one flight. For
 each length, each command runs in a fresh process (imports included): `replay`
 (into .rrd), `compare`, `info`, `dump` (POSE and WRENCH to a file), `diff` (the log
-against itself) and, in the same run, `rerun mcap convert` of the same file. Prints
+against itself), `check` (the open-loop re-fly of the recorded commands), `export`
+(a ROS 2 bag) and, in the same run, `rerun mcap convert` of the same file. Prints
 the median wall time, the CPU time and the peak resident memory of each (the
 child's own, from wait4), and with two or more lengths the memory ratio of each
 command between the longest and the shortest (goal: within 1.3x).
@@ -14,8 +15,12 @@ command between the longest and the shortest (goal: within 1.3x).
 Goals on the 2-core machine: a 60-minute flight with stereo at 10 Hz replays in
 under 60 s, ahead of `rerun mcap convert` in both time and memory.
 
-Run: python bench/replay.py [--minutes 5 30 60] [--repeats 1] [--no-images]
-     [--split-duration S] [--commands replay,compare,info,dump,diff,rerun]
+`--patrol MINUTES` adds a flown flight: a patrol mission of many laps (a square at
+1.2 m, flown by the ground station and the simulator in lockstep, as `airobots demo`
+flies), cached too, its commands run the same way (its `check` flies it closed loop).
+
+Run: python bench/replay.py [--minutes 5 30 60] [--patrol 10] [--repeats 1] [--no-images]
+     [--split-duration S] [--commands replay,compare,info,dump,check,diff,export,rerun]
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ PERIOD_NS = 10_000_000
 T0_NS = 1_765_000_000_000_000_000
 WIDTH, HEIGHT = 320, 240
 FRAME_EVERY = 10  # steps: 10 Hz
+PATROL_SIDE_M = 2.0
+LAP_S = 22.0  # one lap of the square at 0.5 m/s with its holds, about
 
 
 def _scene_image() -> np.ndarray:
@@ -115,6 +122,47 @@ def synthesise(
     )
 
 
+def patrol_mission(laps: int) -> str:
+    """A mission TOML: `laps` times round a square at 1.2 m, no landing."""
+    corners = (
+        (0.0, 0.0),
+        (PATROL_SIDE_M, 0.0),
+        (PATROL_SIDE_M, PATROL_SIDE_M),
+        (0.0, PATROL_SIDE_M),
+    )
+    lines = ['name = "patrol"', "cruise_speed_mps = 0.5", "land = false", ""]
+    for _ in range(laps):
+        for north, east in corners:
+            lines += [
+                "[[step]]",
+                'kind = "waypoint"',
+                f"pos_ned_m = [{north}, {east}, -1.2]",
+                "yaw_rad = 0.0",
+                "hold_s = 0.5",
+                "",
+            ]
+    return "\n".join(lines)
+
+
+def fly_patrol(path: Path, minutes: float) -> None:
+    """Fly the patrol in lockstep (ground station and simulator), recorded to `path`."""
+    from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
+
+    t_start = time.perf_counter()
+    laps = max(1, math.ceil(minutes * 60 / LAP_S))
+    with tempfile.TemporaryDirectory() as tmp:
+        mission = Path(tmp) / "patrol.toml"
+        mission.write_text(patrol_mission(laps))
+        partial = path.with_name(path.stem + ".flying.mcap")
+        fly_lockstep(partial, mission_pilot(land=False), minutes * 60, files={"mission": mission})
+        os.replace(partial, path)
+    print(
+        f"flew a {minutes:g} min patrol ({laps} laps) in lockstep in "
+        f"{time.perf_counter() - t_start:.1f} s: {path} ({path.stat().st_size / 1e6:.0f} MB)",
+        flush=True,
+    )
+
+
 @dataclass(frozen=True)
 class Run:
     """One command on one flight: medians over the repeats."""
@@ -156,6 +204,8 @@ def commands(log: Path, series: str, tmp: Path) -> dict[str, list[str]]:
             "--force",
         ],
         "diff": [airobots, "diff", series, series],
+        "check": [airobots, "check", series],
+        "export": [airobots, "export", series, "-o", str(tmp / "bag"), "--force"],
         "rerun": [rerun, "mcap", "convert", str(log), "-o", str(tmp / "rerun.rrd")],
     }
 
@@ -166,54 +216,68 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--no-images", action="store_true", help="no camera frames")
     parser.add_argument("--split-duration", type=float, default=None, metavar="S")
-    parser.add_argument("--commands", default="replay,compare,info,dump,diff,rerun")
+    parser.add_argument(
+        "--patrol", type=float, nargs="*", default=[], metavar="MINUTES", help="flown flights"
+    )
+    parser.add_argument("--commands", default="replay,compare,info,dump,check,diff,export,rerun")
     parser.add_argument("--cache-dir", type=Path, default=Path(tempfile.gettempdir()))
     args = parser.parse_args()
     args.cache_dir.mkdir(parents=True, exist_ok=True)
     wanted = [c.strip() for c in args.commands.split(",") if c.strip()]
-    results: dict[float, dict[str, Run]] = {}
     tag = ("_noimg" if args.no_images else "") + (
         f"_split{args.split_duration:g}" if args.split_duration else ""
     )
+    flights: list[tuple[str, float, Path]] = []  # (kind, minutes, cached log)
     for minutes in args.minutes:
         cache = args.cache_dir / f"airobots_bench_replay_{minutes:g}min{tag}.mcap"
         pieces = sorted(cache.parent.glob(f"{cache.stem}_[0-9][0-9][0-9].mcap"))
         if not (cache.is_file() or pieces):
             synthesise(cache, minutes, not args.no_images, args.split_duration)
-            pieces = sorted(cache.parent.glob(f"{cache.stem}_[0-9][0-9][0-9].mcap"))
+        flights.append(("synthetic", minutes, cache))
+    for minutes in args.patrol:
+        cache = args.cache_dir / f"airobots_bench_patrol_{minutes:g}min.mcap"
+        if not cache.is_file():
+            fly_patrol(cache, minutes)
+        flights.append(("patrol", minutes, cache))
+    results: dict[tuple[str, float], dict[str, Run]] = {}
+    for kind, minutes, cache in flights:
+        pieces = sorted(cache.parent.glob(f"{cache.stem}_[0-9][0-9][0-9].mcap"))
         # rerun converts one file: the first piece of a split series stands in
         log = cache if cache.is_file() else pieces[0]
-        series = str(cache)
-        results[minutes] = {}
+        label = f"{minutes:g} min{' patrol' if kind == 'patrol' else ''}"
+        results[(kind, minutes)] = by = {}
         with tempfile.TemporaryDirectory() as tmp:
-            argvs = commands(log, series, Path(tmp))
+            argvs = commands(log, str(cache), Path(tmp))
             for name in wanted:
                 runs = [run_child(argvs[name]) for _ in range(args.repeats)]
                 r = Run(*(statistics.median(x) for x in zip(*runs, strict=True)))
-                results[minutes][name] = r
+                by[name] = r
                 note = " (first piece only)" if name == "rerun" and pieces else ""
                 print(
-                    f"{minutes:g} min  {name:<8} {r.wall_s:7.2f} s wall {r.cpu_s:7.2f} s CPU "
+                    f"{label:<14} {name:<8} {r.wall_s:7.2f} s wall {r.cpu_s:7.2f} s CPU "
                     f"{r.peak_mb:7.0f} MB peak{note}  (load average {os.getloadavg()[0]:.1f})",
                     flush=True,
                 )
-    longest, shortest = max(results), min(results)
     if "replay" in wanted and "rerun" in wanted:
-        for minutes, by in results.items():
+        for (kind, minutes), by in results.items():
             ours, theirs = by["replay"], by["rerun"]
             print(
-                f"{minutes:g} min: replay {ours.wall_s:.1f} s / {ours.peak_mb:.0f} MB against "
-                f"rerun mcap convert {theirs.wall_s:.1f} s / {theirs.peak_mb:.0f} MB: "
+                f"{minutes:g} min {kind}: replay {ours.wall_s:.1f} s / {ours.peak_mb:.0f} MB "
+                f"against rerun mcap convert {theirs.wall_s:.1f} s / {theirs.peak_mb:.0f} MB: "
                 f"time x{theirs.wall_s / ours.wall_s:.2f}, "
                 f"memory x{theirs.peak_mb / ours.peak_mb:.2f} in our favour; "
                 f"replay < 60 s: {'met' if ours.wall_s < 60 else 'NOT met'}"
             )
-    if longest != shortest:
+    for kind in ("synthetic", "patrol"):
+        lengths = sorted(m for k, m in results if k == kind)
+        if len(lengths) < 2:
+            continue
+        shortest, longest = results[(kind, lengths[0])], results[(kind, lengths[-1])]
         for name in wanted:
-            ratio = results[longest][name].peak_mb / results[shortest][name].peak_mb
+            ratio = longest[name].peak_mb / shortest[name].peak_mb
             print(
-                f"peak memory of {name}: {longest:g} min / {shortest:g} min = {ratio:.2f} "
-                f"(goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})"
+                f"peak memory of {name} ({kind}): {lengths[-1]:g} min / {lengths[0]:g} min "
+                f"= {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})"
             )
 
 

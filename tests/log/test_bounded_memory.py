@@ -1,8 +1,9 @@
 """Every reading command holds a window of the flight, not the flight: the peak of the
 Python heap (tracemalloc, numpy's buffers included) of each command, on a short flight and
 on one five times longer, must not grow with the length (a command that keeps every
-packet grows ~4x). The windows are shrunk (columnar batches of 256 packets, check's
-pairing horizon 0.25 s) so that flights of seconds span many of them."""
+packet grows ~4x). The windows are shrunk (columnar batches of 256 packets, a protobuf
+arena renewed every 128 parses, check's pairing horizon 0.25 s; the recorder's chunks
+are 0.5 s) so that flights of seconds span many of them."""
 
 from __future__ import annotations
 
@@ -57,6 +58,7 @@ def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 @pytest.fixture(autouse=True)
 def small_windows(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(reader, "_BATCH", 256)
+    monkeypatch.setattr(reader, "PARSES_PER_MESSAGE", 128)
     monkeypatch.setattr(refly, "PAIR_HORIZON_NS", 250_000_000)
 
 

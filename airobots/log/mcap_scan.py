@@ -18,6 +18,7 @@ import mmap
 import os
 import struct
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -34,7 +35,8 @@ _U64 = struct.Struct("<Q")
 _RECORD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
 _INDEX_PAIR = struct.Struct("<HQ")
-_LENGTH_BYTES = np.arange(1, 9)  # a record's u64 length follows its opcode
+_LENGTH_BYTES = np.arange(1, 9)
+_U64_END = 1 << 64  # a record's u64 length follows its opcode
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER = 0x02
 OP_SCHEMA = 0x03
@@ -50,6 +52,9 @@ OP_STATISTICS = 0x0B
 OP_METADATA_INDEX = 0x0D
 OP_DATA_END = 0x0F
 _RECOVER = "`airobots recover` saves what comes before the damage"
+# compressed chunks at least this large are decompressed a chunk ahead on a thread (a
+# small chunk costs less than handing it over)
+PREFETCH_BYTES = 0
 
 
 class NoSummary(LogError):
@@ -435,17 +440,34 @@ def scan_chunks(
             raise LogError(f"no chunk record at offset {ref.offset}")
         return _chunk_records(raw)
 
-    for ref in refs:
+    # the next chunk decompresses (and its CRC is checked) on a thread while this one's
+    # messages are used: zstandard and the CRC release the GIL, so on two cores the
+    # reader's Python work hides most of it; one chunk ahead, so memory stays a chunk or two
+    ahead: Future[bytes] | None = None
+    with ThreadPoolExecutor(max_workers=1) as pool:
         try:
-            messages = _messages(mm, ref, decompress(ref), channel_ids, lo, hi)
-        except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, IndexError, ...
-            detail = str(err) or type(err).__name__
-            raise LogError(
-                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
-            ) from err
-        yield messages
-        # the chunk and its message indexes, which follow it
-        _release(mm, ref.offset, max([ref.offset + ref.length, *ref.index_offsets.values()]))
+            for i, ref in enumerate(refs):
+                try:
+                    records = ahead.result() if ahead is not None else decompress(ref)
+                    ahead = None
+                    if i + 1 < len(refs) and refs[i + 1].length >= PREFETCH_BYTES:
+                        ahead = pool.submit(decompress, refs[i + 1])
+                    messages = _messages(mm, ref, records, channel_ids, lo, hi)
+                except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
+                    detail = str(err) or type(err).__name__
+                    raise LogError(
+                        f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
+                    ) from err
+                del records
+                yield messages
+                # the chunk and its message indexes, which follow it
+                end = max([ref.offset + ref.length, *ref.index_offsets.values()])
+                _release(mm, ref.offset, end)
+        finally:
+            if ahead is not None:
+                ahead.cancel()
+                with contextlib.suppress(Exception):  # its error is not this read's
+                    ahead.result()
 
 
 _PAGE = mmap.PAGESIZE
@@ -466,7 +488,9 @@ def _messages(
     mm: mmap.mmap, ref: ChunkRef, records: bytes, channel_ids: set[int], lo: int, hi: int
 ) -> ChunkMessages:
     wanted = channel_ids & ref.channels
-    if wanted and all(
+    # the indexes pay where a few channels are read out of many records; for most of a
+    # chunk's channels one walk over its records is faster (replay: 1.5 against 5 ms)
+    if wanted and 4 * len(wanted) <= len(ref.channels) and all(
         c in ref.index_offsets and mm[ref.index_offsets[c]] == OP_MESSAGE_INDEX for c in wanted
     ):
         return _indexed(mm, ref, records, wanted, lo, hi)
@@ -481,14 +505,19 @@ def _indexed(
     out: ChunkMessages = {}
     data = np.frombuffer(records, dtype=np.uint8)
     view = memoryview(records)
+    # uint64 scalars: beside a Python int, numpy compares through a slow promotion path
+    # (~90 us for a ten-element index, 27 channels a chunk)
+    bounded = lo > 0 or hi < _U64_END
+    lo_u, hi_u = np.uint64(max(lo, 0)), np.uint64(min(hi, _U64_END - 1))
     for cid in wanted:
         at = ref.index_offsets[cid]
         (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
         pairs = np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 9 + 6)
         pairs = pairs.reshape(-1, 2)
         times, offsets = pairs[:, 0], pairs[:, 1].astype(np.int64)
-        keep = (times >= lo) & (times < hi)
-        times, offsets = times[keep], offsets[keep]
+        if bounded:
+            keep = (times >= lo_u) & (times < hi_u)
+            times, offsets = times[keep], offsets[keep]
         if not len(times):
             continue
         order = np.argsort(offsets, kind="stable")  # file order, as a walk would give

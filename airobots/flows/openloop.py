@@ -7,15 +7,17 @@ poses around that instant. The recorded commands (WRENCH or CINPUTS, EEFORCE
 or MINPUTS) then play for the longest horizon, stepping with the recorded
 poses as in `refly`; at each horizon (0.1, 0.5, 1 s) the simulated pose is
 compared with the measured one. The manipulator starts at rest at home:
-its state is not measured.
+its state is not measured. The log streams past once: only the datagrams from one
+pose before the oldest window still to run are held (a horizon and a window), so
+memory does not grow with the flight.
 """
 
 from __future__ import annotations
 
-import bisect
-import itertools
 import math
 import os
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,7 @@ from airobots.codecs import Packet, PacketType, Pose, TimestampUnwrapper, decode
 from airobots.errors import LogError, PacketError
 from airobots.flows.flightfiles import flight_files
 from airobots.flows.refly import COMMAND_TYPES, MANIPULATOR_TYPES
-from airobots.log.reader import Datagram, open_log
+from airobots.log.reader import open_log
 from airobots.models.frames import euler_zyx_to_matrix, wrap_angle
 from airobots.sim.simulator import Simulator
 
@@ -112,51 +114,79 @@ def measured_state(
     return meas.pos[k], meas.att[k], vel, rate
 
 
-def _read(path: Path) -> tuple[list[Datagram], _Measured]:
+@dataclass(frozen=True, slots=True, eq=False)  # compared by identity: the stream's own
+class _Entry:
+    """One valid datagram of the stream: a command (decoded) or a measured POSE."""
+
+    receive_ns: int
+    packet: Packet | None  # a vehicle or manipulator command; None for a POSE
+    pose: tuple[int, tuple[float, ...]] | None = None  # (sim ns, x y z roll pitch yaw)
+
+
+def _entries(path: Path) -> Iterator[_Entry]:
+    """The commands and the measured poses, in arrival order, one at a time."""
+    unwrap = TimestampUnwrapper(32)
     with open_log(path, warn=None) as log:  # opened (and warned about) once already
-        dgs = [
-            d for d in log.datagrams([t.name for t in (*_INPUT_TYPES, PacketType.POSE)]) if d.valid
-        ]
-    poses = [d for d in dgs if d.packet_type == "POSE"]
-    if len(poses) < 3:
-        raise LogError(f"{path.name} holds {len(poses)} POSE packets; open loop needs a flight")
-    if not any(d.direction == "in" and PacketType[d.packet_type] in COMMAND_TYPES for d in dgs):
+        for d in log.datagrams([t.name for t in (*_INPUT_TYPES, PacketType.POSE)]):
+            if not d.valid:
+                continue
+            if d.packet_type == "POSE":
+                p = decode(d.data)
+                assert isinstance(p, Pose)
+                row = (p.x_m, p.y_m, p.z_m, p.roll_rad, p.pitch_rad, p.yaw_rad)
+                yield _Entry(d.receive_time_ns, None, (unwrap.unwrap_ns(p.timestamp), row))
+            elif d.direction == "in":
+                try:
+                    yield _Entry(d.receive_time_ns, decode(d.data))
+                except PacketError:
+                    continue
+
+
+def _survey(path: Path) -> None:
+    """LogError unless the log holds a flight's poses and commands to play against them."""
+    poses = commands = 0
+    with open_log(path, warn=None) as log:
+        for d in log.datagrams([t.name for t in (*_INPUT_TYPES, PacketType.POSE)]):
+            if d.valid:
+                poses += d.packet_type == "POSE"
+                commands += d.direction == "in" and PacketType[d.packet_type] in COMMAND_TYPES
+    if poses < 3:
+        raise LogError(f"{path.name} holds {poses} POSE packets; open loop needs a flight")
+    if not commands:
         raise LogError(
             f"{path.name} holds no AIRobots vehicle commands (WRENCH or CINPUTS) to play "
             f"against its poses (a PX4 ULog import carries none)"
         )
-    unwrap = TimestampUnwrapper(32)
-    t, log_t, rows = [], [], []
-    for d in poses:
-        p = decode(d.data)
-        assert isinstance(p, Pose)
-        t.append(unwrap.unwrap_ns(p.timestamp))
-        log_t.append(d.receive_time_ns)
-        rows.append((p.x_m, p.y_m, p.z_m, p.roll_rad, p.pitch_rad, p.yaw_rad))
-    arr = np.asarray(rows, dtype=np.float64)
-    meas = _Measured(
-        np.asarray(t, dtype=np.int64), np.asarray(log_t, dtype=np.int64), arr[:, :3], arr[:, 3:]
-    )
-    return dgs, meas
 
 
-def _held_before(dgs: list[Datagram], stop: int) -> list[Packet]:
-    """The last vehicle and manipulator commands among `dgs[:stop]`: what was held."""
-    last: dict[str, Packet] = {}
-    for d in reversed(dgs[:stop]):
-        ptype = PacketType[d.packet_type]
-        if d.direction != "in" or ptype not in _INPUT_TYPES:
-            continue
-        key = "vehicle" if ptype in COMMAND_TYPES else "manipulator"
-        if key in last:
-            continue
-        try:
-            last[key] = decode(d.data)
-        except PacketError:
-            continue
-        if len(last) == 2:
-            break
-    return [last[k] for k in ("manipulator", "vehicle") if k in last]
+def _hold(held: dict[str, Packet], packet: Packet) -> None:
+    held["vehicle" if packet.TYPE in COMMAND_TYPES else "manipulator"] = packet
+
+
+class _Stream:
+    """The datagrams from one pose before the oldest window still to run to the newest:
+    a window runs once a pose a horizon past its start has arrived, and what no window
+    can need any more leaves the front (its commands folded into what was held)."""
+
+    def __init__(self) -> None:
+        self.buf: deque[_Entry] = deque()
+        self.held: dict[str, Packet] = {}  # the last commands of what left the front
+
+    def trim(self, keep_from: _Entry) -> None:
+        while self.buf and self.buf[0] is not keep_from:
+            gone = self.buf.popleft()
+            if gone.packet is not None:
+                _hold(self.held, gone.packet)
+
+    def held_until(self, log_ns: int) -> list[Packet]:
+        """The last vehicle and manipulator commands received by `log_ns`: what was held."""
+        held = dict(self.held)
+        for e in self.buf:
+            if e.receive_ns > log_ns:
+                break
+            if e.packet is not None:
+                _hold(held, e.packet)
+        return [held[k] for k in ("manipulator", "vehicle") if k in held]
 
 
 def open_loop_check(
@@ -182,24 +212,43 @@ def open_loop_check(
             f"--every must be at least one control period ({period_ns / 1e6:g} ms), "
             f"got {every_s:g} s"
         )
-    dgs, meas = _read(p)
+    _survey(p)
     longest_ns = round(max(horizons_s) * 1e9)
+    every_ns = round(every_s * 1e9)
     errors: dict[float, list[tuple[float, float]]] = {h: [] for h in horizons_s}
-    t0 = int(meas.t_ns[1])
-    starts: list[int] = []
-    while True:
-        k = int(np.searchsorted(meas.t_ns, t0))
-        if k < 1 or k + 1 >= len(meas.t_ns) or meas.t_ns[k] + longest_ns > meas.t_ns[-1]:
-            break
-        starts.append(k)
-        t0 += round(every_s * 1e9)
-    if not starts:
-        raise LogError(f"{p.name} is shorter than one {max(horizons_s):g} s window")
+    stream = _Stream()
+    poses: deque[_Entry] = deque()  # the stream's poses, oldest first
+    starts: deque[_Entry] = deque()  # poses that start a window still to run
+    t0: int | None = None
+    ran = 0
     sim = Simulator(files.vehicle, files.scene, files.sim_options)
     with sim:
-        receive_ns = [d.receive_time_ns for d in dgs]
-        for k in starts:
-            _window(sim, dgs, receive_ns, meas, k, horizons_s, errors)
+        for entry in _entries(p):
+            stream.buf.append(entry)
+            if entry.pose is None:
+                continue
+            poses.append(entry)
+            t = entry.pose[0]
+            if t0 is None and len(poses) == 2:
+                t0 = t  # the first window starts at the second pose
+            while t0 is not None and t >= t0:  # this pose is the first at or after t0
+                starts.append(entry)
+                t0 += every_ns
+            # a window whose horizon this pose reaches (and one pose past its start) runs
+            while starts and starts[0].pose is not None and starts[0].pose[0] + longest_ns <= t:
+                k = poses.index(starts[0])
+                if k + 1 >= len(poses):
+                    break
+                _window(sim, stream, list(poses)[k - 1 : k + 2], horizons_s, errors)
+                ran += 1
+                starts.popleft()
+            oldest = starts[0] if starts else poses[-1]
+            keep = poses[max(poses.index(oldest) - 1, 0)]  # and the pose before it
+            while poses[0] is not keep:
+                poses.popleft()
+            stream.trim(poses[0])
+    if not ran:
+        raise LogError(f"{p.name} is shorter than one {max(horizons_s):g} s window")
     stats = []
     for h in horizons_s:
         e = np.asarray(errors[h]) if errors[h] else np.zeros((0, 2))
@@ -224,20 +273,27 @@ def open_loop_check(
 
 def _window(
     sim: Simulator,
-    dgs: list[Datagram],
-    receive_ns: list[int],
-    meas: _Measured,
-    k: int,
+    stream: _Stream,
+    around: list[_Entry],
     horizons_s: tuple[float, ...],
     errors: dict[float, list[tuple[float, float]]],
 ) -> None:
-    """One window from pose k: set the measured state, play the commands, sample the errors."""
+    """One window from the middle pose of `around` (the poses before, at and after its
+    start): set the measured state, play the commands, sample the errors."""
     sim.reset()
-    start_log = int(meas.log_ns[k])
-    first = bisect.bisect_right(receive_ns, start_log)  # the datagrams after pose k
-    for packet in _held_before(dgs, first):
+    start = around[1]
+    assert start.pose is not None
+    start_log = start.receive_ns
+    for packet in stream.held_until(start_log):
         sim.apply(packet)
-    pos, att, vel, rate = measured_state(meas, k)
+    rows = [e.pose for e in around if e.pose is not None]
+    meas = _Measured(
+        np.asarray([r[0] for r in rows], dtype=np.int64),
+        np.asarray([e.receive_ns for e in around], dtype=np.int64),
+        np.asarray([r[1][:3] for r in rows], dtype=np.float64),
+        np.asarray([r[1][3:] for r in rows], dtype=np.float64),
+    )
+    pos, att, vel, rate = measured_state(meas, 1)
     sim.set_state(
         (float(pos[0]), float(pos[1]), float(pos[2])),
         float(att[0]),
@@ -246,23 +302,19 @@ def _window(
         (float(vel[0]), float(vel[1]), float(vel[2])),
         (float(rate[0]), float(rate[1]), float(rate[2])),
     )
-    origin_ns = sim.time_ns - int(meas.t_ns[k])  # sim clock minus the log's at the window start
-    targets = {round(h * 1e9) + int(meas.t_ns[k]): h for h in horizons_s}
+    t_start = start.pose[0]
+    origin_ns = sim.time_ns - t_start  # sim clock minus the log's at the window start
+    targets = {round(h * 1e9) + t_start: h for h in horizons_s}
     end_ns = max(targets)
     pending: list[Packet] = []
-    j = k
-    for d in itertools.islice(dgs, first, None):
-        ptype = PacketType[d.packet_type]
-        if d.direction == "in" and ptype in _INPUT_TYPES:
-            try:
-                pending.append(decode(d.data))
-            except PacketError:
-                continue
+    for e in stream.buf:
+        if e.receive_ns <= start_log:  # the datagrams after the start pose
             continue
-        if ptype != PacketType.POSE:
+        if e.packet is not None:
+            pending.append(e.packet)
             continue
-        j += 1
-        t = int(meas.t_ns[j])
+        assert e.pose is not None
+        t, row = e.pose
         # manipulator packets first, as the lockstep server drains them before stepping
         for packet in sorted(pending, key=lambda q: q.TYPE not in MANIPULATOR_TYPES):
             sim.apply(packet)
@@ -271,10 +323,10 @@ def _window(
             sim.step()
         if t in targets:
             v = sim.vehicle_state()
-            pos_err = math.dist(v.position_ned_m, meas.pos[j])
+            pos_err = math.dist(v.position_ned_m, row[:3])
             att_err = float(
                 np.abs(
-                    wrap_angle(np.array([v.roll_rad, v.pitch_rad, v.yaw_rad]) - meas.att[j])
+                    wrap_angle(np.array([v.roll_rad, v.pitch_rad, v.yaw_rad]) - np.array(row[3:]))
                 ).max()
             )
             errors[targets[t]].append((pos_err, att_err))

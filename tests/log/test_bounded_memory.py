@@ -2,8 +2,8 @@
 Python heap (tracemalloc, numpy's buffers included) of each command, on a short flight and
 on one five times longer, must not grow with the length (a command that keeps every
 packet grows ~4x). The windows are shrunk (columnar batches of 256 packets, a protobuf
-arena renewed every 128 parses, check's pairing horizon 0.25 s; the recorder's chunks
-are 0.5 s) so that flights of seconds span many of them."""
+arena renewed every 128 parses, check's pairing horizon 0.25 s, the recorder's chunks
+0.1 s) so that flights of seconds span many of them."""
 
 from __future__ import annotations
 
@@ -21,9 +21,10 @@ from airobots.flows.diff import diff_logs
 from airobots.log import reader
 from airobots.log.dump import DumpFilter, format_rows, row, select
 from airobots.log.info import log_info
+from airobots.log.mcap_out import ChunkPolicy
 from airobots.log.reader import open_log
 from airobots.recorder.exporters.ros2 import export_ros2
-from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 
 PERIOD_NS = 10_000_000
 T0_NS = 1_765_000_000_000_000_000
@@ -35,7 +36,8 @@ MAX_RATIO = 1.5
 
 def _write(path: Path, seconds: float) -> Path:
     """A flight flown on recorded WRENCH commands (no ground station: check's open route)."""
-    with FlightRecorder(path, force=True) as rec:
+    config = RecorderConfig(chunk=ChunkPolicy(max_age_ns=100_000_000))  # chunks of 0.1 s
+    with FlightRecorder(path, config, force=True) as rec:
         for k in range(int(seconds * 100)):
             t = T0_NS + k * PERIOD_NS
             ts32, ts16 = k * 100, (k * 100) & 0xFFFF

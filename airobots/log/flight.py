@@ -459,11 +459,12 @@ def _decode_routes(
         else:
             t, records = np.zeros(0, np.int64), decode_batch(ptype, []).records
         r.times, r.records = [], []
-        order = np.argsort(t, kind="stable")
-        records = records[order]
+        if len(t) > 1 and not bool(np.all(t[1:] >= t[:-1])):  # sorted: no copy of a flight
+            order = np.argsort(t, kind="stable")
+            t, records = t[order], records[order]
         bits = PACKET_FACTS[ptype].width
         sim = unwrap_ticks(records["timestamp"], bits) if len(records) else np.empty(0, np.int64)
-        channels[(ptype, r.direction)] = Channel(ptype, t[order], sim, records)
+        channels[(ptype, r.direction)] = Channel(ptype, t, sim, records)
     waypoint_lists.sort(key=lambda w: w.time_ns)
     return _on_clock(channels), waypoint_lists
 

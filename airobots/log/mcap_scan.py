@@ -97,16 +97,23 @@ def _chunk_records(raw: bytes) -> bytes:
     return records
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ChunkRef:
-    """Where one chunk lies and what time span its messages cover (ns)."""
+    """Where one chunk lies and what time span its messages cover (ns). A long flight has
+    tens of thousands: its channel set is shared with the chunks of the same set and its
+    message index offsets stay packed as the summary holds them (~0.3 kB a chunk)."""
 
     start_ns: int
     end_ns: int
     offset: int
     length: int
     channels: frozenset[int]
-    index_offsets: dict[int, int]  # channel -> file offset of its MessageIndex record
+    index_map: bytes = b""  # (u16 channel, u64 offset of its MessageIndex record) pairs
+
+    @property
+    def index_offsets(self) -> dict[int, int]:
+        """Channel -> file offset of its MessageIndex record."""
+        return dict(_INDEX_PAIR.iter_unpack(self.index_map))
 
 
 @dataclass(frozen=True)
@@ -181,6 +188,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     count, start_ns, end_ns = 0, 0, 0
     n_attachments = n_metadata = 0
     counts: dict[int, int] = {}
+    channel_sets: dict[frozenset[int], frozenset[int]] = {}
     pos = summary_start
     while pos < end:
         opcode, length = _RECORD.unpack_from(mm, pos)
@@ -195,10 +203,10 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
             t0, t1, offset, chunk_len = c.u64(), c.u64(), c.u64(), c.u64()
             map_len = c.u32()
             # (u16 channel, u64 offset) pairs, unpacked in C
-            index_offsets = dict(_INDEX_PAIR.iter_unpack(mm[c.pos : c.pos + map_len]))
-            chunks.append(
-                ChunkRef(t0, t1, offset, chunk_len, frozenset(index_offsets), index_offsets)
-            )
+            index_map = mm[c.pos : c.pos + map_len]
+            ids = frozenset(cid for cid, _ in _INDEX_PAIR.iter_unpack(index_map))
+            ids = channel_sets.setdefault(ids, ids)
+            chunks.append(ChunkRef(t0, t1, offset, chunk_len, ids, index_map))
         elif opcode == OP_ATTACHMENT_INDEX:
             attachment_at.append(c.u64())
         elif opcode == OP_METADATA_INDEX:
@@ -297,7 +305,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
             if seen:
                 start_ns, end_ns = min(start_ns, t0), max(end_ns, t1)
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen), {}))
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen)))
         elif opcode in (OP_SCHEMA, OP_CHANNEL):
             _chunk_contents(mm[pos : pos + 9 + length], schemas, raw_channels, counts)
         elif opcode == OP_ATTACHMENT:
@@ -372,7 +380,7 @@ def _linear(
         opcode, length = _RECORD.unpack_from(mm, pos)
         if opcode == OP_CHUNK:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(), {}))
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset()))
         elif opcode == OP_ATTACHMENT and pos not in seen_attachments:
             attachments.append(pos)
         elif opcode == OP_METADATA and pos not in seen_metadata:
@@ -490,15 +498,15 @@ def _messages(
     wanted = channel_ids & ref.channels
     # the indexes pay where a few channels are read out of many records; for most of a
     # chunk's channels one walk over its records is faster (replay: 1.5 against 5 ms)
-    if wanted and 4 * len(wanted) <= len(ref.channels) and all(
-        c in ref.index_offsets and mm[ref.index_offsets[c]] == OP_MESSAGE_INDEX for c in wanted
-    ):
-        return _indexed(mm, ref, records, wanted, lo, hi)
+    if wanted and 4 * len(wanted) <= len(ref.channels):
+        at = ref.index_offsets
+        if all(c in at and mm[at[c]] == OP_MESSAGE_INDEX for c in wanted):
+            return _indexed(mm, at, records, wanted, lo, hi)
     return _walk(records, channel_ids, lo, hi)
 
 
 def _indexed(
-    mm: mmap.mmap, ref: ChunkRef, records: bytes, wanted: set[int], lo: int, hi: int
+    mm: mmap.mmap, index_at: dict[int, int], records: bytes, wanted: set[int], lo: int, hi: int
 ) -> ChunkMessages:
     """The messages of `wanted` channels through the chunk's message indexes: numpy reads
     each index's (log time, offset) pairs, so unwanted records are never visited."""
@@ -510,7 +518,7 @@ def _indexed(
     bounded = lo > 0 or hi < _U64_END
     lo_u, hi_u = np.uint64(max(lo, 0)), np.uint64(min(hi, _U64_END - 1))
     for cid in wanted:
-        at = ref.index_offsets[cid]
+        at = index_at[cid]
         (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
         pairs = np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 9 + 6)
         pairs = pairs.reshape(-1, 2)

@@ -1,9 +1,9 @@
 """Every reading command holds a window of the flight, not the flight: the peak of the
 Python heap (tracemalloc, numpy's buffers included) of each command, on a short flight and
 on one five times longer, must not grow with the length (a command that keeps every
-packet grows ~4x). The windows are shrunk (columnar batches of 256 packets, a protobuf
-arena renewed every 128 parses, check's pairing horizon 0.25 s, the recorder's chunks
-0.1 s) so that flights of seconds span many of them."""
+packet grows ~4x), the summary's chunk index aside. The windows are shrunk (columnar
+batches of 256 packets, a protobuf arena renewed every 128 parses, check's pairing
+horizon 0.25 s, the recorder's chunks 0.1 s) so that flights of seconds span many."""
 
 from __future__ import annotations
 
@@ -76,16 +76,29 @@ def _peak(run: Callable[[], object]) -> int:
         tracemalloc.stop()
 
 
+def _summary_bytes(path: Path) -> int:
+    """What the open log holds: its summary, whose chunk index (~0.3 kB a chunk, by MCAP's
+    design) is the one part that grows with the flight."""
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        with open_log(path):
+            return tracemalloc.get_traced_memory()[0] - base
+    finally:
+        tracemalloc.stop()
+
+
 def _assert_bounded(
     name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
 ) -> None:
     short, long = flights
     make(short)()  # warm: imports, schema caches
-    peak_short, peak_long = _peak(make(short)), _peak(make(long))
+    peak_short = _peak(make(short)) - _summary_bytes(short)
+    peak_long = _peak(make(long)) - _summary_bytes(long)
     ratio = peak_long / peak_short
     assert ratio < MAX_RATIO, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
-        f"{peak_long / 1e6:.2f} MB for the 5x longer one (x{ratio:.2f})"
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one (x{ratio:.2f}), summaries aside"
     )
 
 

@@ -7,6 +7,7 @@ horizon 0.25 s, the recorder's chunks 0.1 s) so that flights of seconds span man
 
 from __future__ import annotations
 
+import gc
 import math
 import tracemalloc
 from collections.abc import Callable
@@ -92,9 +93,16 @@ def _assert_bounded(
     name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
 ) -> None:
     short, long = flights
-    make(short)()  # warm: imports, schema caches
-    peak_short = _peak(make(short)) - _summary_bytes(short)
-    peak_long = _peak(make(long)) - _summary_bytes(long)
+    # warm on the long flight: imports, caches, and Python's free lists (tuples, floats,
+    # frames), whose reuse tracemalloc would otherwise count as growth; no full
+    # collection (it empties them) while measuring
+    make(long)()
+    gc.disable()
+    try:
+        peak_short = _peak(make(short)) - _summary_bytes(short)
+        peak_long = _peak(make(long)) - _summary_bytes(long)
+    finally:
+        gc.enable()
     ratio = peak_long / peak_short
     assert ratio < MAX_RATIO, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "

@@ -36,7 +36,6 @@ streams meet within PAIR_HORIZON_NS), never collected.
 
 from __future__ import annotations
 
-import bisect
 import heapq
 import os
 import tempfile
@@ -65,7 +64,7 @@ from airobots.flows.flightfiles import (
     attachments_by_role,
     flight_files,
 )
-from airobots.flows.lockstep_flight import Pilot, centred_joystick, fly_lockstep
+from airobots.flows.lockstep_flight import centred_joystick, fly_lockstep
 from airobots.log import layout
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
 from airobots.sim.simulator import Simulator, Telemetry
@@ -530,26 +529,6 @@ class StreamedPilot:
         return self._now[1] if self._now is not None else centred_joystick(0, time_ns)
 
 
-def replay_pilot(joystick_at: dict[int, Joystick]) -> Pilot:
-    """A pilot that sends, each period, the JOYSTICK recorded for that step (lockstep_flight's),
-    from a table of them (`StreamedPilot` reads them from a log).
-
-    A step with none recorded gets the latest before it; before the first,
-    centred sticks and no buttons.
-    """
-    times = sorted(joystick_at)
-
-    def replay(last: StationStep | None, time_ns: int) -> Joystick:
-        """The recorded JOYSTICK of the step ending at `time_ns` (simulated ns)."""
-        joy = joystick_at.get(time_ns)
-        if joy is not None:
-            return joy
-        i = bisect.bisect_right(times, time_ns)
-        return joystick_at[times[i - 1]] if i else centred_joystick(0, time_ns)
-
-    return replay
-
-
 def _tagged(log: FlightLog, clock: PacketType, side: int) -> Iterator[tuple[int, int, _Tagged]]:
     """(sim time, side, packet) of the telemetry and station commands, for the merge."""
     for tag in _samples(_valid(log), clock):
@@ -633,5 +612,4 @@ __all__ = [
     "StreamedPilot",
     "packet_timestamp",
     "refly",
-    "replay_pilot",
 ]

@@ -8,6 +8,7 @@ horizon 0.25 s, the recorder's chunks 0.1 s) so that flights of seconds span man
 from __future__ import annotations
 
 import gc
+import importlib
 import math
 import tracemalloc
 from collections.abc import Callable
@@ -61,7 +62,14 @@ def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 @pytest.fixture(autouse=True)
 def small_windows(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(reader, "_BATCH", 256)
-    monkeypatch.setattr(reader, "PARSES_PER_MESSAGE", 128)
+    # the protobuf arena's renewal: the reader's, or its datagram parser's module
+    for name in ("airobots.log.reader", "airobots.log.raw_datagrams"):
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError:
+            continue
+        if hasattr(module, "PARSES_PER_MESSAGE"):
+            monkeypatch.setattr(module, "PARSES_PER_MESSAGE", 128)
     monkeypatch.setattr(refly, "PAIR_HORIZON_NS", 250_000_000)
 
 

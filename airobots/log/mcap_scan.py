@@ -17,8 +17,8 @@ import contextlib
 import mmap
 import os
 import struct
-import zlib
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -26,6 +26,7 @@ import numpy as np
 
 from airobots.errors import LogError
 from airobots.log.attachments import Attachment
+from airobots.log.fast_crc import crc32
 
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start, end, uncompressed size, crc
 _U16 = struct.Struct("<H")
@@ -34,7 +35,8 @@ _U64 = struct.Struct("<Q")
 _RECORD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
 _INDEX_PAIR = struct.Struct("<HQ")
-_LENGTH_BYTES = np.arange(1, 9)  # a record's u64 length follows its opcode
+_LENGTH_BYTES = np.arange(1, 9)
+_U64_END = 1 << 64  # a record's u64 length follows its opcode
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER = 0x02
 OP_SCHEMA = 0x03
@@ -50,6 +52,9 @@ OP_STATISTICS = 0x0B
 OP_METADATA_INDEX = 0x0D
 OP_DATA_END = 0x0F
 _RECOVER = "`airobots recover` saves what comes before the damage"
+# compressed chunks at least this large are decompressed a chunk ahead on a thread (a
+# small chunk costs less than handing it over)
+PREFETCH_BYTES = 0
 
 
 class NoSummary(LogError):
@@ -87,21 +92,28 @@ def _chunk_records(raw: bytes) -> bytes:
     (length,) = _U64.unpack_from(raw, pos)
     pos += 8
     records = _decompressor(compression)(raw[pos : pos + length], size)
-    if crc and zlib.crc32(records) != crc:
+    if crc and crc32(records) != crc:
         raise LogError("its CRC does not match")
     return records
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ChunkRef:
-    """Where one chunk lies and what time span its messages cover (ns)."""
+    """Where one chunk lies and what time span its messages cover (ns). A long flight has
+    tens of thousands: its channel set is shared with the chunks of the same set and its
+    message index offsets stay packed as the summary holds them (~0.3 kB a chunk)."""
 
     start_ns: int
     end_ns: int
     offset: int
     length: int
     channels: frozenset[int]
-    index_offsets: dict[int, int]  # channel -> file offset of its MessageIndex record
+    index_map: bytes = b""  # (u16 channel, u64 offset of its MessageIndex record) pairs
+
+    @property
+    def index_offsets(self) -> dict[int, int]:
+        """Channel -> file offset of its MessageIndex record."""
+        return dict(_INDEX_PAIR.iter_unpack(self.index_map))
 
 
 @dataclass(frozen=True)
@@ -164,7 +176,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     if summary_start > footer_at:
         raise LogError(f"{name}: its footer points past the end of the file; {_RECOVER}")
     # the summary CRC covers the summary section and the footer up to the CRC itself
-    if summary_crc and zlib.crc32(mm[summary_start : footer_at + 9 + 16]) != summary_crc:
+    if summary_crc and crc32(mm[summary_start : footer_at + 9 + 16]) != summary_crc:
         raise LogError(f"{name}: its summary section is damaged (CRC); {_RECOVER}")
     _check_data_crc(mm, summary_start, name)
     end = offsets_start or footer_at
@@ -176,6 +188,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     count, start_ns, end_ns = 0, 0, 0
     n_attachments = n_metadata = 0
     counts: dict[int, int] = {}
+    channel_sets: dict[frozenset[int], frozenset[int]] = {}
     pos = summary_start
     while pos < end:
         opcode, length = _RECORD.unpack_from(mm, pos)
@@ -190,10 +203,10 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
             t0, t1, offset, chunk_len = c.u64(), c.u64(), c.u64(), c.u64()
             map_len = c.u32()
             # (u16 channel, u64 offset) pairs, unpacked in C
-            index_offsets = dict(_INDEX_PAIR.iter_unpack(mm[c.pos : c.pos + map_len]))
-            chunks.append(
-                ChunkRef(t0, t1, offset, chunk_len, frozenset(index_offsets), index_offsets)
-            )
+            index_map = mm[c.pos : c.pos + map_len]
+            ids = frozenset(cid for cid, _ in _INDEX_PAIR.iter_unpack(index_map))
+            ids = channel_sets.setdefault(ids, ids)
+            chunks.append(ChunkRef(t0, t1, offset, chunk_len, ids, index_map))
         elif opcode == OP_ATTACHMENT_INDEX:
             attachment_at.append(c.u64())
         elif opcode == OP_METADATA_INDEX:
@@ -247,7 +260,7 @@ def _check_data_crc(mm: mmap.mmap, summary_start: int, name: str) -> None:
     if at < len(MAGIC) or mm[at] != OP_DATA_END or _U64.unpack_from(mm, at + 1)[0] != 4:
         return
     (crc,) = _U32.unpack_from(mm, at + 9)
-    if crc and zlib.crc32(mm[:at]) != crc:
+    if crc and crc32(mm[:at]) != crc:
         raise LogError(f"{name}: its data section is damaged (CRC); {_RECOVER}")
 
 
@@ -292,7 +305,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
             if seen:
                 start_ns, end_ns = min(start_ns, t0), max(end_ns, t1)
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen), {}))
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen)))
         elif opcode in (OP_SCHEMA, OP_CHANNEL):
             _chunk_contents(mm[pos : pos + 9 + length], schemas, raw_channels, counts)
         elif opcode == OP_ATTACHMENT:
@@ -367,7 +380,7 @@ def _linear(
         opcode, length = _RECORD.unpack_from(mm, pos)
         if opcode == OP_CHUNK:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(), {}))
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset()))
         elif opcode == OP_ATTACHMENT and pos not in seen_attachments:
             attachments.append(pos)
         elif opcode == OP_METADATA and pos not in seen_metadata:
@@ -435,17 +448,34 @@ def scan_chunks(
             raise LogError(f"no chunk record at offset {ref.offset}")
         return _chunk_records(raw)
 
-    for ref in refs:
+    # the next chunk decompresses (and its CRC is checked) on a thread while this one's
+    # messages are used: zstandard and the CRC release the GIL, so on two cores the
+    # reader's Python work hides most of it; one chunk ahead, so memory stays a chunk or two
+    ahead: Future[bytes] | None = None
+    with ThreadPoolExecutor(max_workers=1) as pool:
         try:
-            messages = _messages(mm, ref, decompress(ref), channel_ids, lo, hi)
-        except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, IndexError, ...
-            detail = str(err) or type(err).__name__
-            raise LogError(
-                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
-            ) from err
-        yield messages
-        # the chunk and its message indexes, which follow it
-        _release(mm, ref.offset, max([ref.offset + ref.length, *ref.index_offsets.values()]))
+            for i, ref in enumerate(refs):
+                try:
+                    records = ahead.result() if ahead is not None else decompress(ref)
+                    ahead = None
+                    if i + 1 < len(refs) and refs[i + 1].length >= PREFETCH_BYTES:
+                        ahead = pool.submit(decompress, refs[i + 1])
+                    messages = _messages(mm, ref, records, channel_ids, lo, hi)
+                except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
+                    detail = str(err) or type(err).__name__
+                    raise LogError(
+                        f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
+                    ) from err
+                del records
+                yield messages
+                # the chunk and its message indexes, which follow it
+                end = max([ref.offset + ref.length, *ref.index_offsets.values()])
+                _release(mm, ref.offset, end)
+        finally:
+            if ahead is not None:
+                ahead.cancel()
+                with contextlib.suppress(Exception):  # its error is not this read's
+                    ahead.result()
 
 
 _PAGE = mmap.PAGESIZE
@@ -466,29 +496,36 @@ def _messages(
     mm: mmap.mmap, ref: ChunkRef, records: bytes, channel_ids: set[int], lo: int, hi: int
 ) -> ChunkMessages:
     wanted = channel_ids & ref.channels
-    if wanted and all(
-        c in ref.index_offsets and mm[ref.index_offsets[c]] == OP_MESSAGE_INDEX for c in wanted
-    ):
-        return _indexed(mm, ref, records, wanted, lo, hi)
+    # the indexes pay where a few channels are read out of many records; for most of a
+    # chunk's channels one walk over its records is faster (replay: 1.5 against 5 ms)
+    if wanted and 4 * len(wanted) <= len(ref.channels):
+        at = ref.index_offsets
+        if all(c in at and mm[at[c]] == OP_MESSAGE_INDEX for c in wanted):
+            return _indexed(mm, at, records, wanted, lo, hi)
     return _walk(records, channel_ids, lo, hi)
 
 
 def _indexed(
-    mm: mmap.mmap, ref: ChunkRef, records: bytes, wanted: set[int], lo: int, hi: int
+    mm: mmap.mmap, index_at: dict[int, int], records: bytes, wanted: set[int], lo: int, hi: int
 ) -> ChunkMessages:
     """The messages of `wanted` channels through the chunk's message indexes: numpy reads
     each index's (log time, offset) pairs, so unwanted records are never visited."""
     out: ChunkMessages = {}
     data = np.frombuffer(records, dtype=np.uint8)
     view = memoryview(records)
+    # uint64 scalars: beside a Python int, numpy compares through a slow promotion path
+    # (~90 us for a ten-element index, 27 channels a chunk)
+    bounded = lo > 0 or hi < _U64_END
+    lo_u, hi_u = np.uint64(max(lo, 0)), np.uint64(min(hi, _U64_END - 1))
     for cid in wanted:
-        at = ref.index_offsets[cid]
+        at = index_at[cid]
         (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
         pairs = np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 9 + 6)
         pairs = pairs.reshape(-1, 2)
         times, offsets = pairs[:, 0], pairs[:, 1].astype(np.int64)
-        keep = (times >= lo) & (times < hi)
-        times, offsets = times[keep], offsets[keep]
+        if bounded:
+            keep = (times >= lo_u) & (times < hi_u)
+            times, offsets = times[keep], offsets[keep]
         if not len(times):
             continue
         order = np.argsort(offsets, kind="stable")  # file order, as a walk would give

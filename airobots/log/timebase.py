@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -198,6 +198,32 @@ class ImageClock:
         if stamped is not None:
             return stamped
         return log_ns + (self._pose_offset_ns or 0)
+
+
+class PoseAnchoredClock(Generic[K]):
+    """The one time base read in a single pass, arrival order, O(1) memory (check's
+    re-flight pairing): each channel unwrapped against its own sequence, then moved by
+    whole wrap periods onto POSE's clock at that moment (the latest POSE's sim time plus
+    the log time since), so a 16-bit channel first heard late, or silent past a wrap,
+    lands on its step. `sim_clocks` is the whole-series form (medians over stretches)."""
+
+    def __init__(self, bits: Mapping[K, int], pose: K) -> None:
+        self._unwrap = {k: TimestampUnwrapper(b) for k, b in bits.items()}
+        self._period = {k: wrap_period_ns(b) for k, b in bits.items()}
+        self._pose_key = pose
+        self._pose: tuple[int, int] | None = None  # the latest POSE: (sim ns, log ns)
+
+    def sim_ns(self, key: K, ticks: int, log_ns: int) -> int:
+        """The next packet of channel `key`: wire `ticks`, received at `log_ns`."""
+        own = self._unwrap[key].unwrap_ticks(ticks) * TICK_NS
+        if key == self._pose_key:
+            self._pose = (own, log_ns)
+            return own
+        if self._pose is None:
+            return own
+        expected = self._pose[0] + (log_ns - self._pose[1])
+        period = self._period[key]
+        return own + round((expected - own) / period) * period
 
 
 class TickClock:

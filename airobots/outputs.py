@@ -189,9 +189,13 @@ def _inside(path: Path, folder: Path) -> bool:
     return path == folder or folder in path.parents
 
 
-def check_output_tree(inputs: Iterable[PathLike], output: PathLike, force: bool) -> Path:
+def check_output_tree(
+    inputs: Iterable[PathLike], output: PathLike, force: bool, marker: str | None = None
+) -> Path:
     """`output`, a folder written whole (a ROS 2 bag), as a Path once it is safe to write:
-    refused if it is, holds or lies inside one of `inputs`, or if it exists without `force`."""
+    refused if it is, holds or lies inside one of `inputs`, or if it exists without `force`.
+    With `marker` (the file every such folder holds, a bag's metadata.yaml), `force`
+    replaces only an empty folder or one of that kind, and nothing is written inside one."""
     out = Path(output)
     out_real = _resolved(out)
     for item in inputs:
@@ -199,8 +203,22 @@ def check_output_tree(inputs: Iterable[PathLike], output: PathLike, force: bool)
         src_real = _resolved(src)
         if same_file(out, src) or _inside(src_real, out_real) or _inside(out_real, src_real):
             raise OutputError(f"{out} would overwrite the input {src}; choose another output")
+    if marker is not None:
+        for parent in out_real.parents:
+            if (parent / marker).is_file():
+                raise OutputError(
+                    f"{out} lies inside {parent} (it holds {marker}); choose another output"
+                )
     if out.exists() and not force:
         raise OutputError(f"output {out} exists; give --force to replace it")
+    if out.exists() and marker is not None:
+        if not out.is_dir():
+            raise OutputError(f"output {out} is a file, not a folder; choose another output")
+        if any(out.iterdir()) and not (out / marker).is_file():
+            raise OutputError(
+                f"output {out} is a folder with other files (no {marker}): --force replaces "
+                "only an output of this kind; choose another output"
+            )
     return out
 
 

@@ -283,3 +283,24 @@ def test_time_sim_stamps_with_the_simulators_clock(flight: Path, tmp_path: Path)
 
         FlightRecorder(empty).close()
         export_ros2(empty, tmp_path / "bag2", time_base="sim")
+
+
+def test_force_replaces_a_bag_only_never_a_folder_of_other_files(
+    flight: Path, tmp_path: Path
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me", encoding="utf-8")
+    with pytest.raises(OutputError, match="folder with other files"):
+        export_ros2(flight, mine, force=True)
+    assert (mine / "notes.txt").read_text(encoding="utf-8") == "keep me"
+    bag = tmp_path / "bag"
+    export_ros2(flight, bag)
+    with pytest.raises(OutputError, match="lies inside"):
+        export_ros2(flight, bag / "inner", force=True)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    export_ros2(flight, empty, force=True)  # an empty folder is no one's files
+    assert (empty / "metadata.yaml").is_file()
+    export_ros2(flight, bag, force=True)  # a bag replaces a bag
+    assert (bag / "metadata.yaml").is_file()

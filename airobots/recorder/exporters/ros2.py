@@ -440,7 +440,7 @@ def export_ros2(
         raise LogError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
     if time_base not in TIMES:
         raise LogError(f"time must be one of {', '.join(TIMES)}, got {time_base!r}")
-    out = check_output_tree([log_path], out_dir, force)
+    out = check_output_tree([log_path], out_dir, force, marker="metadata.yaml")
     report = ExportReport(str(log_path), str(out), storage)
     started = time.perf_counter()
     with open_source(log_path) as log:

@@ -88,8 +88,12 @@ def open_live(
             else:
                 from airobots.viewers.live_rerun import RerunLive
 
-                sinks.append(RerunLive(rerun_url, vehicle, scene, recording_id))
-                click.echo(f"live: Rerun to {rerun_url}", err=True)
+                rerun = RerunLive(rerun_url, vehicle, scene, recording_id)
+                sinks.append(rerun)
+                if rerun.error is not None:  # flying on, the log is what matters
+                    click.echo(f"live: warning: {rerun.error}; nothing is sent live", err=True)
+                else:
+                    click.echo(f"live: Rerun to {rerun_url}", err=True)
     except BaseException:
         for s in sinks:
             s.close()

@@ -112,7 +112,10 @@ class LiveSink:
             except Exception as err:  # a viewer's failure never reaches the recorder
                 self.error = f"{type(err).__name__}: {err}"
                 self.offer(batch)  # counted as dropped from now on
-        self.finish()
+        try:
+            self.finish()
+        except Exception as err:  # a viewer gone at the end: said once, never a traceback
+            self.error = self.error or f"{type(err).__name__}: {err}"
 
     def send(self, batch: LiveBatch) -> None:
         """Deliver one batch to the viewer (in the sink's thread)."""

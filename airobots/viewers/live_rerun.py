@@ -10,7 +10,9 @@ as replay's clock does.
 
 from __future__ import annotations
 
+import socket
 import time
+import urllib.parse
 from collections.abc import Sequence
 from typing import Any, cast
 
@@ -45,6 +47,21 @@ TRAIL_POINTS = 5000  # the flown path keeps this many POSE samples (thinned beyo
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
 
 
+def _unreachable(url: str, timeout_s: float = 1.0) -> str | None:
+    """Why no viewer can be reached at a rerun+http(s) `url` now, or None when one listens."""
+    parts = urllib.parse.urlsplit(url.replace("rerun+", "", 1).replace("rerun://", "http://", 1))
+    host = parts.hostname or "127.0.0.1"
+    try:
+        port = parts.port or (443 if parts.scheme == "https" else 9876)
+    except ValueError as err:
+        raise ViewerError(f"--rerun-url {url!r}: {err}") from err
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return None
+    except OSError as err:
+        return f"no Rerun viewer at {url} ({err.strerror or err}); start `rerun` first"
+
+
 class _LiveFlight:
     """What replay's command plots read from a Flight: channels by packet type."""
 
@@ -77,10 +94,15 @@ class RerunLive(LiveSink):
             )
         self.url = url
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-        try:
-            self._rec.connect_grpc(url, default_blueprint=blueprint(list(cameras)))
-        except Exception as err:  # the bindings raise plain errors for a bad url
-            raise ViewerError(f"cannot connect to Rerun at {url}: {err}") from err
+        # the SDK buffers for a viewer that is not there and drops it all at the end,
+        # uncounted: no viewer listening now is said once, and every batch counted dropped
+        self.error = _unreachable(url)
+        self._connected = self.error is None
+        if self._connected:
+            try:
+                self._rec.connect_grpc(url, default_blueprint=blueprint(list(cameras)))
+            except Exception as err:  # the bindings raise plain errors for a bad url
+                raise ViewerError(f"cannot connect to Rerun at {url}: {err}") from err
         self.stats = ReplayStats()
         self._s = _Sender(self._rec, _Clock.empty(), self.stats)
         self._vehicle, self._scene = vehicle, scene
@@ -113,6 +135,8 @@ class RerunLive(LiveSink):
             self._flush()
 
     def finish(self) -> None:
+        if not self._connected:
+            return
         try:
             self._flush()
             self._rec.flush(timeout_sec=2.0)

@@ -365,7 +365,8 @@ def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
     port = _free_tcp_port()
     sim = subprocess.Popen(
         [
-            *(AIROBOTS, "sim", "--port-offset", str(free_port_offset()), "--duration", "4"),
+            # 8 s of real time: the client's connect and subscribe may take seconds under load
+            *(AIROBOTS, "sim", "--port-offset", str(free_port_offset()), "--duration", "8"),
             *("--live", "foxglove", "--foxglove-port", str(port)),
         ],
         stdout=subprocess.DEVNULL,

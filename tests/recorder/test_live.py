@@ -387,3 +387,22 @@ def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
     assert len(client.received["/vehicle/pose"].payloads) >= 100
     assert "live foxglove: 0 messages dropped" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_rerun_live_without_a_viewer_says_so_and_counts_every_message_dropped() -> None:
+    """No viewer at --rerun-url: one reason, nothing handed to the SDK (which would buffer
+    and drop it uncounted), every message counted dropped, close() quick and quiet."""
+    from airobots.viewers.live_rerun import RerunLive
+
+    port = _free_tcp_port()  # bound and released: nothing listens there
+    sink = RerunLive(f"rerun+http://127.0.0.1:{port}/proxy")
+    assert sink.error is not None and "no Rerun viewer" in sink.error
+    hub = LiveHub([sink])
+    hub.start()
+    batch = LiveBatch(messages=[("/vehicle/pose", "foxglove.PoseInFrame", 1, b"")])
+    for _ in range(3):
+        hub.offer(batch)
+    started = time.monotonic()
+    hub.close()
+    assert time.monotonic() - started < 5
+    assert sink.dropped == {"/vehicle/pose": 3} and sink.sent == 0

@@ -136,6 +136,8 @@ def flight_files(
             # name the attachment, not its temporary copy
             message = str(err)
             for role, att in found.items():
+                if role == "vehicle" and vehicle_override is not None:
+                    continue  # the user's --vehicle file is named as given
                 message = message.replace(str(paths.get(role, "")), f"the attached {att.name}")
             raise ConfigError(message) from err
     meta = log.metadata.get("airobots", {})

@@ -53,3 +53,9 @@ def test_a_vehicle_override_wins_and_a_missing_one_is_an_error(tmp_path: Path) -
         assert flight_files(log, heavy).vehicle.body.mass_kg == 2.5
         with pytest.raises(ConfigError, match="not found"):
             flight_files(log, tmp_path / "nope.toml")
+        bad = tmp_path / "badveh.toml"
+        bad.write_text("[body]\nmass_kgg = 2.5\n", encoding="utf-8")
+        with pytest.raises(ConfigError) as err:
+            flight_files(log, bad)
+        # the user's file is named, not the log's attachment it replaces
+        assert "badveh.toml" in str(err.value) and "attached" not in str(err.value)

@@ -190,6 +190,15 @@ class FlightLog:
         self.path = self._pieces[0].path if len(files) == 1 else series_path(files)
         self.complete = all(p.complete for p in self._pieces)
         warnings = [p.warning for p in self._pieces if p.warning is not None]
+        try:
+            gap = _one_recording(self._pieces)
+        except LogError:
+            self.close()
+            raise
+        if gap is not None:
+            warnings.append(gap)
+            if warn is not None:
+                warn(gap)
         self.warning: str | None = "; ".join(warnings) if warnings else None
         full = [p.summary for p in self._pieces if p.summary.message_count]
         self.start_ns: int = min(
@@ -494,6 +503,32 @@ class FlightLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _one_recording(pieces: Sequence[_Piece]) -> str | None:
+    """Several files are one flight only as the pieces of one recording (the same recorder
+    start, numbered by file_index): LogError for files of different flights; the warning
+    for pieces missing from the series, None when it is whole."""
+    full = [p for p in pieces if p.summary.message_count]
+    if len(full) < 2:
+        return None
+    metas = [p.summary.metadata.get(layout.METADATA_NAME, {}) for p in full]
+    starts = {m.get("start_time_ns") for m in metas}
+    if None in starts or len(starts) > 1 or any("file_index" not in m for m in metas):
+        names = ", ".join(Path(p.name).name for p in full[:3]) + (" ..." if len(full) > 3 else "")
+        raise LogError(
+            f"{names}: not the pieces of one recording (each was started on its own); "
+            "give one flight's file, or the pieces of one split recording"
+        )
+    index = sorted(int(m["file_index"]) for m in metas)
+    missing = sorted(set(range(0, index[-1] + 1)) - set(index))
+    if not missing:
+        return None
+    listed = ", ".join(f"{i:03d}" for i in missing[:5]) + (" ..." if len(missing) > 5 else "")
+    return (
+        f"{describe([Path(p.name) for p in full])}: piece {listed} of the recording is missing: "
+        "the flight has a gap there"
+    )
 
 
 _BATCH = 8192  # packets per columnar batch: bounded memory, still a few big numpy calls

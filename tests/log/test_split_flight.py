@@ -167,3 +167,28 @@ def test_sim_record_split_duration_pieces_read_as_one_flight(tmp_path: Path) -> 
     with open_log(out) as log:
         assert [d.data for d in log.datagrams(["WRENCH"], "in")] == sent
         assert len(log.packets("POSE", "out")) == steps
+
+
+def test_files_of_different_flights_are_refused_and_a_missing_piece_is_said(
+    flights: dict[str, Path], tmp_path: Path
+) -> None:
+    pieces = sorted(flights["by_size"].glob("f_*.mcap"))
+    assert len(pieces) >= 3, pieces
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for p in (flights["whole"], *pieces):
+        (mixed / p.name).write_bytes(p.read_bytes())
+    with pytest.raises(LogError, match="not the pieces of one recording"):
+        open_log(mixed)
+    res = CliRunner().invoke(cli, ["info", str(mixed)])
+    assert res.exit_code != 0 and "not the pieces of one recording" in res.output
+    gappy = tmp_path / "gappy"
+    gappy.mkdir()
+    for p in (pieces[0], *pieces[2:]):  # piece 001 lost
+        (gappy / p.name).write_bytes(p.read_bytes())
+    warned: list[str] = []
+    with open_log(gappy, warn=warned.append) as log:
+        assert log.warning is not None and "piece 001 of the recording is missing" in log.warning
+    assert warned == [log.warning]
+    with open_log(flights["by_size"]) as log:  # the whole series: no warning
+        assert log.warning is None

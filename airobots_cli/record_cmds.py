@@ -447,6 +447,8 @@ def _print_info(result: Any, as_json: bool) -> None:
             f"{c.topic:<28} {c.schema:<30} {c.count:>8} {c.rate_min_hz:>8.1f} "
             f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {c.clock:<5} {len(c.gaps)}"
         )
+        if c.repeated:
+            click.echo(f"    {c.repeated} re-sent (the Timestamp before), not in the rates")
         for start, length in c.gaps[:5]:
             click.echo(f"    gap at {start:.3f} s (log time) for {length:.3f} s ({c.clock} time)")
     click.echo(f"rejections: {_counts(result.rejections, 'none')}")

@@ -54,6 +54,7 @@ class ChannelStats:
     gaps: list[tuple[float, float]]  # (start s from log start in log time, length s in `clock`)
     clock: str = LOG  # 'sim' (the sender's clock) or 'log' (receive time)
     rate_log_hz: float = 0.0  # mean rate in log time
+    repeated: int = 0  # packets with the Timestamp of the one before (re-sent), not in rates
 
 
 @dataclass
@@ -96,6 +97,7 @@ class LogInfo:
                     "clock": c.clock,
                     "rate_hz": {"min": c.rate_min_hz, "mean": c.rate_mean_hz, "max": c.rate_max_hz},
                     "rate_log_hz": c.rate_log_hz,
+                    "repeated": c.repeated,
                     "gaps": [
                         {"start_s": s, "start_clock": LOG, "length_s": d, "length_clock": c.clock}
                         for s, d in c.gaps
@@ -220,6 +222,7 @@ class _Channel:
         self.log = RateCounter()
         self.sim = RateCounter()
         self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
+        self.repeated = 0  # packets re-sent with the Timestamp of the one before
 
 
 def _sorted(times: list[int]) -> IntArray:
@@ -280,6 +283,16 @@ def log_info(log: FlightLog) -> LogInfo:
             assert ch.ticks is not None
             sim_ns = ch.ticks.ns(ticks)
             order = np.argsort(t_valid, kind="stable")
+            if ch.ptype != PacketType.IMAGE and len(order):
+                # a re-send repeats the Timestamp of the packet before it: counted apart, so
+                # rates and gaps are the sender's (an IMAGE frame's fragments share theirs)
+                s_sorted = sim_ns[order]
+                prev = np.concatenate(
+                    [[ch.sim.last if ch.sim.last is not None else -1], s_sorted[:-1]]
+                )
+                fresh = s_sorted != prev
+                ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
+                order = order[fresh]
             ch.sim.add(sim_ns[order], t_valid[order])
             if topic == pose_topic and len(t_valid):
                 keep_l, keep_s = pose_log[-1:], pose_sim[-1:]
@@ -326,6 +339,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 counter.gaps(log.start_ns) if is_raw else [],
                 SIM if on_sim else LOG,
                 ch.log.rates()[1],
+                ch.repeated,
             )
         )
     return info

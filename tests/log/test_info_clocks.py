@@ -82,3 +82,25 @@ def test_rate_counter_streams_as_one_batch() -> None:
         float(np.median(np.diff(t[t > 0]))), rel=0.01
     )
     assert GAP_MIN_NS < 400_000_000
+
+
+def test_re_sent_packets_are_counted_apart_from_the_rates(tmp_path: Path) -> None:
+    """A lockstep re-send repeats the period's telemetry: POSE stays at 100 Hz, and the
+    repeats are counted, in the JSON and the text."""
+    path = tmp_path / "resent.mcap"
+    with FlightRecorder(path, RecorderConfig(batch_max=64)) as rec:
+        for k in range(500):
+            t = T0_NS + k * WALL_STEP_NS
+            copies = 3 if k % 10 == 0 else 1  # every tenth period sent three times
+            for c in range(copies):
+                rec.record("out", Pose(0.01 * k, 0, -1, 0, 0, 0, k * 100).pack(), time_ns=t + c)
+    with open_log(path) as log:
+        info = log_info(log)
+    pose = next(c for c in info.channels if c.topic == "/raw/out/POSE")
+    assert pose.count == 600 and pose.repeated == 100
+    assert pose.rate_max_hz == pytest.approx(100.0, abs=1.0)
+    assert pose.rate_mean_hz == pytest.approx(100.0, rel=1e-3)
+    res = CliRunner().invoke(cli, ["info", str(path)])
+    assert res.exit_code == 0 and "100 re-sent" in res.output
+    doc = json.loads(CliRunner().invoke(cli, ["info", str(path), "--json"]).output)
+    assert next(c for c in doc["channels"] if c["topic"] == "/raw/out/POSE")["repeated"] == 100

@@ -339,9 +339,13 @@ def command(
         if recorder is not None and not recorder.closed:
             rec_stats = recorder.close().as_dict()
             if record_file is not None:
-                click.echo(
-                    f"recorded {rec_stats['datagrams']} datagrams into {record_file}", err=True
+                files = rec_stats.get("files") or [str(record_file)]
+                into = (
+                    files[0]
+                    if len(files) == 1
+                    else f"{files[0]} .. {files[-1]} ({len(files)} files)"
                 )
+                click.echo(f"recorded {rec_stats['datagrams']} datagrams into {into}", err=True)
             echo_live(rec_stats, err=True)
         if scratch is not None:
             scratch.cleanup()

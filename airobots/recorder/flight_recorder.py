@@ -340,6 +340,11 @@ class FlightRecorder:
         for piece in sorted(self.path.parent.glob(f"{stem}_[0-9][0-9][0-9]{suffix}")):
             self._outputs.check(piece)
             self._stale.append(piece)
+        if self.path.is_file():
+            # the series' own name, an unsplit flight: readers would take it for the series,
+            # so it is replaced with it (with force) like an old series' pieces
+            self._outputs.check(self.path)
+            self._stale.append(self.path)
 
     def _open_sink(self) -> McapSink:
         name = self._file_name()

@@ -270,6 +270,20 @@ def test_a_split_series_is_replaced_only_with_force_and_then_whole(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [Path(f).name for f in stats.files]
 
 
+def test_a_split_series_replaces_an_unsplit_flight_of_its_name_only_with_force(tmp_path):
+    """`f.mcap` beside `f_000.mcap ...` would be read for the series by its name."""
+    from airobots.errors import OutputError
+
+    (tmp_path / "f.mcap").write_bytes(b"an earlier flight")
+    cfg = RecorderConfig(split_duration_ns=1_000_000_000)
+    with pytest.raises(OutputError, match="exists; give --force"):
+        FlightRecorder(tmp_path / "f.mcap", cfg)
+    assert (tmp_path / "f.mcap").read_bytes() == b"an earlier flight"
+    stats = _record(tmp_path / "f.mcap", flight(150), cfg, force=True)
+    assert not (tmp_path / "f.mcap").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [Path(f).name for f in stats.files]
+
+
 def test_no_watchdog_events_in_lockstep(tmp_path):
     """Lockstep (watchdog_ns None): a slow step, camera frames rendering, is no silence."""
     from airobots.recorder.flight_recorder import RecorderConfig

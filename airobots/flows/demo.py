@@ -204,6 +204,11 @@ def fly_demo(
         for sink, text in rec_stats.live_errors.items():
             notes.append(f"live {sink} stopped: {text}")
         outputs["log"] = str(log_path)
+        stale = out_dir / "flight.rrd"
+        if not replay and stale.is_file():
+            # the demo replaces its own outputs: an earlier run's replay is not this flight's
+            stale.unlink()
+            notes.append(f"removed {stale}, an earlier flight's replay")
         if replay:
             try:
                 from airobots.viewers.replay import replay_file

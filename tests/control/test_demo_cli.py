@@ -58,6 +58,17 @@ def test_demo_flies_the_mission_and_writes_log_recording_and_summary(tmp_path: P
     assert pose["clock"] == "sim"
     assert pose["rate_hz"]["mean"] == pytest.approx(100.0, rel=0.01)
     assert pose["rate_hz"]["max"] == pytest.approx(100.0, abs=1.0)
+    # flown again without its replay: the first flight's .rrd does not stay beside the log
+    assert "rerun" in outputs
+    again = subprocess.run(
+        [AIROBOTS, "demo", "--out", "demo-out", "--no-replay"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert again.returncode == 0, again.stderr
+    assert not (tmp_path / outputs["rerun"]).exists() and "earlier flight's replay" in again.stdout
 
 
 def test_demo_fails_with_one_line_on_a_bad_output_directory(tmp_path: Path) -> None:

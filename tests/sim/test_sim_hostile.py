@@ -39,7 +39,9 @@ def _stops_within_a_period(client: Client, command: SimCtl) -> list[tuple[float,
     sent = time.monotonic()
     client.send_vehicle(command)
     after = _arrivals(client, 0.5)
-    late = [t - sent for t, _ in after if t - sent > PERIOD_S + 0.04]  # 40 ms: a loaded machine
+    # 150 ms of slack for a loaded machine (a CI run saw the last POSE 52 ms after RESET): a
+    # count that went on would fill the whole 0.5 s window, one POSE every ~2 ms
+    late = [t - sent for t, _ in after if t - sent > PERIOD_S + 0.15]
     assert len(late) <= 1, f"{len(late)} POSEs came {max(late):.3f} s after {command.command.name}"
     return after
 

@@ -256,6 +256,9 @@ class _Survey:
     clock_last_ns: int = 0
     pilot_steps: int = 0  # clock telemetry steps with a JOYSTICK recorded before them
     station_commands: set[PacketType] = field(default_factory=set)
+    # station commands after the last clock telemetry: the reply to its step, which a
+    # finished flight never sent and a log cut mid-flight (recovered, killed) holds
+    answered_last_step: bool = False
 
 
 def _valid(log: FlightLog, types: tuple[PacketType, ...] = _WANTED) -> Iterator[Datagram]:
@@ -319,13 +322,16 @@ def _survey(log: FlightLog) -> _Survey:
     for tag in _samples(_valid(log), clock):
         if tag.kind == "cmd":
             out.station_commands.add(tag.ptype)
+            out.answered_last_step = True
         elif tag.kind == "joy":
             joy = True
         elif tag.ptype == clock:
             t = tag.sample.sim_time_ns
             first = out.clock_first_ns
             out.clock_first_ns = t if first is None else min(first, t)
-            out.clock_last_ns = max(out.clock_last_ns, t)
+            if t >= out.clock_last_ns:
+                out.clock_last_ns = t
+                out.answered_last_step = False
             out.pilot_steps += joy
     return out
 
@@ -563,6 +569,10 @@ def _fly_closed(
     files = flight.files
     first_ns, end_ns = survey.clock_first_ns or 0, survey.clock_last_ns
     _check_lead(0, first_ns, files.sim_options.period_ns, flight)
+    # the station replies to a step's telemetry one step later in the flight's loop: a log
+    # holding that reply (cut mid-flight) is flown one period on, so the reply is made too;
+    # the re-flown telemetry past the log's end pairs with nothing and is not counted
+    fly_ns = end_ns + files.sim_options.period_ns if survey.answered_last_step else end_ns
     if not survey.station_commands:  # a JOYSTICK-only log: nothing wrong, but say so
         flight.route_reason += "; it records no station commands, so only the simulator's"
         flight.route_reason += " outputs are compared"
@@ -581,7 +591,7 @@ def _fly_closed(
                 fly_lockstep(
                     out,
                     StreamedPilot(recorded, clock),
-                    end_ns / 1e9,
+                    fly_ns / 1e9,
                     files=paths,
                     station=files.station,
                     metadata={"mode": "closed-loop re-fly", "reflown_from": flight.path.name},
@@ -590,14 +600,20 @@ def _fly_closed(
             except PacketError as err:  # flew off past the wire's range: what was recorded stands
                 flight.warnings.append(f"the re-flight stopped: {err}")
             with open_log(out) as reflown:
-                _pair_logs(recorded, reflown, clock, flight, pairing)
+                _pair_logs(recorded, reflown, clock, flight, pairing, end_ns)
     flight.commands = survey.pilot_steps
 
 
 def _pair_logs(
-    recorded: FlightLog, reflown: FlightLog, clock: PacketType, flight: Reflight, pairing: Pairing
+    recorded: FlightLog,
+    reflown: FlightLog,
+    clock: PacketType,
+    flight: Reflight,
+    pairing: Pairing,
+    end_ns: int,
 ) -> None:
-    """Both logs in one merged pass, in simulation time: the streams stay side by side."""
+    """Both logs in one merged pass, in simulation time: the streams stay side by side.
+    `end_ns`: the recorded flight's last step; the steps flown past it are not counted."""
     merged = heapq.merge(
         _tagged(recorded, clock, 0), _tagged(reflown, clock, 1), key=lambda m: m[0]
     )
@@ -608,7 +624,7 @@ def _pair_logs(
             continue
         if tag.kind == "tel" or tag.ptype in flight.compared:
             pairing.produced(tag.ptype, tag.sample.sim_time_ns, tag.sample.packet)
-        steps += tag.kind == "tel" and tag.ptype == clock
+        steps += tag.kind == "tel" and tag.ptype == clock and tag.sample.sim_time_ns <= end_ns
     pairing.produced_done()
     flight.steps = steps
 

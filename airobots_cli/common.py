@@ -63,18 +63,29 @@ class FlightArg(click.ParamType):
         return os.fspath(value)
 
 
-def flight_inputs(spec: str) -> list[Path]:
+# what a reading command's LOG... arguments come as: one flight, named by its files, a
+# folder, a glob or the series' name (several of them: the pieces of one recording)
+FlightArgs = tuple[str, ...]
+
+
+def flight_argument(name: str) -> Callable[[F], F]:
+    """The LOG... argument of a command that reads one flight (several FILE arguments,
+    a folder, a glob, the series' name; `airobots.log.pieces`)."""
+    return click.argument(name, nargs=-1, required=True, type=FLIGHT, metavar="LOG...")
+
+
+def flight_inputs(spec: FlightArgs | str) -> list[Path]:
     """The files of a flight argument, for the output policy (never write over a piece)."""
-    from airobots.log.pieces import flight_files
+    from airobots.log.pieces import guarded_paths
 
-    return flight_files(spec)
+    return guarded_paths(spec)
 
 
-def flight_name(spec: str) -> Path:
+def flight_name(spec: FlightArgs | str) -> Path:
     """The flight's own name: its file, or the series' for pieces (outputs derive from it)."""
-    from airobots.log.pieces import flight_files, series_path
+    from airobots.log.pieces import flight_path
 
-    return series_path(flight_files(spec))
+    return flight_path(spec)
 
 
 FLIGHT = FlightArg()

@@ -7,11 +7,11 @@ import sys
 
 import click
 
-from airobots_cli.common import handle_errors
+from airobots_cli.common import FlightArgs, flight_argument, handle_errors
 
 
 @click.command("export")
-@click.argument("log", type=click.Path(exists=True, dir_okay=False))
+@flight_argument("log")
 @click.option("-o", "--output", required=True, type=click.Path(), help="bag folder to write")
 @click.option(
     "--format",
@@ -41,7 +41,7 @@ from airobots_cli.common import handle_errors
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @handle_errors
 def command(
-    log: str,
+    log: FlightArgs,
     output: str,
     fmt: str,
     storage: str,
@@ -51,7 +51,10 @@ def command(
     as_json: bool,
 ) -> None:
     """Export a flight log as a ROS 2 bag: /tf, /tf_static, poses, wrenches, /joy, joint
-    states, paths, camera images and every packet raw and decoded (airobots_msgs)."""
+    states, paths, camera images and every packet raw and decoded (airobots_msgs).
+
+    LOG... is one flight: a file, or the pieces of a split recording (the files, their
+    folder, a quoted glob, or the name the recording was asked for)."""
     from airobots.recorder.exporters import export_log
 
     report = export_log(

@@ -14,12 +14,13 @@ from typing import Any
 import click
 
 from airobots_cli.common import (
-    FLIGHT,
     FORCE,
     NON_NEGATIVE,
     PORT,
     POSITIVE,
     Finite,
+    FlightArgs,
+    flight_argument,
     flight_inputs,
     handle_errors,
     input_file,
@@ -409,11 +410,14 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
 
 
 @click.command("info")
-@click.argument("file", type=FLIGHT)
+@flight_argument("file")
 @click.option("--json", "as_json", is_flag=True, help="print as JSON")
 @handle_errors
-def info(file: str, as_json: bool) -> None:
-    """Duration, per-channel counts and rates, gaps, rejections, frames, metadata."""
+def info(file: FlightArgs, as_json: bool) -> None:
+    """Duration, per-channel counts and rates, gaps, rejections, frames, metadata.
+
+    LOG... is one flight: a file, or the pieces of a split recording (the files, their
+    folder, a quoted glob, or the name the recording was asked for)."""
     from airobots.log.info import log_info
     from airobots.log.reader import open_log
 
@@ -462,7 +466,7 @@ def _print_info(result: Any, as_json: bool) -> None:
 
 
 @click.command("dump")
-@click.argument("file", type=FLIGHT)
+@flight_argument("file")
 @click.option(
     "--type", "types", metavar="T,...", help="packet types, comma-separated (e.g. WRENCH,POSE)"
 )
@@ -488,7 +492,7 @@ def _print_info(result: Any, as_json: bool) -> None:
 @FORCE
 @handle_errors
 def dump(
-    file: str,
+    file: FlightArgs,
     types: str | None,
     direction: str | None,
     start: float | None,
@@ -500,7 +504,7 @@ def dump(
     force: bool,
     sim: bool = False,
 ) -> None:
-    """List the packets of a log in arrival order, one line a packet."""
+    """List the packets of a log in arrival order, one line a packet (LOG...: as `info`)."""
     from airobots.log.dump import DumpFilter, format_rows, rows_of
     from airobots.log.reader import open_log
     from airobots.outputs import prepare_output

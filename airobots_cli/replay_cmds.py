@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING
 import click
 
 from airobots_cli.common import (
-    FLIGHT,
     FORCE,
     NON_NEGATIVE,
     PORT,
+    FlightArgs,
+    flight_argument,
     flight_inputs,
     flight_name,
     handle_errors,
@@ -25,7 +26,6 @@ if TYPE_CHECKING:
     from airobots.log.flight import Flight
     from airobots.viewers.plan import Plan
 
-LOG = FLIGHT  # a file, or the pieces of a split recording (a folder, a glob)
 PLANNED_HELP = "plan: a mission .toml, a CSV of t,x,y,z[,yaw] (NED), or another .mcap log"
 
 
@@ -50,7 +50,7 @@ def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | N
         bar.close()
 
 
-def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
+def _load(log: FlightArgs, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
     from airobots.log.flight import load_flight
     from airobots.viewers.plan import PLAN_TYPES, load_plan
 
@@ -61,7 +61,7 @@ def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | No
 
 
 @click.command("replay")
-@click.argument("log", type=LOG)
+@flight_argument("log")
 @click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
 @click.option("--save", "save", type=click.Path(dir_okay=False), help="write OUT.rrd (default)")
 @click.option("--spawn", is_flag=True, help="open a Rerun viewer and stream into it")
@@ -73,7 +73,7 @@ def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | No
 @FORCE
 @handle_errors
 def command(
-    log: str,
+    log: FlightArgs,
     planned: str | None,
     save: str | None,
     spawn: bool,
@@ -84,7 +84,10 @@ def command(
     quiet: bool,
     force: bool,
 ) -> None:
-    """Turn a flight log (recorded, simulated or imported) into a Rerun recording."""
+    """Turn a flight log (recorded, simulated or imported) into a Rerun recording.
+
+    LOG... is one flight: a file, or the pieces of a split recording (the files, their
+    folder, a quoted glob, or the name the recording was asked for)."""
     if sum((save is not None, spawn, serve)) > 1:
         raise click.UsageError("give one of --save, --spawn and --serve")
     from airobots.errors import ViewerError
@@ -118,7 +121,8 @@ def command(
     ):
         flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
         if not stats.rows:  # no message on any timeline: nothing to replay
-            raise ViewerError(f"{log} holds no messages: nothing to replay; no file written")
+            name = flight_name(log)
+            raise ViewerError(f"{name} holds no messages: nothing to replay; no file written")
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
     click.echo(
@@ -129,7 +133,7 @@ def command(
 
 
 @click.command("compare")
-@click.argument("log", type=LOG)
+@flight_argument("log")
 @click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @click.option("--plot", type=click.Path(dir_okay=False), help="write a figure (PNG) here")
@@ -138,7 +142,7 @@ def command(
 @FORCE
 @handle_errors
 def compare(
-    log: str,
+    log: FlightArgs,
     planned: str | None,
     as_json: bool,
     plot: str | None,
@@ -146,7 +150,8 @@ def compare(
     quiet: bool,
     force: bool,
 ) -> None:
-    """Planned against flown: position error, waypoints, path length, contact force."""
+    """Planned against flown: position error, waypoints, path length, contact force
+    (LOG...: as `replay`)."""
     from airobots.errors import ViewerError
     from airobots.outputs import OutputPolicy, prepare_output
     from airobots.viewers.compare import compare_flight, format_table

@@ -35,9 +35,12 @@ from airobots.codecs import (
     Wrench,
     decode,
 )
-from airobots.errors import AirobotsError, PacketError
+from airobots.errors import AirobotsError, LogError, PacketError
 from airobots.fingerprint import fingerprint_differences, platform_fingerprint
 from airobots.flows.refly import Reflight, Sample, packet_timestamp, refly
+from airobots.log import layout
+from airobots.log.pieces import FlightSpec, flight_files, series_path
+from airobots.log.reader import open_log
 from airobots.models.frames import wrap_angle_float
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
@@ -127,6 +130,7 @@ class CheckReport:
     error: str | None = None  # bad input: nothing was compared
     route_reason: str = ""
     platform: str | None = None  # an exact failure: whether the platform differs from the log's
+    files: tuple[str, ...] = ()  # the log's files: several for the pieces of a split recording
 
     @property
     def exit_code(self) -> int:
@@ -142,6 +146,8 @@ class CheckReport:
     def lines(self) -> list[str]:
         """The human summary, one line per item."""
         name = Path(self.path).name
+        if len(self.files) > 1:
+            name += f" ({len(self.files)} files)"
         if self.error is not None:
             return [f"{name}: error: {self.error}"]
         mode = "exact" if self.exact else "within tolerance"
@@ -385,6 +391,7 @@ class Comparison:
             warnings=tuple(warnings),
             route_reason=flight.route_reason,
             platform=None if first_div is None or not exact else platform_note(flight.fingerprint),
+            files=tuple(str(f) for f in flight.logs),
         )
 
 
@@ -401,18 +408,29 @@ def platform_note(logged: dict[str, str] | None) -> str:
     )
 
 
-def _bad(path: str, exact: bool, tolerances: Tolerances, message: str) -> CheckReport:
-    return CheckReport(path, False, exact, "", 0, 0, (), None, tolerances, "", error=message)
+def _bad(path: FlightSpec, exact: bool, tolerances: Tolerances, message: str) -> CheckReport:
+    return CheckReport(_name(path), False, exact, "", 0, 0, (), None, tolerances, "", error=message)
+
+
+def _name(path: FlightSpec) -> str:
+    """A flight's name for its report: the file, or the series' for pieces."""
+    if isinstance(path, str | os.PathLike):
+        return str(path)
+    try:
+        return str(series_path(flight_files(path)))
+    except LogError:
+        return ", ".join(str(p) for p in path)
 
 
 def check_log(
-    path: str | os.PathLike[str],
+    path: FlightSpec,
     tolerances: Tolerances | None = None,
     exact: bool = False,
     vehicle: str | os.PathLike[str] | None = None,
     route: str = "auto",
 ) -> CheckReport:
-    """Re-fly one log and compare; a bad input comes back as a report with `error` set.
+    """Re-fly one log (a file, or the set of one split flight: `log.pieces`) and compare;
+    a bad input comes back as a report with `error` set.
 
     `route`: 'auto' (closed loop where the log carries its ground station, else
     open), 'closed' or 'open' (see `flows.refly`).
@@ -423,7 +441,7 @@ def check_log(
     try:
         flight = refly(path, comparison, vehicle, route)
     except AirobotsError as err:
-        return _bad(str(path), exact, tol, str(err))
+        return _bad(path, exact, tol, str(err))
     report = comparison.report(flight)
     return _with_time(report, time.perf_counter() - t0)
 
@@ -432,14 +450,59 @@ def _with_time(report: CheckReport, wall_s: float) -> CheckReport:
     return replace(report, wall_time_s=wall_s)
 
 
-def _size(path: str) -> int:
+def _size(path: FlightSpec) -> int:
+    items = [path] if isinstance(path, str | os.PathLike) else path
     try:
-        return os.path.getsize(path)
+        return sum(os.path.getsize(p) for p in items)
     except OSError:
         return 0
 
 
-def _check_args(args: tuple[str, Tolerances, bool, str | None, str]) -> CheckReport:
+def flights_of(specs: Sequence[FlightSpec]) -> list[FlightSpec]:
+    """The flights `check LOGS...` names, in the order given: each file its own flight, but
+    the pieces of one split recording (the same recorder start, distinct file_index), in
+    one argument (a folder, a glob, the series' name) or several, one flight. An argument
+    that names no file stays as given: its check reports why."""
+    out: list[FlightSpec] = []
+    series: dict[str, tuple[list[str], set[str], set[tuple[int, int]]]] = {}
+    for spec in specs:
+        try:
+            files = flight_files(spec)
+        except LogError:
+            out.append(spec)
+            continue
+        for f in files:
+            start, index = _recording_of(f)
+            st = f.stat()
+            ident = (st.st_dev, st.st_ino)
+            group = series.get(start) if start is not None else None
+            if group is not None and len(group[0]) > 1 and ident in group[2]:
+                continue  # a piece named twice (the set, then its files): read once
+            if group is not None and index not in group[1]:
+                group[0].append(str(f))
+                group[1].add(index)
+                group[2].add(ident)
+                continue
+            names = [str(f)]
+            out.append(names)
+            if start is not None:
+                series[start] = (names, {index}, {ident})
+    return [o[0] if isinstance(o, list) and len(o) == 1 else o for o in out]
+
+
+def _recording_of(path: Path) -> tuple[str | None, str]:
+    """(recorder start, piece index) from a log's metadata; (None, "") when it has none."""
+    try:
+        with open_log(path, warn=None) as log:
+            meta = log.metadata.get(layout.METADATA_NAME, {})
+    except AirobotsError:
+        return None, ""
+    if "file_index" not in meta or "start_time_ns" not in meta:
+        return None, ""
+    return meta["start_time_ns"], meta["file_index"]
+
+
+def _check_args(args: tuple[FlightSpec, Tolerances, bool, str | None, str]) -> CheckReport:
     return check_log(*args)
 
 
@@ -462,7 +525,7 @@ class CheckRun:
 
 
 def check_logs(
-    paths: Sequence[str | os.PathLike[str]],
+    paths: Sequence[FlightSpec],
     tolerances: Tolerances | None = None,
     exact: bool = False,
     vehicle: str | os.PathLike[str] | None = None,
@@ -470,18 +533,23 @@ def check_logs(
     route: str = "auto",
     ray_address: str | None = None,
 ) -> CheckRun:
-    """Check many logs; `jobs` > 1 spreads them over a local Ray cluster of that many
-    processes (PyBullet is per process), `ray_address` over an existing cluster."""
+    """Check many logs (the pieces of one split recording are one: `flights_of`); `jobs` > 1
+    spreads them over a local Ray cluster of that many processes (PyBullet is per process),
+    `ray_address` over an existing cluster."""
     tol = tolerances or Tolerances()
     veh = None if vehicle is None else str(vehicle)
-    args = [(str(p), tol, exact, veh, route) for p in paths]
+    args: list[tuple[FlightSpec, Tolerances, bool, str | None, str]] = [
+        (p if isinstance(p, list) else str(p), tol, exact, veh, route) for p in flights_of(paths)
+    ]
     t0 = time.perf_counter()
     reports, jobs = _dispatch(args, jobs, ray_address)
     return CheckRun(tuple(reports), time.perf_counter() - t0, jobs)
 
 
 def _dispatch(
-    args: list[tuple[str, Tolerances, bool, str | None, str]], jobs: int, ray_address: str | None
+    args: list[tuple[FlightSpec, Tolerances, bool, str | None, str]],
+    jobs: int,
+    ray_address: str | None,
 ) -> tuple[list[CheckReport], int]:
     """Map check over the logs: in this process (one job, no cluster), else on Ray, the one
     engine of sweeps and checks; returns the reports in the order given and the parallelism."""

@@ -64,7 +64,7 @@ from airobots.flows.flightfiles import (
     flight_files,
 )
 from airobots.flows.lockstep_flight import centred_joystick, fly_lockstep
-from airobots.log import layout
+from airobots.log import layout, pieces
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
 from airobots.log.timebase import PoseAnchoredClock
 from airobots.sim.buttons import SimButtons
@@ -109,6 +109,7 @@ class Reflight:
     files: FlightFiles
     route_reason: str = ""
     fingerprint: dict[str, str] | None = None  # the recording platform's, when the log has one
+    logs: list[Path] = field(default_factory=list)  # its files (the pieces of a split one)
     incomplete: str | None = None  # why the log is not whole (no summary): check fails it
     # the channels compared, in the report's order: telemetry, then the station's commands
     compared: tuple[PacketType, ...] = TELEMETRY_TYPES
@@ -377,13 +378,14 @@ def _choose_route(p: Path, survey: _Survey, log: FlightLog, wanted: str) -> tupl
 
 
 def refly(
-    path: str | os.PathLike[str],
+    path: pieces.FlightSpec,
     sink: PairSink,
     vehicle: str | os.PathLike[str] | None = None,
     route: str = "auto",
 ) -> Reflight:
-    """Fly the log at `path` again, every recorded packet handed to `sink` beside the
-    re-flown one (`PairSink`); `vehicle` (a TOML file) replaces its attached vehicle.
+    """Fly the log at `path` (a file, or the set of one split flight: `log.pieces`) again,
+    every recorded packet handed to `sink` beside the re-flown one (`PairSink`); `vehicle`
+    (a TOML file) replaces its attached vehicle.
 
     `route` 'auto' flies closed loop where the log allows it, else open loop;
     'closed' or 'open' insists. Raises LogError when the log is unreadable or
@@ -391,9 +393,10 @@ def refly(
     """
     if route not in ("auto", *ROUTES):
         raise ConfigError(f"route must be auto, closed or open, got {route!r}")
-    p = Path(path)
+    logs = pieces.flight_files(path)
+    p = pieces.series_path(logs)  # the flight's name
     override = None if vehicle is None else Path(vehicle)
-    with open_log(p, warn=None) as log:  # the report carries the warning
+    with open_log(logs, warn=None) as log:  # the report carries the warning
         incomplete = log.warning
         try:
             survey = _survey(log)
@@ -420,7 +423,13 @@ def refly(
     if clock is None:
         raise LogError(f"{p.name} holds no simulator outputs (POSE, OMEGA, MSTATE) to compare")
     flight = Reflight(
-        p, chosen, files, route_reason=reason, fingerprint=fingerprint, incomplete=incomplete
+        p,
+        chosen,
+        files,
+        route_reason=reason,
+        fingerprint=fingerprint,
+        incomplete=incomplete,
+        logs=logs,
     )
     if incomplete is not None:
         flight.warnings.append(incomplete)
@@ -442,7 +451,7 @@ def refly(
         _fly_closed(flight, survey, pairing, clock, attached, override)
     else:
         sim = Simulator(files.vehicle, files.scene, files.sim_options)
-        with sim, open_log(p, warn=None) as log:
+        with sim, open_log(logs, warn=None) as log:
             _fly_commands(sim, log, clock, flight, pairing, watchdog_ns)
             flight.steps = sim.steps
         pairing.produced_done()
@@ -586,7 +595,7 @@ def _fly_closed(
         if vehicle_override is not None:
             paths["vehicle"] = vehicle_override
         out = tmp / "reflown.mcap"
-        with open_log(flight.path, warn=None) as recorded:
+        with open_log(flight.logs or flight.path, warn=None) as recorded:
             try:
                 fly_lockstep(
                     out,

@@ -24,6 +24,7 @@ from pathlib import Path
 from airobots.errors import LogError
 
 Spec = str | os.PathLike[str]
+FlightSpec = Spec | Sequence[Spec]  # one flight, named any of the ways above
 _GLOB_CHARS = re.compile(r"[*?\[]")
 _PIECE = re.compile(r"^(?P<stem>.+)_(?P<index>\d{3,})$")
 
@@ -36,14 +37,17 @@ def pieces_of(path: Spec) -> list[Path]:
     return sorted(q for q in found if q.is_file() and q.stem[len(p.stem) + 1 :].isdigit())
 
 
-def flight_files(specs: Spec | Sequence[Spec]) -> list[Path]:
+def _items(specs: FlightSpec) -> Iterable[Spec]:
+    return [specs] if isinstance(specs, str | os.PathLike) else specs
+
+
+def flight_files(specs: FlightSpec) -> list[Path]:
     """The files of one flight, in the order given (a folder's and a glob's sorted by name).
 
     Raises LogError naming what matched nothing."""
-    items: Iterable[Spec] = [specs] if isinstance(specs, str | os.PathLike) else specs
     out: list[Path] = []
     seen: set[tuple[int, int]] = set()
-    for spec in items:
+    for spec in _items(specs):
         for f in _expand(spec):
             st = f.stat()
             key = (st.st_dev, st.st_ino)
@@ -74,6 +78,18 @@ def _expand(spec: Spec) -> list[Path]:
     if pieces:
         return pieces
     raise LogError(f"cannot open {p}: no such file")
+
+
+def guarded_paths(specs: FlightSpec) -> list[Path]:
+    """What an output must neither be nor lie inside: every file of the flight, and every
+    folder named as (part of) it."""
+    folders = [Path(s) for s in _items(specs) if Path(s).is_dir()]
+    return [*flight_files(specs), *folders]
+
+
+def flight_path(specs: FlightSpec) -> Path:
+    """The flight's own name (`series_path` of its files): outputs derive theirs from it."""
+    return series_path(flight_files(specs))
 
 
 def series_path(files: Sequence[Path]) -> Path:

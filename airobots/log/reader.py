@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import itertools
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -521,6 +522,14 @@ def _one_recording(pieces: Sequence[_Piece]) -> str | None:
             "give one flight's file, or the pieces of one split recording"
         )
     index = sorted(int(m["file_index"]) for m in metas)
+    if len(set(index)) < len(index):  # a copy of a piece beside it: read once, not twice
+        twice = next(i for i, j in itertools.pairwise(index) if i == j)
+        names = ", ".join(
+            Path(p.name).name
+            for p, m in zip(full, metas, strict=True)
+            if int(m["file_index"]) == twice
+        )
+        raise LogError(f"{names}: the same piece {twice:03d} of one recording twice; give it once")
     missing = sorted(set(range(0, index[-1] + 1)) - set(index))
     if not missing:
         return None

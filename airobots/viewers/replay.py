@@ -41,6 +41,7 @@ from airobots.codecs import PacketType
 from airobots.errors import ViewerError
 from airobots.log import layout
 from airobots.log.flight import Channel, Flight, Images, LoggedImage, camera_names, load_flight
+from airobots.log.pieces import FlightSpec, flight_path
 from airobots.log.reader import open_log
 from airobots.log.timebase import Anchor
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
@@ -849,7 +850,7 @@ def log_flight(
 
 def stream_log(
     rec: rr.RecordingStream,
-    log: str | os.PathLike[str],
+    log: FlightSpec,
     planned: str | os.PathLike[str] | None = None,
     start_s: float | None = None,
     end_s: float | None = None,
@@ -926,7 +927,7 @@ def _joined(frames: dict[str, list[Images]]) -> dict[str, Images]:
 
 
 def replay_file(
-    log: str | os.PathLike[str],
+    log: FlightSpec,
     out: str | os.PathLike[str],
     planned: str | os.PathLike[str] | None = None,
     start_s: float | None = None,
@@ -935,7 +936,7 @@ def replay_file(
 ) -> tuple[Flight, Plan | None, ReplayStats]:
     """A flight log into an .rrd file with the review blueprint (`review_blueprint`), sent
     ahead of the data (from the first pass: the channels, the framing, the cameras)."""
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=flight_path(log).stem)
     camera_names(log)  # reads the log first: its errors are about the log, not the .rrd
     try:
         rec.save(os.fspath(out))
@@ -949,7 +950,7 @@ def replay_file(
 
 
 def replay_live(
-    log: str | os.PathLike[str],
+    log: FlightSpec,
     mode: str,
     port: int = 9876,
     planned: str | os.PathLike[str] | None = None,
@@ -960,7 +961,7 @@ def replay_live(
     """Send a flight log to a spawned viewer (`spawn`) or serve it on 127.0.0.1:`port`
     (`serve`, loopback only). Returns the stream (keep it alive while serving), what
     `stream_log` returns, and where it went."""
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=Path(log).stem)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=flight_path(log).stem)
     bp = blueprint(camera_names(log))
     if mode == "spawn":
         rec.spawn(default_blueprint=bp)

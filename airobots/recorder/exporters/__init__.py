@@ -13,7 +13,8 @@ FORMATS = ("ros2",)
 
 
 def export_log(fmt: str, log_path: Any, out: Any, **options: Any) -> Any:
-    """Export `log_path` to `out` in format `fmt`; `options` go to the format's exporter."""
+    """Export `log_path` (a file, or the files, folder or glob of one split flight:
+    `airobots.log.pieces`) to `out` in format `fmt`; `options` go to the format's exporter."""
     if fmt == "ros2":
         from airobots.recorder.exporters.ros2 import export_ros2
 

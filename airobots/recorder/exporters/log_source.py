@@ -7,13 +7,13 @@ the vehicle the flight was flown with (its attached TOML, else the default).
 
 from __future__ import annotations
 
-import os
 import tomllib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
 from airobots.errors import AirobotsError
+from airobots.log.pieces import FlightSpec
 from airobots.log.reader import FlightLog, open_log
 from airobots.models.vehicle import VehicleParams, load_vehicle
 
@@ -39,7 +39,8 @@ def attached_vehicle(log: FlightLog) -> VehicleParams:
 
 
 @contextmanager
-def open_source(path: str | os.PathLike[str]) -> Iterator[FlightLog]:
-    """Open the flight log at `path` for an export (LogError if missing or unreadable)."""
+def open_source(path: FlightSpec) -> Iterator[FlightLog]:
+    """Open the flight log at `path` (a file or the set of one flight:
+    `airobots.log.pieces`) for an export (LogError if missing or unreadable)."""
     with open_log(path) as log:
         yield log

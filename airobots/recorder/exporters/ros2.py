@@ -35,6 +35,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from airobots.codecs import CAMERA_NAMES, FrameAssembler, PacketType, TimestampUnwrapper, decode
 from airobots.errors import LogError, PacketError
+from airobots.log.pieces import FlightSpec, describe, flight_files, guarded_paths
 from airobots.outputs import check_output_tree
 from airobots.recorder.exporters import ros2_messages as rm
 from airobots.recorder.exporters.log_source import attached_vehicle, open_source
@@ -422,7 +423,7 @@ def _replace(staged: Path, out: Path) -> None:
 
 
 def export_ros2(
-    log_path: str | os.PathLike[str],
+    log_path: FlightSpec,
     out_dir: str | os.PathLike[str],
     storage: str = "mcap",
     *,
@@ -431,7 +432,8 @@ def export_ros2(
     time_base: str = "log",
     progress: bool = False,
 ) -> ExportReport:
-    """Write the flight log `log_path` as a rosbag2 folder `out_dir` (`storage` mcap or
+    """Write the flight log `log_path` (a file or the set of one flight:
+    `airobots.log.pieces`) as a rosbag2 folder `out_dir` (`storage` mcap or
     sqlite3). Bag time and header stamps are the log's time (`time_base` "log") or the
     simulator's clock ("sim", from POSE). The bag is written beside `out_dir` and renamed
     into place when complete; an existing `out_dir` is replaced only with `force`, the
@@ -440,8 +442,9 @@ def export_ros2(
         raise LogError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
     if time_base not in TIMES:
         raise LogError(f"time must be one of {', '.join(TIMES)}, got {time_base!r}")
-    out = check_output_tree([log_path], out_dir, force, marker="metadata.yaml")
-    report = ExportReport(str(log_path), str(out), storage)
+    # never over, nor inside, any piece of the set or a folder named as the set
+    out = check_output_tree(guarded_paths(log_path), out_dir, force, marker="metadata.yaml")
+    report = ExportReport(describe(flight_files(log_path)), str(out), storage)
     started = time.perf_counter()
     with open_source(log_path) as log:
         factory = rm.MessageFactory(typestore(), attached_vehicle(log))

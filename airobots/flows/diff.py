@@ -2,7 +2,10 @@
 
 A channel is one packet type in one direction (a raw topic, `/raw/out/POSE`); both
 logs are read once, side by side (`FlightLog.channel_batches`).
-The k-th packet of a channel in A is compared with the k-th in B; each field
+A packet of a channel in A is compared with the packet of B of the same Timestamp
+(unwrapped; the n-th of that Timestamp with the n-th, so a re-sent packet pairs with
+its own re-send and shifts nothing); a packet with none is named as only in A or B.
+Each field
 (physical units, as decoded) gets its largest absolute difference, its mean
 difference B - A (a constant offset shows as mean = max), and the first
 index and time where it goes past its tolerance. `log_time_s`, the receive
@@ -12,9 +15,7 @@ shift shows too. Angles (`*_rad`) are compared wrapped to (-pi, pi].
 
 from __future__ import annotations
 
-import os
-from collections import deque
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -22,8 +23,10 @@ from typing import Any
 import numpy as np
 
 from airobots.codecs import PacketType, record_dtype
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.errors import LogError
 from airobots.log import layout
+from airobots.log.pieces import FlightSpec
 from airobots.log.reader import FlightLog, PacketArrays, open_log
 from airobots.models.frames import wrap_angle
 
@@ -52,11 +55,18 @@ class ChannelDiff:
     count_a: int
     count_b: int
     fields: tuple[FieldDiff, ...]
+    only_a: int = 0  # packets of A with no packet of the same Timestamp in B
+    only_b: int = 0
+    unpaired: tuple[Unpaired, ...] = ()  # the first few of each side, by name
 
     @property
     def differs(self) -> bool:
-        """Counts or any field differ."""
-        return self.count_a != self.count_b or any(f.differing for f in self.fields)
+        """Counts, pairs or any field differ."""
+        return (
+            self.count_a != self.count_b
+            or bool(self.only_a or self.only_b)
+            or any(f.differing for f in self.fields)
+        )
 
 
 @dataclass(frozen=True)
@@ -101,7 +111,12 @@ class DiffReport:
                 if c.count_a == c.count_b
                 else f"{c.count_a} vs {c.count_b} packets"
             )
-            out.append(f"  {c.channel}: {counts}")
+            out.append(f"  {c.channel}: {counts}{_unpaired_text(c)}")
+            for u in c.unpaired:
+                out.append(
+                    f"    only in {u.side}: #{u.index} (Timestamp {u.timestamp_s:.4f} s, "
+                    f"t={u.log_time_s:.3f} s)"
+                )
             for f in c.fields:
                 if not (f.differing or all_fields):
                     continue
@@ -118,6 +133,11 @@ class DiffReport:
         return out
 
 
+def _unpaired_text(c: ChannelDiff) -> str:
+    parts = [f"{n} only in {side}" for n, side in ((c.only_a, "A"), (c.only_b, "B")) if n]
+    return f", {', '.join(parts)} (no packet of the same Timestamp)" if parts else ""
+
+
 def _channels(log: FlightLog) -> dict[str, tuple[str, str]]:
     out = {}
     for topic in log.raw_topics():
@@ -127,16 +147,117 @@ def _channels(log: FlightLog) -> dict[str, tuple[str, str]]:
     return out
 
 
+# how far (sender clock, 1e-4 s ticks) one log may be past a packet of the other before
+# that packet is settled as unpaired: re-sent and reordered datagrams sit well inside it
+PAIR_HORIZON_TICKS = 20_000
+_OCC_BITS = 16  # a key is (unwrapped ticks << _OCC_BITS) | occurrence of that Timestamp
+_EXAMPLES = 5  # unpaired packets named per channel and side
+
+
+@dataclass(frozen=True)
+class Unpaired:
+    """A packet of one log with no packet of the same Timestamp (and occurrence) in the other."""
+
+    side: str  # "A" or "B"
+    index: int  # its place in its log's channel (arrival order, from 0)
+    timestamp_s: float  # its Timestamp, unwrapped (sender clock, s)
+    log_time_s: float  # its receive time from its log's first message
+
+
+class _Keys:
+    """One channel of one log: each packet's key, its Timestamp unwrapped (ticks) and the
+    how-many-th packet of that Timestamp it is, so that a re-sent packet (the Timestamp of
+    the one before) or a reordered one does not shift the pairs after it. Streaming: the
+    wrap count and the recent Timestamps' counts carry from batch to batch."""
+
+    def __init__(self, bits: int) -> None:
+        self.span, self.half = 1 << bits, 1 << (bits - 1)
+        self.last_raw: int | None = None
+        self.wraps = 0
+        self.carry_u = np.zeros(0, np.int64)  # recent unwrapped Timestamps and their counts
+        self.carry_n = np.zeros(0, np.int64)
+        self.seen = 0  # packets so far
+        self.max_u = -1
+
+    def keys(self, ticks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, unwrapped ticks) of the next packets (arrival order)."""
+        t = ticks.astype(np.int64)
+        n = len(t)
+        prev = np.concatenate([[t[0] if self.last_raw is None else self.last_raw], t[:-1]])
+        step = t - prev  # each packet taken nearest to the one before: a late one is no wrap
+        wraps = self.wraps + np.cumsum((step < -self.half).astype(np.int64) - (step > self.half))
+        u = t + wraps * self.span
+        self.last_raw, self.wraps = int(t[-1]), int(wraps[-1])
+        order = np.argsort(u, kind="stable")
+        us = u[order]
+        starts = np.concatenate([[True], us[1:] != us[:-1]])
+        run = np.cumsum(starts) - 1
+        run_start = np.flatnonzero(starts)
+        uniq = us[starts]
+        counts = np.diff(np.concatenate([run_start, [n]]))
+        pos = np.minimum(np.searchsorted(self.carry_u, uniq), max(len(self.carry_u) - 1, 0))
+        hit = (self.carry_u[pos] == uniq) if len(self.carry_u) else np.zeros(len(uniq), bool)
+        base = np.where(hit, self.carry_n[pos] if len(self.carry_n) else 0, 0)
+        occ = np.empty(n, np.int64)
+        occ[order] = np.arange(n) - run_start[run] + base[run]
+        # carry the counts of the Timestamps a later packet may still repeat
+        merged_u = np.concatenate([self.carry_u[~np.isin(self.carry_u, uniq)], uniq])
+        merged_n = np.concatenate([self.carry_n[~np.isin(self.carry_u, uniq)], base + counts])
+        self.max_u = max(self.max_u, int(u.max()))
+        keep = merged_u >= self.max_u - PAIR_HORIZON_TICKS
+        srt = np.argsort(merged_u[keep])
+        self.carry_u, self.carry_n = merged_u[keep][srt], merged_n[keep][srt]
+        return (u << _OCC_BITS) | np.minimum(occ, (1 << _OCC_BITS) - 1), u
+
+
+@dataclass
+class _Pending:
+    """Packets of one channel of one log not paired yet: keys, unwrapped ticks, places."""
+
+    keys: np.ndarray
+    ticks: np.ndarray
+    index: np.ndarray
+    arrays: PacketArrays
+
+    def take(self, sel: np.ndarray) -> _Pending:
+        return _Pending(self.keys[sel], self.ticks[sel], self.index[sel], _take(self.arrays, sel))
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+
+def _take(p: PacketArrays, sel: np.ndarray) -> PacketArrays:
+    return PacketArrays(p.ptype, p.time_ns[sel], p.records[sel], p.direction[sel])
+
+
+def _concat(a: _Pending | None, b: _Pending) -> _Pending:
+    if a is None or not len(a):
+        return b
+    pa, pb = a.arrays, b.arrays
+    return _Pending(
+        np.concatenate([a.keys, b.keys]),
+        np.concatenate([a.ticks, b.ticks]),
+        np.concatenate([a.index, b.index]),
+        PacketArrays(
+            pa.ptype,
+            np.concatenate([pa.time_ns, pb.time_ns]),
+            np.concatenate([pa.records, pb.records]),
+            np.concatenate([pa.direction, pb.direction]),
+        ),
+    )
+
+
 class _Side:
-    """One log's channel batches as they stream past, queued per channel until the
-    other log's packets of the same channel arrive."""
+    """One log's channel batches as they stream past, keyed, held per channel until the
+    other log's packets of the same Timestamp arrive (or it has gone past them)."""
 
     def __init__(
         self, log: FlightLog, wanted: set[tuple[str, str]], counts: dict[tuple[str, str], int]
     ) -> None:
         self.batches = log.channel_batches()
         self.wanted = wanted  # channels the other log has too: the others are only counted
-        self.queues: dict[tuple[str, str], deque[PacketArrays]] = {}
+        self.keyers: dict[tuple[str, str], _Keys] = {}
+        self.pending: dict[tuple[str, str], _Pending] = {}
         self.counts = counts
         self.done = False
 
@@ -146,9 +267,23 @@ class _Side:
             self.done = True
             return
         for key, arrays in batch.items():
-            self.counts[key] = self.counts.get(key, 0) + len(arrays)
-            if key in self.wanted and len(arrays):
-                self.queues.setdefault(key, deque()).append(arrays)
+            seen = self.counts.get(key, 0)
+            self.counts[key] = seen + len(arrays)
+            if key not in self.wanted or not len(arrays):
+                continue
+            keyer = self.keyers.get(key)
+            if keyer is None:
+                keyer = self.keyers[key] = _Keys(PACKET_FACTS[arrays.ptype].width)
+            keys, ticks = keyer.keys(arrays.records["timestamp"])
+            index = np.arange(seen, seen + len(arrays), dtype=np.int64)
+            self.pending[key] = _concat(self.pending.get(key), _Pending(keys, ticks, index, arrays))
+
+    def horizon(self, key: tuple[str, str]) -> float:
+        """Below this Timestamp (ticks) a packet of the other log can no longer be paired."""
+        if self.done:
+            return float("inf")
+        keyer = self.keyers.get(key)
+        return -1.0 if keyer is None else float(keyer.max_u - PAIR_HORIZON_TICKS)
 
 
 def _paired_channels(
@@ -156,41 +291,43 @@ def _paired_channels(
     lb: FlightLog,
     both: set[tuple[str, str]],
     counts: tuple[dict[tuple[str, str], int], dict[tuple[str, str], int]],
-) -> Iterator[tuple[tuple[str, str], PacketArrays, PacketArrays]]:
-    """Per channel of both logs, the k-th packet of A beside the k-th of B, in equal-length
-    slices of their columnar batches; one pass over each log, side by side, so only what
-    one log is ahead of the other is held (a few batches, whatever the flight's length).
-    `counts` end as each log's packets per channel."""
+    unpaired: Callable[[tuple[str, str], str, _Pending], None],
+) -> Iterator[tuple[tuple[str, str], PacketArrays, PacketArrays, np.ndarray]]:
+    """Per channel of both logs, each packet of A beside the packet of B of the same
+    Timestamp (and the same occurrence of it), with A's places; one pass over each log,
+    side by side, so only what one log is ahead of the other is held (a few batches,
+    whatever the flight's length). What has no pair goes to `unpaired`; `counts` end as
+    each log's packets per channel."""
     a, b = _Side(la, both, counts[0]), _Side(lb, both, counts[1])
-    while not (a.done and b.done):
+    while True:
         for side in (a, b):
             if not side.done:
                 side.pull()
-        for key in list(a.queues):
-            qa, qb = a.queues[key], b.queues.get(key)
-            while qa and qb:
-                pa, pb = qa[0], qb[0]
-                n = min(len(pa), len(pb))
-                yield key, _part(pa, 0, n), _part(pb, 0, n)
-                _advance(qa, n)
-                _advance(qb, n)
-
-
-def _advance(queue: deque[PacketArrays], n: int) -> None:
-    head = queue[0]
-    if n >= len(head):
-        queue.popleft()
-    else:
-        queue[0] = _part(head, n, len(head) - n)
-
-
-def _part(p: PacketArrays, start: int, n: int) -> PacketArrays:
-    return PacketArrays(
-        p.ptype,
-        p.time_ns[start : start + n],
-        p.records[start : start + n],
-        p.direction[start : start + n],
-    )
+        finished = a.done and b.done
+        for key in sorted(set(a.pending) | set(b.pending)):
+            pa, pb = a.pending.get(key), b.pending.get(key)
+            if pa is not None and pb is not None and len(pa) and len(pb):
+                _, ia, ib = np.intersect1d(
+                    pa.keys, pb.keys, assume_unique=True, return_indices=True
+                )
+                if len(ia):
+                    order = np.argsort(ia, kind="stable")
+                    ia, ib = ia[order], ib[order]
+                    yield key, _take(pa.arrays, ia), _take(pb.arrays, ib), pa.index[ia]
+                    rest_a, rest_b = np.ones(len(pa), bool), np.ones(len(pb), bool)
+                    rest_a[ia], rest_b[ib] = False, False
+                    pa, pb = pa.take(rest_a), pb.take(rest_b)
+            for side, other, pend, name in ((a, b, pa, "A"), (b, a, pb, "B")):
+                if pend is None:
+                    continue
+                # past the other log's horizon (or all, at the end): nothing can pair it now
+                gone = pend.ticks < (float("inf") if finished else other.horizon(key))
+                if gone.any():
+                    unpaired(key, name, pend.take(gone))
+                    pend = pend.take(~gone)
+                side.pending[key] = pend
+        if finished:
+            return
 
 
 class _FieldAcc:
@@ -204,7 +341,7 @@ class _FieldAcc:
         self.differing = 0
         self.first: tuple[int, float, float, float] | None = None
 
-    def add(self, a: np.ndarray, b: np.ndarray, times_a_s: np.ndarray) -> None:
+    def add(self, a: np.ndarray, b: np.ndarray, times_a_s: np.ndarray, index_a: np.ndarray) -> None:
         av, bv = a.astype(np.float64), b.astype(np.float64)
         d = bv - av
         if self.name.endswith("_rad"):
@@ -213,9 +350,10 @@ class _FieldAcc:
             return
         absd = np.abs(d)
         over = absd > self.tolerance
-        if self.first is None and over.any():
-            k = int(np.argmax(over))
-            self.first = (self.n + k, float(times_a_s[k]), float(av[k]), float(bv[k]))
+        if over.any():
+            k = int(np.argmax(over))  # pairs come in A's order, nearly: keep the earliest
+            if self.first is None or int(index_a[k]) < self.first[0]:
+                self.first = (int(index_a[k]), float(times_a_s[k]), float(av[k]), float(bv[k]))
         self.max_abs = max(self.max_abs, float(absd.max()))
         self.total += float(d.sum())
         self.differing += int(over.sum())
@@ -235,12 +373,13 @@ class _FieldAcc:
 
 
 def diff_logs(
-    a: str | os.PathLike[str],
-    b: str | os.PathLike[str],
+    a: FlightSpec,
+    b: FlightSpec,
     tolerances: Mapping[str, float] | None = None,
     default_tolerance: float = 0.0,
 ) -> DiffReport:
-    """Compare logs `a` and `b`; `tolerances` maps field names (or 'channel:field') to thresholds.
+    """Compare logs `a` and `b` (each a file or the set of one split flight: `log.pieces`);
+    `tolerances` maps field names (or 'channel:field') to thresholds.
 
     Raises LogError if either log is unreadable.
     """
@@ -253,7 +392,26 @@ def diff_logs(
         both = {ca[n] for n in ca if n in cb}
         counts: tuple[dict[tuple[str, str], int], dict[tuple[str, str], int]] = ({}, {})
         accs: dict[str, list[_FieldAcc]] = {}
-        for (direction, type_name), pa, pb in _paired_channels(la, lb, both, counts):
+        only: dict[tuple[tuple[str, str], str], int] = {}
+        examples: dict[tuple[str, str], list[Unpaired]] = {}
+        starts = {"A": la.start_ns, "B": lb.start_ns}
+
+        def unpaired(key: tuple[str, str], side: str, pend: _Pending) -> None:
+            only[key, side] = only.get((key, side), 0) + len(pend)
+            named = examples.setdefault(key, [])
+            for i in range(min(len(pend), _EXAMPLES - sum(u.side == side for u in named))):
+                named.append(
+                    Unpaired(
+                        side,
+                        int(pend.index[i]),
+                        int(pend.ticks[i]) * 1e-4,
+                        (int(pend.arrays.time_ns[i]) - starts[side]) / 1e9,
+                    )
+                )
+
+        for (direction, type_name), pa, pb, index_a in _paired_channels(
+            la, lb, both, counts, unpaired
+        ):
             name = f"{direction}/{type_name}"
             ta = (pa.time_ns - la.start_ns) / 1e9
             tb = (pb.time_ns - lb.start_ns) / 1e9
@@ -265,9 +423,10 @@ def diff_logs(
                 ]
             for acc in accs[name]:
                 if acc.name == LOG_TIME_FIELD:
-                    acc.add(ta, tb, ta)
+                    acc.add(ta, tb, ta, index_a)
                 else:
-                    acc.add(pa.records[acc.name], pb.records[acc.name], ta)
+                    acc.add(pa.records[acc.name], pb.records[acc.name], ta, index_a)
+        a_name, b_name = la.name, lb.name
     results: list[ChannelDiff] = []
     for name in sorted(set(ca) | set(cb)):
         direction, type_name = ca.get(name) or cb[name]
@@ -281,8 +440,20 @@ def diff_logs(
             dtype_names = record_dtype(PacketType[type_name]).names or ()
             names = [n for n in dtype_names if n != "timestamp"]
             fields = [_FieldAcc(f, 0.0).result() for f in (*names, "timestamp", LOG_TIME_FIELD)]
-        results.append(ChannelDiff(name, count_a, count_b, tuple(fields)))
-    return DiffReport(str(a), str(b), tuple(results), tol | {"*": default_tolerance})
+        ch = (direction, type_name)
+        named = sorted(examples.get(ch, []), key=lambda u: (u.side, u.index))
+        results.append(
+            ChannelDiff(
+                name,
+                count_a,
+                count_b,
+                tuple(fields),
+                only.get((ch, "A"), 0),
+                only.get((ch, "B"), 0),
+                tuple(named),
+            )
+        )
+    return DiffReport(a_name, b_name, tuple(results), tol | {"*": default_tolerance})
 
 
 def parse_tolerances(items: tuple[str, ...]) -> tuple[dict[str, float], float]:

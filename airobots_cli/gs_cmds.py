@@ -188,8 +188,17 @@ def command(
     if haptic is not None:
         stats["haptic"] = haptic.stats()
     click.echo(json.dumps(stats))
+    click.echo(closing_line(stats["steps"], lockstep), err=True)
     if run.aborted is not None:
         raise ControlError(f"mission aborted: {run.aborted}")
+
+
+def closing_line(steps: int, lockstep: bool) -> str:
+    """What the ground station counted, in the words of `airobots sim`'s closing line."""
+    line = f"ground station: {steps} periods (each a POSE answered with a command)"
+    if lockstep:  # the simulator's first step answers the kick, before any POSE
+        line += f"; the lockstep simulator counts {steps + 1}, its first for the kick"
+    return line
 
 
 @click.command("joystick")

@@ -31,14 +31,16 @@ def _format_counts(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
 
 
-def print_stats(stats: dict[str, object]) -> None:
-    """The stop summary: packets in, rejected, out, steps and timing."""
+def print_stats(stats: dict[str, object], lockstep: bool = False) -> None:
+    """The stop summary: packets in, rejected, out, periods (steps) and timing."""
     echo = click.echo
     echo(f"received: {_format_counts(stats['received'])}", err=True)  # type: ignore[arg-type]
     echo(f"rejected: {_format_counts(stats['rejected'])}", err=True)  # type: ignore[arg-type]
     echo(f"sent:     {_format_counts(stats['sent'])}", err=True)  # type: ignore[arg-type]
+    # `gs --lockstep` counts the POSEs it answered: one fewer, the first step being its kick's
+    what = " (one a new command, the ground station's kick first)" if lockstep else ""
     echo(
-        f"steps {stats['steps']}, simulated {stats['sim_time_s']:.2f} s "
+        f"{stats['steps']} periods{what}, simulated {stats['sim_time_s']:.2f} s "
         f"in {stats['wall_time_s']:.2f} s, "
         f"late steps {stats['late_steps']}, worst step {stats['worst_step_ms']:.3f} ms, "
         f"watchdog trips {stats['watchdog_trips']}, repeats {stats.get('repeats', 0)}",
@@ -349,7 +351,7 @@ def command(
             echo_live(rec_stats, err=True)
         if scratch is not None:
             scratch.cleanup()
-    print_stats(stats)
+    print_stats(stats, lockstep)
     if stats_json is not None:
         with prepare_output(stats_json, [*inputs, record_file], force) as tmp:
             tmp.write_text(json.dumps(stats, indent=2) + "\n")

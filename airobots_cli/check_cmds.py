@@ -163,14 +163,15 @@ def command(
 
 
 def _open_loop(logs: tuple[Path, ...], vehicle: Path | None, every_s: float, as_json: bool) -> None:
+    from airobots.flows.check import flight_label, flights_of
     from airobots.flows.openloop import open_loop_check
 
     reports = []
-    for path in logs:
+    for path in flights_of(logs):  # the pieces of one split recording are one flight
         try:
             reports.append(open_loop_check(path, vehicle=vehicle, every_s=every_s))
         except AirobotsError as err:
-            fail(f"{path}: {err}", BAD_INPUT)
+            fail(f"{flight_label(path)}: {err}", BAD_INPUT)
     if as_json:
         _echo_json([r.as_dict() for r in reports])
     else:

@@ -409,10 +409,12 @@ def platform_note(logged: dict[str, str] | None) -> str:
 
 
 def _bad(path: FlightSpec, exact: bool, tolerances: Tolerances, message: str) -> CheckReport:
-    return CheckReport(_name(path), False, exact, "", 0, 0, (), None, tolerances, "", error=message)
+    return CheckReport(
+        flight_label(path), False, exact, "", 0, 0, (), None, tolerances, "", error=message
+    )
 
 
-def _name(path: FlightSpec) -> str:
+def flight_label(path: FlightSpec) -> str:
     """A flight's name for its report: the file, or the series' for pieces."""
     if isinstance(path, str | os.PathLike):
         return str(path)

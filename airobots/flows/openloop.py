@@ -28,6 +28,7 @@ from airobots.codecs import Packet, PacketType, Pose, TimestampUnwrapper, decode
 from airobots.errors import LogError, PacketError
 from airobots.flows.flightfiles import flight_files
 from airobots.flows.refly import COMMAND_TYPES, MANIPULATOR_TYPES
+from airobots.log import pieces
 from airobots.log.reader import open_log
 from airobots.models.frames import euler_zyx_to_matrix, wrap_angle
 from airobots.sim.buttons import SimButtons
@@ -124,7 +125,7 @@ class _Entry:
     pose: tuple[int, tuple[float, ...]] | None = None  # (sim ns, x y z roll pitch yaw)
 
 
-def _entries(path: Path) -> Iterator[_Entry]:
+def _entries(path: list[Path]) -> Iterator[_Entry]:
     """The commands and the measured poses, in arrival order, one at a time."""
     unwrap = TimestampUnwrapper(32)
     with open_log(path, warn=None) as log:  # opened (and warned about) once already
@@ -143,10 +144,11 @@ def _entries(path: Path) -> Iterator[_Entry]:
                     continue
 
 
-def _survey(path: Path) -> None:
-    """LogError unless the log holds a flight's poses and commands to play against them."""
+def _survey(logs: list[Path], path: Path) -> None:
+    """LogError unless the log (its files `logs`, named `path`) holds a flight's poses and
+    commands to play against them."""
     poses = commands = 0
-    with open_log(path, warn=None) as log:
+    with open_log(logs, warn=None) as log:
         for d in log.datagrams([t.name for t in (*_INPUT_TYPES, PacketType.POSE)]):
             if d.valid:
                 poses += d.packet_type == "POSE"
@@ -191,7 +193,7 @@ class _Stream:
 
 
 def open_loop_check(
-    path: str | os.PathLike[str],
+    path: pieces.FlightSpec,
     vehicle: str | os.PathLike[str] | None = None,
     every_s: float = 1.0,
     horizons_s: tuple[float, ...] = HORIZONS_S,
@@ -202,10 +204,11 @@ def open_loop_check(
     is not finite or shorter than one control period (windows would start at the same
     pose over and over; below 0.5 ns the next start never moves).
     """
-    p = Path(path)
+    logs = pieces.flight_files(path)  # a file, or the pieces of one split flight
+    p = pieces.series_path(logs)
     if not math.isfinite(every_s) or every_s <= 0:
         raise LogError(f"--every must be a finite time > 0 s, got {every_s}")
-    with open_log(p) as log:
+    with open_log(logs) as log:
         files = flight_files(log, None if vehicle is None else Path(vehicle), station=False)
     period_ns = files.sim_options.period_ns
     if every_s * 1e9 < period_ns:
@@ -213,7 +216,7 @@ def open_loop_check(
             f"--every must be at least one control period ({period_ns / 1e6:g} ms), "
             f"got {every_s:g} s"
         )
-    _survey(p)
+    _survey(logs, p)
     longest_ns = round(max(horizons_s) * 1e9)
     every_ns = round(every_s * 1e9)
     errors: dict[float, list[tuple[float, float]]] = {h: [] for h in horizons_s}
@@ -224,7 +227,7 @@ def open_loop_check(
     ran = 0
     sim = Simulator(files.vehicle, files.scene, files.sim_options)
     with sim:
-        for entry in _entries(p):
+        for entry in _entries(logs):
             stream.buf.append(entry)
             if entry.pose is None:
                 continue

@@ -167,3 +167,8 @@ def test_check_groups_the_pieces_of_one_recording(flight: dict[str, Any]) -> Non
     text = _run("check", *flight["forms"]["glob"])
     assert text.exit_code == 0
     assert f"f.mcap ({len(flight['pieces'])} files): PASS" in text.output
+    # open loop likewise: the files of the set, one flight
+    loose = _run("check", "--open-loop", "--json", "--every", "0.5", *flight["forms"]["files"])
+    assert loose.exit_code == 0, loose.output
+    (report,) = json.loads(loose.output)
+    assert Path(report["path"]).name == "f.mcap"

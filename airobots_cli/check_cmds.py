@@ -97,6 +97,9 @@ def command(
 ) -> None:
     """Re-fly each LOG in a fresh lockstep simulator and compare POSE, OMEGA and MSTATE.
 
+    The pieces of one split recording (its folder, a quoted glob, the name it was asked
+    for, or its files given one by one) are one flight.
+
     Closed route (the default where the log carries its ground station): the
     ground station flies too, fed the recorded JOYSTICK, and its commands are
     compared as well. Open route: the recorded commands into the simulator.
@@ -194,7 +197,9 @@ def _open_loop(logs: tuple[Path, ...], vehicle: Path | None, every_s: float, as_
 @click.option("--json", "as_json", is_flag=True, help="Print the diff as JSON.")
 @click.option("--all", "all_fields", is_flag=True, help="List every channel and field.")
 def diff(a: Path, b: Path, tolerances: tuple[str, ...], as_json: bool, all_fields: bool) -> None:
-    """Per channel and per field, what differs between logs A and B.
+    """Per channel and per field, what differs between logs A and B, packets paired by
+    their Timestamp (a re-sent or lost one is named as only in A or B). A and B may each
+    be a split recording: its folder, a quoted glob, or the name it was asked for.
 
     Exit 0 when nothing differs past the tolerances, 1 when something does, 2 for bad input.
     """

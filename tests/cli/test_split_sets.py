@@ -142,11 +142,13 @@ def test_export_never_writes_over_a_piece_nor_inside_the_folder(flight: dict[str
 
 
 def test_files_of_two_flights_are_one_error_line(flight: dict[str, Any]) -> None:
-    for cmd in (["info"], ["dump"], ["compare", "-q"], ["export", "-o", "x_bag"]):
+    bag = str(flight["root"] / "two_bag")
+    for cmd in (["info"], ["dump"], ["compare", "-q"], ["export", "-o", bag], ["replay", "-q"]):
         r = _run(*cmd, str(flight["whole"]), str(flight["pieces"][1]))
         assert r.exit_code == 1, (cmd, r.output)
         lines = r.output.strip().splitlines()
         assert len(lines) == 1 and "not the pieces of one recording" in lines[0], (cmd, lines)
+    assert not Path(bag).exists() and not (flight["root"] / "whole.rrd").exists()
 
 
 @pytest.mark.slow

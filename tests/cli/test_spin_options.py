@@ -39,7 +39,7 @@ class _Stats:
     aborted = None  # no fatal event ended the mission
 
     def as_dict(self) -> dict[str, int]:
-        return {}
+        return {"steps": 0}
 
 
 @pytest.mark.parametrize(("args", "expected_ns"), [([], 1_000_000), (["--spin-us", "0"], 0)])

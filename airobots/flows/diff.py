@@ -200,12 +200,15 @@ class _Keys:
         base = np.where(hit, self.carry_n[pos] if len(self.carry_n) else 0, 0)
         occ = np.empty(n, np.int64)
         occ[order] = np.arange(n) - run_start[run] + base[run]
-        # carry the counts of the Timestamps a later packet may still repeat
-        merged_u = np.concatenate([self.carry_u[~np.isin(self.carry_u, uniq)], uniq])
-        merged_n = np.concatenate([self.carry_n[~np.isin(self.carry_u, uniq)], base + counts])
         self.max_u = max(self.max_u, int(u.max()))
+        # carry the counts of the Timestamps a later packet may still repeat: the batch's
+        # (sorted, unique) over the older ones it does not hold
+        old = np.ones(len(self.carry_u), bool)
+        old[pos[hit]] = False
+        merged_u = np.concatenate([self.carry_u[old], uniq])
+        merged_n = np.concatenate([self.carry_n[old], base + counts])
         keep = merged_u >= self.max_u - PAIR_HORIZON_TICKS
-        srt = np.argsort(merged_u[keep])
+        srt = np.argsort(merged_u[keep], kind="stable")
         self.carry_u, self.carry_n = merged_u[keep][srt], merged_n[keep][srt]
         return (u << _OCC_BITS) | np.minimum(occ, (1 << _OCC_BITS) - 1), u
 
@@ -219,14 +222,20 @@ class _Pending:
     index: np.ndarray
     arrays: PacketArrays
 
-    def take(self, sel: np.ndarray) -> _Pending:
+    def take(self, sel: np.ndarray | slice) -> _Pending:
         return _Pending(self.keys[sel], self.ticks[sel], self.index[sel], _take(self.arrays, sel))
+
+    def head(self, k: int) -> PacketArrays:
+        return _take(self.arrays, slice(0, k))  # views, no copy
+
+    def after(self, k: int) -> _Pending:
+        return self.take(slice(k, None))
 
     def __len__(self) -> int:
         return len(self.keys)
 
 
-def _take(p: PacketArrays, sel: np.ndarray) -> PacketArrays:
+def _take(p: PacketArrays, sel: np.ndarray | slice) -> PacketArrays:
     return PacketArrays(p.ptype, p.time_ns[sel], p.records[sel], p.direction[sel])
 
 
@@ -306,6 +315,14 @@ def _paired_channels(
         finished = a.done and b.done
         for key in sorted(set(a.pending) | set(b.pending)):
             pa, pb = a.pending.get(key), b.pending.get(key)
+            if pa is not None and pb is not None and len(pa) and len(pb):
+                # the usual case first: both logs hold the same packets in the same order
+                m = min(len(pa), len(pb))
+                same = pa.keys[:m] == pb.keys[:m]
+                k = m if same.all() else int(np.argmin(same))
+                if k:
+                    yield key, pa.head(k), pb.head(k), pa.index[:k]
+                    pa, pb = pa.after(k), pb.after(k)
             if pa is not None and pb is not None and len(pa) and len(pb):
                 _, ia, ib = np.intersect1d(
                     pa.keys, pb.keys, assume_unique=True, return_indices=True

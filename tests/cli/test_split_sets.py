@@ -174,3 +174,16 @@ def test_check_groups_the_pieces_of_one_recording(flight: dict[str, Any]) -> Non
     assert loose.exit_code == 0, loose.output
     (report,) = json.loads(loose.output)
     assert Path(report["path"]).name == "f.mcap"
+
+
+def test_a_copy_of_a_piece_beside_the_set_is_one_error_line(
+    flight: dict[str, Any], tmp_path: Path
+) -> None:
+    copy = tmp_path / "copy.mcap"
+    copy.write_bytes(flight["pieces"][1].read_bytes())
+    r = _run("info", *flight["forms"]["folder"], str(copy))
+    assert r.exit_code == 1
+    assert r.output.strip().splitlines() == [
+        f"error: {flight['pieces'][1].name}, copy.mcap: the same piece 001 of one recording "
+        "twice; give it once"
+    ]

@@ -43,7 +43,11 @@ with open_log(sys.argv[1]) as log:
     ) if d.valid]
     e = len(log.events())
 c1 = time.process_time()
-refly._recording(dgs, PacketType.POSE)  # check decodes what it read, before the re-fly
+# check decodes what it read, before the re-fly (the decoder's name differs between trees)
+if hasattr(refly, "_samples"):
+    sum(1 for _ in refly._samples(iter(dgs), PacketType.POSE))
+else:
+    refly._recording(dgs, PacketType.POSE)
 c2 = time.process_time()
 print(f"{time.perf_counter() - t0:.3f} {len(dgs)} {e} {c1 - c0:.3f} {c2 - c1:.3f}")
 """

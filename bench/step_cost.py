@@ -12,8 +12,9 @@ counted, so a loaded machine inflates it less than the wall clock).
 Then it flies the whole mission under each variant and says whether the flight is
 the same bit for bit (a hash of every period's telemetry) and its figures (flight
 time, waypoint errors, sliding force): a variant is adoptable only with the same
-figures. Two reference rows: the bare vehicle without its manipulator chain and
-an empty world, hovering (gravity off).
+figures. Below the table, bare steps with the dampers' velocity motors as flown
+and all off (what the motors cost); then the bare vehicle without its manipulator
+chain and an empty world, hovering (gravity off).
 
     .venv/bin/python bench/step_cost.py [--rounds 5] [--no-missions]
 """
@@ -131,8 +132,46 @@ def step_table(rounds: int) -> dict[tuple[str, str], float]:
                     cells[name, phase].append(statistics.median(spent) / 1e3)
     finally:
         pb.stepSimulation = bare
+    c.setPhysicsEngineParameter(**DEFAULTS)
+    motors = damper_rows(sim, saved, rounds)
     sim.close()
-    return {k: min(v) for k, v in cells.items()}
+    table = {k: min(v) for k, v in cells.items()}
+    table.update(motors)
+    return table
+
+
+def damper_rows(sim: Simulator, saved: dict[str, Any], rounds: int) -> dict[tuple[str, str], float]:
+    """Bare steps (the held wrench applied, no joint torques) with the dampers' velocity
+    motors as the restored state has them, and with all four off: what the motors cost
+    (a velocity motor is a constraint row in every solver pass, even at a tiny force)."""
+    c, body, cid = sim.client, sim.body_id, sim._cid
+    bare, clock = pb.stepSimulation, time.thread_time_ns
+    rows: dict[tuple[str, str], list[float]] = {}
+    for _ in range(rounds):
+        for label, off in (("dampers as flown, bare steps", False), ("dampers off", True)):
+            for phase, (state, held) in saved.items():
+                c.restoreState(state)
+                if off:
+                    pb.setJointMotorControlArray(
+                        body,
+                        (1, 2, 3, 4),
+                        pb.VELOCITY_CONTROL,
+                        targetVelocities=(0.0,) * 4,
+                        forces=(0.0,) * 4,
+                        physicsClientId=cid,
+                    )
+                f = held.vehicle.force_frd_n
+                t = held.vehicle.torque_frd_nm
+                f_flu, t_flu = (f[0], -f[1], -f[2]), (t[0], -t[1], -t[2])
+                spent = []
+                for _ in range(200):
+                    pb.applyExternalForce(body, -1, f_flu, (0.0, 0.0, 0.0), pb.LINK_FRAME, cid)
+                    pb.applyExternalTorque(body, -1, t_flu, pb.LINK_FRAME, cid)
+                    start = clock()
+                    bare(cid)
+                    spent.append(clock() - start)
+                rows.setdefault((label, phase), []).append(statistics.median(spent) / 1e3)
+    return {k: min(v) for k, v in rows.items()}
 
 
 def reference_rows() -> dict[str, float]:
@@ -192,6 +231,7 @@ def main() -> None:
     print(f"load average {load[0]:.2f} {load[1]:.2f}; {os.cpu_count()} CPUs")
     table = step_table(args.rounds)
     phases = list(dict.fromkeys(p for _, p in table))
+    extra = [n for n in dict.fromkeys(n for n, _ in table) if n not in VARIANTS]
     missions = {} if args.no_missions else mission_rows()
     base = missions.get(next(iter(VARIANTS)), {}).get("hash")
     head = "| us CPU per stepSimulation | " + " | ".join(phases) + " |"
@@ -208,6 +248,8 @@ def main() -> None:
                 f" {same}, {m['flight_s']:.2f}, {m['slide_mean_n']:.4f} / {m['slide_std_n']:.4f} |"
             )
         print(row)
+    for name in extra:
+        print(f"| {name} | " + " | ".join(f"{table[name, p]:.1f}" for p in phases) + " |")
     for label, us in reference_rows().items():
         print(f"reference: {label}: {us:.1f} us per stepSimulation")
     print(f"load average {os.getloadavg()[0]:.2f} after")

@@ -37,6 +37,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pybullet as pb
@@ -230,6 +231,11 @@ class Simulator:
         self.gyro = Gyro(vehicle.gyro, self.options.period_ns)
         self.pose_sensor = PoseSensor(self.options.physics_step_s)
         self.listeners: list[StepListener] = []
+        # ee_state() of the current state: telemetry and a MINPUTS command (J^T at the
+        # position) both ask for it between two periods; cleared by anything that moves
+        self._ee_now: EeState | None = None
+        # the joint states ee_state() read: the next period's first tick starts from them
+        self._joints_now: tuple[Any, ...] | None = None
         self.time_ns = 0
         self.steps = 0
         self._held = _Held()
@@ -253,6 +259,7 @@ class Simulator:
         """
         c = self.client
         c.resetSimulation()
+        self._ee_now = self._joints_now = None
         o = self.options
         # one PyBullet step per stepSimulation call, so that the body wrench can be
         # re-applied (turned into world axes at the current attitude) before every one
@@ -326,6 +333,7 @@ class Simulator:
         )
         c.resetBasePositionAndOrientation(self.body_id, pos, quat)
         c.resetBaseVelocity(self.body_id, vel, ang)
+        self._ee_now = self._joints_now = None
 
     def close(self) -> None:
         """Disconnect PyBullet and delete the generated files."""
@@ -450,10 +458,16 @@ class Simulator:
         link_frame = pb.LINK_FRAME
         manipulator = self.has_manipulator
         substeps = range(self.options.physics_substeps - 1)
+        # the state telemetry read (nothing has moved since): the first tick's joint states
+        known = self._joints_now
         for _ in range(self.options.ticks_per_period):
             if manipulator:
                 # x and the sensor have Bullet limits; y, z and yaw soft stops (body.JointStops)
-                y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, cid)
+                if known is None:
+                    y, z, yaw, (d, d_rate, *_) = get_joints(body, SOFT_AND_SENSOR, cid)
+                else:
+                    _, y, z, yaw, (d, d_rate, *_) = known
+                    known = None
                 q = y[0]
                 if q < lo_y or q > hi_y:
                     j_y = f_y + spring(1, q)
@@ -519,6 +533,7 @@ class Simulator:
                     apply_force(body, -1, f_flu, ZERO3, link_frame, cid)
                     apply_torque(body, -1, t_flu, link_frame, cid)
                 step(cid)
+        self._ee_now = self._joints_now = None
         self.time_ns += self.options.period_ns
         self.steps += 1
 
@@ -547,20 +562,25 @@ class Simulator:
 
     def ee_state(self) -> EeState:
         """The end-effector relative to the manipulator base, and the sensor's measured force."""
+        if self._ee_now is not None:
+            return self._ee_now
         home = self.ee_geometry.home_base_m
         if not self.has_manipulator:
             return EeState(home, ZERO3, 0.0, ZERO3)
-        x, y, z, yaw, (d, d_rate, *_) = pb.getJointStates(self.body_id, ALL_JOINTS, self._cid)
+        joints = pb.getJointStates(self.body_id, ALL_JOINTS, self._cid)
+        self._joints_now = joints
+        x, y, z, yaw, (d, d_rate, *_) = joints
         # joint positions lead by half a step too: PoseSensor.joint, inlined (100 Hz path)
         h = self.pose_sensor.half_step_s
         vx, vy, vz = x[1], y[1], z[1]
         force = self.manipulator.sensor_force_n(d - d_rate * h, d_rate)
-        return EeState(
+        self._ee_now = EeState(
             (home[0] + (x[0] - vx * h), home[1] + (y[0] - vy * h), home[2] + (z[0] - vz * h)),
             (vx, vy, vz),
             yaw[0] - yaw[1] * h,
             (force, 0.0, 0.0),
         )
+        return self._ee_now
 
     def telemetry(self, on_pose: Callable[[Pose], None] | None = None) -> SimOutput:
         """POSE, OMEGA and MSTATE of the current state, stamped with the simulation time.

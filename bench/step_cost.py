@@ -27,6 +27,7 @@ import os
 import statistics
 import time
 import timeit
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from typing import Any
 
@@ -38,6 +39,7 @@ from airobots.control.station_files import make_station
 from airobots.flows.lockstep_flight import DirectLink
 from airobots.models.scene import load_scene
 from airobots.models.vehicle import load_vehicle
+from airobots.sim.body import BodyFiles, EeGeometry
 from airobots.sim.quiet_bullet import quiet_client
 from airobots.sim.simulator import SimOptions, Simulator
 
@@ -193,11 +195,53 @@ def reference_rows() -> dict[str, float]:
         sim.client.setGravity(0.0, 0.0, 0.0)
         out[label] = per_step(sim._cid)
         sim.close()
+    out.update(chain_rows())
     empty = quiet_client(pb.DIRECT)
     empty.setPhysicsEngineParameter(fixedTimeStep=0.001, numSubSteps=1)
     out["empty world"] = per_step(empty._client)
     empty.disconnect()
     return out
+
+
+def chain_rows(rounds: int = 5) -> dict[str, float]:
+    """us per stepSimulation of the body's URDF with its chain cut after k links (the
+    vehicle alone for k = 0), motors off, hovering with gravity off above the floor;
+    the six worlds timed in turn, round by round (the smallest of the rounds)."""
+    vehicle = load_vehicle()
+    files = BodyFiles(vehicle, EeGeometry.from_params(vehicle))
+    urdf = files.urdf_path.read_text()
+    directory = files.urdf_path.parent
+    links = len(ET.fromstring(urdf).findall("joint"))
+    clients = {}
+    for keep in range(links, -1, -1):
+        tree = ET.fromstring(urdf)
+        for joint in tree.findall("joint")[keep:]:
+            child = joint.find("child")
+            assert child is not None
+            tree.remove(joint)
+            for link in tree.findall("link"):
+                if link.get("name") == child.get("link"):
+                    tree.remove(link)
+        path = directory / f"cut{keep}.urdf"
+        path.write_text(ET.tostring(tree, encoding="unicode"))
+        client = quiet_client(pb.DIRECT)
+        client.setPhysicsEngineParameter(fixedTimeStep=0.001, numSubSteps=1)
+        client.createMultiBody(0.0, client.createCollisionShape(pb.GEOM_PLANE))
+        body = client.loadURDF(str(path), (0.0, 0.0, 1.5), flags=pb.URDF_USE_INERTIA_FROM_FILE)
+        for j in range(client.getNumJoints(body)):  # motors off, as load_body leaves them
+            client.setJointMotorControl2(body, j, pb.VELOCITY_CONTROL, force=0.0)
+        clients[f"the body with {keep} of its {links} chain links"] = client
+    best = dict.fromkeys(clients, float("inf"))
+    for _ in range(rounds):
+        for label, client in clients.items():
+            timer = timeit.Timer(
+                lambda c=client._client: pb.stepSimulation(c), timer=time.thread_time
+            )
+            best[label] = min(best[label], timer.timeit(number=1000) / 1000 * 1e6)
+    for client in clients.values():
+        client.disconnect()
+    files.close()
+    return best
 
 
 def mission_rows() -> dict[str, dict[str, Any]]:

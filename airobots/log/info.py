@@ -38,6 +38,8 @@ GAP_MIN_NS = 50_000_000  # and at least this long
 SIM, LOG = "sim", "log"
 _BINS_PER_OCTAVE = 256  # interval histogram: the median within 0.3 %
 _OCTAVES = 48  # 1 ns .. 3 days
+PENDING_INTERVALS = 16384  # intervals histogrammed at once: few numpy calls, bounded memory
+PENDING_BATCHES = 64
 IntArray = npt.NDArray[np.int64]
 
 
@@ -158,7 +160,9 @@ class RateCounter:
         dt = np.maximum(dt, 0)
         self._pending_dt.append(dt)  # histogrammed many batches at once (few numpy calls)
         self._pending_n += len(dt)
-        if self._pending_n >= 65536:
+        # a bound on the intervals and on the arrays pending: a 100 Hz channel brings ~50
+        # intervals a chunk, so a count of 65,536 alone held 11 minutes of small arrays
+        if self._pending_n >= PENDING_INTERVALS or len(self._pending_dt) >= PENDING_BATCHES:
             self._histogram()
         long = np.flatnonzero(dt > GAP_MIN_NS)
         if len(long):

@@ -14,6 +14,7 @@ base of `airobots.log.timebase`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
-from airobots.codecs import PacketType, Waypoints, decode, decode_batch
+from airobots.codecs import PacketType, Waypoints, decode, decode_batch, record_dtype
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.log import layout, schemas
@@ -218,8 +219,19 @@ def _raw_data(payload: memoryview) -> bytes:
     return bytes(msg.data)
 
 
+LogSource = str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | FlightLog
+
+
+def _opened(path: LogSource, warn: bool) -> contextlib.AbstractContextManager[FlightLog]:
+    """An open log as a context: `path` itself, left open, when it is one already (a
+    reader that loads a long flight window by window parses its summary once)."""
+    if isinstance(path, FlightLog):
+        return contextlib.nullcontext(path)
+    return open_log(path) if warn else open_log(path, warn=None)
+
+
 def load_flight(
-    path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    path: LogSource,
     start_s: float | None = None,
     end_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -238,12 +250,13 @@ def load_flight(
     `progress(n, total)` is called after each MCAP chunk with n = 1 and the log's chunk
     count. With `image_sink`, camera frames go to it as they are read
     (so that a long flight's images never sit in memory) and `Flight.images` keeps
-    only their times; with `images` false they are not read at all.
+    only their times; with `images` false they are not read at all. `path` may be a
+    log opened already (it stays open).
     """
-    with open_log(path) if warn_incomplete else open_log(path, warn=None) as log:
+    with _opened(path, warn_incomplete) as log:
         try:
             wanted = None if types is None else {t.name for t in types} | {"WAYPOINTS"}
-            return _load(log, start_s, end_s, progress, image_sink, images, wanted)
+            return _load(log, start_s, end_s, progress, image_sink, images, wanted)[0]
         except DecodeError as err:  # a payload of a chunk that decompressed but is damaged
             raise LogError(
                 f"{path}: a message does not parse, the file is damaged ({err}); "
@@ -251,9 +264,9 @@ def load_flight(
             ) from err
 
 
-def camera_names(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[str]:
+def camera_names(path: LogSource) -> list[str]:
     """The cameras whose images a log holds, sorted."""
-    with open_log(path, warn=None) as log:
+    with _opened(path, False) as log:
         channels = log.channels.values()
         return sorted(
             {
@@ -272,9 +285,15 @@ def _load(
     image_sink: ImageSink | None,
     images: bool,
     wanted: set[str] | None = None,
-) -> Flight:
+    check_crc: bool = True,
+    span_ns: tuple[int, int] | None = None,
+) -> tuple[Flight, int | None]:
+    """The flight between `start_s` and `end_s` (or the log times `span_ns`), and the log
+    time of its last message read (None without any)."""
     start = log.start_ns + round(start_s * 1e9) if start_s is not None else None
     end = log.start_ns + round(end_s * 1e9) if end_s is not None else None
+    if span_ns is not None:
+        start, end = span_ns
     if start is not None and end is not None and end < start:
         raise ViewerError(f"--end ({end_s} s) is before --start ({start_s} s)")
     # one pass over the chunks: raw datagrams (IMAGE aside), assembled images, events
@@ -302,7 +321,7 @@ def _load(
     events: list[Event] = []
     last: int | None = None
     n_chunks = log.chunk_count
-    for chunk in log.chunks(set(routes) | set(kinds), start, end):
+    for chunk in log.chunks(set(routes) | set(kinds), start, end, check_crc):
         # POSE, then IMAGE fragments: the frames of this chunk take their times from them
         for topic in sorted(chunk, key=lambda t: _read_order(t, pose_topics, kinds)):
             times, payloads = chunk[topic].times, chunk[topic].payloads
@@ -343,7 +362,7 @@ def _load(
         for name, f in frames.items()
     }
     counts = {topic: ch.message_count for topic, ch in log.channels.items()}
-    return Flight(
+    flight = Flight(
         path=log.path,
         start_ns=start if start is not None else log.start_ns,
         end_ns=end if end is not None else (last if last is not None else log.end_ns),
@@ -355,6 +374,7 @@ def _load(
         metadata=dict(log.metadata),
         topic_counts=counts,
     )
+    return flight, last
 
 
 def _frame(camera: str, t: int, sim: int, schema: str, payload: memoryview) -> LoggedImage:
@@ -568,3 +588,123 @@ def _waypoint_lists(
             )
         )
     return out, previous
+
+
+# what an overview keeps of each packet (besides its two times): the fields that the
+# review's layout, the plan, its errors and the compare report read
+OVERVIEW_TYPES = (PacketType.POSE, PacketType.MSTATE, PacketType.REFERENCE)
+OVERVIEW_FIELDS: dict[PacketType, tuple[str, ...] | None] = {
+    PacketType.POSE: ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad"),
+    PacketType.MSTATE: ("fx_n", "fy_n", "fz_n"),
+    PacketType.REFERENCE: None,  # the ground station's plan: all of it
+}
+OVERVIEW_WINDOW_S = 60.0  # log time decoded at once while the overview is gathered
+
+
+class _Compact:
+    """One channel gathered window by window into arrays sized once from the summary's
+    count (no list of batches, no concatenation of the flight): log times and the fields
+    kept with the Timestamp, as decode_batch gave them."""
+
+    def __init__(self, ptype: PacketType, capacity: int) -> None:
+        full = record_dtype(ptype)
+        names = OVERVIEW_FIELDS[ptype] or tuple(n for n in full.names or () if n != "timestamp")
+        self.ptype = ptype
+        self.dtype = np.dtype([(n, full[n]) for n in (*names, "timestamp")])
+        self.time = np.empty(capacity, np.int64)
+        self.records = np.empty(capacity, self.dtype)
+        self.n = 0
+
+    def add(self, ch: Channel) -> None:
+        n, m = self.n, len(ch)
+        if n + m > len(self.time):  # more than the summary counted: grow
+            size = max(2 * len(self.time), n + m)
+            self.time = np.resize(self.time, size)
+            self.records = np.resize(self.records, size)
+        self.time[n : n + m] = ch.time_ns
+        for name in self.dtype.names or ():
+            self.records[name][n : n + m] = ch.records[name]
+        self.n = n + m
+
+    def channel(self) -> Channel:
+        """The gathered packets, their Timestamps unwrapped over the whole."""
+        n = self.n
+        t, records = self.time[:n], self.records[:n]
+        if n > 1 and not bool(np.all(t[1:] >= t[:-1])):
+            order = np.argsort(t, kind="stable")
+            t, records = t[order], records[order]
+        bits = PACKET_FACTS[self.ptype].width
+        return Channel(self.ptype, t, unwrap_ticks(records["timestamp"], bits), records)
+
+
+def load_overview(
+    path: LogSource,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    window_s: float = OVERVIEW_WINDOW_S,
+    check_crc: bool = True,
+) -> Flight:
+    """The overview of a flight in memory that grows by a few dozen bytes a period, not
+    by its records: POSE (its six fields), MSTATE (its force) and REFERENCE channels, the
+    events and the waypoint lists, read window by window (`window_s` of log time), the
+    same numbers `load_flight(..., images=False, types=OVERVIEW_TYPES)` gives for these
+    fields. `check_crc` false leaves the chunks' CRCs to a later pass over the same
+    chunks (replay's)."""
+    with _opened(path, True) as log:
+        origin = log.start_ns
+        start = origin + round(start_s * 1e9) if start_s is not None else origin
+        limit = origin + round(end_s * 1e9) if end_s is not None else log.end_ns + 1
+        if end_s is not None and start_s is not None and end_s < start_s:
+            raise ViewerError(f"--end ({end_s} s) is before --start ({start_s} s)")
+        wanted = {t.name for t in OVERVIEW_TYPES} | {"WAYPOINTS"}
+        gathered: dict[tuple[PacketType, str], _Compact] = {}
+        events: list[Event] = []
+        lists: list[WaypointList] = []
+        first: Flight | None = None
+        last: int | None = None
+        window = max(1, round(window_s * 1e9))
+        t0 = start
+        try:
+            while first is None or t0 < limit:
+                t1 = min(t0 + window, limit) if t0 < limit else t0
+                part, part_last = _load(
+                    log, None, None, None, None, False, wanted, check_crc, (t0, t1)
+                )
+                first = first or part
+                if part_last is not None:
+                    last = part_last if last is None else max(last, part_last)
+                for key, ch in part.channels.items():
+                    if key[0] not in OVERVIEW_FIELDS or not len(ch):
+                        continue
+                    col = gathered.get(key)
+                    if col is None:
+                        topic = layout.raw_topic(key[1], key[0].name)
+                        info = log.channels.get(topic)
+                        col = gathered[key] = _Compact(key[0], info.message_count if info else 0)
+                    col.add(ch)
+                events.extend(part.events)
+                for w in part.waypoint_lists:  # each window starts its own list
+                    if not lists or not _same_list(lists[-1], w):
+                        lists.append(w)
+                t0 = t1
+                if t1 >= limit:
+                    break
+        except DecodeError as err:
+            raise LogError(
+                f"{log.name}: a message does not parse, the file is damaged ({err}); "
+                "`airobots recover` saves what comes before the damage"
+            ) from err
+        channels = {key: col.channel() for key, col in gathered.items()}
+        assert first is not None
+        return Flight(
+            path=first.path,
+            start_ns=start,
+            end_ns=limit if end_s is not None else (last if last is not None else log.end_ns),
+            channels=_on_clock(channels),
+            images={},
+            events=events,
+            waypoint_lists=lists,
+            attachments=first.attachments,
+            metadata=first.metadata,
+            topic_counts=first.topic_counts,
+        )

@@ -14,6 +14,8 @@ Messages come in file order, which the recorder writes in log-time order.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import mmap
 import os
 import struct
@@ -79,7 +81,7 @@ def _decompressor(name: str) -> Callable[[bytes, int], bytes]:
     raise LogError(f"unsupported MCAP chunk compression {name!r}")
 
 
-def _chunk_records(raw: bytes) -> bytes:
+def _chunk_records(raw: bytes, check_crc: bool = True) -> bytes:
     """The decompressed records of one chunk record (opcode and length included), its CRC
     checked: damage that still decompresses gives garbage records, not an error."""
     pos = 9
@@ -92,7 +94,7 @@ def _chunk_records(raw: bytes) -> bytes:
     (length,) = _U64.unpack_from(raw, pos)
     pos += 8
     records = _decompressor(compression)(raw[pos : pos + length], size)
-    if crc and crc32(records) != crc:
+    if check_crc and crc and crc32(records) != crc:
         raise LogError("its CRC does not match")
     return records
 
@@ -388,8 +390,35 @@ def _linear(
         pos += 9 + length
 
 
+# glibc hands each freed block above its mmap threshold back to the kernel (and trims the
+# heap's free top past the trim threshold), so the next decompressed chunk page-faults on
+# every page it fills: filling fresh memory ran at 0.1 GB/s on the 2-core VM against 5 GB/s
+# reused. A stereo chunk is 1.25 MB decompressed, a frame batch a few MB: blocks up to
+# 32 MB stay in the heap for reuse, and up to 64 MB of its free top is kept
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+KEEP_FREED_BYTES = 64 << 20
+_allocator_tuned = False
+
+
+def keep_freed_buffers() -> None:
+    """Once a process: large freed buffers stay in the heap for reuse (glibc; elsewhere a
+    no-op). Bounded: the heap keeps at most KEEP_FREED_BYTES free at its top."""
+    global _allocator_tuned
+    if _allocator_tuned:
+        return
+    _allocator_tuned = True
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(name)
+        libc.mallopt(_M_MMAP_THRESHOLD, 32 << 20)
+        libc.mallopt(_M_TRIM_THRESHOLD, KEEP_FREED_BYTES)
+
+
 def open_mapped(path: str | os.PathLike[str]) -> mmap.mmap:
     """The file mapped read-only; LogError if it cannot be opened."""
+    keep_freed_buffers()
     try:
         with open(path, "rb") as f:
             if os.fstat(f.fileno()).st_size == 0:
@@ -432,6 +461,7 @@ def scan_chunks(
     start_ns: int | None = None,
     end_ns: int | None = None,
     name: str = "the log",
+    check_crc: bool = True,
 ) -> Iterator[ChunkMessages]:
     """Per chunk, in file order: channel id -> (log times ns, payloads) of the messages of
     `channel_ids` with start_ns <= log time < end_ns, in the chunk's order.
@@ -446,7 +476,7 @@ def scan_chunks(
         raw = mm[ref.offset : ref.offset + ref.length]
         if raw[0] != OP_CHUNK:
             raise LogError(f"no chunk record at offset {ref.offset}")
-        return _chunk_records(raw)
+        return _chunk_records(raw, check_crc)
 
     # the next chunk decompresses (and its CRC is checked) on a thread while this one's
     # messages are used: zstandard and the CRC release the GIL, so on two cores the

@@ -258,16 +258,21 @@ class FlightLog:
         topics: Iterable[str] | None = None,
         start_ns: int | None = None,
         end_ns: int | None = None,
+        check_crc: bool = True,
     ) -> Iterator[dict[str, ChannelSlice]]:
         """The streaming core: per chunk, in file order, topic -> ChannelSlice (log times,
         payloads, offsets) of the messages of `topics` (all when None) with
-        start_ns <= log time < end_ns. Payloads are views into the chunk."""
+        start_ns <= log time < end_ns. Payloads are views into the chunk. `check_crc`
+        false: only for a first pass whose chunks a second one reads (and checks)."""
         for piece in self._pieces:
             ids = piece.ids(topics)
             if not ids:
                 continue
             topic_of = piece.topic_of
-            for chunk in scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name):
+            chunks = scan_chunks(
+                piece.mm, piece.summary, ids, start_ns, end_ns, piece.name, check_crc
+            )
+            for chunk in chunks:
                 yield {topic_of[cid]: part for cid, part in chunk.items()}
 
     def raw_messages(

@@ -40,7 +40,15 @@ import rerun.blueprint as rrb
 from airobots.codecs import PacketType
 from airobots.errors import ViewerError
 from airobots.log import layout
-from airobots.log.flight import Channel, Flight, Images, LoggedImage, camera_names, load_flight
+from airobots.log.flight import (
+    Channel,
+    Flight,
+    Images,
+    LoggedImage,
+    camera_names,
+    load_flight,
+    load_overview,
+)
 from airobots.log.reader import open_log
 from airobots.log.timebase import Anchor
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
@@ -856,46 +864,50 @@ def stream_log(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Flight, Plan | None, ReplayStats]:
     """Read a log into `rec` (connected to its sink) in bounded memory, whatever the flight's
-    length: a first pass holds only POSE and MSTATE (the flown path, the plan and its
-    errors, the events), then the time series go out window by window (WINDOW_S of log
-    time), images streamed as they are read. Returns the first pass's flight (with the
-    streamed images' times), the plan and the rows sent."""
-    from airobots.viewers.plan import PLAN_TYPES, load_plan
+    length: a first pass gathers the overview (`load_overview`: POSE, MSTATE's force and
+    REFERENCE as compact columns, the events; the flown path, the plan and its errors,
+    the layout), then the time series go out window by window (WINDOW_S of log time),
+    images streamed as they are read. The log is opened once (its summary parsed once,
+    not once a window). Returns the overview (with the streamed images' times), the plan
+    and the rows sent."""
+    from airobots.viewers.plan import load_plan
 
     stats = ReplayStats()
-    overview = load_flight(log, start_s, end_s, images=False, types=PLAN_TYPES)
-    plan = load_plan(overview, planned)
-    # the layout first: a viewer reading a long .rrd (or a stream) lays it out as it comes,
-    # not with its own default until the last byte
-    rec.send_blueprint(review_blueprint(overview, plan, camera_names(log)))
-    vehicle = overview.vehicle()
-    _log_scene(rec, scene_of(overview))
-    base_flu = _log_body(rec, vehicle)
-    # images carry their own sim times, so they need no clock from the whole flight
-    stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
-    frames: dict[str, list[Images]] = {}
-    # the windows span the whole log (its first to its last message of any channel);
-    # load_flight's --start and --end count from the log's own start
-    with open_log(log, warn=None) as whole:  # the summary only (warned about above)
+    with open_log(log) as whole:  # its one warning line, for a file without summary
+        # the second pass checks every chunk's CRC: the first need not
+        overview = load_overview(whole, start_s, end_s, WINDOW_S, check_crc=False)
+        plan = load_plan(overview, planned)
+        # the layout first: a viewer reading a long .rrd (or a stream) lays it out as it
+        # comes, not with its own default until the last byte
+        rec.send_blueprint(review_blueprint(overview, plan, camera_names(whole)))
+        vehicle = overview.vehicle()
+        _log_scene(rec, scene_of(overview))
+        base_flu = _log_body(rec, vehicle)
+        # images carry their own sim times, so they need no clock from the whole flight
+        stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
+        frames: dict[str, list[Images]] = {}
+        # the windows span the whole log (its first to its last message of any channel);
+        # load_flight's --start and --end count from the log's own start
         origin_ns, last_ns = whole.start_ns, whole.end_ns
-    limit_ns = origin_ns + round(end_s * 1e9) if end_s is not None else last_ns + 1
-    window_ns = round(WINDOW_S * 1e9)
-    t0 = overview.start_ns
-    while t0 < limit_ns:
-        t1 = min(t0 + window_ns, limit_ns)
-        start, end = (t0 - origin_ns) / 1e9, (t1 - origin_ns) / 1e9
-        part = load_flight(log, start, end, progress, stream, warn_incomplete=False)
-        s = _Sender(rec, _Clock.of(part), stats)
-        if (pose := _nonempty(part, PacketType.POSE)) is not None:
-            _log_pose(s, pose, flown_path=False)
-        if (ms := _nonempty(part, PacketType.MSTATE)) is not None:
-            _log_mstate(s, ms, base_flu)
-        _log_commands(s, part, vehicle.gyro.omega_fs_rad_s)
-        log_haptic(s, part, base_flu)  # HAPTIC and HAPTICDEV, when the log has them
-        _log_force_review(s, part, None, target=False)
-        for name, images in part.images.items():
-            frames.setdefault(name, []).append(images)
-        t0 = t1
+        limit_ns = origin_ns + round(end_s * 1e9) if end_s is not None else last_ns + 1
+        window_ns = round(WINDOW_S * 1e9)
+        t0 = overview.start_ns
+        while t0 < limit_ns:
+            t1 = min(t0 + window_ns, limit_ns)
+            start, end = (t0 - origin_ns) / 1e9, (t1 - origin_ns) / 1e9
+            part = load_flight(whole, start, end, progress, stream, warn_incomplete=False)
+            s = _Sender(rec, _Clock.of(part), stats)
+            if (pose := _nonempty(part, PacketType.POSE)) is not None:
+                _log_pose(s, pose, flown_path=False)
+            if (ms := _nonempty(part, PacketType.MSTATE)) is not None:
+                _log_mstate(s, ms, base_flu)
+            _log_commands(s, part, vehicle.gyro.omega_fs_rad_s)
+            log_haptic(s, part, base_flu)  # HAPTIC and HAPTICDEV, when the log has them
+            _log_force_review(s, part, None, target=False)
+            for name, images in part.images.items():
+                frames.setdefault(name, []).append(images)
+            del part
+            t0 = t1
     stream.flush()
     s = _Sender(rec, _Clock.of(overview), stats)
     if (pose := _nonempty(overview, PacketType.POSE)) is not None:

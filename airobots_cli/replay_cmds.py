@@ -51,12 +51,13 @@ def _progress(quiet: bool, what: str) -> Iterator[Callable[[int, int], None] | N
 
 
 def _load(log: str, planned: str | None, quiet: bool) -> tuple[Flight, Plan | None]:
-    from airobots.log.flight import load_flight
-    from airobots.viewers.plan import PLAN_TYPES, load_plan
+    from airobots.log.flight import load_overview
+    from airobots.viewers.plan import load_plan
 
     with _progress(quiet, f"reading {flight_name(log).name}") as progress:
-        # the comparison reads POSE, MSTATE, REFERENCE (with the waypoints and events) only
-        flight = load_flight(log, progress=progress, images=False, types=PLAN_TYPES)
+        # the comparison reads POSE, MSTATE's force, REFERENCE (with the waypoints and
+        # events) only, gathered window by window into compact columns
+        flight = load_overview(log, progress=progress)
     return flight, load_plan(flight, planned)
 
 

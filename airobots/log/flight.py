@@ -643,13 +643,14 @@ def load_overview(
     end_s: float | None = None,
     window_s: float = OVERVIEW_WINDOW_S,
     check_crc: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Flight:
     """The overview of a flight in memory that grows by a few dozen bytes a period, not
     by its records: POSE (its six fields), MSTATE (its force) and REFERENCE channels, the
     events and the waypoint lists, read window by window (`window_s` of log time), the
     same numbers `load_flight(..., images=False, types=OVERVIEW_TYPES)` gives for these
     fields. `check_crc` false leaves the chunks' CRCs to a later pass over the same
-    chunks (replay's)."""
+    chunks (replay's). `progress` as for `load_flight`."""
     with _opened(path, True) as log:
         origin = log.start_ns
         start = origin + round(start_s * 1e9) if start_s is not None else origin
@@ -668,7 +669,7 @@ def load_overview(
             while first is None or t0 < limit:
                 t1 = min(t0 + window, limit) if t0 < limit else t0
                 part, part_last = _load(
-                    log, None, None, None, None, False, wanted, check_crc, (t0, t1)
+                    log, None, None, progress, None, False, wanted, check_crc, (t0, t1)
                 )
                 first = first or part
                 if part_last is not None:

@@ -472,16 +472,20 @@ def scan_chunks(
     hi = end_ns if end_ns is not None else 1 << 64
     refs = select_chunks(summary, channel_ids, start_ns, end_ns)
 
-    def decompress(ref: ChunkRef) -> bytes:
+    def decompress(ref: ChunkRef) -> bytes | bytearray:
         raw = mm[ref.offset : ref.offset + ref.length]
         if raw[0] != OP_CHUNK:
             raise LogError(f"no chunk record at offset {ref.offset}")
+        if not check_crc:  # no CRC to check over the whole: what the wanted records need
+            at = _index_of_few(mm, ref, channel_ids)
+            if at is not None:
+                return _chunk_prefix(raw, _last_offset(mm, at))
         return _chunk_records(raw, check_crc)
 
     # the next chunk decompresses (and its CRC is checked) on a thread while this one's
     # messages are used: zstandard and the CRC release the GIL, so on two cores the
     # reader's Python work hides most of it; one chunk ahead, so memory stays a chunk or two
-    ahead: Future[bytes] | None = None
+    ahead: Future[bytes | bytearray] | None = None
     with ThreadPoolExecutor(max_workers=1) as pool:
         try:
             for i, ref in enumerate(refs):
@@ -522,21 +526,86 @@ def _release(mm: mmap.mmap, start: int, end: int) -> None:
             mm.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
 
-def _messages(
-    mm: mmap.mmap, ref: ChunkRef, records: bytes, channel_ids: set[int], lo: int, hi: int
-) -> ChunkMessages:
+def _index_of_few(mm: mmap.mmap, ref: ChunkRef, channel_ids: set[int]) -> dict[int, int] | None:
+    """The MessageIndex offsets of the wanted channels of a chunk when they are read
+    through them (a few channels out of many), else None (a walk over its records)."""
     wanted = channel_ids & ref.channels
     # the indexes pay where a few channels are read out of many records; for most of a
     # chunk's channels one walk over its records is faster (replay: 1.5 against 5 ms)
     if wanted and 4 * len(wanted) <= len(ref.channels):
         at = ref.index_offsets
         if all(c in at and mm[at[c]] == OP_MESSAGE_INDEX for c in wanted):
-            return _indexed(mm, at, records, wanted, lo, hi)
+            return {c: at[c] for c in wanted}
+    return None
+
+
+def _last_offset(mm: mmap.mmap, index_at: dict[int, int]) -> int:
+    """The offset in the chunk of the last record these MessageIndex records list (-1: none)."""
+    last = -1
+    for at in index_at.values():
+        (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
+        if n_bytes >= 16:
+            pairs = np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 9 + 6)
+            last = max(last, int(pairs[1::2].max()))
+    return last
+
+
+def _chunk_prefix(raw: bytes, last_offset: int) -> bytes | bytearray:
+    """The decompressed records of a chunk up to the end of the record at `last_offset`,
+    no further: the recorder writes a period's telemetry ahead of its camera frames, so a
+    pass over the telemetry of a stereo log decompresses ~20 kB of each 1.25 MB chunk."""
+    pos = 9
+    _, _, size, _ = _CHUNK_HEAD.unpack_from(raw, pos)
+    pos += _CHUNK_HEAD.size
+    (name_len,) = _U32.unpack_from(raw, pos)
+    pos += 4
+    compression = raw[pos : pos + name_len].decode()
+    pos += name_len
+    (length,) = _U64.unpack_from(raw, pos)
+    pos += 8
+    if compression != "zstd" or last_offset < 0:
+        if last_offset < 0:
+            return b""
+        return _decompressor(compression)(raw[pos : pos + length], size)
+    import zstandard
+
+    reader = zstandard.ZstdDecompressor().stream_reader(raw[pos : pos + length])
+    out = bytearray()
+
+    def fill(n: int) -> None:
+        while len(out) < n:
+            piece = reader.read(max(n - len(out), 1 << 16))
+            if not piece:
+                raise LogError("a record runs past the end of its chunk")
+            out.extend(piece)
+
+    fill(last_offset + 9)
+    (record_length,) = _U64.unpack_from(out, last_offset + 1)
+    fill(last_offset + 9 + record_length)
+    return out
+
+
+def _messages(
+    mm: mmap.mmap,
+    ref: ChunkRef,
+    records: bytes | bytearray,
+    channel_ids: set[int],
+    lo: int,
+    hi: int,
+) -> ChunkMessages:
+    at = _index_of_few(mm, ref, channel_ids)
+    if at is not None:
+        return _indexed(mm, at, records, set(at), lo, hi)
     return _walk(records, channel_ids, lo, hi)
 
 
 def _indexed(
-    mm: mmap.mmap, index_at: dict[int, int], records: bytes, wanted: set[int], lo: int, hi: int
+    mm: mmap.mmap,
+    index_at: dict[int, int],
+    records: bytes | bytearray,
+    wanted: set[int],
+    lo: int,
+    hi: int,
 ) -> ChunkMessages:
     """The messages of `wanted` channels through the chunk's message indexes: numpy reads
     each index's (log time, offset) pairs, so unwanted records are never visited."""
@@ -571,7 +640,7 @@ def _indexed(
     return out
 
 
-def _walk(records: bytes, channel_ids: set[int], lo: int, hi: int) -> ChunkMessages:
+def _walk(records: bytes | bytearray, channel_ids: set[int], lo: int, hi: int) -> ChunkMessages:
     out: ChunkMessages = {}
     view = memoryview(records)
     unpack_record = _RECORD.unpack_from

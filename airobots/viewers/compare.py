@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -149,16 +150,7 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     def rel(ns: int | None) -> float | None:
         return None if ns is None else (ns - origin) / 1e9
 
-    path = plan.pos_ned_m
-    if len(path) > SIMPLIFY_ABOVE:  # a dense timed plan: the same path with far fewer vertices
-        path = tr.simplify_polyline(path, SIMPLIFY_TOLERANCE_M)
-    cross = tr.cross_track_m(pos, path) if plan.has_path else np.full(len(t), np.nan)
-    if plan.time_ns is not None and plan.has_path:
-        timed = tr.time_aligned_error(t, pos, plan.time_ns, plan.pos_ned_m)
-    elif plan.reference_time_ns is not None and plan.reference_ned_m is not None:
-        timed = tr.time_aligned_error(t, pos, plan.reference_time_ns, plan.reference_ned_m)
-    else:
-        timed = tr.TimedError(np.empty(0, np.int64), np.empty((0, 3)), np.empty(0))
+    cross, timed = _errors(t, pos, plan, _cross_track_path(plan))
     approaches = approaches_in_order(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)
     waypoints = tuple(
         WaypointResult(
@@ -207,6 +199,48 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     pose = flight.channel(PacketType.POSE)
     assert pose is not None
     return report, ErrorSeries(t, pose.time_ns, pos, cross, timed.time_ns, timed.error_m)
+
+
+def _cross_track_path(plan: Plan) -> FloatArray:
+    """The polyline the cross-track distance is measured to."""
+    path = plan.pos_ned_m
+    if len(path) > SIMPLIFY_ABOVE:  # a dense timed plan: the same path with far fewer vertices
+        path = tr.simplify_polyline(path, SIMPLIFY_TOLERANCE_M)
+    return path
+
+
+def _errors(
+    t: IntArray, pos: FloatArray, plan: Plan, path: FloatArray
+) -> tuple[FloatArray, tr.TimedError]:
+    """Each sample's cross-track distance and time-aligned error (each its own: a block of
+    samples gets the numbers the whole flight gives them)."""
+    cross = tr.cross_track_m(pos, path) if plan.has_path else np.full(len(t), np.nan)
+    if plan.time_ns is not None and plan.has_path:
+        timed = tr.time_aligned_error(t, pos, plan.time_ns, plan.pos_ned_m)
+    elif plan.reference_time_ns is not None and plan.reference_ned_m is not None:
+        timed = tr.time_aligned_error(t, pos, plan.reference_time_ns, plan.reference_ned_m)
+    else:
+        timed = tr.TimedError(np.empty(0, np.int64), np.empty((0, 3)), np.empty(0))
+    return cross, timed
+
+
+ERROR_BLOCK = 16384  # POSE samples whose errors are computed at once by error_series
+
+
+def error_series(flight: Flight, plan: Plan, block: int = ERROR_BLOCK) -> Iterator[ErrorSeries]:
+    """compare_flight's ErrorSeries block by block of `block` POSE samples (the same
+    numbers), so a long flight's errors never sit in memory whole; none without POSE."""
+    pose = flight.channel(PacketType.POSE)
+    if pose is None or not len(pose):
+        return
+    path = _cross_track_path(plan)
+    for start in range(0, len(pose), block):
+        sl = slice(start, start + block)
+        r = pose.records[sl]
+        t = pose.sim_ns[sl]
+        pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
+        cross, timed = _errors(t, pos, plan, path)
+        yield ErrorSeries(t, pose.time_ns[sl], pos, cross, timed.time_ns, timed.error_m)
 
 
 def approaches_in_order(

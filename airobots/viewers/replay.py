@@ -54,7 +54,7 @@ from airobots.log.timebase import Anchor
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.models.scene import Scene, arena_wall_boxes
 from airobots.models.vehicle import VehicleParams
-from airobots.viewers.compare import PHASE_EVENT, compare_flight, phases
+from airobots.viewers.compare import ERROR_BLOCK, PHASE_EVENT, error_series, phases
 from airobots.viewers.plan import Plan, scene_of
 from airobots.viewers.replay_haptic import log_haptic
 
@@ -283,11 +283,9 @@ def _log_body(rec: rr.RecordingStream, vehicle: VehicleParams) -> tuple[float, f
 
 
 def _log_flown_path(rec: rr.RecordingStream, pose: Channel) -> None:
-    """The whole flown path as one static line strip."""
+    """The whole flown path as one static line strip (positions only: no attitude)."""
     r = pose.records
-    pos, _ = pose_zup_from_ned(
-        r["x_m"], r["y_m"], r["z_m"], r["roll_rad"], r["pitch_rad"], r["yaw_rad"]
-    )
+    pos = ned_to_zup(np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1))
     rec.log(
         "/world/trajectory/flown",
         rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),
@@ -443,27 +441,26 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
             rr.Points3D.from_fields(radii=[0.03], colors=[[255, 140, 0]]),
             static=True,
         )
-    if flight.channel(PacketType.POSE) is None:
-        return
-    _, series = compare_flight(flight, plan)
-    s.scalars(
-        "/plots/error/cross_track",
-        series.log_ns,
-        series.time_ns,
-        series.cross_track_m,
-        ["cross-track (m)"],
-        [PALETTE[1]],
-    )
-    if len(series.timed_time_ns):
-        keep = s.clock.inside(series.timed_time_ns)
+    # block by block: a long flight's errors never sit in memory whole
+    for series in error_series(flight, plan):
         s.scalars(
-            "/plots/error/time_aligned",
-            s.clock.log_of(series.timed_time_ns[keep]),
-            series.timed_time_ns[keep],
-            series.timed_error_m[keep],
-            ["time-aligned (m)"],
-            [PALETTE[5]],
+            "/plots/error/cross_track",
+            series.log_ns,
+            series.time_ns,
+            series.cross_track_m,
+            ["cross-track (m)"],
+            [PALETTE[1]],
         )
+        if len(series.timed_time_ns):
+            keep = s.clock.inside(series.timed_time_ns)
+            s.scalars(
+                "/plots/error/time_aligned",
+                s.clock.log_of(series.timed_time_ns[keep]),
+                series.timed_time_ns[keep],
+                series.timed_error_m[keep],
+                ["time-aligned (m)"],
+                [PALETTE[5]],
+            )
 
 
 def _log_force_review(
@@ -505,10 +502,15 @@ def _log_force_target(s: _Sender, flight: Flight, ms: Channel, plan: Plan | None
     times, names = phases(flight)
     if plan is None or not plan.contact_force_n or not len(times):
         return
-    k = np.searchsorted(times, ms.sim_ns, side="right") - 1
-    named = np.array([*names, ""], dtype=object)[np.where(k >= 0, k, len(names))]
-    target = np.where(np.isin(named, CONTACT_PHASES), plan.contact_force_n[0], np.nan)
-    s.scalars("/plots/force/target", ms.time_ns, ms.sim_ns, target, ["target (N)"], [TARGET])
+    # which phases are contact phases, then each sample's phase, block by block
+    contact = np.isin(np.array([*names, ""], dtype=object), CONTACT_PHASES)
+    for sl in _batches(len(ms), ERROR_BLOCK):
+        k = np.searchsorted(times, ms.sim_ns[sl], side="right") - 1
+        touching = contact[np.where(k >= 0, k, len(names))]
+        target = np.where(touching, plan.contact_force_n[0], np.nan)
+        s.scalars(
+            "/plots/force/target", ms.time_ns[sl], ms.sim_ns[sl], target, ["target (N)"], [TARGET]
+        )
 
 
 def _batches(n: int, size: int) -> Iterator[slice]:

@@ -283,9 +283,13 @@ def _log_body(rec: rr.RecordingStream, vehicle: VehicleParams) -> tuple[float, f
 
 
 def _log_flown_path(rec: rr.RecordingStream, pose: Channel) -> None:
-    """The whole flown path as one static line strip (positions only: no attitude)."""
+    """The whole flown path as one static line strip, built in float32 as Rerun stores it
+    (negating commutes with the rounding: the same values, a quarter of the bytes)."""
     r = pose.records
-    pos = ned_to_zup(np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1))
+    pos = np.empty((len(pose), 3), dtype=np.float32)
+    pos[:, 0] = r["x_m"]
+    np.negative(r["y_m"], out=pos[:, 1], casting="same_kind")
+    np.negative(r["z_m"], out=pos[:, 2], casting="same_kind")
     rec.log(
         "/world/trajectory/flown",
         rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),

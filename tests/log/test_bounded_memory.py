@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from airobots.codecs import MState, Omega, Pose, Wrench
+from airobots.codecs import MState, Omega, PacketType, Pose, Wrench
 from airobots.flows import refly
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
@@ -191,3 +191,70 @@ def _dump(path: Path) -> int:
 def test_info_and_dump_hold_a_window(flights: tuple[Path, Path]) -> None:
     _assert_bounded("info", lambda p: lambda: _info(p), flights)
     _assert_bounded("dump", lambda p: lambda: _dump(p), flights)
+
+
+@pytest.fixture()
+def small_replay_windows(monkeypatch: pytest.MonkeyPatch) -> None:
+    from airobots.viewers import compare, replay
+
+    monkeypatch.setattr(replay, "WINDOW_S", 0.5)
+    monkeypatch.setattr(replay, "ERROR_BLOCK", 64)
+    monkeypatch.setattr(compare, "ERROR_BLOCK", 64)
+
+
+# replay and compare keep an overview of the flight (POSE's fields, MSTATE's force, both
+# clocks: ~120 B a period, with its errors computed block by block); holding the whole
+# flight's records with their concatenation measured 401 B (replay) and 449 B (compare)
+# a period here, the overview 162 B and 131 B
+MAX_OVERVIEW_BYTES_PER_PERIOD = 250
+
+
+def _assert_overview_growth(
+    name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
+) -> None:
+    short, long = flights
+    make(long)()  # warm: imports, caches, free lists
+    gc.disable()
+    try:
+        peak_short = _peak(make(short)) - _summary_bytes(short)
+        peak_long = _peak(make(long)) - _summary_bytes(long)
+    finally:
+        gc.enable()
+    per_period = (peak_long - peak_short) / ((LONG_S - SHORT_S) * 100)
+    assert per_period < MAX_OVERVIEW_BYTES_PER_PERIOD, (
+        f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
+    )
+
+
+def test_replay_holds_a_window_and_the_overview(
+    flights: tuple[Path, Path], tmp_path: Path, small_replay_windows: None
+) -> None:
+    from airobots.viewers.replay import replay_file
+
+    def make(path: Path) -> Callable[[], object]:
+        def run() -> object:
+            flight, _, stats = replay_file(path, tmp_path / f"{path.stem}.rrd")
+            assert stats.rows["/world/vehicle"] == len(flight.channel(PacketType.POSE) or ())
+            return stats
+
+        return run
+
+    _assert_overview_growth("replay", make, flights)
+
+
+def test_compare_holds_the_overview(flights: tuple[Path, Path]) -> None:
+    from airobots.log.flight import load_overview
+    from airobots.viewers.compare import compare_flight
+    from airobots.viewers.plan import load_plan
+
+    def make(path: Path) -> Callable[[], object]:
+        def run() -> object:
+            flight = load_overview(path, window_s=0.5)
+            report, _ = compare_flight(flight, load_plan(flight))
+            assert report.samples == round((SHORT_S if path.stem == "short" else LONG_S) * 100)
+            return report
+
+        return run
+
+    _assert_overview_growth("compare", make, flights)

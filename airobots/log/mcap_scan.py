@@ -14,8 +14,6 @@ Messages come in file order, which the recorder writes in log-time order.
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import mmap
 import os
 import struct
@@ -390,35 +388,8 @@ def _linear(
         pos += 9 + length
 
 
-# glibc hands each freed block above its mmap threshold back to the kernel (and trims the
-# heap's free top past the trim threshold), so the next decompressed chunk page-faults on
-# every page it fills: filling fresh memory ran at 0.1 GB/s on the 2-core VM against 5 GB/s
-# reused. A stereo chunk is 1.25 MB decompressed, a frame batch a few MB: blocks up to
-# 32 MB stay in the heap for reuse, and up to 64 MB of its free top is kept
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-KEEP_FREED_BYTES = 64 << 20
-_allocator_tuned = False
-
-
-def keep_freed_buffers() -> None:
-    """Once a process: large freed buffers stay in the heap for reuse (glibc; elsewhere a
-    no-op). Bounded: the heap keeps at most KEEP_FREED_BYTES free at its top."""
-    global _allocator_tuned
-    if _allocator_tuned:
-        return
-    _allocator_tuned = True
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return
-    with contextlib.suppress(OSError, AttributeError):
-        libc = ctypes.CDLL(name)
-        libc.mallopt(_M_MMAP_THRESHOLD, 32 << 20)
-        libc.mallopt(_M_TRIM_THRESHOLD, KEEP_FREED_BYTES)
-
-
 def open_mapped(path: str | os.PathLike[str]) -> mmap.mmap:
     """The file mapped read-only; LogError if it cannot be opened."""
-    keep_freed_buffers()
     try:
         with open(path, "rb") as f:
             if os.fstat(f.fileno()).st_size == 0:

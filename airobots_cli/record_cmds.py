@@ -379,6 +379,8 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     if side is not None:
         click.echo(f"{broken} was never completed: recovering its side file {side}", err=True)
         broken = str(side)
+    elif not Path(broken).exists():
+        broken = _unclosed_piece(broken)
     input_file(broken)
     with prepare_output(output, [broken], force) as tmp:
         report = do_recover(broken, tmp)
@@ -407,6 +409,29 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
             "(log time) of messages"
         )
     click.echo(lost)
+
+
+def _unclosed_piece(name: str) -> str:
+    """The side file of the piece a killed split recording of `name` never closed (as
+    `name` when there is none): `recover NAME.mcap` finds `NAME_NNN.partial.mcap`."""
+    from airobots.errors import LogError
+    from airobots.log.pieces import closed_name, pieces_of, unclosed_pieces
+
+    p = Path(name)
+    closed = pieces_of(p)
+    unclosed = unclosed_pieces(closed or [p.with_name(f"{p.stem}_000{p.suffix or '.mcap'}")])
+    if not unclosed:
+        return name
+    if len(unclosed) > 1:
+        listed = ", ".join(str(u) for u in unclosed)
+        raise LogError(f"{name}: several pieces were never closed ({listed}): recover each")
+    side = unclosed[0]
+    click.echo(
+        f"{name}: its piece {closed_name(side).name} was never closed: recovering its side "
+        f"file {side} (name the output {closed_name(side).name} to add it to the set)",
+        err=True,
+    )
+    return str(side)
 
 
 @click.command("info")

@@ -131,6 +131,7 @@ class CheckReport:
     route_reason: str = ""
     platform: str | None = None  # an exact failure: whether the platform differs from the log's
     files: tuple[str, ...] = ()  # the log's files: several for the pieces of a split recording
+    incomplete: str | None = None  # why the log is not the whole flight: it fails on that
 
     @property
     def exit_code(self) -> int:
@@ -152,6 +153,8 @@ class CheckReport:
             return [f"{name}: error: {self.error}"]
         mode = "exact" if self.exact else "within tolerance"
         verdict = "PASS" if self.ok else "FAIL"
+        if self.incomplete is not None:  # whatever the re-flight says: that is not the verdict
+            verdict = f"FAIL, the log is incomplete: {self.incomplete}"
         out = [
             f"{name}: {verdict} ({mode}; {self.route} route, {self.commands} inputs, "
             f"{self.steps} steps, vehicle from {self.vehicle_source}, {self.wall_time_s:.2f} s)"
@@ -392,6 +395,7 @@ class Comparison:
             route_reason=flight.route_reason,
             platform=None if first_div is None or not exact else platform_note(flight.fingerprint),
             files=tuple(str(f) for f in flight.logs),
+            incomplete=flight.incomplete,
         )
 
 

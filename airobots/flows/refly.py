@@ -110,7 +110,9 @@ class Reflight:
     route_reason: str = ""
     fingerprint: dict[str, str] | None = None  # the recording platform's, when the log has one
     logs: list[Path] = field(default_factory=list)  # its files (the pieces of a split one)
-    incomplete: str | None = None  # why the log is not whole (no summary): check fails it
+    incomplete: str | None = (
+        None  # why the log is not whole (`FlightLog.incomplete`): check fails it
+    )
     # the channels compared, in the report's order: telemetry, then the station's commands
     compared: tuple[PacketType, ...] = TELEMETRY_TYPES
     steps: int = 0
@@ -397,7 +399,7 @@ def refly(
     p = pieces.series_path(logs)  # the flight's name
     override = None if vehicle is None else Path(vehicle)
     with open_log(logs, warn=None) as log:  # the report carries the warning
-        incomplete = log.warning
+        incomplete, warning = log.incomplete, log.warning
         try:
             survey = _survey(log)
             watchdog_ns = _watchdog_times(log)
@@ -431,8 +433,8 @@ def refly(
         incomplete=incomplete,
         logs=logs,
     )
-    if incomplete is not None:
-        flight.warnings.append(incomplete)
+    if warning is not None:
+        flight.warnings.append(warning)
     flight.warnings.extend(files.warnings)
     if meta.get("mode") == "import":
         source = meta.get("source_format", "a capture")

@@ -22,6 +22,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from airobots.errors import LogError
+from airobots.outputs import SIDE_TAG
 
 Spec = str | os.PathLike[str]
 FlightSpec = Spec | Sequence[Spec]  # one flight, named any of the ways above
@@ -35,6 +36,46 @@ def pieces_of(path: Spec) -> list[Path]:
     suffix = p.suffix or ".mcap"
     found = p.parent.glob(f"{glob.escape(p.stem)}_[0-9][0-9][0-9]*{suffix}")
     return sorted(q for q in found if q.is_file() and q.stem[len(p.stem) + 1 :].isdigit())
+
+
+def unclosed_pieces(files: Sequence[Path]) -> list[Path]:
+    """The side files `STEM_NNN.partial.EXT` a killed split recording left beside its pieces
+    (`files`), not among them and not recovered under their closed name: the flight's end is
+    there, unread."""
+    given = {_resolved(f) for f in files}
+    out: set[Path] = set()
+    for f in files:
+        m = _PIECE.match(f.stem)
+        if m is None:
+            continue
+        stem = glob.escape(m.group("stem"))
+        for side in f.parent.glob(f"{stem}_[0-9][0-9][0-9]*{SIDE_TAG}{f.suffix}"):
+            index = side.name[len(m.group("stem")) + 1 : -len(SIDE_TAG + f.suffix)]
+            closed = closed_name(side)
+            if index.isdigit() and _resolved(side) not in given and not closed.is_file():
+                out.add(side)
+    return sorted(out)
+
+
+def closed_name(side: Path) -> Path:
+    """The name a side file `X.partial.mcap` is renamed to once closed (`X.mcap`)."""
+    return side.with_name(side.name.replace(SIDE_TAG, "", 1))
+
+
+def _resolved(path: Path) -> Path:
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError):  # a symlink loop
+        return path.absolute()
+
+
+def _without_recovered(found: list[Path]) -> list[Path]:
+    """A folder's or a glob's files less the side files recovered beside them (`X.mcap` next
+    to `X.partial.mcap`): the same piece twice otherwise."""
+    names = {f.name for f in found}
+    return [
+        f for f in found if not (SIDE_TAG in f.name and f.name.replace(SIDE_TAG, "", 1) in names)
+    ]
 
 
 def _items(specs: FlightSpec) -> Iterable[Spec]:
@@ -64,19 +105,25 @@ def _expand(spec: Spec) -> list[Path]:
     if p.is_file():
         return [p]
     if p.is_dir():
-        found = sorted(q for q in p.glob("*.mcap") if q.is_file())
+        found = _without_recovered(sorted(q for q in p.glob("*.mcap") if q.is_file()))
         if not found:
             raise LogError(f"cannot open {p}: it is a folder with no .mcap file in it")
         return found
     text = os.fspath(spec)
     if _GLOB_CHARS.search(text):
-        matched = sorted(Path(m) for m in glob.glob(text) if Path(m).is_file())
+        matched = _without_recovered(sorted(Path(m) for m in glob.glob(text) if Path(m).is_file()))
         if not matched:
             raise LogError(f"cannot open {text}: no file matches")
         return matched
     pieces = pieces_of(p)
     if pieces:
         return pieces
+    unclosed = unclosed_pieces([p.with_name(f"{p.stem}_000{p.suffix}")])
+    if unclosed:  # a split recording killed before its first piece closed
+        raise LogError(
+            f"cannot open {p}: its only piece {unclosed[0].name} was never closed (a recorder "
+            f"killed mid-flight); `airobots recover {p} -o FIXED` saves what it holds"
+        )
     raise LogError(f"cannot open {p}: no such file")
 
 
@@ -103,7 +150,11 @@ def series_path(files: Sequence[Path]) -> Path:
 
 
 def describe(files: Sequence[Path]) -> str:
-    """How messages name the flight: the file, or `STEM_000..003.mcap (4 files)`."""
+    """How messages name the flight: the file, or `STEM_000..003.mcap (4 files)`, the pieces
+    in their order whatever the order given."""
     if len(files) == 1:
         return str(files[0])
+    matches = [_PIECE.match(f.stem) for f in files]
+    if all(matches):
+        files = sorted(files, key=lambda f: int(_PIECE.match(f.stem).group("index")))  # type: ignore[union-attr]
     return f"{files[0]} .. {files[-1].name} ({len(files)} files)"

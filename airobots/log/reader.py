@@ -41,7 +41,7 @@ from airobots.log.mcap_scan import (
     scan_chunks,
     select_chunks,
 )
-from airobots.log.pieces import describe, flight_files, series_path
+from airobots.log.pieces import closed_name, describe, flight_files, series_path, unclosed_pieces
 from airobots.log.raw_datagrams import Flow, RawDatagramReader
 
 Address = tuple[str, int]
@@ -200,6 +200,31 @@ class FlightLog:
             warnings.append(gap)
             if warn is not None:
                 warn(gap)
+        # why the log is not the whole flight, for `check` to fail it on: a cut file, a
+        # piece never closed, a piece missing
+        cut = [p.name for p in self._pieces if not p.complete]
+        self.incomplete: str | None = (
+            f"{cut[0]} was cut short (its recorder never closed it): `airobots recover {cut[0]} "
+            "-o FIXED`, then check FIXED"
+            if cut
+            else None
+        )
+        unclosed = unclosed_pieces(files)
+        if unclosed:
+            self.complete = False
+            side = unclosed[0]
+            recover = f"`airobots recover {side} -o {closed_name(side)}`"
+            line = (
+                f"{self.name}: the recording's piece {', '.join(u.name for u in unclosed)} was "
+                f"never closed (a recorder killed mid-flight) and is not read: {recover} adds "
+                "it to the set"
+            )
+            warnings.append(line)
+            self.incomplete = f"its piece {side.name} was never closed: {recover}, then check"
+            if warn is not None:
+                warn(line)
+        if gap is not None and self.incomplete is None:
+            self.incomplete = "a piece of the recording is missing (see the warning)"
         self.warning: str | None = "; ".join(warnings) if warnings else None
         full = [p.summary for p in self._pieces if p.summary.message_count]
         self.start_ns: int = min(

@@ -164,3 +164,6 @@ def test_commands_read_a_half_file_with_one_warning_and_check_fails_it(
     assert "error:" not in result.output, result.output
     if args[:2] == ["check", "{f}"]:
         assert result.exit_code != 0 and "FAIL" in result.output, result.output
+        # the verdict says why, not a within-tolerance failure with nothing diverging
+        (head,) = [line for line in result.output.splitlines() if "FAIL" in line]
+        assert "the log is incomplete" in head and "airobots recover" in head, head

@@ -112,6 +112,9 @@ def test_names_of_a_set(tmp_path: Path) -> None:
     assert flight_files([pieces[0], pieces[0], pieces[1]]) == pieces[:2]  # read once each
     result = CliRunner().invoke(cli, ["info", str(tmp_path / "nothing_*.mcap")])
     assert result.exit_code == 2 and "no file matches" in result.output
+    (tmp_path / "k_000.partial.mcap").write_bytes(b"")  # killed before its first piece closed
+    with pytest.raises(LogError, match="k_000.partial.mcap was never closed"):
+        flight_files(tmp_path / "k.mcap")
 
 
 @pytest.mark.slow
@@ -192,3 +195,43 @@ def test_files_of_different_flights_are_refused_and_a_missing_piece_is_said(
     assert warned == [log.warning]
     with open_log(flights["by_size"]) as log:  # the whole series: no warning
         assert log.warning is None
+
+
+def test_a_piece_never_closed_is_said_failed_and_recovered_by_the_series_name(
+    flights: dict[str, Path], tmp_path: Path
+) -> None:
+    """A split recording killed mid-flight: its last piece is `f_NNN.partial.mcap`, cut.
+    Every reading command says so (one line), `check` fails it, and `recover f.mcap` finds
+    that side file; recovered beside the others under its closed name, the set is whole."""
+    pieces = sorted(flights["by_size"].glob("f_*.mcap"))
+    for p in pieces[:-1]:
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    last = pieces[-1].read_bytes()
+    side = tmp_path / pieces[-1].name.replace(".mcap", ".partial.mcap")
+    side.write_bytes(last[: len(last) * 2 // 3])
+    name = tmp_path / "f.mcap"
+    warned: list[str] = []
+    with open_log(name, warn=warned.append) as log:
+        assert not log.complete and log.incomplete is not None
+    (line,) = warned
+    assert side.name in line and "never closed" in line and "airobots recover" in line
+    runner = CliRunner()
+    info = runner.invoke(cli, ["info", str(name)])
+    assert info.exit_code == 0 and info.output.count("never closed") == 1, info.output
+    check = runner.invoke(cli, ["check", str(name)])
+    assert check.exit_code == 1 and "the log is incomplete" in check.output, check.output
+    closed = tmp_path / pieces[-1].name
+    rec = runner.invoke(cli, ["recover", str(name), "-o", str(closed)])
+    assert rec.exit_code == 0 and closed.is_file(), rec.output
+    assert side.is_file()  # the input is kept
+    for spec in (name, tmp_path, str(tmp_path / "f_*.mcap")):
+        warned.clear()
+        with open_log(spec, warn=warned.append) as log:
+            assert log.complete and log.incomplete is None and not warned, (spec, warned)
+            assert len(log.paths) == len(pieces)
+
+
+def test_a_set_is_named_in_piece_order(flights: dict[str, Path]) -> None:
+    pieces = sorted(flights["by_size"].glob("f_*.mcap"))
+    with open_log(list(reversed(pieces))) as log:
+        assert log.name.startswith(str(pieces[0])) and f".. {pieces[-1].name}" in log.name

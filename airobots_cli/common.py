@@ -63,6 +63,25 @@ class FlightArg(click.ParamType):
         return os.fspath(value)
 
 
+class PlanArg(click.ParamType):
+    """A `--planned` path: a mission .toml or .csv file, or a flown log named as any flight
+    is (a file, a split set's folder, glob or name); the value stays the text given."""
+
+    name = "plan"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if os.path.isfile(value):
+            return os.fspath(value)
+        return FLIGHT.convert(value, param, ctx)
+
+
+def plan_inputs(planned: str | None) -> list[Path]:
+    """The files of a `--planned` argument, for the output policy."""
+    if planned is None:
+        return []
+    return [Path(planned)] if os.path.isfile(planned) else flight_inputs(planned)
+
+
 # what a reading command's LOG... arguments come as: one flight, named by its files, a
 # folder, a glob or the series' name (several of them: the pieces of one recording)
 FlightArgs = tuple[str, ...]
@@ -89,6 +108,7 @@ def flight_name(spec: FlightArgs | str) -> Path:
 
 
 FLIGHT = FlightArg()
+PLAN = PlanArg()
 FINITE = Finite()
 NON_NEGATIVE = Finite(min=0.0)  # durations, times into a log, tolerances
 POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates, split sizes

@@ -14,19 +14,23 @@ import click
 from airobots_cli.common import (
     FORCE,
     NON_NEGATIVE,
+    PLAN,
     PORT,
     FlightArgs,
     flight_argument,
     flight_inputs,
     flight_name,
     handle_errors,
+    plan_inputs,
 )
 
 if TYPE_CHECKING:
     from airobots.log.flight import Flight
     from airobots.viewers.plan import Plan
 
-PLANNED_HELP = "plan: a mission .toml, a CSV of t,x,y,z[,yaw] (NED), or another .mcap log"
+PLANNED_HELP = (
+    "plan: a mission .toml, a CSV of t,x,y,z[,yaw] (NED), or another .mcap log (or split set)"
+)
 
 
 @contextmanager
@@ -62,7 +66,7 @@ def _load(log: FlightArgs, planned: str | None, quiet: bool) -> tuple[Flight, Pl
 
 @click.command("replay")
 @flight_argument("log")
-@click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
+@click.option("--planned", type=PLAN, help=PLANNED_HELP)
 @click.option("--save", "save", type=click.Path(dir_okay=False), help="write OUT.rrd (default)")
 @click.option("--spawn", is_flag=True, help="open a Rerun viewer and stream into it")
 @click.option("--serve", is_flag=True, help="serve the recording on 127.0.0.1 until Ctrl-C")
@@ -116,7 +120,7 @@ def command(
 
     out = save or str(flight_name(log).with_suffix(".rrd"))
     with (
-        prepare_output(out, [*flight_inputs(log), planned], force) as tmp,
+        prepare_output(out, [*flight_inputs(log), *plan_inputs(planned)], force) as tmp,
         _progress(quiet, f"replaying {flight_name(log).name}") as progress,
     ):
         flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
@@ -134,7 +138,7 @@ def command(
 
 @click.command("compare")
 @flight_argument("log")
-@click.option("--planned", type=click.Path(exists=True, dir_okay=False), help=PLANNED_HELP)
+@click.option("--planned", type=PLAN, help=PLANNED_HELP)
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @click.option("--plot", type=click.Path(dir_okay=False), help="write a figure (PNG) here")
 @click.option("--max-error", type=NON_NEGATIVE, help="exit 1 when the largest error passes METRES")
@@ -157,7 +161,7 @@ def compare(
     from airobots.viewers.compare import compare_flight, format_table
 
     if plot is not None:  # refused before the work, not after
-        OutputPolicy.of([*flight_inputs(log), planned], force).check(plot)
+        OutputPolicy.of([*flight_inputs(log), *plan_inputs(planned)], force).check(plot)
     flight, plan = _load(log, planned, quiet)
     report, series = compare_flight(flight, plan)
     if as_json:
@@ -169,7 +173,7 @@ def compare(
             raise ViewerError("--plot needs a planned path; give one with --planned")
         from airobots.viewers.plot import plot_comparison
 
-        with prepare_output(plot, [*flight_inputs(log), planned], force) as tmp:
+        with prepare_output(plot, [*flight_inputs(log), *plan_inputs(planned)], force) as tmp:
             plot_comparison(report, series, plan, tmp, flight)
         if not as_json:
             click.echo(f"figure: {plot}")

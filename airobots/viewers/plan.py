@@ -29,6 +29,7 @@ from airobots.codecs import PacketType
 from airobots.codecs.facts import IN, OUT
 from airobots.errors import AirobotsError, ConfigError, ViewerError
 from airobots.log.flight import Flight, load_flight
+from airobots.log.pieces import flight_path
 from airobots.models.mission import Mission, WaypointStep, mission_from_dict
 from airobots.models.scene import Scene, load_scene
 from airobots.models.trajectory import (
@@ -316,9 +317,9 @@ def load_plan(flight: Flight, planned: str | os.PathLike[str] | None = None) -> 
         return log_plan(flight)
     p = Path(planned)
     ext = p.suffix.lower()
-    if ext == ".mcap":
-        other = load_flight(p, images=False, types=(PacketType.POSE,))  # a flown path
-        return _log_plan(other, flight, p.name)
+    if ext == ".mcap" or not p.is_file():  # a flown path: a log, or a split set named any way
+        other = load_flight(planned, images=False, types=(PacketType.POSE,))
+        return _log_plan(other, flight, flight_path(planned).name)
     if ext not in (".toml", ".csv", ".txt"):
         raise ViewerError(f"plan {p.name}: expected a mission .toml, a .csv or a .mcap log")
     try:

@@ -113,7 +113,7 @@ def test_names_of_a_set(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["info", str(tmp_path / "nothing_*.mcap")])
     assert result.exit_code == 2 and "no file matches" in result.output
     (tmp_path / "k_000.partial.mcap").write_bytes(b"")  # killed before its first piece closed
-    with pytest.raises(LogError, match="k_000.partial.mcap was never closed"):
+    with pytest.raises(LogError, match=r"k_000\.partial\.mcap was never closed"):
         flight_files(tmp_path / "k.mcap")
 
 
@@ -235,3 +235,22 @@ def test_a_set_is_named_in_piece_order(flights: dict[str, Path]) -> None:
     pieces = sorted(flights["by_size"].glob("f_*.mcap"))
     with open_log(list(reversed(pieces))) as log:
         assert log.name.startswith(str(pieces[0])) and f".. {pieces[-1].name}" in log.name
+
+
+def test_compare_planned_takes_a_set(flights: dict[str, Path], tmp_path: Path) -> None:
+    """`compare LOG --planned SET`: a split set as the plan, named any way, is its flight."""
+    runner = CliRunner()
+    whole = str(flights["whole"])
+
+    def planned(spec: str) -> dict[str, object]:
+        res = runner.invoke(cli, ["compare", whole, "--planned", spec, "--json", "-q"])
+        assert res.exit_code == 0, (spec, res.output)
+        return dict(json.loads(res.output))
+
+    want = planned(whole)
+    folder = flights["by_size"]
+    for spec in (str(folder / "f.mcap"), str(folder), str(folder / "f_*.mcap")):
+        got = planned(spec)
+        assert got["error_m"] == want["error_m"] and got["samples"] == want["samples"], spec
+    res = runner.invoke(cli, ["compare", whole, "--planned", str(tmp_path / "none.mcap")])
+    assert res.exit_code == 2 and "no such file" in res.output and "Traceback" not in res.output

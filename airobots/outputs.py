@@ -201,6 +201,11 @@ def check_output_tree(
     for item in inputs:
         src = Path(item)
         src_real = _resolved(src)
+        if _inside(out_real, src_real) and src.is_dir():  # a folder given as (part of) the input
+            where = "is" if out_real == src_real else "lies inside"
+            raise OutputError(
+                f"{out} {where} {src}, a folder given as input; choose an output outside it"
+            )
         if same_file(out, src) or _inside(src_real, out_real) or _inside(out_real, src_real):
             raise OutputError(f"{out} would overwrite the input {src}; choose another output")
     if marker is not None:

@@ -238,6 +238,8 @@ def test_export_never_overwrites_without_force_nor_the_input(flight: Path, tmp_p
     with pytest.raises(OutputError, match="would overwrite the input"):
         export_ros2(inside / "f.mcap", inside, force=True)
     assert (inside / "f.mcap").is_file()
+    with pytest.raises(OutputError, match=r"lies inside .*holder, a folder given as input"):
+        export_ros2(inside, inside / "bag", force=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "holder"]  # nothing left behind
 
 

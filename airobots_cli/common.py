@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import click
 
-from airobots.errors import AirobotsError, InputError
+from airobots.errors import AirobotsError, InputError, LogError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -170,6 +170,23 @@ def handle_errors(func: F) -> F:
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+BAD_INPUT = 2  # a reading command's bad log or flag, as `check` and `diff` exit
+
+
+def reading_errors(func: F) -> F:
+    """`handle_errors` for a command that reads a log: a bad log or flag (LogError) exits 2,
+    as `check` and `diff` do; any other error 1 (an output refused: `OutputError`)."""
+
+    @functools.wraps(func)
+    def checked(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except LogError as err:
+            fail(str(err), BAD_INPUT)
+
+    return handle_errors(checked)  # type: ignore[return-value]
 
 
 def parse_host_port(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:

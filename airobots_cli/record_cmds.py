@@ -25,6 +25,7 @@ from airobots_cli.common import (
     handle_errors,
     input_file,
     parse_host_port,
+    reading_errors,
 )
 from airobots_cli.live_opts import echo_live, live_flush_types, live_options, open_live
 
@@ -437,7 +438,7 @@ def _unclosed_piece(name: str) -> str:
 @click.command("info")
 @flight_argument("file")
 @click.option("--json", "as_json", is_flag=True, help="print as JSON")
-@handle_errors
+@reading_errors
 def info(file: FlightArgs, as_json: bool) -> None:
     """Duration, per-channel counts and rates, gaps, rejections, frames, metadata.
 
@@ -515,7 +516,7 @@ def _print_info(result: Any, as_json: bool) -> None:
     "-o", "--output", type=click.Path(dir_okay=False), help="write the lines to this file"
 )
 @FORCE
-@handle_errors
+@reading_errors
 def dump(
     file: FlightArgs,
     types: str | None,

@@ -145,7 +145,7 @@ def test_files_of_two_flights_are_one_error_line(flight: dict[str, Any]) -> None
     bag = str(flight["root"] / "two_bag")
     for cmd in (["info"], ["dump"], ["compare", "-q"], ["export", "-o", bag], ["replay", "-q"]):
         r = _run(*cmd, str(flight["whole"]), str(flight["pieces"][1]))
-        assert r.exit_code == 1, (cmd, r.output)
+        assert r.exit_code == (2 if cmd[0] in ("info", "dump") else 1), (cmd, r.output)
         lines = r.output.strip().splitlines()
         assert len(lines) == 1 and "not the pieces of one recording" in lines[0], (cmd, lines)
     assert not Path(bag).exists() and not (flight["root"] / "whole.rrd").exists()
@@ -182,7 +182,7 @@ def test_a_copy_of_a_piece_beside_the_set_is_one_error_line(
     copy = tmp_path / "copy.mcap"
     copy.write_bytes(flight["pieces"][1].read_bytes())
     r = _run("info", *flight["forms"]["folder"], str(copy))
-    assert r.exit_code == 1
+    assert r.exit_code == 2  # bad input
     assert r.output.strip().splitlines() == [
         f"error: {flight['pieces'][1].name}, copy.mcap: the same piece 001 of one recording "
         "twice; give it once"

@@ -129,7 +129,7 @@ def test_recover_cli_reports_the_loss(tmp_path, log_path):
 def test_errors_are_one_red_line(tmp_path):
     (tmp_path / "junk.mcap").write_bytes(b"junk")
     result = CliRunner().invoke(cli, ["info", str(tmp_path / "junk.mcap")])
-    assert result.exit_code == 1 and result.output.count("\n") == 1 and "error:" in result.output
+    assert result.exit_code == 2 and result.output.count("\n") == 1 and "error:" in result.output
     result = CliRunner().invoke(
         cli, ["import", str(tmp_path / "junk.mcap"), "-o", str(tmp_path / "o.mcap")]
     )  # a .mcap is a ROS 2 bag to import
@@ -218,14 +218,14 @@ def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
 
 def test_dump_unknown_type_is_one_error_line(log_path):
     result = CliRunner().invoke(cli, ["dump", str(log_path), "--type", "WRENCH,NOPE"])
-    assert result.exit_code == 1
+    assert result.exit_code == 2  # bad input, as info, check and diff say it
     assert "unknown packet type 'NOPE'" in result.output
     assert "Traceback" not in result.output
 
 
 def test_dump_end_before_start_is_one_error_line(log_path):
     result = CliRunner().invoke(cli, ["dump", str(log_path), "--start", "10", "--end", "2"])
-    assert result.exit_code == 1
+    assert result.exit_code == 2
     assert "--end (2.0 s) is before --start (10.0 s)" in result.output
     assert "Traceback" not in result.output
     assert len(result.output.strip().splitlines()) == 1

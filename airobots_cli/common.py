@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import click
 
-from airobots.errors import AirobotsError, InputError
+from airobots.errors import AirobotsError, InputError, LogError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -63,6 +63,25 @@ class FlightArg(click.ParamType):
         return os.fspath(value)
 
 
+class PlanArg(click.ParamType):
+    """A `--planned` path: a mission .toml or .csv file, or a flown log named as any flight
+    is (a file, a split set's folder, glob or name); the value stays the text given."""
+
+    name = "plan"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if os.path.isfile(value):
+            return os.fspath(value)
+        return FLIGHT.convert(value, param, ctx)
+
+
+def plan_inputs(planned: str | None) -> list[Path]:
+    """The files of a `--planned` argument, for the output policy."""
+    if planned is None:
+        return []
+    return [Path(planned)] if os.path.isfile(planned) else flight_inputs(planned)
+
+
 # what a reading command's LOG... arguments come as: one flight, named by its files, a
 # folder, a glob or the series' name (several of them: the pieces of one recording)
 FlightArgs = tuple[str, ...]
@@ -89,6 +108,7 @@ def flight_name(spec: FlightArgs | str) -> Path:
 
 
 FLIGHT = FlightArg()
+PLAN = PlanArg()
 FINITE = Finite()
 NON_NEGATIVE = Finite(min=0.0)  # durations, times into a log, tolerances
 POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates, split sizes
@@ -150,6 +170,23 @@ def handle_errors(func: F) -> F:
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+BAD_INPUT = 2  # a reading command's bad log or flag, as `check` and `diff` exit
+
+
+def reading_errors(func: F) -> F:
+    """`handle_errors` for a command that reads a log: a bad log or flag (LogError) exits 2,
+    as `check` and `diff` do; any other error 1 (an output refused: `OutputError`)."""
+
+    @functools.wraps(func)
+    def checked(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except LogError as err:
+            fail(str(err), BAD_INPUT)
+
+    return handle_errors(checked)  # type: ignore[return-value]
 
 
 def parse_host_port(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:

@@ -25,6 +25,7 @@ from airobots_cli.common import (
     handle_errors,
     input_file,
     parse_host_port,
+    reading_errors,
 )
 from airobots_cli.live_opts import echo_live, live_flush_types, live_options, open_live
 
@@ -379,6 +380,8 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     if side is not None:
         click.echo(f"{broken} was never completed: recovering its side file {side}", err=True)
         broken = str(side)
+    elif not Path(broken).exists():
+        broken = _unclosed_piece(broken)
     input_file(broken)
     with prepare_output(output, [broken], force) as tmp:
         report = do_recover(broken, tmp)
@@ -409,10 +412,33 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     click.echo(lost)
 
 
+def _unclosed_piece(name: str) -> str:
+    """The side file of the piece a killed split recording of `name` never closed (as
+    `name` when there is none): `recover NAME.mcap` finds `NAME_NNN.partial.mcap`."""
+    from airobots.errors import LogError
+    from airobots.log.pieces import closed_name, pieces_of, unclosed_pieces
+
+    p = Path(name)
+    closed = pieces_of(p)
+    unclosed = unclosed_pieces(closed or [p.with_name(f"{p.stem}_000{p.suffix or '.mcap'}")])
+    if not unclosed:
+        return name
+    if len(unclosed) > 1:
+        listed = ", ".join(str(u) for u in unclosed)
+        raise LogError(f"{name}: several pieces were never closed ({listed}): recover each")
+    side = unclosed[0]
+    click.echo(
+        f"{name}: its piece {closed_name(side).name} was never closed: recovering its side "
+        f"file {side} (name the output {closed_name(side).name} to add it to the set)",
+        err=True,
+    )
+    return str(side)
+
+
 @click.command("info")
 @flight_argument("file")
 @click.option("--json", "as_json", is_flag=True, help="print as JSON")
-@handle_errors
+@reading_errors
 def info(file: FlightArgs, as_json: bool) -> None:
     """Duration, per-channel counts and rates, gaps, rejections, frames, metadata.
 
@@ -490,7 +516,7 @@ def _print_info(result: Any, as_json: bool) -> None:
     "-o", "--output", type=click.Path(dir_okay=False), help="write the lines to this file"
 )
 @FORCE
-@handle_errors
+@reading_errors
 def dump(
     file: FlightArgs,
     types: str | None,

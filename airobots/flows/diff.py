@@ -256,6 +256,20 @@ def _concat(a: _Pending | None, b: _Pending) -> _Pending:
     )
 
 
+def _datagram_places(p: PacketArrays) -> np.ndarray:
+    """Each record's datagram, from 0: a WAYPOINTS datagram holds `count` records in a row."""
+    if p.ptype != PacketType.WAYPOINTS:
+        return np.arange(len(p), dtype=np.int64)
+    places = np.empty(len(p), np.int64)
+    counts = p.records["count"].tolist()
+    i = k = 0
+    while i < len(counts):  # a few lists a flight: a loop is cheap
+        n = max(int(counts[i]), 1)
+        places[i : i + n] = k
+        i, k = i + n, k + 1
+    return places
+
+
 class _Side:
     """One log's channel batches as they stream past, keyed, held per channel until the
     other log's packets of the same Timestamp arrive (or it has gone past them)."""
@@ -277,14 +291,14 @@ class _Side:
             return
         for key, arrays in batch.items():
             seen = self.counts.get(key, 0)
-            self.counts[key] = seen + len(arrays)
+            self.counts[key] = seen + arrays.packets  # datagrams (WAYPOINTS: several records)
             if key not in self.wanted or not len(arrays):
                 continue
             keyer = self.keyers.get(key)
             if keyer is None:
                 keyer = self.keyers[key] = _Keys(PACKET_FACTS[arrays.ptype].width)
             keys, ticks = keyer.keys(arrays.records["timestamp"])
-            index = np.arange(seen, seen + len(arrays), dtype=np.int64)
+            index = seen + _datagram_places(arrays)
             self.pending[key] = _concat(self.pending.get(key), _Pending(keys, ticks, index, arrays))
 
     def horizon(self, key: tuple[str, str]) -> float:
@@ -414,6 +428,9 @@ def diff_logs(
         starts = {"A": la.start_ns, "B": lb.start_ns}
 
         def unpaired(key: tuple[str, str], side: str, pend: _Pending) -> None:
+            # one per datagram: a WAYPOINTS datagram's records share its place
+            _, first = np.unique(pend.index, return_index=True)
+            pend = pend.take(np.sort(first))
             only[key, side] = only.get((key, side), 0) + len(pend)
             named = examples.setdefault(key, [])
             for i in range(min(len(pend), _EXAMPLES - sum(u.side == side for u in named))):

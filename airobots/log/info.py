@@ -31,6 +31,7 @@ from airobots.errors import PacketError
 from airobots.log import layout, schemas
 from airobots.log.raw_datagrams import PARSES_PER_MESSAGE
 from airobots.log.reader import FlightLog
+from airobots.log.resent import first_of_datagram, fresh_mask
 from airobots.log.timebase import TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
@@ -278,19 +279,16 @@ def log_info(log: FlightLog) -> LogInfo:
                 ticks = np.asarray(image_ticks, dtype=np.int64)
             else:
                 batch = decode_batch(ch.ptype, data)
-                t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index]
-                ticks = batch.records["timestamp"]
+                one = first_of_datagram(batch.index)  # WAYPOINTS: a record per waypoint
+                t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index[one]]
+                ticks = batch.records["timestamp"][one]
             assert ch.ticks is not None
             sim_ns = ch.ticks.ns(ticks)
             order = np.argsort(t_valid, kind="stable")
             if ch.ptype != PacketType.IMAGE and len(order):
-                # a re-send repeats the Timestamp of the packet before it: counted apart, so
-                # rates and gaps are the sender's (an IMAGE frame's fragments share theirs)
-                s_sorted = sim_ns[order]
-                prev = np.concatenate(
-                    [[ch.sim.last if ch.sim.last is not None else -1], s_sorted[:-1]]
-                )
-                fresh = s_sorted != prev
+                # a re-send: counted apart, so rates and gaps are the sender's (an IMAGE
+                # frame's fragments share their Timestamp)
+                fresh = fresh_mask(sim_ns[order], ch.sim.last)
                 ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
                 order = order[fresh]
             ch.sim.add(sim_ns[order], t_valid[order])

@@ -70,9 +70,15 @@ class PacketArrays:
     time_ns: np.ndarray  # int64, one per record
     records: np.ndarray  # structured, airobots.codecs.record_dtype(ptype)
     direction: np.ndarray  # '<U3', one per record
+    datagrams: int = -1  # the valid datagrams behind them (-1: one per record; WAYPOINTS: fewer)
 
     def __len__(self) -> int:
         return len(self.records)
+
+    @property
+    def packets(self) -> int:
+        """How many datagrams: a WAYPOINTS one decodes to a record per waypoint."""
+        return len(self.records) if self.datagrams < 0 else self.datagrams
 
 
 @dataclass(frozen=True)
@@ -552,6 +558,7 @@ def _batch(pt: PacketType, times: list[int], dirs: list[str], data: list[bytes])
         np.asarray(times, dtype=np.int64)[idx],
         batch.records,
         np.asarray(dirs, dtype="<U3")[idx],
+        len(data) - sum(batch.rejected.values()),
     )
 
 

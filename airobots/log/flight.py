@@ -31,6 +31,7 @@ from airobots.log import layout, schemas
 from airobots.log.attachments import Attachment, by_role, toml_table
 from airobots.log.mcap_scan import proto_fields
 from airobots.log.reader import Event, FlightLog, open_log
+from airobots.log.resent import fresh_mask
 from airobots.log.timebase import Anchor, ImageClock, anchor_of, channel_sim_ns, unwrap_ticks
 from airobots.models.vehicle import VehicleParams, load_vehicle
 
@@ -57,6 +58,13 @@ class Channel:
 
     def __len__(self) -> int:
         return len(self.time_ns)
+
+    def fresh(self) -> Channel:
+        """Without the re-sent packets (`airobots.log.resent`): the sender's samples."""
+        keep = fresh_mask(self.sim_ns)
+        if keep.all():
+            return self
+        return Channel(self.ptype, self.time_ns[keep], self.sim_ns[keep], self.records[keep])
 
 
 @dataclass(frozen=True)

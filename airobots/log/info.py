@@ -226,6 +226,42 @@ class _Channel:
         self.repeated = 0  # packets re-sent with the Timestamp of the one before
 
 
+# the decoded topics the recorder writes beside a datagram of these types (same log time)
+_DERIVED: dict[str, tuple[PacketType, ...]] = {
+    layout.TOPIC_VEHICLE_POSE: (PacketType.POSE,),
+    layout.TOPIC_EE_POSE: (PacketType.MSTATE,),
+    layout.TOPIC_TF: (PacketType.POSE, PacketType.MSTATE),
+} | {layout.decoded_topic(p): (p,) for p in PacketType if p != PacketType.IMAGE}
+
+
+class _Resent:
+    """The log times of re-sent datagrams by type, for the decoded messages written beside
+    them (the same chunk or the next: the recorder writes them right after the datagram)."""
+
+    def __init__(self) -> None:
+        self.now: dict[PacketType, list[IntArray]] = {}
+        self.before: dict[PacketType, list[IntArray]] = {}
+
+    def next_chunk(self) -> None:
+        self.before, self.now = self.now, {}
+
+    def note(self, ptype: PacketType, log_ns: IntArray) -> None:
+        if len(log_ns):
+            self.now.setdefault(ptype, []).append(log_ns)
+
+    def fresh(self, topic: str, log_ns: IntArray) -> npt.NDArray[np.bool_]:
+        """False for each decoded message of `topic` written beside a re-sent datagram."""
+        found = [
+            t
+            for p in _DERIVED.get(topic, ())
+            for d in (self.now, self.before)
+            for t in d.get(p, ())
+        ]
+        if not found or not len(log_ns):
+            return np.ones(len(log_ns), bool)
+        return ~np.isin(log_ns, np.concatenate(found))
+
+
 def _sorted(times: list[int]) -> IntArray:
     t = np.asarray(times, dtype=np.int64)
     return t if len(t) < 2 or bool(np.all(t[1:] >= t[:-1])) else np.sort(t)
@@ -243,14 +279,21 @@ def log_info(log: FlightLog) -> LogInfo:
     has_pose = pose_topic in log.channels
     pose_log: IntArray = np.zeros(0, np.int64)  # this chunk's POSE, for the offset
     pose_sim: IntArray = np.zeros(0, np.int64)
+    resent = _Resent()
     for chunk in log.chunks():
-        for topic in sorted(chunk, key=lambda t: t != pose_topic):
+        resent.next_chunk()
+        # POSE first (the clock), the other datagrams, then what was decoded from them
+        for topic in sorted(
+            chunk, key=lambda t: (t != pose_topic, not t.startswith(layout.RAW_PREFIX))
+        ):
             part = chunk[topic]
             ch = chans[topic]
             log_ns = _sorted(part.times)
             ch.log.add(log_ns)
             if ch.ptype is None:
-                _add_mapped(ch, log_ns, pose_log, pose_sim, has_pose)
+                keep = resent.fresh(topic, log_ns)
+                ch.repeated += int(len(keep) - np.count_nonzero(keep))
+                _add_mapped(ch, log_ns[keep], pose_log, pose_sim, has_pose)
                 continue
             valid_t: list[int] = []
             data: list[bytes] = []
@@ -290,6 +333,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 # frame's fragments share their Timestamp)
                 fresh = fresh_mask(sim_ns[order], ch.sim.last)
                 ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
+                resent.note(ch.ptype, t_valid[order[~fresh]])
                 order = order[fresh]
             ch.sim.add(sim_ns[order], t_valid[order])
             if topic == pose_topic and len(t_valid):

@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from airobots.codecs import PacketType, phase_name
 from airobots.errors import ViewerError
-from airobots.log.flight import Flight
+from airobots.log.flight import Channel, Flight
 from airobots.models import trajectory as tr
 from airobots.viewers.plan import Plan
 
@@ -120,17 +120,23 @@ def _clean(value: Any) -> Any:
 
 
 def flown_positions(flight: Flight) -> tuple[IntArray, FloatArray]:
-    """(sim times ns, (N, 3) NED m) of the flight's POSE samples; ViewerError if none."""
-    pose = flight.channel(PacketType.POSE)
+    """(sim times ns, (N, 3) NED m) of the flight's POSE samples, re-sent ones left out;
+    ViewerError if none."""
+    pose = _fresh(flight, PacketType.POSE)
     if pose is None or not len(pose):
         raise ViewerError(f"{flight.path.name} has no POSE samples: nothing was flown")
     r = pose.records
     return pose.sim_ns, np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
 
 
+def _fresh(flight: Flight, ptype: PacketType) -> Channel | None:
+    ch = flight.channel(ptype)
+    return None if ch is None else ch.fresh()
+
+
 def contact_force_n(flight: Flight) -> tuple[IntArray, FloatArray]:
-    """(sim times ns, |F| in N) of the end-effector force sensor (MSTATE)."""
-    ms = flight.channel(PacketType.MSTATE)
+    """(sim times ns, |F| in N) of the end-effector force sensor (MSTATE), re-sent left out."""
+    ms = _fresh(flight, PacketType.MSTATE)
     if ms is None or not len(ms):
         return np.empty(0, np.int64), np.empty(0)
     r = ms.records
@@ -204,7 +210,7 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
             "time-aligned" if len(timed.time_ns) else "cross-track" if plan.has_path else "none"
         ),
     )
-    pose = flight.channel(PacketType.POSE)
+    pose = _fresh(flight, PacketType.POSE)
     assert pose is not None
     return report, ErrorSeries(t, pose.time_ns, pos, cross, timed.time_ns, timed.error_m)
 
@@ -277,7 +283,7 @@ def _attitude_rms(t: IntArray, flight: Flight, plan: Plan) -> tuple[float, float
     inside the setpoints' span; None without attitude setpoints."""
     if plan.attitude_time_ns is None or plan.attitude_rad is None or not len(plan.attitude_rad):
         return None
-    pose = flight.channel(PacketType.POSE)
+    pose = _fresh(flight, PacketType.POSE)
     assert pose is not None
     flown = np.stack(
         [pose.records[k] for k in ("roll_rad", "pitch_rad", "yaw_rad")], axis=-1

@@ -11,9 +11,11 @@ import pytest
 
 from airobots.codecs import MState, Pose, Waypoint, Waypoints
 from airobots.flows.diff import diff_logs
+from airobots.log.flight import load_flight
 from airobots.log.info import log_info
 from airobots.log.reader import open_log
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
+from airobots.viewers.compare import compare_flight
 
 T0_NS = 1_765_000_000_000_000_000
 STEP_NS = 1_111_111  # lockstep: 9x faster than the 10 ms period
@@ -42,15 +44,20 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return _flight(d / "a.mcap", (0, 200, 400)), _flight(d / "b.mcap", (0, 200))
 
 
-def test_info_counts_waypoints_datagrams(
+def test_info_counts_waypoints_datagrams_and_leaves_re_sends_out_of_decoded_rates(
     logs: tuple[Path, Path],
 ) -> None:
     with open_log(logs[0]) as log:
         by = {c.topic: c for c in log_info(log).channels}
     wp = by["/raw/in/WAYPOINTS"]
     assert (wp.count, wp.repeated) == (3, 0)
-    pose = by["/raw/out/POSE"]
-    assert (pose.count, pose.repeated) == (STEPS + 100, 100)
+    for topic in ("/raw/out/POSE", "/airobots/POSE", "/vehicle/pose", "/airobots/MSTATE"):
+        c = by[topic]
+        assert (c.count, c.repeated) == (STEPS + 100, 100), topic
+        assert c.rate_mean_hz == pytest.approx(100.0, rel=1e-3), topic
+        assert c.rate_max_hz == pytest.approx(100.0, abs=1.0), topic
+    tf = by["/tf"]  # a POSE and an MSTATE each: both re-sent
+    assert (tf.count, tf.repeated) == (2 * (STEPS + 100), 200)
 
 
 def test_diff_counts_waypoints_datagrams(logs: tuple[Path, Path]) -> None:
@@ -60,3 +67,11 @@ def test_diff_counts_waypoints_datagrams(logs: tuple[Path, Path]) -> None:
     assert [(u.side, u.index) for u in wp.unpaired] == [("A", 2)]
     assert any("in/WAYPOINTS: 3 vs 2 packets, 1 only in A" in line for line in report.lines())
     assert report.channel("out/POSE").count_a == STEPS + 100  # every datagram, re-sent too
+
+
+def test_compare_leaves_re_sent_samples_out(logs: tuple[Path, Path]) -> None:
+    flight = load_flight(logs[0], images=False)
+    report, series = compare_flight(flight, None)
+    assert report.samples == STEPS
+    assert len(series.time_ns) == len(series.log_ns) == STEPS
+    assert report.duration_s == pytest.approx((STEPS - 1) / 100)

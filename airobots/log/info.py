@@ -25,13 +25,20 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from airobots.codecs import FrameAssembler, ImageFragment, PacketType, decode_batch
+from airobots.codecs import (
+    FrameAssembler,
+    ImageFragment,
+    PacketType,
+    Waypoints,
+    decode,
+    decode_batch,
+)
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.errors import PacketError
 from airobots.log import layout, schemas
 from airobots.log.raw_datagrams import PARSES_PER_MESSAGE
 from airobots.log.reader import FlightLog
-from airobots.log.resent import first_of_datagram, fresh_mask
+from airobots.log.resent import fresh_mask
 from airobots.log.timebase import TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
@@ -320,11 +327,12 @@ def log_info(log: FlightLog) -> LogInfo:
             if ch.ptype == PacketType.IMAGE:
                 t_valid = np.asarray(valid_t, dtype=np.int64)
                 ticks = np.asarray(image_ticks, dtype=np.int64)
+            elif ch.ptype == PacketType.WAYPOINTS:  # a few a flight; an empty list has no record
+                t_valid, ticks = _waypoints_ticks(valid_t, data)
             else:
                 batch = decode_batch(ch.ptype, data)
-                one = first_of_datagram(batch.index)  # WAYPOINTS: a record per waypoint
-                t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index[one]]
-                ticks = batch.records["timestamp"][one]
+                t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index]
+                ticks = batch.records["timestamp"]
             assert ch.ticks is not None
             sim_ns = ch.ticks.ns(ticks)
             order = np.argsort(t_valid, kind="stable")
@@ -385,6 +393,21 @@ def log_info(log: FlightLog) -> LogInfo:
             )
         )
     return info
+
+
+def _waypoints_ticks(times: list[int], data: list[bytes]) -> tuple[IntArray, IntArray]:
+    """(log times, Timestamps) of WAYPOINTS datagrams, one each (a list decodes to a record
+    per waypoint, and an empty one to none)."""
+    t_out, ticks = [], []
+    for t, d in zip(times, data, strict=True):
+        try:
+            packet = decode(d)
+        except PacketError:
+            continue
+        if isinstance(packet, Waypoints):
+            t_out.append(t)
+            ticks.append(packet.timestamp)
+    return np.asarray(t_out, dtype=np.int64), np.asarray(ticks, dtype=np.int64)
 
 
 def _add_mapped(

@@ -18,11 +18,3 @@ def fresh_mask(sim_ns: npt.NDArray[np.int64], last_ns: int | None = None) -> npt
     fresh = sim_ns != prev
     fresh[0] = last_ns is None or int(sim_ns[0]) != last_ns
     return np.asarray(fresh, bool)
-
-
-def first_of_datagram(index: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
-    """True for the first record of each datagram (`Batch.index`): a WAYPOINTS datagram
-    decodes to one record per waypoint, and is one packet."""
-    out = np.ones(len(index), bool)
-    out[1:] = index[1:] != index[:-1]
-    return out

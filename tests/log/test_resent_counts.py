@@ -23,14 +23,17 @@ STEPS = 500
 WAYPOINT_LIST = tuple(Waypoint(i, float(i), 0.0, -1.0, 0.0, 0.0) for i in range(10))
 
 
-def _flight(path: Path, lists_at: tuple[int, ...]) -> Path:
+def _flight(path: Path, lists_at: tuple[int, ...], empty_at: tuple[int, ...] = ()) -> Path:
     """POSE and MSTATE at 100 Hz of sim time, every tenth period sent three times; a list
-    of ten waypoints (one WAYPOINTS datagram) at each step of `lists_at`."""
+    of ten waypoints (one WAYPOINTS datagram) at each step of `lists_at`, an empty list
+    (what the simulator sends back before any) at each of `empty_at`."""
     with FlightRecorder(path, RecorderConfig(batch_max=64)) as rec:
         for k in range(STEPS):
             t = T0_NS + k * STEP_NS
             if k in lists_at:
                 rec.record("in", Waypoints(WAYPOINT_LIST, k * 100).pack(), time_ns=t)
+            if k in empty_at:
+                rec.record("in", Waypoints((), k * 100).pack(), time_ns=t)
             for c in range(3 if k % 10 == 0 else 1):
                 tc = t + 10 * c + 1
                 rec.record("out", Pose(0.01 * k, 0, -1, 0, 0, 0, k * 100).pack(), time_ns=tc)
@@ -39,18 +42,20 @@ def _flight(path: Path, lists_at: tuple[int, ...]) -> Path:
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
     d = tmp_path_factory.mktemp("resent")
-    return _flight(d / "a.mcap", (0, 200, 400)), _flight(d / "b.mcap", (0, 200))
+    a, b = _flight(d / "a.mcap", (0, 200, 400)), _flight(d / "b.mcap", (0, 200))
+    return a, b, _flight(d / "c.mcap", (0, 200, 400), empty_at=(100, 300))
 
 
 def test_info_counts_waypoints_datagrams_and_leaves_re_sends_out_of_decoded_rates(
-    logs: tuple[Path, Path],
+    logs: tuple[Path, Path, Path],
 ) -> None:
-    with open_log(logs[0]) as log:
+    with open_log(logs[2]) as log:
         by = {c.topic: c for c in log_info(log).channels}
     wp = by["/raw/in/WAYPOINTS"]
-    assert (wp.count, wp.repeated) == (3, 0)
+    assert (wp.count, wp.repeated, wp.clock) == (5, 0, "sim")  # empty lists on the clock too
+    assert wp.rate_mean_hz == pytest.approx(1.0)  # every 1 s of sim time
     for topic in ("/raw/out/POSE", "/airobots/POSE", "/vehicle/pose", "/airobots/MSTATE"):
         c = by[topic]
         assert (c.count, c.repeated) == (STEPS + 100, 100), topic
@@ -60,7 +65,7 @@ def test_info_counts_waypoints_datagrams_and_leaves_re_sends_out_of_decoded_rate
     assert (tf.count, tf.repeated) == (2 * (STEPS + 100), 200)
 
 
-def test_diff_counts_waypoints_datagrams(logs: tuple[Path, Path]) -> None:
+def test_diff_counts_waypoints_datagrams(logs: tuple[Path, Path, Path]) -> None:
     report = diff_logs(str(logs[0]), str(logs[1]))
     wp = report.channel("in/WAYPOINTS")
     assert (wp.count_a, wp.count_b, wp.only_a, wp.only_b) == (3, 2, 1, 0)
@@ -69,7 +74,7 @@ def test_diff_counts_waypoints_datagrams(logs: tuple[Path, Path]) -> None:
     assert report.channel("out/POSE").count_a == STEPS + 100  # every datagram, re-sent too
 
 
-def test_compare_leaves_re_sent_samples_out(logs: tuple[Path, Path]) -> None:
+def test_compare_leaves_re_sent_samples_out(logs: tuple[Path, Path, Path]) -> None:
     flight = load_flight(logs[0], images=False)
     report, series = compare_flight(flight, None)
     assert report.samples == STEPS

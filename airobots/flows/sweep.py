@@ -20,10 +20,10 @@ import math
 import os
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from airobots.errors import AirobotsError, ConfigError
 from airobots.flows.cluster import ray_session, run_tasks
@@ -31,14 +31,10 @@ from airobots.flows.sweep_points import Axis, SweepPoint, point_files, sweep_poi
 from airobots.models.mission import DEFAULT_MISSION_PATH, load_mission
 from airobots.models.scene import load_scene, scene_to_toml
 
-if TYPE_CHECKING:
-    from airobots.control.station import StationStep
-
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
 RESULTS_PLOT = "results.png"
 MAX_FLIGHT_S = 300.0  # simulated: a mission that never finishes stops here (mission_done false)
-SETTLE_S = 0.5  # simulated, flown on after the mission reports done
 # the compare figures of a row, in column order (units in the names)
 FIGURES = (
     "cross_track_max_m",
@@ -80,18 +76,6 @@ def log_name(index: int) -> str:
     return f"point-{index:03d}.mcap"
 
 
-def _stop_after_done(settle_s: float) -> Callable[[StationStep], bool]:
-    """Stop `settle_s` simulated seconds after the mission reports done."""
-    done_ns: list[int] = []
-
-    def stop(step: StationStep) -> bool:
-        if step.mission_done and not done_ns:
-            done_ns.append(step.time_ns)
-        return bool(done_ns) and step.time_ns - done_ns[0] >= settle_s * 1e9
-
-    return stop
-
-
 def _finite(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
@@ -101,8 +85,9 @@ def fly_point(task: PointTask) -> PointResult:
     cpu0 = time.process_time()
     # the flight stack (PyBullet, the station, the recorder) is the workers' to import: the
     # driver, which only plans and writes, starts the cluster that much sooner
+    from airobots.control.pilot import MissionPilot
     from airobots.control.station import StationConfig, VehicleOutput
-    from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
+    from airobots.flows.lockstep_flight import centred_joystick, fly_lockstep
     from airobots.log.flight import load_flight
     from airobots.viewers.compare import compare_flight
     from airobots.viewers.plan import log_plan
@@ -123,14 +108,17 @@ def fly_point(task: PointTask) -> PointResult:
         log = tmp / log_name(task.index)
         meta = {"sweep_point": str(task.index)}
         meta.update({f"sweep.{k}": repr(v) for k, v in task.params})
+        # the demo's pilot and end: to engine-off after landing (held, for a mission
+        # that does not land), so a row's figures are the demo's for the same files
+        pilot = MissionPilot(land=mission.land)
         flight = fly_lockstep(
             log,
-            mission_pilot(land=mission.land),
+            lambda last, time_ns: centred_joystick(pilot.update(last).buttons, time_ns),
             MAX_FLIGHT_S,
             files=files,
             station=StationConfig.for_mission(mission, VehicleOutput(task.output)),
             metadata=meta,
-            stop_when=_stop_after_done(SETTLE_S),
+            stop_when=lambda _step: pilot.done,
             phase_events=True,
             reference=True,  # the station's timed reference: the time-aligned error
         )
@@ -152,7 +140,7 @@ def fly_point(task: PointTask) -> PointResult:
         passed=None
         if task.max_error_m is None
         else error is not None and error <= task.max_error_m,
-        mission_done=flight.sim_time_ns < round(MAX_FLIGHT_S * 1e9),
+        mission_done=pilot.done,
         sim_time_s=flight.sim_time_ns / 1e9,
         final_mode=flight.final_mode.value,
         log=log_name(task.index),

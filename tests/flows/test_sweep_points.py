@@ -224,3 +224,27 @@ def test_a_contact_point_reports_the_slide_force_and_logs_its_phases() -> None:
         flight = load_flight(log, images=False)
         assert "slide" in phases(flight)[1]
         assert flight.channel(PacketType.CINPUTS) is not None
+
+
+@pytest.mark.slow
+def test_the_default_point_flies_to_engine_off_as_the_demo_does(tmp_path: Path) -> None:
+    # a point used to stop 0.5 s after the mission's end, in the air, and call it done
+    from airobots.flows.demo import fly_demo
+    from airobots.models.mission import DEFAULT_MISSION_PATH
+    from airobots.models.scene import load_scene, scene_to_toml
+    from airobots.models.vehicle import load_vehicle
+
+    mass_kg = load_vehicle().body.mass_kg
+    axes = [parse_set(f"body.mass_kg={mass_kg!r}")]
+    (point,) = sweep_points(axes)
+    files = point_files(point, axes)
+    mission = DEFAULT_MISSION_PATH.read_text(encoding="utf-8")
+    task = PointTask(
+        0, point.params, files.vehicle_toml, files.gains_toml, mission,
+        scene_to_toml(load_scene()), "wrench", None,
+    )  # fmt: skip
+    row = fly_point(task).row
+    demo = fly_demo(tmp_path, "wrench", "eeforce", False, False, record=False, replay=False)
+    assert row["mission_done"] and row["final_mode"] == "engine_off"
+    assert row["sim_time_s"] == pytest.approx(demo["sim_time_s"], abs=0.05)
+    assert row["flight_time_s"] == pytest.approx(demo["flight_time_s"], abs=0.05)

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -239,6 +239,25 @@ def check_folder(folder: PathLike, pattern: str, force: bool = False) -> Path:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OutputError(f"cannot create folder {out}: {err.strerror or err}") from err
+    return out
+
+
+def check_own_folder(
+    folder: PathLike, is_own: Callable[[Path], bool], what: str, force: bool = False
+) -> Path:
+    """A folder a command fills with its fixed file names, replacing its own earlier
+    output (`is_own(folder)`, recognised by a file that command writes) without
+    `force`: refused if it is a file, or (without `force`) if it holds anything else.
+    Nothing is created or touched here."""
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{what} {out} is a file, not a folder")
+    if out.is_dir() and not force and any(out.iterdir()) and not is_own(out):
+        first = min(p.name for p in out.iterdir())
+        raise OutputError(
+            f"{what} {out} holds files that are not an earlier output of this command "
+            f"({first}); give --force to replace them, or another folder"
+        )
     return out
 
 

@@ -294,6 +294,11 @@ def print_summary(r: dict[str, Any]) -> None:
     is_flag=True,
     help="Fly with the stereo pair and the operator view on; their frames go into the log.",
 )
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Write into an --out folder holding files that are not an earlier demo's output.",
+)
 @live_options
 @handle_errors
 def demo(
@@ -305,14 +310,16 @@ def demo(
     no_replay: bool,
     udp: bool,
     cameras: bool,
+    force: bool = False,
     live: tuple[str, ...] = (),
     rerun_url: str = "",
     foxglove_host: str = "127.0.0.1",
     foxglove_port: int = 8765,
 ) -> None:
     """Fly the default inspection mission end to end: simulator, ground station, recorder."""
-    from airobots.flows.demo import fly_demo
+    from airobots.flows.demo import check_demo_out, fly_demo
 
+    check_demo_out(Path(out_dir), force)  # before any live view opens
     hub = None
     if live:
         from airobots.models.scene import load_scene
@@ -329,5 +336,6 @@ def demo(
         udp=udp,
         cameras=cameras,
         live=hub,
+        force=force,
     )
     print_summary(result)

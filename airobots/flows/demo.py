@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 
 # demo --cameras: re-send after 2 s, give up after 60 s without telemetry (a frame has been
 # seen to take 5 s to render on a loaded machine)
+SUMMARY_JSON = "summary.json"  # written last: a folder holding one is an earlier demo's
 CAMERA_RESEND_NS = 2_000_000_000
 CAMERA_TIMEOUT_NS = 60_000_000_000
 
@@ -71,6 +72,23 @@ def _scene_geometry(recorder: Any, scene: Any, core: Any, mission: Any) -> Any:
     return geometry
 
 
+def is_demo_output(folder: Path) -> bool:
+    """True when `folder` holds an earlier demo's output: its summary.json, as written."""
+    try:
+        summary = json.loads((folder / SUMMARY_JSON).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    keys = {"mission", "mode", "sim_time_s", "outputs"}
+    return isinstance(summary, dict) and keys <= summary.keys()
+
+
+def check_demo_out(out_dir: Path, force: bool = False) -> Path:
+    """`--out`: an earlier demo's folder is replaced, one holding other files only with `force`."""
+    from airobots.outputs import check_own_folder
+
+    return check_own_folder(out_dir, is_demo_output, "demo --out", force)
+
+
 def fly_demo(
     out_dir: Path,
     output: str,
@@ -82,6 +100,7 @@ def fly_demo(
     udp: bool = False,
     cameras: bool = False,
     live: LiveHub | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Simulator, ground station and recorder in one process, flying the default mission.
 
@@ -89,7 +108,8 @@ def fly_demo(
     on 127.0.0.1 at a free port offset. With `cameras` (over UDP too) the stereo
     pair and the operator view stream IMAGE frames that the recorder taps, so the
     log holds pose and camera frames together. `live`: the live views (airobots.log.live),
-    fed by a recorder in this process. Returns the summary as a dict.
+    fed by a recorder in this process. `force`: fly into an `out_dir` holding files
+    that are not an earlier demo's (check_demo_out). Returns the summary as a dict.
     """
     from airobots.control.flight_log import FlightTrace, planned_path_csv, reference_csv
     from airobots.control.pilot import MissionPilot
@@ -101,6 +121,7 @@ def fly_demo(
     from airobots.models.vehicle import vehicle_to_toml
     from airobots.sim.simulator import SimOptions, Simulator
 
+    check_demo_out(out_dir, force)
     out_dir.mkdir(parents=True, exist_ok=True)
     core, mission = make_station(None, None, None, output, tool_output, mission_default=True)
     assert mission is not None
@@ -229,7 +250,7 @@ def fly_demo(
         planned_path_ned_m=planned,
     )
     outputs["trace"] = str(trace_path)
-    summary_path = out_dir / "summary.json"
+    summary_path = out_dir / SUMMARY_JSON
     outputs["summary"] = str(summary_path)
     result = {
         "mission": mission.name,

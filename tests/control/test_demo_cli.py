@@ -39,6 +39,9 @@ def test_demo_flies_the_mission_and_writes_log_recording_and_summary(tmp_path: P
     assert summary["slide_force"]["mean_n"] == pytest.approx(2.0, rel=0.1)
     assert summary["slide_force"]["lost_samples"] == 0
     assert 20 < summary["flight_time_s"] < summary["sim_time_s"]
+    from airobots.flows.demo import is_demo_output
+
+    assert is_demo_output(tmp_path / "demo-out")  # so a second demo may replace it
     outputs = summary["outputs"]
     for key in ("log", "trace", "summary"):
         assert (tmp_path / outputs[key]).is_file()

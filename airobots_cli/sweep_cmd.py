@@ -92,6 +92,9 @@ def command(
             progress=not quiet,
         )
         run = run_sweep(cfg)
+    except KeyboardInterrupt:  # before any point flew (the cluster starting): nothing kept
+        fail("interrupted before any point flew", INTERRUPTED)
+        return
     except AirobotsError as err:
         fail(str(err), BAD_INPUT)
         return

@@ -18,7 +18,9 @@ import io
 import json
 import math
 import os
+import signal
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -302,12 +304,43 @@ def _failed_row(point: SweepPoint, message: str) -> dict[str, Any]:
     return row
 
 
+class _SigintLatch:
+    """Once the points are flown, Ctrl-C is noted, not raised: Ray's shutdown and the
+    results, the plot and the summary are finished, and the run reports it (exit 130)."""
+
+    def __init__(self) -> None:
+        self.caught = False
+        self._old: Any = None
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self.caught = True
+
+    def arm(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._note)
+
+    def disarm(self) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
+
+
 def run_sweep(cfg: SweepConfig) -> SweepRun:
     """Check everything, then fly every point on Ray and write DIR's logs and results."""
     points, tasks = plan_tasks(cfg)
     _check_out_dir(
         cfg.out_dir, cfg.force, [cfg.mission, cfg.vehicle, cfg.gains, cfg.scene], len(points)
     )
+    latch = _SigintLatch()
+    try:
+        return _run(cfg, points, tasks, latch)
+    finally:
+        latch.disarm()
+
+
+def _run(
+    cfg: SweepConfig, points: list[SweepPoint], tasks: list[PointTask], latch: _SigintLatch
+) -> SweepRun:
     rows: dict[int, dict[str, Any]] = {}
     t0 = time.perf_counter()
     with ray_session(cfg.workers, cfg.ray_address) as session:
@@ -323,23 +356,25 @@ def run_sweep(cfg: SweepConfig) -> SweepRun:
 
         t1 = time.perf_counter()
         run = run_tasks(_fly_or_error, tasks, save, progress=cfg.progress)
+        latch.arm()  # Ray's shutdown (seconds for a local cluster) and the writing
         extra["points_wall_time_s"] = time.perf_counter() - t1
     for index, message in run.failures.items():
         rows[index] = _failed_row(points[index], message)
     wall = time.perf_counter() - t0
     extra["wall_time_s"] = wall
     ordered = tuple(sorted(rows.values(), key=lambda r: r["index"]))
-    write_results(cfg, ordered, len(points), run.interrupted, extra)
     if ordered:
         from airobots.viewers.sweep_plot import plot_sweep
 
         png = plot_sweep(ordered, [a.name for a in cfg.axes], FIGURES)
         write_atomic(cfg.out_dir / RESULTS_PLOT, png)
+    interrupted = run.interrupted or latch.caught
+    write_results(cfg, ordered, len(points), interrupted, extra)
     points_wall = float(extra["points_wall_time_s"])
     return SweepRun(
         ordered,
         len(points),
-        run.interrupted,
+        interrupted,
         session.cpus,
         wall,
         points_wall,

@@ -65,6 +65,8 @@ class Shot:
     path: Path
     distinct_colours: int  # in the mission view
     std: float  # of its grey levels
+    planned_px: int  # of the planned path's colour in it
+    flown_px: int  # of the flown path's
     load_s: float
     total_s: float
 
@@ -80,11 +82,28 @@ def region_stats(png: Path, box: tuple[int, int, int, int]) -> tuple[int, float]
     return distinct, float(rgb.mean(axis=2).std())
 
 
+# the replay's planned path (orange, 255 140 0) and flown path (blue, 40 120 255): the
+# loading screen's logo, an empty grid or a view of nothing has (next to) none of either
+PATH_PIXELS = 50
+
+
+def path_pixels(png: Path, box: tuple[int, int, int, int]) -> tuple[int, int]:
+    """Pixels of the planned path's and of the flown path's colour in a region of a PNG."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        rgb = np.asarray(im.convert("RGB").crop(box)).astype(np.int64)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    orange = (r > 215) & (np.abs(g - 140) < 50) & (b < 80)
+    blue = (r < 90) & (g > 80) & (g < 170) & (b > 200)
+    return int(orange.sum()), int(blue.sum())
+
+
 POLL_S = 1.0  # between two looks at the 3D view while waiting for it to settle
 # a screenshot waits for a frame: an idle viewer gives one in about 1 s even at load 15, one
 # still taking in the recording in 15-50 s (a view can sit still for that long meanwhile)
 IDLE_SHOT_S = 5.0
-SEEK_WAIT_S = 60.0  # at most, for the view to settle after a seek
+SEEK_WAIT_S = 60.0  # at most, for the view to move after a seek
 SEEKS = 3  # a seek that left the view as it was (typed while the viewer was busy): again
 
 
@@ -106,6 +125,31 @@ def _settle(page: Any, probe: Path, timeout_s: float) -> bool:
         last = now
         time.sleep(POLL_S)
     return False
+
+
+def _moved(page: Any, probe: Path, loaded: tuple[int, float], timeout_s: float) -> bool:
+    """Screenshot every POLL_S until the mission view shows the scene (not blank) and is no
+    longer the `loaded` one: the seek took. The viewer plays on from a typed time, so the view
+    does not settle again (waiting for it to, the whole SEEK_WAIT_S went every time); the
+    slide lasts 5 s of sim time, a few frames after its middle are still in it. True when it
+    moved within `timeout_s`."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        page.screenshot(path=str(probe), timeout=300_000)
+        now = region_stats(probe, MISSION_VIEW)
+        if now[0] > BLANK_COLOURS and now != loaded:
+            return True
+        time.sleep(POLL_S)
+    return False
+
+
+def _type_time(page: Any, seek_s: float) -> None:
+    """Type a time into the time panel's field (seconds on the shown timeline)."""
+    page.mouse.click(*TIME_FIELD)
+    time.sleep(1)
+    page.keyboard.press("Control+A")
+    page.keyboard.type(f"{seek_s:.3f}s")
+    page.keyboard.press("Enter")
 
 
 def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0) -> Shot:
@@ -145,14 +189,9 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
                 load_s = time.monotonic() - t0
                 loaded = region_stats(probe, MISSION_VIEW)
                 for _ in range(SEEKS):
-                    page.mouse.click(*TIME_FIELD)
-                    time.sleep(1)
-                    page.keyboard.press("Control+A")
-                    page.keyboard.type(f"{seek_s:.3f}s")
-                    page.keyboard.press("Enter")
-                    _settle(page, probe, SEEK_WAIT_S)
-                    if region_stats(probe, MISSION_VIEW) != loaded:
-                        break  # the view moved to seek_s and is drawn
+                    _type_time(page, seek_s)
+                    if _moved(page, probe, loaded, SEEK_WAIT_S):
+                        break
                 page.screenshot(path=str(out), timeout=300_000)
             finally:
                 browser.close()
@@ -166,4 +205,5 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(server.pid, signal.SIGKILL)
     distinct, std = region_stats(out, MISSION_VIEW)
-    return Shot(out, distinct, std, load_s, time.monotonic() - t0)
+    planned, flown = path_pixels(out, MISSION_VIEW)
+    return Shot(out, distinct, std, planned, flown, load_s, time.monotonic() - t0)

@@ -234,6 +234,7 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
         if gs is not None:
             gs.terminate()
             gs.communicate(timeout=30)
+        sim.terminate()  # ends as at its --duration (an upper bound): log closed, counts said
         _, err = sim.communicate(timeout=60)
     got = client.received["/vehicle/pose"]
     print(f"live pose messages {len(got.log_ns)}, {first} in the first 2 s")
@@ -382,6 +383,7 @@ def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
         client.read_for(1.5)
         client.close()
     finally:
+        sim.terminate()  # ends as at its --duration (an upper bound)
         _, err = sim.communicate(timeout=60)
     assert sim.returncode == 0, err
     assert len(client.received["/vehicle/pose"].payloads) >= 100

@@ -67,6 +67,7 @@ class Shot:
     std: float  # of its grey levels
     planned_px: int  # of the planned path's colour in it
     flown_px: int  # of the flown path's
+    seeked: bool  # the view moved from the loaded one after the seek
     load_s: float
     total_s: float
 
@@ -188,9 +189,10 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
                 _settle(page, probe, wait_s)
                 load_s = time.monotonic() - t0
                 loaded = region_stats(probe, MISSION_VIEW)
+                moved = False
                 for _ in range(SEEKS):
                     _type_time(page, seek_s)
-                    if _moved(page, probe, loaded, SEEK_WAIT_S):
+                    if moved := _moved(page, probe, loaded, SEEK_WAIT_S):
                         break
                 page.screenshot(path=str(out), timeout=300_000)
             finally:
@@ -206,4 +208,4 @@ def review_screenshot(rrd: Path, out: Path, seek_s: float, wait_s: float = 150.0
                 os.killpg(server.pid, signal.SIGKILL)
     distinct, std = region_stats(out, MISSION_VIEW)
     planned, flown = path_pixels(out, MISSION_VIEW)
-    return Shot(out, distinct, std, planned, flown, load_s, time.monotonic() - t0)
+    return Shot(out, distinct, std, planned, flown, moved, load_s, time.monotonic() - t0)

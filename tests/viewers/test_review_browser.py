@@ -42,6 +42,7 @@ def test_demo_review_at_the_slide(demo_flight: Path, tmp_path: Path) -> None:
     # loading screen's logo has hundreds, but neither path
     assert shot.distinct_colours > 200 and shot.std > 10.0
     assert shot.planned_px > PATH_PIXELS and shot.flown_px > PATH_PIXELS
+    assert shot.seeked, "the view never left the end of the flight for the slide"
     if os.environ.get("AIROBOTS_UPDATE_DOCS"):
         shutil.copyfile(shot.path, DOCS_SHOT)
 

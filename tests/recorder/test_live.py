@@ -180,6 +180,18 @@ def test_bad_live_options_are_one_line(tmp_path: Path, flag: str, value: str, te
     assert text in res.stderr
 
 
+def _wait_listening(port: int, timeout_s: float = 60.0) -> None:
+    """Until something accepts TCP connections on 127.0.0.1:port (a viewer started with
+    `rerun --port`: a fixed sleep was either too long, or too short on a loaded machine)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        assert time.monotonic() < deadline, f"nothing listens on {port}"
+        time.sleep(0.1)
+
+
 def _stop_group(proc: subprocess.Popen[bytes]) -> None:
     """End a process started with start_new_session and every child of it (the `rerun`
     wrapper script alone would leave the viewer binary running)."""
@@ -288,6 +300,7 @@ def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
     )
     gs = None
     try:
+        _wait_listening(port)
         sim = subprocess.Popen(
             [
                 *(AIROBOTS, "sim", "--port-offset", str(offset), "--duration", "8", "--cameras"),
@@ -338,7 +351,7 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
         env=dict(os.environ, HOME=str(tmp_path)),
     )
     try:
-        time.sleep(1.0)
+        _wait_listening(port)
         res = subprocess.run(
             [
                 *(AIROBOTS, "demo", "--out", str(tmp_path / "demo"), "--no-replay"),

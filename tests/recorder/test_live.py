@@ -393,7 +393,12 @@ def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
         client = FoxgloveClient(f"ws://127.0.0.1:{port}")
         client.wait_for_topic("/vehicle/pose")
         client.subscribe("/vehicle/pose")
-        client.read_for(1.5)
+        # 100 poses, read for as long as they take to come within the sim's 8 s (a pytest
+        # run in four read 1.5 s after subscribing and got none, on a loaded machine)
+        deadline = time.monotonic() + 6.0
+        while len(client.received["/vehicle/pose"].payloads) < 100:
+            assert time.monotonic() < deadline, len(client.received["/vehicle/pose"].payloads)
+            client.read_for(0.5)
         client.close()
     finally:
         sim.terminate()  # ends as at its --duration (an upper bound)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import subprocess
 import sys
@@ -54,7 +55,11 @@ def _hostile_traffic(port: int) -> None:
         tx.close()
 
 
-def _run_under_traffic(args: list[str], port: int) -> tuple[subprocess.CompletedProcess[str], int]:
+def _run_under_traffic(
+    args: list[str], port: int, stop: bool = False
+) -> tuple[subprocess.CompletedProcess[str], int]:
+    """Run `args` under the hostile traffic; its peak RSS. `stop`: SIGTERM once the traffic is
+    sent (`record` then drains its backlog and closes, as at its --duration, an upper bound)."""
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stderr is not None
@@ -63,6 +68,8 @@ def _run_under_traffic(args: list[str], port: int) -> tuple[subprocess.Completed
         _hostile_traffic(port)
         time.sleep(0.5)
         peak = _peak_rss_kb(proc.pid)
+        if stop:
+            proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
         err = first + err
     finally:
@@ -93,6 +100,7 @@ def test_record_stays_small_and_counts_every_bad_frame(tmp_path: Path) -> None:
     done, peak = _run_under_traffic(
         [AIROBOTS, "record", "-o", str(log), "--listen", str(port), "--duration", "6", "--json"],
         port,
+        stop=True,
     )
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr

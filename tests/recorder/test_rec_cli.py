@@ -186,6 +186,7 @@ def test_full_disk_stops_the_recorder_and_keeps_the_file_readable(tmp_path):
 @pytest.mark.slow
 def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
     """`airobots record -o F --listen PORT...`, as the issue writes it, over loopback."""
+    import signal
     import socket
     import subprocess
     import sys
@@ -206,6 +207,9 @@ def test_record_listen_takes_several_ports_after_one_flag(tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         for port in ports:
             tx.sendto(Wrench(0, 0, -1, 0, 0, 0, 0, port % 1000).pack(), ("127.0.0.1", port))
+    # in the sockets now: SIGTERM ends it as its --duration (an upper bound) would, backlog
+    # drained and the file closed
+    proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     with open_log(out) as log:

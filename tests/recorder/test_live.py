@@ -180,6 +180,18 @@ def test_bad_live_options_are_one_line(tmp_path: Path, flag: str, value: str, te
     assert text in res.stderr
 
 
+def _wait_listening(port: int, timeout_s: float = 60.0) -> None:
+    """Until something accepts TCP connections on 127.0.0.1:port (a viewer started with
+    `rerun --port`: a fixed sleep was either too long, or too short on a loaded machine)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        assert time.monotonic() < deadline, f"nothing listens on {port}"
+        time.sleep(0.1)
+
+
 def _stop_group(proc: subprocess.Popen[bytes]) -> None:
     """End a process started with start_new_session and every child of it (the `rerun`
     wrapper script alone would leave the viewer binary running)."""
@@ -234,6 +246,7 @@ def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
         if gs is not None:
             gs.terminate()
             gs.communicate(timeout=30)
+        sim.terminate()  # ends as at its --duration (an upper bound): log closed, counts said
         _, err = sim.communicate(timeout=60)
     got = client.received["/vehicle/pose"]
     print(f"live pose messages {len(got.log_ns)}, {first} in the first 2 s")
@@ -287,6 +300,7 @@ def test_sim_live_rerun_saves_pose_plots_and_frames(tmp_path: Path) -> None:
     )
     gs = None
     try:
+        _wait_listening(port)
         sim = subprocess.Popen(
             [
                 *(AIROBOTS, "sim", "--port-offset", str(offset), "--duration", "8", "--cameras"),
@@ -337,7 +351,7 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
         env=dict(os.environ, HOME=str(tmp_path)),
     )
     try:
-        time.sleep(1.0)
+        _wait_listening(port)
         res = subprocess.run(
             [
                 *(AIROBOTS, "demo", "--out", str(tmp_path / "demo"), "--no-replay"),
@@ -379,9 +393,15 @@ def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
         client = FoxgloveClient(f"ws://127.0.0.1:{port}")
         client.wait_for_topic("/vehicle/pose")
         client.subscribe("/vehicle/pose")
-        client.read_for(1.5)
+        # 100 poses, read for as long as they take to come within the sim's 8 s (a pytest
+        # run in four read 1.5 s after subscribing and got none, on a loaded machine)
+        deadline = time.monotonic() + 6.0
+        while len(client.received["/vehicle/pose"].payloads) < 100:
+            assert time.monotonic() < deadline, len(client.received["/vehicle/pose"].payloads)
+            client.read_for(0.5)
         client.close()
     finally:
+        sim.terminate()  # ends as at its --duration (an upper bound)
         _, err = sim.communicate(timeout=60)
     assert sim.returncode == 0, err
     assert len(client.received["/vehicle/pose"].payloads) >= 100

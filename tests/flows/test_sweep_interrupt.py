@@ -51,11 +51,12 @@ def test_ctrl_c_during_ray_shutdown_keeps_everything_and_exits_130(
     monkeypatch.setattr(sweep, "ray_session", _cluster_interrupted_at_shutdown)
     monkeypatch.setattr(sweep, "run_tasks", _one_point)
     out = tmp_path / "swint"
+    before = signal.getsignal(signal.SIGINT)  # an earlier test of the session may have set one
     result = CliRunner().invoke(command, ["--set", "body.mass_kg=1.9", "--out", str(out)])
     assert result.exit_code == 130, result.output
     assert "1/1 points" in result.output and "interrupted" in result.output
     assert "Aborted" not in result.output
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # given back
+    assert signal.getsignal(signal.SIGINT) is before  # given back
     doc = json.loads((out / "results.json").read_text())
     assert doc["interrupted"] is True and doc["done"] == 1
     assert (out / "results.png").stat().st_size > 1000

@@ -79,9 +79,9 @@ def _decompressor(name: str) -> Callable[[bytes, int], bytes]:
     raise LogError(f"unsupported MCAP chunk compression {name!r}")
 
 
-def _chunk_records(raw: bytes, check_crc: bool = True) -> bytes:
-    """The decompressed records of one chunk record (opcode and length included), its CRC
-    checked: damage that still decompresses gives garbage records, not an error."""
+def _chunk_head(raw: bytes) -> tuple[str, int, int, int, int]:
+    """A chunk record's compression, uncompressed size, CRC, and where its compressed
+    records start and how long they are."""
     pos = 9
     _, _, size, crc = _CHUNK_HEAD.unpack_from(raw, pos)
     pos += _CHUNK_HEAD.size
@@ -90,7 +90,13 @@ def _chunk_records(raw: bytes, check_crc: bool = True) -> bytes:
     compression = raw[pos : pos + name_len].decode()
     pos += name_len
     (length,) = _U64.unpack_from(raw, pos)
-    pos += 8
+    return compression, size, crc, pos + 8, length
+
+
+def _chunk_records(raw: bytes, check_crc: bool = True) -> bytes:
+    """The decompressed records of one chunk record (opcode and length included), its CRC
+    checked: damage that still decompresses gives garbage records, not an error."""
+    compression, size, crc, pos, length = _chunk_head(raw)
     records = _decompressor(compression)(raw[pos : pos + length], size)
     if check_crc and crc and crc32(records) != crc:
         raise LogError("its CRC does not match")
@@ -525,15 +531,7 @@ def _chunk_prefix(raw: bytes, last_offset: int) -> bytes | bytearray:
     """The decompressed records of a chunk up to the end of the record at `last_offset`,
     no further: the recorder writes a period's telemetry ahead of its camera frames, so a
     pass over the telemetry of a stereo log decompresses ~20 kB of each 1.25 MB chunk."""
-    pos = 9
-    _, _, size, _ = _CHUNK_HEAD.unpack_from(raw, pos)
-    pos += _CHUNK_HEAD.size
-    (name_len,) = _U32.unpack_from(raw, pos)
-    pos += 4
-    compression = raw[pos : pos + name_len].decode()
-    pos += name_len
-    (length,) = _U64.unpack_from(raw, pos)
-    pos += 8
+    compression, size, _, pos, length = _chunk_head(raw)
     if compression != "zstd" or last_offset < 0:
         if last_offset < 0:
             return b""

@@ -97,13 +97,10 @@ def _summary_bytes(path: Path) -> int:
         tracemalloc.stop()
 
 
-def _assert_bounded(
-    name: str,
-    make: Callable[[Path], Callable[[], object]],
-    flights: tuple[Path, Path],
-    collect: bool = False,
-    max_ratio: float = MAX_RATIO,
-) -> None:
+def _peaks(
+    make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path], collect: bool = False
+) -> tuple[int, int]:
+    """Peak traced bytes of the short and the long flight's run, summaries aside."""
     short, long = flights
     # warm on the long flight: imports, caches, and Python's free lists (tuples, floats,
     # frames), whose reuse tracemalloc would otherwise count as growth; no full
@@ -112,10 +109,22 @@ def _assert_bounded(
     if not collect:
         gc.disable()
     try:
-        peak_short = _peak(make(short)) - _summary_bytes(short)
-        peak_long = _peak(make(long)) - _summary_bytes(long)
+        return (
+            _peak(make(short)) - _summary_bytes(short),
+            _peak(make(long)) - _summary_bytes(long),
+        )
     finally:
         gc.enable()
+
+
+def _assert_bounded(
+    name: str,
+    make: Callable[[Path], Callable[[], object]],
+    flights: tuple[Path, Path],
+    collect: bool = False,
+    max_ratio: float = MAX_RATIO,
+) -> None:
+    peak_short, peak_long = _peaks(make, flights, collect)
     ratio = peak_long / peak_short
     assert ratio < max_ratio, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
@@ -212,14 +221,7 @@ MAX_OVERVIEW_BYTES_PER_PERIOD = 250
 def _assert_overview_growth(
     name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
 ) -> None:
-    short, long = flights
-    make(long)()  # warm: imports, caches, free lists
-    gc.disable()
-    try:
-        peak_short = _peak(make(short)) - _summary_bytes(short)
-        peak_long = _peak(make(long)) - _summary_bytes(long)
-    finally:
-        gc.enable()
+    peak_short, peak_long = _peaks(make, flights)
     per_period = (peak_long - peak_short) / ((LONG_S - SHORT_S) * 100)
     assert per_period < MAX_OVERVIEW_BYTES_PER_PERIOD, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "

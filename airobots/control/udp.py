@@ -85,8 +85,11 @@ class GroundStationOptions:
     ports: Ports = DEFAULT_PORTS
     sim_host: str = DEFAULT_HOST
     listen_host: str = DEFAULT_HOST
-    # how long after a POSE to wait for the OMEGA and MSTATE of the same step;
-    # None: 1 s in lockstep (they always come), 3 ms in real time (a third of a period)
+    # how long after a POSE to wait for the OMEGA and MSTATE of the same step; None: in
+    # lockstep as long as for any telemetry (`telemetry_timeout_ns`: they always come, a
+    # lost one in the repeat a re-send brings, so a simulator stalled between a POSE and
+    # its companions, e.g. in its recorder's fsync on a busy disk, changes no command),
+    # 3 ms in real time (a third of a period)
     companion_wait_ns: int | None = None
     # no telemetry for this long ends `run` with a ControlError
     telemetry_timeout_ns: int = 5_000_000_000
@@ -389,7 +392,7 @@ class GroundStation:
         last_telemetry_ns = time.monotonic_ns()
         companion_wait_ns = o.companion_wait_ns
         if companion_wait_ns is None:
-            companion_wait_ns = 1_000_000_000 if lockstep else 3_000_000
+            companion_wait_ns = o.telemetry_timeout_ns if lockstep else 3_000_000
         while not self._done():
             wait_ns = 50_000_000
             now = time.monotonic_ns()

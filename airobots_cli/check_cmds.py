@@ -9,9 +9,14 @@ from pathlib import Path
 import click
 
 from airobots.errors import AirobotsError
-from airobots_cli.common import NON_NEGATIVE, POSITIVE, fail
-
-BAD_INPUT = 2
+from airobots_cli.common import (
+    BAD_INPUT,
+    CHECK_FAILED,
+    NON_NEGATIVE,
+    POSITIVE,
+    fail,
+    reading_errors,
+)
 
 
 def _echo_json(payload: object) -> None:
@@ -77,6 +82,7 @@ def _echo_json(payload: object) -> None:
     help="closed: simulator and ground station re-fly the recorded pilot input; open: the "
     "recorded commands into the simulator; auto: closed where the log carries its ground station.",
 )
+@reading_errors
 def command(
     logs: tuple[Path, ...],
     tolerance_pos: float,
@@ -196,6 +202,7 @@ def _open_loop(logs: tuple[Path, ...], vehicle: Path | None, every_s: float, as_
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the diff as JSON.")
 @click.option("--all", "all_fields", is_flag=True, help="List every channel and field.")
+@reading_errors
 def diff(a: Path, b: Path, tolerances: tuple[str, ...], as_json: bool, all_fields: bool) -> None:
     """Per channel and per field, what differs between logs A and B, packets paired by
     their Timestamp (a re-sent or lost one is named as only in A or B). A and B may each
@@ -216,4 +223,4 @@ def diff(a: Path, b: Path, tolerances: tuple[str, ...], as_json: bool, all_field
     else:
         for line in report.lines(all_fields):
             click.echo(line)
-    sys.exit(0 if report.identical else 1)
+    sys.exit(0 if report.identical else CHECK_FAILED)

@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import click
 
-from airobots.errors import AirobotsError, InputError, LogError
+from airobots.errors import AirobotsError, InputError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -120,6 +120,11 @@ FORCE = click.option(
 )
 
 
+def format_counts(counts: dict[str, int]) -> str:
+    """Counts by name in one line ('POSE 600, OMEGA 600'), 'none' when there are none."""
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+
+
 def input_file(path: str | os.PathLike[str], what: str = "") -> Path:
     """`path` as a readable file, else one InputError line: no such file, a folder, ..."""
     p = Path(path)
@@ -155,6 +160,11 @@ def fail(message: str, code: int = 1) -> None:
     sys.exit(code)
 
 
+def os_error_line(err: OSError) -> str:
+    """An OSError in one line: what went wrong and on which file."""
+    return f"{err.strerror or err}: {err.filename}" if err.filename else str(err)
+
+
 def handle_errors(func: F) -> F:
     """Turn AirobotsError and OSError into one error line and exit 1."""
 
@@ -165,28 +175,36 @@ def handle_errors(func: F) -> F:
         except AirobotsError as err:
             fail(str(err), 1)
         except OSError as err:
-            fail(f"{err.strerror or err}: {err.filename}" if err.filename else str(err), 1)
+            fail(os_error_line(err), 1)
         except KeyboardInterrupt:
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
 
 
-BAD_INPUT = 2  # a reading command's bad log or flag, as `check` and `diff` exit
+# the exit codes of a reading command (info, dump, replay, compare, export, check, diff;
+# README, "Exit codes"): 1 only for a check that ran and failed (check past its tolerances,
+# diff past its, compare past --max-error), so a script tells "differs" from "could not tell"
+CHECK_FAILED = 1
+BAD_INPUT = 2  # a bad log, plan, file or flag, a refused output: as click exits for a bad option
 
 
 def reading_errors(func: F) -> F:
-    """`handle_errors` for a command that reads a log: a bad log or flag (LogError) exits 2,
-    as `check` and `diff` do; any other error 1 (an output refused: `OutputError`)."""
+    """`handle_errors` for a command that reads a log: any error (AirobotsError, OSError)
+    is one line and exit 2 (`BAD_INPUT`), leaving exit 1 to a failed check."""
 
     @functools.wraps(func)
     def checked(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
-        except LogError as err:
+        except AirobotsError as err:
             fail(str(err), BAD_INPUT)
+        except OSError as err:
+            fail(os_error_line(err), BAD_INPUT)
+        except KeyboardInterrupt:
+            sys.exit(130)
 
-    return handle_errors(checked)  # type: ignore[return-value]
+    return checked  # type: ignore[return-value]
 
 
 def parse_host_port(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from airobots_cli.common import FlightArgs, flight_argument, handle_errors
+from airobots_cli.common import FlightArgs, flight_argument, reading_errors
 
 
 @click.command("export")
@@ -39,7 +39,7 @@ from airobots_cli.common import FlightArgs, flight_argument, handle_errors
 @click.option("--clock", is_flag=True, help="also write /clock (rosgraph_msgs/Clock) at every POSE")
 @click.option("--force", is_flag=True, help="replace an existing output folder")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
-@handle_errors
+@reading_errors
 def command(
     log: FlightArgs,
     output: str,
@@ -54,7 +54,7 @@ def command(
     states, paths, camera images and every packet raw and decoded (airobots_msgs).
 
     LOG... is one flight: a file, or the pieces of a split recording (the files, their
-    folder, a quoted glob, or the name the recording was asked for)."""
+    folder, a quoted glob, or the name the recording was asked for). Exit 2 for bad input."""
     from airobots.recorder.exporters import export_log
 
     report = export_log(

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import click
 
 from airobots_cli.common import (
+    CHECK_FAILED,
     FORCE,
     NON_NEGATIVE,
     PLAN,
@@ -20,8 +21,8 @@ from airobots_cli.common import (
     flight_argument,
     flight_inputs,
     flight_name,
-    handle_errors,
     plan_inputs,
+    reading_errors,
 )
 
 if TYPE_CHECKING:
@@ -76,7 +77,7 @@ def _load(log: FlightArgs, planned: str | None, quiet: bool) -> tuple[Flight, Pl
 @click.option("--end", type=NON_NEGATIVE, help="stop at S seconds from the log's start")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 @FORCE
-@handle_errors
+@reading_errors
 def command(
     log: FlightArgs,
     planned: str | None,
@@ -92,7 +93,7 @@ def command(
     """Turn a flight log (recorded, simulated or imported) into a Rerun recording.
 
     LOG... is one flight: a file, or the pieces of a split recording (the files, their
-    folder, a quoted glob, or the name the recording was asked for)."""
+    folder, a quoted glob, or the name the recording was asked for). Exit 2 for bad input."""
     if sum((save is not None, spawn, serve)) > 1:
         raise click.UsageError("give one of --save, --spawn and --serve")
     from airobots.errors import ViewerError
@@ -145,7 +146,7 @@ def command(
 @click.option("--max-error", type=NON_NEGATIVE, help="exit 1 when the largest error passes METRES")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 @FORCE
-@handle_errors
+@reading_errors
 def compare(
     log: FlightArgs,
     planned: str | None,
@@ -156,7 +157,9 @@ def compare(
     force: bool,
 ) -> None:
     """Planned against flown: position error, waypoints, path length, contact force
-    (LOG...: as `replay`)."""
+    (LOG...: as `replay`).
+
+    Exit 0, 1 when the largest error passes --max-error, 2 for bad input."""
     from airobots.errors import ViewerError
     from airobots.outputs import OutputPolicy, prepare_output
     from airobots.viewers.compare import compare_flight, format_table
@@ -187,4 +190,4 @@ def compare(
                 fg="red",
                 err=True,
             )
-            sys.exit(1)
+            sys.exit(CHECK_FAILED)

@@ -50,18 +50,20 @@ def test_a_bad_value_is_a_usage_error(
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
+    ("args", "message", "code"),
     [
-        (["gs", "--port-offset", "60000", "--duration", "0.1"], "outside 1..65535"),
-        (["compare", "-q", WAYPOINTS, "--planned", MISSION, "--plot", "x.txt"], "must end in"),
+        (["gs", "--port-offset", "60000", "--duration", "0.1"], "outside 1..65535", 1),
+        # a reading command's bad input is exit 2, its 1 a failed check (README, "Exit codes")
+        (["compare", "-q", WAYPOINTS, "--planned", MISSION, "--plot", "x.txt"], "must end in", 2),
+        (["compare", "-q", HOVER, "--max-error", "0.1"], "needs a planned path", 2),
     ],
 )
 def test_a_bad_value_found_later_is_one_error_line(
-    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, args: list[str], message: str
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, args: list[str], message: str, code: int
 ) -> None:
     monkeypatch.chdir(tmp_path)
     result = CliRunner().invoke(cli, args)
-    assert result.exit_code == 1
+    assert result.exit_code == code, result.output
     assert isinstance(result.exception, SystemExit)
     errors = [line for line in result.output.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and message in errors[0]

@@ -1,5 +1,7 @@
 """A sweep: malformed files thrown at every command that reads one. Each ends in one
-error line and a non-zero exit, never a traceback, and leaves its input unchanged."""
+error line and a non-zero exit, never a traceback, and leaves its input unchanged; a
+reading command (README, "Exit codes") exits 2, as click does for a bad option, since
+its 1 means a check that ran and failed."""
 
 from __future__ import annotations
 
@@ -46,6 +48,7 @@ LOG_READERS = [
     ["check", "{f}.mcap"],
     ["diff", "{f}.mcap", HOVER],
     ["diff", HOVER, "{f}.mcap"],
+    ["export", "{f}.mcap", "-o", "{o}_bag"],
     ["compare", "-q", HOVER, "--planned", "{f}.mcap"],
     ["compare", "-q", HOVER, "--planned", "{f}.csv"],
     ["import", "{f}.pcap", "-o", "{o}.mcap"],
@@ -69,10 +72,13 @@ TOML_READERS = [
 TOML_BAD = ["missing", "folder", "random", "deep_toml", "nan_toml", "unreadable"]
 LOG_BAD = ["missing", "folder", "random", "empty", "truncated_log", "text", "unreadable"]
 
-# documented answers that are not errors: the reader repairs a cut log (info, dump and
-# diff then report what it holds), decode reports each line that is not hex
-NOT_ERRORS = {("truncated_log", "info"), ("truncated_log", "dump"), ("truncated_log", "diff")}
+# documented answers that are not errors: the reader repairs a cut log (info, dump, diff
+# and export then report or write what it holds), decode reports each line that is not hex
+NOT_ERRORS = {("truncated_log", c) for c in ("info", "dump", "diff", "export")}
 NOT_ERRORS |= {("text", "decode")}
+
+# the reading commands: a bad input is exit 2, whichever of them reads it
+READING = {"info", "dump", "replay", "compare", "export", "check", "diff"}
 
 CASES = [(args, bad) for args in LOG_READERS for bad in LOG_BAD if (bad, args[0]) not in NOT_ERRORS]
 CASES += [(args, bad) for args in TOML_READERS for bad in TOML_BAD]
@@ -101,7 +107,8 @@ def test_a_malformed_file_is_one_error_line(tmp_path: Path, case: tuple[list[str
         else None
     )
     result = CliRunner().invoke(cli, argv)
-    assert result.exit_code in (1, 2), result.output
+    expected = {2} if args[0] in READING else {1, 2}
+    assert result.exit_code in expected, result.output
     assert isinstance(result.exception, SystemExit), repr(result.exception)  # no traceback
     errors = [ln for ln in result.output.splitlines() if ln.lower().startswith("error")]
     assert len(errors) == 1, result.output

@@ -134,7 +134,7 @@ def test_export_never_writes_over_a_piece_nor_inside_the_folder(flight: dict[str
         (flight["forms"]["folder"], flight["folder"]),
     ):
         r = _run("export", *args, "-o", str(out), "--force")
-        assert r.exit_code == 1, (args, out, r.output)
+        assert r.exit_code == 2, (args, out, r.output)
         assert r.output.count("\n") == 1 and r.output.startswith("error: "), r.output
         assert "input" in r.output
     assert [p.read_bytes() for p in pieces] == before
@@ -145,7 +145,7 @@ def test_files_of_two_flights_are_one_error_line(flight: dict[str, Any]) -> None
     bag = str(flight["root"] / "two_bag")
     for cmd in (["info"], ["dump"], ["compare", "-q"], ["export", "-o", bag], ["replay", "-q"]):
         r = _run(*cmd, str(flight["whole"]), str(flight["pieces"][1]))
-        assert r.exit_code == (2 if cmd[0] in ("info", "dump") else 1), (cmd, r.output)
+        assert r.exit_code == 2, (cmd, r.output)  # every reading command: bad input
         lines = r.output.strip().splitlines()
         assert len(lines) == 1 and "not the pieces of one recording" in lines[0], (cmd, lines)
     assert not Path(bag).exists() and not (flight["root"] / "whole.rrd").exists()

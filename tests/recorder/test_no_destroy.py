@@ -32,9 +32,13 @@ def run(args: list[str]) -> Result:
     return CliRunner().invoke(cli, [str(a) for a in args])
 
 
-def one_error_line(result: Result, *words: str) -> str:
-    """The one `error:` line of a failed command, holding every word."""
-    assert result.exit_code == 1, result.output
+# a reading command's refused output or bad input is exit 2 (README, "Exit codes")
+READING = {"info", "dump", "replay", "compare", "export", "check", "diff"}
+
+
+def one_error_line(result: Result, *words: str, code: int = 1) -> str:
+    """The one `error:` line of a failed command, holding every word; exit `code`."""
+    assert result.exit_code == code, result.output
     assert isinstance(result.exception, SystemExit), result.exception  # no traceback
     lines = [ln for ln in result.output.splitlines() if ln.strip()]
     errors = [ln for ln in lines if ln.startswith("error:")]
@@ -96,8 +100,8 @@ def test_import_through_a_symlink_or_hard_link_is_refused(tmp_path: Path) -> Non
 
 def test_replay_save_onto_its_log_is_refused(log: Path) -> None:
     before = sha(log)
-    one_error_line(run(["replay", "-q", log, "--save", log]), "is an input")
-    one_error_line(run(["replay", "-q", log, "--save", log, "--force"]), "is an input")
+    one_error_line(run(["replay", "-q", log, "--save", log]), "is an input", code=2)
+    one_error_line(run(["replay", "-q", log, "--save", log, "--force"]), "is an input", code=2)
     assert sha(log) == before
 
 
@@ -163,7 +167,7 @@ def test_an_existing_output_is_replaced_only_with_force(
     out = tmp_path / "existing.mcap"
     out.write_bytes(b"precious")
     argv = [a.format(cap=cap, log=log, out=out, port=free_port()) for a in args]
-    one_error_line(run(argv), "exists", "--force")
+    one_error_line(run(argv), "exists", "--force", code=2 if args[0] in READING else 1)
     assert out.read_bytes() == b"precious"
     result = run([*argv, "--force"])
     assert result.exit_code == 0, result.output
@@ -182,7 +186,8 @@ def test_replaced_outputs_are_complete(tmp_path: Path, log: Path) -> None:
 def test_compare_plot_onto_its_log_is_refused(log: Path) -> None:
     before = sha(log)
     plan = Path(__file__).parents[2] / "airobots" / "data" / "mission" / "inspection.toml"
-    one_error_line(run(["compare", "-q", log, "--planned", plan, "--plot", log]), "is an input")
+    compare = ["compare", "-q", log, "--planned", plan, "--plot", log]
+    one_error_line(run(compare), "is an input", code=2)
     assert sha(log) == before
 
 
@@ -228,7 +233,7 @@ def test_diff_names_a_folder_as_a_folder(tmp_path: Path, log: Path) -> None:
 def test_replay_of_an_empty_file_speaks_of_the_log(tmp_path: Path) -> None:
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
-    line = one_error_line(run(["replay", "-q", empty]), "empty.mcap")
+    line = one_error_line(run(["replay", "-q", empty]), "empty.mcap", code=2)
     assert ".rrd" not in line
     assert not (tmp_path / "empty.rrd").exists()
 
@@ -327,7 +332,7 @@ def test_dump_to_a_file(tmp_path: Path, log: Path) -> None:
     assert result.exit_code == 0, result.output
     lines = out.read_text().splitlines()
     assert len(lines) == 601 and "WRENCH" in lines[1]
-    one_error_line(run(["dump", log, "-o", log, "--force"]), "is an input")
+    one_error_line(run(["dump", log, "-o", log, "--force"]), "is an input", code=2)
 
 
 def test_recover_a_side_file_into_its_own_name(tmp_path: Path) -> None:

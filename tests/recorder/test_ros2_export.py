@@ -252,11 +252,11 @@ def test_cli_export_prints_one_line_and_refuses_bad_input(flight: Path, tmp_path
         read_bag(tmp_path / "b", set()).topics["/clock"][1] == _log_counts(flight)["/vehicle/pose"]
     )
     res = runner.invoke(cli, ["export", str(flight), "-o", str(tmp_path / "b")])
-    assert res.exit_code == 1 and "--force" in res.output and "Traceback" not in res.output
+    assert res.exit_code == 2 and "--force" in res.output and "Traceback" not in res.output
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file at all")
     res = runner.invoke(cli, ["export", str(junk), "-o", str(tmp_path / "c")])
-    assert res.exit_code == 1 and res.output.count("\n") == 1 and "error:" in res.output
+    assert res.exit_code == 2 and res.output.count("\n") == 1 and "error:" in res.output
     assert not (tmp_path / "c").exists()
 
 

@@ -136,7 +136,7 @@ def test_no_pose_and_bad_plans_are_errors(tmp_path: Path, logs: dict[str, Path])
     with pytest.raises(ViewerError, match=r"expected a mission \.toml, a \.csv or a \.mcap"):
         load_plan(flight, other)
     res = CliRunner().invoke(cli, ["compare", str(other)])
-    assert res.exit_code == 1 and "error:" in res.output
+    assert res.exit_code == 2 and "error:" in res.output  # bad input; 1 is --max-error's
 
 
 @pytest.mark.parametrize("name", ["rand.toml", "rand.csv", "rand.pcap"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -13,8 +14,10 @@ from airobots.codecs import DEFAULT_PORTS
 from airobots.control.station_files import make_station
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
+    FORCE,
     NON_NEGATIVE,
     POSITIVE,
+    format_counts,
     handle_errors,
     parse_host_port,
     spin_us_option,
@@ -117,6 +120,13 @@ def _stop_on_signals(stop: Any) -> None:
     help="Do not send the plan (WAYPOINTS) and each period's REFERENCE to the simulator "
     "(which records them for compare and replay).",
 )
+@click.option(
+    "--stats-json",
+    metavar="PATH|-",
+    help="On stop, write what the station counted (packets, events, haptics) as JSON to "
+    "PATH, or as the last line of stdout with '-' (stdout has a summary of it otherwise).",
+)
+@FORCE
 @spin_us_option("telemetry")
 @handle_errors
 def command(
@@ -136,13 +146,19 @@ def command(
     resend_ms: float = 30.0,
     spin_us: int = DEFAULT_SPIN_US,
     no_publish: bool = False,
+    stats_json: str | None = None,
+    force: bool = False,
 ) -> None:
     """Ground station: JOYSTICK (9010) and telemetry in, WRENCH|CINPUTS and EEFORCE|MINPUTS out."""
     from airobots.control.pilot import MissionPilot
     from airobots.control.udp import GroundStation, GroundStationOptions
     from airobots.control.watch import WatchLimits
     from airobots.errors import ControlError
+    from airobots.outputs import OutputPolicy, prepare_output
 
+    inputs = [f for f in (mission_file, gains_file, vehicle_file) if f is not None]
+    if stats_json not in (None, "-"):  # refused before the flight, not after
+        OutputPolicy.of(inputs, force).check(stats_json)
     core, mission = make_station(
         vehicle_file, gains_file, mission_file, output, tool_output, mission_default=autopilot
     )
@@ -187,10 +203,36 @@ def command(
     stats = run.as_dict()
     if haptic is not None:
         stats["haptic"] = haptic.stats()
-    click.echo(json.dumps(stats))
+    for line in summary_lines(stats):
+        click.echo(line)
+    if stats_json == "-":
+        click.echo(json.dumps(stats))  # one line, the last of stdout
+    elif stats_json is not None:
+        with prepare_output(stats_json, inputs, force) as tmp:
+            Path(tmp).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     click.echo(closing_line(stats["steps"], lockstep), err=True)
     if run.aborted is not None:
         raise ControlError(f"mission aborted: {run.aborted}")
+
+
+def summary_lines(stats: dict[str, Any]) -> list[str]:
+    """The end of a ground-station run in a few lines (the whole in `--stats-json`)."""
+    kinds = Counter(str(e.get("kind")) for e in stats["events"])
+    lines = [
+        f"received: {format_counts(stats['received'])}",
+        f"rejected: {format_counts(stats['rejected'])}",
+        f"sent:     {format_counts(stats['sent'])}",
+        f"re-sent {stats['resends']}, duplicates {stats['duplicates']}, periods without "
+        f"OMEGA {stats['missing_omega']}, without MSTATE {stats['missing_mstate']}; "
+        f"events: {format_counts(dict(kinds))}",
+    ]
+    haptic = stats.get("haptic")
+    if haptic is not None:
+        lines.append(
+            f"haptic: {haptic['sent']} sent ({haptic['output']}), received "
+            f"{format_counts(haptic['received'])}, rejected {format_counts(haptic['rejected'])}"
+        )
+    return lines
 
 
 def closing_line(steps: int, lockstep: bool) -> str:

@@ -21,22 +21,19 @@ from airobots_cli.common import (
     NON_NEGATIVE,
     PORT,
     POSITIVE,
+    format_counts,
     handle_errors,
     spin_us_option,
 )
 from airobots_cli.live_opts import echo_live, live_flush_types, live_options, open_live
 
 
-def _format_counts(counts: dict[str, int]) -> str:
-    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
-
-
 def print_stats(stats: dict[str, object], lockstep: bool = False) -> None:
     """The stop summary: packets in, rejected, out, periods (steps) and timing."""
     echo = click.echo
-    echo(f"received: {_format_counts(stats['received'])}", err=True)  # type: ignore[arg-type]
-    echo(f"rejected: {_format_counts(stats['rejected'])}", err=True)  # type: ignore[arg-type]
-    echo(f"sent:     {_format_counts(stats['sent'])}", err=True)  # type: ignore[arg-type]
+    echo(f"received: {format_counts(stats['received'])}", err=True)  # type: ignore[arg-type]
+    echo(f"rejected: {format_counts(stats['rejected'])}", err=True)  # type: ignore[arg-type]
+    echo(f"sent:     {format_counts(stats['sent'])}", err=True)  # type: ignore[arg-type]
     # `gs --lockstep` counts the POSEs it answered: one fewer, the first step being its kick's
     what = " (one a new command, the ground station's kick first)" if lockstep else ""
     echo(

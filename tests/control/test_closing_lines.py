@@ -31,7 +31,17 @@ def test_sim_and_gs_count_the_same_periods(tmp_path: Path) -> None:
     )
     try:
         gs = subprocess.run(
-            [AIROBOTS, "gs", "--lockstep", "--port-offset", offset, "--duration", "0.5"],
+            [
+                AIROBOTS,
+                "gs",
+                "--lockstep",
+                "--port-offset",
+                offset,
+                "--duration",
+                "0.5",
+                "--stats-json",
+                "-",
+            ],
             capture_output=True,
             text=True,
             timeout=180,

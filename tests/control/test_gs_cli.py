@@ -36,6 +36,8 @@ def test_gs_autopilot_flies_the_mission_against_the_sim_process(tmp_path: Path) 
                 offset,
                 "--output",
                 "cinputs",
+                "--stats-json",
+                "-",
             ],
             capture_output=True,
             text=True,

@@ -101,7 +101,7 @@ def test_gs_haptic_udp_sends_one_haptic_a_period(tmp_path: Path) -> None:
     try:
         gs = subprocess.run(
             [AIROBOTS, "gs", "--lockstep", "--port-offset", offset, "--duration", "2",
-             "--haptic", f"udp:127.0.0.1:{port}"],
+             "--haptic", f"udp:127.0.0.1:{port}", "--stats-json", "-"],
             capture_output=True, text=True, timeout=180,
         )  # fmt: skip
     finally:

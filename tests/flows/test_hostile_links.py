@@ -83,7 +83,7 @@ def _stop(proc: subprocess.Popen[str]) -> tuple[str, str]:
 
 def _gs(offset: int, *extra: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [AIROBOTS, "gs", "--autopilot", "--port-offset", str(offset), *extra],
+        [AIROBOTS, "gs", "--autopilot", "--port-offset", str(offset), "--stats-json", "-", *extra],
         capture_output=True,
         text=True,
         timeout=FLIGHT_TIMEOUT_S,
@@ -287,7 +287,7 @@ def test_a_relay_killed_mid_flight_is_reported_and_fails_the_mission(tmp_path: P
     gs_out = tmp_path / "gs.out"
     with gs_out.open("w") as sink:
         gs = subprocess.Popen(
-            [AIROBOTS, "gs", "--autopilot", "--port-offset", str(gs_offset)],
+            [AIROBOTS, "gs", "--autopilot", "--port-offset", str(gs_offset), "--stats-json", "-"],
             stdout=sink,
             stderr=subprocess.PIPE,
             text=True,

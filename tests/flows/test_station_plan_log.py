@@ -71,7 +71,7 @@ def flown(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, dict]:
     try:
         gs = subprocess.run(
             [*run, "gs", "--autopilot", "--lockstep", "--port-offset", offset,
-             "--mission", str(mission)],
+             "--mission", str(mission), "--stats-json", "-"],
             capture_output=True, text=True, timeout=240,
         )  # fmt: skip
     finally:

@@ -205,8 +205,10 @@ def _open_loop(logs: tuple[Path, ...], vehicle: Path | None, every_s: float, as_
 @reading_errors
 def diff(a: Path, b: Path, tolerances: tuple[str, ...], as_json: bool, all_fields: bool) -> None:
     """Per channel and per field, what differs between logs A and B, packets paired by
-    their Timestamp (a re-sent or lost one is named as only in A or B). A and B may each
-    be a split recording: its folder, a quoted glob, or the name it was asked for.
+    their Timestamp (a re-sent or lost one is named as only in A or B; a sender clock
+    offset between the logs, found on each channel's first packets, is taken off B's
+    first). A and B may each be a split recording: its folder, a quoted glob, or the
+    name it was asked for.
 
     Exit 0 when nothing differs past the tolerances, 1 when something does, 2 for bad input.
     """

@@ -48,11 +48,17 @@ def record_dtype(ptype: PacketType) -> np.dtype:
     return np.dtype([(spec.name, "<f8" if spec.per_unit else "<i8") for spec in cls.WIRE])
 
 
-def decode_batch(ptype: PacketType, datagrams: Sequence[bytes | bytearray | memoryview]) -> Batch:
-    """Decode many datagrams that should all be of type `ptype`."""
+def decode_batch(
+    ptype: PacketType,
+    datagrams: Sequence[bytes | bytearray | memoryview],
+    empty_lists: bool = False,
+) -> Batch:
+    """Decode many datagrams that should all be of type `ptype`. `empty_lists`: a WAYPOINTS
+    datagram without waypoints is one record of count 0 (zeros, its Timestamp), so that
+    every valid datagram has a record (a reader pairing packets by Timestamp)."""
     cls = PACKET_CLASSES[ptype]
     if not issubclass(cls, FixedPacket):
-        return _decode_variable(ptype, datagrams)
+        return _decode_variable(ptype, datagrams, empty_lists)
     n = len(datagrams)
     size = cls.SIZE
     sizes = np.fromiter(map(len, datagrams), dtype=np.int64, count=n)
@@ -154,7 +160,7 @@ def decode_rows(
 
 
 def _decode_variable(
-    ptype: PacketType, datagrams: Sequence[bytes | bytearray | memoryview]
+    ptype: PacketType, datagrams: Sequence[bytes | bytearray | memoryview], empty_lists: bool
 ) -> Batch:
     rows: list[tuple[object, ...]] = []
     index: list[int] = []
@@ -169,6 +175,9 @@ def _decode_variable(
             rejected["unknown_type"] = rejected.get("unknown_type", 0) + 1
             continue
         if isinstance(packet, Waypoints):
+            if empty_lists and not packet.waypoints:
+                rows.append((0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, packet.timestamp))
+                index.append(pos)
             for wp in packet.waypoints:
                 n = len(packet.waypoints)
                 rows.append(

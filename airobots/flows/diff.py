@@ -5,6 +5,11 @@ logs are read once, side by side (`FlightLog.channel_batches`).
 A packet of a channel in A is compared with the packet of B of the same Timestamp
 (unwrapped; the n-th of that Timestamp with the n-th, so a re-sent packet pairs with
 its own re-send and shifts nothing); a packet with none is named as only in A or B.
+When the senders' clocks are offset (the same flight re-stamped, two runs started at
+different times), B's Timestamps are first shifted by the offset that pairs the first
+packets of the channel (`_clock_offset`), which the report names; the `timestamp` field
+then shows it, compared like an angle, wrapped to the Timestamp's width. Every valid
+datagram takes part, an empty WAYPOINTS list too (one record of count 0).
 Each field
 (physical units, as decoded) gets its largest absolute difference, its mean
 difference B - A (a constant offset shows as mean = max), and the first
@@ -58,6 +63,7 @@ class ChannelDiff:
     only_a: int = 0  # packets of A with no packet of the same Timestamp in B
     only_b: int = 0
     unpaired: tuple[Unpaired, ...] = ()  # the first few of each side, by name
+    clock_offset_s: float = 0.0  # B's Timestamps minus A's, taken off B's before pairing
 
     @property
     def differs(self) -> bool:
@@ -112,6 +118,11 @@ class DiffReport:
                 else f"{c.count_a} vs {c.count_b} packets"
             )
             out.append(f"  {c.channel}: {counts}{_unpaired_text(c)}")
+            if c.clock_offset_s:
+                out.append(
+                    f"    paired with B's Timestamps {c.clock_offset_s:+.4f} s off A's "
+                    "(another clock start)"
+                )
             for u in c.unpaired:
                 out.append(
                     f"    only in {u.side}: #{u.index} (Timestamp {u.timestamp_s:.4f} s, "
@@ -152,6 +163,59 @@ def _channels(log: FlightLog) -> dict[str, tuple[str, str]]:
 PAIR_HORIZON_TICKS = 20_000
 _OCC_BITS = 16  # a key is (unwrapped ticks << _OCC_BITS) | occurrence of that Timestamp
 _EXAMPLES = 5  # unpaired packets named per channel and side
+# a channel's clock offset is found on its first packets in both logs: offsets that put one
+# of A's first few on one of B's first few are tried on the first ALIGN_WINDOW
+ALIGN_WINDOW = 64
+_ALIGN_CANDIDATES = 8
+_ALIGN_HOLD = 16 * ALIGN_WINDOW  # packets of a channel held at most while the other log lags
+
+
+def _matches(a: np.ndarray, b: np.ndarray, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """Places in `a` and `b` of the Timestamps that pair once `offset` is added to A's."""
+    order = np.argsort(b, kind="stable")
+    sb = b[order]
+    pos = np.minimum(np.searchsorted(sb, a + offset), len(sb) - 1)
+    hit = sb[pos] == a + offset
+    return np.flatnonzero(hit), order[pos[hit]]
+
+
+def _clock_offset(pa: _Pending, pb: _Pending, start_a_ns: int, start_b_ns: int) -> int:
+    """B's clock minus A's on one channel (ticks), from both logs' first packets of it: 0
+    when half of them pair as they are (the same clock: a lost or re-sent packet stays a
+    named one). Else, of the offsets that put one of A's first few on one of B's and pair
+    half, the one whose pairs agree most: the fewest pairs whose fields differ (the same
+    flight re-stamped), then receive times as far into each log, then the most pairs, B's
+    first on A's first; none: 0. A periodic stream pairs about as well one period off,
+    so the count alone cannot tell."""
+    a, b = pa.ticks[:ALIGN_WINDOW], pb.ticks[:ALIGN_WINDOW]
+    if not len(a) or not len(b):
+        return 0
+    need = (min(len(a), len(b)) + 1) // 2
+    if len(_matches(a, b, 0)[0]) >= need:
+        return 0
+    k = _ALIGN_CANDIDATES
+    first = int(b[0] - a[0])
+    found = []
+    for offset in sorted({int(o) for o in (b[:k, None] - a[None, :k]).ravel()}):
+        ia, ib = _matches(a, b, offset)
+        if len(ia) >= need:
+            found.append((offset, ia, ib))
+    if not found:
+        return 0
+    most = max(len(ia) for _, ia, _ in found)
+    ra, rb = pa.arrays.records, pb.arrays.records
+    names = [n for n in (ra.dtype.names or ()) if n != "timestamp"]
+    ta, tb = pa.arrays.time_ns - start_a_ns, pb.arrays.time_ns - start_b_ns
+
+    def disagreement(item: tuple[int, np.ndarray, np.ndarray]) -> tuple[int, float, int, bool]:
+        offset, ia, ib = item
+        differ = np.zeros(len(ia), bool)
+        for n in names:
+            differ |= ra[n][ia] != rb[n][ib]
+        lag = float(np.median(np.abs(tb[ib] - ta[ia])))
+        return int(differ.sum()), lag, -len(ia), offset != first
+
+    return min((f for f in found if len(f[1]) >= most - 2), key=disagreement)[0]
 
 
 @dataclass(frozen=True)
@@ -283,6 +347,9 @@ class _Side:
         self.pending: dict[tuple[str, str], _Pending] = {}
         self.counts = counts
         self.done = False
+        # per channel, the offset (ticks) taken off this log's Timestamps to pair them with
+        # the other's (`_clock_offset`); a channel not in it is not aligned yet
+        self.shift: dict[tuple[str, str], int] = {}
 
     def pull(self) -> None:
         batch = next(self.batches, None)
@@ -298,6 +365,9 @@ class _Side:
             if keyer is None:
                 keyer = self.keyers[key] = _Keys(PACKET_FACTS[arrays.ptype].width)
             keys, ticks = keyer.keys(arrays.records["timestamp"])
+            shift = self.shift.get(key, 0)
+            if shift:
+                keys, ticks = keys - (shift << _OCC_BITS), ticks - shift
             index = seen + _datagram_places(arrays)
             self.pending[key] = _concat(self.pending.get(key), _Pending(keys, ticks, index, arrays))
 
@@ -306,7 +376,17 @@ class _Side:
         if self.done:
             return float("inf")
         keyer = self.keyers.get(key)
-        return -1.0 if keyer is None else float(keyer.max_u - PAIR_HORIZON_TICKS)
+        if keyer is None:
+            return -1.0
+        return float(keyer.max_u - self.shift.get(key, 0) - PAIR_HORIZON_TICKS)
+
+    def align(self, key: tuple[str, str], shift: int) -> None:
+        """From now on, take `shift` ticks off this log's Timestamps on channel `key`."""
+        self.shift[key] = shift
+        pend = self.pending.get(key)
+        if shift and pend is not None:
+            pend.keys = pend.keys - (shift << _OCC_BITS)
+            pend.ticks = pend.ticks - shift
 
 
 def _paired_channels(
@@ -314,13 +394,17 @@ def _paired_channels(
     lb: FlightLog,
     both: set[tuple[str, str]],
     counts: tuple[dict[tuple[str, str], int], dict[tuple[str, str], int]],
-    unpaired: Callable[[tuple[str, str], str, _Pending], None],
+    unpaired: Callable[[tuple[str, str], str, _Pending, int], None],
+    offsets: dict[tuple[str, str], int],
 ) -> Iterator[tuple[tuple[str, str], PacketArrays, PacketArrays, np.ndarray]]:
     """Per channel of both logs, each packet of A beside the packet of B of the same
     Timestamp (and the same occurrence of it), with A's places; one pass over each log,
     side by side, so only what one log is ahead of the other is held (a few batches,
-    whatever the flight's length). What has no pair goes to `unpaired`; `counts` end as
-    each log's packets per channel."""
+    whatever the flight's length). B's Timestamps are shifted by the channel's clock
+    offset first (`_clock_offset` of the first packets, held until both logs have
+    ALIGN_WINDOW of them or one has no more), which `offsets` ends holding. What has no
+    pair goes to `unpaired` (with the shift taken off it); `counts` end as each log's
+    packets per channel."""
     a, b = _Side(la, both, counts[0]), _Side(lb, both, counts[1])
     while True:
         for side in (a, b):
@@ -328,6 +412,20 @@ def _paired_channels(
                 side.pull()
         finished = a.done and b.done
         for key in sorted(set(a.pending) | set(b.pending)):
+            if key not in b.shift:
+                na, nb = (len(side.pending.get(key) or ()) for side in (a, b))
+                ready = (na >= ALIGN_WINDOW or a.done) and (nb >= ALIGN_WINDOW or b.done)
+                # one log far ahead on a channel the other has barely begun: no more waiting
+                ahead = min(na, nb) > 0 and max(na, nb) >= _ALIGN_HOLD
+                if not (ready or ahead or finished):
+                    continue  # both logs' first packets of the channel decide the offset
+                pa0, pb0 = a.pending.get(key), b.pending.get(key)
+                offset = 0
+                if pa0 is not None and pb0 is not None:
+                    offset = _clock_offset(pa0, pb0, la.start_ns, lb.start_ns)
+                b.align(key, offset)
+                if offset:
+                    offsets[key] = offset
             pa, pb = a.pending.get(key), b.pending.get(key)
             if pa is not None and pb is not None and len(pa) and len(pb):
                 # the usual case first: both logs hold the same packets in the same order
@@ -354,7 +452,7 @@ def _paired_channels(
                 # past the other log's horizon (or all, at the end): nothing can pair it now
                 gone = pend.ticks < (float("inf") if finished else other.horizon(key))
                 if gone.any():
-                    unpaired(key, name, pend.take(gone))
+                    unpaired(key, name, pend.take(gone), side.shift.get(key, 0))
                     pend = pend.take(~gone)
                 side.pending[key] = pend
         if finished:
@@ -364,8 +462,9 @@ def _paired_channels(
 class _FieldAcc:
     """One field's differences, accumulated slice by slice."""
 
-    def __init__(self, name: str, tolerance: float) -> None:
+    def __init__(self, name: str, tolerance: float, wrap_bits: int | None = None) -> None:
         self.name, self.tolerance = name, tolerance
+        self.wrap_bits = wrap_bits  # a Timestamp: B - A wrapped to (-2^(bits-1), 2^(bits-1)]
         self.n = 0
         self.max_abs = 0.0
         self.total = 0.0
@@ -377,6 +476,9 @@ class _FieldAcc:
         d = bv - av
         if self.name.endswith("_rad"):
             d = wrap_angle(d)
+        elif self.wrap_bits is not None:
+            span, half = float(1 << self.wrap_bits), float(1 << (self.wrap_bits - 1))
+            d = half - np.mod(half - d, span)
         if not len(d):
             return
         absd = np.abs(d)
@@ -427,7 +529,9 @@ def diff_logs(
         examples: dict[tuple[str, str], list[Unpaired]] = {}
         starts = {"A": la.start_ns, "B": lb.start_ns}
 
-        def unpaired(key: tuple[str, str], side: str, pend: _Pending) -> None:
+        offsets: dict[tuple[str, str], int] = {}
+
+        def unpaired(key: tuple[str, str], side: str, pend: _Pending, shift: int) -> None:
             # one per datagram: a WAYPOINTS datagram's records share its place
             _, first = np.unique(pend.index, return_index=True)
             pend = pend.take(np.sort(first))
@@ -438,21 +542,26 @@ def diff_logs(
                     Unpaired(
                         side,
                         int(pend.index[i]),
-                        int(pend.ticks[i]) * 1e-4,
+                        (int(pend.ticks[i]) + shift) * 1e-4,  # its own Timestamp
                         (int(pend.arrays.time_ns[i]) - starts[side]) / 1e9,
                     )
                 )
 
         for (direction, type_name), pa, pb, index_a in _paired_channels(
-            la, lb, both, counts, unpaired
+            la, lb, both, counts, unpaired, offsets
         ):
             name = f"{direction}/{type_name}"
             ta = (pa.time_ns - la.start_ns) / 1e9
             tb = (pb.time_ns - lb.start_ns) / 1e9
             if name not in accs:
                 names = [n for n in (pa.records.dtype.names or ()) if n != "timestamp"]
+                bits = PACKET_FACTS[pa.ptype].width
                 accs[name] = [
-                    _FieldAcc(f, tol.get(f"{name}:{f}", tol.get(f, default_tolerance)))
+                    _FieldAcc(
+                        f,
+                        tol.get(f"{name}:{f}", tol.get(f, default_tolerance)),
+                        bits if f == "timestamp" else None,
+                    )
                     for f in (*names, "timestamp", LOG_TIME_FIELD)
                 ]
             for acc in accs[name]:
@@ -485,6 +594,7 @@ def diff_logs(
                 only.get((ch, "A"), 0),
                 only.get((ch, "B"), 0),
                 tuple(named),
+                offsets.get(ch, 0) * 1e-4,
             )
         )
     return DiffReport(a_name, b_name, tuple(results), tol | {"*": default_tolerance})

@@ -474,7 +474,8 @@ class FlightLog:
         """Every raw channel's valid packets in one pass, as columnar batches keyed by
         (direction, packet type name): a dict of each channel's packets since the last,
         whenever _BATCH packets or _BATCH_BYTES of datagrams are pending (IMAGE fragments
-        are large), so memory is bounded by that whatever the flight's length."""
+        are large), so memory is bounded by that whatever the flight's length. Every valid
+        datagram has a record: an empty WAYPOINTS list is one of count 0 (`decode_batch`)."""
         known = set(PacketType.__members__)
         pending: dict[tuple[str, str], tuple[list[int], list[str], list[bytes]]] = {}
         n = size = 0
@@ -491,10 +492,12 @@ class FlightLog:
             n += 1
             size += len(dg.data)
             if n >= _BATCH or size >= _BATCH_BYTES:
-                yield {k: _batch(PacketType[k[1]], *v) for k, v in pending.items()}
+                yield {
+                    k: _batch(PacketType[k[1]], *v, empty_lists=True) for k, v in pending.items()
+                }
                 pending, n, size = {}, 0, 0
         if pending:
-            yield {k: _batch(PacketType[k[1]], *v) for k, v in pending.items()}
+            yield {k: _batch(PacketType[k[1]], *v, empty_lists=True) for k, v in pending.items()}
 
     def packets(self, ptype: PacketType | str, direction: str | None = None) -> PacketArrays:
         """All valid packets of one type as numpy arrays (through decode_batch)."""
@@ -580,8 +583,14 @@ _BATCH = 8192  # packets per columnar batch: bounded memory, still a few big num
 _BATCH_BYTES = 16 << 20  # and datagram bytes: IMAGE fragments are ~50 kB each
 
 
-def _batch(pt: PacketType, times: list[int], dirs: list[str], data: list[bytes]) -> PacketArrays:
-    batch = decode_batch(pt, data)
+def _batch(
+    pt: PacketType,
+    times: list[int],
+    dirs: list[str],
+    data: list[bytes],
+    empty_lists: bool = False,
+) -> PacketArrays:
+    batch = decode_batch(pt, data, empty_lists)
     idx = batch.index
     return PacketArrays(
         pt,

@@ -35,13 +35,6 @@ def test_sim_spin_us_sets_the_lockstep_poll(
     assert seen == {"spin_ns": expected_ns}
 
 
-class _Stats:
-    aborted = None  # no fatal event ended the mission
-
-    def as_dict(self) -> dict[str, int]:
-        return {"steps": 0}
-
-
 @pytest.mark.parametrize(("args", "expected_ns"), [([], 1_000_000), (["--spin-us", "0"], 0)])
 def test_gs_spin_us_sets_the_ground_station_poll(
     monkeypatch: pytest.MonkeyPatch, args: list[str], expected_ns: int
@@ -56,9 +49,9 @@ def test_gs_spin_us_sets_the_ground_station_poll(
         def kick(self) -> None: ...
         def close(self) -> None: ...
 
-        def run(self, lockstep: bool = False) -> _Stats:
+        def run(self, lockstep: bool = False) -> gs_udp.GroundStationStats:
             seen["lockstep"] = lockstep
-            return _Stats()
+            return gs_udp.GroundStationStats({}, {}, {}, 0, 0, 0)  # no period flown
 
     monkeypatch.setattr(gs_udp, "GroundStation", FakeStation)
     result = CliRunner().invoke(cli, ["gs", "--lockstep", *args])

@@ -468,18 +468,22 @@ def _print_info(result: Any, as_json: bool) -> None:
     )
     if result.files:
         click.echo(f"files: {len(result.files)} pieces, {result.files[0]} .. {result.files[-1]}")
+    # min, mean and max Hz on the channel's clock (sim where it has one), the mean in log
+    # time beside; gaps "-" where none are computed (no packet type: nothing to miss)
     click.echo(
         f"{'topic':<28} {'schema':<30} {'count':>8} {'min Hz':>8} {'mean Hz':>8} {'max Hz':>8} "
-        "clock gaps"
+        f"clock {'log Hz':>8} gaps"
     )
     for c in result.channels:
+        gaps = "-" if c.gaps is None else str(len(c.gaps))
         click.echo(
             f"{c.topic:<28} {c.schema:<30} {c.count:>8} {c.rate_min_hz:>8.1f} "
-            f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {c.clock:<5} {len(c.gaps)}"
+            f"{c.rate_mean_hz:>8.1f} {c.rate_max_hz:>8.1f} {c.clock:<5} {c.rate_log_hz:>8.1f} "
+            f"{gaps}"
         )
         if c.repeated:
             click.echo(f"    {c.repeated} re-sent (the Timestamp before), not in the rates")
-        for start, length in c.gaps[:5]:
+        for start, length in (c.gaps or [])[:5]:
             click.echo(f"    gap at {start:.3f} s (log time) for {length:.3f} s ({c.clock} time)")
     click.echo(f"rejections: {_counts(result.rejections, 'none')}")
     click.echo(f"frames: {result.frames_complete} complete, {result.frames_incomplete} incomplete")

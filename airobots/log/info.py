@@ -49,6 +49,7 @@ _OCTAVES = 48  # 1 ns .. 3 days
 PENDING_INTERVALS = 16384  # intervals histogrammed at once: few numpy calls, bounded memory
 PENDING_BATCHES = 64
 IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,9 @@ class ChannelStats:
     rate_min_hz: float
     rate_mean_hz: float
     rate_max_hz: float
-    gaps: list[tuple[float, float]]  # (start s from log start in log time, length s in `clock`)
+    # (start s from log start in log time, length s in `clock`); None: not computed (a
+    # topic of no packet type: UNKNOWN datagrams, events)
+    gaps: list[tuple[float, float]] | None
     clock: str = LOG  # 'sim' (the sender's clock) or 'log' (receive time)
     rate_log_hz: float = 0.0  # mean rate in log time
     repeated: int = 0  # packets with the Timestamp of the one before (re-sent), not in rates
@@ -72,7 +75,7 @@ class LogInfo:
     """Everything `airobots info` prints."""
 
     path: str
-    duration_s: float  # log time
+    duration_s: float  # log time: the first datagram to the last
     start_ns: int
     end_ns: int
     messages: int
@@ -108,7 +111,9 @@ class LogInfo:
                     "rate_hz": {"min": c.rate_min_hz, "mean": c.rate_mean_hz, "max": c.rate_max_hz},
                     "rate_log_hz": c.rate_log_hz,
                     "repeated": c.repeated,
-                    "gaps": [
+                    "gaps": None
+                    if c.gaps is None
+                    else [
                         {"start_s": s, "start_clock": LOG, "length_s": d, "length_clock": c.clock}
                         for s, d in c.gaps
                     ],
@@ -228,13 +233,21 @@ class _Channel:
     def __init__(self, topic: str) -> None:
         self.topic = topic
         parsed = layout.parse_raw_topic(topic)
+        self.raw = parsed is not None  # datagrams, of a packet type or of none (UNKNOWN)
         name = parsed[1] if parsed is not None else ""
         self.ptype = PacketType[name] if name in PacketType.__members__ else None
         self.ticks = TickClock(PACKET_FACTS[self.ptype].width) if self.ptype else None
+        self.derived = () if self.raw else _DERIVED.get(topic, ())  # the packets it comes from
         self.log = RateCounter()
         self.sim = RateCounter()
         self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
         self.repeated = 0  # packets re-sent with the Timestamp of the one before
+
+    @property
+    def of_packets(self) -> bool:
+        """A topic of packets (a type's datagrams, or what was decoded from them): its gaps
+        are computed; an untyped datagram or an event has no period to miss."""
+        return self.ptype is not None or bool(self.derived)
 
 
 # the decoded topics the recorder writes beside a datagram of these types (same log time)
@@ -245,32 +258,52 @@ _DERIVED: dict[str, tuple[PacketType, ...]] = {
 } | {layout.decoded_topic(p): (p,) for p in PacketType if p != PacketType.IMAGE}
 
 
-class _Resent:
-    """The log times of re-sent datagrams by type, for the decoded messages written beside
-    them (the same chunk or the next: the recorder writes them right after the datagram)."""
+class _Twins:
+    """The datagrams of this chunk and the one before, by type, for the decoded messages
+    written beside them (the same log time, the same chunk or the next: the recorder writes
+    them right after the datagram). A decoded message takes its datagram's sim time, so a
+    decoded topic has its raw twin's rates and gaps; one beside a re-sent datagram is left
+    out as that datagram is."""
 
     def __init__(self) -> None:
-        self.now: dict[PacketType, list[IntArray]] = {}
-        self.before: dict[PacketType, list[IntArray]] = {}
+        self.now: dict[PacketType, list[tuple[IntArray, IntArray]]] = {}  # fresh: log, sim
+        self.before: dict[PacketType, list[tuple[IntArray, IntArray]]] = {}
+        self.resent_now: dict[PacketType, list[IntArray]] = {}
+        self.resent_before: dict[PacketType, list[IntArray]] = {}
 
     def next_chunk(self) -> None:
         self.before, self.now = self.now, {}
+        self.resent_before, self.resent_now = self.resent_now, {}
 
-    def note(self, ptype: PacketType, log_ns: IntArray) -> None:
+    def note(self, ptype: PacketType, log_ns: IntArray, sim_ns: IntArray, fresh: BoolArray) -> None:
+        """A batch of valid datagrams of `ptype`: their log and sim times, which are fresh."""
         if len(log_ns):
-            self.now.setdefault(ptype, []).append(log_ns)
+            self.now.setdefault(ptype, []).append((log_ns[fresh], sim_ns[fresh]))
+            self.resent_now.setdefault(ptype, []).append(log_ns[~fresh])
 
-    def fresh(self, topic: str, log_ns: IntArray) -> npt.NDArray[np.bool_]:
-        """False for each decoded message of `topic` written beside a re-sent datagram."""
-        found = [
-            t
-            for p in _DERIVED.get(topic, ())
-            for d in (self.now, self.before)
-            for t in d.get(p, ())
+    def lookup(
+        self, ptypes: tuple[PacketType, ...], log_ns: IntArray
+    ) -> tuple[IntArray, BoolArray, BoolArray]:
+        """(sim ns, found, fresh) for decoded messages of those types at `log_ns`: the sim
+        time of the fresh datagram at the same log time where one is found (else 0), and
+        False in `fresh` for one written beside a re-sent datagram."""
+        n = len(log_ns)
+        resent = [
+            t for p in ptypes for d in (self.resent_now, self.resent_before) for t in d.get(p, ())
         ]
-        if not found or not len(log_ns):
-            return np.ones(len(log_ns), bool)
-        return ~np.isin(log_ns, np.concatenate(found))
+        fresh = ~np.isin(log_ns, np.concatenate(resent)) if resent else np.ones(n, bool)
+        pairs = [x for p in ptypes for d in (self.now, self.before) for x in d.get(p, ())]
+        if not pairs or not n:
+            return np.zeros(n, np.int64), np.zeros(n, bool), fresh
+        logs = np.concatenate([a for a, _ in pairs])
+        sims = np.concatenate([b for _, b in pairs])
+        if not len(logs):
+            return np.zeros(n, np.int64), np.zeros(n, bool), fresh
+        order = np.argsort(logs, kind="stable")
+        logs, sims = logs[order], sims[order]
+        at = np.minimum(np.searchsorted(logs, log_ns), len(logs) - 1)
+        found = (logs[at] == log_ns) & fresh
+        return np.where(found, sims[at], 0), found, fresh
 
 
 def _sorted(times: list[int]) -> IntArray:
@@ -285,14 +318,16 @@ def log_info(log: FlightLog) -> LogInfo:
     rejections: dict[str, int] = {}
     assembler = FrameAssembler()
     datagrams = 0
+    first_dg: int | None = None  # log times of the first and last datagram
+    last_dg: int | None = None
     chans = {t: _Channel(t) for t in log.channels}
     pose_topic = layout.raw_topic(layout.OUT, PacketType.POSE.name)
     has_pose = pose_topic in log.channels
     pose_log: IntArray = np.zeros(0, np.int64)  # this chunk's POSE, for the offset
     pose_sim: IntArray = np.zeros(0, np.int64)
-    resent = _Resent()
+    twins = _Twins()
     for chunk in log.chunks():
-        resent.next_chunk()
+        twins.next_chunk()
         # POSE first (the clock), the other datagrams, then what was decoded from them
         for topic in sorted(
             chunk, key=lambda t: (t != pose_topic, not t.startswith(layout.RAW_PREFIX))
@@ -301,11 +336,14 @@ def log_info(log: FlightLog) -> LogInfo:
             ch = chans[topic]
             log_ns = _sorted(part.times)
             ch.log.add(log_ns)
-            if ch.ptype is None:
-                keep = resent.fresh(topic, log_ns)
+            if not ch.raw:
+                sim_ns, found, keep = twins.lookup(ch.derived, log_ns)
                 ch.repeated += int(len(keep) - np.count_nonzero(keep))
-                _add_mapped(ch, log_ns[keep], pose_log, pose_sim, has_pose)
+                _add_decoded(ch, log_ns, sim_ns, found, keep, pose_log, pose_sim, has_pose)
                 continue
+            if len(log_ns):
+                first_dg = int(log_ns[0]) if first_dg is None else min(first_dg, int(log_ns[0]))
+                last_dg = int(log_ns[-1]) if last_dg is None else max(last_dg, int(log_ns[-1]))
             valid_t: list[int] = []
             data: list[bytes] = []
             image_ticks: list[int] = []
@@ -328,6 +366,8 @@ def log_info(log: FlightLog) -> LogInfo:
                     continue
                 valid_t.append(t)
                 data.append(msg.data)
+            if ch.ptype is None:  # no packet type (UNKNOWN): no Timestamps, log time only
+                continue
             if ch.ptype == PacketType.IMAGE:
                 t_valid = np.asarray(valid_t, dtype=np.int64)
                 ticks = np.asarray(image_ticks, dtype=np.int64)
@@ -345,7 +385,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 # frame's fragments share their Timestamp)
                 fresh = fresh_mask(sim_ns[order], ch.sim.last)
                 ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
-                resent.note(ch.ptype, t_valid[order[~fresh]])
+                twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
                 order = order[fresh]
             ch.sim.add(sim_ns[order], t_valid[order])
             if topic == pose_topic and len(t_valid):
@@ -361,9 +401,12 @@ def log_info(log: FlightLog) -> LogInfo:
     sim_span = None
     if pose is not None and pose.sim.count and pose.sim.first is not None:
         sim_span = ((pose.sim.last or pose.sim.first) - pose.sim.first) / 1e9
+    # log time is when datagrams were received (what `record` and `import` report): an
+    # importer's events at the source's first and last timestamp are not the flight's
+    span_s = log.duration_s if first_dg is None or last_dg is None else (last_dg - first_dg) / 1e9
     info = LogInfo(
         path=str(log.path),
-        duration_s=log.duration_s,
+        duration_s=span_s,
         start_ns=log.start_ns,
         end_ns=log.end_ns,
         messages=log.message_count,
@@ -381,7 +424,6 @@ def log_info(log: FlightLog) -> LogInfo:
         on_sim = ch.sim.count >= max(2, ch.log.count // 2)  # valid packets, or mapped by POSE
         counter = ch.sim if on_sim else ch.log
         lo, mean, hi = counter.rates()
-        is_raw = topic.startswith(layout.RAW_PREFIX)
         info.channels.append(
             ChannelStats(
                 topic,
@@ -390,7 +432,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 lo,
                 mean,
                 hi,
-                counter.gaps(log.start_ns) if is_raw else [],
+                counter.gaps(log.start_ns) if ch.of_packets else None,
                 SIM if on_sim else LOG,
                 ch.log.rates()[1],
                 ch.repeated,
@@ -424,9 +466,47 @@ def _add_mapped(
     if not len(pose_log):
         ch.held.append(log_ns)
         return
+    ch.sim.add(log_ns + _pose_offset(log_ns, pose_log, pose_sim), log_ns)
+
+
+def _add_decoded(
+    ch: _Channel,
+    log_ns: IntArray,
+    sim_ns: IntArray,
+    found: BoolArray,
+    keep: BoolArray,
+    pose_log: IntArray,
+    pose_sim: IntArray,
+    has_pose: bool,
+) -> None:
+    """A batch of a topic written beside datagrams: at the sim times of its datagrams where
+    found, the others through the POSE offset (`_add_mapped`); re-sent ones (`keep` False)
+    left out."""
+    rest = keep & ~found
+    if not rest.any():
+        ch.sim.add(sim_ns[found], log_ns[found])
+        return
+    if not found.any():
+        _add_mapped(ch, log_ns[rest], pose_log, pose_sim, has_pose)
+        return
+    at_log, at_sim = log_ns[found], sim_ns[found]
+    if has_pose and len(pose_log):
+        mapped = log_ns[rest]
+        at_log = np.concatenate([at_log, mapped])
+        at_sim = np.concatenate([at_sim, mapped + _pose_offset(mapped, pose_log, pose_sim)])
+        order = np.argsort(at_log, kind="stable")
+        at_log, at_sim = at_log[order], at_sim[order]
+    elif has_pose:
+        ch.held.append(log_ns[rest])
+    ch.sim.add(at_sim, at_log)
+
+
+def _pose_offset(log_ns: IntArray, pose_log: IntArray, pose_sim: IntArray) -> IntArray:
+    """The POSE sim minus log offset at `log_ns` (interpolated between poses, held at the
+    ends), ns."""
     offset = np.interp(
         (log_ns - pose_log[0]).astype(np.float64),
         (pose_log - pose_log[0]).astype(np.float64),
         (pose_sim - pose_log).astype(np.float64),
     )
-    ch.sim.add(log_ns + np.round(offset).astype(np.int64), log_ns)
+    return np.round(offset).astype(np.int64)

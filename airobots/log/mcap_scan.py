@@ -38,6 +38,7 @@ _INDEX_PAIR = struct.Struct("<HQ")
 _LENGTH_BYTES = np.arange(1, 9)
 _U64_END = 1 << 64  # a record's u64 length follows its opcode
 MAGIC = b"\x89MCAP0\r\n"
+OP_INVALID = 0x00  # reserved by the MCAP spec: never a record
 OP_FOOTER = 0x02
 OP_SCHEMA = 0x03
 OP_CHANNEL = 0x04
@@ -296,6 +297,10 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
     pos = len(MAGIC)
     while pos + 9 <= size:
         opcode, length = _RECORD.unpack_from(mm, pos)
+        if opcode == OP_INVALID:  # zeros (a file extended, never written): not a record
+            raise LogError(
+                f"{name}: damaged at byte {pos} (opcode 0 is no MCAP record); {_RECOVER}"
+            )
         if opcode in (OP_DATA_END, OP_FOOTER) or pos + 9 + length > size:
             break
         if opcode == OP_CHUNK:

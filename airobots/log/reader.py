@@ -194,6 +194,7 @@ class FlightLog:
             key=lambda i: (pieces[i].summary.message_count == 0, pieces[i].summary.start_ns, i),
         )
         self._pieces = [pieces[i] for i in order]
+        self.paths = [p.path for p in self._pieces]  # the flight's order, not the arguments'
         self.path = self._pieces[0].path if len(files) == 1 else series_path(files)
         self.complete = all(p.complete for p in self._pieces)
         warnings = [p.warning for p in self._pieces if p.warning is not None]

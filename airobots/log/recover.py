@@ -8,11 +8,12 @@ report says what was kept and what was lost.
 
 from __future__ import annotations
 
+import io
 import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
@@ -75,6 +76,47 @@ def _peek_cut_chunk(path: Path, offset: int, report: RecoverReport) -> None:
         report.lost_chunk_start_ns, report.lost_chunk_end_ns = start, end
 
 
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+
+
+def _first_invalid_record(f: BinaryIO, size: int) -> int | None:
+    """Where the first top-level record of opcode 0 starts (zeros where records should be:
+    a file extended but never written), walking record heads only; None if there is none
+    before the end or a record cut off. The stream reader would skip such records nine
+    bytes at a time, for minutes on a large file."""
+    pos = len(MAGIC)
+    while pos + _RECORD_HEAD.size <= size:
+        f.seek(pos)
+        opcode, length = _RECORD_HEAD.unpack(f.read(_RECORD_HEAD.size))
+        if opcode == 0:
+            return pos
+        if opcode == Opcode.FOOTER:
+            return None
+        pos += _RECORD_HEAD.size + length
+    return None
+
+
+class _Upto(io.RawIOBase):
+    """A file read up to `end` (bytes): the stream reader stops there as at a cut."""
+
+    def __init__(self, f: BinaryIO, end: int) -> None:
+        self.f, self.end = f, end
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buf: Any) -> int:
+        n = min(len(buf), self.end - self.f.tell())
+        if n <= 0:
+            return 0
+        data = self.f.read(n)
+        buf[: len(data)] = data
+        return len(data)
+
+    def tell(self) -> int:
+        return self.f.tell()
+
+
 def recover(
     src: str | os.PathLike[str], dst: str | os.PathLike[str], compression: str = "zstd"
 ) -> RecoverReport:
@@ -91,6 +133,7 @@ def recover(
     with f:
         if f.read(len(MAGIC)) != MAGIC:
             raise LogError(f"{src_path} is not an MCAP file (no magic at the start)")
+        invalid_at = _first_invalid_record(f, size)
         f.seek(0)
         sink = McapSink(dst_path, compression=compression, policy=ChunkPolicy(fsync=False))
         schema_ids: dict[int, int] = {}
@@ -126,7 +169,8 @@ def recover(
             if report.last_ns is None or rec.log_time > report.last_ns:
                 report.last_ns = rec.log_time
 
-        reader = StreamReader(f, emit_chunks=True, validate_crcs=True)
+        source: BinaryIO = f if invalid_at is None else io.BufferedReader(_Upto(f, invalid_at))
+        reader = StreamReader(source, emit_chunks=True, validate_crcs=True)
         try:
             for rec in reader.records:
                 if isinstance(rec, Chunk):
@@ -151,9 +195,11 @@ def recover(
                     break
                 elif isinstance(rec, Footer):
                     break
-                report.good_bytes = f.tell()
+                report.good_bytes = f.tell() if invalid_at is None else source.tell()
         except Exception as err:  # whatever a torn record raises: EndOfFile, struct.error, CRC
             report.stopped_by = f"{type(err).__name__}: {err}".rstrip(": ")
+            if invalid_at is not None and report.good_bytes == invalid_at:
+                report.stopped_by = "invalid opcode 0"
         finally:
             sink.close()
     if not report.complete:

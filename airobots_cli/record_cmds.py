@@ -462,9 +462,13 @@ def _print_info(result: Any, as_json: bool) -> None:
     sim = (
         f" ({result.sim_duration_s:.3f} s of sim time)" if result.sim_duration_s is not None else ""
     )
+    # log time is the datagrams' span; other messages (an importer's start and end events)
+    # may lie outside it
+    span_ns = result.end_ns - result.start_ns if result.messages else 0
+    over = f" over {span_ns / 1e9:.3f} s" if abs(span_ns / 1e9 - result.duration_s) >= 5e-4 else ""
     click.echo(
-        f"{result.path}: {result.duration_s:.3f} s of log time{sim}, {result.messages} messages, "
-        f"{result.datagrams} datagrams"
+        f"{result.path}: {result.duration_s:.3f} s of log time{sim}, {result.messages} messages"
+        f"{over}, {result.datagrams} datagrams"
     )
     if result.files:
         click.echo(f"files: {len(result.files)} pieces, {result.files[0]} .. {result.files[-1]}")

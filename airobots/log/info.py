@@ -9,8 +9,9 @@ received, and sim time, the sender's own Timestamp (simulation time in a
 simulated flight). A lockstep flight runs many times faster than real time and
 an imported one was written long after it flew, so rates, gaps and the flight's
 duration are given in sim time wherever the log has it (a channel's own
-Timestamps, else the latest POSE's sim minus log offset), with the log-time
-rate beside; every figure names its clock.
+Timestamps, a decoded topic its datagram's, else the latest POSE's sim minus
+log offset), with the log-time rate beside; every figure names its clock. The
+log-time duration is the datagrams' span (what the recorder reports).
 
 Memory is bounded whatever the flight's length: a chunk at a time, per channel
 only counts per second, a histogram of intervals and the intervals longer

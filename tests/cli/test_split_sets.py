@@ -84,6 +84,18 @@ def test_info_dump_compare_diff_of_every_form(flight: dict[str, Any], form: str)
         assert d.exit_code == 0 and "no difference" in d.output, d.output
 
 
+def test_info_names_the_pieces_in_their_order_whatever_the_arguments(
+    flight: dict[str, Any],
+) -> None:
+    pieces, given = flight["pieces"], flight["forms"]["files"]  # given last piece first
+    assert Path(given[0]) == pieces[-1]
+    text = _run("info", *given)
+    assert text.exit_code == 0, text.output
+    assert f"files: {len(pieces)} pieces, {pieces[0]} .. {pieces[-1]}" in text.output
+    doc = json.loads(_run("info", "--json", *given).output)
+    assert [Path(f) for f in doc["files"]] == pieces
+
+
 def test_replay_of_the_pieces_writes_the_same_rows(flight: dict[str, Any], tmp_path: Path) -> None:
     def rows(args: list[str], out: Path) -> str:
         r = _run("replay", "-q", "--save", str(out), *args)

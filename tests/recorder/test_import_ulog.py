@@ -124,3 +124,21 @@ def test_real_px4_log_replays_and_compares(shared_data: Path, tmp_path: Path, na
     _, counts = ulog_info(shared_data / name)
     assert report["samples"] == counts["vehicle_local_position"]
     assert report["attitude_rms_rad"] is not None
+
+
+def test_import_and_info_say_the_same_log_time(shared_data: Path, tmp_path: Path) -> None:
+    """Log time is when datagrams were received: the POSE span, not the ULog's start and
+    end events (1174 s apart in this file); `info` puts the sim-time gap of the raw POSE on
+    every topic of it."""
+    out = tmp_path / "px4s.mcap"
+    imported = CliRunner().invoke(
+        cli, ["import", str(shared_data / "sample_log_small.ulg"), "-o", str(out)]
+    )
+    assert imported.exit_code == 0, imported.output
+    [said] = re.findall(r"([\d.]+) s of log time", imported.output)
+    info = CliRunner().invoke(cli, ["info", str(out)])
+    assert info.exit_code == 0, info.output
+    assert info.output.startswith(f"{out}: {said} s of log time")
+    rows = {r.split()[0]: r.split()[-1] for r in info.output.splitlines() if r.startswith("/")}
+    gaps = {rows[t] for t in ("/raw/out/POSE", "/airobots/POSE", "/tf", "/vehicle/pose")}
+    assert gaps == {"1"}

@@ -71,13 +71,16 @@ def test_decode_file_json_and_rejections(tmp_path: Path) -> None:
 def test_send_and_listen_over_loopback() -> None:
     port = free_udp_port()
     listener = subprocess.Popen(
-        [*AIROBOTS, "listen", str(port), "--json", "--duration", "4"],
+        [*AIROBOTS, "listen", str(port), "--json", "--duration", "8"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
-        time.sleep(1.0)  # let it bind
+        # its first stderr line comes once the socket is bound (start-up can take seconds
+        # under load; a fixed sleep lost the first datagrams)
+        assert listener.stderr is not None
+        assert "listening on" in listener.stderr.readline()
         sent = run(
             "send",
             f"127.0.0.1:{port}",

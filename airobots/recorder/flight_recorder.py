@@ -66,6 +66,7 @@ class Pending(NamedTuple):
     src: Address
     dst: Address
     time_ns: int  # receive time
+    verdict: str | None = None  # the receiver's rejection reason (foreign_source, ...)
 
 
 @dataclass
@@ -189,6 +190,15 @@ _TYPE16: dict[int, PacketType] = {int(t): t for t in PacketType if _WIDTH[t] == 
 _TYPE32_BY_ID: dict[int, PacketType] = {int(t): t for t in PacketType if _WIDTH[t] == 32}
 _HEAD16 = struct.Struct("<HH")
 _TYPE32 = struct.Struct("<I")
+
+
+def _receiver_text(data: bytes) -> str:
+    """A receiver's rejection's text: the codec's, if the datagram does not decode either."""
+    try:
+        decode(data)
+    except PacketError as err:
+        return str(err)
+    return "rejected by its receiver"
 
 
 def claimed_type(data: bytes) -> PacketType | None:
@@ -443,8 +453,13 @@ class FlightRecorder:
         src: Address = NO_ADDRESS,
         dst: Address = NO_ADDRESS,
         time_ns: int | None = None,
+        reason: str | None = None,
     ) -> None:
-        """Take one datagram as it crossed the wire; `time_ns` its receive time (ns)."""
+        """Take one datagram as it crossed the wire; `time_ns` its receive time (ns).
+
+        `reason`: why its receiver rejected it (the simulator's `foreign_source`,
+        `wrong_channel`, ...); it is then recorded as rejected for that reason and not
+        decoded, even when it decodes well."""
         if self.error is not None or self.closed:
             return
         ports = self.config.ports
@@ -456,7 +471,7 @@ class FlightRecorder:
             raise LogError(f"a datagram's time {t} ns is outside what MCAP holds ({_TIME_RANGE})")
         with self._lock:
             pending = self._pending
-            pending.append(Pending(direction, bytes(data), src, dst, t))
+            pending.append(Pending(direction, bytes(data), src, dst, t, reason))
             self._pending_bytes += len(data)
             if len(pending) == 1:
                 self._pending_since = self._clock.now_ns()
@@ -543,6 +558,10 @@ class FlightRecorder:
         batch = Batch.of(items)
         groups: dict[PacketType | None, list[int]] = {}
         for i, ptype in enumerate(batch.types):
+            verdict = items[i].verdict
+            if verdict is not None:  # refused by its receiver: kept raw, never decoded
+                batch.reasons[i], batch.messages[i] = verdict, _receiver_text(items[i].data)
+                continue
             groups.setdefault(ptype, []).append(i)
         for ptype, positions in groups.items():
             if ptype is None or ptype in (PacketType.WAYPOINTS, PacketType.IMAGE):
@@ -662,7 +681,7 @@ class FlightRecorder:
         raw_datagram = wire_pb.raw_datagram
         valid = wire_pb.VALID_TRUE
         size = 0
-        for i, (direction, data, src, dst, t) in enumerate(items):
+        for i, (direction, data, src, dst, t, _verdict) in enumerate(items):
             ptype = types[i]
             flow = flows.get((src, dst, direction, ptype))
             if flow is None:

@@ -33,7 +33,7 @@ from airobots.recorder.flight_recorder import (
 )
 
 BATCH_CALLS = 512  # calls per message through the pipe: ~85 control periods of datagrams
-_Call = tuple[Any, ...]  # ("r", direction, data, src, dst, t) | ("e", ...) | ("a", ...)
+_Call = tuple[Any, ...]  # ("r", direction, data, src, dst, t, reason) | ("e", ...) | ("a", ...)
 
 
 # the child is a fresh interpreter (not multiprocessing's spawn, which re-imports the
@@ -64,7 +64,7 @@ def _serve(conn: Connection, args: dict[str, Any]) -> None:
             for call in batch:
                 kind = call[0]
                 if kind == "r":
-                    record(call[1], call[2], call[3], call[4], call[5])
+                    record(call[1], call[2], call[3], call[4], call[5], call[6])
                 elif kind == "e":
                     log_event(call[1], call[2], call[3], call[4])
                 elif kind == "p":
@@ -140,11 +140,12 @@ class RecorderProcess:
         src: Address = NO_ADDRESS,
         dst: Address = NO_ADDRESS,
         time_ns: int | None = None,
+        reason: str | None = None,
     ) -> None:
         """As FlightRecorder.record (`time_ns` None: stamped in the child on arrival)."""
         if not self.closed:  # _push, inlined: one call a datagram
             batch = self._batch
-            batch.append(("r", direction, bytes(data), src, dst, time_ns))
+            batch.append(("r", direction, bytes(data), src, dst, time_ns, reason))
             if len(batch) >= BATCH_CALLS:
                 self._conn.send(batch)
                 self._batch = []

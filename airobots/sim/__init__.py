@@ -10,8 +10,8 @@ In-process API:
   on (resets, dropped waypoints; `listeners` hear every press edge).
 - `SimServer(simulator, ServerOptions(...), packet_tap=None, log=None)`: the
   UDP loop in real time or lockstep; `run()` or `start()` / `stop()` / `join()`,
-  `stats()`, its `buttons`. `packet_tap(direction, data, src, dst, time_ns)` sees every
-  datagram in ('in') and out ('out').
+  `stats()`, its `buttons`. `packet_tap(direction, data, src, dst, time_ns, reason)` sees every
+  datagram in ('in', with its rejection's reason or None) and out ('out').
 
 See `airobots.sim.simulator` and `airobots.sim.server` for the details.
 """

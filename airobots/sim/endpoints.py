@@ -19,9 +19,11 @@ supervisor's, and comes from any port of an allowed host (`airobots send`). A da
 decode is rejected with the codec's reason, a valid packet on the wrong
 channel as `wrong_channel`. Rejected datagrams are counted and change nothing.
 
-`packet_tap(direction, data, src, dst, time_ns)` (optional) sees every datagram
-received ('in', accepted or not) and sent ('out'); `time_ns` is UTC wall time,
-the recorder's log time.
+`packet_tap(direction, data, src, dst, time_ns, reason)` (optional) sees every
+datagram received ('in', accepted or not, `reason` the rejection's or None) and
+sent ('out', without `reason`); `time_ns` is UTC wall time, the recorder's log
+time. The reason goes to the log, so a datagram this filter refused that decodes
+well (`foreign_source`, `wrong_channel`) is recorded as rejected, not as flown.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Protocol
 
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_HOST, Packet, PacketType, Ports, RejectCounter, decode
@@ -38,7 +41,21 @@ from airobots.errors import PacketError, SimError
 from airobots.net import ReadyWait, bind_udp
 
 Address = tuple[str, int]
-PacketTap = Callable[[str, bytes, Address, Address, int], None]
+
+
+class PacketTap(Protocol):
+    """What sees every datagram: `reason` is why an 'in' one was rejected, None if accepted."""
+
+    def __call__(
+        self,
+        direction: str,
+        data: bytes,
+        src: Address,
+        dst: Address,
+        time_ns: int,
+        reason: str | None = None,
+    ) -> None: ...
+
 
 VEHICLE_TYPES = frozenset({PacketType.WRENCH, PacketType.CINPUTS, PacketType.SIMCTL})
 PINNED_TYPES = frozenset(
@@ -130,29 +147,34 @@ class SimEndpoints:
     def _accept(
         self, data: bytes, src: Address, channel: str, allowed_types: frozenset[PacketType]
     ) -> Received | None:
-        local = self._local_vehicle if channel == "vehicle" else self._local_manip
+        received, reason = self._verdict(data, src, channel, allowed_types)
+        if reason is not None:
+            self.rejected.add(reason)
         if self.packet_tap is not None:
-            self.packet_tap("in", data, src, local, wall_time_ns())
+            local = self._local_vehicle if channel == "vehicle" else self._local_manip
+            self.packet_tap("in", data, src, local, wall_time_ns(), reason)
+        return received
+
+    def _verdict(
+        self, data: bytes, src: Address, channel: str, allowed_types: frozenset[PacketType]
+    ) -> tuple[Received | None, str | None]:
+        """(the accepted packet or None, the rejection's reason or None)."""
         if src[0] not in self.allowed:
-            self.rejected.add("foreign_source")
-            return None
+            return None, "foreign_source"
         try:
             packet = decode(data)
         except PacketError as err:
-            self.rejected.add(err.reason)
-            return None
+            return None, err.reason
         if packet.TYPE in RECORD_ONLY_TYPES and channel == "manipulator":
             self.received[packet.TYPE.name] += 1
-            return None
+            return None, None
         if packet.TYPE not in allowed_types:
-            self.rejected.add("wrong_channel")
-            return None
+            return None, "wrong_channel"
         pinned = packet.TYPE in PINNED_TYPES and src[0] == self.gs_host
         if pinned and not self._from_gs(channel, src):
-            self.rejected.add("foreign_source")
-            return None
+            return None, "foreign_source"
         self.received[packet.TYPE.name] += 1
-        return Received(channel, packet, src)
+        return Received(channel, packet, src), None
 
     def _from_gs(self, channel: str, src: Address) -> bool:
         """Is `src` the ground station's source port on `channel` (pinned or learnt)?"""

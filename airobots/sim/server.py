@@ -4,7 +4,7 @@ Library API::
 
     options = ServerOptions(ports=DEFAULT_PORTS.with_offset(100), lockstep=True)
     server = SimServer(simulator, options,
-                       packet_tap=recorder.tap)      # tap(direction, data, src, dst, time_ns)
+                       packet_tap=recorder)  # tap(direction, data, src, dst, time_ns, reason)
     thread = server.start()                          # or server.run() in this thread
     ...
     server.stop(); thread.join(); print(server.stats().as_dict()); server.close()

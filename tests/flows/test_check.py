@@ -166,9 +166,9 @@ def test_a_lockstep_flight_recorded_over_udp_re_flies_exactly(tmp_path: Path) ->
     recorder = FlightRecorder(path)
     lock = threading.Lock()
 
-    def tap(direction: str, data: bytes, src, dst, time_ns: int) -> None:  # type: ignore[no-untyped-def]
+    def tap(direction: str, data: bytes, src, dst, time_ns: int, reason=None) -> None:  # type: ignore[no-untyped-def]
         with lock:
-            recorder.record(direction, data, src, dst, time_ns)
+            recorder.record(direction, data, src, dst, time_ns, reason)
 
     with Simulator(vehicle, scene) as sim:
         server = SimServer(sim, ServerOptions(ports=ports, lockstep=True), packet_tap=tap)

@@ -42,9 +42,9 @@ class _Recording:
         self.recorder = FlightRecorder(path)
         self.lock = threading.Lock()
 
-    def __call__(self, direction: str, data: bytes, src, dst, time_ns: int) -> None:  # type: ignore[no-untyped-def]
+    def __call__(self, direction: str, data: bytes, src, dst, time_ns: int, reason=None) -> None:  # type: ignore[no-untyped-def]
         with self.lock:
-            self.recorder.record(direction, data, src, dst, time_ns)
+            self.recorder.record(direction, data, src, dst, time_ns, reason)
 
 
 class _Client:

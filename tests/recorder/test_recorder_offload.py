@@ -23,6 +23,9 @@ def _feed(recorder: FlightRecorder | RecorderProcess, periods: int) -> None:
         recorder.record("out", pose.pack(), DST, SRC, t + 1000)
         if k % 100 == 0:
             recorder.log_event(t + 2000, 2, "phase", f"phase {k}")
+            # one the simulator refused (another source port): kept raw, marked, not decoded
+            foreign = Wrench(0.0, 0.0, -40.0, 0.0, 0.0, 0.0, 0, k).pack()
+            recorder.record("in", foreign, ("127.0.0.1", 47001), DST, t + 3000, "foreign_source")
     recorder.attach("plan.csv", "text/csv", b"t,x\n0,0\n", 5)
 
 
@@ -42,7 +45,9 @@ def test_the_child_writes_the_same_messages(tmp_path: Path) -> None:
     child = RecorderProcess(there, metadata=meta)
     _feed(child, periods)
     stats = child.close()
-    assert stats.datagrams == 2 * periods
+    foreign = len(range(0, periods, 100))
+    assert stats.datagrams == 2 * periods + foreign
+    assert stats.rejected == {"foreign_source": foreign}
     a, b = _messages(here), _messages(there)
     assert len(a) > 4 * periods and a == b
 

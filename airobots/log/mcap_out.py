@@ -118,6 +118,10 @@ class McapSink:
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk_indexes: list[ChunkIndex] = []
+        # what the chunks written took in the file (record, message indexes) and before
+        # compression: the ratio that tells what the chunk in progress will add
+        self._chunks_file_bytes = 0
+        self._chunks_raw_bytes = 0
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}  # sequence numbers, chunk in progress included
@@ -144,6 +148,13 @@ class McapSink:
     def pending_bytes(self) -> int:
         """Bytes of the chunk in progress, before compression."""
         return len(self._chunk)
+
+    def file_bytes_per_raw_byte(self) -> float:
+        """What a chunk byte before compression has cost in the file so far (compressed, plus
+        its message indexes); 1.0 before the first chunk."""
+        if self._chunks_raw_bytes == 0:
+            return 1.0
+        return self._chunks_file_bytes / self._chunks_raw_bytes
 
     def summary_size(self) -> int:
         """Bytes that closing now would add after the data (summary, footer; schemas
@@ -367,6 +378,8 @@ class McapSink:
             index += body
         self._write(chunk_bytes)
         self._write(index)
+        self._chunks_file_bytes += len(chunk_bytes) + len(index)
+        self._chunks_raw_bytes += len(raw)
         for cid, n in chunk_counts.items():
             self._disk_counts[cid] += n
         self._chunk_indexes.append(

@@ -98,8 +98,13 @@ VEHICLE_COMMANDS = (PacketType.WRENCH, PacketType.CINPUTS)
 MAX_LOG_TIME_NS = (1 << 64) - 1
 _TIME_RANGE = "0 .. 2^64-1 ns since 1970, up to the year 2554"
 
-# a piece of a --split-size recording is written in about this many chunks and batches
+# a piece of a --split-size recording is written in about this many chunks
 SPLIT_STEPS = 50
+# ... and batches of datagrams: a batch's messages (raw, decoded, poses) take about 4 times
+# its datagram bytes in the file, and a piece closes within half a batch of the size asked
+SPLIT_BATCHES = 200
+MESSAGE_RECORD_BYTES = 31  # an MCAP Message record's opcode, length, channel, sequence, times
+RAW_DATAGRAM_EXTRA_BYTES = 48  # a RawDatagram's fields beside the data (keys, time, route)
 
 CAMERA_PREFIX = "/camera/"
 LIVE_METADATA_NAME = "airobots.live"  # what the live views dropped, per sink and topic
@@ -301,8 +306,7 @@ class FlightRecorder:
             )
         self._chunk_policy = chunk
         self._pending_bytes = 0  # datagram bytes waiting for their batch
-        self._batch_bytes = split // SPLIT_STEPS if split is not None else 1 << 62
-        self._batch_guess = 0  # what the last batch added to the file, B
+        self._batch_bytes = split // SPLIT_BATCHES if split is not None else 1 << 62
         self._sink_factory = sink_factory or (
             lambda p: McapSink(p, compression=self.config.compression, policy=self._chunk_policy)
         )
@@ -384,18 +388,23 @@ class FlightRecorder:
         self._file_start_ns = None
         return sink
 
-    def _maybe_split(self, time_ns: int) -> None:
+    def _maybe_split(self, time_ns: int, batch_raw_bytes: int) -> None:
+        """Rotate before a batch of `batch_raw_bytes` (its messages before compression) when
+        the piece closed now lands nearer the size asked than closed after it."""
         cfg = self.config
         if self._file_start_ns is None:
             self._file_start_ns = time_ns
         too_big = False
         if cfg.split_bytes is not None:
             sink = self._sink
-            size = sink.bytes_written + sink.pending_bytes + self._batch_guess
+            ratio = sink.file_bytes_per_raw_byte()  # compression and message indexes
+            now = sink.bytes_written + ratio * sink.pending_bytes
+            after = now + ratio * batch_raw_bytes
             # the summary (schemas repeated, chunk indexes) counts too: near the end only
-            too_big = size >= cfg.split_bytes or (
-                size >= cfg.split_bytes * 0.7 and size + sink.summary_size() >= cfg.split_bytes
-            )
+            if after >= cfg.split_bytes * 0.7:
+                summary = sink.summary_size()
+                now, after = now + summary, after + summary
+                too_big = now + after >= 2 * cfg.split_bytes  # `now` is the nearer one
         too_old = (
             cfg.split_duration_ns is not None
             and time_ns - self._file_start_ns >= cfg.split_duration_ns
@@ -673,7 +682,8 @@ class FlightRecorder:
         stats = self.stats
         if stats.first_ns is None:
             stats.first_ns = items[0].time_ns
-        self._maybe_split(items[0].time_ns)
+        split = self.config.split_bytes is not None
+        self._maybe_split(items[0].time_ns, self._raw_size(batch) if split else 0)
         channels = self._channels
         out: list[tuple[int, int, bytes]] = []
         add = out.append
@@ -709,10 +719,7 @@ class FlightRecorder:
                 if cid:
                     add((cid, t, payload))
             size += len(data)
-        sink = self._sink
-        before = sink.bytes_written + sink.pending_bytes
-        sink.add_messages(out)
-        self._batch_guess = max(0, sink.bytes_written + sink.pending_bytes - before)
+        self._sink.add_messages(out)
         last = max(item.time_ns for item in items)
         if stats.last_ns is None or last > stats.last_ns:
             stats.last_ns = last
@@ -720,6 +727,15 @@ class FlightRecorder:
         stats.datagrams += len(items)
         if self.live is not None:
             self._offer_live(out, batch)
+
+    @staticmethod
+    def _raw_size(batch: Batch) -> int:
+        """About what `batch` adds to the chunks before compression: its datagrams and decoded
+        messages, each with its record header and a RawDatagram's route and times."""
+        n = len(batch.items) + sum(len(d) for d in batch.decoded)
+        payload = sum(len(item.data) for item in batch.items)
+        payload += sum(len(m.data) for d in batch.decoded for m in d)
+        return payload + n * MESSAGE_RECORD_BYTES + len(batch.items) * RAW_DATAGRAM_EXTRA_BYTES
 
     def _offer_live(self, out: list[tuple[int, int, bytes]], batch: Batch) -> None:
         assert self.live is not None

@@ -257,6 +257,18 @@ def test_split_size_pieces_are_within_5_percent_of_the_size_asked(tmp_path):
         assert abs(size - target) <= 0.05 * target, sizes
 
 
+@pytest.mark.parametrize("target", [200_000, 500_000])
+def test_split_size_pieces_land_within_2_percent_from_0_2_mb(tmp_path, target):
+    """The rotation weighs the next batch at the file's compression: it closes the piece
+    when that lands nearer the size than one batch more (before: 500 kB pieces came out
+    4.9 % under, the chunk in progress counted uncompressed)."""
+    stats = _record(tmp_path / "f.mcap", flight(6000), RecorderConfig(split_bytes=target))
+    sizes = [os.path.getsize(name) for name in stats.files]
+    assert len(sizes) >= 3
+    for size in sizes[:-1]:  # the last piece holds what was left
+        assert abs(size - target) <= 0.02 * target, sizes
+
+
 def test_a_split_series_is_replaced_only_with_force_and_then_whole(tmp_path):
     from airobots.errors import OutputError
 

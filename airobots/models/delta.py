@@ -137,7 +137,10 @@ class DeltaGeometry:
             if not is_reachable(p, geom):
                 raise ConfigError(
                     f"'manipulator.workspace_*' in {source}: the workspace cylinder point "
-                    f"{np.round(p, 4).tolist()} m is not reachable by the delta"
+                    f"{np.round(p, 4).tolist()} m is not reachable by the delta "
+                    f"(workspace_x_min_m = {params.workspace_x_min_m!r}, "
+                    f"workspace_x_max_m = {params.workspace_x_max_m!r}, "
+                    f"workspace_radius_m = {params.workspace_radius_m!r})"
                 )
         if not in_workspace(geom.home_base_m, geom):
             raise ConfigError(

@@ -172,18 +172,20 @@ class _Reader:
         return (float(value[0]), float(value[1]), float(value[2]))
 
 
-def _contact(reader: _Reader, label: str) -> ContactStep:
-    normal = reader.vec3("normal_ned")
-    norm = math.sqrt(sum(c * c for c in normal))
-    if norm < 1e-9:
-        raise ConfigError(f"'{label}normal_ned' must not be zero")
-    normal = (normal[0] / norm, normal[1] / norm, normal[2] / norm)
+def _contact(reader: _Reader, label: str, where: str) -> ContactStep:
+    given = reader.vec3("normal_ned")
+    norm = math.sqrt(sum(c * c for c in given))
+    if not 1e-9 <= norm < math.inf:  # zero, or so large its length is no number
+        what = "must not be zero" if norm < 1e-9 else "is out of range"
+        raise ConfigError(f"'{label}normal_ned' in {where} {what}, got {list(given)}")
+    normal = (given[0] / norm, given[1] / norm, given[2] / norm)
     slide = reader.vec3("slide_ned_m")
     along_normal = sum(s * n for s, n in zip(slide, normal, strict=True))
     if abs(along_normal) > 1e-6:
         raise ConfigError(
-            f"'{label}slide_ned_m' must lie along the wall (perpendicular to normal_ned), "
-            f"but has {along_normal:.3f} m along the normal"
+            f"'{label}slide_ned_m' in {where} must lie along the wall (perpendicular to "
+            f"normal_ned = {list(given)}), got {list(slide)}: {along_normal:.3f} m along "
+            "the normal"
         )
     return ContactStep(
         wall_point_ned_m=reader.vec3("wall_point_ned_m"),
@@ -216,7 +218,7 @@ def mission_from_dict(data: dict[str, Any], where: str = "mission") -> Mission:
                 )
             )
         elif kind == "contact":
-            steps.append(_contact(_Reader(raw, where, label, _CONTACT_KEYS), label))
+            steps.append(_contact(_Reader(raw, where, label, _CONTACT_KEYS), label, where))
         else:
             raise ConfigError(
                 f'\'{label}kind\' in {where} must be "waypoint" or "contact", got {kind!r}'

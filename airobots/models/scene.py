@@ -115,7 +115,7 @@ class MeshSpec:
 
     def __post_init__(self) -> None:
         if Path(self.path).suffix.lower() not in MESH_SUFFIXES:
-            raise Invalid("path", f"must be an .obj or .stl file, got {self.path!r}")
+            raise Invalid("path", "must be an .obj or .stl file")
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,7 +136,7 @@ class UrdfSpec:
 
     def __post_init__(self) -> None:
         if Path(self.path).suffix.lower() != ".urdf":
-            raise Invalid("path", f"must be a .urdf file, got {self.path!r}")
+            raise Invalid("path", "must be a .urdf file")
 
 
 @dataclass(frozen=True, slots=True)

@@ -32,15 +32,30 @@ MAX_DEPTH = 32
 
 
 class Invalid(ConfigError):
-    """Raised by a dataclass's `__post_init__`: `key` (relative) and what is wrong.
+    """Raised by a dataclass's `__post_init__`: `key` (relative) and what is wrong;
+    `others`, the keys it is checked against.
 
-    The loader re-raises it with the full dotted key and the file's name.
+    The loader re-raises it with the full dotted key, its value and the file's name,
+    blaming the first of `key`, `others` that the file gives (the one the user wrote).
     """
 
-    def __init__(self, key: str, message: str) -> None:
+    def __init__(self, key: str, message: str, others: tuple[str, ...] = ()) -> None:
         super().__init__(f"'{key}' {message}")
         self.key = key
         self.message = message
+        self.others = others
+
+
+def given_keys(data: Mapping[str, Any], where: str = "") -> frozenset[str]:
+    """The dotted keys a parsed file (or overrides) sets: `{"body": {"mass_kg": 2}}` ->
+    {"body", "body.mass_kg"}; an array of tables is its key."""
+    out: set[str] = set()
+    for key, value in data.items():
+        dotted = _join(where, key)
+        out.add(dotted)
+        if isinstance(value, Mapping):
+            out |= given_keys(value, dotted)
+    return frozenset(out)
 
 
 def spec(
@@ -216,11 +231,18 @@ def _scalar(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str)
     return out
 
 
-def _value(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str) -> Any:
+def _value(
+    tp: Any,
+    value: Any,
+    meta: Mapping[str, Any],
+    key: str,
+    source: str,
+    given: frozenset[str] = frozenset(),
+) -> Any:
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, Mapping):
             raise ConfigError(f"'{key}' in {source} must be a table, got {_type_name(value)}")
-        return build(tp, value, source, key)
+        return build(tp, value, source, key, given)
     origin = typing.get_origin(tp)
     if origin is tuple:
         args = typing.get_args(tp)
@@ -232,7 +254,8 @@ def _value(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str) 
             raise ConfigError(f"'{key}' in {source} must have {n} elements, got {len(value)}")
         if dataclasses.is_dataclass(elem):
             return tuple(
-                _value(elem, item, meta, f"{key}[{i}]", source) for i, item in enumerate(value)
+                _value(elem, item, meta, f"{key}[{i}]", source, given)
+                for i, item in enumerate(value)
             )
         return tuple(
             _scalar(elem, item, meta, f"{key}[{i}]", source) for i, item in enumerate(value)
@@ -242,8 +265,16 @@ def _value(tp: Any, value: Any, meta: Mapping[str, Any], key: str, source: str) 
     return _scalar(tp, value, meta, key, source)
 
 
-def build(cls: type[T], data: Mapping[str, Any], source: str, where: str = "") -> T:
-    """Build dataclass `cls` from a TOML table; `where` is the dotted path so far.
+def build(
+    cls: type[T],
+    data: Mapping[str, Any],
+    source: str,
+    where: str = "",
+    given: frozenset[str] = frozenset(),
+) -> T:
+    """Build dataclass `cls` from a TOML table; `where` is the dotted path so far;
+    `given` the dotted keys the user's file sets (`given_keys`), to blame in a check
+    between keys.
 
     Missing keys take the field's default, or are an error if it has none.
     """
@@ -262,11 +293,32 @@ def build(cls: type[T], data: Mapping[str, Any], source: str, where: str = "") -
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise ConfigError(f"missing key '{key}' in {source}")
             continue
-        kwargs[name] = _value(hints[name], data[name], f.metadata, key, source)
+        kwargs[name] = _value(hints[name], data[name], f.metadata, key, source, given)
     try:
         return cls(**kwargs)
     except Invalid as err:
-        raise ConfigError(f"'{_join(where, err.key)}' in {source} {err.message}") from err
+        raise ConfigError(_invalid_text(err, data, source, where, given)) from err
+
+
+def _invalid_text(
+    err: Invalid, data: Mapping[str, Any], source: str, where: str, given: frozenset[str]
+) -> str:
+    """A check between keys, blamed on the key the file gives, with the values involved."""
+    keys = (err.key, *err.others)
+    blamed = next((k for k in keys if _join(where, k) in given), err.key)
+
+    def value(k: str) -> str:
+        return repr(data[k]) if k in data else "its default"
+
+    if blamed == err.key:
+        text = f"'{_join(where, err.key)}' in {source} {err.message}, got {value(err.key)}"
+    else:
+        text = (
+            f"'{_join(where, blamed)}' in {source} is out of range, got {value(blamed)}: "
+            f"{err.key} {err.message}"
+        )
+    rest = [f"{k} = {value(k)}" for k in keys if k != blamed]
+    return text + (f" ({', '.join(rest)})" if rest else "")
 
 
 # --- writing ---------------------------------------------------------------

@@ -25,6 +25,7 @@ from airobots.models.tomlconfig import (
     Invalid,
     build,
     deep_merge,
+    given_keys,
     layer,
     read_toml,
     spec,
@@ -53,9 +54,15 @@ class BodyParams:
 
     def __post_init__(self) -> None:
         if not self.hull_top_z_frd_m < self.hull_bottom_z_frd_m:
-            raise Invalid("hull_top_z_frd_m", "must be above (smaller than) hull_bottom_z_frd_m")
+            raise Invalid(
+                "hull_top_z_frd_m",
+                "must be above (smaller than) hull_bottom_z_frd_m",
+                ("hull_bottom_z_frd_m",),
+            )
         if self.landed_com_height_m <= 0.0:
-            raise Invalid("hull_bottom_z_frd_m", "must put the feet below the CoM")
+            raise Invalid(
+                "hull_bottom_z_frd_m", "must put the feet below the CoM", ("hull_thickness_m",)
+            )
         ixx, iyy, izz = self.inertia_kg_m2
         if ixx + iyy < izz or iyy + izz < ixx or izz + ixx < iyy:
             raise Invalid("inertia_kg_m2", "violates the triangle inequality of a rigid body")
@@ -126,7 +133,7 @@ class ServoParams:
 
     def __post_init__(self) -> None:
         if 2 * self.count_centre != self.count_full:
-            raise Invalid("count_centre", "must be half of count_full")
+            raise Invalid("count_centre", "must be half of count_full", ("count_full",))
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,9 +187,11 @@ class ManipulatorParams:
 
     def __post_init__(self) -> None:
         if not self.joint_min_rad < self.joint_max_rad:
-            raise Invalid("joint_min_rad", "must be < joint_max_rad")
+            raise Invalid("joint_min_rad", "must be < joint_max_rad", ("joint_max_rad",))
         if not self.workspace_x_min_m < self.workspace_x_max_m:
-            raise Invalid("workspace_x_min_m", "must be < workspace_x_max_m")
+            raise Invalid(
+                "workspace_x_min_m", "must be < workspace_x_max_m", ("workspace_x_max_m",)
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -205,7 +214,7 @@ class StereoCameraParams:
 
     def __post_init__(self) -> None:
         if not self.near_m < self.far_m:
-            raise Invalid("near_m", "must be < far_m")
+            raise Invalid("near_m", "must be < far_m", ("far_m",))
 
     @property
     def focal_px(self) -> float:
@@ -233,7 +242,7 @@ class OperatorViewParams:
 
     def __post_init__(self) -> None:
         if not self.near_m < self.far_m:
-            raise Invalid("near_m", "must be < far_m")
+            raise Invalid("near_m", "must be < far_m", ("far_m",))
 
 
 @dataclass(frozen=True, slots=True)
@@ -301,8 +310,9 @@ def load_vehicle(
     """
     user, source = layer({}, "the default vehicle file", path, overrides)
     data = deep_merge(_default_data(), _explicit_start(user))
-    params = build(VehicleParams, data, source)
-    _check_vehicle(params, source)
+    given = given_keys(user)
+    params = build(VehicleParams, data, source, given=given)
+    _check_vehicle(params, source, given)
     return params
 
 
@@ -322,7 +332,8 @@ def _explicit_start(user: dict[str, Any]) -> dict[str, Any]:
     return {**user, "start": {**start, "landed": False}}
 
 
-def _check_vehicle(params: VehicleParams, source: str) -> None:
+def _check_vehicle(params: VehicleParams, source: str, given: frozenset[str]) -> None:
+    """The checks between tables, blamed on the key the file gives."""
     z = params.start.position_ned_m[2]
     feet_z = -params.body.landed_com_height_m
     if not params.start.landed and z > feet_z + 1e-9:
@@ -330,10 +341,19 @@ def _check_vehicle(params: VehicleParams, source: str) -> None:
             f"'start.position_ned_m' in {source} puts the feet below the floor: z must be "
             f"<= {feet_z:.3f} m NED (the landed CoM height), got {z}; or set landed = true"
         )
-    if params.aero.thrust_max_n <= params.hover_thrust_n:
+    mass, thrust_max, hover = params.body.mass_kg, params.aero.thrust_max_n, params.hover_thrust_n
+    if thrust_max <= hover:
+        # a mass whose weight is no number (inf) is wrong whatever the fan gives
+        if not math.isfinite(hover) or (
+            "aero.thrust_max_n" not in given and "body.mass_kg" in given
+        ):
+            raise ConfigError(
+                f"'body.mass_kg' in {source} is out of range, got {mass!r}: its hover thrust "
+                f"{hover:.2f} N must stay below aero.thrust_max_n = {thrust_max!r} N"
+            )
         raise ConfigError(
             f"'aero.thrust_max_n' in {source} must exceed the hover thrust "
-            f"{params.hover_thrust_n:.2f} N, got {params.aero.thrust_max_n}"
+            f"{hover:.2f} N (body.mass_kg = {mass!r}), got {thrust_max!r}"
         )
     # the delta's workspace must be reachable
     DeltaGeometry.from_params(params.manipulator, source=source)

@@ -109,3 +109,74 @@ def test_toml_nested_3000_deep_is_one_config_error(tmp_path: Path) -> None:
     path.write_text("a = " + "[" * 40 + "1" + "]" * 40 + "\n")  # parses, but no config
     with pytest.raises(ConfigError, match="nested over 32 deep"):
         read_toml(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        # the weight is no number: the mass is wrong, whatever the fan gives
+        (
+            "[body]\nmass_kg = 1e308\n",
+            r"^'body\.mass_kg' in .*v\.toml is out of range, got 1e\+308",
+        ),
+        # the file gives only the mass: it is to blame, not the default thrust
+        (
+            "[body]\nmass_kg = 4.0\n",
+            r"^'body\.mass_kg' in .*v\.toml is out of range, got 4\.0: .*30",
+        ),
+        ("[aero]\nthrust_max_n = 10.0\n", r"^'aero\.thrust_max_n' in .*v\.toml .*, got 10\.0$"),
+        (
+            "[body]\nhull_bottom_z_frd_m = -0.9\n",
+            r"^'body\.hull_bottom_z_frd_m' in .*v\.toml is out of range, got -0\.9: "
+            r"hull_top_z_frd_m must be above .* \(hull_top_z_frd_m = -0\.\d+\)$",
+        ),
+        (
+            "[body]\nhull_top_z_frd_m = 0.5\n",
+            r"^'body\.hull_top_z_frd_m' in .*v\.toml must be above .*, got 0\.5 \(",
+        ),
+        ("[servo]\ncount_full = 1000\n", r"^'servo\.count_full' in .*v\.toml .*, got 1000: "),
+        ("[cameras.stereo]\nfar_m = 0.001\n", r"^'cameras\.stereo\.far_m' in .*, got 0\.001: "),
+        (
+            "[manipulator]\nworkspace_radius_m = 0.2\n",
+            r"not reachable by the delta \(.*workspace_radius_m = 0\.2\)$",
+        ),
+    ],
+)
+def test_a_vehicle_check_between_keys_names_the_key_the_file_gives(
+    tmp_path: Path, text: str, match: str
+) -> None:
+    path = tmp_path / "v.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_vehicle(path)
+
+
+@pytest.mark.parametrize(
+    ("normal", "slide", "match"),
+    [
+        (
+            "[0, 0, 0]",
+            "[0, 0.3, 0]",
+            r"^'step\[1\]\.normal_ned' in .*m\.toml must not be zero, got \[0",
+        ),
+        (
+            "[1e308, 1e308, 0]",
+            "[0, 0, 0.3]",
+            r"^'step\[1\]\.normal_ned' in .*m\.toml is out of range",
+        ),
+        (
+            "[-1, 0, 0]",
+            "[0.3, 0, 0]",
+            r"^'step\[1\]\.slide_ned_m' in .*m\.toml must lie along the wall "
+            r".*got \[0\.3, 0\.0, 0\.0\]",
+        ),
+    ],
+)
+def test_a_contact_geometry_error_names_the_file_and_value(
+    tmp_path: Path, normal: str, slide: str, match: str
+) -> None:
+    path = _mission(tmp_path)
+    text = path.read_text().replace("[-1.0, 0.0, 0.0]", normal).replace("[0.0, 0.3, 0.0]", slide)
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_mission(path)

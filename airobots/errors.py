@@ -55,3 +55,8 @@ class InputError(AirobotsError):
 
 class ClusterError(AirobotsError):
     """The Ray cluster of a sweep or a check cannot be started, joined or used."""
+
+
+class Interrupted(AirobotsError):
+    """A run stopped by Ctrl-C before its end; the message says what it kept, and where.
+    The CLI prints it as one line and exits 130, as for SIGINT."""

@@ -163,10 +163,16 @@ class OutputPolicy:
         if out.exists() and not self.force:
             raise OutputError(f"{what} {out} exists; give --force to replace it")
         side = side_path(out)
-        if side.exists() and not any(same_file(side, src) for src in self.inputs):
+        # a killed or interrupted writer's file: `force` writes beside it (begin), never over it
+        if (
+            side.exists()
+            and not self.force
+            and not any(same_file(side, src) for src in self.inputs)
+        ):
             raise OutputError(
-                f"{side} exists (a recording killed mid-flight?): recover it with "
-                f"`airobots recover {side} -o FILE`, or move it away"
+                f"{side} exists (a recording killed or interrupted): recover it with "
+                f"`airobots recover {side} -o FILE`, move it away, or give --force to write "
+                "beside it (it is kept)"
             )
         return out
 
@@ -174,7 +180,9 @@ class OutputPolicy:
         """Check `path`, then create its side file (exclusively) for writing."""
         out = self.check(path, what)
         temp = side_path(out)
-        if temp.exists():  # the side file is an input (`recover NAME.partial.mcap -o NAME.mcap`)
+        # the side file is an input (`recover NAME.partial.mcap -o NAME.mcap`), or one kept
+        # beside a forced output: never written over
+        if temp.exists():
             temp = temp.with_name(f"{out.stem}{SIDE_TAG}-{os.getpid()}{out.suffix}")
         try:
             os.close(os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))

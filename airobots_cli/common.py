@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import click
 
-from airobots.errors import AirobotsError, InputError, LogError
+from airobots.errors import AirobotsError, InputError, Interrupted, LogError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -162,6 +162,9 @@ def handle_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
+        except Interrupted as err:  # Ctrl-C: what the run kept, one line, exit as for SIGINT
+            click.secho(str(err), fg="yellow", err=True)
+            sys.exit(130)
         except AirobotsError as err:
             fail(str(err), 1)
         except OSError as err:

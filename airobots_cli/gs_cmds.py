@@ -11,6 +11,7 @@ import click
 
 from airobots.codecs import DEFAULT_PORTS
 from airobots.control.station_files import make_station
+from airobots.errors import Interrupted
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
     NON_NEGATIVE,
@@ -326,16 +327,19 @@ def demo(
         from airobots.models.vehicle import load_vehicle
 
         hub = open_live(live, rerun_url, foxglove_host, foxglove_port, load_vehicle(), load_scene())
-    result = fly_demo(
-        Path(out_dir),
-        output,
-        tool_output,
-        realtime,
-        gui,
-        replay=not no_replay,
-        udp=udp,
-        cameras=cameras,
-        live=hub,
-        force=force,
-    )
+    try:
+        result = fly_demo(
+            Path(out_dir),
+            output,
+            tool_output,
+            realtime,
+            gui,
+            replay=not no_replay,
+            udp=udp,
+            cameras=cameras,
+            live=hub,
+            force=force,
+        )
+    except KeyboardInterrupt:  # not in flight (fly_demo says what it kept then)
+        raise Interrupted("demo interrupted (not in flight: no partial log)") from None
     print_summary(result)

@@ -11,9 +11,10 @@ Writes the log, the Rerun recording, a trace and the summary.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,6 +25,7 @@ from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_PORTS, Packet
 from airobots.control.station import ReceivedTelemetry, StationCore, StationStep, kick_packets
 from airobots.control.station_files import make_station
+from airobots.errors import AirobotsError, Interrupted
 
 if TYPE_CHECKING:
     from airobots.control.pilot import MissionPilot
@@ -165,61 +167,63 @@ def fly_demo(
                     ("scene.toml", scene_to_toml(scene).encode()),
                 ],
             )
-    sim = Simulator(core.vehicle, scene, SimOptions(gui=gui))
-    if recorder is not None:  # so that `airobots check` steps the re-flight alike
-        attach_sim_options(recorder, sim.options)
-    trace = FlightTrace()
-    phase: list[str] = [""]
-    geometry = _scene_geometry(recorder, scene, core, mission)
+    with _partial_if_cut(recorder):
+        sim = Simulator(core.vehicle, scene, SimOptions(gui=gui))
+        if recorder is not None:  # so that `airobots check` steps the re-flight alike
+            attach_sim_options(recorder, sim.options)
+        trace = FlightTrace()
+        phase: list[str] = [""]
+        geometry = _scene_geometry(recorder, scene, core, mission)
 
-    epoch_ns = wall_time_ns()
+        epoch_ns = wall_time_ns()
 
-    def stamp(step: StationStep) -> int:
-        """An event's log time: the datagrams' time base (sim time past the epoch when direct)."""
-        return epoch_ns + step.time_ns if direct else wall_time_ns()
+        def stamp(step: StationStep) -> int:
+            """An event's log time: the datagrams' time base (sim time past the epoch if direct)."""
+            return epoch_ns + step.time_ns if direct else wall_time_ns()
 
-    def on_step(step: Any, telemetry: Any) -> None:
-        trace(step, telemetry)
-        if geometry is not None:
-            geometry.step(stamp(step), step.time_ns, step.state.pos_ned_m)
-        if recorder is not None and step.phase != phase[0]:
-            # `compare` finds the sliding samples by these (sim time of the step, in ns)
-            phase[0] = step.phase
-            recorder.log_event(stamp(step), 2, "phase", f"{step.phase} at {step.time_ns} ns")
-        if recorder is not None and step.transition is not None:
-            tr_ = step.transition
-            recorder.log_event(
-                stamp(step),
-                2,
-                "mode",
-                f"{tr_.before.value} -> {tr_.after.value} (buttons {tr_.button})",
+        def on_step(step: Any, telemetry: Any) -> None:
+            trace(step, telemetry)
+            if geometry is not None:
+                geometry.step(stamp(step), step.time_ns, step.state.pos_ned_m)
+            if recorder is not None and step.phase != phase[0]:
+                # `compare` finds the sliding samples by these (sim time of the step, in ns)
+                phase[0] = step.phase
+                recorder.log_event(stamp(step), 2, "phase", f"{step.phase} at {step.time_ns} ns")
+            if recorder is not None and step.transition is not None:
+                tr_ = step.transition
+                recorder.log_event(
+                    stamp(step),
+                    2,
+                    "mode",
+                    f"{tr_.before.value} -> {tr_.after.value} (buttons {tr_.button})",
+                )
+
+        max_sim_s = 120.0
+        pilot = MissionPilot(land=mission.land)
+        wall_start = time.monotonic()
+        if direct:
+            _fly_direct(sim, core, recorder, pilot, on_step, max_sim_s, epoch_ns)
+        else:
+            notes.extend(
+                _fly_udp(sim, core, recorder, pilot, on_step, not realtime, max_sim_s, cameras)
             )
-
-    max_sim_s = 120.0
-    pilot = MissionPilot(land=mission.land)
-    wall_start = time.monotonic()
-    if direct:
-        _fly_direct(sim, core, recorder, pilot, on_step, max_sim_s, epoch_ns)
-    else:
-        notes.extend(
-            _fly_udp(sim, core, recorder, pilot, on_step, not realtime, max_sim_s, cameras)
-        )
-    wall_s = time.monotonic() - wall_start
-    if not pilot.done:
-        raise ControlError(f"the mission did not finish within {max_sim_s:g} s of flight")
-    planned = core.planned_path_ned_m()
-    summary = trace.summary(planned, mission)
-    outputs: dict[str, str] = {}
+        wall_s = time.monotonic() - wall_start
+        if not pilot.done:
+            raise ControlError(f"the mission did not finish within {max_sim_s:g} s of flight")
+        planned = core.planned_path_ned_m()
+        summary = trace.summary(planned, mission)
+        outputs: dict[str, str] = {}
+        if recorder is not None:
+            if geometry is not None:
+                end_ns = int(trace.time_ns[-1]) if len(trace) else 0
+                geometry.finish(epoch_ns + end_ns if direct else wall_time_ns())
+            recorder.attach(PLAN_ATTACHMENT, "text/csv", planned_path_csv(planned))
+            # `compare` holds the flight against this, time for time
+            recorder.attach(
+                REFERENCE_ATTACHMENT, "text/csv", reference_csv(trace.time_ns, trace.ref_ned_m)
+            )
+            rec_stats = recorder.close()
     if recorder is not None:
-        if geometry is not None:
-            end_ns = int(trace.time_ns[-1]) if len(trace) else 0
-            geometry.finish(epoch_ns + end_ns if direct else wall_time_ns())
-        recorder.attach(PLAN_ATTACHMENT, "text/csv", planned_path_csv(planned))
-        # `compare` holds the flight against this, time for time
-        recorder.attach(
-            REFERENCE_ATTACHMENT, "text/csv", reference_csv(trace.time_ns, trace.ref_ned_m)
-        )
-        rec_stats = recorder.close()
         for sink, counts in rec_stats.live_dropped.items():
             notes.append(f"live {sink}: {sum(counts.values())} messages dropped")
         for sink, text in rec_stats.live_errors.items():
@@ -268,6 +272,31 @@ def fly_demo(
     }
     summary_path.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     return result
+
+
+@contextlib.contextmanager
+def _partial_if_cut(recorder: FlightRecorder | RecorderProcess | None) -> Iterator[None]:
+    """A flight cut short (Ctrl-C, an error) closes its log partial: `flight.partial.mcap`
+    beside an earlier demo's files, which stay as they were. Ctrl-C becomes Interrupted,
+    one line naming the partial log; an error says it too."""
+    try:
+        yield
+    except BaseException as err:
+        if recorder is None or recorder.closed:
+            raise
+        try:
+            partial = recorder.close(complete=False).partial
+        except AirobotsError as close_err:
+            where = f"its log could not be closed: {close_err}"
+        else:
+            where = f"the flight so far is in {partial}" if partial else "no log kept"
+        if isinstance(err, KeyboardInterrupt):
+            raise Interrupted(
+                f"demo interrupted: {where}; the earlier demo's files there are as they were"
+            ) from None
+        if isinstance(err, AirobotsError):
+            err.args = (f"{err} ({where})",)
+        raise
 
 
 def _fly_udp(

@@ -158,6 +158,8 @@ class RecordStats:
     live_errors: dict[str, str] = field(default_factory=dict)
     first_ns: int | None = None
     last_ns: int | None = None
+    # an interrupted or failed recording: its last file, left at its side name (not renamed)
+    partial: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
@@ -750,12 +752,16 @@ class FlightRecorder:
             self._guarded(self._process)
             self._guarded(self._sink.flush)
 
-    def close(self) -> RecordStats:
-        """Process what is pending, write the summary and close the file(s)."""
-        with self._lock:
-            return self._close()
+    def close(self, complete: bool = True) -> RecordStats:
+        """Process what is pending, write the summary and close the file(s).
 
-    def _close(self) -> RecordStats:
+        `complete` False (the run was interrupted, or failed): the file in progress is
+        closed as readable as it is, but stays at its side name (`NAME.partial.mcap`,
+        `stats.partial`), so it never replaces a complete file; pieces already closed stay."""
+        with self._lock:
+            return self._close(complete)
+
+    def _close(self, complete: bool = True) -> RecordStats:
         if self.closed:
             return self.stats
         try:
@@ -767,12 +773,19 @@ class FlightRecorder:
             else:
                 self._close_live()
                 self._sink.abandon()
-            # a failed recording keeps what it wrote, under its name, for `recover`
-            self._commit_file()
-            # with force the new series replaces the old: no old piece past its end
-            for piece in self._stale:
-                if str(piece) not in self.stats.files:
-                    piece.unlink(missing_ok=True)
+            if complete and self.error is None:
+                self._commit_file()
+                # with force the new series replaces the old: no old piece past its end
+                for piece in self._stale:
+                    if str(piece) not in self.stats.files:
+                        piece.unlink(missing_ok=True)
+            elif self._out is not None:
+                # a cut flight is no replacement for the file at its name: it stays beside
+                # it, where `recover` and the readers find it
+                out, self._out = self._out, None
+                self.stats.partial = str(out.temp)
+                if self.stats.files:
+                    self.stats.files[-1] = str(out.temp)
         finally:
             self.closed = True
         a = self._frames.assembler
@@ -825,5 +838,6 @@ class FlightRecorder:
     def __enter__(self) -> FlightRecorder:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        # an exception (Ctrl-C, a failed flight) cut the recording short: keep it partial
+        self.close(complete=exc_type is None)

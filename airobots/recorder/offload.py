@@ -13,7 +13,9 @@ FlightRecorder does; an error in the child while flying comes back from `close`.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -43,12 +45,20 @@ _CHILD = "import sys; from airobots.recorder.offload import _child; _child(int(s
 
 def _child(fd: int) -> None:
     """Entry point of the child process: serve the connection on file descriptor `fd`."""
+    # the parent decides how the file ends (complete, or interrupted: an end of the
+    # stream); a SIGINT sent to this process too changes nothing
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     conn = Connection(fd)
-    _serve(conn, conn.recv())
+    try:
+        args = conn.recv()
+    except (EOFError, OSError):  # the parent ended before it asked for anything
+        return
+    _serve(conn, args)
 
 
 def _serve(conn: Connection, args: dict[str, Any]) -> None:
-    """The child: one FlightRecorder, fed from the pipe until None."""
+    """The child: one FlightRecorder, fed from the pipe until None (a complete flight)
+    or the end of the stream (the parent interrupted or killed: the file stays partial)."""
     try:
         recorder = FlightRecorder(**args)
     except Exception as err:
@@ -56,10 +66,15 @@ def _serve(conn: Connection, args: dict[str, Any]) -> None:
         return
     conn.send(("ok", ""))
     record, log_event, attach = recorder.record, recorder.log_event, recorder.attach
+    complete = False
     try:
         while True:
-            batch = conn.recv()
+            try:
+                batch = conn.recv()
+            except (EOFError, OSError):  # no more calls, and no None: the flight was cut
+                break
             if batch is None:
+                complete = True
                 break
             for call in batch:
                 kind = call[0]
@@ -72,9 +87,10 @@ def _serve(conn: Connection, args: dict[str, Any]) -> None:
                 else:
                     attach(call[1], call[2], call[3], call[4])
     finally:
-        stats = recorder.close()
+        stats = recorder.close(complete=complete)
         error = recorder.error
-    conn.send(("closed", (stats, None if error is None else str(error))))
+    with contextlib.suppress(OSError):  # a parent killed reads nothing back
+        conn.send(("closed", (stats, None if error is None else str(error))))
 
 
 class RecorderProcess:
@@ -110,12 +126,16 @@ class RecorderProcess:
         self._process = subprocess.Popen(
             [sys.executable, "-c", _CHILD, str(theirs.fileno())],
             pass_fds=(theirs.fileno(),),
+            # its own process group: a Ctrl-C (to the terminal's group) reaches only this
+            # process, which decides how the file ends; the child follows the stream
+            process_group=0,
             env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)},
         )
         theirs.close()
         self._conn = Connection(ours.detach())
         self._conn.send(args)
         self._batch: list[_Call] = []
+        self._sending = False
         self.closed = False
         self.stats: RecordStats | None = None
         try:
@@ -130,8 +150,14 @@ class RecorderProcess:
         batch = self._batch
         batch.append(call)
         if len(batch) >= BATCH_CALLS:
-            self._conn.send(batch)
-            self._batch = []
+            self._send(batch)
+
+    def _send(self, batch: list[_Call]) -> None:
+        # a Ctrl-C may cut a message half-sent: `close(complete=False)` then sends no more
+        self._sending = True
+        self._conn.send(batch)
+        self._sending = False
+        self._batch = []
 
     def record(
         self,
@@ -146,8 +172,7 @@ class RecorderProcess:
             batch = self._batch
             batch.append(("r", direction, bytes(data), src, dst, time_ns))
             if len(batch) >= BATCH_CALLS:
-                self._conn.send(batch)
-                self._batch = []
+                self._send(batch)
 
     __call__ = record
 
@@ -166,16 +191,25 @@ class RecorderProcess:
         if not self.closed:
             self._push(("a", name, media_type, bytes(data), time_ns))
 
-    def close(self) -> RecordStats:
-        """Send what is left, let the child close the file; its stats (LogError on its error)."""
+    def close(self, complete: bool = True) -> RecordStats:
+        """Send what is left, let the child close the file; its stats (LogError on its error).
+        `complete` False (the flight was interrupted): the file stays partial, as
+        FlightRecorder.close(complete=False) leaves it."""
         if self.closed:
             assert self.stats is not None
             return self.stats
         self.closed = True
         try:
-            if self._batch:
-                self._conn.send(self._batch)
-            self._conn.send(None)
+            if not complete:
+                if self._batch and not self._sending:  # not after a message cut half-way
+                    self._conn.send(self._batch)
+                # the end of the stream without None: the child keeps the file partial
+                with socket.socket(fileno=os.dup(self._conn.fileno())) as sock:
+                    sock.shutdown(socket.SHUT_WR)
+            else:
+                if self._batch:
+                    self._conn.send(self._batch)
+                self._conn.send(None)
             status, payload = self._conn.recv()
         except (EOFError, BrokenPipeError, OSError) as err:
             raise LogError(f"the recorder process of {self.path} died: {err}") from err
@@ -191,5 +225,5 @@ class RecorderProcess:
     def __enter__(self) -> RecorderProcess:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        self.close(complete=exc_type is None)

@@ -67,6 +67,7 @@ from airobots.flows.lockstep_flight import centred_joystick, fly_lockstep
 from airobots.log import layout, pieces
 from airobots.log.reader import Datagram, Event, FlightLog, open_log
 from airobots.log.timebase import PoseAnchoredClock
+from airobots.outputs import side_path
 from airobots.sim.buttons import SimButtons
 from airobots.sim.simulator import SimOutput, Simulator
 
@@ -610,6 +611,7 @@ def _fly_closed(
                 )
             except PacketError as err:  # flew off past the wire's range: what was recorded stands
                 flight.warnings.append(f"the re-flight stopped: {err}")
+                out = side_path(out)  # a flight cut short keeps its log at the side name
             with open_log(out) as reflown:
                 _pair_logs(recorded, reflown, clock, flight, pairing, end_ns)
     flight.commands = survey.pilot_steps

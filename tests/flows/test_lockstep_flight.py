@@ -56,3 +56,24 @@ def test_the_simulator_options_travel_with_the_log(tmp_path: Path) -> None:
     report = check_log(bare, exact=True)
     assert report.exit_code == 1
     assert any("sim_options.json" in w for w in report.warnings)
+
+
+def test_a_flight_cut_short_keeps_the_earlier_log_and_its_own_beside(tmp_path: Path) -> None:
+    """Ctrl-C in a lockstep flight (a sweep point, check's re-fly): the log so far stays at
+    its side name, readable; the file at its name (`force` replaces it) is not touched."""
+    from airobots.outputs import side_path
+
+    earlier = fly_lockstep(tmp_path / "f.mcap", script_pilot(STICKS), 0.3).path
+    before = earlier.read_bytes()
+    play = script_pilot(STICKS)
+
+    def cut(last: object, time_ns: int) -> object:
+        if time_ns > 500_000_000:
+            raise KeyboardInterrupt
+        return play(last, time_ns)  # type: ignore[arg-type]
+
+    with pytest.raises(KeyboardInterrupt):
+        fly_lockstep(earlier, cut, 1.0)  # type: ignore[arg-type]
+    assert earlier.read_bytes() == before
+    with open_log(side_path(earlier), warn=None) as log:
+        assert log.complete and len(log.packets("POSE", "out")) == 50

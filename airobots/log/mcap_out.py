@@ -145,6 +145,11 @@ class McapSink:
         """Bytes of the chunk in progress, before compression."""
         return len(self._chunk)
 
+    @property
+    def messages_added(self) -> int:
+        """Messages added so far: in closed chunks and in the chunk in progress."""
+        return self.message_count + self._chunk_msgs
+
     def summary_size(self) -> int:
         """Bytes that closing now would add after the data (summary, footer; schemas
         are repeated there, so it is tens of kB)."""

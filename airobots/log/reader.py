@@ -557,6 +557,13 @@ def _one_recording(pieces: Sequence[_Piece]) -> str | None:
             f"{names}: not the pieces of one recording (each was started on its own); "
             "give one flight's file, or the pieces of one split recording"
         )
+    # an empty piece of the same recording (a rotation before its first batch) is there too
+    for p in pieces:
+        meta = p.summary.metadata.get(layout.METADATA_NAME, {})
+        if not p.summary.message_count and meta.get("start_time_ns") in starts:
+            if meta.get("file_index", "").isdigit():
+                full.append(p)
+                metas.append(meta)
     index = sorted(int(m["file_index"]) for m in metas)
     if len(set(index)) < len(index):  # a copy of a piece beside it: read once, not twice
         twice = next(i for i, j in itertools.pairwise(index) if i == j)

@@ -392,7 +392,8 @@ class FlightRecorder:
             cfg.split_duration_ns is not None
             and time_ns - self._file_start_ns >= cfg.split_duration_ns
         )
-        if too_big or too_old:
+        # a piece holds at least one batch: a size below its own header makes no empty pieces
+        if (too_big or too_old) and self._sink.messages_added:
             self._count_topics()
             self._sink.close()
             self._commit_file()

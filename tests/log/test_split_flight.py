@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from airobots.codecs import Wrench
 from airobots.errors import LogError
 from airobots.flows.diff import diff_logs
 from airobots.flows.lockstep_flight import StickEvent, fly_lockstep, script_pilot
@@ -254,3 +255,48 @@ def test_compare_planned_takes_a_set(flights: dict[str, Path], tmp_path: Path) -
         assert got["error_m"] == want["error_m"] and got["samples"] == want["samples"], spec
     res = runner.invoke(cli, ["compare", whole, "--planned", str(tmp_path / "none.mcap")])
     assert res.exit_code == 2 and "no such file" in res.output and "Traceback" not in res.output
+
+
+def test_an_empty_piece_of_the_recording_is_not_missing(
+    flights: dict[str, Path], tmp_path: Path
+) -> None:
+    """A piece with no message (its recorder rotated before its first batch) is there: the
+    series is whole, no `piece 000 ... is missing`."""
+    from airobots.log.mcap_out import McapSink
+
+    pieces = sorted(flights["by_size"].glob("f_*.mcap"))
+    with open_log(pieces[0], warn=None) as first:
+        meta = first.metadata["airobots"]
+    for p in pieces[1:]:
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    empty = McapSink(tmp_path / pieces[0].name)
+    empty.add_metadata("airobots", meta)
+    empty.close()
+    for spec in (tmp_path, tmp_path / "f.mcap"):
+        warned: list[str] = []
+        with open_log(spec, warn=warned.append) as log:
+            assert log.warning is None and not warned, warned
+            assert log.complete and log.incomplete is None
+            assert len(log.paths) == len(pieces)
+
+
+def test_a_split_size_below_a_piece_header_makes_no_empty_piece(tmp_path: Path) -> None:
+    """`--split-size 1e-6`: every piece holds a batch, the first too."""
+    from airobots.recorder.flight_recorder import FlightRecorder
+
+    out = tmp_path / "t.mcap"
+    sent = []
+    with FlightRecorder(out, RecorderConfig(split_bytes=1)) as rec:
+        for k in range(20):
+            pose = Wrench(0.0, 0.0, -9.8, 0.0, 0.0, 0.0, 0, k).pack()
+            rec.record("in", pose, ("127.0.0.1", 5000), ("127.0.0.1", 9020), 10**9 + k * 10**7)
+            sent.append(pose)
+            rec.flush()
+    pieces = sorted(tmp_path.glob("t_*.mcap"))
+    assert len(pieces) >= 2
+    for piece in pieces:
+        with open_log(piece, warn=None) as log:
+            assert log.message_count > 0, piece
+    warned: list[str] = []
+    with open_log(out, warn=warned.append) as log:
+        assert [d.data for d in log.datagrams()] == sent and not warned

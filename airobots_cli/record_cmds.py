@@ -205,7 +205,6 @@ def record(
 
     SIGINT or SIGTERM close the file cleanly and print a summary.
     """
-    from airobots.outputs import side_path
     from airobots.recorder.capture import RelaySpec, UdpCapture
     from airobots.recorder.flight_recorder import FlightRecorder, default_metadata
 
@@ -261,7 +260,7 @@ def record(
     }
     bound = ", ".join(f"{h}:{p}" for h, p in capture.bound)
     click.echo(f"recording {mode} on {bound} into {output} (Ctrl-C to stop)", err=True)
-    click.echo(f"writing {side_path(recorder.stats.files[0])} until the end", err=True)
+    click.echo(f"writing {recorder.writing} until the end", err=True)
     try:
         capture.run(duration)
     finally:

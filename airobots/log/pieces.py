@@ -97,7 +97,35 @@ def flight_files(specs: FlightSpec) -> list[Path]:
                 out.append(f)
     if not out:
         raise LogError("no flight log given")
+    # the side file of a piece never closed (`STEM_NNN.partial.EXT`) is not read beside the
+    # closed pieces, however the set is named (the reader says so: `unclosed_pieces`); alone,
+    # named as a file, it is read as what it is
+    closed = [f for f in out if not is_piece_side(f)]
+    if len(closed) < len(out):
+        if closed:
+            return closed
+        if any(not Path(spec).is_file() for spec in _items(specs)):  # a folder, glob or name
+            side = out[0]
+            raise LogError(
+                f"cannot open {', '.join(os.fspath(s) for s in _items(specs))}: its only "
+                f"piece{'s' if len(out) > 1 else ''} {', '.join(f.name for f in out)} "
+                f"{'were' if len(out) > 1 else 'was'} never closed (a recorder killed "
+                f"mid-flight); `airobots recover {series_name(side)} -o FIXED` saves what "
+                f"{'they hold' if len(out) > 1 else 'it holds'}"
+            )
     return out
+
+
+def is_piece_side(path: Path) -> bool:
+    """True for the side file of a split recording's piece (`STEM_NNN.partial.EXT`)."""
+    return SIDE_TAG in path.name and _PIECE.match(closed_name(path).stem) is not None
+
+
+def series_name(piece: Path) -> Path:
+    """The name a split recording was asked for (`STEM.EXT`), from one of its pieces
+    (closed or not); the file itself when it is no piece."""
+    m = _PIECE.match(closed_name(piece).stem)
+    return piece.with_name(f"{m.group('stem')}{piece.suffix}") if m else piece
 
 
 def _expand(spec: Spec) -> list[Path]:
@@ -123,6 +151,13 @@ def _expand(spec: Spec) -> list[Path]:
         raise LogError(
             f"cannot open {p}: its only piece {unclosed[0].name} was never closed (a recorder "
             f"killed mid-flight); `airobots recover {p} -o FIXED` saves what it holds"
+        )
+    side = p.with_name(f"{p.stem}{SIDE_TAG}{p.suffix}")
+    if side.is_file():  # its recording was killed or interrupted before the rename
+        raise LogError(
+            f"cannot open {p}: no such file, but {side.name} is there (its recording killed "
+            f"or interrupted): `airobots recover {p} -o FIXED` saves it; `airobots info {side}` "
+            "reads it as it is"
         )
     raise LogError(f"cannot open {p}: no such file")
 

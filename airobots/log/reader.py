@@ -222,8 +222,8 @@ class FlightLog:
             recover = f"`airobots recover {side} -o {closed_name(side)}`"
             line = (
                 f"{self.name}: the recording's piece {', '.join(u.name for u in unclosed)} was "
-                f"never closed (a recorder killed mid-flight) and is not read: {recover} adds "
-                "it to the set"
+                f"never closed (its recorder killed or interrupted) and is not read: {recover} "
+                "adds it to the set"
             )
             warnings.append(line)
             self.incomplete = f"its piece {side.name} was never closed: {recover}, then check"
@@ -560,10 +560,10 @@ def _one_recording(pieces: Sequence[_Piece]) -> str | None:
     # an empty piece of the same recording (a rotation before its first batch) is there too
     for p in pieces:
         meta = p.summary.metadata.get(layout.METADATA_NAME, {})
-        if not p.summary.message_count and meta.get("start_time_ns") in starts:
-            if meta.get("file_index", "").isdigit():
-                full.append(p)
-                metas.append(meta)
+        same = meta.get("start_time_ns") in starts and meta.get("file_index", "").isdigit()
+        if not p.summary.message_count and same:
+            full.append(p)
+            metas.append(meta)
     index = sorted(int(m["file_index"]) for m in metas)
     if len(set(index)) < len(index):  # a copy of a piece beside it: read once, not twice
         twice = next(i for i, j in itertools.pairwise(index) if i == j)

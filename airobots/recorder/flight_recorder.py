@@ -323,6 +323,11 @@ class FlightRecorder:
 
     # -- files -----------------------------------------------------------------------
 
+    @property
+    def writing(self) -> Path | None:
+        """The side file being written now (renamed to its name when complete)."""
+        return None if self._out is None else self._out.temp
+
     def _file_name(self) -> str:
         if self.config.split_bytes is None and self.config.split_duration_ns is None:
             return str(self.path)

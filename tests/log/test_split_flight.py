@@ -300,3 +300,35 @@ def test_a_split_size_below_a_piece_header_makes_no_empty_piece(tmp_path: Path) 
     warned: list[str] = []
     with open_log(out, warn=warned.append) as log:
         assert [d.data for d in log.datagrams()] == sent and not warned
+
+
+def test_a_piece_never_closed_reads_the_same_however_the_set_is_named(
+    flights: dict[str, Path], tmp_path: Path
+) -> None:
+    """The name, the folder, a quoted glob, the files (a shell's glob, the side file among
+    them): one flight, the closed pieces, and one warning naming the piece never closed."""
+    pieces = sorted(flights["by_size"].glob("f_*.mcap"))
+    for p in pieces[:-1]:
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    last = pieces[-1].read_bytes()
+    side = tmp_path / pieces[-1].name.replace(".mcap", ".partial.mcap")
+    side.write_bytes(last[: len(last) * 2 // 3])
+    shell = sorted(tmp_path.glob("f_*.mcap"))
+    assert side in shell
+    answers = set()
+    for spec in (tmp_path / "f.mcap", tmp_path, str(tmp_path / "f_*.mcap"), shell):
+        warned: list[str] = []
+        with open_log(spec, warn=warned.append) as log:
+            answers.add((log.message_count, log.start_ns, log.end_ns, len(log.paths)))
+            assert not log.complete and log.incomplete is not None
+        (line,) = warned
+        assert side.name in line and "never closed" in line, (spec, line)
+    assert len(answers) == 1 and answers.pop()[3] == len(pieces) - 1
+    with open_log(side, warn=None) as alone:  # named alone, it is read as what it is
+        assert alone.message_count > 0 and not alone.complete
+    only = tmp_path / "only"
+    only.mkdir()
+    side.rename(only / side.name)
+    for spec in (only, str(only / "f_*.mcap"), only / "f.mcap"):
+        with pytest.raises(LogError, match="was never closed"):
+            flight_files(spec)

@@ -90,3 +90,43 @@ def test_the_child_keeps_a_partial_file_when_its_parent_goes(tmp_path: Path) -> 
     while not side_path(out).exists() and time.monotonic() < deadline:
         time.sleep(0.05)
     _assert_kept(out, digest, len(items))
+
+
+def test_a_killed_recordings_name_points_at_its_side_file_and_force_writes_beside_it(
+    tmp_path: Path,
+) -> None:
+    """`info k.mcap` after a SIGKILL names `k.partial.mcap`; once recovered into `k.mcap`,
+    `record -o k.mcap --force` starts, and the side file stays as it was (never destroyed);
+    without --force a new recording is refused while the side file is there."""
+    import socket
+
+    from click.testing import CliRunner
+
+    from airobots_cli.main import cli
+
+    out = tmp_path / "k.mcap"
+    rec = FlightRecorder(out)
+    for item in flight(200):
+        rec.record(*item)
+    rec.flush()  # what a SIGKILL leaves: the side file, chunks on disk, no summary
+    side = side_path(out)
+    runner = CliRunner()
+    info = runner.invoke(cli, ["info", str(out)])
+    assert info.exit_code != 0 and "k.partial.mcap" in info.output, info.output
+    assert f"airobots recover {out}" in info.output and "Traceback" not in info.output
+    fixed = runner.invoke(cli, ["recover", str(out), "-o", str(out)])
+    assert fixed.exit_code == 0 and out.is_file(), fixed.output
+    digest = hashlib.sha256(side.read_bytes()).hexdigest()
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = str(s.getsockname()[1])
+    s.close()
+    again = ["record", "-o", str(out), "--listen", port, "--duration", "0.2"]
+    refused = runner.invoke(cli, again)
+    assert refused.exit_code == 1 and "--force" in refused.output, refused.output
+    forced = runner.invoke(cli, [*again, "--force"])
+    assert forced.exit_code == 0, forced.output
+    with open_log(out, warn=None) as log:
+        assert log.complete and log.message_count == 0  # the new, empty recording
+    assert hashlib.sha256(side.read_bytes()).hexdigest() == digest
+    rec.discard()

@@ -261,13 +261,16 @@ def record(
     bound = ", ".join(f"{h}:{p}" for h, p in capture.bound)
     click.echo(f"recording {mode} on {bound} into {output} (Ctrl-C to stop)", err=True)
     click.echo(f"writing {recorder.writing} until the end", err=True)
+    ran = False
     try:
         capture.run(duration)
+        ran = True
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
         capture.close()
-        stats = recorder.close()
+        # SIGINT/SIGTERM end the capture (a complete file); an error cuts it: kept partial
+        stats = recorder.close(complete=ran)
     _print_summary(stats.as_dict(), as_json, {"capture": vars(capture.stats)})
     if not as_json:
         c = capture.stats

@@ -302,6 +302,7 @@ def command(
 
         attach_sim_options(recorder, sim.options)
         log = sim_log(recorder, log)
+    ran = False
     try:
         try:
             server = SimServer(sim, options, log=log, packet_tap=recorder)
@@ -330,6 +331,7 @@ def command(
             signal.signal(signal.SIGINT, on_signal)
             signal.signal(signal.SIGTERM, on_signal)
             stats = server.run().as_dict()
+            ran = True
         finally:
             server.close()
             if streamer is not None:
@@ -339,7 +341,8 @@ def command(
     finally:
         sim.close()
         if recorder is not None and not recorder.closed:
-            rec_stats = recorder.close().as_dict()
+            # SIGINT/SIGTERM stop the loop (a complete file); an error cuts it: kept partial
+            rec_stats = recorder.close(complete=ran).as_dict()
             if record_file is not None:
                 files = rec_stats.get("files") or [str(record_file)]
                 into = (

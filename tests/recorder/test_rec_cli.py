@@ -176,8 +176,10 @@ def test_full_disk_stops_the_recorder_and_keeps_the_file_readable(tmp_path):
         for item in items:
             rec.record(*item)
     rec.record(*items[-1])  # after the error: ignored, no second error
-    rec.close()
-    with open_log(path, warn=None) as log:  # the summary did not fit on the full disk
+    stats = rec.close()
+    # a failed recording never replaces a file at its name: it stays beside it, for recover
+    assert not path.exists() and stats.partial == str(tmp_path / "f.partial.mcap")
+    with open_log(stats.partial, warn=None) as log:  # the summary did not fit on the full disk
         got = [d.data for d in log.datagrams()]
         assert not log.complete
     assert 0 < len(got) < len(items) and got == [i[1] for i in items[: len(got)]]

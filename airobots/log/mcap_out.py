@@ -156,6 +156,11 @@ class McapSink:
             return 1.0
         return self._chunks_file_bytes / self._chunks_raw_bytes
 
+    @property
+    def messages_added(self) -> int:
+        """Messages added so far: in closed chunks and in the chunk in progress."""
+        return self.message_count + self._chunk_msgs
+
     def summary_size(self) -> int:
         """Bytes that closing now would add after the data (summary, footer; schemas
         are repeated there, so it is tens of kB)."""

@@ -1,0 +1,132 @@
+"""A recording cut short (Ctrl-C, an error, its parent killed) never replaces a complete
+file: it stays readable at its side name (`flight.partial.mcap`), where `recover` finds it."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import pytest
+from rec_helpers import flight
+
+from airobots.log.reader import open_log
+from airobots.outputs import side_path
+from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
+from airobots.recorder.offload import RecorderProcess
+
+GOLDEN = Path(__file__).parents[1] / "golden"
+
+
+def _earlier(tmp_path: Path) -> tuple[Path, str]:
+    out = tmp_path / "flight.mcap"
+    shutil.copyfile(GOLDEN / "hover.mcap", out)
+    return out, hashlib.sha256(out.read_bytes()).hexdigest()
+
+
+def _assert_kept(out: Path, digest: str, datagrams: int) -> None:
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == digest  # the earlier log stands
+    with open_log(side_path(out), warn=None) as log:  # closed: summary and all, readable
+        assert log.complete
+        assert len(list(log.datagrams())) == datagrams
+
+
+@pytest.mark.parametrize("where", ["here", "child"])
+def test_an_exception_in_the_with_block_leaves_the_partial_file(tmp_path: Path, where: str) -> None:
+    out, digest = _earlier(tmp_path)
+    items = flight(300)
+    kind = FlightRecorder if where == "here" else RecorderProcess
+    with pytest.raises(KeyboardInterrupt), kind(out, force=True) as rec:
+        for item in items:
+            rec.record(*item)
+        raise KeyboardInterrupt
+    assert rec.closed
+    _assert_kept(out, digest, len(items))
+
+
+def test_close_incomplete_names_the_partial_file(tmp_path: Path) -> None:
+    out, digest = _earlier(tmp_path)
+    rec = FlightRecorder(out, force=True)
+    for item in flight(50):
+        rec.record(*item)
+    stats = rec.close(complete=False)
+    assert stats.partial == str(side_path(out)) and stats.files == [stats.partial]
+    _assert_kept(out, digest, len(flight(50)))
+
+
+def test_a_split_recording_cut_short_keeps_its_closed_pieces(tmp_path: Path) -> None:
+    out = tmp_path / "s.mcap"
+    rec = FlightRecorder(out, RecorderConfig(split_bytes=30_000))
+    items = flight(600)
+    for item in items:
+        rec.record(*item)
+    stats = rec.close(complete=False)
+    closed = sorted(tmp_path.glob("s_[0-9][0-9][0-9].mcap"))
+    assert len(closed) >= 2 and stats.partial is not None
+    assert Path(stats.partial).name == f"s_{len(closed):03d}.partial.mcap"
+    got = 0
+    for piece in [*closed, Path(stats.partial)]:
+        with open_log(piece, warn=None) as log:
+            got += len(list(log.datagrams()))
+    assert got == len(items)
+
+
+def test_the_child_keeps_a_partial_file_when_its_parent_goes(tmp_path: Path) -> None:
+    """What a SIGKILL of the parent leaves the child: the end of its stream, no None."""
+    import os
+    import socket
+    import time
+
+    out, digest = _earlier(tmp_path)
+    rec = RecorderProcess(out, force=True)
+    items = flight(700)  # more than one batch through the pipe
+    for item in items:
+        rec.record(*item)
+    rec._conn.send(rec._batch)  # what reached the child before the parent died
+    with socket.socket(fileno=os.dup(rec._conn.fileno())) as sock:
+        sock.shutdown(socket.SHUT_RDWR)
+    rec._process.wait(60)
+    deadline = time.monotonic() + 5
+    while not side_path(out).exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    _assert_kept(out, digest, len(items))
+
+
+def test_a_killed_recordings_name_points_at_its_side_file_and_force_writes_beside_it(
+    tmp_path: Path,
+) -> None:
+    """`info k.mcap` after a SIGKILL names `k.partial.mcap`; once recovered into `k.mcap`,
+    `record -o k.mcap --force` starts, and the side file stays as it was (never destroyed);
+    without --force a new recording is refused while the side file is there."""
+    import socket
+
+    from click.testing import CliRunner
+
+    from airobots_cli.main import cli
+
+    out = tmp_path / "k.mcap"
+    rec = FlightRecorder(out)
+    for item in flight(200):
+        rec.record(*item)
+    rec.flush()  # what a SIGKILL leaves: the side file, chunks on disk, no summary
+    side = side_path(out)
+    runner = CliRunner()
+    info = runner.invoke(cli, ["info", str(out)])
+    assert info.exit_code != 0 and "k.partial.mcap" in info.output, info.output
+    assert f"airobots recover {out}" in info.output and "Traceback" not in info.output
+    fixed = runner.invoke(cli, ["recover", str(out), "-o", str(out)])
+    assert fixed.exit_code == 0 and out.is_file(), fixed.output
+    digest = hashlib.sha256(side.read_bytes()).hexdigest()
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = str(s.getsockname()[1])
+    s.close()
+    again = ["record", "-o", str(out), "--listen", port, "--duration", "0.2"]
+    refused = runner.invoke(cli, again)
+    assert refused.exit_code == 1 and "--force" in refused.output, refused.output
+    forced = runner.invoke(cli, [*again, "--force"])
+    assert forced.exit_code == 0, forced.output
+    with open_log(out, warn=None) as log:
+        assert log.complete and log.message_count == 0  # the new, empty recording
+    assert hashlib.sha256(side.read_bytes()).hexdigest() == digest
+    rec.discard()

@@ -163,8 +163,14 @@ def compare(
 
     if plot is not None:  # refused before the work, not after
         OutputPolicy.of([*flight_inputs(log), *plan_inputs(planned)], force).check(plot)
-    flight, plan = _load(log, planned, quiet)
-    report, series = compare_flight(flight, plan)
+    if plot is None:  # the report alone: streamed, in memory that does not grow with the log
+        from airobots.viewers.compare_stream import compare_log
+
+        with _progress(quiet, f"reading {flight_name(log).name}") as progress:
+            report, plan = compare_log(log, planned, progress=progress)
+    else:  # the figure draws every sample
+        flight, plan = _load(log, planned, quiet)
+        report, series = compare_flight(flight, plan)
     if as_json:
         click.echo(json.dumps(report.as_dict(), indent=2))
     else:

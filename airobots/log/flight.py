@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -645,6 +645,39 @@ class _Compact:
         return Channel(self.ptype, t, unwrap_ticks(records["timestamp"], bits), records)
 
 
+def opened(path: LogSource) -> contextlib.AbstractContextManager[FlightLog]:
+    """An open log as a context (its summary parsed once for several passes): `path`
+    itself, left open, when it is one already; a file without summary warned about."""
+    return _opened(path, True)
+
+
+def overview_windows(
+    log: FlightLog,
+    types: Iterable[PacketType],
+    start_ns: int,
+    limit_ns: int,
+    window_s: float = OVERVIEW_WINDOW_S,
+    check_crc: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> Iterator[tuple[Flight, int | None]]:
+    """The flight between the log times `start_ns` and `limit_ns` (excluded) window by
+    window of `window_s`, each with the channels of `types` (on that window's clock),
+    the events and the waypoint lists, and the log time of its last message (None
+    without any); at least one window, in log-time order. A damaged payload raises
+    protobuf's DecodeError (`load_overview` words it)."""
+    wanted = {t.name for t in types} | {"WAYPOINTS"}
+    window = max(1, round(window_s * 1e9))
+    t0 = start_ns
+    first = True
+    while first or t0 < limit_ns:
+        first = False
+        t1 = min(t0 + window, limit_ns) if t0 < limit_ns else t0
+        yield _load(log, None, None, progress, None, False, wanted, check_crc, (t0, t1))
+        t0 = t1
+        if t1 >= limit_ns:
+            break
+
+
 def load_overview(
     path: LogSource,
     start_s: float | None = None,
@@ -652,33 +685,29 @@ def load_overview(
     window_s: float = OVERVIEW_WINDOW_S,
     check_crc: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    types: Sequence[PacketType] = OVERVIEW_TYPES,
 ) -> Flight:
     """The overview of a flight in memory that grows by a few dozen bytes a period, not
     by its records: POSE (its six fields), MSTATE (its force) and REFERENCE channels, the
     events and the waypoint lists, read window by window (`window_s` of log time), the
     same numbers `load_flight(..., images=False, types=OVERVIEW_TYPES)` gives for these
     fields. `check_crc` false leaves the chunks' CRCs to a later pass over the same
-    chunks (replay's). `progress` as for `load_flight`."""
+    chunks (replay's). `progress` as for `load_flight`. `types`: those of OVERVIEW_TYPES
+    to gather (the plan alone needs REFERENCE)."""
     with _opened(path, True) as log:
         origin = log.start_ns
         start = origin + round(start_s * 1e9) if start_s is not None else origin
         limit = origin + round(end_s * 1e9) if end_s is not None else log.end_ns + 1
         if end_s is not None and start_s is not None and end_s < start_s:
             raise ViewerError(f"--end ({end_s} s) is before --start ({start_s} s)")
-        wanted = {t.name for t in OVERVIEW_TYPES} | {"WAYPOINTS"}
         gathered: dict[tuple[PacketType, str], _Compact] = {}
         events: list[Event] = []
         lists: list[WaypointList] = []
         first: Flight | None = None
         last: int | None = None
-        window = max(1, round(window_s * 1e9))
-        t0 = start
         try:
-            while first is None or t0 < limit:
-                t1 = min(t0 + window, limit) if t0 < limit else t0
-                part, part_last = _load(
-                    log, None, None, progress, None, False, wanted, check_crc, (t0, t1)
-                )
+            parts = overview_windows(log, types, start, limit, window_s, check_crc, progress)
+            for part, part_last in parts:
                 first = first or part
                 if part_last is not None:
                     last = part_last if last is None else max(last, part_last)
@@ -695,9 +724,6 @@ def load_overview(
                 for w in part.waypoint_lists:  # each window starts its own list
                     if not lists or not _same_list(lists[-1], w):
                         lists.append(w)
-                t0 = t1
-                if t1 >= limit:
-                    break
         except DecodeError as err:
             raise LogError(
                 f"{log.name}: a message does not parse, the file is damaged ({err}); "

@@ -156,7 +156,7 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     def rel(ns: int | None) -> float | None:
         return None if ns is None else (ns - origin) / 1e9
 
-    cross, timed = _errors(t, pos, plan, _cross_track_path(plan))
+    cross, timed = sample_errors(t, pos, plan, cross_track_path(plan))
     approaches = approaches_in_order(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)
     waypoints = tuple(
         WaypointResult(
@@ -207,7 +207,7 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     return report, ErrorSeries(t, pose.time_ns, pos, cross, timed.time_ns, timed.error_m)
 
 
-def _cross_track_path(plan: Plan) -> FloatArray:
+def cross_track_path(plan: Plan) -> FloatArray:
     """The polyline the cross-track distance is measured to."""
     path = plan.pos_ned_m
     if len(path) > SIMPLIFY_ABOVE:  # a dense timed plan: the same path with far fewer vertices
@@ -215,7 +215,7 @@ def _cross_track_path(plan: Plan) -> FloatArray:
     return path
 
 
-def _errors(
+def sample_errors(
     t: IntArray, pos: FloatArray, plan: Plan, path: FloatArray
 ) -> tuple[FloatArray, tr.TimedError]:
     """Each sample's cross-track distance and time-aligned error (each its own: a block of
@@ -239,13 +239,13 @@ def error_series(flight: Flight, plan: Plan, block: int = ERROR_BLOCK) -> Iterat
     pose = flight.channel(PacketType.POSE)
     if pose is None or not len(pose):
         return
-    path = _cross_track_path(plan)
+    path = cross_track_path(plan)
     for start in range(0, len(pose), block):
         sl = slice(start, start + block)
         r = pose.records[sl]
         t = pose.sim_ns[sl]
         pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
-        cross, timed = _errors(t, pos, plan, path)
+        cross, timed = sample_errors(t, pos, plan, path)
         yield ErrorSeries(t, pose.time_ns[sl], pos, cross, timed.time_ns, timed.error_m)
 
 

@@ -1,0 +1,449 @@
+"""The `compare` report streamed: the log read window by window, in memory that does not
+grow with the flight's records (issue 20).
+
+Two passes over one open log. The plan pass gathers what the plan and the mission phases
+need (WAYPOINTS lists, events, the ground station's REFERENCE: the plan's own data); the
+flight pass reads POSE and MSTATE a window at a time and keeps the report as running
+state: counts, the flight time, the waypoint search in mission order (a state machine,
+below), the debounced contact segments. The report's means and RMS are numpy's pairwise
+sums over the whole flight, which no running sum reproduces bit for bit; so the per-sample
+scalars behind them (8 B each: a step of the path, a cross-track distance, a time-aligned
+error, a tool force in contact or while sliding) are kept and summed at the end by the
+same numpy calls, and the report equals `compare.compare_flight`'s to the last bit.
+
+A flight the stream cannot reproduce exactly (a POSE clock that steps back, an MSTATE
+clock off POSE's by more than FOREIGN_CLOCK_NS, MSTATE before any POSE) is compared on
+whole arrays by `compare_flight`, as before.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import numpy.typing as npt
+from google.protobuf.message import DecodeError
+
+from airobots.codecs import PacketType
+from airobots.codecs.facts import PACKET_FACTS
+from airobots.codecs.timestamps import TICK_NS
+from airobots.errors import LogError, ViewerError
+from airobots.log import layout
+from airobots.log.flight import (
+    OVERVIEW_WINDOW_S,
+    Channel,
+    LogSource,
+    load_overview,
+    opened,
+    overview_windows,
+)
+from airobots.log.reader import FlightLog
+from airobots.log.resent import fresh_mask
+from airobots.log.timebase import FOREIGN_CLOCK_NS
+from airobots.models import trajectory as tr
+from airobots.viewers.compare import (
+    CONTACT_GAP_S,
+    CONTACT_MIN_S,
+    REACH_RADIUS_M,
+    Comparison,
+    ContactSegment,
+    WaypointResult,
+    compare_flight,
+    cross_track_path,
+    phases,
+    sample_errors,
+)
+from airobots.viewers.plan import Plan, load_plan
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+PLAN_TYPES = (PacketType.REFERENCE,)  # besides the WAYPOINTS lists and events, always read
+FLIGHT_TYPES = (PacketType.POSE, PacketType.MSTATE)
+
+
+class _Unstreamable(Exception):
+    """The stream cannot give the whole-array numbers: compare on whole arrays."""
+
+
+class _Column:
+    """Float64 values (rows of `width`, 0: scalars) appended window by window into one
+    array, so that numpy sums them at the end exactly as over the whole flight's."""
+
+    def __init__(self, capacity: int = 1024, width: int = 0) -> None:
+        self._shape: tuple[int, ...] = () if width == 0 else (width,)
+        self._data = np.empty((max(capacity, 16), *self._shape), np.float64)
+        self.n = 0
+
+    def add(self, values: npt.ArrayLike) -> None:
+        v = np.asarray(values, dtype=np.float64)
+        n, m = self.n, len(v)
+        if n + m > len(self._data):
+            grown = np.empty((max(2 * len(self._data), n + m), *self._shape), np.float64)
+            grown[:n] = self._data[:n]
+            self._data = grown
+        self._data[n : n + m] = v
+        self.n = n + m
+
+    def values(self) -> FloatArray:
+        return self._data[: self.n]
+
+
+class _Unwrap:
+    """`timebase.unwrap_ticks` over a channel that arrives window by window."""
+
+    def __init__(self, bits: int) -> None:
+        self._span = 1 << bits
+        self._last: int | None = None
+        self._wraps = 0
+
+    def __call__(self, ticks: npt.ArrayLike) -> IntArray:
+        t = np.asarray(ticks, dtype=np.int64)
+        if not t.size:
+            return t
+        prev = np.empty_like(t)
+        prev[0] = t[0] if self._last is None else self._last
+        prev[1:] = t[:-1]
+        wraps = self._wraps + np.cumsum((t - prev) < -(self._span // 2))
+        self._last, self._wraps = int(t[-1]), int(wraps[-1])
+        return np.asarray((t + wraps * self._span) * TICK_NS, np.int64)
+
+
+@dataclass
+class _Waypoint:
+    """One waypoint's search: the running closest approach since its search started (at
+    the sample where the one before it was reached, or while never reached, at that one's
+    closest approach so far), and the first sample within the radius."""
+
+    pos_ned_m: FloatArray
+    started: bool = False
+    closest_m: float = float("inf")
+    closest_ns: int | None = None
+    reached_ns: int | None = None
+
+    def restart(self) -> None:
+        self.started = True
+        self.closest_m, self.closest_ns, self.reached_ns = float("inf"), None, None
+
+
+@dataclass
+class _Contact:
+    """Debounced contact segments as the MSTATE samples go past: the merged segment still
+    open, as sim times and its range in the column of touching forces."""
+
+    origin_ns: int = 0
+    segments: list[tuple[int, int, int, int]] = field(default_factory=list)  # t0, t1, lo, hi
+    open: list[int] | None = None  # [t0, t1, lo, hi] of the merged segment being built
+    touching_at_end: bool = False  # the last sample seen was touching (a run may go on)
+
+    def add(self, t: IntArray, touching: npt.NDArray[np.bool_], lo: int) -> None:
+        """A window's fresh samples, `lo` the touching column's length before them."""
+        at = lo
+        for a, b in tr.segments(touching):
+            goes_on = a == 0 and self.touching_at_end and self.open is not None
+            if goes_on or (
+                self.open is not None and int(t[a]) - self.open[1] < CONTACT_GAP_S * 1e9
+            ):
+                assert self.open is not None
+                self.open[1], self.open[3] = int(t[b - 1]), at + b - a
+            else:
+                self._close()
+                self.open = [int(t[a]), int(t[b - 1]), at, at + b - a]
+            at += b - a
+        if len(touching):
+            self.touching_at_end = bool(touching[-1])
+
+    def _close(self) -> None:
+        if self.open is not None and self.open[1] - self.open[0] >= CONTACT_MIN_S * 1e9:
+            self.segments.append((self.open[0], self.open[1], self.open[2], self.open[3]))
+        self.open = None
+
+    def finish(self) -> list[tuple[int, int, int, int]]:
+        self._close()
+        return self.segments
+
+
+class _Report:
+    """The report's running state over the flight pass."""
+
+    def __init__(self, plan: Plan, pose_count: int, slide: bool) -> None:
+        self.plan = plan
+        self.path = cross_track_path(plan) if plan.has_path else plan.pos_ned_m
+        self.samples = 0
+        self.origin_ns = 0
+        self.last_ns = 0
+        self.landed_z_m = 0.0
+        self.up_ns: list[int] = []  # first and last airborne sample
+        self.last_pos: FloatArray | None = None
+        self.steps = _Column(pose_count)
+        self.cross = _Column(pose_count if plan.has_path else 0)
+        self.timed = _Column()
+        self.touch = _Column()
+        self.slide: _Column | None = _Column() if slide else None
+        self.attitude: _Column | None = None
+        self.waypoints = [_Waypoint(w) for w in np.asarray(plan.waypoints_ned_m).reshape(-1, 3)]
+        self.contact = _Contact()
+        at, att = plan.attitude_time_ns, plan.attitude_rad
+        self._setpoints: list[FloatArray] = []
+        if at is not None and att is not None and len(att):
+            self.attitude = _Column(width=3)
+            self._setpoints = [np.unwrap(att[:, k]) for k in range(3)]
+
+    def pose(self, t: IntArray, records: np.ndarray) -> None:
+        """A window's fresh POSE samples (sim times strictly increasing)."""
+        if not len(t):
+            return
+        pos = np.stack([records["x_m"], records["y_m"], records["z_m"]], axis=-1).astype(np.float64)
+        if not self.samples:
+            self.origin_ns, self.landed_z_m = int(t[0]), float(pos[0, 2])
+        joined = pos if self.last_pos is None else np.vstack([self.last_pos[None, :], pos])
+        if len(joined) > 1:
+            self.steps.add(np.linalg.norm(np.diff(joined, axis=0), axis=1))
+        self.last_pos, self.last_ns = pos[-1].copy(), int(t[-1])
+        self.samples += len(t)
+        up = np.flatnonzero(pos[:, 2] < self.landed_z_m - tr.AIRBORNE_CLEARANCE_M)
+        if len(up):
+            self.up_ns = [self.up_ns[0] if self.up_ns else int(t[up[0]]), int(t[up[-1]])]
+        cross, timed = sample_errors(t, pos, self.plan, self.path)
+        if self.plan.has_path:
+            self.cross.add(cross)
+        self.timed.add(timed.error_m)
+        self._waypoints(t, pos)
+        if self.attitude is not None:
+            self._attitude(t, records)
+
+    def _waypoints(self, t: IntArray, pos: FloatArray) -> None:
+        """`compare.approaches_in_order` sample by sample: a waypoint's search restarts at
+        each sample where the one before it comes closest (while that one is not reached)
+        or is first reached; the last restart is the start the whole flight gives it."""
+        restart: int | None = 0 if self.waypoints and not self.waypoints[0].started else None
+        for wp in self.waypoints:
+            if restart is not None:
+                wp.restart()
+            if not wp.started:
+                return
+            lo = restart or 0
+            was_reached = wp.reached_ns is not None
+            d = np.linalg.norm(pos[lo:] - wp.pos_ned_m, axis=1)
+            restart = None
+            if d.size:
+                k = int(np.argmin(d))
+                if d[k] < wp.closest_m or wp.closest_ns is None:
+                    wp.closest_m, wp.closest_ns = float(d[k]), int(t[lo + k])
+                    restart = lo + k
+                if not was_reached:
+                    within = np.flatnonzero(d <= REACH_RADIUS_M)
+                    if len(within):
+                        wp.reached_ns = int(t[lo + within[0]])
+                        restart = lo + int(within[0])
+            if was_reached:
+                restart = None  # the next one's start was fixed when this one was reached
+
+    def _attitude(self, t: IntArray, records: np.ndarray) -> None:
+        at = self.plan.attitude_time_ns
+        assert at is not None and self.attitude is not None
+        inside = (t >= at[0]) & (t <= at[-1])
+        if not inside.any():
+            return
+        flown = np.stack(
+            [records[k] for k in ("roll_rad", "pitch_rad", "yaw_rad")], axis=-1
+        ).astype(np.float64)
+        base = int(at[0])
+        x = (t[inside] - base).astype(np.float64)
+        xp = (at - base).astype(np.float64)
+        sp = np.stack([np.interp(x, xp, s) for s in self._setpoints], axis=-1)
+        self.attitude.add(np.angle(np.exp(1j * (flown[inside] - sp))))
+
+    def mstate(
+        self, t: IntArray, force_n: FloatArray, phase_ns: IntArray, names: list[str]
+    ) -> None:
+        """A window's fresh MSTATE samples: sim times, |F| (N)."""
+        touching = force_n > tr.CONTACT_ON_N
+        self.contact.add(t, touching, self.touch.n)
+        self.touch.add(force_n[touching])
+        if self.slide is not None:
+            k = np.searchsorted(phase_ns, t, side="right") - 1
+            named = np.array([*names, ""], dtype=object)[np.where(k >= 0, k, len(names))]
+            self.slide.add(force_n[named == "slide"])
+
+    def comparison(self, log: str) -> Comparison:
+        plan, origin = self.plan, self.origin_ns
+
+        def rel(ns: int | None) -> float | None:
+            return None if ns is None else (ns - origin) / 1e9
+
+        cross = self.cross.values() if plan.has_path else np.full(1, np.nan)  # nan figures
+        timed = tr.TimedError(np.empty(0, np.int64), np.empty((0, 3)), self.timed.values())
+        steps = self.steps.values()
+        waypoints = tuple(
+            WaypointResult(
+                label,
+                (float(w[0]), float(w[1]), float(w[2])),
+                wp.closest_m,
+                rel(wp.closest_ns),
+                rel(wp.reached_ns),
+            )
+            for label, w, wp in zip(
+                plan.waypoint_labels, plan.waypoints_ned_m, self.waypoints, strict=True
+            )
+        )
+        touch = self.touch.values()
+        segments = tuple(
+            ContactSegment((t0 - origin) / 1e9, (t1 - origin) / 1e9, tr.force_stats(touch[a:b]))
+            for t0, t1, a, b in self.contact.finish()
+        )
+        attitude = None
+        if self.attitude is not None and self.attitude.n:
+            rms = np.sqrt(np.mean(self.attitude.values() ** 2, axis=0))
+            attitude = (float(rms[0]), float(rms[1]), float(rms[2]))
+        n_timed = len(timed.error_m)
+        return Comparison(
+            log=log,
+            plan=plan.source,
+            samples=self.samples,
+            duration_s=(self.last_ns - origin) / 1e9,
+            flight_time_s=float(self.up_ns[1] - self.up_ns[0]) / 1e9 if self.up_ns else 0.0,
+            path_length_m=float(steps.sum()) if self.samples >= 2 else 0.0,
+            planned_length_m=tr.path_length_m(plan.pos_ned_m),
+            cross_track_max_m=float(cross.max()),
+            cross_track_mean_m=float(cross.mean()),
+            cross_track_rms_m=float(np.sqrt(np.mean(cross**2))),
+            attitude_rms_rad=attitude,
+            timed_samples=n_timed,
+            timed_max_m=timed.max_m,
+            timed_mean_m=timed.mean_m,
+            timed_rms_m=timed.rms_m,
+            waypoints=waypoints,
+            contact=tr.force_stats(touch),
+            contact_segments=segments,
+            slide_force=None if self.slide is None else tr.force_stats(self.slide.values()),
+            error_kind=("time-aligned" if n_timed else "cross-track" if plan.has_path else "none"),
+        )
+
+
+def compare_log(
+    source: LogSource,
+    planned: str | os.PathLike[str] | None = None,
+    window_s: float = OVERVIEW_WINDOW_S,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[Comparison, Plan | None]:
+    """`compare_flight(load_overview(source), load_plan(..., planned))`'s report (and the
+    plan), the same numbers, read window by window (`window_s` of log time) in memory
+    bounded by a window plus 8 B a sample for each figure numpy sums over the flight."""
+    with opened(source) as log:
+        try:
+            try:
+                return _stream(log, planned, window_s, progress)
+            except _Unstreamable:
+                flight = load_overview(log, window_s=window_s)
+                plan = load_plan(flight, planned)
+                return compare_flight(flight, plan)[0], plan
+        except DecodeError as err:
+            raise LogError(
+                f"{log.name}: a message does not parse, the file is damaged ({err}); "
+                "`airobots recover` saves what comes before the damage"
+            ) from err
+
+
+def _count(log: FlightLog, ptype: PacketType) -> int:
+    info = log.channels.get(layout.raw_topic(layout.NOMINAL_DIRECTION[ptype], ptype.name))
+    return info.message_count if info is not None else 0
+
+
+class _Anchor:
+    """The POSE offsets (sim minus log time) a window's other channels are anchored to:
+    this window's POSE samples and the latest one before them (`timebase.Anchor`)."""
+
+    def __init__(self) -> None:
+        self.log_ns = np.empty(0, np.int64)
+        self.sim_ns = np.empty(0, np.int64)
+
+    def advance(self, log_ns: IntArray, sim_ns: IntArray) -> None:
+        """The window's POSE samples (all, log order), after the latest one before them."""
+        if len(log_ns):
+            self.log_ns = np.concatenate([self.log_ns[-1:], log_ns])
+            self.sim_ns = np.concatenate([self.sim_ns[-1:], sim_ns])
+        else:
+            self.log_ns, self.sim_ns = self.log_ns[-1:], self.sim_ns[-1:]
+
+    def on_clock(self, log_ns: IntArray, own_sim_ns: IntArray) -> bool:
+        """True when samples received at `log_ns` with their own unwrapped sim times stay
+        within FOREIGN_CLOCK_NS of where POSE's offset puts them: then the whole flight's
+        anchoring (`timebase.channel_sim_ns`) leaves them as they are."""
+        if not len(log_ns):
+            return True
+        if not len(self.log_ns):
+            return False  # before any POSE: anchored to one still to come
+        k = np.clip(np.searchsorted(self.log_ns, log_ns, side="right") - 1, 0, None)
+        expected = log_ns + (self.sim_ns - self.log_ns)[k]
+        return bool(np.abs(expected - own_sim_ns).max() <= FOREIGN_CLOCK_NS)
+
+
+def _stream(
+    log: FlightLog,
+    planned: str | os.PathLike[str] | None,
+    window_s: float,
+    progress: Callable[[int, int], None] | None,
+) -> tuple[Comparison, Plan | None]:
+    base = load_overview(log, window_s=window_s, types=PLAN_TYPES)
+    phase_ns, names = phases(base)
+    ref = base.channel(PacketType.REFERENCE)
+    ref_checked = 0  # REFERENCE samples found on POSE's clock so far
+    plan: Plan | None = None
+    report: _Report | None = None
+    pose_clock = _Unwrap(PACKET_FACTS[PacketType.POSE].width)
+    ms_clock = _Unwrap(PACKET_FACTS[PacketType.MSTATE].width)
+    anchor = _Anchor()
+    last_pose_sim: int | None = None
+    last_ms_sim: int | None = None
+    windows = overview_windows(
+        log, FLIGHT_TYPES, log.start_ns, log.end_ns + 1, window_s, True, progress
+    )
+    for part, _ in windows:
+        pose = part.channel(PacketType.POSE)
+        ms = part.channel(PacketType.MSTATE)
+        if pose is not None and len(pose):
+            sim = pose_clock(pose.records["timestamp"])
+            if report is None:  # the plan needs the first POSE (home, the plan's origin)
+                first = Channel(PacketType.POSE, pose.time_ns[:1], sim[:1], pose.records[:1])
+                key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
+                plan = load_plan(replace(base, channels={**base.channels, key: first}), planned)
+                report = _Report(
+                    plan or _no_plan(), _count(log, PacketType.POSE), len(phase_ns) > 0
+                )
+            keep = fresh_mask(sim, last_pose_sim)
+            last_pose_sim = int(sim[-1])
+            t = sim[keep]
+            if bool(np.any(np.diff(t) <= 0)) or (report.samples and int(t[0]) <= report.last_ns):
+                raise _Unstreamable  # the search in time order needs a clock that goes on
+            report.pose(t, pose.records[keep])
+            anchor.advance(pose.time_ns, sim)
+        else:
+            anchor.advance(np.empty(0, np.int64), np.empty(0, np.int64))
+        if ref is not None and len(anchor.log_ns):  # the plan pass's REFERENCE: POSE's clock?
+            upto = int(np.searchsorted(ref.time_ns, part.end_ns, side="left"))
+            sl = slice(ref_checked, upto)
+            if not anchor.on_clock(ref.time_ns[sl], ref.sim_ns[sl]):
+                raise _Unstreamable
+            ref_checked = upto
+        if ms is None or not len(ms):
+            continue
+        own = ms_clock(ms.records["timestamp"])
+        if report is None or not anchor.on_clock(ms.time_ns, own):
+            raise _Unstreamable
+        keep = fresh_mask(own, last_ms_sim)
+        last_ms_sim = int(own[-1])
+        r = ms.records[keep]
+        f = np.sqrt(r["fx_n"] ** 2 + r["fy_n"] ** 2 + r["fz_n"] ** 2).astype(np.float64)
+        report.mstate(own[keep], f, phase_ns, names)
+    if report is None:  # no POSE: the plan's own errors first, as compare_flight's caller
+        plan = load_plan(base, planned)
+        raise ViewerError(f"{base.path.name} has no POSE samples: nothing was flown")
+    if ref is not None and not anchor.on_clock(ref.time_ns[ref_checked:], ref.sim_ns[ref_checked:]):
+        raise _Unstreamable
+    return report.comparison(str(base.path)), plan
+
+
+def _no_plan() -> Plan:
+    return Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())

@@ -490,14 +490,19 @@ def scan_chunks(
 
 
 _PAGE = mmap.PAGESIZE
+# a page fault maps the cached pages around it too (Linux's fault-around, 64 KiB): a pass
+# that reads a few chunks out of many (compare's plan pass) would keep its neighbours'
+_FAULT_AROUND = 64 * 1024
 
 
 def _release(mm: mmap.mmap, start: int, end: int) -> None:
-    """Drop the pages of a chunk read from this process's resident set: the file stays in
-    the page cache, but a long flight's mapping no longer grows the reader's memory (RSS)
-    with every chunk read. A no-op where madvise is missing."""
+    """Drop the pages of a chunk read from this process's resident set, and those the
+    faults mapped around it: the file stays in the page cache, but a long flight's
+    mapping no longer grows the reader's memory (RSS) with every chunk read. A no-op
+    where madvise is missing."""
+    start, end = max(0, start - _FAULT_AROUND), min(len(mm), end + _FAULT_AROUND)
     lo = start - start % _PAGE
-    hi = end - end % _PAGE
+    hi = end - end % _PAGE if end < len(mm) else end
     if hi > lo and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
         with contextlib.suppress(OSError, ValueError):
             mm.madvise(mmap.MADV_DONTNEED, lo, hi - lo)

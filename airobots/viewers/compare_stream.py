@@ -127,6 +127,47 @@ class _Waypoint:
         self.closest_m, self.closest_ns, self.reached_ns = float("inf"), None, None
 
 
+class WaypointsInOrder:
+    """`compare.approaches_in_order` as the samples go past (window by window, sim times
+    strictly increasing): each waypoint's search restarts at each sample where the one
+    before it comes closest (while that one is not reached) or is first reached; the last
+    restart is the start the whole flight gives it, and from there its running minimum and
+    first sample within `radius_m` are the whole flight's."""
+
+    def __init__(self, waypoints_ned_m: npt.ArrayLike, radius_m: float = REACH_RADIUS_M) -> None:
+        self.radius_m = radius_m
+        self.waypoints = [_Waypoint(w) for w in np.asarray(waypoints_ned_m).reshape(-1, 3)]
+
+    def add(self, t: IntArray, pos: FloatArray) -> None:
+        """The next samples: sim times (ns), (N, 3) NED positions (m)."""
+        restart: int | None = 0 if self.waypoints and not self.waypoints[0].started else None
+        for wp in self.waypoints:
+            if restart is not None:
+                wp.restart()
+            if not wp.started:
+                return
+            lo = restart or 0
+            was_reached = wp.reached_ns is not None
+            d = np.linalg.norm(pos[lo:] - wp.pos_ned_m, axis=1)
+            restart = None
+            if d.size:
+                k = int(np.argmin(d))
+                if d[k] < wp.closest_m or wp.closest_ns is None:
+                    wp.closest_m, wp.closest_ns = float(d[k]), int(t[lo + k])
+                    restart = lo + k
+                if not was_reached:
+                    within = np.flatnonzero(d <= self.radius_m)
+                    if len(within):
+                        wp.reached_ns = int(t[lo + within[0]])
+                        restart = lo + int(within[0])
+            if was_reached:
+                restart = None  # the next one's start was fixed when this one was reached
+
+    def approaches(self) -> list[tr.Approach]:
+        """Each waypoint's closest approach so far, as `approaches_in_order` gives it."""
+        return [tr.Approach(w.closest_m, w.closest_ns, w.reached_ns) for w in self.waypoints]
+
+
 @dataclass
 class _Contact:
     """Debounced contact segments as the MSTATE samples go past: the merged segment still
@@ -182,7 +223,7 @@ class _Report:
         self.touch = _Column()
         self.slide: _Column | None = _Column() if slide else None
         self.attitude: _Column | None = None
-        self.waypoints = [_Waypoint(w) for w in np.asarray(plan.waypoints_ned_m).reshape(-1, 3)]
+        self.waypoints = WaypointsInOrder(plan.waypoints_ned_m)
         self.contact = _Contact()
         at, att = plan.attitude_time_ns, plan.attitude_rad
         self._setpoints: list[FloatArray] = []
@@ -209,36 +250,9 @@ class _Report:
         if self.plan.has_path:
             self.cross.add(cross)
         self.timed.add(timed.error_m)
-        self._waypoints(t, pos)
+        self.waypoints.add(t, pos)
         if self.attitude is not None:
             self._attitude(t, records)
-
-    def _waypoints(self, t: IntArray, pos: FloatArray) -> None:
-        """`compare.approaches_in_order` sample by sample: a waypoint's search restarts at
-        each sample where the one before it comes closest (while that one is not reached)
-        or is first reached; the last restart is the start the whole flight gives it."""
-        restart: int | None = 0 if self.waypoints and not self.waypoints[0].started else None
-        for wp in self.waypoints:
-            if restart is not None:
-                wp.restart()
-            if not wp.started:
-                return
-            lo = restart or 0
-            was_reached = wp.reached_ns is not None
-            d = np.linalg.norm(pos[lo:] - wp.pos_ned_m, axis=1)
-            restart = None
-            if d.size:
-                k = int(np.argmin(d))
-                if d[k] < wp.closest_m or wp.closest_ns is None:
-                    wp.closest_m, wp.closest_ns = float(d[k]), int(t[lo + k])
-                    restart = lo + k
-                if not was_reached:
-                    within = np.flatnonzero(d <= REACH_RADIUS_M)
-                    if len(within):
-                        wp.reached_ns = int(t[lo + within[0]])
-                        restart = lo + int(within[0])
-            if was_reached:
-                restart = None  # the next one's start was fixed when this one was reached
 
     def _attitude(self, t: IntArray, records: np.ndarray) -> None:
         at = self.plan.attitude_time_ns
@@ -280,12 +294,12 @@ class _Report:
             WaypointResult(
                 label,
                 (float(w[0]), float(w[1]), float(w[2])),
-                wp.closest_m,
-                rel(wp.closest_ns),
-                rel(wp.reached_ns),
+                a.distance_m,
+                rel(a.time_ns),
+                rel(a.reached_ns),
             )
-            for label, w, wp in zip(
-                plan.waypoint_labels, plan.waypoints_ned_m, self.waypoints, strict=True
+            for label, w, a in zip(
+                plan.waypoint_labels, plan.waypoints_ned_m, self.waypoints.approaches(), strict=True
             )
         )
         touch = self.touch.values()

@@ -245,18 +245,26 @@ def test_replay_holds_a_window_and_the_overview(
     _assert_overview_growth("replay", make, flights)
 
 
-def test_compare_holds_the_overview(flights: tuple[Path, Path]) -> None:
-    from airobots.log.flight import load_overview
-    from airobots.viewers.compare import compare_flight
-    from airobots.viewers.plan import load_plan
+# compare streams its report (viewers.compare_stream): a window, plus the 8-byte scalars
+# numpy sums over the flight (here a step of the path a period: no plan, no contact);
+# compare_flight over the overview measured 131 B a period here
+MAX_COMPARE_BYTES_PER_PERIOD = 24  # measured 12
+
+
+def test_compare_streams_its_report(flights: tuple[Path, Path]) -> None:
+    from airobots.viewers.compare_stream import compare_log
 
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:
-            flight = load_overview(path, window_s=0.5)
-            report, _ = compare_flight(flight, load_plan(flight))
+            report, _ = compare_log(path, window_s=0.5)
             assert report.samples == round((SHORT_S if path.stem == "short" else LONG_S) * 100)
             return report
 
         return run
 
-    _assert_overview_growth("compare", make, flights)
+    peak_short, peak_long = _peaks(make, flights)
+    per_period = (peak_long - peak_short) / ((LONG_S - SHORT_S) * 100)
+    assert per_period < MAX_COMPARE_BYTES_PER_PERIOD, (
+        f"compare: peak {peak_short / 1e6:.2f} MB for the short flight, "
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
+    )

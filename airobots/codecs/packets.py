@@ -13,6 +13,7 @@ already wrapped to the packet width.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Callable
@@ -114,12 +115,19 @@ class Packet:
 
     def fields(self) -> dict[str, Any]:
         """Field name -> value in physical units (counts stay counts)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}  # type: ignore[arg-type]
+        return {name: getattr(self, name) for name in _field_names(type(self))}
 
     @classmethod
     def units(cls) -> dict[str, str]:
         """Field name -> unit text."""
         return {spec.name: spec.unit for spec in cls.WIRE}
+
+
+@functools.cache
+def _field_names(cls: type) -> tuple[str, ...]:
+    """A packet class's field names, once: `dataclasses.fields` builds a new tuple per call,
+    and a check compares fields() of two packets every period."""
+    return tuple(f.name for f in fields(cls))
 
 
 class FixedPacket(Packet):

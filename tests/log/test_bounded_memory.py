@@ -149,10 +149,12 @@ def test_check_holds_a_window(tmp_path: Path) -> None:
 
         return run
 
-    # check alone runs cold: its re-flight retains about 300 B a period here (x1.64 from 1 s
-    # to 5 s; warm in the full suite, under x1.5), not yet found (issue 20). A check that held the
-    # recorded flight (~1.2 kB a period) measures x2.5: 2.0 still tells the two apart
-    _assert_bounded("check", make, flights, collect=True, max_ratio=2.0)
+    # check measured x1.64 here (~300 B a period) while Packet.fields() built a tuple of
+    # dataclass Fields per call, two a compared packet: CPython's free lists of 7- and
+    # 8-tuples (Pose's, MState's) filled towards their cap of 2000 each (~0.35 MB traced)
+    # with the flight's length. With the names cached: x1.05. A check that held the
+    # recorded flight (~1.2 kB a period) measures x2.5
+    _assert_bounded("check", make, flights, collect=True, max_ratio=1.25)
 
 
 def test_diff_holds_a_few_batches(flights: tuple[Path, Path]) -> None:

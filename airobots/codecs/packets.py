@@ -13,7 +13,6 @@ already wrapped to the packet width.
 
 from __future__ import annotations
 
-import functools
 import math
 import struct
 from collections.abc import Callable
@@ -123,11 +122,16 @@ class Packet:
         return {spec.name: spec.unit for spec in cls.WIRE}
 
 
-@functools.cache
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
 def _field_names(cls: type) -> tuple[str, ...]:
     """A packet class's field names, once: `dataclasses.fields` builds a new tuple per call,
     and a check compares fields() of two packets every period."""
-    return tuple(f.name for f in fields(cls))
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls))
+    return names
 
 
 class FixedPacket(Packet):

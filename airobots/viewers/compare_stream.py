@@ -429,7 +429,9 @@ def _stream(
             keep = fresh_mask(sim, last_pose_sim)
             last_pose_sim = int(sim[-1])
             t = sim[keep]
-            if bool(np.any(np.diff(t) <= 0)) or (report.samples and int(t[0]) <= report.last_ns):
+            if bool(np.any(np.diff(t) <= 0)) or (
+                report.samples and len(t) and int(t[0]) <= report.last_ns
+            ):
                 raise _Unstreamable  # the search in time order needs a clock that goes on
             report.pose(t, pose.records[keep])
             anchor.advance(pose.time_ns, sim)

@@ -114,12 +114,24 @@ class Packet:
 
     def fields(self) -> dict[str, Any]:
         """Field name -> value in physical units (counts stay counts)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}  # type: ignore[arg-type]
+        return {name: getattr(self, name) for name in _field_names(type(self))}
 
     @classmethod
     def units(cls) -> dict[str, str]:
         """Field name -> unit text."""
         return {spec.name: spec.unit for spec in cls.WIRE}
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    """A packet class's field names, once: `dataclasses.fields` builds a new tuple per call,
+    and a check compares fields() of two packets every period."""
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls))
+    return names
 
 
 class FixedPacket(Packet):

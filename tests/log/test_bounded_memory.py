@@ -149,10 +149,12 @@ def test_check_holds_a_window(tmp_path: Path) -> None:
 
         return run
 
-    # check alone runs cold: its re-flight retains about 300 B a period here (x1.64 from 1 s
-    # to 5 s; warm in the full suite, under x1.5), not yet found (issue 20). A check that held the
-    # recorded flight (~1.2 kB a period) measures x2.5: 2.0 still tells the two apart
-    _assert_bounded("check", make, flights, collect=True, max_ratio=2.0)
+    # check measured x1.64 here (~300 B a period) while Packet.fields() built a tuple of
+    # dataclass Fields per call, two a compared packet: CPython's free lists of 7- and
+    # 8-tuples (Pose's, MState's) filled towards their cap of 2000 each (~0.35 MB traced)
+    # with the flight's length. With the names cached: x1.05. A check that held the
+    # recorded flight (~1.2 kB a period) measures x2.5
+    _assert_bounded("check", make, flights, collect=True, max_ratio=1.25)
 
 
 def test_diff_holds_a_few_batches(flights: tuple[Path, Path]) -> None:
@@ -245,18 +247,26 @@ def test_replay_holds_a_window_and_the_overview(
     _assert_overview_growth("replay", make, flights)
 
 
-def test_compare_holds_the_overview(flights: tuple[Path, Path]) -> None:
-    from airobots.log.flight import load_overview
-    from airobots.viewers.compare import compare_flight
-    from airobots.viewers.plan import load_plan
+# compare streams its report (viewers.compare_stream): a window, plus the 8-byte scalars
+# numpy sums over the flight (here a step of the path a period: no plan, no contact);
+# compare_flight over the overview measured 131 B a period here
+MAX_COMPARE_BYTES_PER_PERIOD = 24  # measured 12
+
+
+def test_compare_streams_its_report(flights: tuple[Path, Path]) -> None:
+    from airobots.viewers.compare_stream import compare_log
 
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:
-            flight = load_overview(path, window_s=0.5)
-            report, _ = compare_flight(flight, load_plan(flight))
+            report, _ = compare_log(path, window_s=0.5)
             assert report.samples == round((SHORT_S if path.stem == "short" else LONG_S) * 100)
             return report
 
         return run
 
-    _assert_overview_growth("compare", make, flights)
+    peak_short, peak_long = _peaks(make, flights)
+    per_period = (peak_long - peak_short) / ((LONG_S - SHORT_S) * 100)
+    assert per_period < MAX_COMPARE_BYTES_PER_PERIOD, (
+        f"compare: peak {peak_short / 1e6:.2f} MB for the short flight, "
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
+    )

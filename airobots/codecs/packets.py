@@ -23,6 +23,7 @@ from airobots.codecs.crc import crc16
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.codecs.types import PacketType
 from airobots.errors import PacketError
+from airobots.frozen import fast_init
 
 INT32_MIN = -(1 << 31)
 INT32_MAX = (1 << 31) - 1
@@ -284,7 +285,8 @@ def _bind(width: int, wire: tuple[WireField, ...]) -> Callable[[type], type]:
         )
         cls._words_ok = staticmethod(namespace["_words_ok"])  # type: ignore[attr-defined]
         cls._values_ok = staticmethod(namespace["_values_ok"])  # type: ignore[attr-defined]
-        return cls
+        # built a few times a period, each side (airobots/frozen.py)
+        return fast_init(cls)
 
     return decorate
 

@@ -22,6 +22,7 @@ import enum
 from dataclasses import dataclass
 
 from airobots.control.gains import ManipulatorGains
+from airobots.frozen import fast_init
 from airobots.models import vec3
 from airobots.models.vec3 import Vec3
 from airobots.models.vehicle import ManipulatorParams
@@ -34,6 +35,7 @@ class ToolGoal(enum.Enum):
     PRESS = "press"
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ToolReading:
     """One MSTATE in physical units (manipulator base frame)."""
@@ -43,6 +45,7 @@ class ToolReading:
     yaw_rad: float
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ToolCommand:
     """The force (N) and tool-axis torque (N m) to put on the end-effector, base frame."""

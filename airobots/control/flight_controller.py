@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from airobots.control.gains import AttitudeGains, PositionGains
+from airobots.frozen import fast_init
 from airobots.models import vec3
 from airobots.models.vec3 import Mat3, Vec3
 
@@ -32,6 +33,7 @@ MIN_THRUST_FRACTION = 0.2  # of the weight: never command a dive through zero th
 # microseconds, and the bits do not depend on the CPU's BLAS or SIMD kernels.
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class VehicleEstimate:
     """What the ground station knows of the vehicle (world NED, body FRD)."""
@@ -42,6 +44,7 @@ class VehicleEstimate:
     omega_frd_rad_s: Vec3
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Reference:
     """Where the vehicle should be: position, velocity, acceleration (NED) and yaw."""
@@ -52,6 +55,7 @@ class Reference:
     yaw_rad: float = 0.0
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class BodyCommand:
     """The controller's output: fan thrust along -z FRD and body torque."""

@@ -27,6 +27,7 @@ import enum
 from dataclasses import dataclass
 
 from airobots.codecs.buttons import Button, ButtonEdges
+from airobots.frozen import fast_init
 
 
 class FlightMode(enum.Enum):
@@ -66,6 +67,7 @@ class Action(enum.Enum):
     HOLD_HERE = "hold_here"  # references := current position (leaving a held mode)
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Transition:
     """One mode change or action, for logs and events."""

@@ -20,6 +20,7 @@ import numpy as np
 
 from airobots.control.ee_controller import ToolGoal
 from airobots.control.flight_controller import FloatArray, Reference
+from airobots.frozen import fast_init
 from airobots.models import vec3
 from airobots.models.frames import wrap_angle_float
 from airobots.models.mission import ContactStep, Mission, WaypointStep
@@ -33,6 +34,7 @@ TOUCH_TOLERANCE = 0.1
 RETRACT_S = 0.5  # tool back home before the vehicle backs off
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Setpoint:
     """What the mission asks for at one instant."""
@@ -43,6 +45,7 @@ class Setpoint:
     phase: str
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ToolStatus:
     """What the sequencer needs to know of the tool."""

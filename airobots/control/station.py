@@ -57,6 +57,7 @@ from airobots.control.sequencer import (
 )
 from airobots.control.sticks import CENTRED, StickRates, rates_from_joystick
 from airobots.errors import ControlError
+from airobots.frozen import fast_init
 from airobots.models import aero, delta, vec3
 from airobots.models.frames import euler_zyx_to_rows, wrap_angle_float
 from airobots.models.mission import Mission
@@ -85,6 +86,7 @@ class ToolOutput(enum.Enum):
     MINPUTS = "minputs"
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ReceivedTelemetry:
     """One control period's telemetry (OMEGA and MSTATE may be missing)."""
@@ -94,6 +96,7 @@ class ReceivedTelemetry:
     mstate: MState | None = None
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class PilotInput:
     """What the pilot (a joypad or the mission pilot) asks for this period."""
@@ -142,6 +145,7 @@ class StationConfig:
         )
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class StationStep:
     """Everything one period decided: the packets to send and why."""

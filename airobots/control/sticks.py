@@ -13,11 +13,13 @@ from dataclasses import dataclass
 
 from airobots.codecs.packets import Joystick
 from airobots.control.gains import StickGains
+from airobots.frozen import fast_init
 
 AXIS_CENTRE = 512
 AXIS_HALF_RANGE = 512
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class StickRates:
     """Reference rates read off the sticks."""

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from airobots.clock import wall_time_ns
 from airobots.codecs import DEFAULT_HOST, Packet, PacketType, Ports, RejectCounter, decode
 from airobots.errors import PacketError, SimError
+from airobots.frozen import fast_init
 from airobots.net import ReadyWait, bind_udp
 
 Address = tuple[str, int]
@@ -54,6 +55,7 @@ SOCKET_BUFFER_BYTES = 1 << 20
 DRAIN_LIMIT = 1024  # datagrams read from one channel at a time, so a flood cannot hold the loop
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Received:
     """One accepted packet and the channel it came on ('vehicle' or 'manipulator')."""

@@ -17,12 +17,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from airobots.frozen import fast_init
 from airobots.models import delta
 from airobots.models.vehicle import ManipulatorParams
 
 Vec3 = tuple[float, float, float]
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class EeCommand:
     """Held manipulator command: end-effector force (N, base frame) and wrist torque (N m)."""

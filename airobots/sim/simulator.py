@@ -55,6 +55,7 @@ from airobots.codecs import (
 from airobots.codecs.timestamps import PERIOD_NS
 from airobots.codecs.timestamps import TICK_NS as TICK_WIRE_NS
 from airobots.errors import SimError
+from airobots.frozen import fast_init
 from airobots.models import aero, frames
 from airobots.models.scene import Scene
 from airobots.models.vehicle import VehicleParams
@@ -135,6 +136,7 @@ def _check_physics_rate(substeps: int, tick_ns: int) -> None:
         )
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class VehicleCommand:
     """Held vehicle wrench at the centre of mass, body FRD (N, N m)."""
@@ -146,6 +148,7 @@ class VehicleCommand:
 ENGINE_OFF = VehicleCommand()
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class TrueVehicleState:
     """True vehicle state in wire frames: NED world, FRD body, ZYX Euler."""
@@ -158,6 +161,7 @@ class TrueVehicleState:
     rate_frd_rad_s: Vec3
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class EeState:
     """End-effector state relative to the manipulator base (FRD axes) and its measured force."""
@@ -168,6 +172,7 @@ class EeState:
     force_base_n: Vec3  # what the end-effector exerts on what it touches
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class SimOutput:
     """One period's output: the three packets and the true states they came from."""

@@ -71,13 +71,22 @@ def servo_inputs(servos: Sequence[int], params: VehicleParams) -> tuple[float, t
     sv = params.servo
     if len(servos) != SERVO_COUNT:
         raise ValueError(f"CINPUTS needs {SERVO_COUNT} servo counts, got {len(servos)}")
-    s = [float(c) for c in servos]
-    if any(c < 0 or c > sv.count_full for c in s):
-        raise ValueError(f"servo counts must lie in 0..{sv.count_full}, got {list(servos)}")
+    full = sv.count_full
+    if min(servos) < 0 or max(servos) > full:
+        raise ValueError(f"servo counts must lie in 0..{full}, got {list(servos)}")
     centre, a_max = float(sv.count_centre), sv.alpha_max_rad
-    alphas = tuple((c - centre) / centre * a_max for c in s[:8])
-    thrust = s[8] / sv.count_full * params.aero.thrust_max_n
-    return thrust, alphas
+    s0, s1, s2, s3, s4, s5, s6, s7, s8 = (float(c) for c in servos)
+    alphas = (
+        (s0 - centre) / centre * a_max,
+        (s1 - centre) / centre * a_max,
+        (s2 - centre) / centre * a_max,
+        (s3 - centre) / centre * a_max,
+        (s4 - centre) / centre * a_max,
+        (s5 - centre) / centre * a_max,
+        (s6 - centre) / centre * a_max,
+        (s7 - centre) / centre * a_max,
+    )
+    return s8 / full * params.aero.thrust_max_n, alphas
 
 
 def _round_half_up(x: float) -> int:
@@ -99,15 +108,11 @@ def inputs_to_servos(
     vane to +-alpha_max)."""
     a = alphas_rad if type(alphas_rad) is tuple and len(alphas_rad) == 8 else _eight(alphas_rad)
     sv = params.servo
-    counts = [
-        min(
-            max(_round_half_up(sv.count_centre * (1.0 + float(ai) / sv.alpha_max_rad)), 0),
-            sv.count_full,
-        )
-        for ai in a
-    ]
-    fan = _round_half_up(thrust_n / params.aero.thrust_max_n * sv.count_full)
-    counts.append(min(max(fan, 0), sv.count_full))
+    centre, a_max, full, floor = sv.count_centre, sv.alpha_max_rad, sv.count_full, math.floor
+    # _round_half_up inlined
+    counts = [min(max(floor(centre * (1.0 + float(ai) / a_max) + 0.5), 0), full) for ai in a]
+    fan = _round_half_up(thrust_n / params.aero.thrust_max_n * full)
+    counts.append(min(max(fan, 0), full))
     return tuple(counts)
 
 
@@ -236,16 +241,6 @@ def _row_dot(row: tuple[float, ...], v: Sequence[float]) -> float:
     return total
 
 
-def _drag_wrench(thrust_n: float, a: Sequence[float], params: VehicleParams) -> tuple[Vec3, Vec3]:
-    k = params.aero.vane_drag_coeff_per_rad2 * thrust_n
-    d = [k * x * x for x in a]  # (8,) along +z
-    rows = _maps_of(params.aero).drag_torque_rows
-    total = 0.0
-    for x in d:
-        total += x
-    return (0.0, 0.0, total), (_row_dot(rows[0], d), _row_dot(rows[1], d), _row_dot(rows[2], d))
-
-
 def body_wrench(
     thrust_n: float, alphas_rad: ArrayLike, params: VehicleParams
 ) -> tuple[FloatArray, FloatArray]:
@@ -258,20 +253,56 @@ def body_wrench(
 def body_wrench_vec3(
     thrust_n: float, alphas_rad: ArrayLike, params: VehicleParams
 ) -> tuple[Vec3, Vec3]:
-    """`body_wrench` as 3-tuples of plain floats, for the 100 Hz path."""
+    """`body_wrench` as 3-tuples of plain floats, for the 100 Hz path.
+
+    Every sum is over the eight vanes left to right from 0.0 (written out: a
+    loop or `_row_dot` a row was most of the call); the drag's force is along z
+    only, so x and y add its 0.0 (which keeps a -0.0 from the lift at +0.0).
+    """
     a = alphas_rad if type(alphas_rad) is tuple and len(alphas_rad) == 8 else _eight(alphas_rad)
     maps = _maps_of(params.aero)
-    drag_f, drag_t = _drag_wrench(thrust_n, a, params)
-    lf, lt = maps.lift_force_rows, maps.lift_torque_rows
+    x0, x1, x2, x3, x4, x5, x6, x7 = a
+    k = params.aero.vane_drag_coeff_per_rad2 * thrust_n
+    d0, d1, d2, d3 = k * x0 * x0, k * x1 * x1, k * x2 * x2, k * x3 * x3  # along +z
+    d4, d5, d6, d7 = k * x4 * x4, k * x5 * x5, k * x6 * x6, k * x7 * x7
+    drag_z = 0.0 + d0 + d1 + d2 + d3 + d4 + d5 + d6 + d7
+    lf, lt, dt = maps.lift_force_rows, maps.lift_torque_rows, maps.drag_torque_rows
+
+    def lift(r: tuple[float, ...]) -> float:
+        return (
+            0.0
+            + r[0] * x0
+            + r[1] * x1
+            + r[2] * x2
+            + r[3] * x3
+            + r[4] * x4
+            + r[5] * x5
+            + r[6] * x6
+            + r[7] * x7
+        )
+
+    def drag(r: tuple[float, ...]) -> float:
+        return (
+            0.0
+            + r[0] * d0
+            + r[1] * d1
+            + r[2] * d2
+            + r[3] * d3
+            + r[4] * d4
+            + r[5] * d5
+            + r[6] * d6
+            + r[7] * d7
+        )
+
     force = (
-        thrust_n * _row_dot(lf[0], a) + drag_f[0],
-        thrust_n * _row_dot(lf[1], a) + drag_f[1],
-        (-thrust_n + thrust_n * _row_dot(lf[2], a)) + drag_f[2],
+        thrust_n * lift(lf[0]) + 0.0,
+        thrust_n * lift(lf[1]) + 0.0,
+        (-thrust_n + thrust_n * lift(lf[2])) + drag_z,
     )
     torque = (
-        thrust_n * _row_dot(lt[0], a) + drag_t[0],
-        thrust_n * _row_dot(lt[1], a) + drag_t[1],
-        thrust_n * _row_dot(lt[2], a) + drag_t[2] + params.aero.fan_torque_per_thrust_m * thrust_n,
+        thrust_n * lift(lt[0]) + drag(dt[0]),
+        thrust_n * lift(lt[1]) + drag(dt[1]),
+        thrust_n * lift(lt[2]) + drag(dt[2]) + params.aero.fan_torque_per_thrust_m * thrust_n,
     )
     return force, torque
 
@@ -341,6 +372,8 @@ def allocate_floats(
     fan = params.aero.fan_torque_per_thrust_m
     maps = _maps_of(params.aero)
     pinv, lateral, lf = maps.pinv_rows, maps.lateral_rows, maps.lift_force_rows
+    if lateral is None:  # coplanar vanes (the default): the same iteration, written out
+        return _allocate_coplanar(f[2], tau, t_max, a_max, k_d, fan, maps)
     t0, t1, t2 = tau
     # the eight vanes' drag-torque rows, as locals for the sums written out below
     drag_x, drag_y, drag_z = maps.drag_torque_rows
@@ -389,6 +422,82 @@ def allocate_floats(
         if converged:
             break
     return thrust, alphas
+
+
+def _allocate_coplanar(
+    fz: float, tau: Vec3, t_max: float, a_max: float, k_d: float, fan: float, maps: _VaneMaps
+) -> tuple[float, tuple[float, ...]]:
+    """`allocate_floats`' fixed point without the lateral fit (no null space to fill),
+    every loop and `map` of it written out for the eight vanes: the same operations on
+    the same values in the same order, so the same bits, in a third of the time (the
+    iteration runs ~8 times a CINPUTS period)."""
+    t0, t1, t2 = tau
+    p0, p1, p2, p3, p4, p5, p6, p7 = maps.drag_torque_rows[0]
+    q0, q1, q2, q3, q4, q5, q6, q7 = maps.drag_torque_rows[1]
+    r0, r1, r2, r3, r4, r5, r6, r7 = maps.drag_torque_rows[2]
+    (u00, u01, u02), (u10, u11, u12), (u20, u21, u22), (u30, u31, u32) = maps.pinv_rows[:4]
+    (u40, u41, u42), (u50, u51, u52), (u60, u61, u62), (u70, u71, u72) = maps.pinv_rows[4:]
+    tol = _ALLOC_TOL_RAD
+    x0 = x1 = x2 = x3 = x4 = x5 = x6 = x7 = 0.0
+    thrust = 0.0
+    for _ in range(_ALLOC_MAX_ITERATIONS):
+        sq = 0.0 + x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + x6 * x6 + x7 * x7
+        loss = 1.0 - k_d * sq
+        thrust = min(max(-fz / loss if loss > 0.0 else t_max, 0.0), t_max)
+        if thrust <= 0.0:
+            return 0.0, (0.0,) * 8
+        k = k_d * thrust
+        d0, d1, d2, d3 = k * x0 * x0, k * x1 * x1, k * x2 * x2, k * x3 * x3
+        d4, d5, d6, d7 = k * x4 * x4, k * x5 * x5, k * x6 * x6, k * x7 * x7
+        l0 = t0 - (
+            0.0 + p0 * d0 + p1 * d1 + p2 * d2 + p3 * d3 + p4 * d4 + p5 * d5 + p6 * d6 + p7 * d7
+        )
+        l1 = t1 - (
+            0.0 + q0 * d0 + q1 * d1 + q2 * d2 + q3 * d3 + q4 * d4 + q5 * d5 + q6 * d6 + q7 * d7
+        )
+        l2 = (
+            t2
+            - (0.0 + r0 * d0 + r1 * d1 + r2 * d2 + r3 * d3 + r4 * d4 + r5 * d5 + r6 * d6 + r7 * d7)
+            - fan * thrust
+        )
+        a0 = (0.0 + u00 * l0 + u01 * l1 + u02 * l2) / thrust
+        a1 = (0.0 + u10 * l0 + u11 * l1 + u12 * l2) / thrust
+        a2 = (0.0 + u20 * l0 + u21 * l1 + u22 * l2) / thrust
+        a3 = (0.0 + u30 * l0 + u31 * l1 + u32 * l2) / thrust
+        a4 = (0.0 + u40 * l0 + u41 * l1 + u42 * l2) / thrust
+        a5 = (0.0 + u50 * l0 + u51 * l1 + u52 * l2) / thrust
+        a6 = (0.0 + u60 * l0 + u61 * l1 + u62 * l2) / thrust
+        a7 = (0.0 + u70 * l0 + u71 * l1 + u72 * l2) / thrust
+        peak = max(abs(a0), abs(a1), abs(a2), abs(a3), abs(a4), abs(a5), abs(a6), abs(a7))
+        if peak > a_max:
+            k = a_max / peak
+            a0, a1, a2, a3, a4, a5, a6, a7 = (
+                a0 * k,
+                a1 * k,
+                a2 * k,
+                a3 * k,
+                a4 * k,
+                a5 * k,
+                a6 * k,
+                a7 * k,
+            )
+        converged = (
+            max(
+                abs(a0 - x0),
+                abs(a1 - x1),
+                abs(a2 - x2),
+                abs(a3 - x3),
+                abs(a4 - x4),
+                abs(a5 - x5),
+                abs(a6 - x6),
+                abs(a7 - x7),
+            )
+            <= tol
+        )
+        x0, x1, x2, x3, x4, x5, x6, x7 = a0, a1, a2, a3, a4, a5, a6, a7
+        if converged:
+            break
+    return thrust, (x0, x1, x2, x3, x4, x5, x6, x7)
 
 
 def _null_space(m: FloatArray, rtol: float = 1e-9) -> FloatArray:

@@ -401,35 +401,40 @@ def _ik_float(p: Vec3, geom: DeltaGeometry) -> Vec3:
 
 
 def _a_d_float(q: Vec3, geom: DeltaGeometry) -> tuple[Mat3, Vec3]:
-    """`_a_d` on floats: A's rows s_i and D's diagonal, p from the forward kinematics."""
+    """`_a_d` on floats: A's rows s_i and D's diagonal, p from the forward kinematics.
+
+    The three arms and vec3's sub, scale, norm, dot and cross written out (the same
+    operations in the same order): this runs twice a period on the MINPUTS path,
+    station and simulator, and the loops and tuples were most of its time.
+    """
     rb, rp, la = geom.base_radius_m, geom.platform_radius_m, geom.upper_arm_m
-    cs = [(math.cos(qi), math.sin(qi)) for qi in q]
-    elbows = [
-        (la * s, rb * e[1] + la * (c * e[1]), rb * e[2] + la * (c * e[2]))
-        for (c, s), e in zip(cs, _E_ROWS, strict=True)
-    ]
-    # vec3's sub, scale, norm, dot and cross written out (the same operations in the
-    # same order): this runs twice a period on the MINPUTS path, station and simulator
-    c1, c2, c3 = [
-        (el[0] - e[0] * rp, el[1] - e[1] * rp, el[2] - e[2] * rp)
-        for el, e in zip(elbows, _E_ROWS, strict=True)
-    ]
-    d12 = (c2[0] - c1[0], c2[1] - c1[1], c2[2] - c1[2])
-    d = math.sqrt(d12[0] * d12[0] + d12[1] * d12[1] + d12[2] * d12[2])
+    (e10, e11, e12), (e20, e21, e22), (e30, e31, e32) = _E_ROWS
+    q1, q2, q3 = q
+    cos, sin = math.cos, math.sin
+    co1, si1, co2, si2, co3, si3 = cos(q1), sin(q1), cos(q2), sin(q2), cos(q3), sin(q3)
+    # the elbows, and the centres c_i of the spheres the platform's corners lie on
+    el10, el11, el12 = la * si1, rb * e11 + la * (co1 * e11), rb * e12 + la * (co1 * e12)
+    el20, el21, el22 = la * si2, rb * e21 + la * (co2 * e21), rb * e22 + la * (co2 * e22)
+    el30, el31, el32 = la * si3, rb * e31 + la * (co3 * e31), rb * e32 + la * (co3 * e32)
+    c10, c11, c12 = el10 - e10 * rp, el11 - e11 * rp, el12 - e12 * rp
+    c20, c21, c22 = el20 - e20 * rp, el21 - e21 * rp, el22 - e22 * rp
+    c30, c31, c32 = el30 - e30 * rp, el31 - e31 * rp, el32 - e32 * rp
+    d0, d1, d2 = c20 - c10, c21 - c11, c22 - c12
+    d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     if d >= 1e-12:
         k = 1.0 / d
-        ex = (d12[0] * k, d12[1] * k, d12[2] * k)
+        ex0, ex1, ex2 = d0 * k, d1 * k, d2 * k
     else:
-        ex = d12
-    d13 = (c3[0] - c1[0], c3[1] - c1[1], c3[2] - c1[2])
-    i = ex[0] * d13[0] + ex[1] * d13[1] + ex[2] * d13[2]
-    ey_raw = (d13[0] - ex[0] * i, d13[1] - ex[1] * i, d13[2] - ex[2] * i)
-    j = math.sqrt(ey_raw[0] * ey_raw[0] + ey_raw[1] * ey_raw[1] + ey_raw[2] * ey_raw[2])
+        ex0, ex1, ex2 = d0, d1, d2
+    f0, f1, f2 = c30 - c10, c31 - c11, c32 - c12
+    i = ex0 * f0 + ex1 * f1 + ex2 * f2
+    g0, g1, g2 = f0 - ex0 * i, f1 - ex1 * i, f2 - ex2 * i
+    j = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
     if d < 1e-12 or j < 1e-12:
         raise DeltaSingularError(f"delta elbows are collinear at q = {list(q)}")
     k = 1.0 / j
-    ey = (ey_raw[0] * k, ey_raw[1] * k, ey_raw[2] * k)
-    ez = vec3.cross(ex, ey)
+    ey0, ey1, ey2 = g0 * k, g1 * k, g2 * k
+    ez0, ez1, ez2 = ex1 * ey2 - ex2 * ey1, ex2 * ey0 - ex0 * ey2, ex0 * ey1 - ex1 * ey0
     x = d / 2.0
     y = (i * i + j * j) / (2.0 * j) - (i / j) * x
     h2 = geom.lower_arm_m**2 - x * x - y * y
@@ -437,29 +442,30 @@ def _a_d_float(q: Vec3, geom: DeltaGeometry) -> tuple[Mat3, Vec3]:
         h2 = 0.0
     if h2 < 0.0:
         raise DeltaUnreachableError(f"delta lower arms cannot meet at q = {list(q)} rad")
-    h = math.sqrt(h2) if ez[0] >= 0.0 else -math.sqrt(h2)
-    p = (
-        ((c1[0] + ex[0] * x) + ey[0] * y) + ez[0] * h,
-        ((c1[1] + ex[1] * x) + ey[1] * y) + ez[1] * h,
-        ((c1[2] + ex[2] * x) + ey[2] * y) + ez[2] * h,
+    h = math.sqrt(h2) if ez0 >= 0.0 else -math.sqrt(h2)
+    p0 = ((c10 + ex0 * x) + ey0 * y) + ez0 * h
+    p1 = ((c11 + ex1 * x) + ey1 * y) + ez1 * h
+    p2 = ((c12 + ex2 * x) + ey2 * y) + ez2 * h
+    # s_i = corner - elbow; D_ii = s_i . L_a (-sin q e_i + cos q x)
+    s1 = ((p0 + e10 * rp) - el10, (p1 + e11 * rp) - el11, (p2 + e12 * rp) - el12)
+    s2 = ((p0 + e20 * rp) - el20, (p1 + e21 * rp) - el21, (p2 + e22 * rp) - el22)
+    s3 = ((p0 + e30 * rp) - el30, (p1 + e31 * rp) - el31, (p2 + e32 * rp) - el32)
+    diag = (
+        s1[0] * (la * co1) + s1[1] * (la * (-si1 * e11)) + s1[2] * (la * (-si1 * e12)),
+        s2[0] * (la * co2) + s2[1] * (la * (-si2 * e21)) + s2[2] * (la * (-si2 * e22)),
+        s3[0] * (la * co3) + s3[1] * (la * (-si3 * e31)) + s3[2] * (la * (-si3 * e32)),
     )
-    rows = []
-    diag = []
-    for (c, s), e, el in zip(cs, _E_ROWS, elbows, strict=True):
-        s_i = (
-            (p[0] + e[0] * rp) - el[0],
-            (p[1] + e[1] * rp) - el[1],
-            (p[2] + e[2] * rp) - el[2],
-        )
-        # L_a (-sin q e_i + cos q x)
-        de0, de1, de2 = la * c, la * (-s * e[1]), la * (-s * e[2])
-        rows.append(s_i)
-        diag.append(s_i[0] * de0 + s_i[1] * de1 + s_i[2] * de2)
-    return (rows[0], rows[1], rows[2]), (diag[0], diag[1], diag[2])
+    return (s1, s2, s3), diag
 
 
 def _det3(a: Mat3) -> float:
-    return vec3.dot(a[0], vec3.cross(a[1], a[2]))
+    """a[0] . (a[1] x a[2]), vec3's dot and cross written out."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    return (
+        a00 * (a11 * a22 - a12 * a21)
+        + a01 * (a12 * a20 - a10 * a22)
+        + a02 * (a10 * a21 - a11 * a20)
+    )
 
 
 def torques_at_position(

@@ -222,22 +222,41 @@ class FlightController:
         and attitude control: the feed-forward that holds it against the tool.
         """
         acc = self.desired_acceleration(state, ref, dt_s, integrate)
-        m = self.mass_kg
-        force = (m * acc[0], m * acc[1], m * (acc[2] - self.gravity_m_s2))
+        m, g = self.mass_kg, self.gravity_m_s2
+        fx, fy, fz = m * acc[0], m * acc[1], m * (acc[2] - g)
         if external_force_ned_n is not None:
-            force = vec3.add(force, vec3.vec(external_force_ned_n))
-        force = limit_tilt(
-            force,
-            self.position.max_tilt_rad,
-            MIN_THRUST_FRACTION * self.mass_kg * self.gravity_m_s2,
-        )
-        rot_d = attitude_from_force(force, ref.yaw_rad)
+            e = vec3.vec(external_force_ned_n)
+            fx, fy, fz = fx + e[0], fy + e[1], fz + e[2]
+        # limit_tilt, attitude_from_force and attitude_torque written out below (the same
+        # operations in the same order; the functions above are the reference): their
+        # calls and vec3 helpers were most of this 100 Hz method
+        up = max(-fz, MIN_THRUST_FRACTION * m * g)
+        h_norm = math.sqrt(fx * fx + fy * fy)
+        h_max = up * math.tan(self.position.max_tilt_rad)
+        if h_norm > h_max:
+            k = h_max / h_norm
+            fx, fy = fx * k, fy * k
+        fz = -up
+        # the desired attitude: -z along the force, heading the reference's yaw
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        b30, b31, b32 = (-fx / norm, -fy / norm, -fz / norm) if norm > 1e-9 else E3
+        yaw = ref.yaw_rad
+        h0, h1 = math.cos(yaw), math.sin(yaw)
+        b20, b21, b22 = b31 * 0.0 - b32 * h1, b32 * h0 - b30 * 0.0, b30 * h1 - b31 * h0
+        b2_norm = math.sqrt(b20 * b20 + b21 * b21 + b22 * b22)
+        if b2_norm < 1e-6:  # thrust horizontal along the heading: keep any consistent frame
+            h0, h1 = -math.sin(yaw), math.cos(yaw)
+            b20, b21, b22 = b31 * 0.0 - b32 * h1, b32 * h0 - b30 * 0.0, b30 * h1 - b31 * h0
+            b2_norm = math.sqrt(b20 * b20 + b21 * b21 + b22 * b22)
+        b20, b21, b22 = b20 / b2_norm, b21 / b2_norm, b22 / b2_norm
+        b10, b11, b12 = b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30
+        rot_d: Mat3 = ((b10, b20, b30), (b11, b21, b31), (b12, b22, b32))
         # the desired attitude's own rate, smoothed, so the inner loop does not lag a turn
+        o = self._omega_d
         if self._last_rot_d is not None and dt_s > 0:
             e = vec3.skew_vee(self._last_rot_d, rot_d)
             k = 1.0 / (2.0 * dt_s)
-            o = self._omega_d
-            self._omega_d = (
+            o = self._omega_d = (
                 o[0] + RATE_SMOOTHING * (e[0] * k - o[0]),
                 o[1] + RATE_SMOOTHING * (e[1] * k - o[1]),
                 o[2] + RATE_SMOOTHING * (e[2] * k - o[2]),
@@ -245,10 +264,27 @@ class FlightController:
         self._last_rot_d = rot_d
         rot = vec3.mat(state.rot_ned_frd)
         # only the part of the force along the current thrust axis (column 2) is made now
-        along = force[0] * rot[0][2] + force[1] * rot[1][2] + force[2] * rot[2][2]
+        along = fx * rot[0][2] + fy * rot[1][2] + fz * rot[2][2]
         thrust = min(max(-along, 0.0), self.thrust_max_n)
-        torque = attitude_torque(
-            rot, state.omega_frd_rad_s, rot_d, self.attitude, self.inertia_kg_m2, self._omega_d
+        # attitude_torque with the desired rate o
+        w0, w1, w2 = vec3.vec(state.omega_frd_rad_s)
+        j0, j1, j2 = self.inertia_kg_m2
+        att = self.attitude
+        wn_rp, wn_y = att.roll_pitch_wn_rad_s, att.yaw_wn_rad_s
+        z_rp, z_y = att.roll_pitch_zeta, att.yaw_zeta
+        e = vec3.skew_vee(rot_d, rot)
+        v0 = b10 * o[0] + b20 * o[1] + b30 * o[2]  # R_d w_d
+        v1 = b11 * o[0] + b21 * o[1] + b31 * o[2]
+        v2 = b12 * o[0] + b22 * o[1] + b32 * o[2]
+        r0, r1, r2 = rot
+        ew0 = w0 - (r0[0] * v0 + r1[0] * v1 + r2[0] * v2)  # w - R^T R_d w_d
+        ew1 = w1 - (r0[1] * v0 + r1[1] * v1 + r2[1] * v2)
+        ew2 = w2 - (r0[2] * v0 + r1[2] * v1 + r2[2] * v2)
+        jw0, jw1, jw2 = j0 * w0, j1 * w1, j2 * w2  # w x J w
+        torque = (
+            -j0 * (wn_rp**2 * (0.5 * e[0]) + 2.0 * z_rp * wn_rp * ew0) + (w1 * jw2 - w2 * jw1),
+            -j1 * (wn_rp**2 * (0.5 * e[1]) + 2.0 * z_rp * wn_rp * ew1) + (w2 * jw0 - w0 * jw2),
+            -j2 * (wn_y**2 * (0.5 * e[2]) + 2.0 * z_y * wn_y * ew2) + (w0 * jw1 - w1 * jw0),
         )
         if external_torque_frd_nm is not None:
             t = vec3.vec(external_torque_frd_nm)

@@ -43,7 +43,7 @@ class FlightMode(enum.Enum):
     @property
     def airborne(self) -> bool:
         """True when the position controller flies the vehicle."""
-        return self in _AIRBORNE
+        return id(self) in _AIRBORNE_IDS  # by identity: an Enum's hash is a Python call
 
     @property
     def engine_on(self) -> bool:
@@ -54,6 +54,26 @@ class FlightMode(enum.Enum):
 _AIRBORNE = frozenset(
     {FlightMode.TAKE_OFF, FlightMode.FREE_FLIGHT, FlightMode.AUTO, FlightMode.LANDING}
 )
+_AIRBORNE_IDS = frozenset(id(m) for m in _AIRBORNE)
+# the members as module constants for the 100 Hz update (a class attribute of an Enum
+# costs ~0.25 us a lookup, and the update compares a dozen)
+_ENGINE_OFF, _IDLE, _TAKE_OFF_MODE = FlightMode.ENGINE_OFF, FlightMode.IDLE, FlightMode.TAKE_OFF
+_FREE_FLIGHT, _AUTO_MODE, _LANDING_MODE = (
+    FlightMode.FREE_FLIGHT,
+    FlightMode.AUTO,
+    FlightMode.LANDING,
+)
+_B_GLOBAL_RESET, _B_ENGINE_STOP, _B_ENGINE_START = (
+    Button.GLOBAL_RESET,
+    Button.ENGINE_STOP,
+    Button.ENGINE_START,
+)
+_B_RESET_REFS, _B_IMU_RESET, _B_LANDING_RESET = (
+    Button.RESET_REFS,
+    Button.IMU_RESET,
+    Button.LANDING_RESET,
+)
+_B_TAKE_OFF, _B_AUTO, _B_LANDING = Button.TAKE_OFF, Button.AUTO, Button.LANDING
 
 
 class Action(enum.Enum):
@@ -99,40 +119,47 @@ class ModeMachine:
         pressed = self._edges.update(buttons)
         actions: list[Action] = []
         mode = before
-        if pressed is Button.GLOBAL_RESET:
-            mode = FlightMode.ENGINE_OFF
+        # one if/elif chain, split where the press edges end: with no edge (most periods)
+        # none of the first branches can match
+        matched = pressed is not None
+        if not matched:
+            pass
+        elif pressed is _B_GLOBAL_RESET:
+            mode = _ENGINE_OFF
             actions.append(Action.GLOBAL_RESET)
-        elif pressed is Button.ENGINE_STOP:
-            mode = FlightMode.ENGINE_OFF
-        elif pressed is Button.ENGINE_START and before is FlightMode.ENGINE_OFF:
-            mode = FlightMode.IDLE
-        elif pressed is Button.RESET_REFS:
+        elif pressed is _B_ENGINE_STOP:
+            mode = _ENGINE_OFF
+        elif pressed is _B_ENGINE_START and before is _ENGINE_OFF:
+            mode = _IDLE
+        elif pressed is _B_RESET_REFS:
             actions.append(Action.RESET_REFERENCES)
-        elif pressed is Button.IMU_RESET and not before.airborne:
+        elif pressed is _B_IMU_RESET and not before.airborne:
             actions.append(Action.IMU_RESET)
-        elif pressed is Button.LANDING_RESET and before.engine_on:
-            mode = FlightMode.IDLE
+        elif pressed is _B_LANDING_RESET and before is not _ENGINE_OFF:  # engine_on
+            mode = _IDLE
             actions.append(Action.RESET_REFERENCES)
-        elif buttons == Button.TAKE_OFF and before is FlightMode.IDLE:
-            mode = FlightMode.TAKE_OFF
+        else:
+            matched = False
+        if matched:
+            pass
+        elif buttons == _B_TAKE_OFF and before is _IDLE:
+            mode = _TAKE_OFF_MODE
             actions.append(Action.START_TAKE_OFF)
-        elif buttons == Button.AUTO and before is FlightMode.FREE_FLIGHT:
-            mode = FlightMode.AUTO
-        elif buttons == Button.LANDING and before in (
-            FlightMode.FREE_FLIGHT,
-            FlightMode.AUTO,
-            FlightMode.TAKE_OFF,
+        elif buttons == _B_AUTO and before is _FREE_FLIGHT:
+            mode = _AUTO_MODE
+        elif buttons == _B_LANDING and (
+            before is _FREE_FLIGHT or before is _AUTO_MODE or before is _TAKE_OFF_MODE
         ):
-            mode = FlightMode.LANDING
+            mode = _LANDING_MODE
             actions.append(Action.START_LANDING)
-        elif before is FlightMode.LANDING and touched_down:
-            mode = FlightMode.IDLE
-        elif before is FlightMode.TAKE_OFF and buttons != Button.TAKE_OFF:
-            mode = FlightMode.FREE_FLIGHT
-        elif (before is FlightMode.AUTO and buttons != Button.AUTO) or (
-            before is FlightMode.LANDING and buttons != Button.LANDING
+        elif before is _LANDING_MODE and touched_down:
+            mode = _IDLE
+        elif before is _TAKE_OFF_MODE and buttons != _B_TAKE_OFF:
+            mode = _FREE_FLIGHT
+        elif (before is _AUTO_MODE and buttons != _B_AUTO) or (
+            before is _LANDING_MODE and buttons != _B_LANDING
         ):
-            mode = FlightMode.FREE_FLIGHT
+            mode = _FREE_FLIGHT
             actions.append(Action.HOLD_HERE)
         self.mode = mode
         if mode is before and not actions:

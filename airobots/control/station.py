@@ -33,7 +33,7 @@ from airobots.codecs.packets import (
     Pose,
     Wrench,
 )
-from airobots.codecs.timestamps import PERIOD_NS, TimestampUnwrapper, ticks_from_ns
+from airobots.codecs.timestamps import PERIOD_NS, TICK_NS, TimestampUnwrapper
 from airobots.control.ee_controller import ToolCommand, ToolController, ToolGoal, ToolReading
 from airobots.control.flight_controller import (
     GRAVITY_M_S2,
@@ -70,6 +70,12 @@ if TYPE_CHECKING:
 PUSH_SMOOTHING_S = 0.15  # time constant of the tool-push feed-forward
 SIDE_FORCE_SMOOTHING_S = 0.3  # time constant of the vanes' side-force feed-back (CINPUTS)
 MINPUTS_MAX_NM = 3.2767  # MINPUTS: (j - 32768) * 1e-4 N m, j in 0..65535
+
+
+# a mode's phase name ('free flight'), by identity: an Enum's .value and hash are Python calls
+_PHASE_OF_MODE = {id(m): m.value.replace("_", " ") for m in FlightMode}
+_LANDING, _FREE_FLIGHT, _TAKE_OFF = FlightMode.LANDING, FlightMode.FREE_FLIGHT, FlightMode.TAKE_OFF
+_PRESS = ToolGoal.PRESS
 
 
 class VehicleOutput(enum.Enum):
@@ -356,7 +362,7 @@ class StationCore:
         mode = self.modes.mode
         assert self.ref_pos_ned_m is not None
         hold = ToolGoal.HOME
-        phase = mode.value.replace("_", " ")
+        phase = _PHASE_OF_MODE[id(mode)]
         if mode in (FlightMode.TAKE_OFF, FlightMode.LANDING) and self._vertical is not None:
             z, vz, az = self._vertical.advance(dt)
             self.ref_pos_ned_m = (self.ref_pos_ned_m[0], self.ref_pos_ned_m[1], z)
@@ -411,59 +417,83 @@ class StationCore:
 
     def step(self, tel: ReceivedTelemetry, pilot: PilotInput) -> StationStep:
         """One control period: telemetry and pilot input in, packets out."""
-        time_ns = self._pose_clock.unwrap_ns(tel.pose.timestamp)
+        # the small helpers of this 100 Hz path are written out here with their
+        # attributes in locals (the same operations in the same order)
+        pose = tel.pose
+        time_ns = self._pose_clock.unwrap_ns(pose.timestamp)
         state, dt = self._estimate(tel, time_ns)
         self._dt_s = dt
-        yaw = tel.pose.yaw_rad
+        yaw = pose.yaw_rad
         if self.ref_pos_ned_m is None:
             self._hold_here(state, yaw)
-        self._last_tool_reading = self._tool_reading(tel)
-        transition = self.modes.update(pilot.buttons, self._touched_down(state, dt))
-        self._apply(transition, state, yaw)
-        mode = self.modes.mode
-        if not mode.airborne:
+        m = tel.mstate
+        if m is None:
+            reading = self._home_reading()
+        else:
+            reading = ToolReading((m.px_m, m.py_m, m.pz_m), (m.fx_n, m.fy_n, m.fz_n), m.yaw_rad)
+        self._last_tool_reading = reading
+        modes = self.modes
+        if modes.mode is _LANDING:
+            touched = self._touched_down(state, dt)
+        else:  # _touched_down's first branch
+            self._touchdown_s = 0.0
+            touched = False
+        transition = modes.update(pilot.buttons, touched)
+        if transition is not None:
+            self._apply(transition, state, yaw)
+        mode = modes.mode
+        airborne = mode.airborne
+        if not airborne:
             self._hold_here(state, yaw)
             self.flight.reset()
         setpoint = self._references(state, pilot, dt)
         rot = state.rot_ned_frd
-        gravity_base = vec3.scale(rot[2], GRAVITY_M_S2)  # R^T (0, 0, g): g times R's last row
+        r2 = rot[2]
+        gravity_base = (r2[0] * GRAVITY_M_S2, r2[1] * GRAVITY_M_S2, r2[2] * GRAVITY_M_S2)
         tool_cmd = self.tool.update(
-            self._last_tool_reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
+            reading, setpoint.tool_goal, setpoint.force_goal_n, gravity_base, dt
         )
         # a haptic handle drives the tool in free flight (airobots.control.haptic)
-        teleop = self.teleop if mode is FlightMode.FREE_FLIGHT else None
+        teleop = self.teleop if mode is _FREE_FLIGHT else None
         teleop = teleop if teleop is not None and teleop.active else None
         if teleop is not None:
-            tool_cmd = teleop.command(self._last_tool_reading, tool_cmd, gravity_base, dt)
-        if mode.airborne:
+            tool_cmd = teleop.command(reading, tool_cmd, gravity_base, dt)
+        if airborne:
             # the tool's push comes back on the vehicle, at the tool: make that force
             # and its moment about the CoM on top of the rest. Smoothed: the tool's
             # own fast PD transients average out, and fed through the vanes (which
             # make a side force with every torque) they would shake the vehicle.
             k = dt / (dt + PUSH_SMOOTHING_S)
             push, tool_f = self._push_base_n, tool_cmd.force_base_n
-            push = (
-                push[0] + k * (tool_f[0] - push[0]),
-                push[1] + k * (tool_f[1] - push[1]),
-                push[2] + k * (tool_f[2] - push[2]),
-            )
-            self._push_base_n = push
-            pressing = (setpoint.tool_goal is ToolGoal.PRESS or teleop is not None) and (
+            p0 = push[0] + k * (tool_f[0] - push[0])
+            p1 = push[1] + k * (tool_f[1] - push[1])
+            p2 = push[2] + k * (tool_f[2] - push[2])
+            self._push_base_n = (p0, p1, p2)
+            pressing = (setpoint.tool_goal is _PRESS or teleop is not None) and (
                 tool_cmd.in_contact
             )
-            centring = (self._centring_force_n(pressing, dt), 0.0, 0.0)
-            push_ned = vec3.mat_vec(rot, vec3.sub(vec3.add(push, centring), self._side_force_frd_n))
-            lever_frd = vec3.add(self.mount_frd_m, vec3.vec(self._last_tool_reading.pos_base_m))
-            moment_frd = vec3.cross(lever_frd, push)
+            centring = self._centring_force_n(pressing, dt)
+            side = self._side_force_frd_n
+            # rot @ ((push + (centring, 0, 0)) - side)
+            v0, v1, v2 = (p0 + centring) - side[0], (p1 + 0.0) - side[1], (p2 + 0.0) - side[2]
+            r0, r1 = rot[0], rot[1]
+            push_ned = (
+                r0[0] * v0 + r0[1] * v1 + r0[2] * v2,
+                r1[0] * v0 + r1[1] * v1 + r1[2] * v2,
+                r2[0] * v0 + r2[1] * v1 + r2[2] * v2,
+            )
+            mount, at = self.mount_frd_m, vec3.vec(reading.pos_base_m)
+            l0, l1, l2 = mount[0] + at[0], mount[1] + at[1], mount[2] + at[2]
+            moment_frd = (l1 * p2 - l2 * p1, l2 * p0 - l0 * p2, l0 * p1 - l1 * p0)
             body = self.flight.update(state, setpoint.reference, dt, push_ned, moment_frd)
         else:
             idle = self.gains.ground.idle_thrust_fraction if mode.engine_on else 0.0
             body = BodyCommand(idle * self.vehicle.hover_thrust_n, vec3.ZERO, vec3.IDENTITY)
-        ticks = ticks_from_ns(time_ns, 32)
+        ticks = (time_ns // TICK_NS) % (1 << 32)  # ticks_from_ns(time_ns, 32)
         vehicle_packet = self._vehicle_packet(body, pilot.buttons, ticks)
         tool_packet = self._tool_packet(tool_cmd, ticks)
         takeoff_done = (
-            mode is FlightMode.TAKE_OFF
+            mode is _TAKE_OFF
             and self._takeoff_target_z is not None
             and self.ref_pos_ned_m is not None
             and self._vertical is not None

@@ -437,29 +437,48 @@ def _allocate_coplanar(
     r0, r1, r2, r3, r4, r5, r6, r7 = maps.drag_torque_rows[2]
     (u00, u01, u02), (u10, u11, u12), (u20, u21, u22), (u30, u31, u32) = maps.pinv_rows[:4]
     (u40, u41, u42), (u50, u51, u52), (u60, u61, u62), (u70, u71, u72) = maps.pinv_rows[4:]
-    tol = _ALLOC_TOL_RAD
+    tol, neg_tol = _ALLOC_TOL_RAD, -_ALLOC_TOL_RAD
     x0 = x1 = x2 = x3 = x4 = x5 = x6 = x7 = 0.0
     thrust = 0.0
-    for _ in range(_ALLOC_MAX_ITERATIONS):
-        sq = 0.0 + x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + x6 * x6 + x7 * x7
-        loss = 1.0 - k_d * sq
-        thrust = min(max(-fz / loss if loss > 0.0 else t_max, 0.0), t_max)
-        if thrust <= 0.0:
-            return 0.0, (0.0,) * 8
-        k = k_d * thrust
-        d0, d1, d2, d3 = k * x0 * x0, k * x1 * x1, k * x2 * x2, k * x3 * x3
-        d4, d5, d6, d7 = k * x4 * x4, k * x5 * x5, k * x6 * x6, k * x7 * x7
-        l0 = t0 - (
-            0.0 + p0 * d0 + p1 * d1 + p2 * d2 + p3 * d3 + p4 * d4 + p5 * d5 + p6 * d6 + p7 * d7
-        )
-        l1 = t1 - (
-            0.0 + q0 * d0 + q1 * d1 + q2 * d2 + q3 * d3 + q4 * d4 + q5 * d5 + q6 * d6 + q7 * d7
-        )
-        l2 = (
-            t2
-            - (0.0 + r0 * d0 + r1 * d1 + r2 * d2 + r3 * d3 + r4 * d4 + r5 * d5 + r6 * d6 + r7 * d7)
-            - fan * thrust
-        )
+    for n in range(_ALLOC_MAX_ITERATIONS):
+        if n == 0:
+            # from neutral vanes: no drag, so the sums below are exactly 0.0, loss is
+            # exactly 1.0, and t - 0.0 is t (also for -0.0)
+            thrust = min(max(-fz / 1.0, 0.0), t_max)
+            if thrust <= 0.0:
+                return 0.0, (0.0,) * 8
+            l0, l1, l2 = t0, t1, t2 - fan * thrust
+        else:
+            sq = 0.0 + x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + x6 * x6
+            sq += x7 * x7
+            loss = 1.0 - k_d * sq
+            thrust = min(max(-fz / loss if loss > 0.0 else t_max, 0.0), t_max)
+            if thrust <= 0.0:
+                return 0.0, (0.0,) * 8
+            k = k_d * thrust
+            d0, d1, d2, d3 = k * x0 * x0, k * x1 * x1, k * x2 * x2, k * x3 * x3
+            d4, d5, d6, d7 = k * x4 * x4, k * x5 * x5, k * x6 * x6, k * x7 * x7
+            l0 = t0 - (
+                0.0 + p0 * d0 + p1 * d1 + p2 * d2 + p3 * d3 + p4 * d4 + p5 * d5 + p6 * d6 + p7 * d7
+            )
+            l1 = t1 - (
+                0.0 + q0 * d0 + q1 * d1 + q2 * d2 + q3 * d3 + q4 * d4 + q5 * d5 + q6 * d6 + q7 * d7
+            )
+            l2 = (
+                t2
+                - (
+                    0.0
+                    + r0 * d0
+                    + r1 * d1
+                    + r2 * d2
+                    + r3 * d3
+                    + r4 * d4
+                    + r5 * d5
+                    + r6 * d6
+                    + r7 * d7
+                )
+                - fan * thrust
+            )
         a0 = (0.0 + u00 * l0 + u01 * l1 + u02 * l2) / thrust
         a1 = (0.0 + u10 * l0 + u11 * l1 + u12 * l2) / thrust
         a2 = (0.0 + u20 * l0 + u21 * l1 + u22 * l2) / thrust
@@ -468,31 +487,32 @@ def _allocate_coplanar(
         a5 = (0.0 + u50 * l0 + u51 * l1 + u52 * l2) / thrust
         a6 = (0.0 + u60 * l0 + u61 * l1 + u62 * l2) / thrust
         a7 = (0.0 + u70 * l0 + u71 * l1 + u72 * l2) / thrust
-        peak = max(abs(a0), abs(a1), abs(a2), abs(a3), abs(a4), abs(a5), abs(a6), abs(a7))
-        if peak > a_max:
-            k = a_max / peak
-            a0, a1, a2, a3, a4, a5, a6, a7 = (
-                a0 * k,
-                a1 * k,
-                a2 * k,
-                a3 * k,
-                a4 * k,
-                a5 * k,
-                a6 * k,
-                a7 * k,
-            )
+        # max(map(abs, a)) > a_max, by comparisons (the peak is needed only then)
+        if not (
+            -a_max <= a0 <= a_max
+            and -a_max <= a1 <= a_max
+            and -a_max <= a2 <= a_max
+            and -a_max <= a3 <= a_max
+            and -a_max <= a4 <= a_max
+            and -a_max <= a5 <= a_max
+            and -a_max <= a6 <= a_max
+            and -a_max <= a7 <= a_max
+        ):
+            peak = max(abs(a0), abs(a1), abs(a2), abs(a3), abs(a4), abs(a5), abs(a6), abs(a7))
+            if peak > a_max:
+                k = a_max / peak
+                a0, a1, a2, a3, a4 = a0 * k, a1 * k, a2 * k, a3 * k, a4 * k
+                a5, a6, a7 = a5 * k, a6 * k, a7 * k
+        # max(|a - x|) <= tol, by comparisons
         converged = (
-            max(
-                abs(a0 - x0),
-                abs(a1 - x1),
-                abs(a2 - x2),
-                abs(a3 - x3),
-                abs(a4 - x4),
-                abs(a5 - x5),
-                abs(a6 - x6),
-                abs(a7 - x7),
-            )
-            <= tol
+            neg_tol <= a0 - x0 <= tol
+            and neg_tol <= a1 - x1 <= tol
+            and neg_tol <= a2 - x2 <= tol
+            and neg_tol <= a3 - x3 <= tol
+            and neg_tol <= a4 - x4 <= tol
+            and neg_tol <= a5 - x5 <= tol
+            and neg_tol <= a6 - x6 <= tol
+            and neg_tol <= a7 - x7 <= tol
         )
         x0, x1, x2, x3, x4, x5, x6, x7 = a0, a1, a2, a3, a4, a5, a6, a7
         if converged:

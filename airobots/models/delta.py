@@ -363,6 +363,7 @@ def home_joint_angles(geom: DeltaGeometry) -> FloatArray:
 
 _E_ROWS: tuple[Vec3, ...] = tuple(vec3.vec(e) for e in _E)
 _T_ROWS: tuple[Vec3, ...] = tuple(vec3.vec(t) for t in _T)
+_ARMS = tuple(zip(_E_ROWS, _T_ROWS, strict=True))
 
 
 def clamp_to_workspace_float(p_base_m: Sequence[float], geom: DeltaGeometry) -> Vec3:
@@ -379,22 +380,25 @@ def clamp_to_workspace_float(p_base_m: Sequence[float], geom: DeltaGeometry) -> 
 def _ik_float(p: Vec3, geom: DeltaGeometry) -> Vec3:
     """Joint angles (rad) for p (m, base frame); DeltaUnreachableError as `inverse_kinematics`."""
     la, lb, off = geom.upper_arm_m, geom.lower_arm_m, geom.offset_m
+    q_min, q_max = geom.joint_min_rad, geom.joint_max_rad
+    p0, p1, p2 = p
+    la2, lb2, two_la = la * la, lb * lb, 2.0 * la  # the same products as inline
+    hypot, atan2, acos, pi, two_pi = math.hypot, math.atan2, math.acos, math.pi, 2.0 * math.pi
     qs: list[float] = []
-    for e, t in zip(_E_ROWS, _T_ROWS, strict=True):
-        rel = (p[0] - off * e[0], p[1] - off * e[1], p[2] - off * e[2])
-        a = rel[0] * e[0] + rel[1] * e[1] + rel[2] * e[2]  # vec3.dot, written out
-        b = rel[0]
-        c = rel[0] * t[0] + rel[1] * t[1] + rel[2] * t[2]
-        k = (a * a + b * b + c * c + la * la - lb * lb) / (2.0 * la)
-        rho = math.hypot(a, b)
+    for e, t in _ARMS:  # the three arms; vec3.dot written out
+        r0, r1, r2 = p0 - off * e[0], p1 - off * e[1], p2 - off * e[2]
+        a = r0 * e[0] + r1 * e[1] + r2 * e[2]
+        c = r0 * t[0] + r1 * t[1] + r2 * t[2]
+        k = (a * a + r0 * r0 + c * c + la2 - lb2) / two_la  # left to right, as before
+        rho = hypot(a, r0)
         if rho == 0.0 or abs(k) > rho:
             raise DeltaUnreachableError(f"delta cannot reach {list(p)} m (base frame)")
-        q = math.atan2(b, a) - math.acos(k / rho)
-        q = (q + math.pi) % (2.0 * math.pi) - math.pi
-        if not geom.joint_min_rad <= q <= geom.joint_max_rad:
+        q = atan2(r0, a) - acos(k / rho)
+        q = (q + pi) % two_pi - pi
+        if not q_min <= q <= q_max:
             raise DeltaUnreachableError(
                 f"delta reaches {list(p)} m only with q_{len(qs) + 1} = {q} rad, outside "
-                f"[{geom.joint_min_rad}, {geom.joint_max_rad}]"
+                f"[{q_min}, {q_max}]"
             )
         qs.append(q)
     return (qs[0], qs[1], qs[2])

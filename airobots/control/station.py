@@ -543,7 +543,8 @@ class StationCore:
             old[1] + k * (force[1] - old[1]),
             old[2] + k * (0.0 - old[2]),
         )
-        return CInputs.from_servos(servos, ticks & 0xFFFF)
+        # nine ints from inputs_to_servos: what from_servos would check and convert
+        return CInputs(*servos, ticks & 0xFFFF)  # type: ignore[call-arg]
 
     def _tool_packet(self, cmd: ToolCommand, ticks: int) -> EEForce | MInputs:
         f = cmd.force_base_n
@@ -556,10 +557,10 @@ class StationCore:
             raise ControlError(f"cannot map the tool force to joint torques: {err}") from err
         lim = MINPUTS_MAX_NM
         return MInputs(
-            vec3.clip(tau[0], -lim, lim),
-            vec3.clip(tau[1], -lim, lim),
-            vec3.clip(tau[2], -lim, lim),
-            vec3.clip(cmd.tau_tool_nm, -lim, lim),
+            min(max(tau[0], -lim), lim),  # vec3.clip, inlined
+            min(max(tau[1], -lim), lim),
+            min(max(tau[2], -lim), lim),
+            min(max(cmd.tau_tool_nm, -lim), lim),
             ticks & 0xFFFF,
         )
 

@@ -157,3 +157,47 @@ def test_horizontal_step_converges_and_the_integral_removes_the_payload_offset(
     final = trace[-1][1]
     assert np.linalg.norm(final - [1.0, -0.5, -1.2]) < 0.005
     assert matrix_to_euler_zyx(body.rot)[2] == pytest.approx(0.5, abs=0.01)
+
+
+def test_update_is_its_reference_functions_bit_for_bit(gains, vehicle) -> None:
+    # update() has limit_tilt, attitude_from_force and attitude_torque written out (a
+    # 100 Hz path): the same operations in the same order, so the same floats
+    rng = np.random.default_rng(23)
+    body = vehicle.body
+    fast = FlightController(gains.position, gains.attitude, body.mass_kg, body.inertia_kg_m2, 30.0)
+    slow = FlightController(gains.position, gains.attitude, body.mass_kg, body.inertia_kg_m2, 30.0)
+    dt = 0.01
+    for _ in range(300):
+        roll, pitch, yaw = rng.uniform(-0.4, 0.4, 3)
+        rot = tuple(tuple(float(x) for x in row) for row in euler_zyx_to_matrix(roll, pitch, yaw))
+        state = VehicleEstimate(
+            tuple(float(x) for x in rng.uniform(-1, 1, 3)),
+            tuple(float(x) for x in rng.uniform(-1, 1, 3)),
+            rot,
+            tuple(float(x) for x in rng.uniform(-1, 1, 3)),
+        )
+        ref = Reference(
+            tuple(float(x) for x in rng.uniform(-1, 1, 3)),
+            tuple(float(x) for x in rng.uniform(-0.5, 0.5, 3)),
+            tuple(float(x) for x in rng.uniform(-0.5, 0.5, 3)),
+            float(rng.uniform(-3, 3)),
+        )
+        push = tuple(float(x) for x in rng.uniform(-3, 3, 3))
+        moment = tuple(float(x) for x in rng.uniform(-0.1, 0.1, 3))
+        got = fast.update(state, ref, dt, push, moment)
+        # the same period from the functions
+        acc = slow.desired_acceleration(state, ref, dt)
+        m = slow.mass_kg
+        force = (m * acc[0] + push[0], m * acc[1] + push[1], m * (acc[2] - G) + push[2])
+        force = limit_tilt(force, gains.position.max_tilt_rad, 0.2 * m * G)
+        rot_d = attitude_from_force(force, ref.yaw_rad)
+        omega_d = fast._omega_d  # the desired rate's smoothing lives in update only
+        along = force[0] * rot[0][2] + force[1] * rot[1][2] + force[2] * rot[2][2]
+        thrust = min(max(-along, 0.0), 30.0)
+        torque = attitude_torque(
+            rot, state.omega_frd_rad_s, rot_d, gains.attitude, body.inertia_kg_m2, omega_d
+        )
+        torque = (torque[0] + moment[0], torque[1] + moment[1], torque[2] + moment[2])
+        assert got.thrust_n == thrust
+        assert got.torque_frd_nm == torque
+        assert got.rot_desired_ned_frd == rot_d

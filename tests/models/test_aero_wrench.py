@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from airobots.models.aero import (
     allocate,
+    allocate_floats,
     body_wrench,
     cinputs_wrench,
     hover_servos,
@@ -171,3 +172,51 @@ def test_allocate_with_a_vehicle_without_drag() -> None:
     assert np.allclose(torque, [0.02, -0.04, 0.1], atol=1e-12)
     # no drag: the lateral force is exactly the lift's, tied to roll/pitch torque
     assert np.allclose(force[:2], [-0.04 / H_V, -0.02 / H_V], atol=1e-12)
+
+
+def _allocate_loop(force, torque, params):
+    """The allocation's fixed point as it was written before its coplanar case was
+    written out (lists, `map`, `max`): the reference the fast path must equal bit for bit."""
+    import operator
+
+    from airobots.models import aero
+
+    f, tau = tuple(float(x) for x in force), tuple(float(x) for x in torque)
+    t_max, a_max = params.aero.thrust_max_n, params.servo.alpha_max_rad
+    k_d, fan = params.aero.vane_drag_coeff_per_rad2, params.aero.fan_torque_per_thrust_m
+    maps = aero._maps_of(params.aero)
+    alphas = (0.0,) * 8
+    thrust = 0.0
+    for _ in range(100):
+        sq = 0.0
+        for x in alphas:
+            sq += x * x
+        loss = 1.0 - k_d * sq
+        thrust = min(max(-f[2] / loss if loss > 0.0 else t_max, 0.0), t_max)
+        if thrust <= 0.0:
+            return 0.0, (0.0,) * 8
+        d = [k_d * thrust * x * x for x in alphas]
+        drag = [aero._row_dot(row, d) for row in maps.drag_torque_rows]
+        lift = (tau[0] - drag[0], tau[1] - drag[1], tau[2] - drag[2] - fan * thrust)
+        a = [aero._row_dot(r, lift) / thrust for r in maps.pinv_rows]
+        peak = max(map(abs, a))
+        if peak > a_max:
+            a = [x * (a_max / peak) for x in a]
+        converged = max(map(abs, map(operator.sub, a, alphas))) <= 1e-14
+        alphas = tuple(a)
+        if converged:
+            break
+    return thrust, alphas
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.tuples(*(st.floats(-3.0, 3.0),) * 2, st.floats(-40.0, 5.0)),
+    st.tuples(*(st.floats(-0.6, 0.6),) * 3),
+)
+def test_the_written_out_allocation_is_the_loop_bit_for_bit(force, torque) -> None:
+    params = load_vehicle()
+    # repr: every bit that shows (-0.0 against 0.0 too), and a nan equals a nan
+    assert repr(allocate_floats(force, torque, params)) == repr(
+        _allocate_loop(force, torque, params)
+    )

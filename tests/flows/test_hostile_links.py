@@ -1,8 +1,11 @@
 """Faulty and hostile links, end to end over loopback: `airobots sim`, `record --relay`, `gs`.
 
+The lockstep flights fly a short mission (take-off, one waypoint, landing: ~9 simulated s).
+
 - a lockstep mission through relays that drop 1 % of datagrams flies to the end and lands,
   each re-send an event in the ground station's output and each repeat in the sim's log;
-- 1000 valid WRENCH from a foreign port of the ground-station host change nothing;
+- 1000 valid WRENCH from a foreign port of the ground-station host, sent while it flies,
+  change nothing;
 - a lockstep flight through relays under a garbage flood is step for step the direct run;
 - a relay killed for 1.3 s mid-flight in real time: the gap and the engine cut are reported
   and `gs --autopilot` exits non-zero.
@@ -142,10 +145,14 @@ def _fly_lockstep(
         )
         flying.start()
         if kw.get("foreign"):
-            # once the simulator has learnt the ground station's port, from the mid-flight on
+            # once the simulator has learnt the ground station's port, soon after (the short
+            # mission flies in a few s of wall time): all 1000 must come while it flies
             _wait_for_line(sim_err, "vehicle commands from port")
             wrench = lambda k: Wrench(0, 0, -60.0, 0.5, 0, 0, 0, 7 + k).pack()  # noqa: E731
-            threads.append(_spray(stopper, sim_ports.vehicle, wrench, count=1000, start_s=1.0))
+            spray = _spray(stopper, sim_ports.vehicle, wrench, count=1000, start_s=0.2)
+            threads.append(spray)
+            spray.join(FLIGHT_TIMEOUT_S)
+            assert flying.is_alive(), "the flight ended before the foreign WRENCH were all sent"
         flying.join(FLIGHT_TIMEOUT_S + 10)
         gs = gs_run[0]
     finally:
@@ -201,15 +208,6 @@ def _landed(gs: subprocess.CompletedProcess[str]) -> dict[str, object]:
     return json.loads(gs.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
 
 
-@pytest.fixture(scope="module")
-def direct(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[bytes]]:
-    """The direct lockstep run: the sim's POSEs, step by step."""
-    tmp = tmp_path_factory.mktemp("direct")
-    gs, _, _, log = _fly_lockstep(tmp, "direct")
-    _landed(gs)
-    yield _poses(log)
-
-
 # take off, one waypoint, land: about 9 simulated s (the inspection mission flies 40), enough
 # periods for the relays' 1 % drops to come many times
 SHORT_MISSION = """\
@@ -228,14 +226,34 @@ hold_s = 0.3
 """
 
 
-def test_a_lossy_relay_mission_lands_and_every_resend_is_logged(tmp_path: Path) -> None:
-    mission = tmp_path / "short.toml"
+@pytest.fixture(scope="module")
+def short_mission(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    mission = tmp_path_factory.mktemp("mission") / "short.toml"
     mission.write_text(SHORT_MISSION, encoding="utf-8")
+    return mission
+
+
+@pytest.fixture(scope="module")
+def direct(
+    tmp_path_factory: pytest.TempPathFactory, short_mission: Path
+) -> Iterator[list[bytes]]:
+    """The direct lockstep run of the short mission: the sim's POSEs, step by step."""
+    tmp = tmp_path_factory.mktemp("direct")
+    gs, _, _, log = _fly_lockstep(tmp, "direct", gs_extra=("--mission", str(short_mission)))
+    _landed(gs)
+    yield _poses(log)
+
+
+
+
+def test_a_lossy_relay_mission_lands_and_every_resend_is_logged(
+    tmp_path: Path, short_mission: Path
+) -> None:
     gs, sim_out, relay_out, sim_log = _fly_lockstep(
         tmp_path,
         "lossy",
         ("--relay-drop", "0.01", "--relay-seed", "15"),
-        gs_extra=("--mission", str(mission)),
+        gs_extra=("--mission", str(short_mission)),
     )
     stats = _landed(gs)
     assert stats["aborted"] is None
@@ -254,18 +272,22 @@ def test_a_lossy_relay_mission_lands_and_every_resend_is_logged(tmp_path: Path) 
 
 
 def test_foreign_wrench_during_a_lockstep_flight_change_nothing(
-    tmp_path: Path, direct: list[bytes]
+    tmp_path: Path, direct: list[bytes], short_mission: Path
 ) -> None:
-    gs, sim_out, _, sim_log = _fly_lockstep(tmp_path, "foreign", foreign=True)
+    gs, sim_out, _, sim_log = _fly_lockstep(
+        tmp_path, "foreign", gs_extra=("--mission", str(short_mission)), foreign=True
+    )
     _landed(gs)
     assert "foreign_source 1000" in sim_out[1]
     assert _poses(sim_log) == direct
 
 
 def test_a_flooded_relay_flight_is_the_direct_run_step_for_step(
-    tmp_path: Path, direct: list[bytes]
+    tmp_path: Path, direct: list[bytes], short_mission: Path
 ) -> None:
-    gs, sim_out, relay_out, sim_log = _fly_lockstep(tmp_path, "flood", (), flood=True)
+    gs, sim_out, relay_out, sim_log = _fly_lockstep(
+        tmp_path, "flood", (), gs_extra=("--mission", str(short_mission)), flood=True
+    )
     _landed(gs)
     assert relay_out is not None
     relay_stats = json.loads(relay_out[0].strip().splitlines()[-1])

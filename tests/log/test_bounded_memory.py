@@ -59,6 +59,14 @@ def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return _write(root / "short.mcap", SHORT_S), _write(root / "long.mcap", LONG_S)
 
 
+@pytest.fixture(scope="module")
+def check_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The 1 s and 5 s flights of the slow commands (check's re-flight, export's CDR and
+    sqlite rows under tracemalloc: ~5 s of CPU for each 10 s of flight)."""
+    root = tmp_path_factory.mktemp("check")
+    return _write(root / "short.mcap", CHECK_SHORT_S), _write(root / "long.mcap", CHECK_LONG_S)
+
+
 @pytest.fixture(autouse=True)
 def small_windows(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(reader, "_BATCH", 256)
@@ -133,11 +141,8 @@ def _assert_bounded(
 
 
 @pytest.mark.slow
-def test_check_holds_a_window(tmp_path: Path) -> None:
-    flights = (
-        _write(tmp_path / "short.mcap", CHECK_SHORT_S),
-        _write(tmp_path / "long.mcap", CHECK_LONG_S),
-    )
+def test_check_holds_a_window(check_flights: tuple[Path, Path]) -> None:
+    flights = check_flights
 
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:
@@ -168,20 +173,31 @@ def test_diff_holds_a_few_batches(flights: tuple[Path, Path]) -> None:
     _assert_bounded("diff", make, flights)
 
 
-def test_export_holds_a_few_messages(flights: tuple[Path, Path], tmp_path: Path) -> None:
+# export on the 1 s and 5 s flights: ~60 B a period here (~0 B on 3 s and 15 s); an export
+# that held every message (~1.2 kB a period) is over 1000
+MAX_EXPORT_BYTES_PER_PERIOD = 250
+
+
+def test_export_holds_a_few_messages(check_flights: tuple[Path, Path], tmp_path: Path) -> None:
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:
             # sqlite3: rosbags' mcap storage holds a chunk of its own (1 MiB) before writing
             bag = tmp_path / f"{path.stem}_bag"
             report = export_ros2(path, bag, "sqlite3", force=True, time_base="sim")
             assert report.counts["/airobots/pose"] == round(
-                (SHORT_S if path.stem == "short" else LONG_S) * 100
+                (CHECK_SHORT_S if path.stem == "short" else CHECK_LONG_S) * 100
             )
             return report
 
         return run
 
-    _assert_bounded("export", make, flights)
+    _assert_per_period_growth(
+        "export",
+        make,
+        check_flights,
+        (CHECK_LONG_S - CHECK_SHORT_S) * 100,
+        MAX_EXPORT_BYTES_PER_PERIOD,
+    )
 
 
 def _info(path: Path) -> object:
@@ -221,9 +237,22 @@ MAX_OVERVIEW_BYTES_PER_PERIOD = 250
 def _assert_overview_growth(
     name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
 ) -> None:
+    _assert_per_period_growth(
+        name, make, flights, (LONG_S - SHORT_S) * 100, MAX_OVERVIEW_BYTES_PER_PERIOD
+    )
+
+
+def _assert_per_period_growth(
+    name: str,
+    make: Callable[[Path], Callable[[], object]],
+    flights: tuple[Path, Path],
+    periods: float,
+    max_bytes: int,
+) -> None:
+    """The long flight's peak over the short one's, per period more, under `max_bytes`."""
     peak_short, peak_long = _peaks(make, flights)
-    per_period = (peak_long - peak_short) / ((LONG_S - SHORT_S) * 100)
-    assert per_period < MAX_OVERVIEW_BYTES_PER_PERIOD, (
+    per_period = (peak_long - peak_short) / periods
+    assert per_period < max_bytes, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
         f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
     )

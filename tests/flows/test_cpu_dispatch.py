@@ -2,9 +2,10 @@
 
 A short mission with every phase of the demo's (take-off, a waypoint, the approach
 of a wall, the touch, the slide, the retreat, the landing) is flown (WRENCH + EEFORCE
-and CINPUTS + MINPUTS) in a child process with the CPU's own dispatch, and again with numpy's AVX2/AVX-512
-kernels disabled (`NPY_DISABLE_CPU_FEATURES`) and OpenBLAS forced to its
-oldest x86-64 kernel (`OPENBLAS_CORETYPE=Prescott`): a machine without them.
+and CINPUTS + MINPUTS) in a child process with the CPU's own dispatch, and again
+with numpy's AVX2/AVX-512 kernels disabled (`NPY_DISABLE_CPU_FEATURES`) and OpenBLAS
+forced to its oldest x86-64 kernel (`OPENBLAS_CORETYPE=Prescott`): a machine without
+them.
 Every datagram of the two logs must be the same bytes. Nothing on the
 simulator's or the ground station's wire path may use numpy transcendentals,
 reductions or BLAS (models/vec3.py), or the bytes would depend on the CPU.

@@ -234,16 +234,12 @@ def short_mission(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def direct(
-    tmp_path_factory: pytest.TempPathFactory, short_mission: Path
-) -> Iterator[list[bytes]]:
+def direct(tmp_path_factory: pytest.TempPathFactory, short_mission: Path) -> Iterator[list[bytes]]:
     """The direct lockstep run of the short mission: the sim's POSEs, step by step."""
     tmp = tmp_path_factory.mktemp("direct")
     gs, _, _, log = _fly_lockstep(tmp, "direct", gs_extra=("--mission", str(short_mission)))
     _landed(gs)
     yield _poses(log)
-
-
 
 
 def test_a_lossy_relay_mission_lands_and_every_resend_is_logged(

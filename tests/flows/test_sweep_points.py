@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import socket
 import subprocess
 import sys
@@ -227,9 +228,8 @@ def test_a_contact_point_reports_the_slide_force_and_logs_its_phases() -> None:
 
 
 @pytest.mark.slow
-def test_the_default_point_flies_to_engine_off_as_the_demo_does(tmp_path: Path) -> None:
+def test_the_default_point_flies_to_engine_off_as_the_demo_does(demo_flight: Path) -> None:
     # a point used to stop 0.5 s after the mission's end, in the air, and call it done
-    from airobots.flows.demo import fly_demo
     from airobots.models.mission import DEFAULT_MISSION_PATH
     from airobots.models.scene import load_scene, scene_to_toml
     from airobots.models.vehicle import load_vehicle
@@ -244,7 +244,8 @@ def test_the_default_point_flies_to_engine_off_as_the_demo_does(tmp_path: Path) 
         scene_to_toml(load_scene()), "wrench", None,
     )  # fmt: skip
     row = fly_point(task).row
-    demo = fly_demo(tmp_path, "wrench", "eeforce", False, False, record=False, replay=False)
+    # the session's demo flight (tests/conftest.py), its summary as written
+    demo = json.loads((demo_flight / "summary.json").read_text(encoding="utf-8"))
     assert row["mission_done"] and row["final_mode"] == "engine_off"
     assert row["sim_time_s"] == pytest.approx(demo["sim_time_s"], abs=0.05)
     assert row["flight_time_s"] == pytest.approx(demo["flight_time_s"], abs=0.05)

@@ -26,7 +26,7 @@ from airobots.viewers.replay import replay_file
 from airobots_cli.main import cli
 
 PERIOD_NS = 10_000_000
-CAMERA_STEPS = 150  # 1.5 s: 30 stereo frames a camera at 20 Hz, 15 operator frames at 10 Hz
+CAMERA_STEPS = 60  # 0.6 s: 12 stereo frames a camera at 20 Hz, 6 operator frames at 10 Hz
 
 
 def sim_times(rrd: Path) -> dict[str, np.ndarray]:

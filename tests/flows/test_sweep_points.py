@@ -9,12 +9,18 @@ import socket
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
+from click.testing import CliRunner
 
 from airobots.codecs import PacketType
 from airobots.errors import ConfigError
+from airobots.flows import sweep
+from airobots.flows.cluster import Session, TaskRun
 from airobots.flows.sweep import PointTask, fly_point, results_csv
 from airobots.flows.sweep_points import Axis, parse_set, point_files, sweep_points
 from airobots.log.flight import load_flight
@@ -249,3 +255,31 @@ def test_the_default_point_flies_to_engine_off_as_the_demo_does(demo_flight: Pat
     assert row["mission_done"] and row["final_mode"] == "engine_off"
     assert row["sim_time_s"] == pytest.approx(demo["sim_time_s"], abs=0.05)
     assert row["flight_time_s"] == pytest.approx(demo["flight_time_s"], abs=0.05)
+
+
+def test_cli_workers_reach_the_ray_session_and_the_summary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`--workers 2` asks for a local cluster of 2 (tests/flows/test_sweep_ray.py starts Ray
+    for 1 worker and for a 2-CPU cluster only); the summary says the session's CPUs."""
+    asked: list[tuple[int, str | None]] = []
+
+    @contextmanager
+    def session(workers: int, address: str | None) -> Iterator[Session]:
+        asked.append((workers, address))
+        yield Session(None, workers)
+
+    def no_points(fn: Any, tasks: Any, on_result: Any, **_: Any) -> TaskRun:
+        return TaskRun()
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setattr(sweep, "ray_session", session)
+    monkeypatch.setattr(sweep, "run_tasks", no_points)
+    out = tmp_path / "w2"
+    from airobots_cli.sweep_cmd import command
+
+    result = CliRunner().invoke(
+        command, ["--set", "body.mass_kg=1.9,2.0", "--out", str(out), "--workers", "2"]
+    )
+    assert asked == [(2, None)], result.output
+    assert "on 2 CPU(s)" in result.output

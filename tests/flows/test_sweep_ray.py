@@ -1,9 +1,12 @@
 """`airobots sweep` and `airobots check` on Ray, end to end, as a user runs them.
 
 A 4-point mass sweep of a short mission (4.4 simulated s a point) on a local
-cluster of 1 and of 2 workers, and on a two-node cluster started here with
+cluster of 1 worker, and on a two-node cluster of 2 CPUs started here with
 `ray start` (a head and a second node, both on 127.0.0.1) with one of its
-worker processes killed mid-sweep: the same rows every time. Ctrl-C keeps
+worker processes killed mid-sweep: the same rows. Two Ray starts for the module
+(a third, a local cluster of 2 workers, only repeated the cluster's 2-CPU run;
+that `--workers` reaches the session is tests/flows/test_sweep_points.py's,
+a local cluster of 2 CPUs is tests/test_golden_logs.py's `check --jobs 2`). Ctrl-C keeps
 the finished points. The golden set re-flown on the cluster gives the
 reports of the in-process check.
 """
@@ -84,10 +87,14 @@ def one_worker(mission: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     result = _cli("sweep", "--mission", str(mission), "--set", MASSES, "--out", str(out),
                   "--workers", "1", "--max-error", "0.5")  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
+    assert "on 1 CPU(s)" in result.stdout
+    # Ray's own logs and usage notices of a local cluster stay out of the user's output
+    for text in (result.stdout, result.stderr):
+        assert "INFO" not in text and "usage" not in text.lower() and "WARNING" not in text
     return out
 
 
-def test_one_and_two_local_workers_give_identical_rows(one_worker: Path, mission: Path) -> None:
+def test_one_local_worker_flies_every_point(one_worker: Path) -> None:
     rows = _rows(one_worker)
     assert [r["index"] for r in rows] == [0, 1, 2, 3]
     assert [r["body.mass_kg"] for r in rows] == [1.8, 2.0, 2.2, 2.4]
@@ -105,16 +112,6 @@ def test_one_and_two_local_workers_give_identical_rows(one_worker: Path, mission
     assert (one_worker / "results.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     csv_lines = (one_worker / "results.csv").read_text().splitlines()
     assert csv_lines[0].startswith("index,body.mass_kg,cross_track_max_m") and len(csv_lines) == 5
-
-    out = one_worker.parent / "w2"
-    result = _cli("sweep", "--mission", str(mission), "--set", MASSES, "--out", str(out),
-                  "--workers", "2", "--max-error", "0.5")  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    assert "on 2 CPU(s)" in result.stdout
-    assert _rows(out) == rows
-    # Ray's own logs and usage notices stay out of the user's output
-    for text in (result.stdout, result.stderr):
-        assert "INFO" not in text and "usage" not in text.lower() and "WARNING" not in text
 
 
 def test_a_point_log_is_a_log_compare_reads(one_worker: Path) -> None:

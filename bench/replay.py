@@ -26,9 +26,12 @@ Run: python bench/replay.py [--minutes 5 30 60] [--patrol 10] [--repeats 1] [--n
 from __future__ import annotations
 
 import argparse
+import binascii
+import ctypes
 import math
 import os
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -49,14 +52,16 @@ from airobots.codecs import (
     Waypoint,
     Waypoints,
     Wrench,
-    fragment_frame,
 )
+from airobots.codecs.images import MAX_PAYLOAD
+from airobots.log.mcap_out import ChunkPolicy
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 
 PERIOD_NS = 10_000_000
 T0_NS = 1_765_000_000_000_000_000
 WIDTH, HEIGHT = 320, 240
 FRAME_EVERY = 10  # steps: 10 Hz
+STEREO_SHIFT_PX = 8  # the right camera's view, shifted
 PATROL_SIDE_M = 2.0
 LAP_S = 22.0  # one lap of the square at 0.5 m/s with its holds, about
 
@@ -76,44 +81,109 @@ def _scene_image() -> np.ndarray:
     return img
 
 
+def _zero_run_table(length: int) -> np.ndarray:
+    """CRC-16 register after `length` zero bytes, for every starting register (65536,).
+
+    CRC-16/CCITT-FALSE is affine in its register: crc(r, payload) = crc(r, zeros) ^
+    crc(0, payload), and r -> crc(r, zeros) is linear, so 16 runs give the whole table."""
+    zeros = bytes(length)
+    basis = np.array([binascii.crc_hqx(zeros, 1 << bit) for bit in range(16)], np.uint16)
+    regs = np.arange(65536, dtype=np.uint32)
+    table = np.zeros(65536, dtype=np.uint16)
+    for bit in range(16):
+        table ^= np.where(regs >> bit & 1, basis[bit], 0).astype(np.uint16)
+    return table
+
+
+class _FramePacker:
+    """IMAGE fragments of the bench's frames, the bytes `fragment_frame(...).pack()` gives.
+
+    The frames cycle through WIDTH rolls of one scene (consecutive frames differ, as a
+    moving camera's do); each roll's fragment payloads and their CRCs from a zero register
+    are computed once, so a fragment costs a 44-byte header CRC and a table look-up instead
+    of a CRC over 60 kB (synthesising an hour of stereo took 82 minutes on a loaded machine)."""
+
+    def __init__(self) -> None:
+        base = _scene_image()
+        self._frames = [np.roll(base, k, axis=1).tobytes() for k in range(WIDTH)]
+        size = WIDTH * HEIGHT * 4
+        self.count = -(-size // MAX_PAYLOAD)
+        self._cuts = [
+            (i * MAX_PAYLOAD, min(size, (i + 1) * MAX_PAYLOAD)) for i in range(self.count)
+        ]
+        self._payload_crcs = [
+            [binascii.crc_hqx(memoryview(f)[a:b], 0) for a, b in self._cuts] for f in self._frames
+        ]
+        self._zero_runs = {n: _zero_run_table(n) for n in {b - a for a, b in self._cuts}}
+        self._header = struct.Struct("<11I")
+
+    def fragments(self, camera: int, frame_seq: int, roll: int, timestamp: int) -> list[bytes]:
+        """The datagrams of one frame: the scene rolled by `roll` pixels."""
+        k = roll % WIDTH
+        frame, crcs = self._frames[k], self._payload_crcs[k]
+        out = []
+        for i, (a, b) in enumerate(self._cuts):
+            n = b - a
+            head = self._header.pack(
+                44 + n + 4, 606, camera, frame_seq, WIDTH, HEIGHT, 1, i, self.count, a, timestamp
+            )
+            crc = int(self._zero_runs[n][binascii.crc_hqx(head, 0xFFFF)]) ^ crcs[i]
+            out.append(head + frame[a:b] + crc.to_bytes(4, "little"))
+        return out
+
+
+def _keep_freed_memory() -> None:
+    """glibc: keep freed big buffers for reuse instead of unmapping them. Filling fresh
+    pages runs at ~0.3 GB/s on the shared VM against ~5 GB/s reused, and the recorder
+    allocates a few 300 kB buffers a frame. A no-op off glibc."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 64 << 20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 256 << 20)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
 def synthesise(
     path: Path, minutes: float, images: bool = True, split_duration_s: float | None = None
 ) -> None:
-    """Write the flight; prints how long it took."""
+    """Write the flight through the real FlightRecorder (its batching, chunking and zstd;
+    no fsync a chunk, which changes no byte); prints how long it took."""
     steps = int(minutes * 60 * 100)
-    base = _scene_image()
+    _keep_freed_memory()
+    packer = _FramePacker() if images else None
     t_start = time.perf_counter()
     cfg = RecorderConfig(
-        split_duration_ns=None if split_duration_s is None else round(split_duration_s * 1e9)
+        split_duration_ns=None if split_duration_s is None else round(split_duration_s * 1e9),
+        chunk=ChunkPolicy(fsync=False),
     )
+    wps = (Waypoint(1, 2.0, 0.0, -1.0, 0.0, 1.0), Waypoint(2, 0.0, 1.5, -1.0, 0.0, 1.0))
     with FlightRecorder(path, cfg, force=True) as rec:
+        record = rec.record
         for k in range(steps):
             t = T0_NS + k * PERIOD_NS
             t_s = k * 0.01
             ts32, ts16 = k * 100, (k * 100) & 0xFFFF
             north, east = 2.0 * math.sin(0.05 * t_s), 1.5 * math.sin(0.1 * t_s)
-            rec.record("in", Wrench(0.1, -0.1, -17.0, 0.0, 0.01, 0.0, 0, ts32).pack(), time_ns=t)
-            rec.record("in", CInputs.from_servos([2048] * 8 + [3000], ts16).pack(), time_ns=t)
-            rec.record("in", MInputs(0.01, -0.02, 0.03, 0.0, ts16).pack(), time_ns=t)
-            rec.record("in", EEForce(1.5, 0.0, 0.0, 0.0, ts32).pack(), time_ns=t)
-            rec.record("in", Joystick(512, 600, 512, 512, 0, ts16).pack(), time_ns=t)
+            record("in", Wrench(0.1, -0.1, -17.0, 0.0, 0.01, 0.0, 0, ts32).pack(), time_ns=t)
+            record("in", CInputs.from_servos([2048] * 8 + [3000], ts16).pack(), time_ns=t)
+            record("in", MInputs(0.01, -0.02, 0.03, 0.0, ts16).pack(), time_ns=t)
+            record("in", EEForce(1.5, 0.0, 0.0, 0.0, ts32).pack(), time_ns=t)
+            record("in", Joystick(512, 600, 512, 512, 0, ts16).pack(), time_ns=t)
             pose = Pose(north, east, -1.0, 0.01, -0.02, 0.1 * t_s % 3.0, ts32)
-            rec.record("out", pose.pack(), time_ns=t + 200_000)
-            rec.record("out", Omega(512, 515, 509, ts16).pack(), time_ns=t + 200_000)
+            record("out", pose.pack(), time_ns=t + 200_000)
+            record("out", Omega(512, 515, 509, ts16).pack(), time_ns=t + 200_000)
             force = 1.5 if (k // 1000) % 2 else 0.0
             ms = MState(0.12, 0.0, 0.0, 0.0, force, 0.0, 0.0, ts32)
-            rec.record("out", ms.pack(), time_ns=t + 200_000)
+            record("out", ms.pack(), time_ns=t + 200_000)
             if k % 200 == 0:
-                wps = Waypoints(
-                    (Waypoint(1, 2.0, 0.0, -1.0, 0.0, 1.0), Waypoint(2, 0.0, 1.5, -1.0, 0.0, 1.0)),
-                    ts32,
-                )
-                rec.record("out", wps.pack(), time_ns=t + 300_000)
-            if images and k % FRAME_EVERY == 0:
-                rgba = np.roll(base, k // FRAME_EVERY, axis=1).tobytes()
+                record("out", Waypoints(wps, ts32).pack(), time_ns=t + 300_000)
+            if packer is not None and k % FRAME_EVERY == 0:
                 for camera in (0, 1):
-                    for frag in fragment_frame(camera, k, WIDTH, HEIGHT, rgba, ts32):
-                        rec.record("out", frag.pack(), time_ns=t + 400_000)
+                    # the right camera sees the scene a few pixels over (stereo)
+                    roll = k // FRAME_EVERY + STEREO_SHIFT_PX * camera
+                    for datagram in packer.fragments(camera, k, roll, ts32):
+                        record("out", datagram, time_ns=t + 400_000)
     size = sum(Path(f).stat().st_size for f in rec.stats.files)
     print(
         f"synthesised {minutes:g} min ({steps} steps) in {time.perf_counter() - t_start:.1f} s: "

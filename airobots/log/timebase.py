@@ -26,6 +26,7 @@ IMAGE fragments.
 from __future__ import annotations
 
 import itertools
+import struct
 from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 from typing import Generic, TypeVar
@@ -40,6 +41,7 @@ K = TypeVar("K", bound=Hashable)
 FOREIGN_CLOCK_NS = 1_000_000_000  # a channel further than 1 s from POSE runs its own clock
 IMAGE_TYPE = 606  # PROTOCOL.md: IMAGE fragments
 _IMAGE_HEADER = 44  # Length .. Timestamp, the bytes read from a fragment
+_IMAGE_WORDS = struct.Struct("<11I")  # one C call a fragment (numpy took ~5 us)
 
 
 def wrap_period_ns(bits: int) -> int:
@@ -157,10 +159,10 @@ def image_header(datagram: bytes | memoryview) -> tuple[int, int, int] | None:
     bytes are no IMAGE fragment (a frame that assembled has only whole fragments)."""
     if len(datagram) < _IMAGE_HEADER:
         return None
-    head = np.frombuffer(datagram, dtype="<u4", count=_IMAGE_HEADER // 4)
-    if int(head[0]) != len(datagram) or int(head[1]) != IMAGE_TYPE:
+    head = _IMAGE_WORDS.unpack_from(datagram)
+    if head[0] != len(datagram) or head[1] != IMAGE_TYPE:
         return None
-    return int(head[2]), int(head[3]), int(head[10])
+    return head[2], head[3], head[10]
 
 
 class ImageClock:

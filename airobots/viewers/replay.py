@@ -531,6 +531,64 @@ def _blobs(data: Sequence[bytes | memoryview]) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
 
 
+def _unexported(buf: bytearray) -> bool:
+    """Whether no view of `buf` is alive (an Arrow buffer over it, a memoryview): a
+    bytearray with a live export cannot be resized."""
+    try:
+        buf.append(0)
+    except BufferError:
+        return False
+    del buf[-1]
+    return True
+
+
+class _FrameBatch:
+    """One camera's frames on their way to Rerun, copied as they arrive into one staging
+    buffer that every batch reuses. Rerun copies a batch into its own memory in
+    send_columns, so the buffer is free again once sent (checked: a buffer some view still
+    holds is left alone and a new one taken). A chunk's decompressed records are therefore
+    free once read, and no fresh pages are filled a batch: filling fresh pages runs at
+    ~0.3 GB/s on the shared VM against ~5 GB/s reused, and an hour of stereo is 22 GB of
+    pixels."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self.times: list[int] = []
+        self.sims: list[int] = []
+        self._ends: list[int] = []
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def add(self, time_ns: int, sim_ns: int, data: bytes | memoryview) -> None:
+        """Copy one frame in."""
+        if not self.times and not _unexported(self._buf):
+            self._buf = bytearray(len(self._buf))  # the last batch is still referenced
+        start = self._ends[-1] if self._ends else 0
+        end = start + len(data)
+        if end <= len(self._buf):
+            self._buf[start:end] = data
+        else:  # the first batch, or frames larger than before (PNG, JPEG)
+            del self._buf[start:]
+            self._buf += data
+        self.times.append(time_ns)
+        self.sims.append(sim_ns)
+        self._ends.append(end)
+
+    def blobs(self) -> pa.Array:
+        """The frames as one Arrow list<uint8> array over the staging buffer (no copy); it
+        must be sent before the next `add`."""
+        size = self._ends[-1] if self._ends else 0
+        values = pa.Array.from_buffers(pa.uint8(), size, [None, pa.py_buffer(self._buf)])
+        offsets = np.zeros(len(self._ends) + 1, dtype=np.int32)
+        offsets[1:] = self._ends
+        return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
+
+    def clear(self) -> None:
+        """Empty it for the next batch (the buffer is kept)."""
+        self.times, self.sims, self._ends = [], [], []
+
+
 def _send_images(
     s: _Sender,
     camera: str,
@@ -538,10 +596,12 @@ def _send_images(
     size: tuple[int, int],
     times: IntArray,
     sims: IntArray,
-    data: Sequence[bytes | memoryview],
+    data: Sequence[bytes | memoryview] | pa.Array,
     first: bool,
 ) -> None:
-    """One batch of a camera's frames; `first` also logs the camera's static format."""
+    """One batch of a camera's frames (byte strings, or a list<uint8> array of them);
+    `first` also logs the camera's static format."""
+    blobs = data if isinstance(data, pa.Array) else _blobs(data)
     entity = f"/camera/{camera}"
     if encoding == "rgba8":
         if first:
@@ -549,12 +609,12 @@ def _send_images(
                 width=size[0], height=size[1], color_model="RGBA", channel_datatype="U8"
             )
             s.rec.log(entity, rr.Image.from_fields(format=fmt), static=True)
-        s.columns(entity, times, rr.Image.columns(buffer=_blobs(data)), sims)
+        s.columns(entity, times, rr.Image.columns(buffer=blobs), sims)
     else:
         if first:
             media = "image/png" if encoding == "png" else "image/jpeg"
             s.rec.log(entity, rr.EncodedImage.from_fields(media_type=media), static=True)
-        s.columns(entity, times, rr.EncodedImage.columns(blob=_blobs(data)), sims)
+        s.columns(entity, times, rr.EncodedImage.columns(blob=blobs), sims)
 
 
 def _log_images(s: _Sender, images: Images) -> None:
@@ -572,34 +632,41 @@ def _log_images(s: _Sender, images: Images) -> None:
 
 
 class _ImageStream:
-    """Takes frames as the log is read and sends them IMAGE_BATCH at a time."""
+    """Takes frames as the log is read and sends them IMAGE_BATCH at a time, each copied
+    out of its chunk at once (`_FrameBatch`)."""
 
     def __init__(self, s: _Sender) -> None:
         self.s = s
-        self._batches: dict[str, list[LoggedImage]] = {}
+        self._batches: dict[str, _FrameBatch] = {}
+        self._formats: dict[str, tuple[str, int, int]] = {}
         self._started: set[str] = set()
 
     def __call__(self, frame: LoggedImage) -> None:
-        batch = self._batches.setdefault(frame.camera, [])
-        batch.append(frame)
+        batch = self._batches.get(frame.camera)
+        if batch is None:
+            batch = self._batches[frame.camera] = _FrameBatch()
+        if not len(batch):
+            self._formats[frame.camera] = (frame.encoding, frame.width, frame.height)
+        batch.add(frame.time_ns, frame.sim_ns, frame.data)
         if len(batch) >= IMAGE_BATCH:
             self._send(frame.camera)
 
     def _send(self, camera: str) -> None:
-        batch = self._batches.pop(camera, [])
-        if not batch:
+        batch = self._batches.get(camera)
+        if batch is None or not len(batch):
             return
-        f0 = batch[0]
+        encoding, width, height = self._formats[camera]
         _send_images(
             self.s,
             camera,
-            f0.encoding,
-            (f0.width, f0.height),
-            np.array([f.time_ns for f in batch], dtype=np.int64),
-            np.array([f.sim_ns for f in batch], dtype=np.int64),
-            [f.data for f in batch],
+            encoding,
+            (width, height),
+            np.array(batch.times, dtype=np.int64),
+            np.array(batch.sims, dtype=np.int64),
+            batch.blobs(),
             camera not in self._started,
         )
+        batch.clear()
         self._started.add(camera)
 
     def flush(self) -> None:

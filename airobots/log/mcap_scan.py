@@ -17,6 +17,7 @@ import contextlib
 import mmap
 import os
 import struct
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -93,14 +94,81 @@ def _chunk_head(raw: bytes) -> tuple[str, int, int, int, int]:
     return compression, size, crc, pos + 8, length
 
 
-def _chunk_records(raw: bytes, check_crc: bool = True) -> bytes:
+def _chunk_records(
+    raw: bytes, check_crc: bool = True, buffers: RecordBuffers | None = None
+) -> bytes | bytearray:
     """The decompressed records of one chunk record (opcode and length included), its CRC
-    checked: damage that still decompresses gives garbage records, not an error."""
+    checked: damage that still decompresses gives garbage records, not an error. With
+    `buffers`, a zstd chunk is decompressed into one of them."""
     compression, size, crc, pos, length = _chunk_head(raw)
-    records = _decompressor(compression)(raw[pos : pos + length], size)
+    if buffers is not None and compression == "zstd":
+        records: bytes | bytearray = buffers.decompress(raw[pos : pos + length], size)
+    else:
+        records = _decompressor(compression)(raw[pos : pos + length], size)
     if check_crc and crc and crc32(records) != crc:
         raise LogError("its CRC does not match")
     return records
+
+
+def _unexported(buf: bytearray) -> bool:
+    """Whether no view of `buf` is alive (a payload's memoryview, a numpy array over it): a
+    bytearray with a live export cannot be resized."""
+    try:
+        buf.append(0)
+    except BufferError:
+        return False
+    del buf[-1]
+    return True
+
+
+class RecordBuffers:
+    """A few bytearrays that chunks are decompressed into, each reused once nothing views
+    it any more (a reader that keeps a payload's view keeps its buffer from reuse, so no
+    record is ever overwritten under it). Filling fresh pages runs at ~0.3 GB/s on the
+    shared VM against ~5 GB/s reused, and an hour of stereo is ~45 GB of records."""
+
+    KEEP = 4  # the chunk in use, the one being read ahead, one a reader still views
+
+    def __init__(self) -> None:
+        self._free: list[bytearray] = []
+        self._lock = threading.Lock()
+
+    def _take(self, size: int) -> bytearray:
+        with self._lock:
+            for i, buf in enumerate(self._free):
+                if _unexported(buf):
+                    self._free.pop(i)
+                    if len(buf) > size:
+                        del buf[size:]
+                    elif len(buf) < size:
+                        buf.extend(bytes(size - len(buf)))
+                    return buf
+        return bytearray(size)
+
+    def give(self, buf: bytes | bytearray) -> None:
+        """Hand a chunk's records back once its messages are listed (views may remain)."""
+        if isinstance(buf, bytearray):
+            with self._lock:
+                if len(self._free) < self.KEEP:
+                    self._free.append(buf)
+
+    def decompress(self, data: bytes, size: int) -> bytearray:
+        """A zstd frame of `size` bytes decompressed into a reused buffer."""
+        import zstandard
+
+        buf = self._take(size)
+        # a fresh context per call: contexts are not thread-safe
+        reader = zstandard.ZstdDecompressor().stream_reader(data)
+        n = 0
+        with memoryview(buf) as view:
+            while n < size:
+                got = reader.readinto(view[n:])
+                if not got:
+                    break
+                n += got
+        if n != size or reader.read(1):
+            raise LogError(f"it decompresses to other than its {size} bytes")
+        return buf
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,7 +207,7 @@ class Summary:
 class _Cursor:
     """Little-endian reads from a buffer, MCAP's string and map encodings."""
 
-    def __init__(self, buf: bytes | mmap.mmap, pos: int) -> None:
+    def __init__(self, buf: bytes | bytearray | mmap.mmap, pos: int) -> None:
         self.buf, self.pos = buf, pos
 
     def u16(self) -> int:
@@ -343,7 +411,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
 
 
 def _chunk_contents(
-    records: bytes,
+    records: bytes | bytearray,
     schemas: dict[int, str],
     channels: dict[int, tuple[str, int]],
     counts: dict[int, int],
@@ -448,6 +516,7 @@ def scan_chunks(
     lo = start_ns if start_ns is not None else 0
     hi = end_ns if end_ns is not None else 1 << 64
     refs = select_chunks(summary, channel_ids, start_ns, end_ns)
+    buffers = RecordBuffers()
 
     def decompress(ref: ChunkRef) -> bytes | bytearray:
         raw = mm[ref.offset : ref.offset + ref.length]
@@ -457,7 +526,7 @@ def scan_chunks(
             at = _index_of_few(mm, ref, channel_ids)
             if at is not None:
                 return _chunk_prefix(raw, _last_offset(mm, at))
-        return _chunk_records(raw, check_crc)
+        return _chunk_records(raw, check_crc, buffers)
 
     # the next chunk decompresses (and its CRC is checked) on a thread while this one's
     # messages are used: zstandard and the CRC release the GIL, so on two cores the
@@ -472,6 +541,7 @@ def scan_chunks(
                     if i + 1 < len(refs) and refs[i + 1].length >= PREFETCH_BYTES:
                         ahead = pool.submit(decompress, refs[i + 1])
                     messages = _messages(mm, ref, records, channel_ids, lo, hi)
+                    buffers.give(records)
                 except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
                     detail = str(err) or type(err).__name__
                     raise LogError(

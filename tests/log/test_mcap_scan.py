@@ -5,10 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import zstandard
 from mcap.writer import CompressionType, IndexType, Writer
 
 from airobots.errors import LogError
-from airobots.log.mcap_scan import open_mapped, proto_fields, read_summary, scan_chunks
+from airobots.log.mcap_scan import (
+    RecordBuffers,
+    open_mapped,
+    proto_fields,
+    read_summary,
+    scan_chunks,
+)
 
 
 def _write(path: Path, index_types: IndexType, compression: CompressionType) -> dict[int, list]:
@@ -63,6 +70,39 @@ def test_scan_matches_what_was_written(
     mm.close()
     want = {c: [m for m in msgs if 1010 <= m[0] < 1090] for c, msgs in expected.items()}
     assert got == {c: want[c] for c in wanted}
+
+
+def test_reused_buffers_never_overwrite_a_payload_still_viewed(tmp_path: Path) -> None:
+    """Chunks decompress into reused buffers; payloads a reader keeps as views (not copied)
+    still hold their own bytes after the whole file is read, and the buffers were reused
+    once the views were gone."""
+    path = tmp_path / "x.mcap"
+    expected = _write(path, IndexType.ALL, CompressionType.ZSTD)
+    mm = open_mapped(path)
+    summary = read_summary(mm, str(path))
+    kept: dict[int, list] = {}
+    for chunk in scan_chunks(mm, summary, set(summary.channels)):
+        for cid, (times, payloads, _) in chunk.items():
+            kept.setdefault(cid, []).extend(zip(times, payloads, strict=True))
+    assert {c: [(t, bytes(p)) for t, p in msgs] for c, msgs in kept.items()} == expected
+    del kept
+    buffers = RecordBuffers()
+    first = buffers.decompress(zstandard.ZstdCompressor().compress(b"a" * 500), 500)
+    buffers.give(first)
+    view = memoryview(first)
+    second = buffers.decompress(zstandard.ZstdCompressor().compress(b"b" * 400), 400)
+    assert second is not first and bytes(view) == b"a" * 500  # viewed: not reused
+    view.release()
+    third = buffers.decompress(zstandard.ZstdCompressor().compress(b"c" * 300), 300)
+    assert third is first and third == b"c" * 300
+    mm.close()
+
+
+def test_a_chunk_of_another_size_than_its_header_is_a_log_error() -> None:
+    data = zstandard.ZstdCompressor().compress(b"x" * 100)
+    for size in (99, 101):
+        with pytest.raises(LogError, match=f"other than its {size} bytes"):
+            RecordBuffers().decompress(data, size)
 
 
 def test_torn_file_is_a_log_error(tmp_path: Path) -> None:

@@ -64,6 +64,9 @@ IntArray = npt.NDArray[np.int64]
 APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.1  # contact force arrows: 10 cm per newton, 20 cm at the demo's 2 N
 IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
+# image batches sent between waits for the .rrd writer: Rerun queues what it has not yet
+# written without bound, and on a loaded machine its writer falls behind the reader
+BATCHES_IN_FLIGHT = 4
 WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight's length
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
@@ -640,6 +643,7 @@ class _ImageStream:
         self._batches: dict[str, _FrameBatch] = {}
         self._formats: dict[str, tuple[str, int, int]] = {}
         self._started: set[str] = set()
+        self._sent = 0
 
     def __call__(self, frame: LoggedImage) -> None:
         batch = self._batches.get(frame.camera)
@@ -668,6 +672,9 @@ class _ImageStream:
         )
         batch.clear()
         self._started.add(camera)
+        self._sent += 1
+        if self._sent % BATCHES_IN_FLIGHT == 0:
+            self.s.rec.flush()
 
     def flush(self) -> None:
         """Send what is left."""

@@ -100,7 +100,10 @@ def test_point_files_carry_the_overrides() -> None:
     ("text", "match"),
     [
         ("body.mass_kg=2,-1", r"sweep point 1 \(body.mass_kg=-1\): 'body.mass_kg' .* > 0"),
-        ("body.mass_kg=40", r"sweep point 0 .*'aero.thrust_max_n' .* hover thrust"),
+        (
+            "body.mass_kg=40",
+            r"sweep point 0 .*'body.mass_kg' .* out of range.* hover thrust .* aero.thrust_max_n",
+        ),
         ("gains.position.vertical_zeta=-0.5", r"'position.vertical_zeta' in the sweep overrides"),
     ],
 )

@@ -26,7 +26,14 @@ def test_a_stall_after_a_pose_leaves_no_period_without_its_companions() -> None:
     sim = Simulator(vehicle, load_scene())
     poses = {"n": 0}
 
-    def tap(direction: str, data: bytes, src: object, dst: object, time_ns: int) -> None:
+    def tap(
+        direction: str,
+        data: bytes,
+        src: object,
+        dst: object,
+        time_ns: int,
+        reason: str | None = None,
+    ) -> None:
         # the simulator's tap runs after each send: stall once, between a POSE and its OMEGA
         if peek_type(data) == PacketType.POSE:
             poses["n"] += 1

@@ -36,9 +36,16 @@ def print_stats(stats: dict[str, object], lockstep: bool = False) -> None:
     echo(f"sent:     {format_counts(stats['sent'])}", err=True)  # type: ignore[arg-type]
     # `gs --lockstep` counts the POSEs it answered: one fewer, the first step being its kick's
     what = " (one a new command, the ground station's kick first)" if lockstep else ""
+    # lockstep: the speed is the flight's, from the first command to the last step, not the
+    # run's (the wait for the ground station before it and after it)
+    took = (
+        f"in {stats['stepping_wall_s']:.2f} s from the first command to the last step "
+        f"({stats['wall_time_s']:.2f} s running)"
+        if lockstep
+        else f"in {stats['wall_time_s']:.2f} s"
+    )
     echo(
-        f"{stats['steps']} periods{what}, simulated {stats['sim_time_s']:.2f} s "
-        f"in {stats['wall_time_s']:.2f} s, "
+        f"{stats['steps']} periods{what}, simulated {stats['sim_time_s']:.2f} s {took}, "
         f"late steps {stats['late_steps']}, worst step {stats['worst_step_ms']:.3f} ms, "
         f"watchdog trips {stats['watchdog_trips']}, repeats {stats.get('repeats', 0)}",
         err=True,
@@ -302,7 +309,9 @@ def command(
     ran = False
     try:
         try:
-            server = SimServer(sim, options, log=log, packet_tap=recorder)
+            # the recorder's tick while the loop waits: its 0.5 s flush holds when idle too
+            idle = recorder.tick if recorder is not None else None
+            server = SimServer(sim, options, log=log, packet_tap=recorder, on_idle=idle)
         except BaseException:
             if recorder is not None:  # never started: an existing --record file stays
                 recorder.discard()

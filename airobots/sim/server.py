@@ -117,6 +117,9 @@ class SimStats:
     wall_time_ns: int
     watchdog_trips: int
     repeats: int = 0  # lockstep: re-sent commands answered with the same step's telemetry
+    # from the first step's start to the last step's end: in lockstep, the time the flight took
+    # (the wait for the first command and after the last left out of the speed)
+    stepping_ns: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (times in s and ms)."""
@@ -131,6 +134,7 @@ class SimStats:
             "worst_step_ms": self.worst_step_ns / 1e6,
             "sim_time_s": self.sim_time_ns / 1e9,
             "wall_time_s": self.wall_time_ns / 1e9,
+            "stepping_wall_s": self.stepping_ns / 1e9,
             "watchdog_trips": self.watchdog_trips,
             "repeats": self.repeats,
         }
@@ -156,8 +160,11 @@ class _LoopState:
     last_command: tuple[int, int] | None = None
     last_telemetry: tuple[Pose, Omega, MState | None] | None = None
     last_tool_ts: tuple[int, int] | None = None
+    first_step_ns: int = 0  # monotonic: when the first step began, and the last one ended
+    last_step_end_ns: int = 0
 
 
+IDLE_TICK_NS = 50_000_000  # how often `on_idle` runs while nothing comes
 FIFO_PRIORITY = 10  # low among real-time priorities: above every normal process, below the kernel's
 NICE_BOOST = -10
 
@@ -192,8 +199,13 @@ class SimServer:
         options: ServerOptions | None = None,
         packet_tap: PacketTap | None = None,
         log: Log | None = None,
+        on_idle: Callable[[], None] | None = None,
     ) -> None:
         self.sim = simulator
+        # called at least every IDLE_TICK_NS while the loop waits (the recorder's `tick`: its
+        # timed flush, which no datagram triggers while the ground station is silent)
+        self._on_idle = on_idle
+        self._idle_ns = 0  # when it was last called
         self.buttons = SimButtons(simulator)  # the WRENCH buttons and the dropped waypoints
         self.options = options or ServerOptions()
         o = self.options
@@ -250,6 +262,7 @@ class SimServer:
             wall_time_ns=end - self._started_ns if self._started_ns else 0,
             watchdog_trips=s.watchdog_trips,
             repeats=s.repeats,
+            stepping_ns=s.last_step_end_ns - s.first_step_ns if s.first_step_ns else 0,
         )
 
     def run(self) -> SimStats:
@@ -277,6 +290,12 @@ class SimServer:
         d = self.options.duration_ns
         return self._stop.is_set() or (d is not None and self.sim.time_ns >= d)
 
+    def _idle(self, now_ns: int) -> None:
+        """Call `on_idle` if IDLE_TICK_NS have passed since the last call."""
+        if self._on_idle is not None and now_ns - self._idle_ns >= IDLE_TICK_NS:
+            self._idle_ns = now_ns
+            self._on_idle()
+
     def _emit(self, line: str) -> None:
         self._log(f"[t={self.sim.time_ns / 1e9:.2f} s] {line}")
 
@@ -294,11 +313,15 @@ class SimServer:
         if sim.has_manipulator:
             e.send(tel.mstate, e.mstate_dst)
         mstate = tel.mstate if sim.has_manipulator else None
-        self._state.last_telemetry = (tel.pose, tel.omega, mstate)
+        s = self._state
+        s.last_telemetry = (tel.pose, tel.omega, mstate)
         self._maybe_send_waypoints()
-        dt = time.monotonic_ns() - t0
-        if dt > self._state.worst_step_ns:
-            self._state.worst_step_ns = dt
+        end = time.monotonic_ns()
+        if not s.first_step_ns:
+            s.first_step_ns = t0
+        s.last_step_end_ns = end
+        if end - t0 > s.worst_step_ns:
+            s.worst_step_ns = end - t0
 
     def _send_pose(self, pose: Pose) -> None:
         self.endpoints.send(pose, self.endpoints.telemetry_dst)
@@ -416,7 +439,7 @@ class SimServer:
         e = self.endpoints
         s = self._state
         ready = ReadyWait([e.vehicle_sock], self.options.lockstep_spin_ns)
-        wait_ns = 50_000_000  # only to notice stop() and the duration
+        wait_ns = IDLE_TICK_NS  # to notice stop() and the duration, and to call on_idle
         while not self._done():
             if s.step_remaining:
                 self._serve_lockstep()  # whatever waits, without waiting
@@ -425,6 +448,8 @@ class SimServer:
                 continue
             if ready.wait(wait_ns):
                 self._serve_lockstep()
+            else:  # nothing for a while: the busy loop pays nothing for this
+                self._idle(time.monotonic_ns())
         self._drain_manipulator()
 
     def _serve_lockstep(self) -> None:
@@ -510,6 +535,8 @@ class SimServer:
                 ready, _, _ = select.select(socks, [], [], (deadline - spin_ns - now) / 1e9)
                 if ready:
                     self._handle_realtime_input(clock())
+                elif s.paused:  # no steps, no telemetry: nothing else makes the recorder flush
+                    self._idle(clock())
                 continue
             while now < deadline:  # the last stretch: spin, inputs wait for the step
                 now = clock()

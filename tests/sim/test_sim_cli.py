@@ -97,6 +97,34 @@ def test_lockstep_subprocess_runs_for_its_duration_and_writes_stats(tmp_path: Pa
     assert "received:" in stderr and "rejected:" in stderr and "worst step" in stderr
 
 
+def test_lockstep_closing_line_times_the_flight_from_the_first_command(tmp_path: Path) -> None:
+    offset = free_port_offset()
+    stats_file = tmp_path / "stats.json"
+    cmd = ["sim", "--lockstep", "--duration", "0.05", "--port-offset", str(offset)]
+    proc = subprocess.Popen(
+        [*AIROBOTS, *cmd, "--stats-json", str(stats_file)], stderr=subprocess.PIPE, text=True
+    )
+    client = Client(DEFAULT_PORTS.with_offset(offset))
+    try:
+        while "simulator lockstep on" not in (line := proc.stderr.readline()):
+            assert line, "the simulator ended before it listened"
+        time.sleep(1.5)  # the ground station is late: no part of the flight
+        for k in range(1, 6):
+            client.step(wrench(ts=k))
+        _, stderr = proc.communicate(timeout=30)
+    finally:
+        client.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    stats = json.loads(stats_file.read_text())
+    assert stats["wall_time_s"] >= 1.5  # the whole run, the wait included
+    assert 0 < stats["stepping_wall_s"] < stats["wall_time_s"] - 1.4
+    line = next(x for x in stderr.splitlines() if "simulated 0.05 s in" in x)
+    assert f"in {stats['stepping_wall_s']:.2f} s from the first command to the last step" in line
+    assert f"({stats['wall_time_s']:.2f} s running)" in line
+
+
 def test_sigterm_stops_the_real_time_simulator_cleanly(tmp_path: Path) -> None:
     offset = free_port_offset()
     proc = subprocess.Popen(

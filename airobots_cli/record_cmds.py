@@ -172,6 +172,13 @@ def _print_summary(
     help="fault injection: each relay drops this fraction of what it forwards, at random",
 )
 @click.option("--relay-seed", type=int, default=None, help="seed of --relay-drop's choices")
+@click.option(
+    "--port-offset",
+    type=int,
+    default=0,
+    show_default=True,
+    help="the sim's and gs's --port-offset: a port listened on gets its PROTOCOL.md direction",
+)
 @click.option("--duration", type=NON_NEGATIVE, metavar="S", help="stop after S seconds")
 @click.option("--json", "as_json", is_flag=True, help="print the summary as JSON")
 @click.argument("more", nargs=-1, metavar="[PORT|LISTEN:HOST:PORT]...")
@@ -185,6 +192,7 @@ def record(
     more: tuple[str, ...],
     relay_drop: float,
     relay_seed: int | None,
+    port_offset: int,
     duration: float | None,
     as_json: bool,
     image_format: str,
@@ -205,6 +213,7 @@ def record(
 
     SIGINT or SIGTERM close the file cleanly and print a summary.
     """
+    from airobots.codecs import DEFAULT_PORTS
     from airobots.recorder.capture import RelaySpec, UdpCapture
     from airobots.recorder.flight_recorder import FlightRecorder, default_metadata
 
@@ -230,6 +239,7 @@ def record(
     ]
     if not listen_addrs and not relays:
         raise click.UsageError("give at least one --listen PORT or --relay LISTEN:HOST:PORT")
+    ports = DEFAULT_PORTS.with_offset(port_offset)  # a ConfigError past 1..65535
     mode = "relay" if relays else "listen"
     config = _config(
         image_format, compression, include, exclude, split_size_mb, split_duration_s, raw_only
@@ -251,7 +261,7 @@ def record(
             hub.close()
         raise
     try:
-        capture = UdpCapture(recorder, listen_addrs, relays)
+        capture = UdpCapture(recorder, listen_addrs, relays, ports=ports)
     except BaseException:
         recorder.discard()  # nothing recorded: the file at `output` stays as it was
         raise

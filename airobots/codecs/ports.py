@@ -30,5 +30,28 @@ class Ports:
         return replace(self, **shifted)
 
 
+    def direction_of(self, port: int) -> str | None:
+        """'in' (towards the vehicle) or 'out' (from it) for what arrives on `port`, one of
+        these; None for any other port."""
+        for f in fields(self):
+            if getattr(self, f.name) == port:
+                return PORT_DIRECTIONS[f.name]
+        return None
+
+
+# what each port receives goes this way (PROTOCOL.md, Ports): the vehicle's ports and the
+# ground station's inputs (joypad, haptic handle) towards the vehicle, the rest from it
+PORT_DIRECTIONS = {
+    "joystick": "in",
+    "vehicle": "in",
+    "manipulator": "in",
+    "telemetry": "out",
+    "mstate": "out",
+    "waypoints": "out",
+    "image": "out",
+    "haptic": "out",
+    "hapticdev": "in",
+}
+
 DEFAULT_PORTS = Ports()
 DEFAULT_HOST = "127.0.0.1"

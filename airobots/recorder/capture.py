@@ -23,10 +23,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, cast
 
-from airobots.codecs import peek_type
+from airobots.codecs import DEFAULT_PORTS, Ports
 from airobots.errors import LogError
 from airobots.log import layout
-from airobots.recorder.flight_recorder import FlightRecorder
+from airobots.recorder.flight_recorder import FlightRecorder, claimed_type
 from airobots.recorder.relay import (
     Arrival,
     KernelDrops,
@@ -64,10 +64,32 @@ class CaptureStats:
     by_port: dict[int, int] = field(default_factory=dict)
 
 
-def _direction(data: bytes, unknown: str) -> str:
-    """The nominal direction of a datagram's packet type; `unknown` when it has none."""
-    ptype = peek_type(data)
-    return layout.NOMINAL_DIRECTION[ptype] if ptype is not None else unknown
+_OTHER = {layout.IN: layout.OUT, layout.OUT: layout.IN}
+
+
+class PortDirection:
+    """The direction of what one socket receives, whatever is wrong with a datagram.
+
+    A protocol port (`ports`, shifted by `record --port-offset`) gives it: what arrives
+    there goes the way that port's traffic goes. On any other port a datagram's Type
+    field tells (its type's nominal direction, read through a wrong Length or CRC), and
+    one naming no type goes the way the port's last typed datagram went (`unknown`
+    before the first)."""
+
+    def __init__(self, port: int, ports: Ports, unknown: str, reverse: bool = False) -> None:
+        fixed = ports.direction_of(port)
+        # a relay's replies come back the other way of what its front port receives
+        self.fixed = _OTHER[fixed] if fixed is not None and reverse else fixed
+        self.last = unknown
+
+    def of(self, data: bytes) -> str:
+        """The direction of `data`, received on this socket."""
+        if self.fixed is not None:
+            return self.fixed
+        ptype = claimed_type(data)
+        if ptype is not None:
+            self.last = layout.NOMINAL_DIRECTION[ptype]
+        return self.last
 
 
 class UdpCapture:
@@ -85,6 +107,7 @@ class UdpCapture:
         relays: list[RelaySpec] = (),  # type: ignore[assignment]
         clock_ns: Callable[[], int] = time.time_ns,
         on_datagram: Callable[[str, bytes, Address, Address], None] | None = None,
+        ports: Ports = DEFAULT_PORTS,
     ) -> None:
         if not listen and not relays:
             raise LogError("nothing to capture: give at least one --listen port or --relay")
@@ -97,6 +120,7 @@ class UdpCapture:
         self._sel = selectors.DefaultSelector()
         self._sockets: list[socket.socket] = []
         self._keyed: list[tuple[socket.socket, object]] = []
+        self._directions: dict[socket.socket, PortDirection] = {}  # by receiving socket
         self.bound: list[Address] = []
         self.relays: list[Relay] = []
         try:
@@ -104,12 +128,16 @@ class UdpCapture:
                 sock = udp_socket(addr, family(addr[0]))
                 self._add(sock, ("listen", sock, sock.getsockname()[:2]))
                 self.bound.append(sock.getsockname()[:2])
+                self._directions[sock] = PortDirection(sock.getsockname()[1], ports, layout.IN)
             for spec in relays:
                 relay = Relay(spec)
                 self.relays.append(relay)
                 self._add(relay.front, ("front", relay, None))
                 self._add(relay.back, ("back", relay, None))
                 self.bound.append(relay.front.getsockname()[:2])
+                front = relay.front.getsockname()[1]
+                self._directions[relay.front] = PortDirection(front, ports, layout.IN)
+                self._directions[relay.back] = PortDirection(front, ports, layout.OUT, True)
         except BaseException:
             self.close()
             raise
@@ -160,7 +188,8 @@ class UdpCapture:
     def _handle(self, arrival: Arrival) -> None:
         kind, obj, local = cast(tuple[str, Any, Address], arrival.key)
         if kind == "listen":
-            self._note(_direction(arrival.data, layout.IN), arrival.data, arrival.src, local)
+            direction = self._directions[obj].of(arrival.data)
+            self._note(direction, arrival.data, arrival.src, local)
         elif kind == "front":
             self._forward(obj, arrival.data, arrival.src)
         else:
@@ -183,7 +212,7 @@ class UdpCapture:
         else:
             self.stats.injected_drops += 1
         relay.client = src
-        self._note(_direction(data, layout.IN), data, src, relay.spec.target)
+        self._note(self._directions[relay.front].of(data), data, src, relay.spec.target)
 
     def _reply(self, relay: Relay, data: bytes) -> None:
         client = relay.client
@@ -196,9 +225,8 @@ class UdpCapture:
                     self.stats.send_errors += 1
             else:
                 self.stats.injected_drops += 1
-        self._note(
-            _direction(data, layout.OUT), data, relay.spec.target, client or relay.local_back
-        )
+        direction = self._directions[relay.back].of(data)
+        self._note(direction, data, relay.spec.target, client or relay.local_back)
 
     def close(self) -> None:
         """Close every socket."""

@@ -7,6 +7,7 @@ the loop's wait (`SimServer(on_idle=recorder.tick)`).
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import socket
@@ -83,7 +84,7 @@ def test_the_lockstep_loop_calls_on_idle_while_no_command_comes() -> None:
         server.close()
         sim.close()
     assert len(calls) >= 2  # every 50 ms of silence; loose for a loaded machine
-    assert all(b - a >= 49_000_000 for a, b in zip(calls, calls[1:], strict=False))
+    assert all(b - a >= 49_000_000 for a, b in itertools.pairwise(calls))
 
 
 def test_a_paused_real_time_loop_calls_on_idle() -> None:

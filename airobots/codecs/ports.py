@@ -29,7 +29,6 @@ class Ports:
                 raise ConfigError(f"port {name} + offset {offset} = {port} is outside 1..65535")
         return replace(self, **shifted)
 
-
     def direction_of(self, port: int) -> str | None:
         """'in' (towards the vehicle) or 'out' (from it) for what arrives on `port`, one of
         these; None for any other port."""

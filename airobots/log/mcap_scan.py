@@ -40,6 +40,8 @@ _LENGTH_BYTES = np.arange(1, 9)
 _U64_END = 1 << 64  # a record's u64 length follows its opcode
 MAGIC = b"\x89MCAP0\r\n"
 OP_INVALID = 0x00  # reserved by the MCAP spec: never a record
+OP_HEADER = 0x01
+_HEADER_MAX_BYTES = 1 << 16  # a header holds two short strings: longer is no header
 OP_FOOTER = 0x02
 OP_SCHEMA = 0x03
 OP_CHANNEL = 0x04
@@ -369,6 +371,10 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
             raise LogError(
                 f"{name}: damaged at byte {pos} (opcode 0 is no MCAP record); {_RECOVER}"
             )
+        if pos == len(MAGIC) and (opcode != OP_HEADER or length > _HEADER_MAX_BYTES):
+            # the spec puts a header first; noise after the magic is damage, not an empty log
+            what = f"opcode {opcode:#04x}" if opcode != OP_HEADER else f"a header of {length} B"
+            raise LogError(f"{name}: damaged at byte {pos} ({what} is no MCAP header); {_RECOVER}")
         if opcode in (OP_DATA_END, OP_FOOTER) or pos + 9 + length > size:
             break
         if opcode == OP_CHUNK:

@@ -182,3 +182,24 @@ def test_recover_keeps_what_comes_before_the_zeros(tmp_path: Path) -> None:
     report = recover(cut, tmp_path / "fixed.mcap")
     assert report.messages == messages and report.good_bytes == last
     assert "opcode 0" in report.stopped_by
+
+
+@pytest.mark.parametrize("head", [b"\x41", b"\x01"])  # an unknown opcode; a header too long
+def test_random_bytes_after_the_magic_are_damage_at_byte_8(tmp_path: Path, head: bytes) -> None:
+    good = _hole_flight(tmp_path / "good.mcap")
+    noise = random.Random(4).randbytes(5000)
+    g = tmp_path / "g.mcap"
+    g.write_bytes(good.read_bytes()[:8] + head + b"\xff" * 8 + noise)  # length past the end
+    res = CliRunner().invoke(cli, ["info", str(g)])
+    assert res.exit_code == 2 and "damaged at byte 8" in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1
+    res = CliRunner().invoke(cli, ["dump", str(g)])
+    assert res.exit_code == 2 and "damaged at byte 8" in res.output, res.output
+
+
+def test_a_header_cut_off_is_an_empty_log_not_damage(tmp_path: Path) -> None:
+    good = _hole_flight(tmp_path / "good.mcap")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(good.read_bytes()[:12])  # the recorder killed inside its header
+    with open_log(cut, warn=None) as log:
+        assert log.message_count == 0

@@ -165,7 +165,10 @@ def compare(
     from airobots.viewers.compare import compare_flight, format_table
 
     if plot is not None:  # refused before the work, not after
+        from airobots.viewers.plot import figure_format
+
         OutputPolicy.of([*flight_inputs(log), *plan_inputs(planned)], force).check(plot)
+        figure_format(plot)
     if plot is None:  # the report alone: streamed, in memory that does not grow with the log
         from airobots.viewers.compare_stream import compare_log
 

@@ -97,6 +97,21 @@ def _force_panel(ax: Any, flight: Flight, plan: Plan, origin_ns: int) -> None:
     ax.grid(alpha=0.3)
 
 
+def figure_format(out: str | os.PathLike[str]) -> str:
+    """The figure format `out`'s extension names (`png`); ViewerError naming `out` when
+    matplotlib cannot write it, so a command refuses the name before any work."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    formats = FigureCanvasAgg.get_supported_filetypes()
+    suffix = os.path.splitext(os.fspath(out))[1].lower().lstrip(".")
+    if suffix not in formats:
+        raise ViewerError(
+            f"cannot write a figure as {os.fspath(out)!r}: the name must end in one of "
+            + ", ".join(f".{f}" for f in sorted(formats))
+        )
+    return suffix
+
+
 def plot_comparison(
     report: Comparison,
     series: ErrorSeries,
@@ -111,16 +126,9 @@ def plot_comparison(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    fmt = figure_format(out)  # before the figure: a bad name costs nothing
     fig, grid = plt.subplots(2, 2, figsize=(14, 9), constrained_layout=True)
     axes = grid.ravel()
-    formats = fig.canvas.get_supported_filetypes()
-    suffix = os.path.splitext(os.fspath(out))[1].lower().lstrip(".")
-    if suffix not in formats:
-        plt.close(fig)
-        raise ViewerError(
-            f"cannot write a figure as {os.fspath(out)!r}: the name must end in one of "
-            + ", ".join(f".{f}" for f in sorted(formats))
-        )
     top, side, err, force = axes
     if flight is not None:
         _walls(top, side, flight)
@@ -168,7 +176,7 @@ def plot_comparison(
         force.set_visible(False)
     fig.suptitle(f"{os.path.basename(report.log)} against {report.plan}", fontsize=10)
     try:
-        fig.savefig(out, dpi=100)
+        fig.savefig(out, dpi=100, format=fmt)
     except OSError as err_:
         raise ViewerError(f"cannot write {os.fspath(out)}: {err_.strerror or err_}") from err_
     finally:

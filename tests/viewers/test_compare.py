@@ -149,3 +149,19 @@ def test_undecodable_plan_files_are_viewer_errors(
     with pytest.raises(ViewerError, match=r"rand\.(toml|csv|pcap)") as info:
         load_plan(flight, plan)
     assert "UTF-8" in str(info.value) or "expected a mission .toml" in str(info.value)
+
+
+def test_cli_plot_name_is_refused_before_the_log_is_read(
+    logs: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import airobots.viewers.compare as compare_module
+
+    def never(*_args: object) -> None:
+        raise AssertionError("the comparison ran before the figure name was checked")
+
+    monkeypatch.setattr(compare_module, "compare_flight", never)
+    txt = tmp_path / "out.txt"
+    res = CliRunner().invoke(cli, ["compare", str(logs["lagged"]), "--plot", str(txt), "-q"])
+    assert res.exit_code == 2, res.output
+    assert f"'{txt}'" in res.output and "partial" not in res.output
+    assert not txt.exists() and not list(tmp_path.glob("out*"))

@@ -13,8 +13,9 @@ told to replace:
 - until then the existing output is not touched, so a job that cannot start
   (a port in use, a bad input) leaves it as it was.
 
-A recording killed with SIGKILL leaves its side file (`OUT.partial.EXT`);
-`airobots recover OUT -o FIXED` finds it (`find_side_file`).
+A recording killed with SIGKILL leaves its side file (`OUT.partial.EXT`, or
+`OUT.partial-PID.EXT` when it was forced beside an earlier one);
+`airobots recover OUT -o FIXED` finds the newest (`side_files`).
 
 Use, in any layer (standard library only):
 
@@ -30,6 +31,7 @@ or, for a file written over a long time (the flight recorder, split files),
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -47,10 +49,29 @@ def side_path(path: PathLike) -> Path:
     return p.with_name(f"{p.stem}{SIDE_TAG}{p.suffix}")
 
 
+def side_files(path: PathLike) -> list[Path]:
+    """Every side file killed writers of `path` left, the newest (last written) first:
+    `OUT.partial.EXT`, and `OUT.partial-PID.EXT` from a --force writer that found one there."""
+    p, side = Path(path), side_path(path)
+    found = [side] if side.is_file() else []
+    for q in p.parent.glob(f"{glob.escape(p.stem)}{SIDE_TAG}-[0-9]*{p.suffix}"):
+        pid = q.name[len(p.stem + SIDE_TAG) + 1 : len(q.name) - len(p.suffix)]
+        if pid.isdigit() and q.is_file():
+            found.append(q)
+
+    def age(q: Path) -> tuple[int, bool]:  # a tie: the PID one was begun beside the other
+        try:
+            return q.stat().st_mtime_ns, q != side
+        except OSError:
+            return 0, False
+
+    return sorted(found, key=age, reverse=True)
+
+
 def find_side_file(path: PathLike) -> Path | None:
-    """The side file a killed writer of `path` left behind, if there is one."""
-    side = side_path(path)
-    return side if side.is_file() else None
+    """The newest side file a killed writer of `path` left behind, if there is one."""
+    found = side_files(path)
+    return found[0] if found else None
 
 
 def _identity(path: Path) -> tuple[int, int] | None:

@@ -372,16 +372,25 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     """Rebuild a complete, indexed MCAP file from a truncated one; say what was lost.
 
     BROKEN may name a recording killed mid-flight: its side file
-    (BROKEN's stem + .partial + extension) is used.
+    (BROKEN's stem + .partial + extension) is used; of several (a --force recording
+    beside an earlier one's: stem + .partial-PID + extension) the newest, named.
     """
     from airobots.errors import LogError
     from airobots.log.recover import recover as do_recover
-    from airobots.outputs import find_side_file, prepare_output
+    from airobots.outputs import prepare_output, side_files
 
-    side = find_side_file(broken) if not Path(broken).exists() else None
-    if side is not None:
-        click.echo(f"{broken} was never completed: recovering its side file {side}", err=True)
-        broken = str(side)
+    sides = side_files(broken) if not Path(broken).exists() else []
+    if len(sides) == 1:
+        click.echo(f"{broken} was never completed: recovering its side file {sides[0]}", err=True)
+    elif sides:  # recordings forced beside an earlier one's side file: the last flown wins
+        others = ", ".join(str(s) for s in sides[1:])
+        click.echo(
+            f"{broken} was never completed: recovering the newest of {len(sides)} side files: "
+            f"{sides[0]} (older: {others}; `airobots recover SIDE_FILE -o FILE` takes another)",
+            err=True,
+        )
+    if sides:
+        broken = str(sides[0])
     elif not Path(broken).exists():
         broken = _unclosed_piece(broken)
     input_file(broken)

@@ -22,7 +22,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from airobots.errors import LogError
-from airobots.outputs import SIDE_TAG
+from airobots.outputs import SIDE_TAG, side_files
 
 Spec = str | os.PathLike[str]
 FlightSpec = Spec | Sequence[Spec]  # one flight, named any of the ways above
@@ -152,12 +152,20 @@ def _expand(spec: Spec) -> list[Path]:
             f"cannot open {p}: its only piece {unclosed[0].name} was never closed (a recorder "
             f"killed mid-flight); `airobots recover {p} -o FIXED` saves what it holds"
         )
-    side = p.with_name(f"{p.stem}{SIDE_TAG}{p.suffix}")
-    if side.is_file():  # its recording was killed or interrupted before the rename
+    sides = side_files(p)
+    if len(sides) == 1:  # its recording was killed or interrupted before the rename
         raise LogError(
-            f"cannot open {p}: no such file, but {side.name} is there (its recording killed "
-            f"or interrupted): `airobots recover {p} -o FIXED` saves it; `airobots info {side}` "
-            "reads it as it is"
+            f"cannot open {p}: no such file, but {sides[0].name} is there (its recording killed "
+            f"or interrupted): `airobots recover {p} -o FIXED` saves it; "
+            f"`airobots info {sides[0]}` reads it as it is"
+        )
+    if sides:  # recordings forced beside an earlier one's side file, each killed
+        names = ", ".join(s.name for s in sides[1:])
+        raise LogError(
+            f"cannot open {p}: no such file, but {len(sides)} side files of killed or "
+            f"interrupted recordings are there, the newest {sides[0].name}, then {names}: "
+            f"`airobots recover {p} -o FIXED` saves the newest, `airobots recover SIDE_FILE "
+            "-o FIXED` another; `airobots info SIDE_FILE` reads one as it is"
         )
     raise LogError(f"cannot open {p}: no such file")
 

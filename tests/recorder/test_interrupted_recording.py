@@ -4,16 +4,19 @@ file: it stays readable at its side name (`flight.partial.mcap`), where `recover
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 from rec_helpers import flight
 
 from airobots.log.reader import open_log
-from airobots.outputs import side_path
+from airobots.outputs import find_side_file, side_files, side_path
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.offload import RecorderProcess
+from airobots_cli.main import cli
 
 GOLDEN = Path(__file__).parents[1] / "golden"
 
@@ -130,3 +133,44 @@ def test_a_killed_recordings_name_points_at_its_side_file_and_force_writes_besid
         assert log.complete and log.message_count == 0  # the new, empty recording
     assert hashlib.sha256(side.read_bytes()).hexdigest() == digest
     rec.discard()
+
+
+def _two_side_files(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """`rec.partial.mcap` (50 datagrams), then a --force recording beside it cut short:
+    `rec.partial-PID.mcap` (200), the newer."""
+    out = tmp_path / "rec.mcap"
+    rec = FlightRecorder(out)
+    for item in flight(50):
+        rec.record(*item)
+    older = Path(rec.close(complete=False).partial or "")
+    os.utime(older, ns=(older.stat().st_mtime_ns - 10**9,) * 2)
+    rec = FlightRecorder(out, force=True)
+    for item in flight(200):
+        rec.record(*item)
+    newer = Path(rec.close(complete=False).partial or "")
+    assert older == side_path(out) and newer.name == f"rec.partial-{os.getpid()}.mcap"
+    return out, older, newer
+
+
+def _datagrams(path: Path) -> int:
+    with open_log(path, warn=None) as log:
+        return len(list(log.datagrams()))
+
+
+def test_every_side_file_is_named_and_recover_takes_the_newest(tmp_path: Path) -> None:
+    out, older, newer = _two_side_files(tmp_path)
+    assert _datagrams(newer) > _datagrams(older) > 0
+    assert side_files(out) == [newer, older] and find_side_file(out) == newer
+    res = CliRunner().invoke(cli, ["info", str(out)])
+    assert res.exit_code == 2
+    assert newer.name in res.output and older.name in res.output
+    assert res.output.index(newer.name) < res.output.index(older.name)  # the newest first
+    fixed = tmp_path / "fixed.mcap"
+    res = CliRunner().invoke(cli, ["recover", str(out), "-o", str(fixed)])
+    assert res.exit_code == 0, res.output
+    assert f"newest of 2 side files: {newer}" in res.output and str(older) in res.output
+    assert _datagrams(fixed) == _datagrams(newer)
+    other = tmp_path / "other.mcap"  # another one, named as itself
+    res = CliRunner().invoke(cli, ["recover", str(older), "-o", str(other)])
+    assert res.exit_code == 0, res.output
+    assert _datagrams(other) == _datagrams(older)

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -61,6 +62,7 @@ class PointTask:
     scene_toml: str
     output: str
     max_error_m: float | None
+    command_line: str = ""  # the driver's: a worker's own is Ray's default_worker.py
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,8 @@ def fly_point(task: PointTask) -> PointResult:
         mission = load_mission(files["mission"])
         log = tmp / log_name(task.index)
         meta = {"sweep_point": str(task.index)}
+        if task.command_line:
+            meta["command_line"] = task.command_line
         meta.update({f"sweep.{k}": repr(v) for k, v in task.params})
         # the demo's pilot and end: to engine-off after landing (held, for a mission
         # that does not land), so a row's figures are the demo's for the same files
@@ -198,6 +202,11 @@ def _read(path: Path | None, default: Path, what: str) -> str:
         raise ConfigError(f"cannot read the {what} file {source}: {err}") from err
 
 
+def driver_command_line() -> str:
+    """This process's command line as a log's metadata records it (`default_metadata`)."""
+    return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])
+
+
 def plan_tasks(cfg: SweepConfig) -> tuple[list[SweepPoint], list[PointTask]]:
     """Every point's task, every file read and every value checked (ConfigError) first."""
     if cfg.output not in ("wrench", "cinputs"):
@@ -219,6 +228,7 @@ def plan_tasks(cfg: SweepConfig) -> tuple[list[SweepPoint], list[PointTask]]:
                 scene_text,
                 cfg.output,
                 cfg.max_error_m,
+                driver_command_line(),
             )
         )
     return points, tasks

@@ -23,6 +23,7 @@ from airobots.flows import sweep
 from airobots.flows.cluster import Session, TaskRun
 from airobots.flows.sweep import PointTask, fly_point, results_csv
 from airobots.flows.sweep_points import Axis, parse_set, point_files, sweep_points
+from airobots.log import layout
 from airobots.log.flight import load_flight
 from airobots.viewers.compare import phases
 
@@ -109,6 +110,18 @@ def test_values_out_of_range_are_named(text: str, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         for point in sweep_points(axes):
             point_files(point, axes)
+
+
+def test_every_task_carries_the_drivers_command_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    argv = ["/usr/bin/airobots", "sweep", "--set", "body.mass_kg=1.9,2.0", "--out", "sw"]
+    monkeypatch.setattr(sys, "argv", argv)
+    cfg = sweep.SweepConfig((parse_set("body.mass_kg=1.9,2.0"),), tmp_path / "sw")
+    _, tasks = sweep.plan_tasks(cfg)
+    assert [t.command_line for t in tasks] == [
+        "airobots sweep --set body.mass_kg=1.9,2.0 --out sw"
+    ] * 2
 
 
 def test_csv_rows_match_the_columns() -> None:
@@ -216,7 +229,7 @@ def test_a_contact_point_reports_the_slide_force_and_logs_its_phases() -> None:
     files = point_files(point, axes)
     task = PointTask(
         0, point.params, files.vehicle_toml, files.gains_toml, CONTACT_MISSION,
-        CONTACT_SCENE, "cinputs", 0.5,
+        CONTACT_SCENE, "cinputs", 0.5, "airobots sweep --set manipulator.ee_mass_kg=0.08",
     )  # fmt: skip
     result = fly_point(task)
     row = result.row
@@ -230,6 +243,9 @@ def test_a_contact_point_reports_the_slide_force_and_logs_its_phases() -> None:
         log.write_bytes(result.log)
         flight = load_flight(log, images=False)
         assert "slide" in phases(flight)[1]
+        # the driver's command, not the worker's (Ray's default_worker.py)
+        meta = flight.metadata[layout.METADATA_NAME]
+        assert meta["command_line"] == task.command_line and meta["sweep_point"] == "0"
         assert flight.channel(PacketType.CINPUTS) is not None
 
 

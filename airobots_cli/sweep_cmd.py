@@ -49,7 +49,11 @@ def _cell(value: Any) -> str:
 @click.option("--output", type=click.Choice(["wrench", "cinputs"]), default="wrench",
               show_default=True, help="Vehicle command the ground station sends.")  # fmt: skip
 @click.option("--max-error", type=NON_NEGATIVE, help="m: a point passes within this error.")
-@click.option("--force", is_flag=True, help="Replace a sweep already in DIR.")
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Replace a sweep already in DIR: its results and the point logs they name go first.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def command(
     mission: Path | None,

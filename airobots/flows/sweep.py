@@ -18,6 +18,7 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -78,6 +79,9 @@ class PointResult:
 def log_name(index: int) -> str:
     """The file name of point `index`'s log under the sweep's directory."""
     return f"point-{index:03d}.mcap"
+
+
+_LOG_NAME = re.compile(r"point-\d{3,}\.mcap")  # `log_name`'s, and no path
 
 
 def _finite(x: float | None) -> float | None:
@@ -254,6 +258,22 @@ def _check_out_dir(out: Path, force: bool, inputs: Sequence[Path | None], points
             )
 
 
+def replaced_sweep_files(out: Path) -> list[Path]:
+    """What a --force sweep into `out` replaces: the point logs the earlier sweep's
+    results.json names, then its results (results.json last, so a run stopped midway
+    still names what is left). Nothing else in `out`; nothing without a readable
+    results.json, which alone says a file is that sweep's."""
+    doc_path = out / RESULTS_JSON
+    try:
+        rows = json.loads(doc_path.read_text(encoding="utf-8"))["rows"]
+        names = {row.get("log") for row in rows}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return []
+    logs = sorted(out / n for n in names if isinstance(n, str) and _LOG_NAME.fullmatch(n))
+    results = [out / RESULTS_CSV, out / RESULTS_PLOT, doc_path]
+    return [p for p in [*logs, *results] if p.is_file()]
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write `path` beside (a temporary name in the same folder), then rename over it."""
     tmp = path.with_name(f".{path.name}.part")
@@ -355,6 +375,14 @@ def _run(
     t0 = time.perf_counter()
     with ray_session(cfg.workers, cfg.ray_address) as session:
         cfg.out_dir.mkdir(parents=True, exist_ok=True)  # once there is a cluster to fly on
+        if cfg.force:  # an earlier sweep's logs would pass for this one's points
+            for path in replaced_sweep_files(cfg.out_dir):
+                try:
+                    path.unlink(missing_ok=True)
+                except OSError as err:
+                    raise ConfigError(
+                        f"cannot remove {path} of the sweep --force replaces: {err.strerror or err}"
+                    ) from err
         extra: dict[str, Any] = {"cpus": session.cpus, "ray_start_s": time.perf_counter() - t0}
 
         def save(index: int, result: PointResult) -> None:

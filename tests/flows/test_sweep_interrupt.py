@@ -75,3 +75,45 @@ def test_cli_ctrl_c_before_any_point_is_one_line_and_130(
     result = CliRunner().invoke(command, ["--set", "body.mass_kg=1.9", "--out", str(tmp_path)])
     assert result.exit_code == 130 and "Aborted" not in result.output
     assert result.output.strip().splitlines() == ["error: interrupted before any point flew"]
+
+
+def _points_then_ctrl_c(log: bytes, flown: int) -> Any:
+    """A cluster that flies the first `flown` points (each log `log`), then is interrupted."""
+
+    def run(fn: Any, tasks: Any, on_result: Any, **_: Any) -> TaskRun:
+        for task in tasks[:flown]:
+            row = sweep._failed_row(sweep.SweepPoint(task.index, task.params), "")
+            row.update(error=None, passed=None, log=sweep.log_name(task.index))
+            on_result(task.index, sweep.PointResult(task.index, row, log))
+        return TaskRun(done=flown, interrupted=flown < len(tasks))
+
+    return run
+
+
+def test_a_forced_sweep_interrupted_leaves_no_log_of_the_sweep_it_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from airobots_cli.sweep_cmd import command
+
+    out = tmp_path / "sw"
+    monkeypatch.setattr(sweep, "ray_session", lambda w, a: _cluster_at(w))
+    monkeypatch.setattr(sweep, "run_tasks", _points_then_ctrl_c(b"old", 2))
+    old = CliRunner().invoke(command, ["--set", "body.mass_kg=1.9,2.0", "--out", str(out)])
+    assert old.exit_code == 0, old.output
+    assert (out / "point-001.mcap").read_bytes() == b"old"
+    (out / "notes.txt").write_text("mine")  # not the sweep's: kept
+    (out / "point-009.mcap").write_bytes(b"?")  # not named by the old results: kept
+    monkeypatch.setattr(sweep, "run_tasks", _points_then_ctrl_c(b"new", 1))
+    args = ["--set", "body.mass_kg=1.7,1.75,1.8,1.85", "--out", str(out), "--force"]
+    new = CliRunner().invoke(command, args)
+    assert new.exit_code == 130, new.output
+    assert (out / "point-000.mcap").read_bytes() == b"new"
+    assert not (out / "point-001.mcap").exists()  # the old sweep's 2.0 kg, named as 1.75 kg
+    assert (out / "notes.txt").read_text() == "mine" and (out / "point-009.mcap").exists()
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["index"] for r in doc["rows"]] == [0] and doc["points"] == 4
+
+
+@contextmanager
+def _cluster_at(workers: int) -> Iterator[Session]:
+    yield Session(None, workers)

@@ -68,6 +68,21 @@ def side_files(path: PathLike) -> list[Path]:
     return sorted(found, key=age, reverse=True)
 
 
+def newer_side_files(path: PathLike) -> list[Path]:
+    """The side files of `path` written after it (a later recording of it, forced over it,
+    killed), newest first: what reading `path` alone would miss."""
+    try:
+        written = Path(path).stat().st_mtime_ns
+    except OSError:
+        return []
+    found = []
+    for side in side_files(path):
+        with contextlib.suppress(OSError):
+            if side.stat().st_mtime_ns > written:
+                found.append(side)
+    return found
+
+
 def find_side_file(path: PathLike) -> Path | None:
     """The newest side file a killed writer of `path` left behind, if there is one."""
     found = side_files(path)

@@ -393,6 +393,8 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
         broken = str(sides[0])
     elif not Path(broken).exists():
         broken = _unclosed_piece(broken)
+    else:
+        _note_newer_side_files(broken)
     input_file(broken)
     with prepare_output(output, [broken], force) as tmp:
         report = do_recover(broken, tmp)
@@ -460,10 +462,27 @@ def info(file: FlightArgs, as_json: bool) -> None:
 
     with open_log(file) as log:
         result = log_info(log)
+    _note_newer_side_files(file)
     try:
         _print_info(result, as_json)
     except BrokenPipeError:
         _stdout_closed()
+
+
+def _note_newer_side_files(given: FlightArgs | str) -> None:
+    """On stderr, the side files of a later recording of the one file given, killed: that
+    flight is not the one read."""
+    from airobots.outputs import newer_side_files
+
+    names = [given] if isinstance(given, str) else list(given)
+    if len(names) != 1 or not Path(names[0]).is_file():
+        return
+    for side in newer_side_files(names[0]):
+        click.echo(
+            f"note: {side} is newer than {names[0]} (a later recording of it, killed or "
+            f"interrupted): `airobots recover {side} -o FILE` saves it",
+            err=True,
+        )
 
 
 def _print_info(result: Any, as_json: bool) -> None:

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from rec_helpers import flight
 
 from airobots.log.reader import open_log
-from airobots.outputs import find_side_file, side_files, side_path
+from airobots.outputs import find_side_file, newer_side_files, side_files, side_path
 from airobots.recorder.flight_recorder import FlightRecorder, RecorderConfig
 from airobots.recorder.offload import RecorderProcess
 from airobots_cli.main import cli
@@ -174,3 +174,23 @@ def test_every_side_file_is_named_and_recover_takes_the_newest(tmp_path: Path) -
     res = CliRunner().invoke(cli, ["recover", str(older), "-o", str(other)])
     assert res.exit_code == 0, res.output
     assert _datagrams(other) == _datagrams(older)
+
+
+def test_a_complete_log_with_a_newer_side_file_says_so(tmp_path: Path) -> None:
+    out, digest = _earlier(tmp_path)
+    os.utime(out, ns=(out.stat().st_mtime_ns - 10**9,) * 2)
+    rec = FlightRecorder(out, force=True)  # a later recording of it, cut short
+    for item in flight(50):
+        rec.record(*item)
+    rec.close(complete=False)
+    side = side_path(out)
+    assert newer_side_files(out) == [side]
+    res = CliRunner().invoke(cli, ["info", str(out)])
+    assert res.exit_code == 0, res.output
+    assert f"note: {side} is newer than {out}" in res.output
+    res = CliRunner().invoke(cli, ["recover", str(out), "-o", str(tmp_path / "c.mcap")])
+    assert res.exit_code == 0 and f"`airobots recover {side} -o FILE`" in res.output
+    os.utime(side, ns=(out.stat().st_mtime_ns - 1,) * 2)  # an older one: no note
+    res = CliRunner().invoke(cli, ["info", str(out)])
+    assert res.exit_code == 0 and "note:" not in res.output
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == digest

@@ -382,18 +382,29 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     """Rebuild a complete, indexed MCAP file from a truncated one; say what was lost.
 
     BROKEN may name a recording killed mid-flight: its side file
-    (BROKEN's stem + .partial + extension) is used.
+    (BROKEN's stem + .partial + extension) is used; of several (a --force recording
+    beside an earlier one's: stem + .partial-PID + extension) the newest, named.
     """
     from airobots.errors import LogError
     from airobots.log.recover import recover as do_recover
-    from airobots.outputs import find_side_file, prepare_output
+    from airobots.outputs import prepare_output, side_files
 
-    side = find_side_file(broken) if not Path(broken).exists() else None
-    if side is not None:
-        click.echo(f"{broken} was never completed: recovering its side file {side}", err=True)
-        broken = str(side)
+    sides = side_files(broken) if not Path(broken).exists() else []
+    if len(sides) == 1:
+        click.echo(f"{broken} was never completed: recovering its side file {sides[0]}", err=True)
+    elif sides:  # recordings forced beside an earlier one's side file: the last flown wins
+        others = ", ".join(str(s) for s in sides[1:])
+        click.echo(
+            f"{broken} was never completed: recovering the newest of {len(sides)} side files: "
+            f"{sides[0]} (older: {others}; `airobots recover SIDE_FILE -o FILE` takes another)",
+            err=True,
+        )
+    if sides:
+        broken = str(sides[0])
     elif not Path(broken).exists():
         broken = _unclosed_piece(broken)
+    else:
+        _note_newer_side_files(broken)
     input_file(broken)
     with prepare_output(output, [broken], force) as tmp:
         report = do_recover(broken, tmp)
@@ -461,10 +472,27 @@ def info(file: FlightArgs, as_json: bool) -> None:
 
     with open_log(file) as log:
         result = log_info(log)
+    _note_newer_side_files(file)
     try:
         _print_info(result, as_json)
     except BrokenPipeError:
         _stdout_closed()
+
+
+def _note_newer_side_files(given: FlightArgs | str) -> None:
+    """On stderr, the side files of a later recording of the one file given, killed: that
+    flight is not the one read."""
+    from airobots.outputs import newer_side_files
+
+    names = [given] if isinstance(given, str) else list(given)
+    if len(names) != 1 or not Path(names[0]).is_file():
+        return
+    for side in newer_side_files(names[0]):
+        click.echo(
+            f"note: {side} is newer than {names[0]} (a later recording of it, killed or "
+            f"interrupted): `airobots recover {side} -o FILE` saves it",
+            err=True,
+        )
 
 
 def _print_info(result: Any, as_json: bool) -> None:

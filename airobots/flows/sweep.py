@@ -18,7 +18,9 @@ import io
 import json
 import math
 import os
+import re
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -61,6 +63,7 @@ class PointTask:
     scene_toml: str
     output: str
     max_error_m: float | None
+    command_line: str = ""  # the driver's: a worker's own is Ray's default_worker.py
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,9 @@ class PointResult:
 def log_name(index: int) -> str:
     """The file name of point `index`'s log under the sweep's directory."""
     return f"point-{index:03d}.mcap"
+
+
+_LOG_NAME = re.compile(r"point-\d{3,}\.mcap")  # `log_name`'s, and no path
 
 
 def _finite(x: float | None) -> float | None:
@@ -109,6 +115,8 @@ def fly_point(task: PointTask) -> PointResult:
         mission = load_mission(files["mission"])
         log = tmp / log_name(task.index)
         meta = {"sweep_point": str(task.index)}
+        if task.command_line:
+            meta["command_line"] = task.command_line
         meta.update({f"sweep.{k}": repr(v) for k, v in task.params})
         # the demo's pilot and end: to engine-off after landing (held, for a mission
         # that does not land), so a row's figures are the demo's for the same files
@@ -198,6 +206,11 @@ def _read(path: Path | None, default: Path, what: str) -> str:
         raise ConfigError(f"cannot read the {what} file {source}: {err}") from err
 
 
+def driver_command_line() -> str:
+    """This process's command line as a log's metadata records it (`default_metadata`)."""
+    return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])
+
+
 def plan_tasks(cfg: SweepConfig) -> tuple[list[SweepPoint], list[PointTask]]:
     """Every point's task, every file read and every value checked (ConfigError) first."""
     if cfg.output not in ("wrench", "cinputs"):
@@ -219,6 +232,7 @@ def plan_tasks(cfg: SweepConfig) -> tuple[list[SweepPoint], list[PointTask]]:
                 scene_text,
                 cfg.output,
                 cfg.max_error_m,
+                driver_command_line(),
             )
         )
     return points, tasks
@@ -242,6 +256,22 @@ def _check_out_dir(out: Path, force: bool, inputs: Sequence[Path | None], points
             raise ConfigError(
                 f"--out {out} already holds a sweep ({taken[0]}); give --force to replace it"
             )
+
+
+def replaced_sweep_files(out: Path) -> list[Path]:
+    """What a --force sweep into `out` replaces: the point logs the earlier sweep's
+    results.json names, then its results (results.json last, so a run stopped midway
+    still names what is left). Nothing else in `out`; nothing without a readable
+    results.json, which alone says a file is that sweep's."""
+    doc_path = out / RESULTS_JSON
+    try:
+        rows = json.loads(doc_path.read_text(encoding="utf-8"))["rows"]
+        names = {row.get("log") for row in rows}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return []
+    logs = sorted(out / n for n in names if isinstance(n, str) and _LOG_NAME.fullmatch(n))
+    results = [out / RESULTS_CSV, out / RESULTS_PLOT, doc_path]
+    return [p for p in [*logs, *results] if p.is_file()]
 
 
 def write_atomic(path: Path, data: bytes) -> None:
@@ -345,6 +375,14 @@ def _run(
     t0 = time.perf_counter()
     with ray_session(cfg.workers, cfg.ray_address) as session:
         cfg.out_dir.mkdir(parents=True, exist_ok=True)  # once there is a cluster to fly on
+        if cfg.force:  # an earlier sweep's logs would pass for this one's points
+            for path in replaced_sweep_files(cfg.out_dir):
+                try:
+                    path.unlink(missing_ok=True)
+                except OSError as err:
+                    raise ConfigError(
+                        f"cannot remove {path} of the sweep --force replaces: {err.strerror or err}"
+                    ) from err
         extra: dict[str, Any] = {"cpus": session.cpus, "ray_start_s": time.perf_counter() - t0}
 
         def save(index: int, result: PointResult) -> None:

@@ -8,7 +8,7 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import click
 
@@ -160,6 +160,22 @@ def fail(message: str, code: int = 1) -> None:
     sys.exit(code)
 
 
+# how a command ends when the reader of its output goes away (`| head`): as `info` and
+# `dump` always did, 0: what was asked for was printed as far as anyone read it
+BROKEN_PIPE_EXIT = 0
+
+
+def quiet_broken_pipe() -> NoReturn:
+    """End quietly after stdout's reader closed it: no error line, no traceback; stdout is
+    pointed at /dev/null first so that the interpreter's last flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor (a test runner's stream): nothing to flush
+        pass
+    sys.exit(BROKEN_PIPE_EXIT)
+
+
 def os_error_line(err: OSError) -> str:
     """An OSError in one line: what went wrong and on which file."""
     return f"{err.strerror or err}: {err.filename}" if err.filename else str(err)
@@ -177,6 +193,8 @@ def handle_errors(func: F) -> F:
             sys.exit(130)
         except AirobotsError as err:
             fail(str(err), 1)
+        except BrokenPipeError:
+            quiet_broken_pipe()
         except OSError as err:
             fail(os_error_line(err), 1)
         except KeyboardInterrupt:
@@ -202,6 +220,8 @@ def reading_errors(func: F) -> F:
             return func(*args, **kwargs)
         except AirobotsError as err:
             fail(str(err), BAD_INPUT)
+        except BrokenPipeError:
+            quiet_broken_pipe()
         except OSError as err:
             fail(os_error_line(err), BAD_INPUT)
         except KeyboardInterrupt:

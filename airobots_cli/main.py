@@ -61,6 +61,15 @@ class LazyGroup(click.Group):
         cmd: Any = getattr(module, attr)
         return cmd  # type: ignore[no-any-return,unused-ignore]
 
+    def invoke(self, ctx: click.Context) -> Any:
+        # every command, wrapped in `handle_errors` or not: a closed stdout ends it quietly
+        try:
+            return super().invoke(ctx)
+        except BrokenPipeError:
+            from airobots_cli.common import quiet_broken_pipe
+
+            quiet_broken_pipe()
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
         with formatter.section("Commands"):

@@ -25,6 +25,7 @@ from airobots_cli.common import (
     handle_errors,
     input_file,
     parse_host_port,
+    quiet_broken_pipe,
     reading_errors,
 )
 from airobots_cli.live_opts import echo_live, live_flush_types, live_options, open_live
@@ -111,13 +112,6 @@ def recording_options(func: Any) -> Any:
     for option in reversed(options):
         func = option(func)
     return func
-
-
-def _stdout_closed() -> None:
-    """The reader of our output went away (`| head`): stop quietly."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
-    sys.exit(0)
 
 
 def _counts(counts: dict[str, int], empty: str) -> str:
@@ -454,7 +448,7 @@ def info(file: FlightArgs, as_json: bool) -> None:
     try:
         _print_info(result, as_json)
     except BrokenPipeError:
-        _stdout_closed()
+        quiet_broken_pipe()
 
 
 def _print_info(result: Any, as_json: bool) -> None:
@@ -564,4 +558,4 @@ def dump(
             for line in format_rows(rows, fmt, with_hex, sim):
                 click.echo(line)
         except BrokenPipeError:
-            _stdout_closed()
+            quiet_broken_pipe()

@@ -14,12 +14,14 @@ Each field
 (physical units, as decoded) gets its largest absolute difference, its mean
 difference B - A (a constant offset shows as mean = max), and the first
 index and time where it goes past its tolerance. `log_time_s`, the receive
-time from each log's first message, is compared like a field, so a time
-shift shows too. Angles (`*_rad`) are compared wrapped to (-pi, pi].
+time from the first packet both logs hold (not from each log's start: a recording
+started later shifts nothing), is compared like a field, so a change of lag shows.
+Angles (`*_rad`) are compared wrapped to (-pi, pi].
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -64,6 +66,9 @@ class ChannelDiff:
     only_b: int = 0
     unpaired: tuple[Unpaired, ...] = ()  # the first few of each side, by name
     clock_offset_s: float = 0.0  # B's Timestamps minus A's, taken off B's before pairing
+    # the span of a 16-bit Timestamp (6.5536 s): the offset is known only modulo it, and
+    # given in (-span/2, span/2] as the `timestamp` field's B - A is
+    clock_modulo_s: float | None = None
 
     @property
     def differs(self) -> bool:
@@ -119,8 +124,9 @@ class DiffReport:
             )
             out.append(f"  {c.channel}: {counts}{_unpaired_text(c)}")
             if c.clock_offset_s:
+                modulo = "" if c.clock_modulo_s is None else f", modulo {c.clock_modulo_s:.4f} s"
                 out.append(
-                    f"    paired with B's Timestamps {c.clock_offset_s:+.4f} s off A's "
+                    f"    paired with B's Timestamps {c.clock_offset_s:+.4f} s off A's{modulo} "
                     "(another clock start)"
                 )
             for u in c.unpaired:
@@ -168,6 +174,11 @@ _EXAMPLES = 5  # unpaired packets named per channel and side
 ALIGN_WINDOW = 64
 _ALIGN_CANDIDATES = 8
 _ALIGN_HOLD = 16 * ALIGN_WINDOW  # packets of a channel held at most while the other log lags
+# packets of a channel held at most while one log waits for the other to reach its first
+# Timestamps (a recording started later on the same clock): 160 s at 100 Hz
+_ALIGN_REACH = 256 * ALIGN_WINDOW
+# a payload found more often than this in the other log (an idle joystick) tells no offset
+_ALIGN_COMMON = 4 * ALIGN_WINDOW
 
 
 def _matches(a: np.ndarray, b: np.ndarray, offset: int) -> tuple[np.ndarray, np.ndarray]:
@@ -179,14 +190,117 @@ def _matches(a: np.ndarray, b: np.ndarray, offset: int) -> tuple[np.ndarray, np.
     return np.flatnonzero(hit), order[pos[hit]]
 
 
-def _clock_offset(pa: _Pending, pb: _Pending, start_a_ns: int, start_b_ns: int) -> int:
-    """B's clock minus A's on one channel (ticks), from both logs' first packets of it: 0
-    when half of them pair as they are (the same clock: a lost or re-sent packet stays a
-    named one). Else, of the offsets that put one of A's first few on one of B's and pair
-    half, the one whose pairs agree most: the fewest pairs whose fields differ (the same
-    flight re-stamped), then receive times as far into each log, then the most pairs, B's
-    first on A's first; none: 0. A periodic stream pairs about as well one period off,
-    so the count alone cannot tell."""
+def _payloads(p: _Pending) -> list[bytes]:
+    """Each packet's fields but its Timestamp, as bytes: equal bytes, the same packet."""
+    rec = p.arrays.records
+    names = [n for n in (rec.dtype.names or ()) if n != "timestamp"]
+    if not names:
+        return [b""] * len(rec)
+    packed = np.empty(len(rec), [(n, rec.dtype[n]) for n in names])
+    for n in names:
+        packed[n] = rec[n]
+    raw, size = packed.tobytes(), packed.dtype.itemsize
+    return [raw[i : i + size] for i in range(0, len(raw), size)]
+
+
+def _exact_offsets(pa: _Pending, pb: _Pending, span: int, reach: int) -> dict[int, Counter[int]]:
+    """Per offset modulo `span` (B's Timestamp minus A's, raw), the unwrapped offsets of
+    the packets of one log's first ALIGN_WINDOW with a packet of the same payload there
+    among the other log's first `reach` (either log may have started later): one count
+    per packet and offset."""
+    found: dict[int, Counter[int]] = {}
+    for win, other, sign in ((pb, pa, 1), (pa, pb, -1)):
+        places: dict[bytes, list[int]] = {}
+        for i, payload in enumerate(_payloads(other)[:reach]):
+            places.setdefault(payload, []).append(i)
+        for j, payload in enumerate(_payloads(win)[:ALIGN_WINDOW]):
+            where = places.get(payload)
+            if where is None or len(where) > _ALIGN_COMMON:
+                continue
+            d = sign * (int(win.ticks[j]) - other.ticks[np.asarray(where)])  # B - A
+            for r, k in zip(*np.unique(d % span, return_index=True), strict=True):
+                found.setdefault(int(r), Counter())[int(d[k])] += 1
+    return found
+
+
+def _tick_pairs(pa: _Pending, pb: _Pending, r: int, span: int, reach: int) -> Counter[int]:
+    """The unwrapped offsets of the packets of either log's first ALIGN_WINDOW whose
+    Timestamp, `r` off (modulo `span`), is one of the other log's first `reach`."""
+    found: Counter[int] = Counter()
+    for win, other, sign in ((pb, pa, 1), (pa, pb, -1)):
+        w, o = win.ticks[:ALIGN_WINDOW], other.ticks[:reach]
+        ia, ib = _matches(np.mod(w - sign * r, span), np.mod(o, span), 0)
+        found.update((sign * (w[ia] - o[ib])).tolist())
+    return found
+
+
+def _clock_offset(
+    pa: _Pending, pb: _Pending, start_a_ns: int, start_b_ns: int, prior: int | None = None
+) -> int:
+    """B's clock minus A's on one channel (ticks, unwrapped), from both logs' first
+    packets of it and all the other log's held (the same clock's recording may start
+    later); `prior`, the offset of the sender's clock found on another channel.
+
+    First the same packets: the offset (modulo the Timestamp's span) that finds the most
+    of either log's first packets, byte for byte but the Timestamp, in the other log;
+    of equal ones `prior`, then 0 (B's packets exist in A unshifted), then a single one.
+    Else `prior` when half the first packets pair by Timestamp with the other log's held
+    that far off: the sender's clock, another flight. Else the first packets decide
+    (`_offset_of_first`: with no packet in common, a later start on the same clock and
+    another clock start look alike)."""
+    if not len(pa) or not len(pb):
+        return 0
+    span = PACKET_FACTS[pa.arrays.ptype].timestamp_span
+    need = (min(len(pa), len(pb), ALIGN_WINDOW) + 1) // 2
+    r0 = 0 if prior is None else prior % span
+    exact = _exact_offset(pa, pb, prior, max(len(pa), len(pb)))
+    if exact is not None:
+        return exact
+    if prior is not None:
+        pairs = _tick_pairs(pa, pb, r0, span, max(len(pa), len(pb)))
+        if pairs.total() >= need:
+            return pairs.most_common(1)[0][0]
+    return _offset_of_first(pa, pb, start_a_ns, start_b_ns)
+
+
+def _exact_offset(pa: _Pending, pb: _Pending, prior: int | None, reach: int) -> int | None:
+    """The offset (unwrapped) that finds the most of either log's first ALIGN_WINDOW
+    packets byte for byte (but the Timestamp) among the other log's first `reach`, if
+    at least a quarter of them: of equal ones `prior`, then 0, then a single one."""
+    span = PACKET_FACTS[pa.arrays.ptype].timestamp_span
+    need = (min(len(pa), len(pb), ALIGN_WINDOW) + 1) // 2
+    r0 = 0 if prior is None else prior % span
+    exact = _exact_offsets(pa, pb, span, reach)
+    if not exact:
+        return None
+    best = max(sum(c.values()) for c in exact.values())
+    top = [r for r, c in exact.items() if sum(c.values()) == best]
+    pick = r0 if r0 in top else 0 if 0 in top else top[0] if len(top) == 1 else None
+    if pick is None or best < (need + 1) // 2:
+        return None
+    return exact[pick].most_common(1)[0][0]
+
+
+def _covered(pa: _Pending, pb: _Pending) -> bool:
+    """Either log's held packets of a channel reach past the other's first ALIGN_WINDOW
+    Timestamps, were the clocks the same (modulo the Timestamp's span): what
+    `_clock_offset` needs to find a later start's packets in the earlier log."""
+    span = PACKET_FACTS[pa.arrays.ptype].timestamp_span
+    lead = int(pb.ticks[0] - pa.ticks[0]) % span  # how far B's first is past A's
+    for held, win, late in ((pa, pb, lead), (pb, pa, (span - lead) % span)):
+        window = int(win.ticks[:ALIGN_WINDOW].max() - win.ticks[0])
+        if late + window <= int(held.ticks.max() - held.ticks[0]):
+            return True
+    return False
+
+
+def _offset_of_first(pa: _Pending, pb: _Pending, start_a_ns: int, start_b_ns: int) -> int:
+    """B's clock minus A's from the first packets alone (no packet of one log found in
+    the other): 0 when half of them pair as they are. Else, of the offsets that put one of
+    A's first few on one of B's and pair half, the one whose pairs agree most: the fewest
+    pairs whose fields differ, then receive times as far into each log, then the most
+    pairs, B's first on A's first; none: 0. A periodic stream pairs about as well one
+    period off, so the count alone cannot tell."""
     a, b = pa.ticks[:ALIGN_WINDOW], pb.ticks[:ALIGN_WINDOW]
     if not len(a) or not len(b):
         return 0
@@ -389,6 +503,54 @@ class _Side:
             pend.ticks = pend.ticks - shift
 
 
+def _width(key: tuple[str, str]) -> int:
+    """The Timestamp width (bits) of a channel (direction, packet type name)."""
+    return PACKET_FACTS[PacketType[key[1]]].width
+
+
+def _decide_offset(
+    a: _Side,
+    b: _Side,
+    key: tuple[str, str],
+    finished: bool,
+    clock: dict[str, tuple[int, int]],
+    start_a_ns: int,
+    start_b_ns: int,
+) -> int | None:
+    """The clock offset of channel `key` once both logs hold enough of it to tell
+    (`_clock_offset`), None before: ALIGN_WINDOW of each (or all a log has), and, for a
+    recording started later on the same clock, the other log's packets up to its first
+    (`_covered`), holding at most _ALIGN_REACH. `clock` holds per direction (one sender,
+    one clock) the width and offset found so far: the prior of its other channels."""
+    pa, pb = a.pending.get(key), b.pending.get(key)
+    na, nb = len(pa or ()), len(pb or ())
+    first = (na >= ALIGN_WINDOW or a.done) and (nb >= ALIGN_WINDOW or b.done)
+    if pa is None or pb is None or not (na and nb):
+        return 0 if first or finished else None
+    most = max(na, nb)
+    full = finished or most >= _ALIGN_REACH  # no more waiting
+    # or one log far ahead on a channel the other has barely begun
+    if not (first or full or most >= _ALIGN_HOLD):
+        return None
+    bits = _width(key)
+    if not full and bits < 32:  # the sender clock's whole offset first, if it has one
+        for other in b.wanted:
+            if other[0] == key[0] and _width(other) == 32 and other not in b.shift:
+                return None
+    width, prior_of_clock = clock.get(key[0], (0, 0))
+    prior = prior_of_clock if width >= bits else None
+    if full or _covered(pa, pb):
+        offset = _clock_offset(pa, pb, start_a_ns, start_b_ns, prior)
+    else:  # a later start is not reached yet: only the first packets' own pairs decide
+        quick = _exact_offset(pa, pb, prior, ALIGN_WINDOW)
+        if quick is None:
+            return None
+        offset = quick
+    if bits >= width:  # the sender's clock, as well as this channel can tell it
+        clock[key[0]] = (bits, offset)
+    return offset
+
+
 def _paired_channels(
     la: FlightLog,
     lb: FlightLog,
@@ -406,26 +568,24 @@ def _paired_channels(
     pair goes to `unpaired` (with the shift taken off it); `counts` end as each log's
     packets per channel."""
     a, b = _Side(la, both, counts[0]), _Side(lb, both, counts[1])
+    # per direction (one sender, one clock), the width of the channel its offset was found
+    # on and that offset: the prior of its other channels
+    clock: dict[str, tuple[int, int]] = {}
     while True:
         for side in (a, b):
             if not side.done:
                 side.pull()
         finished = a.done and b.done
-        for key in sorted(set(a.pending) | set(b.pending)):
+        # 32-bit channels first: their offset is the sender clock's whole, a 16-bit one's
+        # only modulo 2^16
+        for key in sorted(set(a.pending) | set(b.pending), key=lambda k: (-_width(k), k)):
             if key not in b.shift:
-                na, nb = (len(side.pending.get(key) or ()) for side in (a, b))
-                ready = (na >= ALIGN_WINDOW or a.done) and (nb >= ALIGN_WINDOW or b.done)
-                # one log far ahead on a channel the other has barely begun: no more waiting
-                ahead = min(na, nb) > 0 and max(na, nb) >= _ALIGN_HOLD
-                if not (ready or ahead or finished):
+                decided = _decide_offset(a, b, key, finished, clock, la.start_ns, lb.start_ns)
+                if decided is None:
                     continue  # both logs' first packets of the channel decide the offset
-                pa0, pb0 = a.pending.get(key), b.pending.get(key)
-                offset = 0
-                if pa0 is not None and pb0 is not None:
-                    offset = _clock_offset(pa0, pb0, la.start_ns, lb.start_ns)
-                b.align(key, offset)
-                if offset:
-                    offsets[key] = offset
+                b.align(key, decided)
+                if decided:
+                    offsets[key] = decided
             pa, pb = a.pending.get(key), b.pending.get(key)
             if pa is not None and pb is not None and len(pa) and len(pb):
                 # the usual case first: both logs hold the same packets in the same order
@@ -547,12 +707,18 @@ def diff_logs(
                     )
                 )
 
+        origin: tuple[int, int] | None = None  # the first pair's receive times
         for (direction, type_name), pa, pb, index_a in _paired_channels(
             la, lb, both, counts, unpaired, offsets
         ):
             name = f"{direction}/{type_name}"
+            if origin is None:
+                k = int(np.argmin(pa.time_ns))
+                origin = int(pa.time_ns[k]), int(pb.time_ns[k])
             ta = (pa.time_ns - la.start_ns) / 1e9
-            tb = (pb.time_ns - lb.start_ns) / 1e9
+            # receive times from the first packet the logs share: a recording started
+            # later on the same flight shifts none of them
+            ra, rb = (pa.time_ns - origin[0]) / 1e9, (pb.time_ns - origin[1]) / 1e9
             if name not in accs:
                 names = [n for n in (pa.records.dtype.names or ()) if n != "timestamp"]
                 bits = PACKET_FACTS[pa.ptype].width
@@ -566,7 +732,7 @@ def diff_logs(
                 ]
             for acc in accs[name]:
                 if acc.name == LOG_TIME_FIELD:
-                    acc.add(ta, tb, ta, index_a)
+                    acc.add(ra, rb, ta, index_a)
                 else:
                     acc.add(pa.records[acc.name], pb.records[acc.name], ta, index_a)
         a_name, b_name = la.name, lb.name
@@ -584,6 +750,12 @@ def diff_logs(
             names = [n for n in dtype_names if n != "timestamp"]
             fields = [_FieldAcc(f, 0.0).result() for f in (*names, "timestamp", LOG_TIME_FIELD)]
         ch = (direction, type_name)
+        offset, modulo = offsets.get(ch, 0), None
+        if type_name in PacketType.__members__:
+            bits = PACKET_FACTS[PacketType[type_name]].width
+            if bits < 32:
+                span, half = 1 << bits, 1 << (bits - 1)
+                offset, modulo = half - (half - offset) % span, span * 1e-4
         named = sorted(examples.get(ch, []), key=lambda u: (u.side, u.index))
         results.append(
             ChannelDiff(
@@ -594,7 +766,8 @@ def diff_logs(
                 only.get((ch, "A"), 0),
                 only.get((ch, "B"), 0),
                 tuple(named),
-                offsets.get(ch, 0) * 1e-4,
+                offset * 1e-4,
+                modulo if offset else None,
             )
         )
     return DiffReport(a_name, b_name, tuple(results), tol | {"*": default_tolerance})

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -145,20 +145,15 @@ def contact_force_n(flight: Flight) -> tuple[IntArray, FloatArray]:
     return ms.sim_ns, f
 
 
-def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, ErrorSeries]:
-    """Hold the flown POSE trajectory against `plan`; without a plan (or with an
-    attitude-only one) only the flight's own figures are filled in."""
-    t, pos = flown_positions(flight)
-    origin = int(t[0])
-    if plan is None:
-        plan = Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())
+def waypoint_results(
+    plan: Plan, approaches: Sequence[tr.Approach], origin_ns: int
+) -> tuple[WaypointResult, ...]:
+    """Each planned waypoint with its closest approach, times relative to `origin_ns`."""
 
     def rel(ns: int | None) -> float | None:
-        return None if ns is None else (ns - origin) / 1e9
+        return None if ns is None else (ns - origin_ns) / 1e9
 
-    cross, timed = sample_errors(t, pos, plan, cross_track_path(plan))
-    approaches = approaches_in_order(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)
-    waypoints = tuple(
+    return tuple(
         WaypointResult(
             label,
             (float(w[0]), float(w[1]), float(w[2])),
@@ -168,6 +163,19 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
         )
         for label, w, a in zip(plan.waypoint_labels, plan.waypoints_ned_m, approaches, strict=True)
     )
+
+
+def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, ErrorSeries]:
+    """Hold the flown POSE trajectory against `plan`; without a plan (or with an
+    attitude-only one) only the flight's own figures are filled in."""
+    t, pos = flown_positions(flight)
+    origin = int(t[0])
+    if plan is None:
+        plan = Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())
+
+    cross, timed = sample_errors(t, pos, plan, cross_track_path(plan))
+    approaches = approaches_in_order(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)
+    waypoints = waypoint_results(plan, approaches, origin)
     ft, force = contact_force_n(flight)
     touching = force > tr.CONTACT_ON_N
     segs = tuple(

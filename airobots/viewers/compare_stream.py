@@ -49,11 +49,11 @@ from airobots.viewers.compare import (
     REACH_RADIUS_M,
     Comparison,
     ContactSegment,
-    WaypointResult,
     compare_flight,
     cross_track_path,
     phases,
     sample_errors,
+    waypoint_results,
 )
 from airobots.viewers.plan import Plan, load_plan
 
@@ -284,24 +284,10 @@ class _Report:
     def comparison(self, log: str) -> Comparison:
         plan, origin = self.plan, self.origin_ns
 
-        def rel(ns: int | None) -> float | None:
-            return None if ns is None else (ns - origin) / 1e9
-
         cross = self.cross.values() if plan.has_path else np.full(1, np.nan)  # nan figures
         timed = tr.TimedError(np.empty(0, np.int64), np.empty((0, 3)), self.timed.values())
         steps = self.steps.values()
-        waypoints = tuple(
-            WaypointResult(
-                label,
-                (float(w[0]), float(w[1]), float(w[2])),
-                a.distance_m,
-                rel(a.time_ns),
-                rel(a.reached_ns),
-            )
-            for label, w, a in zip(
-                plan.waypoint_labels, plan.waypoints_ned_m, self.waypoints.approaches(), strict=True
-            )
-        )
+        waypoints = waypoint_results(plan, self.waypoints.approaches(), origin)
         touch = self.touch.values()
         segments = tuple(
             ContactSegment((t0 - origin) / 1e9, (t1 - origin) / 1e9, tr.force_stats(touch[a:b]))

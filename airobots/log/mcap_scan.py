@@ -113,9 +113,9 @@ def _chunk_records(
     return records
 
 
-def _unexported(buf: bytearray) -> bool:
-    """Whether no view of `buf` is alive (a payload's memoryview, a numpy array over it): a
-    bytearray with a live export cannot be resized."""
+def unexported(buf: bytearray) -> bool:
+    """Whether no view of `buf` is alive (a payload's memoryview, a numpy array or an Arrow
+    buffer over it): a bytearray with a live export cannot be resized."""
     try:
         buf.append(0)
     except BufferError:
@@ -139,7 +139,7 @@ class RecordBuffers:
     def _take(self, size: int) -> bytearray:
         with self._lock:
             for i, buf in enumerate(self._free):
-                if _unexported(buf):
+                if unexported(buf):
                     self._free.pop(i)
                     if len(buf) > size:
                         del buf[size:]

@@ -49,6 +49,7 @@ from airobots.log.flight import (
     load_flight,
     load_overview,
 )
+from airobots.log.mcap_scan import unexported
 from airobots.log.pieces import FlightSpec, flight_path
 from airobots.log.reader import open_log
 from airobots.log.timebase import Anchor
@@ -534,17 +535,6 @@ def _blobs(data: Sequence[bytes | memoryview]) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
 
 
-def _unexported(buf: bytearray) -> bool:
-    """Whether no view of `buf` is alive (an Arrow buffer over it, a memoryview): a
-    bytearray with a live export cannot be resized."""
-    try:
-        buf.append(0)
-    except BufferError:
-        return False
-    del buf[-1]
-    return True
-
-
 class _FrameBatch:
     """One camera's frames on their way to Rerun, copied as they arrive into one staging
     buffer that every batch reuses. Rerun copies a batch into its own memory in
@@ -565,7 +555,7 @@ class _FrameBatch:
 
     def add(self, time_ns: int, sim_ns: int, data: bytes | memoryview) -> None:
         """Copy one frame in."""
-        if not self.times and not _unexported(self._buf):
+        if not self.times and not unexported(self._buf):
             self._buf = bytearray(len(self._buf))  # the last batch is still referenced
         start = self._ends[-1] if self._ends else 0
         end = start + len(data)

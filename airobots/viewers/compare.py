@@ -145,6 +145,11 @@ def contact_force_n(flight: Flight) -> tuple[IntArray, FloatArray]:
     return ms.sim_ns, f
 
 
+def no_plan() -> Plan:
+    """The empty plan a flight is compared against when none is given."""
+    return Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())
+
+
 def waypoint_results(
     plan: Plan, approaches: Sequence[tr.Approach], origin_ns: int
 ) -> tuple[WaypointResult, ...]:
@@ -171,7 +176,7 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
     t, pos = flown_positions(flight)
     origin = int(t[0])
     if plan is None:
-        plan = Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())
+        plan = no_plan()
 
     cross, timed = sample_errors(t, pos, plan, cross_track_path(plan))
     approaches = approaches_in_order(t, pos, plan.waypoints_ned_m, REACH_RADIUS_M)

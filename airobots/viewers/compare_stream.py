@@ -28,7 +28,6 @@ from google.protobuf.message import DecodeError
 
 from airobots.codecs import PacketType
 from airobots.codecs.facts import PACKET_FACTS
-from airobots.codecs.timestamps import TICK_NS
 from airobots.errors import LogError, ViewerError
 from airobots.log import layout
 from airobots.log.flight import (
@@ -41,7 +40,7 @@ from airobots.log.flight import (
 )
 from airobots.log.reader import FlightLog
 from airobots.log.resent import fresh_mask
-from airobots.log.timebase import FOREIGN_CLOCK_NS
+from airobots.log.timebase import FOREIGN_CLOCK_NS, TickClock
 from airobots.models import trajectory as tr
 from airobots.viewers.compare import (
     CONTACT_GAP_S,
@@ -51,6 +50,7 @@ from airobots.viewers.compare import (
     ContactSegment,
     compare_flight,
     cross_track_path,
+    no_plan,
     phases,
     sample_errors,
     waypoint_results,
@@ -88,26 +88,6 @@ class _Column:
 
     def values(self) -> FloatArray:
         return self._data[: self.n]
-
-
-class _Unwrap:
-    """`timebase.unwrap_ticks` over a channel that arrives window by window."""
-
-    def __init__(self, bits: int) -> None:
-        self._span = 1 << bits
-        self._last: int | None = None
-        self._wraps = 0
-
-    def __call__(self, ticks: npt.ArrayLike) -> IntArray:
-        t = np.asarray(ticks, dtype=np.int64)
-        if not t.size:
-            return t
-        prev = np.empty_like(t)
-        prev[0] = t[0] if self._last is None else self._last
-        prev[1:] = t[:-1]
-        wraps = self._wraps + np.cumsum((t - prev) < -(self._span // 2))
-        self._last, self._wraps = int(t[-1]), int(wraps[-1])
-        return np.asarray((t + wraps * self._span) * TICK_NS, np.int64)
 
 
 @dataclass
@@ -392,8 +372,8 @@ def _stream(
     ref_checked = 0  # REFERENCE samples found on POSE's clock so far
     plan: Plan | None = None
     report: _Report | None = None
-    pose_clock = _Unwrap(PACKET_FACTS[PacketType.POSE].width)
-    ms_clock = _Unwrap(PACKET_FACTS[PacketType.MSTATE].width)
+    pose_clock = TickClock(PACKET_FACTS[PacketType.POSE].width)
+    ms_clock = TickClock(PACKET_FACTS[PacketType.MSTATE].width)
     anchor = _Anchor()
     last_pose_sim: int | None = None
     last_ms_sim: int | None = None
@@ -404,14 +384,12 @@ def _stream(
         pose = part.channel(PacketType.POSE)
         ms = part.channel(PacketType.MSTATE)
         if pose is not None and len(pose):
-            sim = pose_clock(pose.records["timestamp"])
+            sim = pose_clock.ns(pose.records["timestamp"])
             if report is None:  # the plan needs the first POSE (home, the plan's origin)
                 first = Channel(PacketType.POSE, pose.time_ns[:1], sim[:1], pose.records[:1])
                 key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
                 plan = load_plan(replace(base, channels={**base.channels, key: first}), planned)
-                report = _Report(
-                    plan or _no_plan(), _count(log, PacketType.POSE), len(phase_ns) > 0
-                )
+                report = _Report(plan or no_plan(), _count(log, PacketType.POSE), len(phase_ns) > 0)
             keep = fresh_mask(sim, last_pose_sim)
             last_pose_sim = int(sim[-1])
             t = sim[keep]
@@ -431,7 +409,7 @@ def _stream(
             ref_checked = upto
         if ms is None or not len(ms):
             continue
-        own = ms_clock(ms.records["timestamp"])
+        own = ms_clock.ns(ms.records["timestamp"])
         if report is None or not anchor.on_clock(ms.time_ns, own):
             raise _Unstreamable
         keep = fresh_mask(own, last_ms_sim)
@@ -445,7 +423,3 @@ def _stream(
     if ref is not None and not anchor.on_clock(ref.time_ns[ref_checked:], ref.sim_ns[ref_checked:]):
         raise _Unstreamable
     return report.comparison(str(base.path)), plan
-
-
-def _no_plan() -> Plan:
-    return Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())

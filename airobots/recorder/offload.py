@@ -155,9 +155,9 @@ class RecorderProcess:
     def _send(self, batch: list[_Call]) -> None:
         # a Ctrl-C may cut a message half-sent: `close(complete=False)` then sends no more
         self._sending = True
+        self._batch = []  # emptied first: a Ctrl-C after the send cannot have it sent again
         self._conn.send(batch)
         self._sending = False
-        self._batch = []
 
     def record(
         self,

@@ -76,6 +76,7 @@ MAX_DATAGRAM = 65536
 SOCKET_BUFFER_BYTES = 1 << 20
 KICK_RETRY_NS = 500_000_000  # lockstep: resend the first command this often until telemetry
 FIRST_TELEMETRY_TIMEOUT_NS = 30_000_000_000  # a starting simulator gets this long
+FIRST_MSTATE_WAIT_NS = 1_000_000_000  # lockstep: how long a step waits for an MSTATE before any
 
 
 @dataclass(frozen=True, slots=True)
@@ -171,6 +172,10 @@ class GroundStation:
         self._pending_pose: Pose | None = None
         self._omegas: dict[int, Omega] = {}
         self._mstates: dict[int, MState] = {}
+        # a simulator without its arm sends no MSTATE: once a step's wait has run out with
+        # none ever heard, steps stop waiting for one (until one comes)
+        self._mstate_heard = False
+        self._mstate_absent = False
         self._stop = threading.Event()
         self._start_ns: int | None = None
         self._kicked_ns = 0
@@ -288,13 +293,14 @@ class GroundStation:
         for packet in self._drain(self._mstate_sock, (MState,)):
             assert isinstance(packet, MState)
             self._mstates[packet.timestamp] = packet
+            self._mstate_heard, self._mstate_absent = True, False
 
     def _complete(self) -> bool:
         pose = self._pending_pose
         return (
             pose is not None
             and (pose.timestamp & 0xFFFF) in self._omegas
-            and pose.timestamp in self._mstates
+            and (self._mstate_absent or pose.timestamp in self._mstates)
         )
 
     # --- the control period ----------------------------------------------
@@ -316,6 +322,8 @@ class GroundStation:
         self._pending_pose = None
         omega = self._omegas.pop(pose.timestamp & 0xFFFF, None)
         mstate = self._mstates.pop(pose.timestamp, None)
+        if mstate is None and not self._mstate_heard:
+            self._mstate_absent = True
         self.missing_omega += omega is None
         self.missing_mstate += mstate is None
         # anything older than this step will not be used
@@ -396,8 +404,15 @@ class GroundStation:
         while not self._done():
             wait_ns = 50_000_000
             now = time.monotonic_ns()
+            # before any MSTATE, a step waits at most 1 s for one: a simulator without its
+            # arm sends none, and the telemetry timeout must not end its flight
+            companion_ns = (
+                companion_wait_ns
+                if self._mstate_heard
+                else min(companion_wait_ns, FIRST_MSTATE_WAIT_NS)
+            )
             if self._pending_pose is not None:
-                wait_ns = max(0, self._pending_ns + companion_wait_ns - now)
+                wait_ns = max(0, self._pending_ns + companion_ns - now)
             if lockstep and self.steps > 0:
                 wait_ns = min(wait_ns, max(0, self._sent_ns + o.resend_ns - now))
             ready = waiter.wait(wait_ns)
@@ -412,9 +427,7 @@ class GroundStation:
             elif self.steps > 0:
                 self._tell(self.watch.silent(now))
             pending = self._pending_pose
-            if pending is not None and (
-                self._complete() or now - self._pending_ns >= companion_wait_ns
-            ):
+            if pending is not None and (self._complete() or now - self._pending_ns >= companion_ns):
                 self._run_period()
             elif lockstep and self.steps > 0 and now - self._sent_ns >= o.resend_ns:
                 self._resend(now)

@@ -292,12 +292,6 @@ class StationCore:
         """The tool at rest: what is assumed before and between MSTATEs."""
         return ToolReading(vec3.vec(self.vehicle.manipulator.home_base_m), vec3.ZERO, 0.0)
 
-    def _tool_reading(self, tel: ReceivedTelemetry) -> ToolReading:
-        if tel.mstate is None:
-            return self._home_reading()
-        m = tel.mstate
-        return ToolReading((m.px_m, m.py_m, m.pz_m), (m.fx_n, m.fy_n, m.fz_n), m.yaw_rad)
-
     # --- modes and references -------------------------------------------
 
     def _hold_here(self, state: VehicleEstimate, yaw: float) -> None:

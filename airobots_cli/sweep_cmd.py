@@ -9,9 +9,8 @@ from typing import Any
 import click
 
 from airobots.errors import AirobotsError
-from airobots_cli.common import NON_NEGATIVE, fail
+from airobots_cli.common import BAD_INPUT, NON_NEGATIVE, fail, os_error_line
 
-BAD_INPUT = 2
 INTERRUPTED = 130
 
 _FILE = click.Path(path_type=Path, dir_okay=False)
@@ -103,7 +102,7 @@ def command(
         fail(str(err), BAD_INPUT)
         return
     except OSError as err:
-        fail(f"{err.strerror or err}: {err.filename}" if err.filename else str(err), BAD_INPUT)
+        fail(os_error_line(err), BAD_INPUT)
         return
     keys = [a.name for a in cfg.axes]
     columns = ["index", *keys, "cross_track_max_m", "waypoint_misses", "slide_force_mean_n",

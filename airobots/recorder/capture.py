@@ -33,6 +33,7 @@ from airobots.recorder.relay import (
     OrderedReader,
     Relay,
     RelaySpec,
+    await_live_stamps,
     family,
     udp_socket,
 )
@@ -138,6 +139,7 @@ class UdpCapture:
                 front = relay.front.getsockname()[1]
                 self._directions[relay.front] = PortDirection(front, ports, layout.IN)
                 self._directions[relay.back] = PortDirection(front, ports, layout.OUT, True)
+            await_live_stamps()  # before anyone sends: the arrival order rests on them
         except BaseException:
             self.close()
             raise

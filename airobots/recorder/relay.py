@@ -132,6 +132,42 @@ def udp_socket(bind: Address | None, fam: socket.AddressFamily) -> socket.socket
     return sock
 
 
+def await_live_stamps(timeout_s: float = 1.0) -> bool:
+    """Wait until the kernel stamps datagrams when they arrive (Linux; True at once elsewhere).
+
+    Linux turns receive stamps on a moment after the first socket asks for them
+    (deferred work); until then a datagram is stamped when it is read, so the
+    datagrams that queued up meanwhile sort after everything that came later, and
+    order across ports is lost. A probe sent to a stamping socket and read a
+    millisecond later shows which: stamped at arrival, its stamp is older than the
+    read. Call it with the capture's sockets open (they keep stamps wanted)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    try:
+        probe = udp_socket(("127.0.0.1", 0), socket.AF_INET)
+    except LogError:
+        return False
+    end = time.monotonic() + timeout_s
+    try:
+        while True:
+            probe.sendto(b"stamp-probe", probe.getsockname())
+            time.sleep(0.001)
+            before_read_ns = time.time_ns()
+            try:
+                _, ancdata, _, _ = probe.recvmsg(64, _ANCILLARY)
+            except BlockingIOError:
+                ancdata = []
+            for level, kind, value in ancdata:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                    sec, nsec = _TIMESPEC.unpack_from(value)
+                    if sec * 1_000_000_000 + nsec < before_read_ns:
+                        return True
+            if time.monotonic() > end:
+                return False
+    finally:
+        probe.close()
+
+
 class Relay:
     """One relay: the front socket the client sends to, the back socket facing the target."""
 

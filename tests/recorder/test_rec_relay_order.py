@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import socket
+import sys
 import threading
 import time
 from pathlib import Path
+
+import pytest
 
 from airobots.codecs import EEForce, Wrench
 from airobots.log.reader import open_log
 from airobots.recorder.capture import RelaySpec, UdpCapture
 from airobots.recorder.flight_recorder import FlightRecorder
-from airobots.recorder.relay import READS_PER_SOCKET
+from airobots.recorder.relay import READS_PER_SOCKET, OrderedReader, await_live_stamps, udp_socket
 
 
 def _target() -> tuple[socket.socket, tuple[str, int]]:
@@ -109,3 +112,27 @@ def test_drop_fraction_drops_and_counts(tmp_path: Path) -> None:
     s = cap.stats
     assert s.received == 400 and s.forwarded == came == 400 - s.injected_drops
     assert 60 <= s.injected_drops <= 140  # a quarter, give or take
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_TIMESTAMPNS is Linux's")
+def test_a_capture_opens_with_arrival_stamps_live(tmp_path: Path) -> None:
+    """Linux enables receive stamps a moment after the first socket asks; datagrams that
+    queue before then are stamped when read, and sort after later ones (CI saw this).
+    Once a capture is open its sockets' datagrams carry their arrival time."""
+    rec = FlightRecorder(tmp_path / "stamps.mcap")
+    cap = UdpCapture(rec, listen=[("127.0.0.1", 0)])
+    sock = udp_socket(("127.0.0.1", 0), socket.AF_INET)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        assert await_live_stamps(0.0)  # already live: the capture waited for them
+        sent_ns = time.time_ns()
+        tx.sendto(b"x", sock.getsockname())
+        time.sleep(0.05)
+        read_ns = time.time_ns()
+        (arrival,) = OrderedReader(clock_ns=lambda: read_ns + 1).sweep([(sock, "k")])
+        assert sent_ns <= arrival.stamp_ns < read_ns - 10_000_000  # at arrival, not at read
+    finally:
+        tx.close()
+        sock.close()
+        cap.close()
+        rec.close()

@@ -19,7 +19,6 @@ import os
 import struct
 import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -56,9 +55,6 @@ OP_STATISTICS = 0x0B
 OP_METADATA_INDEX = 0x0D
 OP_DATA_END = 0x0F
 _RECOVER = "`airobots recover` saves what comes before the damage"
-# compressed chunks at least this large are decompressed a chunk ahead on a thread (a
-# small chunk costs less than handing it over)
-PREFETCH_BYTES = 0
 
 
 class NoSummary(LogError):
@@ -539,35 +535,25 @@ def scan_chunks(
                 return _chunk_prefix(raw, _last_offset(mm, at))
         return _chunk_records(raw, check_crc, buffers)
 
-    # the next chunk decompresses (and its CRC is checked) on a thread while this one's
-    # messages are used: zstandard and the CRC release the GIL, so on two cores the
-    # reader's Python work hides most of it; one chunk ahead, so memory stays a chunk or two
-    ahead: Future[bytes | bytearray] | None = None
-    with ThreadPoolExecutor(max_workers=1) as pool:
+    # decompressed here, not a chunk ahead on a thread: the thread needs the GIL back after
+    # each zstd and CRC call, and while this thread runs Python it waits up to the switch
+    # interval (5 ms) each time; measured, a prefetching reader was 15-25 % slower (info,
+    # compare, check, replay), and the thread alone took 20x longer beside a busy one
+    for ref in refs:
         try:
-            for i, ref in enumerate(refs):
-                try:
-                    records = ahead.result() if ahead is not None else decompress(ref)
-                    ahead = None
-                    if i + 1 < len(refs) and refs[i + 1].length >= PREFETCH_BYTES:
-                        ahead = pool.submit(decompress, refs[i + 1])
-                    messages = _messages(mm, ref, records, channel_ids, lo, hi)
-                    buffers.give(records)
-                except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
-                    detail = str(err) or type(err).__name__
-                    raise LogError(
-                        f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
-                    ) from err
-                del records
-                yield messages
-                # the chunk and its message indexes, which follow it
-                end = max([ref.offset + ref.length, *ref.index_offsets.values()])
-                _release(mm, ref.offset, end)
-        finally:
-            if ahead is not None:
-                ahead.cancel()
-                with contextlib.suppress(Exception):  # its error is not this read's
-                    ahead.result()
+            records = decompress(ref)
+            messages = _messages(mm, ref, records, channel_ids, lo, hi)
+            buffers.give(records)
+        except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
+            detail = str(err) or type(err).__name__
+            raise LogError(
+                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
+            ) from err
+        del records
+        yield messages
+        # the chunk and its message indexes, which follow it
+        end = max([ref.offset + ref.length, *ref.index_offsets.values()])
+        _release(mm, ref.offset, end)
 
 
 _PAGE = mmap.PAGESIZE

@@ -26,6 +26,7 @@ clock of `airobots.log.timebase`.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -634,6 +635,7 @@ class _ImageStream:
         self._formats: dict[str, tuple[str, int, int]] = {}
         self._started: set[str] = set()
         self._sent = 0
+        self._flushing: threading.Thread | None = None
 
     def __call__(self, frame: LoggedImage) -> None:
         batch = self._batches.get(frame.camera)
@@ -664,12 +666,24 @@ class _ImageStream:
         self._started.add(camera)
         self._sent += 1
         if self._sent % BATCHES_IN_FLIGHT == 0:
-            self.s.rec.flush()
+            self._drain()
+
+    def _drain(self) -> None:
+        """Wait for the writer to take the batches sent before the last drain, and let it
+        take these on a thread meanwhile: the writer never idles while frames are read,
+        and at most 2 * BATCHES_IN_FLIGHT batches wait for it."""
+        if self._flushing is not None:
+            self._flushing.join()
+        self._flushing = threading.Thread(target=self.s.rec.flush, daemon=True)
+        self._flushing.start()
 
     def flush(self) -> None:
         """Send what is left."""
         for camera in list(self._batches):
             self._send(camera)
+        if self._flushing is not None:
+            self._flushing.join()
+            self._flushing = None
 
 
 def _log_events(s: _Sender, flight: Flight) -> None:

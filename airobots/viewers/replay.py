@@ -636,6 +636,7 @@ class _ImageStream:
         self._started: set[str] = set()
         self._sent = 0
         self._flushing: threading.Thread | None = None
+        self._flush_error: Exception | None = None
 
     def __call__(self, frame: LoggedImage) -> None:
         batch = self._batches.get(frame.camera)
@@ -672,18 +673,29 @@ class _ImageStream:
         """Wait for the writer to take the batches sent before the last drain, and let it
         take these on a thread meanwhile: the writer never idles while frames are read,
         and at most 2 * BATCHES_IN_FLIGHT batches wait for it."""
+        self._join()
+        self._flushing = threading.Thread(target=self._flush_writer, daemon=True)
+        self._flushing.start()
+
+    def _flush_writer(self) -> None:
+        try:
+            self.s.rec.flush()
+        except Exception as err:  # raised again on the reading thread, at the next join
+            self._flush_error = err
+
+    def _join(self) -> None:
         if self._flushing is not None:
             self._flushing.join()
-        self._flushing = threading.Thread(target=self.s.rec.flush, daemon=True)
-        self._flushing.start()
+            self._flushing = None
+        if self._flush_error is not None:
+            err, self._flush_error = self._flush_error, None
+            raise err
 
     def flush(self) -> None:
         """Send what is left."""
         for camera in list(self._batches):
             self._send(camera)
-        if self._flushing is not None:
-            self._flushing.join()
-            self._flushing = None
+        self._join()
 
 
 def _log_events(s: _Sender, flight: Flight) -> None:

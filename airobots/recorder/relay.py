@@ -156,12 +156,17 @@ def await_live_stamps(timeout_s: float = 1.0) -> bool:
             try:
                 _, ancdata, _, _ = probe.recvmsg(64, _ANCILLARY)
             except BlockingIOError:
-                ancdata = []
-            for level, kind, value in ancdata:
-                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
-                    sec, nsec = _TIMESPEC.unpack_from(value)
-                    if sec * 1_000_000_000 + nsec < before_read_ns:
-                        return True
+                ancdata = None  # not there yet (a loaded machine): probe again
+            if ancdata is not None:
+                stamps = [
+                    _TIMESPEC.unpack_from(value)
+                    for level, kind, value in ancdata
+                    if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS
+                ]
+                if not stamps:
+                    return False  # no stamps at all here: the reader keeps read order
+                if stamps[0][0] * 1_000_000_000 + stamps[0][1] < before_read_ns:
+                    return True
             if time.monotonic() > end:
                 return False
     finally:

@@ -49,6 +49,10 @@ _BINS_PER_OCTAVE = 256  # interval histogram: the median within 0.3 %
 _OCTAVES = 48  # 1 ns .. 3 days
 PENDING_INTERVALS = 16384  # intervals histogrammed at once: few numpy calls, bounded memory
 PENDING_BATCHES = 64
+# sent in bursts: a frame's IMAGE fragments back to back, at the camera's rate, so their
+# intervals (within a burst, between bursts) have no period; the decoded /airobots/IMAGE
+# has no gaps either (no entry in _DERIVED)
+BURSTY = frozenset({PacketType.IMAGE})
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
@@ -246,9 +250,10 @@ class _Channel:
 
     @property
     def of_packets(self) -> bool:
-        """A topic of packets (a type's datagrams, or what was decoded from them): its gaps
-        are computed; an untyped datagram or an event has no period to miss."""
-        return self.ptype is not None or bool(self.derived)
+        """A topic of periodic packets (a type's datagrams, or what was decoded from them):
+        its gaps are computed; an untyped datagram, an event or a burst of fragments has no
+        period to miss."""
+        return (self.ptype is not None and self.ptype not in BURSTY) or bool(self.derived)
 
 
 # the decoded topics the recorder writes beside a datagram of these types (same log time)

@@ -246,6 +246,8 @@ class _Channel:
         self.log = RateCounter()
         self.sim = RateCounter()
         self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
+        # the last accepted datagram's (log, sim) ns: the clock of the rejected ones after it
+        self.last_valid: tuple[IntArray, IntArray] = (np.zeros(0, np.int64),) * 2
         self.repeated = 0  # packets re-sent with the Timestamp of the one before
 
     @property
@@ -351,6 +353,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 first_dg = int(log_ns[0]) if first_dg is None else min(first_dg, int(log_ns[0]))
                 last_dg = int(log_ns[-1]) if last_dg is None else max(last_dg, int(log_ns[-1]))
             valid_t: list[int] = []
+            rejected_t: list[int] = []  # on this topic too, without a Timestamp to trust
             data: list[bytes] = []
             image_ticks: list[int] = []
             for t, payload in zip(part.times, part.payloads, strict=True):
@@ -360,11 +363,13 @@ def log_info(log: FlightLog) -> LogInfo:
                 msg.ParseFromString(payload)
                 if not msg.valid:
                     rejections[msg.reject_reason] = rejections.get(msg.reject_reason, 0) + 1
+                    rejected_t.append(t)
                     continue
                 if ch.ptype == PacketType.IMAGE:  # decoded once, for the frames and the clock
                     try:
                         fragment = ImageFragment.unpack(msg.data)
                     except PacketError:
+                        rejected_t.append(t)
                         continue
                     assembler.feed(fragment)
                     image_ticks.append(fragment.timestamp)
@@ -393,7 +398,14 @@ def log_info(log: FlightLog) -> LogInfo:
                 ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
                 twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
                 order = order[fresh]
-            ch.sim.add(sim_ns[order], t_valid[order])
+            at_log, at_sim = t_valid[order], sim_ns[order]
+            if rejected_t or ch.held:
+                at_log, at_sim = _with_rejected(
+                    ch, np.asarray(rejected_t, np.int64), at_log, at_sim, pose_log, pose_sim
+                )
+            if len(at_log):
+                ch.last_valid = (t_valid[order][-1:], sim_ns[order][-1:])
+            ch.sim.add(at_sim, at_log)
             if topic == pose_topic and len(t_valid):
                 keep_l, keep_s = pose_log[-1:], pose_sim[-1:]
                 pose_log = np.concatenate([keep_l, t_valid[order]])
@@ -462,6 +474,36 @@ def _waypoints_ticks(times: list[int], data: list[bytes]) -> tuple[IntArray, Int
     return np.asarray(t_out, dtype=np.int64), np.asarray(ticks, dtype=np.int64)
 
 
+def _with_rejected(
+    ch: _Channel,
+    rejected: IntArray,
+    log_ns: IntArray,
+    sim_ns: IntArray,
+    pose_log: IntArray,
+    pose_sim: IntArray,
+) -> tuple[IntArray, IntArray]:
+    """(log ns, sim ns) of a raw batch's accepted datagrams and its rejected ones, in log
+    order: a rejected datagram (bad CRC, ...) has no Timestamp to trust, so it takes the
+    sim minus log offset of the channel's accepted datagrams about it (interpolated), else
+    the POSE's; held (`ch.held`) until either comes. So the rate counts every datagram on
+    the topic, as its count does."""
+    own_log = np.concatenate([ch.last_valid[0], log_ns])
+    own_sim = np.concatenate([ch.last_valid[1], sim_ns])
+    if ch.held:
+        rejected = np.sort(np.concatenate([*ch.held, rejected]))
+        ch.held = []
+    if len(own_log):
+        mapped = rejected + _pose_offset(rejected, own_log, own_sim)
+    elif len(pose_log):
+        mapped = rejected + _pose_offset(rejected, pose_log, pose_sim)
+    else:
+        ch.held.append(rejected)
+        return log_ns, sim_ns
+    all_log = np.concatenate([log_ns, rejected])
+    order = np.argsort(all_log, kind="stable")
+    return all_log[order], np.concatenate([sim_ns, mapped])[order]
+
+
 def _add_mapped(
     ch: _Channel, log_ns: IntArray, pose_log: IntArray, pose_sim: IntArray, has_pose: bool
 ) -> None:
@@ -509,7 +551,7 @@ def _add_decoded(
 
 def _pose_offset(log_ns: IntArray, pose_log: IntArray, pose_sim: IntArray) -> IntArray:
     """The POSE sim minus log offset at `log_ns` (interpolated between poses, held at the
-    ends), ns."""
+    ends), ns; or any channel's, given its (log, sim) times."""
     offset = np.interp(
         (log_ns - pose_log[0]).astype(np.float64),
         (pose_log - pose_log[0]).astype(np.float64),

@@ -54,3 +54,32 @@ def test_image_fragments_have_no_gap_per_frame(tmp_path: Path) -> None:
     doc = json.loads(CliRunner().invoke(cli, ["info", "--json", str(path)]).output)
     image = next(c for c in doc["channels"] if c["topic"] == "/raw/out/IMAGE")
     assert image["gaps"] is None and image["count"] == 480
+
+
+@pytest.mark.parametrize("with_pose", [True, False])
+def test_a_raw_topics_rate_counts_its_rejected_datagrams(tmp_path: Path, with_pose: bool) -> None:
+    """WRENCH at 100 Hz, every other one with a bad CRC (in a flight 4x faster than real
+    time, so the sim clock is the one to count on): 100 Hz on /raw/in/WRENCH (it was 50,
+    the accepted ones only), 50 Hz decoded; the rejections still counted."""
+    path = tmp_path / "crc.mcap"
+    with FlightRecorder(path, RecorderConfig(batch_max=64)) as rec:
+        for k in range(400):
+            t = T0_NS + k * PERIOD_NS // 4
+            ticks = k * TICKS_PER_PERIOD
+            if with_pose:
+                rec.record("out", Pose(0, 0, -1, 0, 0, 0, ticks).pack(), time_ns=t)
+            wrench = bytearray(Wrench(0, 0, 0, 0, 0, 0, 0, ticks).pack())
+            if k % 2:
+                wrench[-1] ^= 0xFF  # the CRC
+            rec.record("in", bytes(wrench), time_ns=t + 5)
+    with open_log(path) as log:
+        info = log_info(log)
+    by = {c.topic: c for c in info.channels}
+    raw = by["/raw/in/WRENCH"]
+    assert info.rejections == {"bad_crc": 200}
+    assert raw.count == 400 and raw.clock == "sim"
+    assert raw.rate_mean_hz == pytest.approx(100.0, rel=0.01)
+    assert raw.rate_log_hz == pytest.approx(400.0, rel=0.01)
+    assert raw.gaps == []
+    decoded = by["/airobots/WRENCH"]
+    assert decoded.count == 200 and decoded.rate_mean_hz == pytest.approx(50.0, rel=0.01)

@@ -49,6 +49,21 @@ def side_path(path: PathLike) -> Path:
     return p.with_name(f"{p.stem}{SIDE_TAG}{p.suffix}")
 
 
+def written_name(side: PathLike) -> Path | None:
+    """The name a side file is renamed to once complete: `X.mcap` for `X.partial.mcap` and
+    for a forced writer's `X.partial-PID.mcap` (`begin`); None for a file of no writer."""
+    p = Path(side)
+    base, sep, rest = p.name.rpartition(SIDE_TAG)
+    if not sep or not base:
+        return None
+    pid, dot, ext = rest.partition(".")
+    if pid and not (pid[0] == "-" and pid[1:].isdigit()):
+        return None
+    if (dot and "." in ext) or (dot and not ext):
+        return None
+    return p.with_name(f"{base}{dot}{ext}")
+
+
 def side_files(path: PathLike) -> list[Path]:
     """Every side file killed writers of `path` left, the newest (last written) first:
     `OUT.partial.EXT`, and `OUT.partial-PID.EXT` from a --force writer that found one there."""

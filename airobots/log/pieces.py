@@ -22,7 +22,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from airobots.errors import LogError
-from airobots.outputs import SIDE_TAG, side_files
+from airobots.outputs import SIDE_TAG, side_files, written_name
 
 Spec = str | os.PathLike[str]
 FlightSpec = Spec | Sequence[Spec]  # one flight, named any of the ways above
@@ -39,9 +39,9 @@ def pieces_of(path: Spec) -> list[Path]:
 
 
 def unclosed_pieces(files: Sequence[Path]) -> list[Path]:
-    """The side files `STEM_NNN.partial.EXT` a killed split recording left beside its pieces
-    (`files`), not among them and not recovered under their closed name: the flight's end is
-    there, unread."""
+    """The side files `STEM_NNN.partial.EXT` (`STEM_NNN.partial-PID.EXT`, forced beside one)
+    a killed split recording left beside its pieces (`files`), not among them and not
+    recovered under their closed name: the flight's end is there, unread."""
     given = {_resolved(f) for f in files}
     out: set[Path] = set()
     for f in files:
@@ -49,17 +49,24 @@ def unclosed_pieces(files: Sequence[Path]) -> list[Path]:
         if m is None:
             continue
         stem = glob.escape(m.group("stem"))
-        for side in f.parent.glob(f"{stem}_[0-9][0-9][0-9]*{SIDE_TAG}{f.suffix}"):
-            index = side.name[len(m.group("stem")) + 1 : -len(SIDE_TAG + f.suffix)]
-            closed = closed_name(side)
-            if index.isdigit() and _resolved(side) not in given and not closed.is_file():
+        for side in f.parent.glob(f"{stem}_[0-9][0-9][0-9]*{SIDE_TAG}*{f.suffix}"):
+            closed = written_name(side)
+            piece = None if closed is None else _PIECE.match(closed.stem)
+            if (
+                closed is not None
+                and piece is not None
+                and piece.group("stem") == m.group("stem")
+                and _resolved(side) not in given
+                and not closed.is_file()
+            ):
                 out.add(side)
     return sorted(out)
 
 
 def closed_name(side: Path) -> Path:
-    """The name a side file `X.partial.mcap` is renamed to once closed (`X.mcap`)."""
-    return side.with_name(side.name.replace(SIDE_TAG, "", 1))
+    """The name a side file `X.partial.mcap` (`X.partial-PID.mcap`) is renamed to once closed
+    (`X.mcap`, as the writer does: `outputs.written_name`); a file of no writer as it is."""
+    return written_name(side) or side
 
 
 def _resolved(path: Path) -> Path:
@@ -73,9 +80,12 @@ def _without_recovered(found: list[Path]) -> list[Path]:
     """A folder's or a glob's files less the side files recovered beside them (`X.mcap` next
     to `X.partial.mcap`): the same piece twice otherwise."""
     names = {f.name for f in found}
-    return [
-        f for f in found if not (SIDE_TAG in f.name and f.name.replace(SIDE_TAG, "", 1) in names)
-    ]
+
+    def recovered(f: Path) -> bool:
+        closed = written_name(f)
+        return closed is not None and closed.name in names
+
+    return [f for f in found if not recovered(f)]
 
 
 def _items(specs: FlightSpec) -> Iterable[Spec]:
@@ -117,8 +127,10 @@ def flight_files(specs: FlightSpec) -> list[Path]:
 
 
 def is_piece_side(path: Path) -> bool:
-    """True for the side file of a split recording's piece (`STEM_NNN.partial.EXT`)."""
-    return SIDE_TAG in path.name and _PIECE.match(closed_name(path).stem) is not None
+    """True for the side file of a split recording's piece (`STEM_NNN.partial.EXT`, or
+    `STEM_NNN.partial-PID.EXT` from a writer forced beside one)."""
+    closed = written_name(path)
+    return closed is not None and _PIECE.match(closed.stem) is not None
 
 
 def series_name(piece: Path) -> Path:

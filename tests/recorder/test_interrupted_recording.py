@@ -194,3 +194,29 @@ def test_a_complete_log_with_a_newer_side_file_says_so(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli, ["info", str(out)])
     assert res.exit_code == 0 and "note:" not in res.output
     assert hashlib.sha256(out.read_bytes()).hexdigest() == digest
+
+
+def test_a_forced_split_side_file_is_never_read_as_a_closed_piece(tmp_path: Path) -> None:
+    """A split recording killed mid-piece (`s_NNN.partial.mcap`), then one forced beside it,
+    killed too: its side file is `s_NNN.partial-PID.mcap`, which a folder or a glob read as
+    a closed piece before; now the reader and the writer agree it is a piece never closed."""
+    from airobots.log.pieces import flight_files, is_piece_side, unclosed_pieces
+
+    out = tmp_path / "s.mcap"
+    sides = []
+    for force in (False, True):
+        rec = FlightRecorder(out, RecorderConfig(split_bytes=30_000), force=force)
+        for item in flight(300):
+            rec.record(*item)
+        sides.append(Path(rec.close(complete=False).partial or ""))
+    older, newer = sides
+    assert newer.name == older.name.replace(".partial", f".partial-{os.getpid()}")
+    assert is_piece_side(older) and is_piece_side(newer)
+    closed = sorted(tmp_path.glob("s_[0-9][0-9][0-9].mcap"))
+    assert closed
+    for spec in (str(tmp_path), str(tmp_path / "s_*.mcap"), str(out)):
+        assert flight_files(spec) == closed, spec
+    assert set(unclosed_pieces(closed)) == {older, newer}
+    res = CliRunner().invoke(cli, ["info", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert f"{newer.name}" in res.output and "never closed" in res.output

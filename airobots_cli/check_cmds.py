@@ -15,6 +15,7 @@ from airobots_cli.common import (
     NON_NEGATIVE,
     POSITIVE,
     fail,
+    interrupted,
     reading_errors,
 )
 
@@ -141,8 +142,7 @@ def command(
         fail(str(err), BAD_INPUT)
         return
     except KeyboardInterrupt:
-        fail("interrupted", 130)
-        return
+        interrupted()
     if as_json:
         _echo_json(
             {

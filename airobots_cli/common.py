@@ -181,6 +181,18 @@ def os_error_line(err: OSError) -> str:
     return f"{err.strerror or err}: {err.filename}" if err.filename else str(err)
 
 
+INTERRUPTED_EXIT = 130  # as a shell reports a process ended by SIGINT (128 + 2)
+
+
+def interrupted() -> NoReturn:
+    """Ctrl-C in a command with no summary of its own to print (a reading command): one
+    line naming it, exit 130; an output it was writing is left as it was (airobots.outputs)."""
+    ctx = click.get_current_context(silent=True)
+    name = f"airobots {ctx.info_name}" if ctx is not None else "airobots"
+    click.secho(f"{name}: interrupted (Ctrl-C)", fg="yellow", err=True)
+    sys.exit(INTERRUPTED_EXIT)
+
+
 def handle_errors(func: F) -> F:
     """Turn AirobotsError and OSError into one error line and exit 1."""
 
@@ -190,7 +202,7 @@ def handle_errors(func: F) -> F:
             return func(*args, **kwargs)
         except Interrupted as err:  # Ctrl-C: what the run kept, one line, exit as for SIGINT
             click.secho(str(err), fg="yellow", err=True)
-            sys.exit(130)
+            sys.exit(INTERRUPTED_EXIT)
         except AirobotsError as err:
             fail(str(err), 1)
         except BrokenPipeError:
@@ -198,7 +210,7 @@ def handle_errors(func: F) -> F:
         except OSError as err:
             fail(os_error_line(err), 1)
         except KeyboardInterrupt:
-            sys.exit(130)
+            sys.exit(INTERRUPTED_EXIT)
 
     return wrapper  # type: ignore[return-value]
 
@@ -212,12 +224,16 @@ BAD_INPUT = 2  # a bad log, plan, file or flag, a refused output: as click exits
 
 def reading_errors(func: F) -> F:
     """`handle_errors` for a command that reads a log: any error (AirobotsError, OSError)
-    is one line and exit 2 (`BAD_INPUT`), leaving exit 1 to a failed check."""
+    is one line and exit 2 (`BAD_INPUT`), leaving exit 1 to a failed check; Ctrl-C one
+    line and exit 130."""
 
     @functools.wraps(func)
     def checked(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
+        except Interrupted as err:  # a flow that stopped and says what it kept
+            click.secho(str(err), fg="yellow", err=True)
+            sys.exit(INTERRUPTED_EXIT)
         except AirobotsError as err:
             fail(str(err), BAD_INPUT)
         except BrokenPipeError:
@@ -225,7 +241,7 @@ def reading_errors(func: F) -> F:
         except OSError as err:
             fail(os_error_line(err), BAD_INPUT)
         except KeyboardInterrupt:
-            sys.exit(130)
+            interrupted()
 
     return checked  # type: ignore[return-value]
 

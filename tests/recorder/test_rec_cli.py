@@ -65,7 +65,11 @@ def test_info_text(log_path):
     result = CliRunner().invoke(cli, ["info", str(log_path)])
     assert result.exit_code == 0
     assert "/raw/in/WRENCH" in result.output and "rejections: bad_crc=1" in result.output
-    assert "gap at 1.0" in result.output
+    # POSE's hole, from the last pose before it (0.99 s); "gap at 1.0" matched the camera's
+    # bursts of fragments once, which are judged for no gaps now
+    assert "gap at 0.990 s (log time) for 0.510 s (sim time)" in result.output
+    image = next(line for line in result.output.splitlines() if line.startswith("/raw/out/IMAGE"))
+    assert image.split()[-1] == "-"
 
 
 def test_dump_text_filters(log_path):

@@ -14,6 +14,7 @@ from airobots_cli.common import (
     CHECK_FAILED,
     NON_NEGATIVE,
     POSITIVE,
+    FileArg,
     fail,
     interrupted,
     reading_errors,
@@ -66,7 +67,7 @@ def _echo_json(payload: object) -> None:
 @click.option("--ray-address", help="Re-fly on this Ray cluster (default: $RAY_ADDRESS).")
 @click.option(
     "--vehicle",
-    type=click.Path(path_type=Path, dir_okay=False),
+    type=FileArg(BAD_INPUT, as_path=True),
     help="Vehicle TOML to fly with instead of the log's own.",
 )
 @click.option(

@@ -16,6 +16,13 @@ from airobots.errors import AirobotsError, InputError, Interrupted
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+# the exit codes of a reading command (info, dump, replay, compare, export, check, diff;
+# README, "Exit codes"): 1 only for a check that ran and failed (check past its tolerances,
+# diff past its, compare past --max-error), so a script tells "differs" from "could not tell"
+CHECK_FAILED = 1
+BAD_INPUT = 2  # a bad log, plan, file or flag, a refused output: as click exits for a bad option
+ERROR = 1  # any error of the other commands (a port in use, a bad file, a refused output)
+
 
 class Finite(click.ParamType):
     """A finite float, optionally bounded: click's FloatRange lets NaN through every bound."""
@@ -45,10 +52,56 @@ class Finite(click.ParamType):
         return number
 
 
+class InputLine(click.ClickException):
+    """A bad file or path found while parsing the command line: one red `error:` line and
+    the command's exit for bad input (README "Exit codes": 2 from a reading command,
+    `BadInputLine`, 1 from the others), not click's usage text."""
+
+    exit_code = ERROR
+
+    def show(self, file: Any = None) -> None:
+        click.secho(f"error: {self.format_message()}", fg="red", err=True)
+
+
+class BadInputLine(InputLine):
+    """An `InputLine` of a reading command: exit 2."""
+
+    exit_code = BAD_INPUT
+
+
+def input_line(message: str, code: int) -> InputLine:
+    """The `InputLine` that exits `code` (ERROR or BAD_INPUT)."""
+    return BadInputLine(message) if code == BAD_INPUT else InputLine(message)
+
+
+class FileArg(click.ParamType):
+    """A path option of a file (or, `folder`, a folder): given the other kind, or missing
+    where it must `exist`, one error line and `code` (`InputLine`); a file that is missing
+    or unreadable otherwise is the loader's line, as before."""
+
+    name = "path"
+
+    def __init__(
+        self, code: int, folder: bool = False, exists: bool = False, as_path: bool = False
+    ) -> None:
+        self.code, self.folder, self.exists, self.as_path = code, folder, exists, as_path
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        p = Path(value)
+        label = f"{param.opts[0]} {p}" if param is not None and param.opts else str(p)
+        if self.folder and p.exists() and not p.is_dir():
+            raise input_line(f"{label} is a file, not a folder", self.code)
+        if not self.folder and p.is_dir():
+            raise input_line(f"{label} is a folder, not a file", self.code)
+        if self.exists and not p.exists():
+            raise input_line(f"{label}: no such file", self.code)
+        return p if self.as_path else os.fspath(value)
+
+
 class FlightArg(click.ParamType):
     """One flight: a log file, the pieces of a split recording (a folder, a glob, the name
-    the recording was asked for). Checked here (exit 2 when nothing matches); the value
-    stays the text given, which the one reader resolves (`airobots.log.pieces`)."""
+    the recording was asked for). Checked here (one line, exit 2 when nothing matches); the
+    value stays the text given, which the one reader resolves (`airobots.log.pieces`)."""
 
     name = "flight"
 
@@ -59,7 +112,7 @@ class FlightArg(click.ParamType):
         try:
             flight_files(value)
         except LogError as err:
-            self.fail(str(err), param, ctx)
+            raise input_line(str(err), BAD_INPUT) from None
         return os.fspath(value)
 
 
@@ -213,13 +266,6 @@ def handle_errors(func: F) -> F:
             sys.exit(INTERRUPTED_EXIT)
 
     return wrapper  # type: ignore[return-value]
-
-
-# the exit codes of a reading command (info, dump, replay, compare, export, check, diff;
-# README, "Exit codes"): 1 only for a check that ran and failed (check past its tolerances,
-# diff past its, compare past --max-error), so a script tells "differs" from "could not tell"
-CHECK_FAILED = 1
-BAD_INPUT = 2  # a bad log, plan, file or flag, a refused output: as click exits for a bad option
 
 
 def reading_errors(func: F) -> F:

@@ -15,9 +15,11 @@ from airobots.control.station_files import make_station
 from airobots.errors import Interrupted
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
+    ERROR,
     FORCE,
     NON_NEGATIVE,
     POSITIVE,
+    FileArg,
     format_counts,
     handle_errors,
     parse_host_port,
@@ -39,7 +41,7 @@ def _stop_on_signals(stop: Any) -> None:
 @click.option(
     "--mission",
     "mission_file",
-    type=click.Path(dir_okay=False),
+    type=FileArg(ERROR),
     default=None,
     help="Mission TOML flown in automatic mode (button 1 held).",
 )
@@ -72,11 +74,11 @@ def _stop_on_signals(stop: Any) -> None:
     show_default=True,
     help="Address the ground station binds.",
 )
-@click.option("--vehicle", "vehicle_file", type=click.Path(dir_okay=False), default=None)
+@click.option("--vehicle", "vehicle_file", type=FileArg(ERROR), default=None)
 @click.option(
     "--gains",
     "gains_file",
-    type=click.Path(dir_okay=False),
+    type=FileArg(ERROR),
     default=None,
     help="Controller gains TOML over the default.",
 )
@@ -257,7 +259,7 @@ def closing_line(steps: int, lockstep: bool) -> str:
 @click.option(
     "--mapping",
     "mapping_file",
-    type=click.Path(dir_okay=False),
+    type=FileArg(ERROR),
     default=None,
     help="Axis and button mapping TOML (default: airobots/data/joystick/gamepad.toml).",
 )
@@ -317,7 +319,7 @@ def print_summary(r: dict[str, Any]) -> None:
 @click.option(
     "--out",
     "out_dir",
-    type=click.Path(file_okay=False),
+    type=FileArg(ERROR, folder=True),
     default="out/demo",
     show_default=True,
     help="Directory for the log, the Rerun recording and the summary.",

@@ -14,10 +14,13 @@ from typing import Any
 import click
 
 from airobots_cli.common import (
+    BAD_INPUT,
+    ERROR,
     FORCE,
     NON_NEGATIVE,
     PORT,
     POSITIVE,
+    FileArg,
     Finite,
     FlightArgs,
     flight_argument,
@@ -105,7 +108,7 @@ def recording_options(func: Any) -> Any:
         click.option(
             "--attach",
             multiple=True,
-            type=click.Path(exists=True, dir_okay=False),
+            type=FileArg(ERROR, exists=True),
             help="vehicle, scene or mission file to store in the log",
         ),
     ]
@@ -146,9 +149,7 @@ def _print_summary(
 
 
 @click.command("record")
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write"
-)
+@click.option("-o", "--output", required=True, type=FileArg(ERROR), help="MCAP file to write")
 @click.option(
     "--listen", multiple=True, metavar="[HOST:]PORT", help="UDP port to listen on (repeatable)"
 )
@@ -300,9 +301,7 @@ def _ros2_options(source: str, pose_topic: str | None, frame: str | None) -> dic
 
 @click.command("import")
 @click.argument("source", type=click.Path())
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="MCAP file to write"
-)
+@click.option("-o", "--output", required=True, type=FileArg(ERROR), help="MCAP file to write")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @click.option(
     "--port", "ports", multiple=True, type=PORT, help="keep only datagrams from or to this port"
@@ -366,9 +365,7 @@ def import_(
 
 @click.command("recover")
 @click.argument("broken", type=click.Path())
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="repaired MCAP file"
-)
+@click.option("-o", "--output", required=True, type=FileArg(ERROR), help="repaired MCAP file")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
 @FORCE
 @handle_errors
@@ -554,9 +551,7 @@ def _print_info(result: Any, as_json: bool) -> None:
     is_flag=True,
     help="add each packet's sim time (s, its own Timestamp on the POSE clock; reads twice)",
 )
-@click.option(
-    "-o", "--output", type=click.Path(dir_okay=False), help="write the lines to this file"
-)
+@click.option("-o", "--output", type=FileArg(BAD_INPUT), help="write the lines to this file")
 @FORCE
 @reading_errors
 def dump(

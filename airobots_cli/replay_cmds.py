@@ -12,11 +12,13 @@ from typing import TYPE_CHECKING
 import click
 
 from airobots_cli.common import (
+    BAD_INPUT,
     CHECK_FAILED,
     FORCE,
     NON_NEGATIVE,
     PLAN,
     PORT,
+    FileArg,
     FlightArgs,
     flight_argument,
     flight_inputs,
@@ -69,7 +71,7 @@ def _load(log: FlightArgs, planned: str | None, quiet: bool) -> tuple[Flight, Pl
 @click.command("replay")
 @flight_argument("log")
 @click.option("--planned", type=PLAN, help=PLANNED_HELP)
-@click.option("--save", "save", type=click.Path(dir_okay=False), help="write OUT.rrd (default)")
+@click.option("--save", "save", type=FileArg(BAD_INPUT), help="write OUT.rrd (default)")
 @click.option("--spawn", is_flag=True, help="open a Rerun viewer and stream into it")
 @click.option("--serve", is_flag=True, help="serve the recording on 127.0.0.1 until Ctrl-C")
 @click.option("--port", type=PORT, default=9876, show_default=True, help="gRPC port of --serve")
@@ -142,7 +144,7 @@ def command(
 @flight_argument("log")
 @click.option("--planned", type=PLAN, help=PLANNED_HELP)
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON")
-@click.option("--plot", type=click.Path(dir_okay=False), help="write a figure (PNG) here")
+@click.option("--plot", type=FileArg(BAD_INPUT), help="write a figure (PNG) here")
 @click.option("--max-error", type=NON_NEGATIVE, help="exit 1 when the largest error passes METRES")
 @click.option("-q", "--quiet", is_flag=True, help="no progress bar")
 @FORCE

@@ -17,10 +17,12 @@ import click
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
 from airobots_cli.common import (
     DEFAULT_SPIN_US,
+    ERROR,
     FORCE,
     NON_NEGATIVE,
     PORT,
     POSITIVE,
+    FileArg,
     format_counts,
     handle_errors,
     spin_us_option,
@@ -81,13 +83,13 @@ def _start_cameras(
 @click.option(
     "--vehicle",
     "vehicle_file",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=FileArg(ERROR, as_path=True),
     help="Vehicle TOML (merged over the default DFMAV).",
 )
 @click.option(
     "--scene",
     "scene_file",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=FileArg(ERROR, as_path=True),
     help="Scene TOML (merged over the default arena).",
 )
 @click.option(
@@ -127,7 +129,7 @@ def _start_cameras(
 )
 @click.option(
     "--stats-json",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=FileArg(ERROR, as_path=True),
     help="Write the counters as JSON on stop.",
 )
 @click.option("--gui", is_flag=True, help="Open PyBullet's window.")
@@ -144,7 +146,7 @@ def _start_cameras(
 @click.option(
     "--record",
     "record_file",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=FileArg(ERROR, as_path=True),
     help="Record every datagram, raw and decoded, into this MCAP file.",
 )
 @click.option(

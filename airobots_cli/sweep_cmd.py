@@ -9,11 +9,11 @@ from typing import Any
 import click
 
 from airobots.errors import AirobotsError
-from airobots_cli.common import BAD_INPUT, NON_NEGATIVE, fail, os_error_line
+from airobots_cli.common import BAD_INPUT, NON_NEGATIVE, FileArg, fail, os_error_line
 
 INTERRUPTED = 130
 
-_FILE = click.Path(path_type=Path, dir_okay=False)
+_FILE = FileArg(BAD_INPUT, as_path=True)
 
 
 def _cell(value: Any) -> str:

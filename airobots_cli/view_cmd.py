@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from airobots.codecs import DEFAULT_HOST, DEFAULT_PORTS
-from airobots_cli.common import FORCE, NON_NEGATIVE, PORT, handle_errors
+from airobots_cli.common import ERROR, FORCE, NON_NEGATIVE, PORT, FileArg, handle_errors
 
 
 @click.command()
@@ -22,13 +22,13 @@ from airobots_cli.common import FORCE, NON_NEGATIVE, PORT, handle_errors
 @click.option(
     "--vehicle",
     "vehicle_file",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=FileArg(ERROR, as_path=True),
     help="Vehicle TOML whose cameras set the frame size limit (default: the shipped DFMAV).",
 )
 @click.option(
     "--save",
     "save_dir",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=FileArg(ERROR, folder=True, as_path=True),
     help="Write every frame as DIR/<camera>_<seq>.png.",
 )
 @click.option(

@@ -213,13 +213,12 @@ class OutputPolicy:
                 )
         if out.exists() and not self.force:
             raise OutputError(f"{what} {out} exists; give --force to replace it")
-        side = side_path(out)
-        # a killed or interrupted writer's file: `force` writes beside it (begin), never over it
-        if (
-            side.exists()
-            and not self.force
-            and not any(same_file(side, src) for src in self.inputs)
-        ):
+        # a killed or interrupted writer's file (`OUT.partial.EXT`, or a forced one's
+        # `OUT.partial-PID.EXT`, alone once the first was moved away): `force` writes beside
+        # it (begin), never over it
+        kept = [s for s in side_files(out) if not any(same_file(s, src) for src in self.inputs)]
+        if kept and not self.force:
+            side = kept[0]
             raise OutputError(
                 f"{side} exists (a recording killed or interrupted): recover it with "
                 f"`airobots recover {side} -o FILE`, move it away, or give --force to write "

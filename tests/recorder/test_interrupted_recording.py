@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -220,3 +221,16 @@ def test_a_forced_split_side_file_is_never_read_as_a_closed_piece(tmp_path: Path
     res = CliRunner().invoke(cli, ["info", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert f"{newer.name}" in res.output and "never closed" in res.output
+
+
+def test_a_forced_writers_side_file_alone_still_stops_a_new_recording(tmp_path: Path) -> None:
+    """Once `rec.partial.mcap` is moved away, `rec.partial-PID.mcap` is the side file: a new
+    recording without --force refuses to start beside it, as beside the first."""
+    from airobots.errors import OutputError
+
+    out, older, newer = _two_side_files(tmp_path)
+    older.rename(tmp_path / "moved_away.mcap")
+    with pytest.raises(OutputError, match=re.escape(newer.name)):
+        FlightRecorder(out)
+    FlightRecorder(out, force=True).discard()  # --force writes beside it, as before
+    assert newer.is_file()

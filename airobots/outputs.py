@@ -49,6 +49,21 @@ def side_path(path: PathLike) -> Path:
     return p.with_name(f"{p.stem}{SIDE_TAG}{p.suffix}")
 
 
+def written_name(side: PathLike) -> Path | None:
+    """The name a side file is renamed to once complete: `X.mcap` for `X.partial.mcap` and
+    for a forced writer's `X.partial-PID.mcap` (`begin`); None for a file of no writer."""
+    p = Path(side)
+    base, sep, rest = p.name.rpartition(SIDE_TAG)
+    if not sep or not base:
+        return None
+    pid, dot, ext = rest.partition(".")
+    if pid and not (pid[0] == "-" and pid[1:].isdigit()):
+        return None
+    if (dot and "." in ext) or (dot and not ext):
+        return None
+    return p.with_name(f"{base}{dot}{ext}")
+
+
 def side_files(path: PathLike) -> list[Path]:
     """Every side file killed writers of `path` left, the newest (last written) first:
     `OUT.partial.EXT`, and `OUT.partial-PID.EXT` from a --force writer that found one there."""
@@ -198,13 +213,12 @@ class OutputPolicy:
                 )
         if out.exists() and not self.force:
             raise OutputError(f"{what} {out} exists; give --force to replace it")
-        side = side_path(out)
-        # a killed or interrupted writer's file: `force` writes beside it (begin), never over it
-        if (
-            side.exists()
-            and not self.force
-            and not any(same_file(side, src) for src in self.inputs)
-        ):
+        # a killed or interrupted writer's file (`OUT.partial.EXT`, or a forced one's
+        # `OUT.partial-PID.EXT`, alone once the first was moved away): `force` writes beside
+        # it (begin), never over it
+        kept = [s for s in side_files(out) if not any(same_file(s, src) for src in self.inputs)]
+        if kept and not self.force:
+            side = kept[0]
             raise OutputError(
                 f"{side} exists (a recording killed or interrupted): recover it with "
                 f"`airobots recover {side} -o FILE`, move it away, or give --force to write "

@@ -19,18 +19,21 @@ import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
 from airobots.codecs import PacketType, Waypoints, decode, decode_batch, record_dtype
+from airobots.codecs.batch import decode_rows
+from airobots.codecs.dispatch import PACKET_CLASSES
 from airobots.codecs.facts import PACKET_FACTS
+from airobots.codecs.packets import FixedPacket
 from airobots.errors import AirobotsError, LogError, PacketError, ViewerError
 from airobots.log import layout, schemas
 from airobots.log.attachments import Attachment, by_role, toml_table
-from airobots.log.mcap_scan import proto_fields
+from airobots.log.mcap_scan import Payloads, proto_fields
 from airobots.log.reader import Event, FlightLog, open_log
 from airobots.log.resent import fresh_mask
 from airobots.log.timebase import Anchor, ImageClock, anchor_of, channel_sim_ns, unwrap_ticks
@@ -227,6 +230,28 @@ def _raw_data(payload: memoryview) -> bytes:
     return bytes(msg.data)
 
 
+def _fixed_rows(payloads: Sequence[memoryview], ptype: PacketType | None) -> np.ndarray | None:
+    """The datagrams of one channel's serialized airobots.RawDatagrams in a chunk as an
+    (N, size) uint8 array, in numpy passes (no Python object a message), when the type is
+    of fixed size and every payload holds `data` first with that many bytes, as the
+    recorder writes it: the bytes `_raw_data` would slice out. None otherwise."""
+    if not isinstance(payloads, Payloads) or ptype not in BULK_TYPES or not len(payloads):
+        return None
+    cls = PACKET_CLASSES[ptype]
+    if not issubclass(cls, FixedPacket) or cls.SIZE >= 0x80:
+        return None
+    view, starts, ends = payloads.bounds()
+    data = np.frombuffer(view, dtype=np.uint8)
+    size = cls.SIZE
+    if not (
+        bool((ends - starts >= 2 + size).all())
+        and bool((data[starts] == 0x0A).all())
+        and bool((data[starts + 1] == size).all())
+    ):
+        return None
+    return data[(starts + 2)[:, None] + np.arange(size)]
+
+
 LogSource = str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | FlightLog
 
 
@@ -336,10 +361,17 @@ def _load(
             last = times[-1] if last is None else max(last, times[-1])
             route = routes.get(topic)
             if route is not None:
-                data = [_raw_data(p) for p in payloads]
-                by_route[route].add(times, data)
+                target = by_route[route]
+                rows = _fixed_rows(payloads, target.ptype)
+                if rows is not None:
+                    target.add_rows(times, rows)
+                    last_datagram = rows[-1].tobytes()
+                else:
+                    data = [_raw_data(p) for p in payloads]
+                    target.add(times, data)
+                    last_datagram = data[-1]
                 if topic in pose_topics:
-                    _pose_clock(clock, times[-1], data[-1])
+                    _pose_clock(clock, times[-1], last_datagram)
                 continue
             camera, schema = kinds[topic]
             if schema == "fragment":
@@ -450,7 +482,9 @@ class _Route:
         self.waypoint_lists: list[WaypointList] = []
         self._last_list: tuple[Any, ...] | None = None
         self._pending_t: list[int] = []
-        self._pending: list[bytes] = []
+        self._pending: list[bytes | np.ndarray] = []  # datagrams, or (N, size) arrays of them
+        self._pending_n = 0
+        self._rows = False  # whether some of _pending are arrays
 
     def add(self, times: list[int], data: list[bytes]) -> None:
         if self.ptype == PacketType.WAYPOINTS:
@@ -459,17 +493,45 @@ class _Route:
         elif self.ptype in BULK_TYPES:
             self._pending_t.extend(times)
             self._pending.extend(data)
-            if len(self._pending) >= DECODE_BATCH:
+            self._pending_n += len(data)
+            if self._pending_n >= DECODE_BATCH:
                 self.flush()
+
+    def add_rows(self, times: list[int], rows: np.ndarray) -> None:
+        """Datagrams of this fixed-size type as an (N, size) uint8 array (`_fixed_rows`)."""
+        self._pending_t.extend(times)
+        self._pending.append(rows)
+        self._pending_n += len(rows)
+        self._rows = True
+        if self._pending_n >= DECODE_BATCH:
+            self.flush()
 
     def flush(self) -> None:
         """Decode what is pending (one decode_batch call for many chunks' datagrams)."""
         if not self._pending or self.ptype is None:
             return
-        batch = decode_batch(self.ptype, self._pending)
+        pending = self._pending
+        if not self._rows:
+            batch = decode_batch(self.ptype, cast(list[bytes], pending))
+        elif all(isinstance(p, np.ndarray) for p in pending):
+            # datagrams of the right size: decode_batch's own rows (rejects named from them)
+            batch = decode_rows(self.ptype, np.concatenate(pending))
+        else:
+            batch = decode_batch(self.ptype, _datagrams(pending))
         self.times.append(np.asarray(self._pending_t, dtype=np.int64)[batch.index])
         self.records.append(batch.records)
-        self._pending_t, self._pending = [], []
+        self._pending_t, self._pending, self._pending_n, self._rows = [], [], 0, False
+
+
+def _datagrams(pending: list[bytes | np.ndarray]) -> list[bytes]:
+    """Pending datagrams and arrays of them as one list of datagrams, in order."""
+    out: list[bytes] = []
+    for p in pending:
+        if isinstance(p, np.ndarray):
+            out.extend(row.tobytes() for row in p)
+        else:
+            out.append(p)
+    return out
 
 
 def _decode_routes(

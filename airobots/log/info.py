@@ -130,7 +130,12 @@ class LogInfo:
 
 class RateCounter:
     """One channel's times on one clock, fed batch by batch (ns, in order): the count, the
-    messages in each whole second from the first, the interval histogram, long intervals."""
+    messages in each whole second from the first, the interval histogram, long intervals.
+
+    A batch is queued and the queue counted in one numpy pass (the figures of batches
+    counted one by one: `add` over the whole is `add` over its parts), so a stereo
+    flight's chunks of ten messages a channel cost a list append each, not a dozen numpy
+    calls; `count`, `first` and `last` are kept at once."""
 
     def __init__(self) -> None:
         self.count = 0
@@ -140,9 +145,12 @@ class RateCounter:
         self._hist = np.zeros(_BINS_PER_OCTAVE * _OCTAVES + 1, np.int64)
         self._long_at: list[IntArray] = []  # log time of the message before a long interval
         self._long_ns: list[IntArray] = []
+        self._counted_last: int | None = None  # the last time counted (queue aside)
         self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
         self._pending_dt: list[IntArray] = []
         self._pending_n = 0
+        self._queued: list[tuple[IntArray, IntArray]] = []  # (times, log times) not counted
+        self._queued_n = 0
 
     def _histogram(self) -> None:
         if not self._pending_dt:
@@ -162,6 +170,26 @@ class RateCounter:
             return
         if self.first is None:
             self.first = int(t[0])
+        self._queued.append((t, log_ns if log_ns is not None else t))
+        self._queued_n += len(t)
+        self.count += len(t)
+        self.last = int(t[-1])
+        # a bound on what waits: a 100 Hz channel brings ~50 times a chunk, so a count of
+        # 65,536 alone held 11 minutes of small arrays
+        if self._queued_n >= PENDING_INTERVALS or len(self._queued) >= PENDING_BATCHES:
+            self._count_queued()
+
+    def _count_queued(self) -> None:
+        """Count the queued batches as one (their times and log times concatenated)."""
+        if not self._queued:
+            return
+        if len(self._queued) == 1:
+            t, at = self._queued[0]
+        else:
+            t = np.concatenate([q[0] for q in self._queued])
+            at = np.concatenate([q[1] for q in self._queued])
+        self._queued, self._queued_n = [], 0
+        assert self.first is not None
         sec = np.maximum((t - self.first) // 1_000_000_000, 0)
         counts = np.bincount(sec)
         if len(counts) > len(self._per_second):
@@ -169,31 +197,29 @@ class RateCounter:
                 [self._per_second, np.zeros(len(counts) - len(self._per_second), np.int64)]
             )
         self._per_second[: len(counts)] += counts
-        prev = t[:1] if self.last is None else np.asarray([self.last], np.int64)
-        dt = np.diff(np.concatenate([prev, t]))[0 if self.last is not None else 1 :]
+        last = self._counted_last
+        prev = t[:1] if last is None else np.asarray([last], np.int64)
+        dt = np.diff(np.concatenate([prev, t]))[0 if last is not None else 1 :]
         dt = np.maximum(dt, 0)
         self._pending_dt.append(dt)  # histogrammed many batches at once (few numpy calls)
         self._pending_n += len(dt)
-        # a bound on the intervals and on the arrays pending: a 100 Hz channel brings ~50
-        # intervals a chunk, so a count of 65,536 alone held 11 minutes of small arrays
         if self._pending_n >= PENDING_INTERVALS or len(self._pending_dt) >= PENDING_BATCHES:
             self._histogram()
         long = np.flatnonzero(dt > GAP_MIN_NS)
         if len(long):
-            at = log_ns if log_ns is not None else t
-            offset = 0 if self.last is not None else 1  # dt[i] ends at message i (+1)
+            offset = 0 if last is not None else 1  # dt[i] ends at message i (+1)
             before = long + offset - 1
             self._long_at.append(
                 np.where(before >= 0, at[np.maximum(before, 0)], self._prev_log).astype(np.int64)
             )
             self._long_ns.append(dt[long])
-        self.count += len(t)
-        self.last = int(t[-1])
-        self._prev_log = int((log_ns if log_ns is not None else t)[-1])
+        self._counted_last = int(t[-1])
+        self._prev_log = int(at[-1])
 
     def rates(self) -> tuple[float, float, float]:
         """(min, mean, max) rate in Hz: mean over the span, min and max over the whole
         1 s windows between the first message and the last."""
+        self._count_queued()
         if self.count < 2 or self.first is None or self.last is None:
             return 0.0, 0.0, 0.0
         span = (self.last - self.first) / 1e9
@@ -207,6 +233,7 @@ class RateCounter:
 
     def median_interval_ns(self) -> float:
         """The median interval, from the histogram (within 0.3 %)."""
+        self._count_queued()
         self._histogram()
         total = int(self._hist.sum())
         if not total:
@@ -217,6 +244,7 @@ class RateCounter:
     def gaps(self, start_ns: int) -> list[tuple[float, float]]:
         """Intervals longer than GAP_FACTOR times the median and GAP_MIN_NS: (start s after
         `start_ns` in log time, length s on this counter's clock)."""
+        self._count_queued()
         if self.count < 3 or not self._long_ns:
             return []
         limit = max(GAP_FACTOR * self.median_interval_ns(), GAP_MIN_NS)

@@ -18,9 +18,9 @@ import mmap
 import os
 import struct
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, overload
 
 import numpy as np
 
@@ -480,11 +480,46 @@ def open_mapped(path: str | os.PathLike[str]) -> mmap.mmap:
         raise LogError(f"cannot open {path}: {err.strerror or err}") from err
 
 
+class Payloads(Sequence[memoryview]):
+    """The payloads of one channel's messages in a chunk, each a view into the chunk's
+    decompressed records made only when asked for: a reader that takes a channel's bytes
+    in numpy passes (`bounds`) builds no Python object a message. Holding it holds a view
+    of the chunk's buffer, so `RecordBuffers` never reuses that buffer under it."""
+
+    __slots__ = ("_ends", "_starts", "_view")
+
+    def __init__(self, view: memoryview, starts: np.ndarray, ends: np.ndarray) -> None:
+        self._view, self._starts, self._ends = view, starts, ends
+
+    def bounds(self) -> tuple[memoryview, np.ndarray, np.ndarray]:
+        """The chunk's records and where each payload starts and ends in them (int64)."""
+        return self._view, self._starts, self._ends
+
+    def __len__(self) -> int:
+        return len(self._starts)
+
+    @overload
+    def __getitem__(self, i: int) -> memoryview: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[memoryview]: ...
+
+    def __getitem__(self, i: int | slice) -> memoryview | list[memoryview]:
+        if isinstance(i, slice):
+            return list(self)[i]
+        return self._view[int(self._starts[i]) : int(self._ends[i])]
+
+    def __iter__(self) -> Iterator[memoryview]:
+        view = self._view
+        starts, ends = self._starts.tolist(), self._ends.tolist()
+        return iter([view[a:b] for a, b in zip(starts, ends, strict=True)])
+
+
 class ChannelSlice(NamedTuple):
     """The messages of one channel in one chunk, in file order."""
 
     times: list[int]  # log time, ns
-    payloads: list[memoryview]  # views into the chunk's decompressed records
+    payloads: Sequence[memoryview]  # views into the chunk's decompressed records
     offsets: list[int]  # of each message record in the chunk (the file order)
 
 
@@ -637,7 +672,8 @@ def _messages(
     at = _index_of_few(mm, ref, channel_ids)
     if at is not None:
         return _indexed(mm, at, records, set(at), lo, hi)
-    return _walk(records, channel_ids, lo, hi)
+    found = _walk_by_index(mm, ref, records, channel_ids, lo, hi)
+    return found if found is not None else _walk(records, channel_ids, lo, hi)
 
 
 def _indexed(
@@ -681,8 +717,129 @@ def _indexed(
     return out
 
 
+def _words(records: bytes | bytearray, dtype: str) -> np.ndarray:
+    """The little-endian word of `dtype` that starts at each byte of `records` (overlapping
+    views, no copy): one gather reads a field of many records at unaligned offsets."""
+    width = np.dtype(dtype).itemsize
+    count = max(len(records) - width + 1, 0)
+    return np.ndarray((count,), dtype=dtype, buffer=records, strides=(1,))
+
+
+def _listed_offsets(mm: mmap.mmap, ref: ChunkRef) -> tuple[list[int], list[int], np.ndarray] | None:
+    """The channels of a chunk, how many messages each, and the offsets of their message
+    records as the chunk's MessageIndex records list them, channel after channel (in the
+    order of `ref.index_offsets`). None where a MessageIndex record is missing or empty."""
+    cids, sizes, parts = [], [], []
+    size = len(mm)
+    for cid, at in ref.index_offsets.items():
+        if at + 15 > size or mm[at] != OP_MESSAGE_INDEX:
+            return None
+        (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
+        if n_bytes % 16 or at + 15 + n_bytes > size or not n_bytes:
+            return None
+        cids.append(cid)
+        sizes.append(n_bytes // 16)
+        parts.append(np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 15)[1::2])
+    if not parts:
+        return None
+    return cids, sizes, np.concatenate(parts)
+
+
+def _walk_by_index(
+    mm: mmap.mmap,
+    ref: ChunkRef,
+    records: bytes | bytearray,
+    channel_ids: set[int],
+    lo: int,
+    hi: int,
+) -> ChunkMessages | None:
+    """What `_walk` gives, in a few numpy passes over the whole chunk instead of a Python
+    step a record: the chunk's MessageIndex records say where each channel's messages lie,
+    and those offsets are only trusted once they chain (each record ends where the next
+    listed one starts, or the records between them, walked, are no messages and land on
+    it, as from the chunk's start and to its end) and each record names the channel that
+    lists it; log times are read from the records themselves. None where they do not: the
+    caller walks the chunk (a damaged or foreign index gives the walk's messages, or its
+    error)."""
+    listed = _listed_offsets(mm, ref)
+    if listed is None:
+        return None
+    channels, sizes, raw_offsets = listed
+    n = len(records)
+    if int(raw_offsets.max()) + 9 + 22 > n:
+        return None
+    offsets = raw_offsets.astype(np.int64)  # grouped by channel, as listed
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    labels = np.repeat(np.asarray(channels, dtype=np.uint16), sizes)
+    order = np.argsort(offsets, kind="stable")
+    chain = offsets[order]
+    data = np.frombuffer(records, dtype=np.uint8)
+    u64 = _words(records, "<u8")
+    lengths = u64[offsets + 1]
+    # a body shorter than the message header (22 B) the walk would read past: walk it
+    if (
+        not bool((data[offsets] == OP_MESSAGE).all())
+        or bool((lengths < 22).any())
+        or bool((lengths > n).any())
+        or not bool((_words(records, "<u2")[offsets + 9] == labels).all())
+    ):
+        return None
+    ends = offsets + 9 + lengths.astype(np.int64)
+    chain_ends = ends[order]
+    if int(chain_ends[-1]) > n or bool((chain_ends[:-1] > chain[1:]).any()):
+        return None
+    # what lies between listed messages (schemas, channels) must be records, no message
+    gaps = np.flatnonzero(chain_ends[:-1] != chain[1:]).tolist()
+    spans = [(0, int(chain[0]))] + [(int(chain_ends[g]), int(chain[g + 1])) for g in gaps]
+    spans.append((int(chain_ends[-1]), n))
+    for pos, stop in spans:
+        while pos < stop:
+            if pos + 9 > stop:
+                return None
+            opcode, length = _RECORD.unpack_from(records, pos)
+            if opcode == OP_MESSAGE:
+                return None
+            pos += 9 + length
+        if pos != stop:
+            return None
+    if lo >= _U64_END:
+        return {}
+    times = u64[offsets + 9 + 6]
+    # file order within each channel (an index in log-time order may list them otherwise)
+    steps = np.diff(offsets)
+    steps[bounds[1:-1] - 1] = 1  # where one channel's list ends and the next begins
+    if bool((steps <= 0).any()):
+        within = np.lexsort((offsets, np.repeat(np.arange(len(channels)), sizes)))
+        offsets, ends, times = offsets[within], ends[within], times[within]
+    keep = None
+    # uint64 scalars: beside a Python int numpy compares through a slow promotion path
+    if lo > 0:
+        keep = times >= np.uint64(lo)
+    if hi < _U64_END:
+        below = times < np.uint64(max(hi, 0))
+        keep = below if keep is None else keep & below
+    if keep is not None:
+        kept = np.concatenate([[0], np.cumsum(keep)])
+        bounds = kept[bounds]
+        offsets, ends, times = offsets[keep], ends[keep], times[keep]
+    at_list, time_list = offsets.tolist(), times.tolist()
+    starts = offsets + 9 + 22
+    view = memoryview(records)
+    cuts = bounds.tolist()
+    found: list[tuple[int, int, ChannelSlice]] = []
+    for i, cid in enumerate(channels):
+        a, b = cuts[i], cuts[i + 1]
+        if a == b or cid not in channel_ids:
+            continue
+        payloads = Payloads(view, starts[a:b], ends[a:b])
+        found.append((at_list[a], cid, ChannelSlice(time_list[a:b], payloads, at_list[a:b])))
+    # the walk's dict order: channels by their first message kept in the chunk
+    found.sort()
+    return {cid: part for _, cid, part in found}
+
+
 def _walk(records: bytes | bytearray, channel_ids: set[int], lo: int, hi: int) -> ChunkMessages:
-    out: ChunkMessages = {}
+    lists: dict[int, tuple[list[int], list[memoryview], list[int]]] = {}
     view = memoryview(records)
     unpack_record = _RECORD.unpack_from
     unpack_message = _MESSAGE.unpack_from
@@ -693,14 +850,14 @@ def _walk(records: bytes | bytearray, channel_ids: set[int], lo: int, hi: int) -
         if opcode == OP_MESSAGE:
             cid, _, log_time, _ = unpack_message(records, body)
             if cid in channel_ids and lo <= log_time < hi:
-                entry = out.get(cid)
+                entry = lists.get(cid)
                 if entry is None:
-                    entry = out[cid] = ChannelSlice([], [], [])
-                entry.times.append(log_time)
-                entry.payloads.append(view[body + 22 : body + length])
-                entry.offsets.append(pos)
+                    entry = lists[cid] = ([], [], [])
+                entry[0].append(log_time)
+                entry[1].append(view[body + 22 : body + length])
+                entry[2].append(pos)
         pos = body + length
-    return out
+    return {cid: ChannelSlice(*entry) for cid, entry in lists.items()}
 
 
 def _varint(buf: memoryview, pos: int) -> tuple[int, int]:

@@ -20,6 +20,7 @@ than GAP_MIN_NS.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from airobots.codecs import (
+    Batch,
     FrameAssembler,
     ImageFragment,
     PacketType,
@@ -340,13 +342,104 @@ def _sorted(times: list[int]) -> IntArray:
     return t if len(t) < 2 or bool(np.all(t[1:] >= t[:-1])) else np.sort(t)
 
 
+class _Datagrams:
+    """The valid datagrams of one raw topic in one chunk, parsed: their log times, bytes
+    (IMAGE: the fragments' Timestamps instead) and where their bytes start among the
+    window's of their type (None: not decoded in bulk)."""
+
+    __slots__ = ("at", "data", "image_ticks", "times")
+
+    def __init__(self) -> None:
+        self.times: list[int] = []
+        self.data: list[bytes] = []
+        self.image_ticks: list[int] = []
+        self.at: int | None = None
+
+
+class _Parser:
+    """The RawDatagram parse of every datagram, in the log's order: rejections counted,
+    IMAGE fragments fed to the frame assembler; each fixed-size type's bytes gathered
+    over a window of chunks for one decode_batch call (a row decodes on its own, so a
+    call over many chunks gives each chunk's rows as its own call did)."""
+
+    def __init__(self) -> None:
+        self.raw_cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
+        self.msg: Any = self.raw_cls()
+        self.rejections: dict[str, int] = {}
+        self.assembler = FrameAssembler()
+        self.datagrams = 0
+        self.pending: dict[PacketType, list[bytes]] = {}
+
+    def parse(self, ch: _Channel, times: list[int], payloads: Iterable[memoryview]) -> _Datagrams:
+        out = _Datagrams()
+        raw_cls, rejections = self.raw_cls, self.rejections
+        msg: Any = self.msg
+        for t, payload in zip(times, payloads, strict=True):
+            self.datagrams += 1
+            if self.datagrams % PARSES_PER_MESSAGE == 0:
+                msg = self.msg = raw_cls()  # its arena only grows (see the reader)
+            msg.ParseFromString(payload)
+            if not msg.valid:
+                rejections[msg.reject_reason] = rejections.get(msg.reject_reason, 0) + 1
+                continue
+            if ch.ptype == PacketType.IMAGE:  # decoded once, for the frames and the clock
+                try:
+                    fragment = ImageFragment.unpack(msg.data)
+                except PacketError:
+                    continue
+                self.assembler.feed(fragment)
+                out.image_ticks.append(fragment.timestamp)
+                out.times.append(t)
+                continue
+            out.times.append(t)
+            out.data.append(msg.data)
+        if ch.ptype is not None and ch.ptype not in (PacketType.IMAGE, PacketType.WAYPOINTS):
+            rows = self.pending.setdefault(ch.ptype, [])
+            out.at = len(rows)
+            rows.extend(out.data)
+        return out
+
+    def decode(self) -> dict[PacketType, Batch]:
+        """The window's datagrams of each type decoded (one call a type); a new window."""
+        batches = {p: decode_batch(p, rows) for p, rows in self.pending.items()}
+        self.pending = {}
+        return batches
+
+
+DECODE_WINDOW = 64  # chunks whose datagrams are decoded at once: ~6 s of a stereo flight
+
+_ChunkRead = list[tuple[str, list[int], _Datagrams | None]]
+
+
+def _read_windows(
+    log: FlightLog, chans: dict[str, _Channel], parser: _Parser, pose_topic: str
+) -> Iterator[tuple[list[_ChunkRead], dict[PacketType, Batch]]]:
+    """Windows of DECODE_WINDOW chunks: per chunk, its topics in the order they are counted
+    (POSE first, the clock; the other datagrams; then what was decoded from them) with
+    their log times and parsed datagrams, and the window's decoded batches. A chunk's
+    payloads are parsed as it comes (no view of it outlives its turn)."""
+    window: list[_ChunkRead] = []
+    for chunk in log.chunks():
+        read: _ChunkRead = []
+        for topic in sorted(
+            chunk, key=lambda t: (t != pose_topic, not t.startswith(layout.RAW_PREFIX))
+        ):
+            part = chunk[topic]
+            ch = chans[topic]
+            parsed = parser.parse(ch, part.times, part.payloads) if ch.raw else None
+            read.append((topic, part.times, parsed))
+        del chunk
+        window.append(read)
+        if len(window) >= DECODE_WINDOW:
+            yield window, parser.decode()
+            window = []
+    if window:
+        yield window, parser.decode()
+
+
 def log_info(log: FlightLog) -> LogInfo:
     """Compute the `info` figures of an open log (reads it once, a chunk at a time)."""
-    raw_cls: Any = schemas.message_class(schemas.RAW_DATAGRAM)
-    msg = raw_cls()
-    rejections: dict[str, int] = {}
-    assembler = FrameAssembler()
-    datagrams = 0
+    parser = _Parser()
     first_dg: int | None = None  # log times of the first and last datagram
     last_dg: int | None = None
     chans = {t: _Channel(t) for t in log.channels}
@@ -355,77 +448,58 @@ def log_info(log: FlightLog) -> LogInfo:
     pose_log: IntArray = np.zeros(0, np.int64)  # this chunk's POSE, for the offset
     pose_sim: IntArray = np.zeros(0, np.int64)
     twins = _Twins()
-    for chunk in log.chunks():
-        twins.next_chunk()
-        # POSE first (the clock), the other datagrams, then what was decoded from them
-        for topic in sorted(
-            chunk, key=lambda t: (t != pose_topic, not t.startswith(layout.RAW_PREFIX))
-        ):
-            part = chunk[topic]
-            ch = chans[topic]
-            log_ns = _sorted(part.times)
-            ch.log.add(log_ns)
-            if not ch.raw:
-                sim_ns, found, keep = twins.lookup(ch.derived, log_ns)
-                ch.repeated += int(len(keep) - np.count_nonzero(keep))
-                _add_decoded(ch, log_ns, sim_ns, found, keep, pose_log, pose_sim, has_pose)
-                continue
-            if len(log_ns):
-                first_dg = int(log_ns[0]) if first_dg is None else min(first_dg, int(log_ns[0]))
-                last_dg = int(log_ns[-1]) if last_dg is None else max(last_dg, int(log_ns[-1]))
-            valid_t: list[int] = []
-            data: list[bytes] = []
-            image_ticks: list[int] = []
-            for t, payload in zip(part.times, part.payloads, strict=True):
-                datagrams += 1
-                if datagrams % PARSES_PER_MESSAGE == 0:
-                    msg = raw_cls()  # its arena only grows (see the reader)
-                msg.ParseFromString(payload)
-                if not msg.valid:
-                    rejections[msg.reject_reason] = rejections.get(msg.reject_reason, 0) + 1
+    for window, batches in _read_windows(log, chans, parser, pose_topic):
+        for read in window:
+            twins.next_chunk()
+            for topic, times, parsed in read:
+                ch = chans[topic]
+                log_ns = _sorted(times)
+                ch.log.add(log_ns)
+                if parsed is None:
+                    sim_ns, found, keep = twins.lookup(ch.derived, log_ns)
+                    ch.repeated += int(len(keep) - np.count_nonzero(keep))
+                    _add_decoded(ch, log_ns, sim_ns, found, keep, pose_log, pose_sim, has_pose)
                     continue
-                if ch.ptype == PacketType.IMAGE:  # decoded once, for the frames and the clock
-                    try:
-                        fragment = ImageFragment.unpack(msg.data)
-                    except PacketError:
-                        continue
-                    assembler.feed(fragment)
-                    image_ticks.append(fragment.timestamp)
-                    valid_t.append(t)
+                if len(log_ns):
+                    first = int(log_ns[0])
+                    first_dg = first if first_dg is None else min(first_dg, first)
+                    last = int(log_ns[-1])
+                    last_dg = last if last_dg is None else max(last_dg, last)
+                if ch.ptype is None:  # no packet type (UNKNOWN): no Timestamps, log time only
                     continue
-                valid_t.append(t)
-                data.append(msg.data)
-            if ch.ptype is None:  # no packet type (UNKNOWN): no Timestamps, log time only
-                continue
-            if ch.ptype == PacketType.IMAGE:
-                t_valid = np.asarray(valid_t, dtype=np.int64)
-                ticks = np.asarray(image_ticks, dtype=np.int64)
-            elif ch.ptype == PacketType.WAYPOINTS:  # a few a flight; an empty list has no record
-                t_valid, ticks = _waypoints_ticks(valid_t, data)
-            else:
-                batch = decode_batch(ch.ptype, data)
-                t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index]
-                ticks = batch.records["timestamp"]
-            assert ch.ticks is not None
-            sim_ns = ch.ticks.ns(ticks)
-            order = np.argsort(t_valid, kind="stable")
-            if ch.ptype != PacketType.IMAGE and len(order):
-                # a re-send: counted apart, so rates and gaps are the sender's (an IMAGE
-                # frame's fragments share their Timestamp)
-                fresh = fresh_mask(sim_ns[order], ch.sim.last)
-                ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
-                twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
-                order = order[fresh]
-            ch.sim.add(sim_ns[order], t_valid[order])
-            if topic == pose_topic and len(t_valid):
-                keep_l, keep_s = pose_log[-1:], pose_sim[-1:]
-                pose_log = np.concatenate([keep_l, t_valid[order]])
-                pose_sim = np.concatenate([keep_s, sim_ns[order]])
-                for other in chans.values():  # what came before the first POSE
-                    if other.held:
-                        held, other.held = other.held, []
-                        for h in held:
-                            _add_mapped(other, h, pose_log, pose_sim, True)
+                valid_t = parsed.times
+                if ch.ptype == PacketType.IMAGE:
+                    t_valid = np.asarray(valid_t, dtype=np.int64)
+                    ticks = np.asarray(parsed.image_ticks, dtype=np.int64)
+                elif ch.ptype == PacketType.WAYPOINTS:  # a few a flight; an empty list: none
+                    t_valid, ticks = _waypoints_ticks(valid_t, parsed.data)
+                else:
+                    assert parsed.at is not None
+                    batch = batches[ch.ptype]
+                    a, b = np.searchsorted(batch.index, [parsed.at, parsed.at + len(valid_t)])
+                    t_valid = np.asarray(valid_t, dtype=np.int64)[batch.index[a:b] - parsed.at]
+                    ticks = batch.records["timestamp"][a:b]
+                assert ch.ticks is not None
+                sim_ns = ch.ticks.ns(ticks)
+                order = np.argsort(t_valid, kind="stable")
+                if ch.ptype != PacketType.IMAGE and len(order):
+                    # a re-send: counted apart, so rates and gaps are the sender's (an IMAGE
+                    # frame's fragments share their Timestamp)
+                    fresh = fresh_mask(sim_ns[order], ch.sim.last)
+                    ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
+                    twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
+                    order = order[fresh]
+                ch.sim.add(sim_ns[order], t_valid[order])
+                if topic == pose_topic and len(t_valid):
+                    keep_l, keep_s = pose_log[-1:], pose_sim[-1:]
+                    pose_log = np.concatenate([keep_l, t_valid[order]])
+                    pose_sim = np.concatenate([keep_s, sim_ns[order]])
+                    for other in chans.values():  # what came before the first POSE
+                        if other.held:
+                            held, other.held = other.held, []
+                            for h in held:
+                                _add_mapped(other, h, pose_log, pose_sim, True)
+    rejections, assembler, datagrams = parser.rejections, parser.assembler, parser.datagrams
     pose = chans.get(pose_topic)
     sim_span = None
     if pose is not None and pose.sim.count and pose.sim.first is not None:

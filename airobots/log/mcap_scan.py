@@ -725,7 +725,9 @@ def _words(records: bytes | bytearray, dtype: str) -> np.ndarray:
     return np.ndarray((count,), dtype=dtype, buffer=records, strides=(1,))
 
 
-def _listed_offsets(mm: mmap.mmap, ref: ChunkRef) -> tuple[list[int], list[int], np.ndarray] | None:
+def _listed_offsets(
+    mm: mmap.mmap | bytes, ref: ChunkRef
+) -> tuple[list[int], list[int], np.ndarray] | None:
     """The channels of a chunk, how many messages each, and the offsets of their message
     records as the chunk's MessageIndex records list them, channel after channel (in the
     order of `ref.index_offsets`). None where a MessageIndex record is missing or empty."""
@@ -746,7 +748,7 @@ def _listed_offsets(mm: mmap.mmap, ref: ChunkRef) -> tuple[list[int], list[int],
 
 
 def _walk_by_index(
-    mm: mmap.mmap,
+    mm: mmap.mmap | bytes,
     ref: ChunkRef,
     records: bytes | bytearray,
     channel_ids: set[int],

@@ -230,12 +230,19 @@ def _raw_data(payload: memoryview) -> bytes:
     return bytes(msg.data)
 
 
+# datagrams of a channel in a chunk that pay for numpy passes (~8 calls) over `_raw_data`
+# (~1 us each): a stereo chunk brings ~10 a channel, a telemetry-only one ~40
+FIXED_ROWS_MIN = 24
+
+
 def _fixed_rows(payloads: Sequence[memoryview], ptype: PacketType | None) -> np.ndarray | None:
     """The datagrams of one channel's serialized airobots.RawDatagrams in a chunk as an
     (N, size) uint8 array, in numpy passes (no Python object a message), when the type is
     of fixed size and every payload holds `data` first with that many bytes, as the
     recorder writes it: the bytes `_raw_data` would slice out. None otherwise."""
-    if not isinstance(payloads, Payloads) or ptype not in BULK_TYPES or not len(payloads):
+    if not isinstance(payloads, Payloads) or ptype not in BULK_TYPES:
+        return None
+    if len(payloads) < FIXED_ROWS_MIN:
         return None
     cls = PACKET_CLASSES[ptype]
     if not issubclass(cls, FixedPacket) or cls.SIZE >= 0x80:

@@ -725,15 +725,21 @@ def _words(records: bytes | bytearray, dtype: str) -> np.ndarray:
     return np.ndarray((count,), dtype=dtype, buffer=records, strides=(1,))
 
 
+# the messages a chunk needs for its index to pay: a numpy pass costs ~20 numpy calls a
+# chunk, a Python step ~1.5 us a record (a stereo chunk of ~230 records walks as fast)
+WALK_BY_INDEX_MIN = 400
+
+
 def _listed_offsets(
     mm: mmap.mmap | bytes, ref: ChunkRef
 ) -> tuple[list[int], list[int], np.ndarray] | None:
     """The channels of a chunk, how many messages each, and the offsets of their message
     records as the chunk's MessageIndex records list them, channel after channel (in the
     order of `ref.index_offsets`). None where a MessageIndex record is missing or empty."""
-    cids, sizes, parts = [], [], []
+    cids, sizes = [], []
     size = len(mm)
-    for cid, at in ref.index_offsets.items():
+    index_at = ref.index_offsets
+    for cid, at in index_at.items():
         if at + 15 > size or mm[at] != OP_MESSAGE_INDEX:
             return None
         (n_bytes,) = _U32.unpack_from(mm, at + 9 + 2)
@@ -741,9 +747,12 @@ def _listed_offsets(
             return None
         cids.append(cid)
         sizes.append(n_bytes // 16)
-        parts.append(np.frombuffer(mm, dtype="<u8", count=n_bytes // 8, offset=at + 15)[1::2])
-    if not parts:
+    if sum(sizes) < WALK_BY_INDEX_MIN:
         return None
+    parts = [
+        np.frombuffer(mm, dtype="<u8", count=2 * n, offset=index_at[cid] + 15)[1::2]
+        for cid, n in zip(cids, sizes, strict=True)
+    ]
     return cids, sizes, np.concatenate(parts)
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from airobots.log import mcap_scan
+from airobots.log import flight, mcap_scan
 from airobots.log.flight import load_flight
 from airobots.log.info import log_info
 from airobots.log.mcap_scan import (
@@ -32,6 +32,16 @@ from airobots.log.mcap_scan import (
 from airobots.log.reader import open_log
 
 GOLDEN = Path(__file__).resolve().parents[1] / "golden"
+
+
+@pytest.fixture(autouse=True)
+def every_chunk_by_index(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fast paths taken however few the messages (they pay from a few hundred a chunk,
+    a few dozen a channel), so that small logs and chunks hold them against the walk."""
+    monkeypatch.setattr(mcap_scan, "WALK_BY_INDEX_MIN", 0)
+    monkeypatch.setattr(flight, "FIXED_ROWS_MIN", 1)
+
+
 GOLDEN_LOGS = sorted(GOLDEN.glob("*.mcap"))
 U64_END = 1 << 64
 
@@ -215,6 +225,7 @@ def test_load_flight_and_info_as_the_walk_gives_them(
     with open_log(path) as log:
         fast_info = log_info(log).as_dict()
     walk_only(monkeypatch)
+    monkeypatch.setattr(flight, "FIXED_ROWS_MIN", 1 << 62)
     slow = load_flight(path)
     with open_log(path) as log:
         assert log_info(log).as_dict() == fast_info
@@ -231,3 +242,12 @@ def test_load_flight_and_info_as_the_walk_gives_them(
     for name, images in fast.images.items():
         assert np.array_equal(images.time_ns, slow.images[name].time_ns)
         assert images.data == slow.images[name].data
+
+
+def test_a_chunk_of_few_messages_is_walked() -> None:
+    rng = np.random.default_rng(22)
+    records, index = random_chunk(rng)
+    file, ref = with_index(records, index)
+    assert _walk_by_index(file, ref, records, set(index), 0, U64_END) is not None
+    mcap_scan.WALK_BY_INDEX_MIN = sum(len(e) for e in index.values()) + 1  # undone by the fixture
+    assert _walk_by_index(file, ref, records, set(index), 0, U64_END) is None

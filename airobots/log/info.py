@@ -369,6 +369,7 @@ class _Parser:
         self.assembler = FrameAssembler()
         self.datagrams = 0
         self.pending: dict[PacketType, list[bytes]] = {}
+        self.pending_rows = 0
 
     def parse(self, ch: _Channel, times: list[int], payloads: Iterable[memoryview]) -> _Datagrams:
         out = _Datagrams()
@@ -397,16 +398,18 @@ class _Parser:
             rows = self.pending.setdefault(ch.ptype, [])
             out.at = len(rows)
             rows.extend(out.data)
+            self.pending_rows += len(out.data)
         return out
 
     def decode(self) -> dict[PacketType, Batch]:
         """The window's datagrams of each type decoded (one call a type); a new window."""
         batches = {p: decode_batch(p, rows) for p, rows in self.pending.items()}
-        self.pending = {}
+        self.pending, self.pending_rows = {}, 0
         return batches
 
 
 DECODE_WINDOW = 64  # chunks whose datagrams are decoded at once: ~6 s of a stereo flight
+DECODE_ROWS = 16384  # or fewer, when they bring this many datagrams (bounded memory)
 
 _ChunkRead = list[tuple[str, list[int], _Datagrams | None]]
 
@@ -430,7 +433,7 @@ def _read_windows(
             read.append((topic, part.times, parsed))
         del chunk
         window.append(read)
-        if len(window) >= DECODE_WINDOW:
+        if len(window) >= DECODE_WINDOW or parser.pending_rows >= DECODE_ROWS:
             yield window, parser.decode()
             window = []
     if window:

@@ -20,7 +20,7 @@ from airobots.codecs import MState, Omega, PacketType, Pose, Wrench
 from airobots.flows import refly
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
-from airobots.log import reader
+from airobots.log import info, reader
 from airobots.log.dump import DumpFilter, format_rows, row, select
 from airobots.log.info import log_info
 from airobots.log.mcap_out import ChunkPolicy
@@ -79,6 +79,9 @@ def small_windows(monkeypatch: pytest.MonkeyPatch) -> None:
         if hasattr(module, "PARSES_PER_MESSAGE"):
             monkeypatch.setattr(module, "PARSES_PER_MESSAGE", 128)
     monkeypatch.setattr(refly, "PAIR_HORIZON_NS", 250_000_000)
+    # info's windows: chunks decoded at once, batches a rate counter queues
+    monkeypatch.setattr(info, "DECODE_WINDOW", 8)
+    monkeypatch.setattr(info, "PENDING_BATCHES", 8)
 
 
 def _peak(run: Callable[[], object]) -> int:

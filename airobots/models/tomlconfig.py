@@ -10,6 +10,7 @@ unknown keys, wrong types or shapes and out-of-range values are a
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import math
 import tomllib
@@ -21,6 +22,21 @@ from typing import Any, TypeVar
 
 from airobots.codecs.packets import INT32_MAX
 from airobots.errors import ConfigError
+
+
+def toml_loads(text: str) -> dict[str, Any]:
+    """`tomllib.loads` with the garbage collector paused: a deeply nested file is refused by
+    the RecursionError tomllib meets, and a collection at that depth runs finalizers (an
+    earlier reader's buffers) that fail there too and print a stray "Exception ignored"
+    line beside the one error line."""
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        return tomllib.loads(text)
+    finally:
+        if paused:
+            gc.enable()
+
 
 T = TypeVar("T")
 
@@ -90,7 +106,7 @@ def read_toml(path: Path, missing: str = "no such file") -> dict[str, Any]:
     """
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            data = toml_loads(fh.read().decode("utf-8"))
     except FileNotFoundError as err:
         raise ConfigError(f"{missing}: {path}") from err
     except OSError as err:

@@ -32,6 +32,7 @@ from airobots.log.flight import Flight, load_flight
 from airobots.log.pieces import flight_path
 from airobots.models.mission import Mission, WaypointStep, mission_from_dict
 from airobots.models.scene import Scene, load_scene
+from airobots.models.tomlconfig import toml_loads
 from airobots.models.trajectory import (
     ATTITUDE_PLAN_ATTACHMENT,
     PLAN_ATTACHMENT,
@@ -165,7 +166,7 @@ def _approach_gap_m(flight: Flight) -> float:
 
 def _mission_plan(text: str, source: str, flight: Flight) -> Plan:
     try:
-        mission = mission_from_dict(tomllib.loads(text), source)
+        mission = mission_from_dict(toml_loads(text), source)
     except tomllib.TOMLDecodeError as err:
         raise ViewerError(f"{source} is not valid TOML: {err}") from err
     except RecursionError as err:  # tomllib recurses into nested arrays

@@ -98,6 +98,9 @@ def serve(fd: int, slots: int, in_bytes: int, out_bytes: int) -> None:
     """Answer the reader's jobs until its end of the job pipe closes."""
     slot_bytes = in_bytes + out_bytes
     crc32 = _crc32()
+    nice = int(os.environ.get("AIROBOTS_INFLATE_NICE", "0"))
+    if nice:
+        os.nice(nice)
     with mmap.mmap(fd, slots * slot_bytes) as shm, memoryview(shm) as view:
         os.write(1, RESULT.pack(READY, 0))
         while job := _read_exactly(0, JOB.size):

@@ -137,9 +137,12 @@ class ChunkInflater:
 
     @property
     def free(self) -> int:
-        """Slots that a chunk can be submitted to."""
-        self._drain()
+        """Slots that a chunk can be submitted to (as of the last `poll`)."""
         return len(self._free) if self._ready else 0
+
+    def poll(self) -> None:
+        """Read the answers there are (never waits, but in tests: PATIENCE_S)."""
+        self._drain()
 
     def _drain(self, due: bool = False) -> None:
         """Read the answers there are (waits PATIENCE_S for the start or an answer `due`);
@@ -167,7 +170,8 @@ class ChunkInflater:
 
     def answered(self) -> bool:
         """Whether the oldest chunk submitted and not given up is decompressed."""
-        self._drain(due=not self._done)
+        if not self._done:
+            self._drain(due=True)
         return bool(self._done)
 
     def give_up(self) -> None:
@@ -278,6 +282,7 @@ class InflatedRecords:
 
     def _top_up(self, start: int) -> None:
         inflater = self._inflater
+        inflater.poll()
         if not inflater.free:
             return
         self._next = max(self._next, start)

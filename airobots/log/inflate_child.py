@@ -98,9 +98,11 @@ def serve(fd: int, slots: int, in_bytes: int, out_bytes: int) -> None:
     """Answer the reader's jobs until its end of the job pipe closes."""
     slot_bytes = in_bytes + out_bytes
     crc32 = _crc32()
-    nice = int(os.environ.get("AIROBOTS_INFLATE_NICE", "0"))
-    if nice:
-        os.nice(nice)
+    if hasattr(os, "SCHED_BATCH"):
+        # never preempt the reader when a job wakes this: on a busy machine the child
+        # otherwise ran on the reader's core, in turn with it (a 5-minute stereo read spent
+        # 1.5 s preempted); on a quiet one it gets the other core at once
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
     with mmap.mmap(fd, slots * slot_bytes) as shm, memoryview(shm) as view:
         os.write(1, RESULT.pack(READY, 0))
         while job := _read_exactly(0, JOB.size):

@@ -38,6 +38,9 @@ ENV = "AIROBOTS_INFLATE_CHILD"  # "0": never; "1": for any log; else by MIN_RECO
 # below this much to decompress the child's start and the copies do not pay (bench/replay.py)
 MIN_RECORDS_BYTES = 256 << 20
 SLOTS = 4  # chunks decompressed ahead: enough to ride out the reader's slow chunks
+# how long the reader waits for the child's answer before it decompresses the chunk itself:
+# the child is likely mid-way through it (~1 ms a chunk); beyond, a busy machine holds it
+WAIT_S = 0.003
 # tests: wait for the child's start and answers (up to this many seconds each) instead of
 # decompressing here, so that the child serves every chunk it can
 PATIENCE_S = 0.0
@@ -142,13 +145,13 @@ class ChunkInflater:
 
     def poll(self) -> None:
         """Read the answers there are (never waits, but in tests: PATIENCE_S)."""
-        self._drain()
+        self._drain(0.0 if self._ready else PATIENCE_S)
 
-    def _drain(self, due: bool = False) -> None:
-        """Read the answers there are (waits PATIENCE_S for the start or an answer `due`);
-        ChildDied at the end of its pipe."""
-        if PATIENCE_S and (due or not self._ready):
-            select.select([self._results], [], [], PATIENCE_S)
+    def _drain(self, wait_s: float) -> None:
+        """Read the answers there are, after waiting up to `wait_s` for one; ChildDied at
+        the end of its pipe."""
+        if wait_s > 0:
+            select.select([self._results], [], [], wait_s)
         try:
             got = os.read(self._results, 64 * RESULT.size)
         except BlockingIOError:
@@ -168,10 +171,11 @@ class ChunkInflater:
             else:
                 self._done.append((slot, status, length))
 
-    def answered(self) -> bool:
-        """Whether the oldest chunk submitted and not given up is decompressed."""
+    def answered(self, wait_s: float = 0.0) -> bool:
+        """Whether the oldest chunk submitted and not given up is decompressed, after
+        waiting up to `wait_s` (PATIENCE_S in tests) for it."""
         if not self._done:
-            self._drain(due=True)
+            self._drain(max(wait_s, PATIENCE_S))
         return bool(self._done)
 
     def give_up(self) -> None:
@@ -254,9 +258,8 @@ class InflatedRecords:
         self._mm, self._refs, self._inflater = mm, refs, inflater
         self._submitted: collections.deque[int] = collections.deque()
         self._next = 0  # the first chunk neither submitted nor passed
-        # chunks to leave to this process: one each time the child was found behind (it
-        # is never waited for), so where the reader has little to do a chunk (info, check)
-        # both decompress
+        # chunks to leave to this process: one each time the child was found behind, so
+        # where the reader has little to do a chunk (compare, check) both decompress
         self._skip = 0
 
     def records(
@@ -266,11 +269,12 @@ class InflatedRecords:
         if self._submitted and self._submitted[0] == i:
             self._submitted.popleft()
             got = None
-            if self._inflater.answered():
+            if not self._inflater.answered():
+                self._skip += 1  # the child is behind: leave it one chunk less
+            if self._inflater.answered(WAIT_S):
                 got = self._inflater.take(buffer)
-            else:  # decompressed here rather than waited for (a wake-up is ms under load)
+            else:  # decompressed here rather than waited for longer
                 self._inflater.give_up()
-                self._skip += 1
             self._top_up(i + 1)
             return got if got is not None else inline()
         self._top_up(i + 1)  # the child works on the next chunks while this one is inflated here

@@ -537,7 +537,7 @@ def scan_chunks(
     # needs the GIL back after each zstd and CRC call, and while this thread runs Python it
     # waits up to the switch interval (5 ms) each time; measured, a prefetching reader was
     # 15-25 % slower (info, compare, check, replay), and the thread alone took 20x longer
-    ahead = _inflated(mm, refs, name) if check_crc else None
+    ahead = _inflated(mm, refs, channel_ids, name) if check_crc else None
     try:
         for i, ref in enumerate(refs):
             try:
@@ -564,12 +564,21 @@ def scan_chunks(
             ahead.close()
 
 
-def _inflated(mm: mmap.mmap, refs: list[ChunkRef], name: str) -> inflater.InflatedRecords | None:
+def _inflated(
+    mm: mmap.mmap, refs: list[ChunkRef], channel_ids: set[int], name: str
+) -> inflater.InflatedRecords | None:
     """The child process decompressing `refs` ahead, when they are worth one (None: this
     process decompresses them)."""
-    sizes = [ref.records_bytes for ref in refs]
+    # it pays where this process has Python work a chunk, a walk over its records (replay,
+    # info); where a few channels are read through the message indexes (compare, check)
+    # decompression is all the read, and on a busy machine the child's hand-overs cost
+    # more than they saved (compare of 5 min of stereo: 2.5-3.3 s inline, 3.7-4.7 s)
+    sizes = [
+        ref.records_bytes for ref in refs if 4 * len(channel_ids & ref.channels) > len(ref.channels)
+    ]
     if not inflater.wanted(sizes):
         return None
+    sizes = [ref.records_bytes for ref in refs]
     try:
         child = inflater.ChunkInflater(max(ref.length for ref in refs), max(sizes), name)
     except OSError:  # no memory file or no process to be had: the chunks are read here

@@ -6,7 +6,8 @@ heap, about 60 us a message; a 10-minute flight holds over a million records.
 This reads the summary section itself (channels, chunk index, statistics,
 attachments, metadata: the `mcap` library takes a second for the 6,000
 chunk indexes of a 10-minute flight), decompresses the chunks one by one
-(threads were slower: memory bandwidth, not the CPU, bounds zstd here) and
+(threads were slower: memory bandwidth, not the CPU, bounds zstd here; a long
+read has a child process decompress them a few ahead, `inflater`) and
 walks the records with one struct call each, so a flight is read in seconds.
 Messages come in file order, which the recorder writes in log-time order.
 """

@@ -6,8 +6,7 @@ heap, about 60 us a message; a 10-minute flight holds over a million records.
 This reads the summary section itself (channels, chunk index, statistics,
 attachments, metadata: the `mcap` library takes a second for the 6,000
 chunk indexes of a 10-minute flight), decompresses the chunks one by one
-(threads were slower: memory bandwidth, not the CPU, bounds zstd here; a long
-read has a child process decompress them a few ahead, `inflater`) and
+(threads were slower: memory bandwidth, not the CPU, bounds zstd here) and
 walks the records with one struct call each, so a flight is read in seconds.
 Messages come in file order, which the recorder writes in log-time order.
 """
@@ -21,16 +20,13 @@ import struct
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from functools import partial
 from typing import NamedTuple, overload
 
 import numpy as np
 
 from airobots.errors import LogError
-from airobots.log import inflater
 from airobots.log.attachments import Attachment
 from airobots.log.fast_crc import crc32
-from airobots.log.inflate_child import zstd_into
 
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start, end, uncompressed size, crc
 _U16 = struct.Struct("<H")
@@ -157,10 +153,19 @@ class RecordBuffers:
 
     def decompress(self, data: bytes, size: int) -> bytearray:
         """A zstd frame of `size` bytes decompressed into a reused buffer."""
+        import zstandard
+
         buf = self._take(size)
+        # a fresh context per call: contexts are not thread-safe
+        reader = zstandard.ZstdDecompressor().stream_reader(data)
+        n = 0
         with memoryview(buf) as view:
-            n = zstd_into(data, view)
-        if n != size:
+            while n < size:
+                got = reader.readinto(view[n:])
+                if not got:
+                    break
+                n += got
+        if n != size or reader.read(1):
             raise LogError(f"it decompresses to other than its {size} bytes")
         return buf
 
@@ -177,7 +182,6 @@ class ChunkRef:
     length: int
     channels: frozenset[int]
     index_map: bytes = b""  # (u16 channel, u64 offset of its MessageIndex record) pairs
-    records_bytes: int = 0  # decompressed, as the chunk index says (0: not known)
 
     @property
     def index_offsets(self) -> dict[int, int]:
@@ -275,10 +279,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
             index_map = mm[c.pos : c.pos + map_len]
             ids = frozenset(cid for cid, _ in _INDEX_PAIR.iter_unpack(index_map))
             ids = channel_sets.setdefault(ids, ids)
-            # after the map: message index length, compression, compressed size, size
-            at = c.pos + map_len + 8
-            (size,) = _U64.unpack_from(mm, at + 4 + _U32.unpack_from(mm, at)[0] + 8)
-            chunks.append(ChunkRef(t0, t1, offset, chunk_len, ids, index_map, size))
+            chunks.append(ChunkRef(t0, t1, offset, chunk_len, ids, index_map))
         elif opcode == OP_ATTACHMENT_INDEX:
             attachment_at.append(c.u64())
         elif opcode == OP_METADATA_INDEX:
@@ -385,7 +386,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
             if seen:
                 start_ns, end_ns = min(start_ns, t0), max(end_ns, t1)
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen), b"", len(records)))
+            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen)))
         elif opcode in (OP_SCHEMA, OP_CHANNEL):
             _chunk_contents(mm[pos : pos + 9 + length], schemas, raw_channels, counts)
         elif opcode == OP_ATTACHMENT:
@@ -569,57 +570,25 @@ def scan_chunks(
                 return _chunk_prefix(raw, _last_offset(mm, at))
         return _chunk_records(raw, check_crc, buffers)
 
-    # decompressed here or in a child process (`inflater`), never on a thread: the thread
-    # needs the GIL back after each zstd and CRC call, and while this thread runs Python it
-    # waits up to the switch interval (5 ms) each time; measured, a prefetching reader was
-    # 15-25 % slower (info, compare, check, replay), and the thread alone took 20x longer
-    ahead = _inflated(mm, refs, channel_ids, name) if check_crc else None
-    try:
-        for i, ref in enumerate(refs):
-            try:
-                if ahead is None:
-                    records = decompress(ref)
-                else:
-                    records = ahead.records(i, partial(decompress, ref), buffers._take)
-                messages = _messages(mm, ref, records, channel_ids, lo, hi)
-                buffers.give(records)
-            except inflater.ChildDied:
-                raise
-            except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
-                detail = str(err) or type(err).__name__
-                raise LogError(
-                    f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
-                ) from err
-            del records
-            yield messages
-            # the chunk and its message indexes, which follow it
-            end = max([ref.offset + ref.length, *ref.index_offsets.values()])
-            _release(mm, ref.offset, end)
-    finally:
-        if ahead is not None:
-            ahead.close()
-
-
-def _inflated(
-    mm: mmap.mmap, refs: list[ChunkRef], channel_ids: set[int], name: str
-) -> inflater.InflatedRecords | None:
-    """The child process decompressing `refs` ahead, when they are worth one (None: this
-    process decompresses them)."""
-    # it pays where this process has Python work a chunk, a walk over its records (replay,
-    # info); where a few channels are read through the message indexes (compare, check)
-    # decompression is all the read, and on a busy machine the child's hand-overs cost
-    # more than they saved (compare of 5 min of stereo: 2.5-3.3 s inline, 3.7-4.7 s)
-    sizes = [
-        ref.records_bytes for ref in refs if 4 * len(channel_ids & ref.channels) > len(ref.channels)
-    ]
-    if not inflater.wanted(sizes):
-        return None
-    sizes = [ref.records_bytes for ref in refs]
-    try:
-        child = inflater.ChunkInflater(max(ref.length for ref in refs), max(sizes), name)
-    except OSError:  # no memory file or no process to be had: the chunks are read here
-        return None
-    return inflater.InflatedRecords(mm, [(ref.offset, ref.length) for ref in refs], child)
+    # decompressed here, not a chunk ahead on a thread: the thread needs the GIL back after
+    # each zstd and CRC call, and while this thread runs Python it waits up to the switch
+    # interval (5 ms) each time; measured, a prefetching reader was 15-25 % slower (info,
+    # compare, check, replay), and the thread alone took 20x longer beside a busy one
+    for ref in refs:
+        try:
+            records = decompress(ref)
+            messages = _messages(mm, ref, records, channel_ids, lo, hi)
+            buffers.give(records)
+        except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
+            detail = str(err) or type(err).__name__
+            raise LogError(
+                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
+            ) from err
+        del records
+        yield messages
+        # the chunk and its message indexes, which follow it
+        end = max([ref.offset + ref.length, *ref.index_offsets.values()])
+        _release(mm, ref.offset, end)
 
 
 _PAGE = mmap.PAGESIZE

@@ -57,6 +57,7 @@ from airobots.log.timebase import Anchor
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.models.scene import Scene, arena_wall_boxes
 from airobots.models.vehicle import VehicleParams
+from airobots.outputs import written_name
 from airobots.viewers.compare import ERROR_BLOCK, PHASE_EVENT, error_series, phases
 from airobots.viewers.plan import Plan, scene_of
 from airobots.viewers.replay_haptic import log_haptic
@@ -100,6 +101,20 @@ class ReplayStats:
     def add(self, entity: str, n: int) -> None:
         """Count `n` rows sent to `entity`."""
         self.rows[entity] = self.rows.get(entity, 0) + n
+
+
+class WriterStopped(ViewerError):
+    """Rerun's writer gave up (a full disk, a file size limit, a closed viewer): the .rrd
+    or the stream is incomplete."""
+
+
+def flush_writer(rec: rr.RecordingStream) -> None:
+    """`rec.flush()`, its failure a ViewerError: the bindings raise a bare RuntimeError
+    ("File-writer thread shut down prematurely") once their writer has stopped."""
+    try:
+        rec.flush()
+    except RuntimeError as err:
+        raise WriterStopped(f"Rerun's writer stopped ({err})") from err
 
 
 def ned_to_zup(pos_ned_m: npt.ArrayLike) -> FloatArray:
@@ -679,7 +694,7 @@ class _ImageStream:
 
     def _flush_writer(self) -> None:
         try:
-            self.s.rec.flush()
+            flush_writer(self.s.rec)
         except Exception as err:  # raised again on the reading thread, at the next join
             self._flush_error = err
 
@@ -1013,7 +1028,7 @@ def stream_log(
         _log_plan(s, overview, plan)
     _log_force_review(s, overview, plan, measured=False)
     _log_events(s, overview)
-    rec.flush()
+    flush_writer(rec)
     return replace(overview, images=_joined(frames)), plan, stats
 
 
@@ -1050,7 +1065,13 @@ def replay_file(
         rec.save(os.fspath(out))
     except Exception as err:  # the bindings raise plain exceptions for I/O failures
         raise ViewerError(f"cannot write {out}: {err}") from err
-    result = stream_log(rec, log, planned, start_s, end_s, progress)
+    try:
+        result = stream_log(rec, log, planned, start_s, end_s, progress)
+    except WriterStopped as err:  # named as the user gave it, not as its side file
+        name = written_name(out) or out
+        raise ViewerError(
+            f"cannot write {name}: {err}; is the disk full or the file too large?"
+        ) from err
     rec.disconnect()
     if not Path(out).is_file():
         raise ViewerError(f"Rerun did not write {out}")

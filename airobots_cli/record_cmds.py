@@ -582,9 +582,15 @@ def dump(
                 prepare_output(output, flight_inputs(file), force) as tmp,
                 open(tmp, "w", encoding="utf-8", newline="\n") as f,
             ):
-                for line in format_rows(rows, fmt, with_hex, sim):
-                    f.write(line + "\n")
-                    n += 1
+                try:
+                    for line in format_rows(rows, fmt, with_hex, sim):
+                        f.write(line + "\n")
+                        n += 1
+                    f.flush()
+                except OSError as err:  # a write fails without a file name: give it
+                    if err.filename is None:
+                        err.filename = output
+                    raise
             click.echo(f"wrote {n} lines to {output}", err=True)
             return
         try:

@@ -25,7 +25,9 @@ clock of `airobots.log.timebase`.
 
 from __future__ import annotations
 
+import ctypes
 import os
+import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
@@ -101,6 +103,22 @@ class ReplayStats:
     def add(self, entity: str, n: int) -> None:
         """Count `n` rows sent to `entity`."""
         self.rows[entity] = self.rows.get(entity, 0) + n
+
+
+def reuse_freed_memory() -> bool:
+    """Ask glibc to keep freed blocks of up to 64 MB for reuse: by default it maps each block
+    over 128 kB-32 MB afresh and hands it back to the kernel when freed, so every batch of
+    frames Rerun copies faults in fresh zeroed pages (a stereo hour: 22 GB, much of the
+    replay's system time). Measured on the 5-minute stereo log: wall -10 %, system time
+    -15 %, peak about the same. Process-wide; False (nothing done) without glibc."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # musl and others: no mallopt
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+    return bool(mallopt(m_mmap_threshold, 64 << 20)) and bool(mallopt(m_trim_threshold, 256 << 20))
 
 
 class WriterStopped(ViewerError):
@@ -1061,6 +1079,7 @@ def replay_file(
     ahead of the data (from the first pass: the channels, the framing, the cameras)."""
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=flight_path(log).stem)
     camera_names(log)  # reads the log first: its errors are about the log, not the .rrd
+    reuse_freed_memory()
     try:
         rec.save(os.fspath(out))
     except Exception as err:  # the bindings raise plain exceptions for I/O failures

@@ -3,6 +3,8 @@ and a writer failure reaches the reading thread instead of vanishing with the th
 
 from __future__ import annotations
 
+import platform
+import sys
 from pathlib import Path
 
 import pyarrow as pa
@@ -66,3 +68,11 @@ def test_a_writer_failure_is_raised_on_the_reading_thread(
         for frame in _frames(IMAGE_BATCH * (BATCHES_IN_FLIGHT + 1)):
             stream(frame)
         stream.flush()
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
+    reason="glibc's mallopt",
+)
+def test_replay_keeps_freed_memory_for_reuse_under_glibc() -> None:
+    assert replay.reuse_freed_memory()  # glibc accepted both settings

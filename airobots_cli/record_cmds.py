@@ -549,7 +549,11 @@ def _print_info(result: Any, as_json: bool) -> None:
     "--sim-time",
     "sim",
     is_flag=True,
-    help="add each packet's sim time (s, its own Timestamp on the POSE clock; reads twice)",
+    help=(
+        "add each packet's sim time (s, its own Timestamp on the POSE clock; a rejected one"
+        " between its channel's accepted ones, as info counts it; '-' where the log has no"
+        " clock for it; reads twice)"
+    ),
 )
 @click.option("-o", "--output", type=FileArg(BAD_INPUT), help="write the lines to this file")
 @FORCE

@@ -104,7 +104,7 @@ def rows_of(log: FlightLog, flt: DumpFilter, with_hex: bool, sim: bool) -> Itera
             continue
         if flt.bad_only and dg.valid:
             continue
-        yield row(dg, log.start_ns, with_hex, sim_ns)
+        yield row(dg, log.start_ns, with_hex, sim=True, sim_ns=sim_ns)
 
 
 def _addr(a: tuple[str, int]) -> str:
@@ -112,8 +112,11 @@ def _addr(a: tuple[str, int]) -> str:
     return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
 
 
-def row(dg: Datagram, t0_ns: int, with_hex: bool, sim_ns: int | None = None) -> dict[str, Any]:
-    """One datagram as a flat dict (decoded fields when valid; `sim_s` when `sim_ns` given)."""
+def row(
+    dg: Datagram, t0_ns: int, with_hex: bool, sim: bool = False, sim_ns: int | None = None
+) -> dict[str, Any]:
+    """One datagram as a flat dict (decoded fields when valid); with `sim`, its sim time
+    `sim_s` (s; None when the log has none to give: `DatagramClock`)."""
     fields: Any = None
     text = ""
     if dg.valid:
@@ -136,8 +139,8 @@ def row(dg: Datagram, t0_ns: int, with_hex: bool, sim_ns: int | None = None) -> 
         "fields": fields,
         "_text": text,
     }
-    if sim_ns is not None:
-        out["sim_s"] = sim_ns / 1e9
+    if sim:
+        out["sim_s"] = None if sim_ns is None else sim_ns / 1e9
     if with_hex:
         out["hex"] = dg.data.hex()
     return out
@@ -147,7 +150,8 @@ def format_rows(
     rows: Iterable[dict[str, Any]], fmt: str, with_hex: bool, sim: bool = False
 ) -> Iterator[str]:
     """Lines of text, JSON objects or CSV (with a header line); `sim`: the rows' sim times
-    (a `sim_s` column after `t_s`, text 'sim <s>')."""
+    (a `sim_s` column after `t_s`, text 'sim <s>'; none to give: text '-', JSON null, CSV
+    empty)."""
     if fmt not in FORMATS:
         raise LogError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if fmt == "csv":
@@ -171,7 +175,9 @@ def format_rows(
             )
             continue
         status = "ok" if r["valid"] else f"REJECTED {r['reason']}"
-        sim_text = f" sim {r['sim_s']:11.4f}" if "sim_s" in r else ""
+        sim_text = ""
+        if "sim_s" in r:  # None: the log has no clock for it
+            sim_text = " sim " + ("-" if r["sim_s"] is None else f"{r['sim_s']:.4f}").rjust(11)
         line = (
             f"{r['t_s']:12.6f}{sim_text} {r['direction']:<3} {r['type']:<9} {r['size']:5d} B "
             f"{r['src']} -> {r['dst']} {status}"

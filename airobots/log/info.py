@@ -51,6 +51,10 @@ _BINS_PER_OCTAVE = 256  # interval histogram: the median within 0.3 %
 _OCTAVES = 48  # 1 ns .. 3 days
 PENDING_INTERVALS = 16384  # intervals histogrammed at once: few numpy calls, bounded memory
 PENDING_BATCHES = 64
+# rejected datagrams after a topic's last accepted one, waiting for the next accepted one
+# (their sim time is interpolated between the two); past this many (a sender rejected for
+# minutes) they take the last offset, as at the end of the log: bounded memory
+AWAITING_MAX = 16384
 # sent in bursts: a frame's IMAGE fragments back to back, at the camera's rate, so their
 # intervals (within a burst, between bursts) have no period; the decoded /airobots/IMAGE
 # has no gaps either (no entry in _DERIVED)
@@ -278,6 +282,9 @@ class _Channel:
         self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
         # the last accepted datagram's (log, sim) ns: the clock of the rejected ones after it
         self.last_valid: tuple[IntArray, IntArray] = (np.zeros(0, np.int64),) * 2
+        # log times of rejected datagrams after the last accepted one: placed when the next
+        # accepted one is read (a later chunk or decode window), between the two
+        self.awaiting: IntArray = np.zeros(0, np.int64)
         self.repeated = 0  # packets re-sent with the Timestamp of the one before
 
     @property
@@ -503,7 +510,7 @@ def log_info(log: FlightLog) -> LogInfo:
                     twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
                     order = order[fresh]
                 at_log, at_sim = t_valid[order], sim_ns[order]
-                if parsed.rejected or ch.held:
+                if parsed.rejected or ch.held or len(ch.awaiting):
                     at_log, at_sim = _with_rejected(
                         ch,
                         np.asarray(parsed.rejected, np.int64),
@@ -512,9 +519,11 @@ def log_info(log: FlightLog) -> LogInfo:
                         pose_log,
                         pose_sim,
                     )
-                if len(at_log):
+                if len(order):
                     ch.last_valid = (t_valid[order][-1:], sim_ns[order][-1:])
                 ch.sim.add(at_sim, at_log)
+                if len(ch.awaiting) > AWAITING_MAX:  # no accepted one for this long
+                    _place_awaiting(ch)
                 if topic == pose_topic and len(t_valid):
                     keep_l, keep_s = pose_log[-1:], pose_sim[-1:]
                     pose_log = np.concatenate([keep_l, t_valid[order]])
@@ -524,6 +533,8 @@ def log_info(log: FlightLog) -> LogInfo:
                             held, other.held = other.held, []
                             for h in held:
                                 _add_mapped(other, h, pose_log, pose_sim, True)
+    for ch in chans.values():  # rejected after the last accepted one: its offset
+        _place_awaiting(ch)
     rejections, assembler, datagrams = parser.rejections, parser.assembler, parser.datagrams
     pose = chans.get(pose_topic)
     sim_span = None
@@ -595,23 +606,39 @@ def _with_rejected(
     """(log ns, sim ns) of a raw batch's accepted datagrams and its rejected ones, in log
     order: a rejected datagram (bad CRC, ...) has no Timestamp to trust, so it takes the
     sim minus log offset of the channel's accepted datagrams about it (interpolated), else
-    the POSE's; held (`ch.held`) until either comes. So the rate counts every datagram on
-    the topic, as its count does."""
+    the POSE's; held (`ch.held`) until either comes. One after the channel's last accepted
+    datagram waits (`ch.awaiting`) for the next: the last one's offset alone would put it a
+    stall of arrivals later in sim time, a gap the sender never made. So the rate counts
+    every datagram on the topic, as its count does."""
     own_log = np.concatenate([ch.last_valid[0], log_ns])
     own_sim = np.concatenate([ch.last_valid[1], sim_ns])
-    if ch.held:
-        rejected = np.sort(np.concatenate([*ch.held, rejected]))
-        ch.held = []
+    if ch.held or len(ch.awaiting):
+        rejected = np.sort(np.concatenate([*ch.held, ch.awaiting, rejected]))
+        ch.held, ch.awaiting = [], rejected[:0]
     if len(own_log):
+        later = rejected > own_log[-1]
+        ch.awaiting, rejected = rejected[later], rejected[~later]
         mapped = rejected + _pose_offset(rejected, own_log, own_sim)
     elif len(pose_log):
         mapped = rejected + _pose_offset(rejected, pose_log, pose_sim)
     else:
         ch.held.append(rejected)
         return log_ns, sim_ns
+    if not len(rejected):
+        return log_ns, sim_ns
     all_log = np.concatenate([log_ns, rejected])
     order = np.argsort(all_log, kind="stable")
     return all_log[order], np.concatenate([sim_ns, mapped])[order]
+
+
+def _place_awaiting(ch: _Channel) -> None:
+    """The rejected datagrams after the channel's last accepted one counted at its offset
+    (the end of the log; or too many waiting)."""
+    if not len(ch.awaiting):
+        return
+    waiting, ch.awaiting = ch.awaiting, ch.awaiting[:0]
+    offset = int(ch.last_valid[1][-1] - ch.last_valid[0][-1])
+    ch.sim.add(waiting + offset, waiting)
 
 
 def _add_mapped(

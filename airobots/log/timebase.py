@@ -35,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from airobots.codecs.timestamps import TICK_NS, TimestampUnwrapper
+from airobots.log.resent import fresh_mask
 
 IntArray = npt.NDArray[np.int64]
 K = TypeVar("K", bound=Hashable)
@@ -265,7 +266,13 @@ def wire_ticks(data: bytes | memoryview, ptype: int, bits: int) -> int | None:
 class DatagramClock:
     """The sim time of every datagram of a log, read in arrival order, by the one time base
     (`sim_clocks`: each channel unwrapped and anchored to POSE). Built from a first pass
-    over the same datagrams (`add`), then asked in the same order (`sim_ns`)."""
+    over the same datagrams (`add`), then asked in the same order (`sim_ns`).
+
+    A datagram without a Timestamp to trust (rejected: bad CRC, wrong length, ...) is placed
+    as `info` places it: at its receive time plus the sim minus log offset of its channel's
+    accepted datagrams (re-sent ones aside), interpolated between the ones before and after
+    it (the first's or the last's beyond them), so an arrival stall around it makes no sim
+    gap; a channel with none through POSE; a log without POSE: no sim time (None)."""
 
     POSE_KEY = ("POSE", "out")
 
@@ -275,6 +282,8 @@ class DatagramClock:
         self._ticks: dict[tuple[str, str], list[int]] = {}
         self._sim: dict[tuple[str, str], IntArray] = {}
         self._next: dict[tuple[str, str], int] = {}
+        # per channel, its fresh accepted datagrams' log times (sorted) and sim - log offsets
+        self._offsets: dict[tuple[str, str], tuple[IntArray, IntArray]] = {}
         self._anchor: Anchor | None = None
 
     def _ticks_of(self, packet_type: str, data: bytes, valid: bool) -> int | None:
@@ -300,6 +309,11 @@ class DatagramClock:
         self._sim = sim_clocks(series, ref)
         if ref is not None:
             self._anchor = anchor_of(series[ref][0], self._sim[ref])
+        for k, (log, _, _) in series.items():
+            sim = self._sim[k]
+            fresh = fresh_mask(sim)
+            order = np.argsort(log[fresh], kind="stable")
+            self._offsets[k] = (log[fresh][order], (sim - log)[fresh][order])
         self._log, self._ticks = {}, {}
         self._next = dict.fromkeys(self._sim, 0)
 
@@ -308,14 +322,31 @@ class DatagramClock:
 
     def sim_ns(
         self, log_ns: int, direction: str, packet_type: str, data: bytes, valid: bool
-    ) -> int:
+    ) -> int | None:
         """Second pass: the sim time (ns) of the next datagram, in the first pass's order; one
-        without a Timestamp (rejected, of no known type) at its receive time through POSE."""
+        without a Timestamp (rejected) by its channel's accepted neighbours, else (none, or
+        of no known type) at its receive time through POSE; None without either."""
         key = (packet_type, direction)
         if self._ticks_of(packet_type, data, valid) is not None and key in self._sim:
             k = self._next[key]
             self._next[key] = k + 1
             return int(self._sim[key][k])
+        own = self._offsets.get(key)
+        if own is not None and len(own[0]):
+            return log_ns + _offset_between(own[0], own[1], log_ns)
         if self._anchor is None:
-            return log_ns
+            return None
         return int(self._anchor.sim_at(np.asarray([log_ns]))[0])
+
+
+def _offset_between(log_ns: IntArray, offset_ns: IntArray, at_ns: int) -> int:
+    """The offset (ns) at `at_ns`, linear between the samples (`log_ns` sorted) about it, the
+    first's or the last's beyond them; in integers (offsets of epoch log times are ~1e18)."""
+    k = int(np.searchsorted(log_ns, at_ns, side="right"))
+    if k == 0:
+        return int(offset_ns[0])
+    if k == len(log_ns):
+        return int(offset_ns[-1])
+    t0, t1 = int(log_ns[k - 1]), int(log_ns[k])
+    o0, o1 = int(offset_ns[k - 1]), int(offset_ns[k])
+    return o0 + round((o1 - o0) * (at_ns - t0) / (t1 - t0)) if t1 > t0 else o1

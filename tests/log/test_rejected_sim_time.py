@@ -135,3 +135,33 @@ def test_dump_prints_no_sim_time_where_the_log_has_none(tmp_path: Path) -> None:
     assert [json.loads(line)["sim_s"] for line in rows.splitlines()] == [None] * 6
     csv = runner.invoke(cli, ["dump", str(path), "--sim-time", "--format", "csv"]).output
     assert all(line.split(",")[1] == "" for line in csv.splitlines()[1:])
+
+
+def test_a_long_run_of_rejected_ones_waits_bounded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The sender's CRC breaks for 80 datagrams (0.2 s of log time, 0.8 s of sim time) and
+    comes back: interpolated, no gap; past AWAITING_MAX waiting they take the last accepted
+    one's offset (bounded memory), as at the end of the log: then the sim-time gap shows."""
+    path = tmp_path / "broken.mcap"
+    with FlightRecorder(path, RecorderConfig(batch_max=64)) as rec:
+        for k in range(200):
+            wrench = bytearray(Wrench(0, 0, 0, 0, 0, 0, 0, k * TICKS).pack())
+            if 100 <= k < 180:
+                wrench[-1] ^= 0xFF
+            rec.record("in", bytes(wrench), time_ns=T0_NS + k * STEP_NS)
+            if k % 10 == 0:
+                rec.flush()
+
+    def raw_stats() -> tuple[int, list[tuple[float, float]] | None]:
+        with open_log(path) as log:
+            raw = next(c for c in log_info(log).channels if c.topic == "/raw/in/WRENCH")
+        return raw.count, raw.gaps
+
+    assert raw_stats() == (200, [])
+    monkeypatch.setattr("airobots.log.info.AWAITING_MAX", 8)
+    count, gaps = raw_stats()
+    assert count == 200 and gaps is not None and len(gaps) == 1
+    # placed chunk by chunk at the log's pace from 0.99 s of sim time (to 1.1675 s, k=170);
+    # the last chunk's, with k=180 (1.80 s) read, between the two again (k=171: 1.71 s)
+    assert gaps[0][1] == pytest.approx(1.71 - 1.1675, abs=0.0001)

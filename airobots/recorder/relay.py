@@ -148,24 +148,20 @@ def await_live_stamps(timeout_s: float = 1.0) -> bool:
     except LogError:
         return False
     end = time.monotonic() + timeout_s
+    reader = OrderedReader()  # its one parse of the stamps, as the capture reads them
     try:
         while True:
             probe.sendto(b"stamp-probe", probe.getsockname())
             time.sleep(0.001)
             before_read_ns = time.time_ns()
             try:
-                _, ancdata, _, _ = probe.recvmsg(64, _ANCILLARY)
+                _, _, stamp = reader._receive(probe)
             except BlockingIOError:
-                ancdata = None  # not there yet (a loaded machine): probe again
-            if ancdata is not None:
-                stamps = [
-                    _TIMESPEC.unpack_from(value)
-                    for level, kind, value in ancdata
-                    if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS
-                ]
-                if not stamps:
+                pass  # not there yet (a loaded machine): probe again
+            else:
+                if stamp is None:
                     return False  # no stamps at all here: the reader keeps read order
-                if stamps[0][0] * 1_000_000_000 + stamps[0][1] < before_read_ns:
+                if stamp < before_read_ns:
                     return True
             if time.monotonic() > end:
                 return False

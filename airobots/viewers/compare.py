@@ -7,7 +7,9 @@ through `airobots.log.timebase`); lengths in m, forces in N. The error that
 log carries the ground station's timed reference, else the cross-track
 distance to the planned path. Waypoints are counted in mission order (each
 one only after the one before it was reached), and contact segments are
-debounced (CONTACT_GAP_S, CONTACT_MIN_S).
+debounced (CONTACT_GAP_S, CONTACT_MIN_S). Means, RMS and standard deviations are summed
+in blocks (`models.block_stats`): numpy's own figures for up to BLOCK samples, and the same
+figures whether the flight is read whole (here) or window by window (`compare_stream`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from airobots.codecs import PacketType, phase_name
 from airobots.errors import ViewerError
 from airobots.log.flight import Channel, Flight
 from airobots.models import trajectory as tr
+from airobots.models.block_stats import BlockStats
 from airobots.viewers.plan import Plan
 
 FloatArray = npt.NDArray[np.float64]
@@ -145,6 +148,50 @@ def contact_force_n(flight: Flight) -> tuple[IntArray, FloatArray]:
     return ms.sim_ns, f
 
 
+class ForceFigures:
+    """`trajectory.force_stats` of forces (N) added in pieces, in blocks (BlockStats)."""
+
+    def __init__(self) -> None:
+        self.values = BlockStats()
+        self.lost = 0
+
+    def add(self, force_n: FloatArray) -> None:
+        """The next forces, in time order."""
+        self.values.add(force_n)
+        self.lost += int(np.count_nonzero(force_n < tr.CONTACT_ON_N))
+
+    def stats(self) -> tr.ForceStats:
+        """Mean, std (ddof 0), extremes, count and lost count; NaN figures without samples."""
+        v = self.values
+        if not v.n:
+            nan = float("nan")
+            return tr.ForceStats(nan, nan, nan, nan, 0, 0)
+        return tr.ForceStats(float(v.mean()), float(v.std()), v.min(), v.max(), v.n, self.lost)
+
+
+def force_figures(force_n: FloatArray) -> tr.ForceStats:
+    """`trajectory.force_stats(force_n)`, summed in blocks as compare sums every figure."""
+    figures = ForceFigures()
+    figures.add(force_n)
+    return figures.stats()
+
+
+def error_figures(errors: BlockStats) -> tuple[float, float, float]:
+    """Max, mean and RMS (m) of per-sample errors; NaN without samples."""
+    return errors.max(), float(errors.mean()), float(errors.rms())
+
+
+def _blocks(values: FloatArray, width: int = 0) -> BlockStats:
+    out = BlockStats(width)
+    out.add(values)
+    return out
+
+
+def path_length_m(steps_m: BlockStats) -> float:
+    """The flown path's length (m) from its steps (the distances between samples)."""
+    return float(steps_m.sum()) if steps_m.n else 0.0
+
+
 def no_plan() -> Plan:
     """The empty plan a flight is compared against when none is given."""
     return Plan("none", np.empty((0, 3)), None, None, np.empty((0, 3)), ())
@@ -187,28 +234,30 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
         ContactSegment(
             (int(ft[a]) - origin) / 1e9,
             (int(ft[b - 1]) - origin) / 1e9,
-            tr.force_stats(force[a:b], touching[a:b]),
+            force_figures(force[a:b][touching[a:b]]),
         )
         for a, b in contact_segments(ft, touching)
     )
+    cross_max, cross_mean, cross_rms = error_figures(_blocks(cross))
+    timed_max, timed_mean, timed_rms = error_figures(_blocks(timed.error_m))
     report = Comparison(
         log=str(flight.path),
         plan=plan.source,
         samples=len(t),
         duration_s=(int(t[-1]) - origin) / 1e9,
         flight_time_s=tr.flight_time_s(t, pos[:, 2], float(pos[0, 2])),
-        path_length_m=tr.path_length_m(pos),
+        path_length_m=path_length_m(_blocks(np.linalg.norm(np.diff(pos, axis=0), axis=1))),
         planned_length_m=tr.path_length_m(plan.pos_ned_m),
-        cross_track_max_m=float(cross.max()),
-        cross_track_mean_m=float(cross.mean()),
-        cross_track_rms_m=float(np.sqrt(np.mean(cross**2))),
+        cross_track_max_m=cross_max,
+        cross_track_mean_m=cross_mean,
+        cross_track_rms_m=cross_rms,
         attitude_rms_rad=_attitude_rms(t, flight, plan),
         timed_samples=len(timed.time_ns),
-        timed_max_m=timed.max_m,
-        timed_mean_m=timed.mean_m,
-        timed_rms_m=timed.rms_m,
+        timed_max_m=timed_max,
+        timed_mean_m=timed_mean,
+        timed_rms_m=timed_rms,
         waypoints=waypoints,
-        contact=tr.force_stats(force, touching),
+        contact=force_figures(force[touching]),
         contact_segments=segs,
         slide_force=_phase_force(flight, ft, force, "slide"),
         error_kind=(
@@ -322,7 +371,7 @@ def _phase_force(
         return None
     k = np.searchsorted(times, time_ns, side="right") - 1
     named = np.array([*names, ""], dtype=object)[np.where(k >= 0, k, len(names))]
-    return tr.force_stats(force_n, named == phase)
+    return force_figures(force_n[named == phase])
 
 
 def _attitude_rms(t: IntArray, flight: Flight, plan: Plan) -> tuple[float, float, float] | None:
@@ -344,8 +393,7 @@ def _attitude_rms(t: IntArray, flight: Flight, plan: Plan) -> tuple[float, float
     xp = (at - base).astype(np.float64)
     # interpolate the setpoint angles unwrapped, so yaw does not swing through zero
     sp = np.stack([np.interp(x, xp, np.unwrap(plan.attitude_rad[:, k])) for k in range(3)], axis=-1)
-    err = np.angle(np.exp(1j * (flown[inside] - sp)))
-    rms = np.sqrt(np.mean(err**2, axis=0))
+    rms = _blocks(np.angle(np.exp(1j * (flown[inside] - sp))), 3).rms()
     return (float(rms[0]), float(rms[1]), float(rms[2]))
 
 

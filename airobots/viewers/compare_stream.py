@@ -5,11 +5,11 @@ Two passes over one open log. The plan pass gathers what the plan and the missio
 need (WAYPOINTS lists, events, the ground station's REFERENCE: the plan's own data); the
 flight pass reads POSE and MSTATE a window at a time and keeps the report as running
 state: counts, the flight time, the waypoint search in mission order (a state machine,
-below), the debounced contact segments. The report's means and RMS are numpy's pairwise
-sums over the whole flight, which no running sum reproduces bit for bit; so the per-sample
-scalars behind them (8 B each: a step of the path, a cross-track distance, a time-aligned
-error, a tool force in contact or while sliding) are kept and summed at the end by the
-same numpy calls, and the report equals `compare.compare_flight`'s to the last bit.
+below), the debounced contact segments, and the sums behind the means, RMS and standard
+deviations, taken in blocks of `block_stats.BLOCK` samples as `compare.compare_flight` takes
+them (`models.block_stats`: the last block's samples are held, each summed block is a few
+floats), so the report equals `compare_flight`'s to the last bit and no figure keeps a
+sample per period.
 
 A flight the stream cannot reproduce exactly (a POSE clock that steps back, an MSTATE
 clock off POSE's by more than FOREIGN_CLOCK_NS, MSTATE before any POSE) is compared on
@@ -42,15 +42,19 @@ from airobots.log.reader import FlightLog
 from airobots.log.resent import fresh_mask
 from airobots.log.timebase import FOREIGN_CLOCK_NS, TickClock
 from airobots.models import trajectory as tr
+from airobots.models.block_stats import BlockStats
 from airobots.viewers.compare import (
     CONTACT_GAP_S,
     CONTACT_MIN_S,
     REACH_RADIUS_M,
     Comparison,
     ContactSegment,
+    ForceFigures,
     compare_flight,
     cross_track_path,
+    error_figures,
     no_plan,
+    path_length_m,
     phases,
     sample_errors,
     waypoint_results,
@@ -65,29 +69,6 @@ FLIGHT_TYPES = (PacketType.POSE, PacketType.MSTATE)
 
 class _Unstreamable(Exception):
     """The stream cannot give the whole-array numbers: compare on whole arrays."""
-
-
-class _Column:
-    """Float64 values (rows of `width`, 0: scalars) appended window by window into one
-    array, so that numpy sums them at the end exactly as over the whole flight's."""
-
-    def __init__(self, capacity: int = 1024, width: int = 0) -> None:
-        self._shape: tuple[int, ...] = () if width == 0 else (width,)
-        self._data = np.empty((max(capacity, 16), *self._shape), np.float64)
-        self.n = 0
-
-    def add(self, values: npt.ArrayLike) -> None:
-        v = np.asarray(values, dtype=np.float64)
-        n, m = self.n, len(v)
-        if n + m > len(self._data):
-            grown = np.empty((max(2 * len(self._data), n + m), *self._shape), np.float64)
-            grown[:n] = self._data[:n]
-            self._data = grown
-        self._data[n : n + m] = v
-        self.n = n + m
-
-    def values(self) -> FloatArray:
-        return self._data[: self.n]
 
 
 @dataclass
@@ -151,36 +132,35 @@ class WaypointsInOrder:
 @dataclass
 class _Contact:
     """Debounced contact segments as the MSTATE samples go past: the merged segment still
-    open, as sim times and its range in the column of touching forces."""
+    open (its sim times and its forces' running figures) and those closed."""
 
-    origin_ns: int = 0
-    segments: list[tuple[int, int, int, int]] = field(default_factory=list)  # t0, t1, lo, hi
-    open: list[int] | None = None  # [t0, t1, lo, hi] of the merged segment being built
+    segments: list[tuple[int, int, tr.ForceStats]] = field(default_factory=list)
+    open: list[int] | None = None  # [t0, t1] of the merged segment being built
+    force: ForceFigures = field(default_factory=ForceFigures)  # the open segment's
     touching_at_end: bool = False  # the last sample seen was touching (a run may go on)
 
-    def add(self, t: IntArray, touching: npt.NDArray[np.bool_], lo: int) -> None:
-        """A window's fresh samples, `lo` the touching column's length before them."""
-        at = lo
+    def add(self, t: IntArray, touching: npt.NDArray[np.bool_], force_n: FloatArray) -> None:
+        """A window's fresh samples: sim times, in contact or not, |F| (N)."""
         for a, b in tr.segments(touching):
             goes_on = a == 0 and self.touching_at_end and self.open is not None
             if goes_on or (
                 self.open is not None and int(t[a]) - self.open[1] < CONTACT_GAP_S * 1e9
             ):
                 assert self.open is not None
-                self.open[1], self.open[3] = int(t[b - 1]), at + b - a
+                self.open[1] = int(t[b - 1])
             else:
                 self._close()
-                self.open = [int(t[a]), int(t[b - 1]), at, at + b - a]
-            at += b - a
+                self.open, self.force = [int(t[a]), int(t[b - 1])], ForceFigures()
+            self.force.add(force_n[a:b])
         if len(touching):
             self.touching_at_end = bool(touching[-1])
 
     def _close(self) -> None:
         if self.open is not None and self.open[1] - self.open[0] >= CONTACT_MIN_S * 1e9:
-            self.segments.append((self.open[0], self.open[1], self.open[2], self.open[3]))
+            self.segments.append((self.open[0], self.open[1], self.force.stats()))
         self.open = None
 
-    def finish(self) -> list[tuple[int, int, int, int]]:
+    def finish(self) -> list[tuple[int, int, tr.ForceStats]]:
         self._close()
         return self.segments
 
@@ -188,7 +168,7 @@ class _Contact:
 class _Report:
     """The report's running state over the flight pass."""
 
-    def __init__(self, plan: Plan, pose_count: int, slide: bool) -> None:
+    def __init__(self, plan: Plan, slide: bool) -> None:
         self.plan = plan
         self.path = cross_track_path(plan) if plan.has_path else plan.pos_ned_m
         self.samples = 0
@@ -197,18 +177,18 @@ class _Report:
         self.landed_z_m = 0.0
         self.up_ns: list[int] = []  # first and last airborne sample
         self.last_pos: FloatArray | None = None
-        self.steps = _Column(pose_count)
-        self.cross = _Column(pose_count if plan.has_path else 0)
-        self.timed = _Column()
-        self.touch = _Column()
-        self.slide: _Column | None = _Column() if slide else None
-        self.attitude: _Column | None = None
+        self.steps = BlockStats()
+        self.cross = BlockStats()
+        self.timed = BlockStats()
+        self.touch = ForceFigures()
+        self.slide: ForceFigures | None = ForceFigures() if slide else None
+        self.attitude: BlockStats | None = None
         self.waypoints = WaypointsInOrder(plan.waypoints_ned_m)
         self.contact = _Contact()
         at, att = plan.attitude_time_ns, plan.attitude_rad
         self._setpoints: list[FloatArray] = []
         if at is not None and att is not None and len(att):
-            self.attitude = _Column(width=3)
+            self.attitude = BlockStats(3)
             self._setpoints = [np.unwrap(att[:, k]) for k in range(3)]
 
     def pose(self, t: IntArray, records: np.ndarray) -> None:
@@ -254,7 +234,7 @@ class _Report:
     ) -> None:
         """A window's fresh MSTATE samples: sim times, |F| (N)."""
         touching = force_n > tr.CONTACT_ON_N
-        self.contact.add(t, touching, self.touch.n)
+        self.contact.add(t, touching, force_n)
         self.touch.add(force_n[touching])
         if self.slide is not None:
             k = np.searchsorted(phase_ns, t, side="right") - 1
@@ -264,40 +244,39 @@ class _Report:
     def comparison(self, log: str) -> Comparison:
         plan, origin = self.plan, self.origin_ns
 
-        cross = self.cross.values() if plan.has_path else np.full(1, np.nan)  # nan figures
-        timed = tr.TimedError(np.empty(0, np.int64), np.empty((0, 3)), self.timed.values())
-        steps = self.steps.values()
+        nan = float("nan")
+        cross = error_figures(self.cross) if plan.has_path else (nan, nan, nan)
+        timed = error_figures(self.timed)
         waypoints = waypoint_results(plan, self.waypoints.approaches(), origin)
-        touch = self.touch.values()
         segments = tuple(
-            ContactSegment((t0 - origin) / 1e9, (t1 - origin) / 1e9, tr.force_stats(touch[a:b]))
-            for t0, t1, a, b in self.contact.finish()
+            ContactSegment((t0 - origin) / 1e9, (t1 - origin) / 1e9, force)
+            for t0, t1, force in self.contact.finish()
         )
         attitude = None
         if self.attitude is not None and self.attitude.n:
-            rms = np.sqrt(np.mean(self.attitude.values() ** 2, axis=0))
+            rms = self.attitude.rms()
             attitude = (float(rms[0]), float(rms[1]), float(rms[2]))
-        n_timed = len(timed.error_m)
+        n_timed = self.timed.n
         return Comparison(
             log=log,
             plan=plan.source,
             samples=self.samples,
             duration_s=(self.last_ns - origin) / 1e9,
             flight_time_s=float(self.up_ns[1] - self.up_ns[0]) / 1e9 if self.up_ns else 0.0,
-            path_length_m=float(steps.sum()) if self.samples >= 2 else 0.0,
+            path_length_m=path_length_m(self.steps),
             planned_length_m=tr.path_length_m(plan.pos_ned_m),
-            cross_track_max_m=float(cross.max()),
-            cross_track_mean_m=float(cross.mean()),
-            cross_track_rms_m=float(np.sqrt(np.mean(cross**2))),
+            cross_track_max_m=cross[0],
+            cross_track_mean_m=cross[1],
+            cross_track_rms_m=cross[2],
             attitude_rms_rad=attitude,
             timed_samples=n_timed,
-            timed_max_m=timed.max_m,
-            timed_mean_m=timed.mean_m,
-            timed_rms_m=timed.rms_m,
+            timed_max_m=timed[0],
+            timed_mean_m=timed[1],
+            timed_rms_m=timed[2],
             waypoints=waypoints,
-            contact=tr.force_stats(touch),
+            contact=self.touch.stats(),
             contact_segments=segments,
-            slide_force=None if self.slide is None else tr.force_stats(self.slide.values()),
+            slide_force=None if self.slide is None else self.slide.stats(),
             error_kind=("time-aligned" if n_timed else "cross-track" if plan.has_path else "none"),
         )
 
@@ -310,7 +289,7 @@ def compare_log(
 ) -> tuple[Comparison, Plan | None]:
     """`compare_flight(load_overview(source), load_plan(..., planned))`'s report (and the
     plan), the same numbers, read window by window (`window_s` of log time) in memory
-    bounded by a window plus 8 B a sample for each figure numpy sums over the flight."""
+    bounded by a window and a block of each summed figure, whatever the flight's length."""
     with opened(source) as log:
         try:
             try:
@@ -324,11 +303,6 @@ def compare_log(
                 f"{log.name}: a message does not parse, the file is damaged ({err}); "
                 "`airobots recover` saves what comes before the damage"
             ) from err
-
-
-def _count(log: FlightLog, ptype: PacketType) -> int:
-    info = log.channels.get(layout.raw_topic(layout.NOMINAL_DIRECTION[ptype], ptype.name))
-    return info.message_count if info is not None else 0
 
 
 class _Anchor:
@@ -389,7 +363,7 @@ def _stream(
                 first = Channel(PacketType.POSE, pose.time_ns[:1], sim[:1], pose.records[:1])
                 key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
                 plan = load_plan(replace(base, channels={**base.channels, key: first}), planned)
-                report = _Report(plan or no_plan(), _count(log, PacketType.POSE), len(phase_ns) > 0)
+                report = _Report(plan or no_plan(), len(phase_ns) > 0)
             keep = fresh_mask(sim, last_pose_sim)
             last_pose_sim = int(sim[-1])
             t = sim[keep]

@@ -115,7 +115,8 @@ class BlockStats:
         n_b = len(x)
         s = np.sum(x, axis=0)
         mean_b = s / n_b
-        m2_b = np.sum((x - mean_b) ** 2, axis=0)
+        with np.errstate(invalid="ignore"):  # inf - inf: NaN, as np.std gives it
+            m2_b = np.sum((x - mean_b) ** 2, axis=0)
         sums = [a.plus(float(t)) for a, t in zip(self._sums, np.reshape(s, -1), strict=True)]
         sq = np.reshape(np.sum(x * x, axis=0), -1)
         squares = [a.plus(float(t)) for a, t in zip(self._squares, sq, strict=True)]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from airobots.codecs import MState, Omega, PacketType, Pose, Wrench
+from airobots.codecs import MState, Omega, PacketType, Pose, Waypoint, Waypoints, Wrench
 from airobots.flows import refly
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
@@ -36,10 +36,14 @@ CHECK_SHORT_S, CHECK_LONG_S = 1.0, 5.0  # re-flown under tracemalloc: slow
 MAX_RATIO = 1.5
 
 
-def _write(path: Path, seconds: float) -> Path:
-    """A flight flown on recorded WRENCH commands (no ground station: check's open route)."""
+def _write(path: Path, seconds: float, touching: bool = False) -> Path:
+    """A flight flown on recorded WRENCH commands (no ground station: check's open route);
+    `touching`: with a plan (two waypoints) and the tool pressing the wall throughout."""
     config = RecorderConfig(chunk=ChunkPolicy(max_age_ns=100_000_000))  # chunks of 0.1 s
     with FlightRecorder(path, config, force=True) as rec:
+        if touching:
+            wps = (Waypoint(1, 0.5, 0.0, -1.0, 0.0, 0.0), Waypoint(2, 0.0, 0.5, -1.0, 0.0, 0.0))
+            rec.record("out", Waypoints(wps, 0).pack(), time_ns=T0_NS)
         for k in range(int(seconds * 100)):
             t = T0_NS + k * PERIOD_NS
             ts32, ts16 = k * 100, (k * 100) & 0xFFFF
@@ -48,7 +52,8 @@ def _write(path: Path, seconds: float) -> Path:
             pose = Pose(north, 0.0, -1.0, 0.0, 0.0, 0.0, ts32)
             rec.record("out", pose.pack(), time_ns=t + 200_000)
             rec.record("out", Omega(512, 512, 512, ts16).pack(), time_ns=t + 200_000)
-            ms = MState(0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ts32)
+            force_n = 1.5 + 0.1 * math.sin(0.05 * k) if touching else 0.0
+            ms = MState(0.12, 0.0, 0.0, 0.0, force_n, 0.0, 0.0, ts32)
             rec.record("out", ms.pack(), time_ns=t + 200_000)
     return path
 
@@ -259,7 +264,7 @@ def _assert_per_period_growth(
     per_period = (peak_long - peak_short) / periods
     assert per_period < max_bytes, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
-        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
+        f"{peak_long / 1e6:.2f} MB for the longer one: {per_period:.0f} B a period"
     )
 
 
@@ -279,26 +284,47 @@ def test_replay_holds_a_window_and_the_overview(
     _assert_overview_growth("replay", make, flights)
 
 
-# compare streams its report (viewers.compare_stream): a window, plus the 8-byte scalars
-# numpy sums over the flight (here a step of the path a period: no plan, no contact);
-# compare_flight over the overview measured 131 B a period here
-MAX_COMPARE_BYTES_PER_PERIOD = 24  # measured 12
+# compare streams its report (viewers.compare_stream): a window, and its sums in blocks
+# (models.block_stats; here of 64 samples, so that a block's buffer is the same on both
+# flights) of a step of the path, a cross-track distance, the tool force in contact and in
+# its segment, a period each (every MSTATE here presses the wall). On 15 s and 45 s (on 3 s
+# numpy's and the reader's caches still fill): ~2-3 B a period; keeping those scalars for
+# numpy's whole-flight sums (the fourth pass) measured 35
+COMPARE_SHORT_S, COMPARE_LONG_S = 15.0, 45.0
+MAX_COMPARE_BYTES_PER_PERIOD = 10
 
 
-def test_compare_streams_its_report(flights: tuple[Path, Path]) -> None:
+@pytest.fixture(scope="module")
+def touching_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("touching")
+    return (
+        _write(root / "short.mcap", COMPARE_SHORT_S, touching=True),
+        _write(root / "long.mcap", COMPARE_LONG_S, touching=True),
+    )
+
+
+def test_compare_streams_its_report(
+    touching_flights: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from airobots.models import block_stats
     from airobots.viewers.compare_stream import compare_log
+
+    monkeypatch.setattr(block_stats, "BLOCK", 64)
 
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:
             report, _ = compare_log(path, window_s=0.5)
-            assert report.samples == round((SHORT_S if path.stem == "short" else LONG_S) * 100)
+            n = round((COMPARE_SHORT_S if path.stem == "short" else COMPARE_LONG_S) * 100)
+            assert report.samples == n and report.contact.samples == n
+            assert len(report.contact_segments) == 1 and report.error_kind == "cross-track"
             return report
 
         return run
 
-    peak_short, peak_long = _peaks(make, flights)
-    per_period = (peak_long - peak_short) / ((LONG_S - SHORT_S) * 100)
-    assert per_period < MAX_COMPARE_BYTES_PER_PERIOD, (
-        f"compare: peak {peak_short / 1e6:.2f} MB for the short flight, "
-        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
+    _assert_per_period_growth(
+        "compare",
+        make,
+        touching_flights,
+        (COMPARE_LONG_S - COMPARE_SHORT_S) * 100,
+        MAX_COMPARE_BYTES_PER_PERIOD,
     )

@@ -15,6 +15,7 @@ import pytest
 
 from airobots.codecs import MState, PacketType, Pose, Waypoint, Waypoints
 from airobots.log.flight import load_flight
+from airobots.models import block_stats
 from airobots.recorder.events import INFO
 from airobots.recorder.flight_recorder import FlightRecorder
 from airobots.viewers import compare_stream
@@ -135,6 +136,37 @@ def test_waypoints_contacts_and_phases_across_windows(
     assert expected.slide_force is not None and expected.slide_force.samples > 0
     streamed, _ = compare_log(long_flight, window_s=window_s)
     assert _text(streamed) == _text(expected)
+
+
+@pytest.mark.parametrize("window_s", [60.0, 0.37])
+def test_figures_summed_in_many_blocks_stream_to_the_whole_array_report(
+    long_flight: Path, window_s: float, streamed_only: None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Blocks of 97 samples (6000 POSE, ~2000 touching, 12 segments): the stream and the
+    whole arrays sum the same blocks, bit for bit, and stay within rounding of the report
+    summed in one block (numpy's whole-array figures)."""
+    one_block = _whole(long_flight)
+    monkeypatch.setattr(block_stats, "BLOCK", 97)
+    expected = _whole(long_flight)
+    streamed, _ = compare_log(long_flight, window_s=window_s)
+    assert _text(streamed) == _text(expected)
+    assert _text(expected) != _text(one_block)  # the blocks change some last digits
+
+    def close(a: Any, b: Any, at: str) -> None:
+        if isinstance(a, dict):
+            assert a.keys() == b.keys(), at
+            for k in a:
+                close(a[k], b[k], f"{at}.{k}")
+        elif isinstance(a, list):
+            assert len(a) == len(b), at
+            for i, (x, y) in enumerate(zip(a, b, strict=True)):
+                close(x, y, f"{at}[{i}]")
+        elif isinstance(a, float):
+            assert a == pytest.approx(b, rel=1e-12, abs=1e-15), at
+        else:
+            assert a == b, at
+
+    close(expected.as_dict(), one_block.as_dict(), "report")
 
 
 def test_a_clock_that_steps_back_is_compared_on_whole_arrays(

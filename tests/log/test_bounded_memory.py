@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from airobots.codecs import MState, Omega, PacketType, Pose, Waypoint, Waypoints, Wrench
+from airobots.codecs import MState, Omega, PacketType, Pose, Wrench
 from airobots.flows import refly
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
@@ -42,6 +42,8 @@ def _write(path: Path, seconds: float, touching: bool = False) -> Path:
     config = RecorderConfig(chunk=ChunkPolicy(max_age_ns=100_000_000))  # chunks of 0.1 s
     with FlightRecorder(path, config, force=True) as rec:
         if touching:
+            from airobots.codecs import Waypoint, Waypoints
+
             wps = (Waypoint(1, 0.5, 0.0, -1.0, 0.0, 0.0), Waypoint(2, 0.0, 0.5, -1.0, 0.0, 0.0))
             rec.record("out", Waypoints(wps, 0).pack(), time_ns=T0_NS)
         for k in range(int(seconds * 100)):
@@ -264,7 +266,7 @@ def _assert_per_period_growth(
     per_period = (peak_long - peak_short) / periods
     assert per_period < max_bytes, (
         f"{name}: peak {peak_short / 1e6:.2f} MB for the short flight, "
-        f"{peak_long / 1e6:.2f} MB for the longer one: {per_period:.0f} B a period"
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
     )
 
 
@@ -287,10 +289,10 @@ def test_replay_holds_a_window_and_the_overview(
 # compare streams its report (viewers.compare_stream): a window, and its sums in blocks
 # (models.block_stats; here of 64 samples, so that a block's buffer is the same on both
 # flights) of a step of the path, a cross-track distance, the tool force in contact and in
-# its segment, a period each (every MSTATE here presses the wall). On 15 s and 45 s (on 3 s
-# numpy's and the reader's caches still fill): ~2-3 B a period; keeping those scalars for
-# numpy's whole-flight sums (the fourth pass) measured 35
-COMPARE_SHORT_S, COMPARE_LONG_S = 15.0, 45.0
+# its segment, a period each (every MSTATE here presses the wall). On 9 s and 45 s (on 3 s
+# numpy's and the reader's caches still fill): 1.4-2.8 B a period; keeping those scalars for
+# numpy's whole-flight sums (the fourth pass) measured 36
+COMPARE_SHORT_S, COMPARE_LONG_S = 9.0, 45.0
 MAX_COMPARE_BYTES_PER_PERIOD = 10
 
 
@@ -321,10 +323,9 @@ def test_compare_streams_its_report(
 
         return run
 
-    _assert_per_period_growth(
-        "compare",
-        make,
-        touching_flights,
-        (COMPARE_LONG_S - COMPARE_SHORT_S) * 100,
-        MAX_COMPARE_BYTES_PER_PERIOD,
+    peak_short, peak_long = _peaks(make, touching_flights)
+    per_period = (peak_long - peak_short) / ((COMPARE_LONG_S - COMPARE_SHORT_S) * 100)
+    assert per_period < MAX_COMPARE_BYTES_PER_PERIOD, (
+        f"compare: peak {peak_short / 1e6:.2f} MB for the short flight, "
+        f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
     )

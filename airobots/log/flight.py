@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -683,9 +683,13 @@ class _Compact:
     count (no list of batches, no concatenation of the flight): log times and the fields
     kept with the Timestamp, as decode_batch gave them."""
 
-    def __init__(self, ptype: PacketType, capacity: int) -> None:
+    def __init__(
+        self, ptype: PacketType, capacity: int, fields: tuple[str, ...] | None = None
+    ) -> None:
         full = record_dtype(ptype)
-        names = OVERVIEW_FIELDS[ptype] or tuple(n for n in full.names or () if n != "timestamp")
+        names = (
+            fields if fields is not None else tuple(n for n in full.names or () if n != "timestamp")
+        )
         self.ptype = ptype
         self.dtype = np.dtype([(n, full[n]) for n in (*names, "timestamp")])
         self.time = np.empty(capacity, np.int64)
@@ -755,6 +759,8 @@ def load_overview(
     check_crc: bool = True,
     progress: Callable[[int, int], None] | None = None,
     types: Sequence[PacketType] = OVERVIEW_TYPES,
+    fields: Mapping[PacketType, tuple[str, ...] | None] = OVERVIEW_FIELDS,
+    on_window: Callable[[Flight], None] | None = None,
 ) -> Flight:
     """The overview of a flight in memory that grows by a few dozen bytes a period, not
     by its records: POSE (its six fields), MSTATE (its force) and REFERENCE channels, the
@@ -762,7 +768,9 @@ def load_overview(
     same numbers `load_flight(..., images=False, types=OVERVIEW_TYPES)` gives for these
     fields. `check_crc` false leaves the chunks' CRCs to a later pass over the same
     chunks (replay's). `progress` as for `load_flight`. `types`: those of OVERVIEW_TYPES
-    to gather (the plan alone needs REFERENCE)."""
+    to gather (the plan alone needs REFERENCE). `fields`: the fields kept of each type
+    (None: all), a type of `types` left out is read but not kept; `on_window` sees each
+    window as read (its channels of `types`, whole), for a reader that reduces them."""
     with _opened(path, True) as log:
         origin = log.start_ns
         start = origin + round(start_s * 1e9) if start_s is not None else origin
@@ -780,14 +788,17 @@ def load_overview(
                 first = first or part
                 if part_last is not None:
                     last = part_last if last is None else max(last, part_last)
+                if on_window is not None:
+                    on_window(part)
                 for key, ch in part.channels.items():
-                    if key[0] not in OVERVIEW_FIELDS or not len(ch):
+                    if key[0] not in fields or not len(ch):
                         continue
                     col = gathered.get(key)
                     if col is None:
                         topic = layout.raw_topic(key[1], key[0].name)
                         info = log.channels.get(topic)
-                        col = gathered[key] = _Compact(key[0], info.message_count if info else 0)
+                        count = info.message_count if info else 0
+                        col = gathered[key] = _Compact(key[0], count, fields[key[0]])
                     col.add(ch)
                 events.extend(part.events)
                 for w in part.waypoint_lists:  # each window starts its own list

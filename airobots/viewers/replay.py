@@ -148,6 +148,22 @@ class _Clock:
     def __init__(self, anchor: Anchor | None, wall: bool | None) -> None:
         self.anchor = anchor
         self.wall = wall  # None: decided by each batch's first time
+        # the anchor's span and order, found once: Anchor's own look-ups build arrays of
+        # the flight's length a call (its offsets, its sim order), and the streamed
+        # replay asks the whole flight's clock once a window
+        self._span: tuple[int, int] | None = None
+        self._sim_sorted: bool | None = None
+
+    def _bounds(self) -> tuple[int, int]:
+        assert self.anchor is not None
+        if self._span is None:
+            self._span = (self.anchor.start_ns, self.anchor.end_ns)
+        return self._span
+
+    def _offset(self, k: IntArray) -> IntArray:
+        """Sim minus log time (ns) of the anchor's samples `k` (Anchor.offset_at's values)."""
+        assert self.anchor is not None
+        return self.anchor.sim_ns[k] - self.anchor.log_ns[k]
 
     @classmethod
     def of(cls, flight: Flight) -> _Clock:
@@ -162,19 +178,34 @@ class _Clock:
     def sim_of(self, log_ns: IntArray) -> IntArray:
         """Sim time (ns) at log times (ns); the log time itself without POSE samples."""
         t = np.asarray(log_ns, dtype=np.int64)
-        return t if self.anchor is None else self.anchor.sim_at(t)
+        a = self.anchor
+        if a is None:
+            return t
+        k = np.clip(np.searchsorted(a.log_ns, t, side="right") - 1, 0, len(a.log_ns) - 1)
+        lo, hi = self._bounds()
+        return np.clip(t + self._offset(k), lo, hi)  # Anchor.sim_at, clipped
 
     def log_of(self, sim_ns: IntArray) -> IntArray:
         """Log time (ns) at sim times (ns), the inverse of `sim_of`."""
         t = np.asarray(sim_ns, dtype=np.int64)
-        return t if self.anchor is None else self.anchor.log_at(t)
+        a = self.anchor
+        if a is None:
+            return t
+        if self._sim_sorted is None:
+            self._sim_sorted = bool(np.all(a.sim_ns[1:] >= a.sim_ns[:-1]))
+        if not self._sim_sorted:
+            return a.log_at(t)
+        # sim times in order: Anchor.log_at's stable sort is the identity
+        k = np.clip(np.searchsorted(a.sim_ns, t, side="right") - 1, 0, len(a.sim_ns) - 1)
+        return t - self._offset(k)
 
     def inside(self, sim_ns: IntArray) -> npt.NDArray[np.bool_]:
         """Which sim times (ns) lie inside the flight (all of them without POSE)."""
         t = np.asarray(sim_ns, dtype=np.int64)
         if self.anchor is None:
             return np.ones(len(t), dtype=bool)
-        return (t >= self.anchor.start_ns) & (t <= self.anchor.end_ns)
+        lo, hi = self._bounds()
+        return (t >= lo) & (t <= hi)
 
     def indexes(self, log_ns: IntArray, sim_ns: IntArray | None = None) -> list[rr.TimeColumn]:
         """The two time columns of a batch of samples."""
@@ -321,19 +352,42 @@ def _log_body(rec: rr.RecordingStream, vehicle: VehicleParams) -> tuple[float, f
     return base_flu
 
 
+class _FlownPath:
+    """The flown path built window by window in float32, as Rerun stores it (12 B a POSE
+    sample, sized once from the summary's count; negating commutes with the rounding: the
+    same values as from float64, a quarter of the bytes)."""
+
+    def __init__(self, capacity: int = 0) -> None:
+        self._pos = np.empty((capacity, 3), dtype=np.float32)
+        self.n = 0
+
+    def add(self, pose: Channel) -> None:
+        """The next POSE samples (log-time order)."""
+        n, m = self.n, len(pose)
+        if n + m > len(self._pos):  # more than the summary counted: grow
+            grown = np.empty((max(2 * len(self._pos), n + m), 3), dtype=np.float32)
+            grown[:n] = self._pos[:n]
+            self._pos = grown
+        r, pos = pose.records, self._pos[n : n + m]
+        pos[:, 0] = r["x_m"]
+        np.negative(r["y_m"], out=pos[:, 1], casting="same_kind")
+        np.negative(r["z_m"], out=pos[:, 2], casting="same_kind")
+        self.n = n + m
+
+    def log(self, rec: rr.RecordingStream) -> None:
+        """The whole path as one static line strip."""
+        rec.log(
+            "/world/trajectory/flown",
+            rr.LineStrips3D([self._pos[: self.n]], colors=[[40, 120, 255]], radii=[0.01]),
+            static=True,
+        )
+
+
 def _log_flown_path(rec: rr.RecordingStream, pose: Channel) -> None:
-    """The whole flown path as one static line strip, built in float32 as Rerun stores it
-    (negating commutes with the rounding: the same values, a quarter of the bytes)."""
-    r = pose.records
-    pos = np.empty((len(pose), 3), dtype=np.float32)
-    pos[:, 0] = r["x_m"]
-    np.negative(r["y_m"], out=pos[:, 1], casting="same_kind")
-    np.negative(r["z_m"], out=pos[:, 2], casting="same_kind")
-    rec.log(
-        "/world/trajectory/flown",
-        rr.LineStrips3D([pos], colors=[[40, 120, 255]], radii=[0.01]),
-        static=True,
-    )
+    """The whole flown path as one static line strip."""
+    path = _FlownPath(len(pose))
+    path.add(pose)
+    path.log(rec)
 
 
 def _log_pose(s: _Sender, pose: Channel, flown_path: bool = True) -> FloatArray:
@@ -440,7 +494,9 @@ def _timed(s: _Sender, entity: str, time_ns: IntArray, columns: Callable[[Any], 
         s.columns(entity, s.clock.log_of(time_ns[keep]), columns(keep), time_ns[keep])
 
 
-def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
+def _log_plan(s: _Sender, flight: Flight, plan: Plan, errors: bool = True) -> None:
+    """The plan: its attitude, path, waypoints and setpoint, and with `errors` the position
+    errors of the flight's POSE samples (a streamed replay sends them window by window)."""
     rec = s.rec
     if plan.attitude_time_ns is not None and plan.attitude_rad is not None:
         keep = s.clock.inside(plan.attitude_time_ns)
@@ -484,6 +540,17 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
             rr.Points3D.from_fields(radii=[0.03], colors=[[255, 140, 0]]),
             static=True,
         )
+    if errors:
+        _log_errors(s, flight, plan)
+
+
+def _log_errors(s: _Sender, flight: Flight, plan: Plan, clock: _Clock | None = None) -> None:
+    """The position errors of `flight`'s POSE samples (the whole flight, or a streamed
+    replay's window), each sample's own; `clock` (default `s`'s) is the whole flight's,
+    which keeps the plan's times inside the flight."""
+    if not plan.has_path:
+        return
+    clock = clock or s.clock
     # block by block: a long flight's errors never sit in memory whole
     for series in error_series(flight, plan):
         s.scalars(
@@ -495,10 +562,10 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan) -> None:
             [PALETTE[1]],
         )
         if len(series.timed_time_ns):
-            keep = s.clock.inside(series.timed_time_ns)
+            keep = clock.inside(series.timed_time_ns)
             s.scalars(
                 "/plots/error/time_aligned",
-                s.clock.log_of(series.timed_time_ns[keep]),
+                clock.log_of(series.timed_time_ns[keep]),
                 series.timed_time_ns[keep],
                 series.timed_error_m[keep],
                 ["time-aligned (m)"],
@@ -519,7 +586,7 @@ def _log_force_review(
     if measured:
         _log_force_series(s, flight, ms)
     if target:
-        _log_force_target(s, flight, ms, plan)
+        _log_force_target(s, ms, plan, *phases(flight))
 
 
 def _log_force_series(s: _Sender, flight: Flight, ms: Channel) -> None:
@@ -541,8 +608,11 @@ def _log_force_series(s: _Sender, flight: Flight, ms: Channel) -> None:
         )
 
 
-def _log_force_target(s: _Sender, flight: Flight, ms: Channel, plan: Plan | None) -> None:
-    times, names = phases(flight)
+def _log_force_target(
+    s: _Sender, ms: Channel, plan: Plan | None, times: IntArray, names: list[str]
+) -> None:
+    """The mission's target force at the MSTATE samples of `ms` in its contact phases
+    (`times`, `names`: the whole flight's phase changes)."""
     if plan is None or not plan.contact_force_n or not len(times):
         return
     # which phases are contact phases, then each sample's phase, block by block
@@ -807,41 +877,112 @@ def blueprint(cameras: list[str]) -> rrb.Blueprint:
     return rrb.Blueprint(root, rrb.TimePanel(timeline="sim_time"), collapse_panels=True)
 
 
-def _framing(flight: Flight, plan: Plan | None) -> tuple[FloatArray, float] | None:
-    """Centre (z-up world, m) and size (m) of what the mission covers: the flown path, the
-    planned path and its waypoints; None without any."""
-    parts = []
-    if (pose := _nonempty(flight, PacketType.POSE)) is not None:
-        r = pose.records
-        parts.append(ned_to_zup(np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1)))
-    if plan is not None and plan.has_path:
-        parts += [ned_to_zup(plan.pos_ned_m), ned_to_zup(plan.waypoints_ned_m)]
-    pts = np.vstack([p for p in parts if len(p)]) if any(len(p) for p in parts) else None
-    if pts is None:
-        return None
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    return (lo + hi) / 2, float(np.max(hi - lo))
+CONTACT_POSES_KEPT = 1 << 14  # contact samples behind the close-up's median, at most
 
 
-def _tool_at_contact(flight: Flight) -> tuple[FloatArray, FloatArray] | None:
-    """Where the tool tip is (z-up world, m) while it touches, and the vehicle's forward
-    direction then (unit, z-up): the median over the contact samples; None without contact."""
-    pose, ms = _nonempty(flight, PacketType.POSE), _nonempty(flight, PacketType.MSTATE)
-    if pose is None or ms is None:
-        return None
-    r = ms.records
-    force = np.sqrt(r["fx_n"] ** 2 + r["fy_n"] ** 2 + r["fz_n"] ** 2)
-    touching = ms.sim_ns[force > 0.1]
-    if not len(touching):
-        return None
-    k = np.clip(np.searchsorted(pose.sim_ns, touching), 0, len(pose) - 1)
-    p = pose.records[k]
-    yaw = float(np.median(p["yaw_rad"]))
-    centre = ned_to_zup(np.median(np.stack([p["x_m"], p["y_m"], p["z_m"]], axis=-1), axis=0))[0]
-    forward = np.array([np.cos(yaw), -np.sin(yaw), 0.0])  # NED yaw about z down
-    m = flight.vehicle().manipulator
-    reach = m.mount_frd_m[0] + m.home_base_m[0] + m.ee_radius_m
-    return centre + reach * forward, forward
+class _Look:
+    """What the review's 3D views are framed on, gathered window by window in bounded
+    memory: the flown path's extent (z-up world, m) and the POSE at each MSTATE sample in
+    contact (force over 0.1 N), the first POSE at or after it. Past CONTACT_POSES_KEPT
+    contact samples, every other one kept is dropped (and the stride doubles), so the
+    close-up's medians come from an even subset of a long contact instead of all of it."""
+
+    def __init__(self) -> None:
+        self.lo: FloatArray | None = None
+        self.hi: FloatArray | None = None
+        self.first_pose: Channel | None = None  # the first POSE sample, all of its fields
+        self._pending: list[IntArray] = []  # contact sim times past the POSE samples so far
+        self._last: np.ndarray | None = None  # the latest POSE record
+        self._kept: list[np.ndarray] = []  # (x, y, z, yaw) of the POSE at contact samples
+        self._index: list[IntArray] = []  # their places among the contact samples
+        self._seen = 0  # contact samples so far
+        self._stride = 1
+        self._n = 0
+
+    @classmethod
+    def of(cls, flight: Flight) -> _Look:
+        """The look of a loaded flight (one window: the whole)."""
+        look = cls()
+        look.add(flight)
+        look.finish()
+        return look
+
+    def add(self, part: Flight) -> None:
+        """The next window of the flight (log-time order)."""
+        pose, ms = _nonempty(part, PacketType.POSE), _nonempty(part, PacketType.MSTATE)
+        if pose is not None:
+            r = pose.records
+            p = ned_to_zup(np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1))
+            lo, hi = p.min(axis=0), p.max(axis=0)
+            self.lo = lo if self.lo is None else np.minimum(self.lo, lo)
+            self.hi = hi if self.hi is None else np.maximum(self.hi, hi)
+            if self.first_pose is None:
+                self.first_pose = Channel(pose.ptype, pose.time_ns[:1], pose.sim_ns[:1], r[:1])
+        if ms is not None:
+            f = ms.records
+            force = np.sqrt(f["fx_n"] ** 2 + f["fy_n"] ** 2 + f["fz_n"] ** 2)
+            touching = ms.sim_ns[force > 0.1]
+            if len(touching):
+                self._pending.append(touching)
+        if pose is None or not self._pending:
+            if pose is not None:
+                self._last = pose.records[-1:]
+            return
+        waiting = np.concatenate(self._pending)
+        k = np.searchsorted(pose.sim_ns, waiting)
+        found = k < len(pose)
+        self._take(pose.records[k[found]])
+        self._pending = [waiting[~found]] if not found.all() else []
+        self._last = pose.records[-1:]
+
+    def finish(self) -> None:
+        """Contact samples after the last POSE: at the last POSE (as a clipped search)."""
+        waiting = sum(len(w) for w in self._pending)
+        if waiting and self._last is not None:
+            self._take(np.repeat(self._last, waiting))
+        self._pending = []
+
+    def _take(self, p: np.ndarray) -> None:
+        if not len(p):
+            return
+        index = np.arange(self._seen, self._seen + len(p), dtype=np.int64)
+        self._seen += len(p)
+        keep = index % self._stride == 0
+        rows = np.stack([p["x_m"], p["y_m"], p["z_m"], p["yaw_rad"]], axis=-1)[keep]
+        self._kept.append(rows.astype(np.float64))
+        self._index.append(index[keep])
+        self._n += len(rows)
+        while self._n > CONTACT_POSES_KEPT:
+            self._stride *= 2
+            rows, index = np.concatenate(self._kept), np.concatenate(self._index)
+            keep = index % self._stride == 0
+            self._kept, self._index = [rows[keep]], [index[keep]]
+            self._n = int(keep.sum())
+
+    def framing(self, plan: Plan | None) -> tuple[FloatArray, float] | None:
+        """Centre (z-up world, m) and size (m) of what the mission covers: the flown path,
+        the planned path and its waypoints; None without any."""
+        parts = [p for p in (self.lo, self.hi) if p is not None]
+        if plan is not None and plan.has_path:
+            parts += [ned_to_zup(plan.pos_ned_m), ned_to_zup(plan.waypoints_ned_m)]
+        pts = np.vstack([p.reshape(-1, 3) for p in parts if len(p)]) if parts else None
+        if pts is None or not len(pts):
+            return None
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return (lo + hi) / 2, float(np.max(hi - lo))
+
+    def tool_at_contact(self, vehicle: VehicleParams) -> tuple[FloatArray, FloatArray] | None:
+        """Where the tool tip is (z-up world, m) while it touches, and the vehicle's forward
+        direction then (unit, z-up): the median over the contact samples; None without."""
+        if not self._n:
+            return None
+        p = np.concatenate(self._kept)
+        yaw = float(np.median(p[:, 3]))
+        centre = ned_to_zup(np.median(p[:, :3], axis=0))[0]
+        forward = np.array([np.cos(yaw), -np.sin(yaw), 0.0])  # NED yaw about z down
+        m = vehicle.manipulator
+        reach = m.mount_frd_m[0] + m.home_base_m[0] + m.ee_radius_m
+        return centre + reach * forward, forward
 
 
 def _eye(target: FloatArray, from_dir: npt.ArrayLike, distance_m: float) -> rrb.EyeControls3D:
@@ -856,7 +997,7 @@ def _eye(target: FloatArray, from_dir: npt.ArrayLike, distance_m: float) -> rrb.
 
 
 def review_blueprint(
-    flight: Flight, plan: Plan | None, cameras: list[str] | None = None
+    flight: Flight, plan: Plan | None, cameras: list[str] | None = None, look: _Look | None = None
 ) -> rrb.Blueprint:
     """The layout for a post-flight review, with views only for the channels the log has.
 
@@ -864,7 +1005,8 @@ def review_blueprint(
     of the tool at the wall during contact, the measured against commanded and target
     force, the position error, position, torque, the events; tab "cameras": the camera
     images, large (`cameras`, else those `flight` holds frames of); tab "telemetry": every
-    other channel's plot. Phase changes are markers on every plot."""
+    other channel's plot. Phase changes are markers on every plot. `look`: the flight's
+    framing gathered as it was read (else from `flight`'s POSE and MSTATE)."""
     has = {p for p in PacketType if _nonempty(flight, p) is not None}
     # a streamed replay's flight holds only some channels: the summary counts the rest
     for topic, count in flight.topic_counts.items():
@@ -881,7 +1023,8 @@ def review_blueprint(
             origin="/plots", contents=[f"{o}/**" for o in origins] + markers, name=name
         )
 
-    framing = _framing(flight, plan)
+    look = look or _Look.of(flight)
+    framing = look.framing(plan)
     main_eye = None
     if framing is not None:
         centre, size = framing
@@ -896,7 +1039,7 @@ def review_blueprint(
             line_grid=rrb.LineGrid3D(visible=False),
         )
     ]
-    contact = _tool_at_contact(flight)
+    contact = look.tool_at_contact(flight.vehicle())
     if contact is not None:
         tip, forward = contact
         side = np.cross([0.0, 0.0, 1.0], forward)
@@ -1003,16 +1146,39 @@ def stream_log(
     from airobots.viewers.plan import load_plan
 
     stats = ReplayStats()
+    pose_key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
     with open_log(log) as whole:  # its one warning line, for a file without summary
-        # the second pass checks every chunk's CRC: the first need not
-        overview = load_overview(whole, start_s, end_s, WINDOW_S, check_crc=False)
-        plan = load_plan(overview, planned)
+        # the first pass keeps POSE's times alone (the flight's clock) and the plan's
+        # REFERENCE; the framing is gathered as it reads (_Look), the rest waits for the
+        # windows: memory grows by the clock's 24 B a period, not by the records
+        look = _Look()
+        overview = load_overview(
+            whole,
+            start_s,
+            end_s,
+            WINDOW_S,
+            check_crc=False,  # the second pass checks every chunk's CRC: the first need not
+            fields={PacketType.POSE: (), PacketType.REFERENCE: None},
+            on_window=look.add,
+        )
+        look.finish()
+        # the plan needs the first POSE's position (home)
+        first = look.first_pose
+        if first is not None and (clock_pose := overview.channels.get(pose_key)) is not None:
+            first = replace(first, sim_ns=clock_pose.sim_ns[:1])
+        with_home = {**overview.channels, **({pose_key: first} if first is not None else {})}
+        plan = load_plan(replace(overview, channels=with_home), planned)
         # the layout first: a viewer reading a long .rrd (or a stream) lays it out as it
         # comes, not with its own default until the last byte
-        rec.send_blueprint(review_blueprint(overview, plan, camera_names(whole)))
+        rec.send_blueprint(review_blueprint(overview, plan, camera_names(whole), look))
+        del look
         vehicle = overview.vehicle()
         _log_scene(rec, scene_of(overview))
         base_flu = _log_body(rec, vehicle)
+        clock = _Clock.of(overview)  # the whole flight's: plan times kept inside it
+        phase_ns, phase_names = phases(overview)
+        clock_pose = overview.channels.get(pose_key)
+        flown = _FlownPath(len(clock_pose) if clock_pose is not None else 0)
         # images carry their own sim times, so they need no clock from the whole flight
         stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
         frames: dict[str, list[Images]] = {}
@@ -1029,22 +1195,26 @@ def stream_log(
             s = _Sender(rec, _Clock.of(part), stats)
             if (pose := _nonempty(part, PacketType.POSE)) is not None:
                 _log_pose(s, pose, flown_path=False)
+                flown.add(pose)
+                if plan is not None:
+                    _log_errors(s, part, plan, clock)
             if (ms := _nonempty(part, PacketType.MSTATE)) is not None:
                 _log_mstate(s, ms, base_flu)
             _log_commands(s, part, vehicle.gyro.omega_fs_rad_s)
             log_haptic(s, part, base_flu)  # HAPTIC and HAPTICDEV, when the log has them
-            _log_force_review(s, part, None, target=False)
+            if ms is not None:
+                _log_force_series(s, part, ms)
+                _log_force_target(s, ms, plan, phase_ns, phase_names)
             for name, images in part.images.items():
                 frames.setdefault(name, []).append(images)
             del part
             t0 = t1
     stream.flush()
-    s = _Sender(rec, _Clock.of(overview), stats)
-    if (pose := _nonempty(overview, PacketType.POSE)) is not None:
-        _log_flown_path(s.rec, pose)
+    s = _Sender(rec, clock, stats)
+    if flown.n:
+        flown.log(s.rec)
     if plan is not None:
-        _log_plan(s, overview, plan)
-    _log_force_review(s, overview, plan, measured=False)
+        _log_plan(s, overview, plan, errors=False)
     _log_events(s, overview)
     flush_writer(rec)
     return replace(overview, images=_joined(frames)), plan, stats

@@ -41,6 +41,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from airobots.codecs import PacketType
+from airobots.codecs.facts import PACKET_FACTS
 from airobots.errors import ViewerError
 from airobots.log import layout
 from airobots.log.flight import (
@@ -54,8 +55,8 @@ from airobots.log.flight import (
 )
 from airobots.log.mcap_scan import unexported
 from airobots.log.pieces import FlightSpec, flight_path
-from airobots.log.reader import open_log
-from airobots.log.timebase import Anchor
+from airobots.log.reader import FlightLog, open_log
+from airobots.log.timebase import Anchor, TickClock
 from airobots.models.frames import ee_pose_flu, pose_zup_from_ned, quat_xyzw_from_euler_zyx
 from airobots.models.scene import Scene, arena_wall_boxes
 from airobots.models.vehicle import VehicleParams
@@ -1128,6 +1129,105 @@ def log_flight(
     return stats
 
 
+class _Unordered(Exception):
+    """POSE's log or sim times step back: its clock is kept whole."""
+
+
+class _PoseClock:
+    """POSE's clock (log and sim times, ns) as the windows go past, kept only at the samples
+    where sim minus log time changes (on both sides of the change) and at each window's
+    last: while both times go on (else _Unordered), the latest sample at or before any
+    log or sim time has the offset the whole clock gives (`timebase.Anchor`), and the
+    first and last sim times are kept. A simulated flight's clock is a few samples, a
+    real flight's (its offsets jitter) nearly all of them."""
+
+    def __init__(self) -> None:
+        self._ticks = TickClock(PACKET_FACTS[PacketType.POSE].width)  # unwrapped over the whole
+        self._log: list[IntArray] = []
+        self._sim: list[IntArray] = []
+        self._records: list[np.ndarray] = []
+        self._prev: tuple[int, int] | None = None  # the last sample's log and sim times
+
+    def add(self, pose: Channel) -> None:
+        """The next POSE samples (a window's, log-time order)."""
+        log, ticks = pose.time_ns, pose.records["timestamp"]
+        sim = self._ticks.ns(ticks)
+        if not len(log):
+            return
+        head = self._prev or (int(log[0]), int(sim[0]))
+        if bool(np.any(np.diff(log, prepend=head[0]) < 0)) or bool(
+            np.any(np.diff(sim, prepend=head[1]) < 0)
+        ):
+            raise _Unordered
+        off = sim - log
+        keep = (off != np.r_[head[1] - head[0], off[:-1]]) | (off != np.r_[off[1:], off[-1]])
+        keep[-1] = True
+        if self._prev is None:
+            keep[0] = True
+        records = np.empty(int(keep.sum()), dtype=[("timestamp", ticks.dtype)])
+        records["timestamp"] = ticks[keep]
+        self._log.append(log[keep])
+        self._sim.append(sim[keep])
+        self._records.append(records)
+        self._prev = (int(log[-1]), int(sim[-1]))
+
+    def channel(self) -> Channel | None:
+        """The kept samples as a POSE channel of timestamps alone; None without any."""
+        if not self._log:
+            return None
+        return Channel(
+            PacketType.POSE,
+            np.concatenate(self._log),
+            np.concatenate(self._sim),
+            np.concatenate(self._records),
+        )
+
+
+def _first_pass(
+    whole: FlightLog, start_s: float | None, end_s: float | None
+) -> tuple[Flight, _Look]:
+    """The overview a streamed replay needs before its windows (the framing, the plan, the
+    clock, the phases) and the framing: POSE as its clock (`_PoseClock`; whole, as
+    timestamps alone, when they step back or when the log has REFERENCE packets, which
+    are anchored to it), the REFERENCE channel, events and waypoint lists."""
+    pose_key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
+    has_reference = any(
+        (raw := layout.parse_raw_topic(topic)) is not None
+        and raw[1] == PacketType.REFERENCE.name
+        and info.message_count
+        for topic, info in whole.channels.items()
+    )
+    for runs in (False,) if has_reference else (True, False):
+        look = _Look()
+        clock = _PoseClock() if runs else None
+
+        def each(part: Flight, look: _Look = look, clock: _PoseClock | None = clock) -> None:
+            look.add(part)
+            if clock is not None and (pose := part.channels.get(pose_key)) is not None:
+                clock.add(pose)
+
+        fields: dict[PacketType, tuple[str, ...] | None] = {PacketType.REFERENCE: None}
+        if not runs:
+            fields[PacketType.POSE] = ()  # its timestamps (its clock) alone
+        try:
+            overview = load_overview(
+                whole,
+                start_s,
+                end_s,
+                WINDOW_S,
+                check_crc=False,  # the second pass checks every chunk's CRC: the first need not
+                fields=fields,
+                on_window=each,
+            )
+        except _Unordered:
+            continue
+        look.finish()
+        if clock is not None and (pose := clock.channel()) is not None:
+            overview = replace(overview, channels={**overview.channels, pose_key: pose})
+        return overview, look
+    raise AssertionError("unreachable: the whole clock is always kept")
+
+
 def stream_log(
     rec: rr.RecordingStream,
     log: FlightSpec,
@@ -1148,20 +1248,9 @@ def stream_log(
     stats = ReplayStats()
     pose_key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
     with open_log(log) as whole:  # its one warning line, for a file without summary
-        # the first pass keeps POSE's times alone (the flight's clock) and the plan's
-        # REFERENCE; the framing is gathered as it reads (_Look), the rest waits for the
-        # windows: memory grows by the clock's 24 B a period, not by the records
-        look = _Look()
-        overview = load_overview(
-            whole,
-            start_s,
-            end_s,
-            WINDOW_S,
-            check_crc=False,  # the second pass checks every chunk's CRC: the first need not
-            fields={PacketType.POSE: (), PacketType.REFERENCE: None},
-            on_window=look.add,
-        )
-        look.finish()
+        # the first pass keeps POSE's clock and the plan's REFERENCE; the framing is
+        # gathered as it reads (_Look), the rest waits for the windows
+        overview, look = _first_pass(whole, start_s, end_s)
         # the plan needs the first POSE's position (home)
         first = look.first_pose
         if first is not None and (clock_pose := overview.channels.get(pose_key)) is not None:
@@ -1177,8 +1266,8 @@ def stream_log(
         base_flu = _log_body(rec, vehicle)
         clock = _Clock.of(overview)  # the whole flight's: plan times kept inside it
         phase_ns, phase_names = phases(overview)
-        clock_pose = overview.channels.get(pose_key)
-        flown = _FlownPath(len(clock_pose) if clock_pose is not None else 0)
+        poses = whole.channels.get(layout.raw_topic(pose_key[1], PacketType.POSE.name))
+        flown = _FlownPath(poses.message_count if poses is not None else 0)
         # images carry their own sim times, so they need no clock from the whole flight
         stream = _ImageStream(_Sender(rec, _Clock.empty(), stats))
         frames: dict[str, list[Images]] = {}

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from airobots.codecs import MState, Omega, PacketType, Pose, Wrench
+from airobots.codecs import MState, Omega, Pose, Wrench
 from airobots.flows import refly
 from airobots.flows.check import check_log
 from airobots.flows.diff import diff_logs
@@ -232,19 +232,12 @@ def small_replay_windows(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(compare, "ERROR_BLOCK", 64)
 
 
-# replay and compare keep an overview of the flight (POSE's fields, MSTATE's force, both
-# clocks: ~120 B a period, with its errors computed block by block); holding the whole
-# flight's records with their concatenation measured 401 B (replay) and 449 B (compare)
-# a period here, the overview 162 B and 131 B
-MAX_OVERVIEW_BYTES_PER_PERIOD = 250
-
-
-def _assert_overview_growth(
-    name: str, make: Callable[[Path], Callable[[], object]], flights: tuple[Path, Path]
-) -> None:
-    _assert_per_period_growth(
-        name, make, flights, (LONG_S - SHORT_S) * 100, MAX_OVERVIEW_BYTES_PER_PERIOD
-    )
+# replay keeps, of the whole flight, the flown path (its one static line strip: 12 B a
+# POSE sample in float32) and POSE's clock where its offset changes (a few samples here);
+# the framing, the errors and the force target go window by window. Holding the whole
+# flight's records measured 401 B a period here, the overview of POSE's fields and
+# MSTATE's force (both clocks, ~120 B a period) 162 B, the flown path and the clock 55 B
+MAX_REPLAY_BYTES_PER_PERIOD = 100
 
 
 def _assert_per_period_growth(
@@ -270,13 +263,16 @@ def test_replay_holds_a_window_and_the_overview(
 
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:
-            flight, _, stats = replay_file(path, tmp_path / f"{path.stem}.rrd")
-            assert stats.rows["/world/vehicle"] == len(flight.channel(PacketType.POSE) or ())
+            _, _, stats = replay_file(path, tmp_path / f"{path.stem}.rrd")
+            periods = round((SHORT_S if path.stem == "short" else LONG_S) * 100)
+            assert stats.rows["/world/vehicle"] == stats.rows["/plots/mstate/force"] == periods
             return stats
 
         return run
 
-    _assert_overview_growth("replay", make, flights)
+    _assert_per_period_growth(
+        "replay", make, flights, (LONG_S - SHORT_S) * 100, MAX_REPLAY_BYTES_PER_PERIOD
+    )
 
 
 # compare streams its report (viewers.compare_stream): a window, plus the 8-byte scalars

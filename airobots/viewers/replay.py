@@ -1237,11 +1237,13 @@ def stream_log(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Flight, Plan | None, ReplayStats]:
     """Read a log into `rec` (connected to its sink) in bounded memory, whatever the flight's
-    length: a first pass gathers the overview (`load_overview`: POSE, MSTATE's force and
-    REFERENCE as compact columns, the events; the flown path, the plan and its errors,
-    the layout), then the time series go out window by window (WINDOW_S of log time),
-    images streamed as they are read. The log is opened once (its summary parsed once,
-    not once a window). Returns the overview (with the streamed images' times), the plan
+    length: a first pass (`_first_pass`) gathers the overview (POSE's clock, REFERENCE,
+    the events and waypoint lists) and the framing (`_Look`), for the plan and the layout,
+    sent first; then every time series goes out window by window (WINDOW_S of log time),
+    the plan's errors and the force target with them, images streamed as they are read;
+    the flown path (12 B a POSE sample), the plan and the events last. The log is opened
+    once (its summary parsed once, not once a window). Returns the overview (its POSE
+    channel is the clock alone, `_PoseClock`; with the streamed images' times), the plan
     and the rows sent."""
     from airobots.viewers.plan import load_plan
 

@@ -315,6 +315,8 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
         metadata[meta_name] = pairs
     channels = {cid: (topic, schemas.get(sid, "")) for cid, (topic, sid) in raw_channels.items()}
     chunks.sort(key=lambda ch: ch.offset)
+    # parsed: its pages (1 MB of a 30-minute flight's chunk indexes) leave the resident set
+    _release(mm, summary_start, size)
     return Summary(channels, chunks, count, start_ns, end_ns, counts, attachments, metadata)
 
 
@@ -595,6 +597,10 @@ _PAGE = mmap.PAGESIZE
 # a page fault maps the cached pages around it too (Linux's fault-around, 64 KiB): a pass
 # that reads a few chunks out of many (compare's plan pass) would keep its neighbours'
 _FAULT_AROUND = 64 * 1024
+# and a page of a large folio (ext4, Linux 6: up to a PMD, 2 MiB) maps the whole folio,
+# pages behind the window included: a chunk's fault re-mapped the chunks read before it,
+# and their pages piled up (6 MB of a 30-minute flight's info, 3 MB more than 5 minutes')
+_LARGE_FOLIO = 2 * 1024 * 1024
 
 
 def _release(mm: mmap.mmap, start: int, end: int) -> None:
@@ -602,7 +608,7 @@ def _release(mm: mmap.mmap, start: int, end: int) -> None:
     faults mapped around it: the file stays in the page cache, but a long flight's
     mapping no longer grows the reader's memory (RSS) with every chunk read. A no-op
     where madvise is missing."""
-    start, end = max(0, start - _FAULT_AROUND), min(len(mm), end + _FAULT_AROUND)
+    start, end = max(0, start - _LARGE_FOLIO), min(len(mm), end + _FAULT_AROUND)
     lo = start - start % _PAGE
     hi = end - end % _PAGE if end < len(mm) else end
     if hi > lo and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):

@@ -14,8 +14,9 @@ log offset), with the log-time rate beside; every figure names its clock. The
 log-time duration is the datagrams' span (what the recorder reports).
 
 Memory is bounded whatever the flight's length: a chunk at a time, per channel
-only counts per second, a histogram of intervals and the intervals longer
-than GAP_MIN_NS.
+the counts of its last RATE_WINDOW_S seconds (the seconds before them folded
+into their least and greatest), a histogram of intervals and the intervals
+longer than GAP_MIN_NS.
 """
 
 from __future__ import annotations
@@ -55,6 +56,11 @@ PENDING_BATCHES = 64
 # (their sim time is interpolated between the two); past this many (a sender rejected for
 # minutes) they take the last offset, as at the end of the log: bounded memory
 AWAITING_MAX = 16384
+# seconds whose message counts a rate counter keeps; older ones are folded into the min
+# and max (a sender's clock jitters by milliseconds: a message this far behind its
+# channel's newest, a clock set back, counts in the mean but in no 1 s window). Every
+# second of the flight kept cost 8 B a counter: 1.3 MB of a 30-minute flight's info
+RATE_WINDOW_S = 64
 # sent in bursts: a frame's IMAGE fragments back to back, at the camera's rate, so their
 # intervals (within a burst, between bursts) have no period; the decoded /airobots/IMAGE
 # has no gaps either (no entry in _DERIVED)
@@ -151,7 +157,9 @@ class RateCounter:
         self.count = 0
         self.first: int | None = None
         self.last: int | None = None
-        self._per_second = np.zeros(0, np.int64)
+        self._per_second = np.zeros(0, np.int64)  # seconds _base.. from the first, counts
+        self._base = 0
+        self._folded: tuple[int, int] | None = None  # (min, max) count of seconds < _base
         self._hist = np.zeros(_BINS_PER_OCTAVE * _OCTAVES + 1, np.int64)
         self._long_at: list[IntArray] = []  # log time of the message before a long interval
         self._long_ns: list[IntArray] = []
@@ -200,13 +208,14 @@ class RateCounter:
             at = np.concatenate([q[1] for q in self._queued])
         self._queued, self._queued_n = [], 0
         assert self.first is not None
-        sec = np.maximum((t - self.first) // 1_000_000_000, 0)
-        counts = np.bincount(sec)
+        sec = np.maximum((t - self.first) // 1_000_000_000, 0) - self._base
+        counts = np.bincount(sec[sec >= 0])  # a second folded already: no window
         if len(counts) > len(self._per_second):
             self._per_second = np.concatenate(
                 [self._per_second, np.zeros(len(counts) - len(self._per_second), np.int64)]
             )
         self._per_second[: len(counts)] += counts
+        self._fold(len(self._per_second) - RATE_WINDOW_S)
         last = self._counted_last
         prev = t[:1] if last is None else np.asarray([last], np.int64)
         dt = np.diff(np.concatenate([prev, t]))[0 if last is not None else 1 :]
@@ -226,6 +235,18 @@ class RateCounter:
         self._counted_last = int(t[-1])
         self._prev_log = int(at[-1])
 
+    def _fold(self, n: int) -> None:
+        """The oldest `n` seconds' counts into the folded min and max."""
+        if n <= 0:
+            return
+        done = self._per_second[:n]
+        lo, hi = int(done.min()), int(done.max())
+        if self._folded is not None:
+            lo, hi = min(lo, self._folded[0]), max(hi, self._folded[1])
+        self._folded = lo, hi
+        self._per_second = self._per_second[n:].copy()
+        self._base += n
+
     def rates(self) -> tuple[float, float, float]:
         """(min, mean, max) rate in Hz: mean over the span, min and max over the whole
         1 s windows between the first message and the last."""
@@ -237,9 +258,12 @@ class RateCounter:
         whole = int(span)
         if whole < 1:
             return mean, mean, mean
-        counts = self._per_second[:whole]
+        counts = self._per_second[: max(whole - self._base, 0)]
+        lo, hi = self._folded if self._folded is not None else (int(counts[0]), int(counts[0]))
+        if len(counts):
+            lo, hi = min(lo, int(counts.min())), max(hi, int(counts.max()))
         # windows count whole messages; keep min <= mean <= max for a fractional mean
-        return min(float(counts.min()), mean), mean, max(float(counts.max()), mean)
+        return min(float(lo), mean), mean, max(float(hi), mean)
 
     def median_interval_ns(self) -> float:
         """The median interval, from the histogram (within 0.3 %)."""

@@ -61,6 +61,12 @@ AWAITING_MAX = 16384
 # channel's newest, a clock set back, counts in the mean but in no 1 s window). Every
 # second of the flight kept cost 8 B a counter: 1.3 MB of a 30-minute flight's info
 RATE_WINDOW_S = 64
+# long intervals (> GAP_MIN_NS) a rate counter holds before it drops those under half the
+# gap limit of the median so far: a 10 Hz channel's every interval is one (16 B a message:
+# ~3 MB an hour of a stereo flight's). A gap is then missed only where the median later
+# falls to under half of what it was (a channel that speeds up five-fold for the rest of
+# the flight), where the intervals before would all be gaps
+LONG_MAX = 4096
 # sent in bursts: a frame's IMAGE fragments back to back, at the camera's rate, so their
 # intervals (within a burst, between bursts) have no period; the decoded /airobots/IMAGE
 # has no gaps either (no entry in _DERIVED)
@@ -153,7 +159,8 @@ class RateCounter:
     flight's chunks of ten messages a channel cost a list append each, not a dozen numpy
     calls; `count`, `first` and `last` are kept at once."""
 
-    def __init__(self) -> None:
+    def __init__(self, gaps: bool = True) -> None:
+        self._keep_long = gaps  # False: gaps() is never asked (bursts, untyped datagrams)
         self.count = 0
         self.first: int | None = None
         self.last: int | None = None
@@ -163,6 +170,8 @@ class RateCounter:
         self._hist = np.zeros(_BINS_PER_OCTAVE * _OCTAVES + 1, np.int64)
         self._long_at: list[IntArray] = []  # log time of the message before a long interval
         self._long_ns: list[IntArray] = []
+        self._long_n = 0
+        self._long_max = LONG_MAX
         self._counted_last: int | None = None  # the last time counted (queue aside)
         self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
         self._pending_dt: list[IntArray] = []
@@ -224,7 +233,7 @@ class RateCounter:
         self._pending_n += len(dt)
         if self._pending_n >= PENDING_INTERVALS or len(self._pending_dt) >= PENDING_BATCHES:
             self._histogram()
-        long = np.flatnonzero(dt > GAP_MIN_NS)
+        long = np.flatnonzero(dt > GAP_MIN_NS) if self._keep_long else dt[:0]
         if len(long):
             offset = 0 if last is not None else 1  # dt[i] ends at message i (+1)
             before = long + offset - 1
@@ -232,6 +241,9 @@ class RateCounter:
                 np.where(before >= 0, at[np.maximum(before, 0)], self._prev_log).astype(np.int64)
             )
             self._long_ns.append(dt[long])
+            self._long_n += len(long)
+            if self._long_n > self._long_max:
+                self._prune_long()
         self._counted_last = int(t[-1])
         self._prev_log = int(at[-1])
 
@@ -265,10 +277,25 @@ class RateCounter:
         # windows count whole messages; keep min <= mean <= max for a fractional mean
         return min(float(lo), mean), mean, max(float(hi), mean)
 
+    def _prune_long(self) -> None:
+        """Drop the long intervals under half the gap limit of the median so far (they
+        are gaps at the end only if the median halves); room for twice those kept."""
+        self._histogram()
+        limit = max(GAP_FACTOR * self._median_counted_ns() / 2, GAP_MIN_NS)
+        at, dt = np.concatenate(self._long_at), np.concatenate(self._long_ns)
+        keep = dt > limit
+        self._long_at, self._long_ns = [at[keep]], [dt[keep]]
+        self._long_n = int(np.count_nonzero(keep))
+        self._long_max = max(LONG_MAX, 2 * self._long_n)
+
     def median_interval_ns(self) -> float:
         """The median interval, from the histogram (within 0.3 %)."""
         self._count_queued()
         self._histogram()
+        return self._median_counted_ns()
+
+    def _median_counted_ns(self) -> float:
+        """The median of the intervals histogrammed so far."""
         total = int(self._hist.sum())
         if not total:
             return 0.0
@@ -301,8 +328,8 @@ class _Channel:
         self.ptype = PacketType[name] if name in PacketType.__members__ else None
         self.ticks = TickClock(PACKET_FACTS[self.ptype].width) if self.ptype else None
         self.derived = () if self.raw else _DERIVED.get(topic, ())  # the packets it comes from
-        self.log = RateCounter()
-        self.sim = RateCounter()
+        self.log = RateCounter(self.of_packets)
+        self.sim = RateCounter(self.of_packets)
         self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
         # the last accepted datagram's (log, sim) ns: the clock of the rejected ones after it
         self.last_valid: tuple[IntArray, IntArray] = (np.zeros(0, np.int64),) * 2

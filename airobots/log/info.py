@@ -14,8 +14,9 @@ log offset), with the log-time rate beside; every figure names its clock. The
 log-time duration is the datagrams' span (what the recorder reports).
 
 Memory is bounded whatever the flight's length: a chunk at a time, per channel
-only counts per second, a histogram of intervals and the intervals longer
-than GAP_MIN_NS.
+the counts of its last RATE_WINDOW_S seconds (the seconds before them folded
+into their least and greatest), a histogram of intervals and the intervals
+longer than GAP_MIN_NS.
 """
 
 from __future__ import annotations
@@ -55,6 +56,17 @@ PENDING_BATCHES = 64
 # (their sim time is interpolated between the two); past this many (a sender rejected for
 # minutes) they take the last offset, as at the end of the log: bounded memory
 AWAITING_MAX = 16384
+# seconds whose message counts a rate counter keeps; older ones are folded into the min
+# and max (a sender's clock jitters by milliseconds: a message this far behind its
+# channel's newest, a clock set back, counts in the mean but in no 1 s window). Every
+# second of the flight kept cost 8 B a counter: 1.3 MB of a 30-minute flight's info
+RATE_WINDOW_S = 64
+# long intervals (> GAP_MIN_NS) a rate counter holds before it drops those under half the
+# gap limit of the median so far: a 10 Hz channel's every interval is one (16 B a message:
+# ~3 MB an hour of a stereo flight's). A gap is then missed only where the median later
+# falls to under half of what it was (a channel that speeds up five-fold for the rest of
+# the flight), where the intervals before would all be gaps
+LONG_MAX = 4096
 # sent in bursts: a frame's IMAGE fragments back to back, at the camera's rate, so their
 # intervals (within a burst, between bursts) have no period; the decoded /airobots/IMAGE
 # has no gaps either (no entry in _DERIVED)
@@ -147,14 +159,19 @@ class RateCounter:
     flight's chunks of ten messages a channel cost a list append each, not a dozen numpy
     calls; `count`, `first` and `last` are kept at once."""
 
-    def __init__(self) -> None:
+    def __init__(self, gaps: bool = True) -> None:
+        self._keep_long = gaps  # False: gaps() is never asked (bursts, untyped datagrams)
         self.count = 0
         self.first: int | None = None
         self.last: int | None = None
-        self._per_second = np.zeros(0, np.int64)
+        self._per_second = np.zeros(0, np.int64)  # seconds _base.. from the first, counts
+        self._base = 0
+        self._folded: tuple[int, int] | None = None  # (min, max) count of seconds < _base
         self._hist = np.zeros(_BINS_PER_OCTAVE * _OCTAVES + 1, np.int64)
         self._long_at: list[IntArray] = []  # log time of the message before a long interval
         self._long_ns: list[IntArray] = []
+        self._long_n = 0
+        self._long_max = LONG_MAX
         self._counted_last: int | None = None  # the last time counted (queue aside)
         self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
         self._pending_dt: list[IntArray] = []
@@ -200,13 +217,14 @@ class RateCounter:
             at = np.concatenate([q[1] for q in self._queued])
         self._queued, self._queued_n = [], 0
         assert self.first is not None
-        sec = np.maximum((t - self.first) // 1_000_000_000, 0)
-        counts = np.bincount(sec)
+        sec = np.maximum((t - self.first) // 1_000_000_000, 0) - self._base
+        counts = np.bincount(sec[sec >= 0])  # a second folded already: no window
         if len(counts) > len(self._per_second):
             self._per_second = np.concatenate(
                 [self._per_second, np.zeros(len(counts) - len(self._per_second), np.int64)]
             )
         self._per_second[: len(counts)] += counts
+        self._fold(len(self._per_second) - RATE_WINDOW_S)
         last = self._counted_last
         prev = t[:1] if last is None else np.asarray([last], np.int64)
         dt = np.diff(np.concatenate([prev, t]))[0 if last is not None else 1 :]
@@ -215,7 +233,7 @@ class RateCounter:
         self._pending_n += len(dt)
         if self._pending_n >= PENDING_INTERVALS or len(self._pending_dt) >= PENDING_BATCHES:
             self._histogram()
-        long = np.flatnonzero(dt > GAP_MIN_NS)
+        long = np.flatnonzero(dt > GAP_MIN_NS) if self._keep_long else dt[:0]
         if len(long):
             offset = 0 if last is not None else 1  # dt[i] ends at message i (+1)
             before = long + offset - 1
@@ -223,8 +241,23 @@ class RateCounter:
                 np.where(before >= 0, at[np.maximum(before, 0)], self._prev_log).astype(np.int64)
             )
             self._long_ns.append(dt[long])
+            self._long_n += len(long)
+            if self._long_n > self._long_max:
+                self._prune_long()
         self._counted_last = int(t[-1])
         self._prev_log = int(at[-1])
+
+    def _fold(self, n: int) -> None:
+        """The oldest `n` seconds' counts into the folded min and max."""
+        if n <= 0:
+            return
+        done = self._per_second[:n]
+        lo, hi = int(done.min()), int(done.max())
+        if self._folded is not None:
+            lo, hi = min(lo, self._folded[0]), max(hi, self._folded[1])
+        self._folded = lo, hi
+        self._per_second = self._per_second[n:].copy()
+        self._base += n
 
     def rates(self) -> tuple[float, float, float]:
         """(min, mean, max) rate in Hz: mean over the span, min and max over the whole
@@ -237,14 +270,32 @@ class RateCounter:
         whole = int(span)
         if whole < 1:
             return mean, mean, mean
-        counts = self._per_second[:whole]
+        counts = self._per_second[: max(whole - self._base, 0)]
+        lo, hi = self._folded if self._folded is not None else (int(counts[0]), int(counts[0]))
+        if len(counts):
+            lo, hi = min(lo, int(counts.min())), max(hi, int(counts.max()))
         # windows count whole messages; keep min <= mean <= max for a fractional mean
-        return min(float(counts.min()), mean), mean, max(float(counts.max()), mean)
+        return min(float(lo), mean), mean, max(float(hi), mean)
+
+    def _prune_long(self) -> None:
+        """Drop the long intervals under half the gap limit of the median so far (they
+        are gaps at the end only if the median halves); room for twice those kept."""
+        self._histogram()
+        limit = max(GAP_FACTOR * self._median_counted_ns() / 2, GAP_MIN_NS)
+        at, dt = np.concatenate(self._long_at), np.concatenate(self._long_ns)
+        keep = dt > limit
+        self._long_at, self._long_ns = [at[keep]], [dt[keep]]
+        self._long_n = int(np.count_nonzero(keep))
+        self._long_max = max(LONG_MAX, 2 * self._long_n)
 
     def median_interval_ns(self) -> float:
         """The median interval, from the histogram (within 0.3 %)."""
         self._count_queued()
         self._histogram()
+        return self._median_counted_ns()
+
+    def _median_counted_ns(self) -> float:
+        """The median of the intervals histogrammed so far."""
         total = int(self._hist.sum())
         if not total:
             return 0.0
@@ -277,8 +328,8 @@ class _Channel:
         self.ptype = PacketType[name] if name in PacketType.__members__ else None
         self.ticks = TickClock(PACKET_FACTS[self.ptype].width) if self.ptype else None
         self.derived = () if self.raw else _DERIVED.get(topic, ())  # the packets it comes from
-        self.log = RateCounter()
-        self.sim = RateCounter()
+        self.log = RateCounter(self.of_packets)
+        self.sim = RateCounter(self.of_packets)
         self.held: list[IntArray] = []  # log times waiting for the first POSE's offset
         # the last accepted datagram's (log, sim) ns: the clock of the rejected ones after it
         self.last_valid: tuple[IntArray, IntArray] = (np.zeros(0, np.int64),) * 2

@@ -52,7 +52,6 @@ from airobots.log.flight import (
     load_flight,
     load_overview,
 )
-from airobots.log.mcap_scan import unexported
 from airobots.log.pieces import FlightSpec, flight_path
 from airobots.log.reader import open_log
 from airobots.log.timebase import Anchor
@@ -571,15 +570,16 @@ def _blobs(data: Sequence[bytes | memoryview]) -> pa.Array:
 
 class _FrameBatch:
     """One camera's frames on their way to Rerun, copied as they arrive into one staging
-    buffer that every batch reuses. Rerun copies a batch into its own memory in
-    send_columns, so the buffer is free again once sent (checked: a buffer some view still
-    holds is left alone and a new one taken). A chunk's decompressed records are therefore
-    free once read, and no fresh pages are filled a batch: filling fresh pages runs at
-    ~0.3 GB/s on the shared VM against ~5 GB/s reused, and an hour of stereo is 22 GB of
-    pixels."""
+    buffer a batch, so that a chunk's decompressed records are free once read. Rerun
+    keeps that buffer (zero copy) until its writer has taken the batch, so each batch
+    takes a new one: uninitialised (numpy), since a zeroed bytearray (calloc) is cleared
+    first, and with glibc keeping freed blocks (`reuse_freed_memory`) that is a memset of
+    every batch, 22 GB an hour of stereo; an uninitialised one reuses a freed block as it
+    is, and the frames written into it are its only write."""
 
     def __init__(self) -> None:
-        self._buf = bytearray()
+        self._buf = np.empty(0, dtype=np.uint8)
+        self._size = 0
         self.times: list[int] = []
         self.sims: list[int] = []
         self._ends: list[int] = []
@@ -589,31 +589,32 @@ class _FrameBatch:
 
     def add(self, time_ns: int, sim_ns: int, data: bytes | memoryview) -> None:
         """Copy one frame in."""
-        if not self.times and not unexported(self._buf):
-            self._buf = bytearray(len(self._buf))  # the last batch is still referenced
-        start = self._ends[-1] if self._ends else 0
-        end = start + len(data)
-        if end <= len(self._buf):
-            self._buf[start:end] = data
-        else:  # the first batch, or frames larger than before (PNG, JPEG)
-            del self._buf[start:]
-            self._buf += data
+        n = len(data)
+        if not self.times:  # a new buffer: the last one may still be Rerun's
+            self._buf = np.empty(max(len(self._buf), IMAGE_BATCH * n), dtype=np.uint8)
+        start = self._size
+        end = start + n
+        if end > len(self._buf):  # frames larger than before (PNG, JPEG)
+            grown = np.empty(max(end, 2 * len(self._buf)), dtype=np.uint8)
+            grown[:start] = self._buf[:start]
+            self._buf = grown
+        self._buf.data[start:end] = data
+        self._size = end
         self.times.append(time_ns)
         self.sims.append(sim_ns)
         self._ends.append(end)
 
     def blobs(self) -> pa.Array:
-        """The frames as one Arrow list<uint8> array over the staging buffer (no copy); it
-        must be sent before the next `add`."""
-        size = self._ends[-1] if self._ends else 0
-        values = pa.Array.from_buffers(pa.uint8(), size, [None, pa.py_buffer(self._buf)])
+        """The frames as one Arrow list<uint8> array over the staging buffer (no copy)."""
+        values = pa.Array.from_buffers(pa.uint8(), self._size, [None, pa.py_buffer(self._buf)])
         offsets = np.zeros(len(self._ends) + 1, dtype=np.int32)
         offsets[1:] = self._ends
         return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
 
     def clear(self) -> None:
-        """Empty it for the next batch (the buffer is kept)."""
+        """Empty it for the next batch (which takes a new buffer)."""
         self.times, self.sims, self._ends = [], [], []
+        self._size = 0
 
 
 def _send_images(

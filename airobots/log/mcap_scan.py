@@ -17,7 +17,6 @@ import contextlib
 import mmap
 import os
 import struct
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, overload
@@ -124,38 +123,40 @@ class RecordBuffers:
     """A few bytearrays that chunks are decompressed into, each reused once nothing views
     it any more (a reader that keeps a payload's view keeps its buffer from reuse, so no
     record is ever overwritten under it). Filling fresh pages runs at ~0.3 GB/s on the
-    shared VM against ~5 GB/s reused, and an hour of stereo is ~45 GB of records."""
+    shared VM against ~5 GB/s reused, and an hour of stereo is ~45 GB of records. One
+    thread uses it (chunks decompress on the reading thread)."""
 
-    KEEP = 4  # the chunk in use, the one being read ahead, one a reader still views
+    # the last chunk read, which its reader still views while the next decompresses, the
+    # one before it (free again), and a spare for a reader that holds views a chunk longer
+    KEEP = 3
 
-    def __init__(self) -> None:
+    def __init__(self, keep: int = KEEP) -> None:
         self._free: list[bytearray] = []
-        self._lock = threading.Lock()
+        self._keep = keep
 
-    def _take(self, size: int) -> bytearray:
-        with self._lock:
-            for i, buf in enumerate(self._free):
-                if unexported(buf):
-                    self._free.pop(i)
-                    if len(buf) > size:
-                        del buf[size:]
-                    elif len(buf) < size:
-                        buf.extend(bytes(size - len(buf)))
-                    return buf
+    def take(self, size: int) -> bytearray:
+        """A buffer of `size` bytes: a kept one nothing views (its old bytes, not zeros),
+        else a new one."""
+        for i, buf in enumerate(self._free):
+            if unexported(buf):
+                self._free.pop(i)
+                if len(buf) > size:
+                    del buf[size:]
+                elif len(buf) < size:
+                    buf.extend(bytes(size - len(buf)))
+                return buf
         return bytearray(size)
 
     def give(self, buf: bytes | bytearray) -> None:
-        """Hand a chunk's records back once its messages are listed (views may remain)."""
-        if isinstance(buf, bytearray):
-            with self._lock:
-                if len(self._free) < self.KEEP:
-                    self._free.append(buf)
+        """Hand a buffer back once its user is done with it (views may remain)."""
+        if isinstance(buf, bytearray) and len(self._free) < self._keep:
+            self._free.append(buf)
 
     def decompress(self, data: bytes, size: int) -> bytearray:
         """A zstd frame of `size` bytes decompressed into a reused buffer."""
         import zstandard
 
-        buf = self._take(size)
+        buf = self.take(size)
         # a fresh context per call: contexts are not thread-safe
         reader = zstandard.ZstdDecompressor().stream_reader(data)
         n = 0

@@ -52,6 +52,7 @@ from airobots.log.flight import (
     load_flight,
     load_overview,
 )
+from airobots.log.mcap_scan import RecordBuffers
 from airobots.log.pieces import FlightSpec, flight_path
 from airobots.log.reader import open_log
 from airobots.log.timebase import Anchor
@@ -569,16 +570,16 @@ def _blobs(data: Sequence[bytes | memoryview]) -> pa.Array:
 
 
 class _FrameBatch:
-    """One camera's frames on their way to Rerun, copied as they arrive into one staging
-    buffer a batch, so that a chunk's decompressed records are free once read. Rerun
-    keeps that buffer (zero copy) until its writer has taken the batch, so each batch
-    takes a new one: uninitialised (numpy), since a zeroed bytearray (calloc) is cleared
-    first, and with glibc keeping freed blocks (`reuse_freed_memory`) that is a memset of
-    every batch, 22 GB an hour of stereo; an uninitialised one reuses a freed block as it
-    is, and the frames written into it are its only write."""
+    """One camera's frames on their way to Rerun, copied as they arrive into a staging
+    buffer, so that a chunk's decompressed records are free once read. Rerun keeps that
+    buffer (zero copy) until its writer has taken the batch, so each batch takes one from
+    `pool` that nothing views any more, else a new one: a new bytearray is zeroed first
+    (with glibc keeping freed blocks, `reuse_freed_memory`, a memset of 20 MB a batch,
+    22 GB an hour of stereo), a reused one is written once, by the frames."""
 
-    def __init__(self) -> None:
-        self._buf = np.empty(0, dtype=np.uint8)
+    def __init__(self, pool: RecordBuffers) -> None:
+        self._pool = pool
+        self._buf = bytearray()
         self._size = 0
         self.times: list[int] = []
         self.sims: list[int] = []
@@ -589,16 +590,15 @@ class _FrameBatch:
 
     def add(self, time_ns: int, sim_ns: int, data: bytes | memoryview) -> None:
         """Copy one frame in."""
-        n = len(data)
-        if not self.times:  # a new buffer: the last one may still be Rerun's
-            self._buf = np.empty(max(len(self._buf), IMAGE_BATCH * n), dtype=np.uint8)
+        if not self.times:
+            self._buf = self._pool.take(max(len(self._buf), IMAGE_BATCH * len(data)))
         start = self._size
-        end = start + n
-        if end > len(self._buf):  # frames larger than before (PNG, JPEG)
-            grown = np.empty(max(end, 2 * len(self._buf)), dtype=np.uint8)
-            grown[:start] = self._buf[:start]
-            self._buf = grown
-        self._buf.data[start:end] = data
+        end = start + len(data)
+        if end <= len(self._buf):
+            self._buf[start:end] = data
+        else:  # frames larger than before (PNG, JPEG)
+            del self._buf[start:]
+            self._buf += data
         self._size = end
         self.times.append(time_ns)
         self.sims.append(sim_ns)
@@ -612,7 +612,8 @@ class _FrameBatch:
         return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
 
     def clear(self) -> None:
-        """Empty it for the next batch (which takes a new buffer)."""
+        """Empty it for the next batch; its buffer goes back to the pool."""
+        self._pool.give(self._buf)
         self.times, self.sims, self._ends = [], [], []
         self._size = 0
 
@@ -666,6 +667,8 @@ class _ImageStream:
     def __init__(self, s: _Sender) -> None:
         self.s = s
         self._batches: dict[str, _FrameBatch] = {}
+        # staging buffers: as many as Rerun may hold (two drains' batches) and one a camera
+        self._staging = RecordBuffers(keep=2 * BATCHES_IN_FLIGHT + 2)
         self._formats: dict[str, tuple[str, int, int]] = {}
         self._started: set[str] = set()
         self._sent = 0
@@ -675,7 +678,7 @@ class _ImageStream:
     def __call__(self, frame: LoggedImage) -> None:
         batch = self._batches.get(frame.camera)
         if batch is None:
-            batch = self._batches[frame.camera] = _FrameBatch()
+            batch = self._batches[frame.camera] = _FrameBatch(self._staging)
         if not len(batch):
             self._formats[frame.camera] = (frame.encoding, frame.width, frame.height)
         batch.add(frame.time_ns, frame.sim_ns, frame.data)

@@ -13,6 +13,7 @@ import rerun as rr
 from rerun.chunk import RrdReader
 
 from airobots.log.flight import LoggedImage
+from airobots.log.mcap_scan import RecordBuffers
 from airobots.viewers import replay
 from airobots.viewers.replay import BATCHES_IN_FLIGHT, IMAGE_BATCH, ReplayStats
 
@@ -40,17 +41,35 @@ def test_every_frame_reaches_the_rrd_through_the_drains(tmp_path: Path) -> None:
         stream(frame)
     stream.flush()
     rec.flush()
-    firsts: dict[int, int] = {}  # frame time -> its first byte
+    pixels: dict[int, bytes] = {}  # frame time -> its bytes
     for chunk in RrdReader(str(out)).stream():
         if chunk.is_static or chunk.entity_path != "/camera/left":
             continue
         batch = chunk.to_record_batch()
         times = batch.column("log_time").cast(pa.int64()).to_pylist()
         for t, cell in zip(times, batch.column("Image:buffer").to_pylist(), strict=True):
-            firsts[t] = cell[0][0]
-    assert len(firsts) == n
-    for k, t in enumerate(sorted(firsts)):
-        assert firsts[t] == k % 251
+            pixels[t] = bytes(cell[0])
+    assert len(pixels) == n
+    # whole frames: a staging buffer reused while Rerun still held it would show through
+    for k, t in enumerate(sorted(pixels)):
+        assert pixels[t] == bytes([k % 251]) * (8 * 6 * 4)
+
+
+def test_a_staging_buffer_is_reused_only_once_nothing_views_it() -> None:
+    pool = RecordBuffers(keep=4)
+    batch = replay._FrameBatch(pool)
+    batch.add(1, 1, b"a" * 10)
+    batch.add(2, 2, b"b" * 10)
+    held = batch.blobs()  # what Rerun keeps until its writer has taken the batch
+    batch.clear()
+    batch.add(3, 3, b"c" * 10)
+    assert held.to_pylist() == [list(b"a" * 10), list(b"b" * 10)]  # not written under it
+    assert batch.blobs().to_pylist() == [list(b"c" * 10)]
+    batch.clear()
+    del held
+    batch.add(4, 4, b"d" * 12)
+    batch.add(5, 5, b"e" * 3000)  # larger than the buffer: it grows
+    assert batch.blobs().to_pylist() == [list(b"d" * 12), list(b"e" * 3000)]
 
 
 def test_a_writer_failure_is_raised_on_the_reading_thread(

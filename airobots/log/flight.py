@@ -184,10 +184,6 @@ class LoggedImage:
 _RAW_CLASS: Any = None
 
 
-def _camera_name(camera: int) -> str:
-    return layout.camera_topic(camera).split("/")[2]
-
-
 def _read_order(topic: str, pose_topics: set[str], kinds: dict[str, tuple[str, str]]) -> int:
     if topic in pose_topics:
         return 0
@@ -356,7 +352,7 @@ def _load(
             if layout.parse_raw_topic(ch.topic) == (layout.OUT, PacketType.IMAGE.name):
                 kinds[ch.topic] = ("", "fragment")
     pose_topics = {t for t, r in routes.items() if r == (PacketType.POSE.name, layout.OUT)}
-    clock = ImageClock(_camera_name)
+    clock = ImageClock(layout.camera_name)  # the name in its topic, /camera/<name>/image
     frames: dict[str, dict[str, Any]] = {}
     events: list[Event] = []
     last: int | None = None

@@ -33,6 +33,7 @@ _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _RECORD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct("<BQH4xQ")  # opcode, length, then a message's channel, log time
 _INDEX_PAIR = struct.Struct("<HQ")
 _LENGTH_BYTES = np.arange(1, 9)
 _U64_END = 1 << 64  # a record's u64 length follows its opcode
@@ -740,6 +741,8 @@ def _listed_offsets(
     cids, sizes = [], []
     size = len(mm)
     index_at = ref.index_offsets
+    if not index_at or _listed_at_most(mm, index_at) < WALK_BY_INDEX_MIN:
+        return None
     for cid, at in index_at.items():
         if at + 15 > size or mm[at] != OP_MESSAGE_INDEX:
             return None
@@ -755,6 +758,17 @@ def _listed_offsets(
         for cid, n in zip(cids, sizes, strict=True)
     ]
     return cids, sizes, np.concatenate(parts)
+
+
+def _listed_at_most(mm: mmap.mmap | bytes, index_at: dict[int, int]) -> int:
+    """How many messages a chunk's MessageIndex records can list at most, from the span
+    they lie in (records do not overlap; each is 15 B and 16 B a message): a stereo chunk
+    (~230 messages) is told from one that pays for `_walk_by_index` without reading them."""
+    first, last = min(index_at.values()), max(index_at.values())
+    if last + 9 > len(mm):
+        return 0  # `_listed_offsets` would find the last one missing
+    (length,) = _U64.unpack_from(mm, last + 1)
+    return (last + 9 + length - first - 15 * len(index_at)) // 16
 
 
 def _walk_by_index(
@@ -855,12 +869,20 @@ def _walk(records: bytes | bytearray, channel_ids: set[int], lo: int, hi: int) -
     view = memoryview(records)
     unpack_record = _RECORD.unpack_from
     unpack_message = _MESSAGE.unpack_from
+    unpack_head = _MESSAGE_HEAD.unpack_from
     pos, n = 0, len(records)
+    # one struct call a record (opcode, length and a message's channel and log time), where
+    # a record that long can lie: a stereo chunk walks ~230 records, 36,000 chunks an hour
+    last_head = n - _MESSAGE_HEAD.size
     while pos < n:
-        opcode, length = unpack_record(records, pos)
+        if pos <= last_head:
+            opcode, length, cid, log_time = unpack_head(records, pos)
+        else:
+            opcode, length = unpack_record(records, pos)
+            if opcode == OP_MESSAGE:
+                cid, _, log_time, _ = unpack_message(records, pos + 9)
         body = pos + 9
         if opcode == OP_MESSAGE:
-            cid, _, log_time, _ = unpack_message(records, body)
             if cid in channel_ids and lo <= log_time < hi:
                 entry = lists.get(cid)
                 if entry is None:

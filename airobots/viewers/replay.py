@@ -68,10 +68,16 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.1  # contact force arrows: 10 cm per newton, 20 cm at the demo's 2 N
-IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
+# frames per send_columns call: 16 stereo frames are 4.9 MB, a size Rerun's allocator
+# (mimalloc) serves from memory it keeps, where the writer's copy of a 64-frame batch (20
+# MB) was mapped afresh and faulted in each time: 7 million page faults an hour of stereo,
+# a third of the writer's CPU; measured on the 5-minute stereo log, 16 against 64: page
+# faults 0.07 against 0.6 million, CPU 6.0-6.2 against 6.6-7.6 s, peak 214-261 against
+# 377-396 MB, the main thread's CPU the same (docs/performance.md, Seventh pass)
+IMAGE_BATCH = 16
 # image batches sent between waits for the .rrd writer: Rerun queues what it has not yet
 # written without bound, and on a loaded machine its writer falls behind the reader
-BATCHES_IN_FLIGHT = 4
+BATCHES_IN_FLIGHT = 8
 WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight's length
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE

@@ -882,14 +882,13 @@ def _walk(records: bytes | bytearray, channel_ids: set[int], lo: int, hi: int) -
             if opcode == OP_MESSAGE:
                 cid, _, log_time, _ = unpack_message(records, pos + 9)
         body = pos + 9
-        if opcode == OP_MESSAGE:
-            if cid in channel_ids and lo <= log_time < hi:
-                entry = lists.get(cid)
-                if entry is None:
-                    entry = lists[cid] = ([], [], [])
-                entry[0].append(log_time)
-                entry[1].append(view[body + 22 : body + length])
-                entry[2].append(pos)
+        if opcode == OP_MESSAGE and cid in channel_ids and lo <= log_time < hi:
+            entry = lists.get(cid)
+            if entry is None:
+                entry = lists[cid] = ([], [], [])
+            entry[0].append(log_time)
+            entry[1].append(view[body + 22 : body + length])
+            entry[2].append(pos)
         pos = body + length
     return {cid: ChannelSlice(*entry) for cid, entry in lists.items()}
 

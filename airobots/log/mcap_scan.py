@@ -17,7 +17,6 @@ import contextlib
 import mmap
 import os
 import struct
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, overload
@@ -34,6 +33,7 @@ _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _RECORD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct("<BQH4xQ")  # opcode, length, then a message's channel, log time
 _INDEX_PAIR = struct.Struct("<HQ")
 _LENGTH_BYTES = np.arange(1, 9)
 _U64_END = 1 << 64  # a record's u64 length follows its opcode
@@ -124,38 +124,40 @@ class RecordBuffers:
     """A few bytearrays that chunks are decompressed into, each reused once nothing views
     it any more (a reader that keeps a payload's view keeps its buffer from reuse, so no
     record is ever overwritten under it). Filling fresh pages runs at ~0.3 GB/s on the
-    shared VM against ~5 GB/s reused, and an hour of stereo is ~45 GB of records."""
+    shared VM against ~5 GB/s reused, and an hour of stereo is ~45 GB of records. One
+    thread uses it (chunks decompress on the reading thread)."""
 
-    KEEP = 4  # the chunk in use, the one being read ahead, one a reader still views
+    # the last chunk read, which its reader still views while the next decompresses, the
+    # one before it (free again), and a spare for a reader that holds views a chunk longer
+    KEEP = 3
 
-    def __init__(self) -> None:
+    def __init__(self, keep: int = KEEP) -> None:
         self._free: list[bytearray] = []
-        self._lock = threading.Lock()
+        self._keep = keep
 
-    def _take(self, size: int) -> bytearray:
-        with self._lock:
-            for i, buf in enumerate(self._free):
-                if unexported(buf):
-                    self._free.pop(i)
-                    if len(buf) > size:
-                        del buf[size:]
-                    elif len(buf) < size:
-                        buf.extend(bytes(size - len(buf)))
-                    return buf
+    def take(self, size: int) -> bytearray:
+        """A buffer of `size` bytes: a kept one nothing views (its old bytes, not zeros),
+        else a new one."""
+        for i, buf in enumerate(self._free):
+            if unexported(buf):
+                self._free.pop(i)
+                if len(buf) > size:
+                    del buf[size:]
+                elif len(buf) < size:
+                    buf.extend(bytes(size - len(buf)))
+                return buf
         return bytearray(size)
 
     def give(self, buf: bytes | bytearray) -> None:
-        """Hand a chunk's records back once its messages are listed (views may remain)."""
-        if isinstance(buf, bytearray):
-            with self._lock:
-                if len(self._free) < self.KEEP:
-                    self._free.append(buf)
+        """Hand a buffer back once its user is done with it (views may remain)."""
+        if isinstance(buf, bytearray) and len(self._free) < self._keep:
+            self._free.append(buf)
 
     def decompress(self, data: bytes, size: int) -> bytearray:
         """A zstd frame of `size` bytes decompressed into a reused buffer."""
         import zstandard
 
-        buf = self._take(size)
+        buf = self.take(size)
         # a fresh context per call: contexts are not thread-safe
         reader = zstandard.ZstdDecompressor().stream_reader(data)
         n = 0
@@ -745,6 +747,8 @@ def _listed_offsets(
     cids, sizes = [], []
     size = len(mm)
     index_at = ref.index_offsets
+    if not index_at or _listed_at_most(mm, index_at) < WALK_BY_INDEX_MIN:
+        return None
     for cid, at in index_at.items():
         if at + 15 > size or mm[at] != OP_MESSAGE_INDEX:
             return None
@@ -760,6 +764,17 @@ def _listed_offsets(
         for cid, n in zip(cids, sizes, strict=True)
     ]
     return cids, sizes, np.concatenate(parts)
+
+
+def _listed_at_most(mm: mmap.mmap | bytes, index_at: dict[int, int]) -> int:
+    """How many messages a chunk's MessageIndex records can list at most, from the span
+    they lie in (records do not overlap; each is 15 B and 16 B a message): a stereo chunk
+    (~230 messages) is told from one that pays for `_walk_by_index` without reading them."""
+    first, last = min(index_at.values()), max(index_at.values())
+    if last + 9 > len(mm):
+        return 0  # `_listed_offsets` would find the last one missing
+    (length,) = _U64.unpack_from(mm, last + 1)
+    return (last + 9 + length - first - 15 * len(index_at)) // 16
 
 
 def _walk_by_index(
@@ -860,19 +875,26 @@ def _walk(records: bytes | bytearray, channel_ids: set[int], lo: int, hi: int) -
     view = memoryview(records)
     unpack_record = _RECORD.unpack_from
     unpack_message = _MESSAGE.unpack_from
+    unpack_head = _MESSAGE_HEAD.unpack_from
     pos, n = 0, len(records)
+    # one struct call a record (opcode, length and a message's channel and log time), where
+    # a record that long can lie: a stereo chunk walks ~230 records, 36,000 chunks an hour
+    last_head = n - _MESSAGE_HEAD.size
     while pos < n:
-        opcode, length = unpack_record(records, pos)
+        if pos <= last_head:
+            opcode, length, cid, log_time = unpack_head(records, pos)
+        else:
+            opcode, length = unpack_record(records, pos)
+            if opcode == OP_MESSAGE:
+                cid, _, log_time, _ = unpack_message(records, pos + 9)
         body = pos + 9
-        if opcode == OP_MESSAGE:
-            cid, _, log_time, _ = unpack_message(records, body)
-            if cid in channel_ids and lo <= log_time < hi:
-                entry = lists.get(cid)
-                if entry is None:
-                    entry = lists[cid] = ([], [], [])
-                entry[0].append(log_time)
-                entry[1].append(view[body + 22 : body + length])
-                entry[2].append(pos)
+        if opcode == OP_MESSAGE and cid in channel_ids and lo <= log_time < hi:
+            entry = lists.get(cid)
+            if entry is None:
+                entry = lists[cid] = ([], [], [])
+            entry[0].append(log_time)
+            entry[1].append(view[body + 22 : body + length])
+            entry[2].append(pos)
         pos = body + length
     return {cid: ChannelSlice(*entry) for cid, entry in lists.items()}
 

@@ -53,7 +53,7 @@ from airobots.log.flight import (
     load_flight,
     load_overview,
 )
-from airobots.log.mcap_scan import unexported
+from airobots.log.mcap_scan import RecordBuffers
 from airobots.log.pieces import FlightSpec, flight_path
 from airobots.log.reader import FlightLog, open_log
 from airobots.log.timebase import Anchor, TickClock
@@ -69,10 +69,16 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 APPLICATION_ID = "airobots"
 FORCE_ARROW_M_PER_N = 0.1  # contact force arrows: 10 cm per newton, 20 cm at the demo's 2 N
-IMAGE_BATCH = 64  # frames per send_columns call, so memory stays bounded
+# frames per send_columns call: 16 stereo frames are 4.9 MB, a size Rerun's allocator
+# (mimalloc) serves from memory it keeps, where the writer's copy of a 64-frame batch (20
+# MB) was mapped afresh and faulted in each time: 7 million page faults an hour of stereo,
+# a third of the writer's CPU; measured on the 5-minute stereo log, 16 against 64: page
+# faults 0.07 against 0.6 million, CPU 6.0-6.2 against 6.6-7.6 s, peak 214-261 against
+# 377-396 MB, the main thread's CPU the same (docs/performance.md, Seventh pass)
+IMAGE_BATCH = 16
 # image batches sent between waits for the .rrd writer: Rerun queues what it has not yet
 # written without bound, and on a loaded machine its writer falls behind the reader
-BATCHES_IN_FLIGHT = 4
+BATCHES_IN_FLIGHT = 8
 WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight's length
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
@@ -641,16 +647,17 @@ def _blobs(data: Sequence[bytes | memoryview]) -> pa.Array:
 
 
 class _FrameBatch:
-    """One camera's frames on their way to Rerun, copied as they arrive into one staging
-    buffer that every batch reuses. Rerun copies a batch into its own memory in
-    send_columns, so the buffer is free again once sent (checked: a buffer some view still
-    holds is left alone and a new one taken). A chunk's decompressed records are therefore
-    free once read, and no fresh pages are filled a batch: filling fresh pages runs at
-    ~0.3 GB/s on the shared VM against ~5 GB/s reused, and an hour of stereo is 22 GB of
-    pixels."""
+    """One camera's frames on their way to Rerun, copied as they arrive into a staging
+    buffer, so that a chunk's decompressed records are free once read. Rerun keeps that
+    buffer (zero copy) until its writer has taken the batch, so each batch takes one from
+    `pool` that nothing views any more, else a new one: a new bytearray is zeroed first
+    (with glibc keeping freed blocks, `reuse_freed_memory`, a memset of 20 MB a batch,
+    22 GB an hour of stereo), a reused one is written once, by the frames."""
 
-    def __init__(self) -> None:
+    def __init__(self, pool: RecordBuffers) -> None:
+        self._pool = pool
         self._buf = bytearray()
+        self._size = 0
         self.times: list[int] = []
         self.sims: list[int] = []
         self._ends: list[int] = []
@@ -660,31 +667,32 @@ class _FrameBatch:
 
     def add(self, time_ns: int, sim_ns: int, data: bytes | memoryview) -> None:
         """Copy one frame in."""
-        if not self.times and not unexported(self._buf):
-            self._buf = bytearray(len(self._buf))  # the last batch is still referenced
-        start = self._ends[-1] if self._ends else 0
+        if not self.times:
+            self._buf = self._pool.take(max(len(self._buf), IMAGE_BATCH * len(data)))
+        start = self._size
         end = start + len(data)
         if end <= len(self._buf):
             self._buf[start:end] = data
-        else:  # the first batch, or frames larger than before (PNG, JPEG)
+        else:  # frames larger than before (PNG, JPEG)
             del self._buf[start:]
             self._buf += data
+        self._size = end
         self.times.append(time_ns)
         self.sims.append(sim_ns)
         self._ends.append(end)
 
     def blobs(self) -> pa.Array:
-        """The frames as one Arrow list<uint8> array over the staging buffer (no copy); it
-        must be sent before the next `add`."""
-        size = self._ends[-1] if self._ends else 0
-        values = pa.Array.from_buffers(pa.uint8(), size, [None, pa.py_buffer(self._buf)])
+        """The frames as one Arrow list<uint8> array over the staging buffer (no copy)."""
+        values = pa.Array.from_buffers(pa.uint8(), self._size, [None, pa.py_buffer(self._buf)])
         offsets = np.zeros(len(self._ends) + 1, dtype=np.int32)
         offsets[1:] = self._ends
         return pa.ListArray.from_arrays(pa.array(offsets), values, type=_BLOB_TYPE)
 
     def clear(self) -> None:
-        """Empty it for the next batch (the buffer is kept)."""
+        """Empty it for the next batch; its buffer goes back to the pool."""
+        self._pool.give(self._buf)
         self.times, self.sims, self._ends = [], [], []
+        self._size = 0
 
 
 def _send_images(
@@ -736,6 +744,8 @@ class _ImageStream:
     def __init__(self, s: _Sender) -> None:
         self.s = s
         self._batches: dict[str, _FrameBatch] = {}
+        # staging buffers: as many as Rerun may hold (two drains' batches) and one a camera
+        self._staging = RecordBuffers(keep=2 * BATCHES_IN_FLIGHT + 2)
         self._formats: dict[str, tuple[str, int, int]] = {}
         self._started: set[str] = set()
         self._sent = 0
@@ -745,7 +755,7 @@ class _ImageStream:
     def __call__(self, frame: LoggedImage) -> None:
         batch = self._batches.get(frame.camera)
         if batch is None:
-            batch = self._batches[frame.camera] = _FrameBatch()
+            batch = self._batches[frame.camera] = _FrameBatch(self._staging)
         if not len(batch):
             self._formats[frame.camera] = (frame.encoding, frame.width, frame.height)
         batch.add(frame.time_ns, frame.sim_ns, frame.data)

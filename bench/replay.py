@@ -9,8 +9,9 @@ each length, each command runs in a fresh process (imports included): `replay`
 against itself), `check` (the open-loop re-fly of the recorded commands), `export`
 (a ROS 2 bag) and, in the same run, `rerun mcap convert` of the same file. Prints
 the median wall time, the CPU time and the peak resident memory of each (the
-child's own, from wait4), and with two or more lengths the memory ratio of each
-command between the longest and the shortest (goal: within 1.3x).
+child's own, from wait4 in a small launcher: not the bench's), and with two or
+more lengths the memory ratio of each command between the longest and the
+shortest (goal: within 1.3x).
 
 Goals on the 2-core machine: a 60-minute flight with stereo at 10 Hz replays in
 under 60 s, ahead of `rerun mcap convert` in both time and memory.
@@ -242,17 +243,51 @@ class Run:
     peak_mb: float
 
 
+# Each command runs under this small launcher, which forks it and reports its rusage on the
+# pipe it is given.
+# Linux carries the high-water RSS of the memory a process had before exec into its
+# ru_maxrss (a child forked or vforked from this bench inherits the bench's: 121 MB after
+# a patrol was flown here, above compare's own 45-75 MB); a child of the launcher starts
+# from the launcher's few MB, so its peak is its own.
+_LAUNCHER = """
+import os, sys
+report, argv = int(sys.argv[1]), sys.argv[2:]
+pid = os.fork()
+if pid == 0:
+    try:
+        os.close(report)
+        os.execv(argv[0], argv)
+    finally:
+        os._exit(127)
+_, status, ru = os.wait4(pid, 0)
+os.write(report, f"{ru.ru_utime} {ru.ru_stime} {ru.ru_maxrss}".encode())
+code = os.waitstatus_to_exitcode(status)
+sys.exit(code if code >= 0 else 128 - code)
+"""
+
+
 def run_child(argv: list[str]) -> tuple[float, float, float]:
-    """(wall s, CPU s, peak resident MB) of one child process, its own (wait4)."""
+    """(wall s, CPU s, peak resident MB) of one child process, its own (wait4, in a launcher)."""
+    read_fd, write_fd = os.pipe()
     start = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - start
-    proc.returncode = os.waitstatus_to_exitcode(status)
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-S", "-c", _LAUNCHER, str(write_fd), *argv],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            pass_fds=(write_fd,),
+        )
+    finally:
+        os.close(write_fd)
     err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-    if proc.returncode not in (0, 1):  # diff and compare may exit 1 on a finding
+    proc.wait()
+    wall = time.perf_counter() - start
+    with os.fdopen(read_fd, "rb") as report:
+        figures = report.read().split()
+    if proc.returncode not in (0, 1) or len(figures) != 3:  # diff, compare: 1 on a finding
         raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}): {err.strip()}")
-    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+    user_s, sys_s, maxrss_kb = (float(x) for x in figures)
+    return wall, user_s + sys_s, maxrss_kb / 1024
 
 
 def commands(log: Path, series: str, tmp: Path) -> dict[str, list[str]]:

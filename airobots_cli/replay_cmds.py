@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -99,7 +100,7 @@ def command(
     if sum((save is not None, spawn, serve)) > 1:
         raise click.UsageError("give one of --save, --spawn and --serve")
     from airobots.errors import ViewerError
-    from airobots.viewers.replay import replay_file, replay_live
+    from airobots.viewers.replay import WriterStopped, replay_file, replay_live
 
     t0 = time.perf_counter()
     if spawn or serve:
@@ -123,14 +124,24 @@ def command(
     from airobots.outputs import prepare_output
 
     out = save or str(flight_name(log).with_suffix(".rrd"))
-    with (
-        prepare_output(out, [*flight_inputs(log), *plan_inputs(planned)], force) as tmp,
-        _progress(quiet, f"replaying {flight_name(log).name}") as progress,
-    ):
-        flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
-        if not stats.rows:  # no message on any timeline: nothing to replay
-            name = flight_name(log)
-            raise ViewerError(f"{name} holds no messages: nothing to replay; no file written")
+    try:
+        with (
+            prepare_output(out, [*flight_inputs(log), *plan_inputs(planned)], force) as tmp,
+            _progress(quiet, f"replaying {flight_name(log).name}") as progress,
+        ):
+            flight, plan, stats = replay_file(log, tmp, planned, start, end, progress)
+            if not stats.rows:  # no message on any timeline: nothing to replay
+                name = flight_name(log)
+                raise ViewerError(f"{name} holds no messages: nothing to replay; no file written")
+    except ViewerError as err:
+        if isinstance(err.__cause__, WriterStopped) and err.__cause__.stuck:
+            # the side file is gone (prepare_output); Rerun's threads wait behind the dead
+            # writer, and its finaliser and exit handler would wait for them for good
+            click.secho(f"error: {err}", fg="red", err=True)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(BAD_INPUT)
+        raise
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
     click.echo(

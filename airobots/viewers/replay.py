@@ -130,16 +130,40 @@ def reuse_freed_memory() -> bool:
 
 class WriterStopped(ViewerError):
     """Rerun's writer gave up (a full disk, a file size limit, a closed viewer): the .rrd
-    or the stream is incomplete."""
+    or the stream is incomplete. `stuck`: its threads are blocked behind it for good, so
+    the recording's finaliser and Rerun's exit handler, which flush without a timeout,
+    would hold the process (the command ends with os._exit)."""
+
+    def __init__(self, message: str, stuck: bool = False) -> None:
+        super().__init__(message)
+        self.stuck = stuck
 
 
-def flush_writer(rec: rr.RecordingStream) -> None:
+# A flush waits in steps: when the file sink dies behind a full queue (a full disk under a
+# stereo replay's 5 MB frame batches), Rerun's batcher blocks and an unbounded flush never
+# returns. No flush done in WRITER_STALL_S means the writer is stuck, not slow: a batch
+# queue (2 x BATCHES_IN_FLIGHT batches, ~80 MB) drains in under a second when it works.
+FLUSH_STEP_S = 5.0
+WRITER_STALL_S = 60.0
+
+
+def flush_writer(rec: rr.RecordingStream, stall_s: float | None = None) -> None:
     """`rec.flush()`, its failure a ViewerError: the bindings raise a bare RuntimeError
-    ("File-writer thread shut down prematurely") once their writer has stopped."""
-    try:
-        rec.flush()
-    except RuntimeError as err:
-        raise WriterStopped(f"Rerun's writer stopped ({err})") from err
+    ("File-writer thread shut down prematurely") once their writer has stopped, and a
+    writer stuck for `stall_s` (default WRITER_STALL_S) is one that stopped too."""
+    stall_s = WRITER_STALL_S if stall_s is None else stall_s
+    waited_s = 0.0
+    while True:
+        step_s = min(FLUSH_STEP_S, max(stall_s - waited_s, 0.001))
+        try:
+            rec.flush(timeout_sec=step_s)
+            return
+        except RuntimeError as err:
+            if "timed out" not in str(err):
+                raise WriterStopped(f"Rerun's writer stopped ({err})") from err
+        waited_s += step_s
+        if waited_s >= stall_s:
+            raise WriterStopped(f"Rerun's writer took nothing for {stall_s:.0f} s", stuck=True)
 
 
 def ned_to_zup(pos_ned_m: npt.ArrayLike) -> FloatArray:

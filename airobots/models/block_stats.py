@@ -42,6 +42,10 @@ class ExactSum:
             if abs(x) < abs(y):
                 x, y = y, x
             hi = x + y
+            if not math.isfinite(hi):  # past float range: IEEE's infinity, as numpy's sum
+                self._special += hi
+                self._partials = []
+                return
             lo = y - (hi - x)
             if lo:
                 partials[i] = lo

@@ -9,7 +9,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from airobots.models.block_stats import BlockStats, ExactSum
+from airobots.models.block_stats import BLOCK, BlockStats, ExactSum
 
 
 def _pieces(x: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
@@ -92,3 +92,17 @@ def test_exact_sum_cancels_what_float_addition_loses() -> None:
     other = acc.plus(np.inf)
     assert other.value() == np.inf and acc.value() == 2.0
     assert math.isnan(other.plus(-np.inf).value())
+
+
+def test_sums_past_float_range_overflow_as_numpys() -> None:
+    x = np.zeros(2 * BLOCK)
+    x[0] = x[BLOCK] = 1e308  # each block's sum fits; their sum does not
+    stats = BlockStats()
+    with np.errstate(over="ignore"):
+        stats.add(x)
+        assert stats.sum() == np.sum(x) == math.inf
+        assert stats.mean() == math.inf
+    x[BLOCK] = -1e308
+    stats = BlockStats()
+    stats.add(x)
+    assert stats.sum() == np.sum(x) == 0.0

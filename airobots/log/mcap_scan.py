@@ -26,6 +26,13 @@ import numpy as np
 
 from airobots.errors import LogError
 from airobots.log.attachments import Attachment
+from airobots.log.chunk_table import (
+    CHUNK_INDEX_HEAD,
+    ChunkRef,
+    ChunkTable,
+    ChunkTableBuilder,
+    map_channels,
+)
 from airobots.log.fast_crc import crc32
 
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start, end, uncompressed size, crc
@@ -170,31 +177,12 @@ class RecordBuffers:
         return buf
 
 
-@dataclass(frozen=True, slots=True)
-class ChunkRef:
-    """Where one chunk lies and what time span its messages cover (ns). A long flight has
-    tens of thousands: its channel set is shared with the chunks of the same set and its
-    message index offsets stay packed as the summary holds them (~0.3 kB a chunk)."""
-
-    start_ns: int
-    end_ns: int
-    offset: int
-    length: int
-    channels: frozenset[int]
-    index_map: bytes = b""  # (u16 channel, u64 offset of its MessageIndex record) pairs
-
-    @property
-    def index_offsets(self) -> dict[int, int]:
-        """Channel -> file offset of its MessageIndex record."""
-        return dict(_INDEX_PAIR.iter_unpack(self.index_map))
-
-
 @dataclass(frozen=True)
 class Summary:
     """An MCAP file's summary section: channels, chunks, statistics, attachments, metadata."""
 
     channels: dict[int, tuple[str, str]]  # id -> (topic, schema name)
-    chunks: list[ChunkRef]
+    chunks: ChunkTable  # in file order, a row each (`ChunkRef`s built one at a time)
     message_count: int
     start_ns: int
     end_ns: int
@@ -255,13 +243,12 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     end = offsets_start or footer_at
     schemas: dict[int, str] = {}
     raw_channels: dict[int, tuple[str, int]] = {}
-    chunks: list[ChunkRef] = []
+    chunks = ChunkTableBuilder(mm)
     attachment_at: list[int] = []
     metadata_at: list[int] = []
     count, start_ns, end_ns = 0, 0, 0
     n_attachments = n_metadata = 0
     counts: dict[int, int] = {}
-    channel_sets: dict[frozenset[int], frozenset[int]] = {}
     pos = summary_start
     while pos < end:
         opcode, length = _RECORD.unpack_from(mm, pos)
@@ -273,13 +260,13 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
             cid, sid = c.u16(), c.u16()
             raw_channels[cid] = (c.text(), sid)
         elif opcode == OP_CHUNK_INDEX:
-            t0, t1, offset, chunk_len = c.u64(), c.u64(), c.u64(), c.u64()
-            map_len = c.u32()
-            # (u16 channel, u64 offset) pairs, unpacked in C
-            index_map = mm[c.pos : c.pos + map_len]
-            ids = frozenset(cid for cid, _ in _INDEX_PAIR.iter_unpack(index_map))
-            ids = channel_sets.setdefault(ids, ids)
-            chunks.append(ChunkRef(t0, t1, offset, chunk_len, ids, index_map))
+            t0, t1, offset, chunk_len, map_len = CHUNK_INDEX_HEAD.unpack_from(mm, c.pos)
+            map_at = c.pos + CHUNK_INDEX_HEAD.size
+            if map_len % _INDEX_PAIR.size or map_at + map_len > pos + 9 + length:
+                raise LogError(f"{name}: a chunk index at byte {pos} is damaged; {_RECOVER}")
+            # the (u16 channel, u64 offset) pairs stay in the file, read when it is visited
+            ids = map_channels(mm, map_at, map_len)
+            chunks.add(t0, t1, offset, chunk_len, ids, map_at, map_len)
         elif opcode == OP_ATTACHMENT_INDEX:
             attachment_at.append(c.u64())
         elif opcode == OP_METADATA_INDEX:
@@ -295,10 +282,10 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
                 cid = c.u16()
                 counts[cid] = c.u64()
         pos += 9 + length
-    missing_chunks = not chunks and count > 0
+    missing_chunks = not len(chunks) and count > 0
     if missing_chunks or len(attachment_at) < n_attachments or len(metadata_at) < n_metadata:
         # written without some summary indexes: find those records by walking the data
-        _linear(mm, summary_start, chunks if missing_chunks else [], attachment_at, metadata_at)
+        _linear(mm, summary_start, chunks if missing_chunks else None, attachment_at, metadata_at)
     attachments = {}
     for at in attachment_at:
         att = _attachment(mm, at)
@@ -314,10 +301,10 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
             pairs[key] = c.text()
         metadata[meta_name] = pairs
     channels = {cid: (topic, schemas.get(sid, "")) for cid, (topic, sid) in raw_channels.items()}
-    chunks.sort(key=lambda ch: ch.offset)
+    table = chunks.build()  # in file order
     # parsed: its pages (1 MB of a 30-minute flight's chunk indexes) leave the resident set
     _release(mm, summary_start, size)
-    return Summary(channels, chunks, count, start_ns, end_ns, counts, attachments, metadata)
+    return Summary(channels, table, count, start_ns, end_ns, counts, attachments, metadata)
 
 
 def _attachment(mm: mmap.mmap, at: int) -> Attachment:
@@ -357,7 +344,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
         raise LogError(f"{name} is not an MCAP file (no magic at the start)")
     schemas: dict[int, str] = {}
     raw_channels: dict[int, tuple[str, int]] = {}
-    chunks: list[ChunkRef] = []
+    chunks = ChunkTableBuilder()
     attachments: dict[str, Attachment] = {}
     metadata: dict[str, dict[str, str]] = {}
     counts: dict[int, int] = {}
@@ -388,7 +375,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
             if seen:
                 start_ns, end_ns = min(start_ns, t0), max(end_ns, t1)
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset(seen)))
+            chunks.add(t0, t1, pos, 9 + length, frozenset(seen))
         elif opcode in (OP_SCHEMA, OP_CHANNEL):
             _chunk_contents(mm[pos : pos + 9 + length], schemas, raw_channels, counts)
         elif opcode == OP_ATTACHMENT:
@@ -408,7 +395,7 @@ def read_linear(mm: mmap.mmap, name: str) -> tuple[Summary, Truncation]:
     total = sum(counts.values())
     summary = Summary(
         channels,
-        chunks,
+        chunks.build(),
         total,
         start_ns if total else 0,
         end_ns if total else 0,
@@ -452,18 +439,19 @@ def _chunk_contents(
 def _linear(
     mm: mmap.mmap,
     data_end: int,
-    chunks: list[ChunkRef],
+    chunks: ChunkTableBuilder | None,
     attachments: list[int],
     metadata: list[int],
 ) -> None:
-    """Chunks, attachments and metadata of the data section, by walking its records."""
+    """Chunks (into `chunks`, unless None), attachments and metadata of the data section,
+    by walking its records."""
     pos = len(MAGIC)
     seen_attachments, seen_metadata = set(attachments), set(metadata)
     while pos < data_end:
         opcode, length = _RECORD.unpack_from(mm, pos)
-        if opcode == OP_CHUNK:
+        if opcode == OP_CHUNK and chunks is not None:
             t0, t1 = _U64.unpack_from(mm, pos + 9)[0], _U64.unpack_from(mm, pos + 17)[0]
-            chunks.append(ChunkRef(t0, t1, pos, 9 + length, frozenset()))
+            chunks.add(t0, t1, pos, 9 + length, frozenset())
         elif opcode == OP_ATTACHMENT and pos not in seen_attachments:
             attachments.append(pos)
         elif opcode == OP_METADATA and pos not in seen_metadata:
@@ -530,17 +518,10 @@ ChunkMessages = dict[int, ChannelSlice]
 
 def select_chunks(
     summary: Summary, channel_ids: set[int], start_ns: int | None, end_ns: int | None
-) -> list[ChunkRef]:
-    """The chunks `scan_chunks` visits for these channels and times, in its order."""
-    lo = start_ns if start_ns is not None else 0
-    hi = end_ns if end_ns is not None else 1 << 64
-    return [
-        ref
-        for ref in summary.chunks
-        if ref.end_ns >= lo
-        and ref.start_ns < hi
-        and (not ref.channels or channel_ids & ref.channels)
-    ]
+) -> np.ndarray:
+    """The rows of `summary.chunks` (int64) that `scan_chunks` visits for these channels
+    and times, in its order."""
+    return summary.chunks.select(channel_ids, start_ns, end_ns)
 
 
 def scan_chunks(
@@ -559,7 +540,8 @@ def scan_chunks(
     a LogError naming the file `name`."""
     lo = start_ns if start_ns is not None else 0
     hi = end_ns if end_ns is not None else 1 << 64
-    refs = select_chunks(summary, channel_ids, start_ns, end_ns)
+    table = summary.chunks
+    rows = select_chunks(summary, channel_ids, start_ns, end_ns)
     buffers = RecordBuffers()
 
     def decompress(ref: ChunkRef) -> bytes | bytearray:
@@ -576,21 +558,61 @@ def scan_chunks(
     # each zstd and CRC call, and while this thread runs Python it waits up to the switch
     # interval (5 ms) each time; measured, a prefetching reader was 15-25 % slower (info,
     # compare, check, replay), and the thread alone took 20x longer beside a busy one
-    for ref in refs:
-        try:
-            records = decompress(ref)
-            messages = _messages(mm, ref, records, channel_ids, lo, hi)
-            buffers.give(records)
-        except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
-            detail = str(err) or type(err).__name__
-            raise LogError(
-                f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
-            ) from err
-        del records
-        yield messages
-        # the chunk and its message indexes, which follow it
-        end = max([ref.offset + ref.length, *ref.index_offsets.values()])
-        _release(mm, ref.offset, end)
+    maps = _MapPages(mm)
+    try:
+        for k in range(len(rows)):
+            row = int(rows[k])
+            ref = table[row]  # its message index offsets read from the summary, in the map
+            maps.read(*table.map_span(row))
+            try:
+                records = decompress(ref)
+                messages = _messages(mm, ref, records, channel_ids, lo, hi)
+                buffers.give(records)
+            except Exception as err:  # ZstdError, LZ4 RuntimeError, struct.error, ...
+                detail = str(err) or type(err).__name__
+                raise LogError(
+                    f"{name}: the chunk at byte {ref.offset} is damaged ({detail}); {_RECOVER}"
+                ) from err
+            del records
+            yield messages
+            # the chunk and its message indexes, which follow it
+            end = max([ref.offset + ref.length, *ref.index_offsets.values()])
+            _release(mm, ref.offset, end)
+    finally:
+        maps.done()
+
+
+class _MapPages:
+    """The summary pages a scan maps again as it reads each chunk's message index offsets
+    from its ChunkIndex record, released a MiB at a time (a madvise a chunk, as for the
+    chunks themselves, would double their cost) and all once the scan ends: the summary of
+    an hour of stereo is 12 MB, which the reader's resident set would otherwise regain."""
+
+    STEP = 1 << 20
+
+    def __init__(self, mm: mmap.mmap) -> None:
+        self._mm = mm
+        self._lo = self._hi = -1
+
+    def read(self, start: int, end: int) -> None:
+        """A visit reads [start, end) of the file (nothing when empty)."""
+        if end <= start:
+            return
+        if self._lo < 0:
+            self._lo = start
+        self._hi = max(self._hi, end)
+        if self._hi - self._lo >= self.STEP:
+            _release(self._mm, self._lo, self._hi)
+            self._lo = -1
+
+    def done(self) -> None:
+        """The scan is over (or abandoned): the pages read since the last release, and
+        those a fault mapped after them, to the end of the file."""
+        if self._lo >= 0:
+            # a generator abandoned may be closed after its file (a ValueError then)
+            with contextlib.suppress(ValueError):
+                _release(self._mm, self._lo, len(self._mm))
+            self._lo = -1
 
 
 _PAGE = mmap.PAGESIZE

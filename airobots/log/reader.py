@@ -333,24 +333,24 @@ class FlightLog:
         if not ids:
             return
         topic_of = piece.topic_of
-        refs = select_chunks(piece.summary, ids, start_ns, end_ns)
+        rows = select_chunks(piece.summary, ids, start_ns, end_ns)
+        table = piece.summary.chunks
         # a message is final once no later chunk can start before it: the earliest start of
         # the chunks still to come bounds what may be yielded, so consecutive chunks that
         # overlap in time hold only their overlap, never a run of the whole file
-        later_start = [0] * len(refs)
-        bound = 1 << 64
-        for i in range(len(refs) - 1, -1, -1):
-            later_start[i] = bound
-            bound = min(bound, refs[i].start_ns)
+        starts_from = np.minimum.accumulate(table.start_ns[rows][::-1])[::-1]
         pending: list[tuple[int, int, int, int, memoryview]] = []
         chunks = scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name)
-        for i, (ref, chunk) in enumerate(zip(refs, chunks, strict=True)):
+        n = len(rows)
+        for i, chunk in enumerate(chunks):
+            offset = int(table.offset[rows[i]])
             for cid, part in chunk.items():
                 for t, p, o in zip(part.times, part.payloads, part.offsets, strict=True):
-                    pending.append((t, ref.offset, o, cid, p))
+                    pending.append((t, offset, o, cid, p))
             # (time, chunk offset, record offset) never tie, so the tuples sort without a key
             pending.sort()
-            cut = bisect.bisect_left(pending, (later_start[i],))
+            later_start = int(starts_from[i + 1]) if i + 1 < n else 1 << 64
+            cut = bisect.bisect_left(pending, (later_start,))
             for t, _, _, cid, p in pending[:cut]:
                 yield topic_of[cid], t, p
             del pending[:cut]

@@ -59,7 +59,9 @@ def test_the_summary_pages_go_once_parsed(big_log: Path) -> None:
     try:
         summary = read_summary(mm, str(big_log))
         assert len(summary.chunks) > 50
-        tail = len(mm) - summary.chunks[-1].offset - summary.chunks[-1].length
+        # from the table's columns: a ChunkRef reads its chunk's index map from the file
+        last = len(summary.chunks) - 1
+        tail = len(mm) - int(summary.chunks.offset[last] + summary.chunks.length[last])
         assert _resident_pages(big_log, len(mm) - tail, len(mm)) == 0
     finally:
         mm.close()

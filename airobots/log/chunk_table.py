@@ -224,4 +224,4 @@ class ChunkTable:
             keep &= self.end_ns >= np.uint64(lo)
         if hi < _U64_END:
             keep &= self.start_ns < np.uint64(hi)
-        return np.flatnonzero(keep).astype(np.int64)
+        return np.flatnonzero(keep).astype(np.int64, copy=False)

@@ -237,7 +237,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     if summary_start > footer_at:
         raise LogError(f"{name}: its footer points past the end of the file; {_RECOVER}")
     # the summary CRC covers the summary section and the footer up to the CRC itself
-    if summary_crc and crc32(mm[summary_start : footer_at + 9 + 16]) != summary_crc:
+    if summary_crc and _crc_of(mm, summary_start, footer_at + 9 + 16) != summary_crc:
         raise LogError(f"{name}: its summary section is damaged (CRC); {_RECOVER}")
     _check_data_crc(mm, summary_start, name)
     end = offsets_start or footer_at
@@ -316,13 +316,20 @@ def _attachment(mm: mmap.mmap, at: int) -> Attachment:
     return Attachment(name, media_type, c.blob(c.u64()), log_time)
 
 
+def _crc_of(mm: mmap.mmap, start: int, end: int) -> int:
+    """The CRC-32 of [start, end) of the file, read in place: a slice of the map is a copy
+    (the summary of an hour of stereo is 12 MB, a data section hundreds)."""
+    with memoryview(mm) as view, view[start:end] as part:
+        return int(crc32(part))
+
+
 def _check_data_crc(mm: mmap.mmap, summary_start: int, name: str) -> None:
     """The DataEnd record's CRC of everything before it, when the writer computed one."""
     at = summary_start - 13
     if at < len(MAGIC) or mm[at] != OP_DATA_END or _U64.unpack_from(mm, at + 1)[0] != 4:
         return
     (crc,) = _U32.unpack_from(mm, at + 9)
-    if crc and crc32(mm[:at]) != crc:
+    if crc and _crc_of(mm, 0, at) != crc:
         raise LogError(f"{name}: its data section is damaged (CRC); {_RECOVER}")
 
 

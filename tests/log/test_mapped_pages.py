@@ -83,3 +83,26 @@ def test_a_chunk_read_releases_the_pages_mapped_behind_it(big_log: Path) -> None
         assert left <= 16, f"{left} pages of {end // mmap.PAGESIZE} still resident"
     finally:
         mm.close()
+
+
+def test_a_scan_releases_the_summary_pages_it_reads_again(big_log: Path) -> None:
+    """Each chunk visited has its message index offsets read from its ChunkIndex record, in
+    the summary: those pages leave the resident set again, whether the scan ends or is
+    abandoned."""
+    mm = open_mapped(big_log)
+    try:
+        summary = read_summary(mm, str(big_log))
+        table = summary.chunks
+        first = int(table.map_at.min())
+        ids = set(summary.channels)
+        assert first > int(table.offset[-1])  # the maps lie in the summary, after the data
+        for _ in scan_chunks(mm, summary, ids):
+            pass
+        assert _resident_pages(big_log, first, len(mm)) == 0
+        scan = scan_chunks(mm, summary, ids)
+        next(scan)
+        assert _resident_pages(big_log, first, len(mm)) > 0  # the first map, read
+        scan.close()
+        assert _resident_pages(big_log, first, len(mm)) == 0
+    finally:
+        mm.close()

@@ -110,22 +110,20 @@ class ChunkTableBuilder:
 
     def build(self) -> ChunkTable:
         """The table, rows in file order."""
-        columns = [np.frombuffer(a, dtype=np.uint64) if len(a) else _EMPTY_U64 for a in self._u64]
-        set_id = np.frombuffer(self._set_id, np.uint32) if len(self) else _EMPTY_U32
-        map_len = np.frombuffer(self._map_len, np.uint32) if len(self) else _EMPTY_U32
-        offset = columns[2]
-        if len(offset) > 1 and bool((offset[1:] < offset[:-1]).any()):
+        n = len(self)
+        wide = np.empty((n, len(self._u64)), np.uint64)
+        for k, column in enumerate(self._u64):
+            if n:
+                wide[:, k] = np.frombuffer(column, np.uint64)
+        narrow = np.empty((n, 2), np.uint32)
+        for k, column in enumerate((self._set_id, self._map_len)):
+            if n:
+                narrow[:, k] = np.frombuffer(column, np.uint32)
+        offset = wide[:, 2]
+        if n > 1 and bool((offset[1:] < offset[:-1]).any()):
             order = np.argsort(offset, kind="stable")
-            columns = [c[order] for c in columns]
-            set_id, map_len = set_id[order], map_len[order]
-        start, end, offset, length, map_at = columns
-        return ChunkTable(
-            start, end, offset, length, set_id, map_at, map_len, tuple(self._sets), self._buf
-        )
-
-
-_EMPTY_U64 = np.empty(0, np.uint64)
-_EMPTY_U32 = np.empty(0, np.uint32)
+            wide, narrow = wide[order], narrow[order]
+        return ChunkTable(wide, narrow, tuple(self._sets), self._buf)
 
 
 class ChunkTable:
@@ -137,6 +135,8 @@ class ChunkTable:
 
     __slots__ = (
         "_buf",
+        "_narrow",
+        "_wide",
         "end_ns",
         "length",
         "map_at",
@@ -149,66 +149,45 @@ class ChunkTable:
 
     def __init__(
         self,
-        start_ns: np.ndarray,
-        end_ns: np.ndarray,
-        offset: np.ndarray,
-        length: np.ndarray,
-        set_id: np.ndarray,
-        map_at: np.ndarray,
-        map_len: np.ndarray,
+        wide: np.ndarray,
+        narrow: np.ndarray,
         sets: tuple[frozenset[int], ...],
         buf: mmap.mmap | bytes | None,
     ) -> None:
-        self.start_ns, self.end_ns = start_ns, end_ns  # uint64
-        self.offset, self.length = offset, length  # uint64
-        self.set_id = set_id  # uint32, into `sets`
-        self.map_at, self.map_len = map_at, map_len  # uint64, uint32; 0 length: no map
+        # a row's fields in two reads (`tolist`), not one numpy scalar each: a visit's cost
+        self._wide, self._narrow = wide, narrow  # (n, 5) uint64, (n, 2) uint32
+        self.start_ns, self.end_ns = wide[:, 0], wide[:, 1]  # uint64 column views
+        self.offset, self.length, self.map_at = wide[:, 2], wide[:, 3], wide[:, 4]
+        self.set_id, self.map_len = narrow[:, 0], narrow[:, 1]  # uint32: into `sets`; 0: no map
         self.sets = sets
         self._buf = buf  # the mapped file the maps are read from
 
-    @classmethod
-    def empty(cls) -> ChunkTable:
-        """No chunks."""
-        return ChunkTableBuilder().build()
-
     def __len__(self) -> int:
-        return len(self.offset)
+        return len(self._wide)
 
     def __getitem__(self, i: int) -> ChunkRef:
-        n = len(self.offset)
-        if i < 0:
-            i += n
-        if not 0 <= i < n:
+        return self.visit(i)[0]
+
+    def visit(self, i: int) -> tuple[ChunkRef, int]:
+        """Row i as a ChunkRef, and where its message index offsets map (`index_map`, read
+        from the file) lies in the file."""
+        n = len(self._wide)
+        if not -n <= i < n:
             raise IndexError(f"chunk {i} of {n}")
-        index_map = b""
-        size = int(self.map_len[i])
-        if size and self._buf is not None:
-            at = int(self.map_at[i])
-            index_map = bytes(self._buf[at : at + size])
-        return ChunkRef(
-            int(self.start_ns[i]),
-            int(self.end_ns[i]),
-            int(self.offset[i]),
-            int(self.length[i]),
-            self.sets[int(self.set_id[i])],
-            index_map,
-        )
+        start_ns, end_ns, offset, length, at = self._wide[i].tolist()
+        set_id, size = self._narrow[i].tolist()
+        buf = self._buf
+        index_map = bytes(buf[at : at + size]) if size and buf is not None else b""
+        return ChunkRef(start_ns, end_ns, offset, length, self.sets[set_id], index_map), at
 
     def __iter__(self) -> Iterator[ChunkRef]:
-        for i in range(len(self.offset)):
+        for i in range(len(self._wide)):
             yield self[i]
 
     @property
     def nbytes(self) -> int:
         """The bytes its columns hold (the channel sets aside)."""
-        columns = (self.start_ns, self.end_ns, self.offset, self.length, self.set_id)
-        return sum(c.nbytes for c in (*columns, self.map_at, self.map_len))
-
-    def map_span(self, i: int) -> tuple[int, int]:
-        """Where row i's message index offsets map lies in the file, [start, end) (0, 0:
-        it has none)."""
-        at = int(self.map_at[i])
-        return at, at + int(self.map_len[i])
+        return int(self._wide.nbytes + self._narrow.nbytes)
 
     def select(self, channel_ids: set[int], start_ns: int | None, end_ns: int | None) -> np.ndarray:
         """The rows (int64, in file order) of the chunks that may hold messages of these

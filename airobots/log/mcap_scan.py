@@ -568,9 +568,9 @@ def scan_chunks(
     maps = _MapPages(mm)
     try:
         for k in range(len(rows)):
-            row = int(rows[k])
-            ref = table[row]  # its message index offsets read from the summary, in the map
-            maps.read(*table.map_span(row))
+            # its message index offsets read from its ChunkIndex record, in the summary
+            ref, map_at = table.visit(int(rows[k]))
+            maps.read(map_at, map_at + len(ref.index_map))
             try:
                 records = decompress(ref)
                 messages = _messages(mm, ref, records, channel_ids, lo, hi)

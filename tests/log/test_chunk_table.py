@@ -79,6 +79,7 @@ def test_a_chunk_costs_under_100_bytes_held(many_chunks: Path) -> None:
         n = len(summary.chunks)
         assert n > PERIODS // 2
         assert held < MAX_HELD_BYTES_PER_CHUNK * n, f"{held / n:.0f} B a chunk held"
+        assert summary.chunks.nbytes == 48 * n
         # and no copy of the summary (~160 B a chunk) or objects a chunk while parsing
         assert peak < 1.5 * MAX_HELD_BYTES_PER_CHUNK * n, f"{peak / n:.0f} B a chunk at peak"
     finally:

@@ -102,7 +102,7 @@ def test_a_scan_releases_the_summary_pages_it_reads_again(big_log: Path) -> None
         scan = scan_chunks(mm, summary, ids)
         next(scan)
         assert _resident_pages(big_log, first, len(mm)) > 0  # the first map, read
-        scan.close()
+        del scan  # abandoned: CPython closes it at once
         assert _resident_pages(big_log, first, len(mm)) == 0
     finally:
         mm.close()

@@ -591,9 +591,9 @@ def scan_chunks(
 
 class _MapPages:
     """The summary pages a scan maps again as it reads each chunk's message index offsets
-    from its ChunkIndex record, released a MiB at a time (a madvise a chunk, as for the
-    chunks themselves, would double their cost) and all once the scan ends: the summary of
-    an hour of stereo is 12 MB, which the reader's resident set would otherwise regain."""
+    from its ChunkIndex record, released a MiB at a time (not a second madvise a chunk) and
+    all once the scan ends: the summary of an hour of stereo is 12 MB, which the reader's
+    resident set would otherwise regain."""
 
     STEP = 1 << 20
 
@@ -606,7 +606,7 @@ class _MapPages:
         if end <= start:
             return
         if self._lo < 0:
-            self._lo = start
+            self._lo, self._hi = start, end
         self._hi = max(self._hi, end)
         if self._hi - self._lo >= self.STEP:
             _release(self._mm, self._lo, self._hi)

@@ -59,7 +59,9 @@ def test_the_summary_pages_go_once_parsed(big_log: Path) -> None:
     try:
         summary = read_summary(mm, str(big_log))
         assert len(summary.chunks) > 50
-        tail = len(mm) - summary.chunks[-1].offset - summary.chunks[-1].length
+        # from the table's columns: a ChunkRef reads its chunk's index map from the file
+        last = len(summary.chunks) - 1
+        tail = len(mm) - int(summary.chunks.offset[last] + summary.chunks.length[last])
         assert _resident_pages(big_log, len(mm) - tail, len(mm)) == 0
     finally:
         mm.close()
@@ -79,5 +81,28 @@ def test_a_chunk_read_releases_the_pages_mapped_behind_it(big_log: Path) -> None
         # left ~all the pages touched: the whole file
         left = _resident_pages(big_log, 0, end)
         assert left <= 16, f"{left} pages of {end // mmap.PAGESIZE} still resident"
+    finally:
+        mm.close()
+
+
+def test_a_scan_releases_the_summary_pages_it_reads_again(big_log: Path) -> None:
+    """Each chunk visited has its message index offsets read from its ChunkIndex record, in
+    the summary: those pages leave the resident set again, whether the scan ends or is
+    abandoned."""
+    mm = open_mapped(big_log)
+    try:
+        summary = read_summary(mm, str(big_log))
+        table = summary.chunks
+        first = int(table.map_at.min())
+        ids = set(summary.channels)
+        assert first > int(table.offset[-1])  # the maps lie in the summary, after the data
+        for _ in scan_chunks(mm, summary, ids):
+            pass
+        assert _resident_pages(big_log, first, len(mm)) == 0
+        scan = scan_chunks(mm, summary, ids)
+        next(scan)
+        assert _resident_pages(big_log, first, len(mm)) > 0  # the first map, read
+        del scan  # abandoned: CPython closes it at once
+        assert _resident_pages(big_log, first, len(mm)) == 0
     finally:
         mm.close()

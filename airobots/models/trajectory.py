@@ -20,7 +20,9 @@ BoolArray = npt.NDArray[np.bool_]
 CONTACT_ON_N = 0.1  # a measured tool force above this counts as touching the wall
 AIRBORNE_CLEARANCE_M = 0.02  # higher than this above the landed height = flying
 _BLOCK = 4096  # points per block in the polyline distance
-_PAIRS = 1 << 20  # point-segment pairs per block: 1M pairs is ~100 MB of temporaries
+# point-segment pairs per block: ~112 B of temporaries a pair, so 7 MB (a plan of many
+# segments, a patrol's laps, took 1M pairs, 126 MB, a window at a time: issue 20)
+_PAIRS = 1 << 16
 
 
 def _points(a: npt.ArrayLike) -> FloatArray:

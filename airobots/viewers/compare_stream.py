@@ -11,6 +11,12 @@ them (`models.block_stats`: the last block's samples are held, each summed block
 floats), so the report equals `compare_flight`'s to the last bit and no figure keeps a
 sample per period.
 
+The ground station's REFERENCE (100 Hz, a period's 36 B packet) is the plan's timed
+reference: the plan pass keeps only its phase changes (and the whole channel while no other
+plan is known: then the reference is the plan's path, needed whole for the cross-track
+distance), and the flight pass reads it beside POSE, holding back each POSE sample until the
+reference has passed its time (`_TimedReference`), so neither grows with the flight.
+
 A flight the stream cannot reproduce exactly (a POSE clock that steps back, an MSTATE
 clock off POSE's by more than FOREIGN_CLOCK_NS, MSTATE before any POSE) is compared on
 whole arrays by `compare_flight`, as before.
@@ -26,13 +32,15 @@ import numpy as np
 import numpy.typing as npt
 from google.protobuf.message import DecodeError
 
-from airobots.codecs import PacketType
+from airobots.codecs import PacketType, phase_name
 from airobots.codecs.facts import PACKET_FACTS
 from airobots.errors import LogError, ViewerError
 from airobots.log import layout
+from airobots.log.attachments import by_role
 from airobots.log.flight import (
     OVERVIEW_WINDOW_S,
     Channel,
+    Flight,
     LogSource,
     load_overview,
     opened,
@@ -40,9 +48,14 @@ from airobots.log.flight import (
 )
 from airobots.log.reader import FlightLog
 from airobots.log.resent import fresh_mask
-from airobots.log.timebase import FOREIGN_CLOCK_NS, TickClock
+from airobots.log.timebase import FOREIGN_CLOCK_NS, TickClock, unwrap_ticks
 from airobots.models import trajectory as tr
 from airobots.models.block_stats import BlockStats
+from airobots.models.trajectory import (
+    ATTITUDE_PLAN_ATTACHMENT,
+    PLAN_ATTACHMENT,
+    REFERENCE_ATTACHMENT,
+)
 from airobots.viewers.compare import (
     CONTACT_GAP_S,
     CONTACT_MIN_S,
@@ -65,6 +78,8 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 PLAN_TYPES = (PacketType.REFERENCE,)  # besides the WAYPOINTS lists and events, always read
 FLIGHT_TYPES = (PacketType.POSE, PacketType.MSTATE)
+REF_KEY = (PacketType.REFERENCE, layout.NOMINAL_DIRECTION[PacketType.REFERENCE])
+POSE_KEY = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
 
 
 class _Unstreamable(Exception):
@@ -185,6 +200,7 @@ class _Report:
         self.attitude: BlockStats | None = None
         self.waypoints = WaypointsInOrder(plan.waypoints_ned_m)
         self.contact = _Contact()
+        self.reference: _TimedReference | None = None  # REFERENCE streamed beside POSE
         at, att = plan.attitude_time_ns, plan.attitude_rad
         self._setpoints: list[FloatArray] = []
         if at is not None and att is not None and len(att):
@@ -210,6 +226,8 @@ class _Report:
         if self.plan.has_path:
             self.cross.add(cross)
         self.timed.add(timed.error_m)
+        if self.reference is not None:
+            self.reference.pose(t, pos)
         self.waypoints.add(t, pos)
         if self.attitude is not None:
             self._attitude(t, records)
@@ -334,15 +352,126 @@ class _Anchor:
         return bool(np.abs(expected - own_sim_ns).max() <= FOREIGN_CLOCK_NS)
 
 
+class _TimedReference:
+    """`trajectory.time_aligned_error` against the ground station's REFERENCE packets as both
+    stream past, its errors added to `errors` in POSE order: a POSE sample waits until the
+    reference holds a later time (or has ended), and the reference keeps from the sample
+    at or before the oldest waiting one. The interpolation is relative to the first kept
+    sample, not the flight's first: ns below 2**53 are exact in float64, so every
+    difference `np.interp` takes, and its result, is the same."""
+
+    def __init__(self, errors: BlockStats) -> None:
+        self.errors = errors
+        self.ref_ns = np.empty(0, np.int64)
+        self.ref_pos = np.empty((0, 3))
+        self.first_ns: int | None = None  # the reference's first time: its span's start
+        self.pose_ns = np.empty(0, np.int64)
+        self.pose_pos = np.empty((0, 3))
+
+    def reference(self, sim_ns: IntArray, pos: FloatArray) -> None:
+        """The next REFERENCE samples (log order, on POSE's clock)."""
+        if not len(sim_ns):
+            return
+        joined = np.concatenate([self.ref_ns[-1:], sim_ns])
+        if bool(np.any(np.diff(joined) < 0)):
+            raise _Unstreamable  # the whole-array interpolation sorts a clock that steps back
+        if self.first_ns is None:
+            self.first_ns = int(sim_ns[0])
+        self.ref_ns = np.concatenate([self.ref_ns, sim_ns])
+        self.ref_pos = np.concatenate([self.ref_pos, pos])
+
+    def pose(self, sim_ns: IntArray, pos: FloatArray) -> None:
+        """The next fresh POSE samples (sim times strictly increasing)."""
+        self.pose_ns = np.concatenate([self.pose_ns, sim_ns])
+        self.pose_pos = np.concatenate([self.pose_pos, pos])
+
+    def flush(self, final: bool = False) -> None:
+        """The errors of the samples the reference has passed (all of them when `final`)."""
+        if not len(self.pose_ns) or self.first_ns is None:
+            if final:
+                self.pose_ns, self.pose_pos = self.pose_ns[:0], self.pose_pos[:0]
+            return
+        n = len(self.pose_ns)
+        if not final:
+            n = int(np.searchsorted(self.pose_ns, self.ref_ns[-1], side="left"))
+        t, pos = self.pose_ns[:n], self.pose_pos[:n]
+        if n:
+            planned, _ = tr.interpolate_positions(t, self.ref_ns, self.ref_pos)
+            inside = (t >= self.first_ns) & (t <= self.ref_ns[-1])
+            err = pos[inside] - planned[inside]
+            self.errors.add(np.asarray(np.linalg.norm(err, axis=1)))
+            keep = max(0, int(np.searchsorted(self.ref_ns, t[-1], side="right")) - 1)
+            self.ref_ns, self.ref_pos = self.ref_ns[keep:], self.ref_pos[keep:]
+        self.pose_ns, self.pose_pos = self.pose_ns[n:], self.pose_pos[n:]
+
+
+class _PlanPass:
+    """What the plan pass keeps of REFERENCE: its phase changes (sim times, names), its
+    first sample, and the whole channel while no other plan is known (the log's plan is
+    then the reference itself, whose path the cross-track distance needs whole)."""
+
+    def __init__(self, log: FlightLog, planned: str | os.PathLike[str] | None) -> None:
+        names = set(log.attachments)
+        self.other_plan = (  # plan.log_plan's sources besides REFERENCE (a guess: see _stream)
+            planned is not None
+            or bool(names & {PLAN_ATTACHMENT, ATTITUDE_PLAN_ATTACHMENT, REFERENCE_ATTACHMENT})
+            or "mission" in by_role(log.attachments)
+        )
+        self.clock = TickClock(PACKET_FACTS[PacketType.REFERENCE].width)
+        self.changes: list[tuple[int, str]] = []
+        self.last_code: int | None = None
+        self.first: Channel | None = None
+        self.kept: list[Channel] = []
+
+    def window(self, part: Flight) -> None:
+        """One window of the plan pass (on_window of load_overview)."""
+        if not self.other_plan and any(len(w.ids) for w in part.waypoint_lists):
+            self.other_plan, self.kept = True, []
+        ch = part.channel(PacketType.REFERENCE)
+        if ch is None or not len(ch):
+            return
+        sim = self.clock.ns(ch.records["timestamp"])
+        codes = ch.records["phase"].astype(np.int64)
+        head = codes[:1] if self.last_code is None else np.array([self.last_code])
+        changed = np.flatnonzero(np.concatenate([head, codes[:-1]]) != codes)
+        if self.last_code is None:
+            changed = np.concatenate([[0], changed[changed > 0]])
+        self.changes += [(int(sim[i]), phase_name(int(codes[i]))) for i in changed]
+        self.last_code = int(codes[-1])
+        if self.first is None:
+            self.first = Channel(PacketType.REFERENCE, ch.time_ns[:1], sim[:1], ch.records[:1])
+        if not self.other_plan:
+            self.kept.append(Channel(PacketType.REFERENCE, ch.time_ns, sim, ch.records))
+
+    def whole(self) -> Channel | None:
+        """The whole REFERENCE channel when it may be the plan, else None."""
+        if self.other_plan or not self.kept:
+            return None
+        t = np.concatenate([c.time_ns for c in self.kept])
+        records = np.concatenate([c.records for c in self.kept])
+        bits = PACKET_FACTS[PacketType.REFERENCE].width
+        return Channel(PacketType.REFERENCE, t, unwrap_ticks(records["timestamp"], bits), records)
+
+
 def _stream(
     log: FlightLog,
     planned: str | os.PathLike[str] | None,
     window_s: float,
     progress: Callable[[int, int], None] | None,
 ) -> tuple[Comparison, Plan | None]:
-    base = load_overview(log, window_s=window_s, types=PLAN_TYPES)
-    phase_ns, names = phases(base)
-    ref = base.channel(PacketType.REFERENCE)
+    plan_pass = _PlanPass(log, planned)
+    base = load_overview(
+        log, window_s=window_s, types=PLAN_TYPES, fields={}, on_window=plan_pass.window
+    )
+    ref = plan_pass.whole()  # the reference may be the plan: held whole, checked as read
+    if ref is not None:
+        base = replace(base, channels={**base.channels, REF_KEY: ref})
+    phase_ns, names = phases(base)  # the phase events, else the REFERENCE's changes
+    if ref is None and not len(phase_ns) and plan_pass.changes:
+        found = sorted(plan_pass.changes)
+        phase_ns, names = np.array([t for t, _ in found], np.int64), [n for _, n in found]
+    streamed = ref is None and plan_pass.first is not None  # REFERENCE read beside POSE
+    ref_clock = TickClock(PACKET_FACTS[PacketType.REFERENCE].width)
     ref_checked = 0  # REFERENCE samples found on POSE's clock so far
     plan: Plan | None = None
     report: _Report | None = None
@@ -351,9 +480,8 @@ def _stream(
     anchor = _Anchor()
     last_pose_sim: int | None = None
     last_ms_sim: int | None = None
-    windows = overview_windows(
-        log, FLIGHT_TYPES, log.start_ns, log.end_ns + 1, window_s, True, progress
-    )
+    types = (*FLIGHT_TYPES, PacketType.REFERENCE) if streamed else FLIGHT_TYPES
+    windows = overview_windows(log, types, log.start_ns, log.end_ns + 1, window_s, True, progress)
     for part, _ in windows:
         pose = part.channel(PacketType.POSE)
         ms = part.channel(PacketType.MSTATE)
@@ -361,9 +489,8 @@ def _stream(
             sim = pose_clock.ns(pose.records["timestamp"])
             if report is None:  # the plan needs the first POSE (home, the plan's origin)
                 first = Channel(PacketType.POSE, pose.time_ns[:1], sim[:1], pose.records[:1])
-                key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
-                plan = load_plan(replace(base, channels={**base.channels, key: first}), planned)
-                report = _Report(plan or no_plan(), len(phase_ns) > 0)
+                probe = plan_pass.first if streamed else None
+                report, plan = _first_report(base, first, probe, planned, len(phase_ns) > 0)
             keep = fresh_mask(sim, last_pose_sim)
             last_pose_sim = int(sim[-1])
             t = sim[keep]
@@ -381,6 +508,17 @@ def _stream(
             if not anchor.on_clock(ref.time_ns[sl], ref.sim_ns[sl]):
                 raise _Unstreamable
             ref_checked = upto
+        window_ref = part.channel(PacketType.REFERENCE) if streamed else None
+        if window_ref is not None and len(window_ref):
+            own = ref_clock.ns(window_ref.records["timestamp"])
+            if not anchor.on_clock(window_ref.time_ns, own):
+                raise _Unstreamable  # before any POSE, or on a clock of its own
+            if report is not None and report.reference is not None:
+                r = window_ref.records
+                pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
+                report.reference.reference(own, pos)
+        if report is not None and report.reference is not None:
+            report.reference.flush()
         if ms is None or not len(ms):
             continue
         own = ms_clock.ns(ms.records["timestamp"])
@@ -396,4 +534,34 @@ def _stream(
         raise ViewerError(f"{base.path.name} has no POSE samples: nothing was flown")
     if ref is not None and not anchor.on_clock(ref.time_ns[ref_checked:], ref.sim_ns[ref_checked:]):
         raise _Unstreamable
+    if report.reference is not None:
+        report.reference.flush(final=True)
     return report.comparison(str(base.path)), plan
+
+
+def _first_report(
+    base: Flight,
+    first_pose: Channel,
+    probe: Channel | None,
+    planned: str | os.PathLike[str] | None,
+    slide: bool,
+) -> tuple[_Report, Plan | None]:
+    """The report's state and its plan, built at the first POSE. `probe` (REFERENCE's first
+    sample, when it streams) stands for the reference: a plan that took it as its timed
+    reference gets the reference streamed instead; one that took it as its path (no other
+    plan after all) is compared on whole arrays."""
+    channels = {**base.channels, POSE_KEY: first_pose}
+    if probe is not None:
+        channels[REF_KEY] = probe
+    plan = load_plan(replace(base, channels=channels), planned)
+    streams = False
+    if probe is not None and plan is not None:
+        if plan.time_ns is probe.sim_ns:
+            raise _Unstreamable  # the reference is the plan's path
+        if plan.reference_time_ns is probe.sim_ns:
+            plan = replace(plan, reference_time_ns=None, reference_ned_m=None)
+            streams = plan.time_ns is None or not plan.has_path  # else the plan's own times
+    report = _Report(plan or no_plan(), slide)
+    if streams:
+        report.reference = _TimedReference(report.timed)
+    return report, plan

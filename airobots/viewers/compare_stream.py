@@ -80,6 +80,7 @@ PLAN_TYPES = (PacketType.REFERENCE,)  # besides the WAYPOINTS lists and events, 
 FLIGHT_TYPES = (PacketType.POSE, PacketType.MSTATE)
 REF_KEY = (PacketType.REFERENCE, layout.NOMINAL_DIRECTION[PacketType.REFERENCE])
 POSE_KEY = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
+NOMINAL_RATE_HZ = 100.0  # POSE's rate on the flight's clock (PROTOCOL.md)
 
 
 class _Unstreamable(Exception):
@@ -309,6 +310,7 @@ def compare_log(
     plan), the same numbers, read window by window (`window_s` of log time) in memory
     bounded by a window and a block of each summed figure, whatever the flight's length."""
     with opened(source) as log:
+        window_s = _sim_window_s(log, window_s)
         try:
             try:
                 return _stream(log, planned, window_s, progress)
@@ -321,6 +323,20 @@ def compare_log(
                 f"{log.name}: a message does not parse, the file is damaged ({err}); "
                 "`airobots recover` saves what comes before the damage"
             ) from err
+
+
+def _sim_window_s(log: FlightLog, window_s: float) -> float:
+    """`window_s` of log time, shorter for a log whose POSE came faster than 100 Hz of log
+    time (a lockstep flight flown at 6x holds 6x the periods a window), so a window holds
+    at most `window_s` of the flight's own periods; the numbers are the same for any
+    window."""
+    topic = layout.raw_topic(layout.NOMINAL_DIRECTION[PacketType.POSE], PacketType.POSE.name)
+    info = log.channels.get(topic)
+    span_s = (log.end_ns - log.start_ns) / 1e9
+    if info is None or span_s <= 0 or not info.message_count:
+        return window_s
+    rate_hz = info.message_count / span_s
+    return min(window_s, window_s * NOMINAL_RATE_HZ / rate_hz)
 
 
 class _Anchor:

@@ -48,6 +48,19 @@ def _segment_distances(
     return np.asarray(np.linalg.norm(p[:, None, :] - nearest, axis=2))
 
 
+def _distinct_segments(a: FloatArray, ab: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The segments (starts, vectors) without repeats, byte for byte, in first-seen order:
+    a patrol's plan goes round the same square every lap, and the nearest of a set is the
+    same however often a member repeats."""
+    rows = np.ascontiguousarray(np.concatenate([a, ab], axis=1))
+    keys = rows.view(np.dtype((np.void, rows.itemsize * rows.shape[1]))).ravel()
+    _, first = np.unique(keys, return_index=True)
+    if len(first) == len(a):
+        return a, ab
+    first.sort()
+    return a[first], ab[first]
+
+
 def cross_track_m(points_m: npt.ArrayLike, path_m: npt.ArrayLike) -> FloatArray:
     """Distance (m) of each point (N, 3) to the nearest segment of a polyline (M, 3).
 
@@ -59,8 +72,7 @@ def cross_track_m(points_m: npt.ArrayLike, path_m: npt.ArrayLike) -> FloatArray:
         raise ValueError("the planned path has no points")
     if len(path) == 1:
         return np.asarray(np.linalg.norm(p - path[0], axis=1))
-    a = path[:-1]
-    ab = path[1:] - a
+    a, ab = _distinct_segments(path[:-1], path[1:] - path[:-1])
     len2 = np.einsum("ij,ij->i", ab, ab)
     out = np.full(len(p), np.inf)
     # blocks of points x blocks of segments: memory stays O(_PAIRS) for any sizes

@@ -20,7 +20,9 @@ BoolArray = npt.NDArray[np.bool_]
 CONTACT_ON_N = 0.1  # a measured tool force above this counts as touching the wall
 AIRBORNE_CLEARANCE_M = 0.02  # higher than this above the landed height = flying
 _BLOCK = 4096  # points per block in the polyline distance
-_PAIRS = 1 << 20  # point-segment pairs per block: 1M pairs is ~100 MB of temporaries
+# point-segment pairs per block: ~112 B of temporaries a pair, so 7 MB (a plan of many
+# segments, a patrol's laps, took 1M pairs, 126 MB, a window at a time: issue 20)
+_PAIRS = 1 << 16
 
 
 def _points(a: npt.ArrayLike) -> FloatArray:
@@ -46,6 +48,19 @@ def _segment_distances(
     return np.asarray(np.linalg.norm(p[:, None, :] - nearest, axis=2))
 
 
+def _distinct_segments(a: FloatArray, ab: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The segments (starts, vectors) without repeats, byte for byte, in first-seen order:
+    a patrol's plan goes round the same square every lap, and the nearest of a set is the
+    same however often a member repeats."""
+    rows = np.ascontiguousarray(np.concatenate([a, ab], axis=1))
+    keys = rows.view(np.dtype((np.void, rows.itemsize * rows.shape[1]))).ravel()
+    _, first = np.unique(keys, return_index=True)
+    if len(first) == len(a):
+        return a, ab
+    first.sort()
+    return a[first], ab[first]
+
+
 def cross_track_m(points_m: npt.ArrayLike, path_m: npt.ArrayLike) -> FloatArray:
     """Distance (m) of each point (N, 3) to the nearest segment of a polyline (M, 3).
 
@@ -57,8 +72,7 @@ def cross_track_m(points_m: npt.ArrayLike, path_m: npt.ArrayLike) -> FloatArray:
         raise ValueError("the planned path has no points")
     if len(path) == 1:
         return np.asarray(np.linalg.norm(p - path[0], axis=1))
-    a = path[:-1]
-    ab = path[1:] - a
+    a, ab = _distinct_segments(path[:-1], path[1:] - path[:-1])
     len2 = np.einsum("ij,ij->i", ab, ab)
     out = np.full(len(p), np.inf)
     # blocks of points x blocks of segments: memory stays O(_PAIRS) for any sizes

@@ -250,6 +250,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
     metadata_at: list[int] = []
     count, start_ns, end_ns = 0, 0, 0
     n_attachments = n_metadata = 0
+    has_statistics = False
     counts: dict[int, int] = {}
     pos = summary_start
     while pos < end:
@@ -274,6 +275,7 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
         elif opcode == OP_METADATA_INDEX:
             metadata_at.append(c.u64())
         elif opcode == OP_STATISTICS:
+            has_statistics = True
             count = c.u64()
             c.pos += 2 + 4  # schema and channel counts
             n_attachments, n_metadata = c.u32(), c.u32()
@@ -284,6 +286,10 @@ def read_summary(mm: mmap.mmap, name: str) -> Summary:
                 cid = c.u16()
                 counts[cid] = c.u64()
         pos += 9 + length
+    if not len(chunks) and not has_statistics:
+        # a summary that indexes nothing (a writer told to write no indexes): the data
+        # section is read as a file without a summary is, or it would read as empty
+        return read_linear(mm, name)[0]
     missing_chunks = not len(chunks) and count > 0
     if missing_chunks or len(attachment_at) < n_attachments or len(metadata_at) < n_metadata:
         # written without some summary indexes: find those records by walking the data

@@ -20,7 +20,10 @@ BoolArray = npt.NDArray[np.bool_]
 CONTACT_ON_N = 0.1  # a measured tool force above this counts as touching the wall
 AIRBORNE_CLEARANCE_M = 0.02  # higher than this above the landed height = flying
 _BLOCK = 4096  # points per block in the polyline distance
-_PAIRS = 1 << 20  # point-segment pairs per block: 1M pairs is ~100 MB of temporaries
+# point-segment pairs per block, ~100 B of temporaries each: 1M pairs (100 MB) was the peak
+# of a replay or compare whose plan has over 256 segments (a 30-minute patrol: 330), so the
+# peak grew with the plan up to it; 128k pairs (13 MB) is as fast (cache-sized arrays)
+_PAIRS = 1 << 17
 
 
 def _points(a: npt.ArrayLike) -> FloatArray:

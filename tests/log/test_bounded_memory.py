@@ -325,3 +325,72 @@ def test_compare_streams_its_report(
         f"compare: peak {peak_short / 1e6:.2f} MB for the short flight, "
         f"{peak_long / 1e6:.2f} MB for the 5x longer one: {per_period:.0f} B a period"
     )
+
+
+def _write_flown(path: Path, seconds: float) -> Path:
+    """A flight as the two processes leave it (`sim --record` beside `gs --autopilot`): the
+    ground station's REFERENCE every period (Timestamp = the period's POSE Timestamp, the
+    phase changing every second) and a plan whose vertices grow with the flight, as a
+    patrol's do (one every 4 periods: 75 on 3 s, 375 on 15 s)."""
+    from airobots.codecs import Reference
+    from airobots.models.trajectory import PLAN_ATTACHMENT
+
+    periods = int(seconds * 100)
+    rows = [f",{0.5 * (v % 2)},{0.01 * v},-1.0" for v in range(periods // 4)]
+    plan = ("t,x,y,z\n" + "\n".join(rows) + "\n").encode()
+    config = RecorderConfig(chunk=ChunkPolicy(max_age_ns=100_000_000))  # chunks of 0.1 s
+    with FlightRecorder(path, config, force=True, attachments=[(PLAN_ATTACHMENT, plan)]) as rec:
+        for k in range(periods):
+            t = T0_NS + k * PERIOD_NS
+            ts32, ts16 = k * 100, (k * 100) & 0xFFFF
+            north = 0.5 * math.sin(0.2 * k * 0.01)
+            rec.record("in", Wrench(0.0, 0.0, -17.0, 0.0, 0.0, 0.0, 0, ts32).pack(), time_ns=t)
+            ref = Reference(north + 0.01, 0.0, -1.0, 0.0, 256 + k // 100 % 4, ts32)
+            rec.record("in", ref.pack(), time_ns=t + 100_000)
+            rec.record(
+                "out", Pose(north, 0.0, -1.0, 0.0, 0.0, 0.0, ts32).pack(), time_ns=t + 200_000
+            )
+            rec.record("out", Omega(512, 512, 512, ts16).pack(), time_ns=t + 200_000)
+            ms = MState(0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ts32)
+            rec.record("out", ms.pack(), time_ns=t + 200_000)
+    return path
+
+
+@pytest.fixture(scope="module")
+def flown_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("flown")
+    return _write_flown(root / "short.mcap", SHORT_S), _write_flown(root / "long.mcap", LONG_S)
+
+
+# replay of a flown flight keeps what the synthetic one does (55 B a period) and the
+# ground station's REFERENCE (its channel in the first pass, the plan's copy of its
+# positions) with POSE's clock whole (REFERENCE's times are mapped through it): 202 B a
+# period measured, still to be streamed. The cross-track distance's temporaries grew with
+# the plan up to 1M point-segment pairs (100 MB, models.trajectory._PAIRS, the peak of a
+# 30-minute patrol): 1099 B a period here (the long flight's plan past 256 segments)
+MAX_FLOWN_REPLAY_BYTES_PER_PERIOD = 400
+
+
+def test_replay_of_a_flown_flight_holds_its_reference(
+    flown_flights: tuple[Path, Path], tmp_path: Path, small_replay_windows: None
+) -> None:
+    from airobots.viewers.replay import replay_file
+
+    def make(path: Path) -> Callable[[], object]:
+        def run() -> object:
+            _, plan, stats = replay_file(path, tmp_path / f"{path.stem}.rrd")
+            periods = round((SHORT_S if path.stem == "short" else LONG_S) * 100)
+            assert plan is not None and plan.reference_time_ns is not None
+            assert stats.rows["/world/vehicle"] == stats.rows["/world/plan/setpoint"] == periods
+            assert stats.rows["/plots/error/cross_track"] == periods
+            return stats
+
+        return run
+
+    _assert_per_period_growth(
+        "replay of a flown flight",
+        make,
+        flown_flights,
+        (LONG_S - SHORT_S) * 100,
+        MAX_FLOWN_REPLAY_BYTES_PER_PERIOD,
+    )

@@ -22,8 +22,10 @@ AIRBORNE_CLEARANCE_M = 0.02  # higher than this above the landed height = flying
 _BLOCK = 4096  # points per block in the polyline distance
 # point-segment pairs per block, ~100 B of temporaries each: 1M pairs (100 MB) was the peak
 # of a replay or compare whose plan has over 256 segments (a 30-minute patrol: 330), so the
-# peak grew with the plan up to it; 128k pairs (13 MB) is as fast (cache-sized arrays)
-_PAIRS = 1 << 17
+# peak grew with the plan up to it. 4096 pairs keep each array under glibc's 128 kB mmap
+# threshold: 2^17 pairs (3 MB arrays) doubled compare's system time in page faults, 2^12
+# cut its cross-track CPU by 40 % (cache-sized arrays), 400 kB of temporaries
+_PAIRS = 1 << 12
 
 
 def _points(a: npt.ArrayLike) -> FloatArray:

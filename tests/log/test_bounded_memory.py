@@ -364,7 +364,7 @@ def flown_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]
 
 # replay of a flown flight keeps what the synthetic one does (55 B a period) and the
 # ground station's REFERENCE (its channel in the first pass, the plan's copy of its
-# positions) with POSE's clock whole (REFERENCE's times are mapped through it): 202 B a
+# positions) with POSE's clock whole (REFERENCE's times are mapped through it): 202-230 B a
 # period measured, still to be streamed. The cross-track distance's temporaries grew with
 # the plan up to 1M point-segment pairs (100 MB, models.trajectory._PAIRS, the peak of a
 # 30-minute patrol): 1099 B a period here (the long flight's plan past 256 segments)

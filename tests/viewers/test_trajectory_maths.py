@@ -131,7 +131,7 @@ def test_cross_track_with_many_segments_is_blocked_the_same() -> None:
     rng = np.random.default_rng(2)
     path = np.cumsum(rng.normal(size=(1500, 3)), axis=0)
     pts = rng.normal(size=(8, 3)) * 10
-    # 1499 segments: more than one block of segments (_PAIRS // _BLOCK = 32)
+    # 1499 segments: more than one block of segments (_PAIRS // _BLOCK = 1)
     brute = np.array(
         [min(tr.cross_track_m([p], path[k : k + 2])[0] for k in range(1499)) for p in pts[:8]]
     )
@@ -140,7 +140,7 @@ def test_cross_track_with_many_segments_is_blocked_the_same() -> None:
 
 def test_cross_track_temporaries_stay_small_for_a_long_plan() -> None:
     """A window of POSE samples against a 30-minute patrol's plan (330 segments, and more):
-    the temporaries of one block are ~100 B a point-segment pair, 13 MB at _PAIRS; 1M
+    the temporaries of one block are ~100 B a point-segment pair, 0.4 MB at _PAIRS; 1M
     pairs (100 MB) was a replay's and a compare's peak."""
     import tracemalloc
 
@@ -155,4 +155,4 @@ def test_cross_track_temporaries_stay_small_for_a_long_plan() -> None:
         peak = tracemalloc.get_traced_memory()[1] - base
     finally:
         tracemalloc.stop()
-    assert peak < 30e6, f"cross_track_m: {peak / 1e6:.0f} MB of temporaries"
+    assert peak < 10e6, f"cross_track_m: {peak / 1e6:.0f} MB of temporaries"

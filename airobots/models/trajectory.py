@@ -20,9 +20,12 @@ BoolArray = npt.NDArray[np.bool_]
 CONTACT_ON_N = 0.1  # a measured tool force above this counts as touching the wall
 AIRBORNE_CLEARANCE_M = 0.02  # higher than this above the landed height = flying
 _BLOCK = 4096  # points per block in the polyline distance
-# point-segment pairs per block: ~112 B of temporaries a pair, so 7 MB (a plan of many
-# segments, a patrol's laps, took 1M pairs, 126 MB, a window at a time: issue 20)
-_PAIRS = 1 << 16
+# point-segment pairs per block, ~100 B of temporaries each: 1M pairs (100 MB) was the peak
+# of a replay or compare whose plan has over 256 segments (a 30-minute patrol: 330), so the
+# peak grew with the plan up to it. 4096 pairs keep each array under glibc's 128 kB mmap
+# threshold: 2^16-2^17 pairs (3-7 MB arrays) took twice the CPU in page faults (60k points
+# against 330 segments: 4.2-4.5 s at 2^12, 9.4-10.6 s at 2^16), 400 kB of temporaries
+_PAIRS = 1 << 12
 
 
 def _points(a: npt.ArrayLike) -> FloatArray:

@@ -133,6 +133,9 @@ class _FramePacker:
         return out
 
 
+LAYOUT_TAG = "_bulk"  # the cache name's suffix for logs with camera frames (see main)
+
+
 def _keep_freed_memory() -> None:
     """glibc: keep freed big buffers for reuse instead of unmapping them. Filling fresh
     pages runs at ~0.3 GB/s on the shared VM against ~5 GB/s reused, and the recorder
@@ -329,7 +332,10 @@ def main() -> None:
     args = parser.parse_args()
     args.cache_dir.mkdir(parents=True, exist_ok=True)
     wanted = [c.strip() for c in args.commands.split(",") if c.strip()]
-    tag = ("_noimg" if args.no_images else "") + (
+    # a stereo log's name says the recorder's layout it was written with: since the eighth
+    # pass the frames sit in chunks of their own (`_bulk`), and an older cached log (frames
+    # and telemetry in the same chunks) is kept, not rewritten, for before/after runs
+    tag = ("_noimg" if args.no_images else LAYOUT_TAG) + (
         f"_split{args.split_duration:g}" if args.split_duration else ""
     )
     flights: list[tuple[str, float, Path]] = []  # (kind, minutes, cached log)

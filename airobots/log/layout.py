@@ -61,3 +61,12 @@ def parse_raw_topic(topic: str) -> tuple[str, str] | None:
     if len(parts) != 2 or parts[0] not in DIRECTIONS:
         return None
     return parts[0], parts[1]
+
+
+def is_bulk_topic(topic: str) -> bool:
+    """Camera frames and raw IMAGE fragments: the recorder keeps them in chunks of their own
+    (`McapSink.add_channel(bulk=True)`), so readers of the telemetry skip them unread."""
+    if topic.startswith("/camera/"):
+        return True
+    parsed = parse_raw_topic(topic)
+    return parsed is not None and parsed[1] == PacketType.IMAGE.name

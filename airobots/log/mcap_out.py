@@ -68,6 +68,40 @@ class ChunkPolicy:
     fsync: bool = True
 
 
+class _ChunkBuilder:
+    """One chunk in progress: its records, its message indexes, its time span. A sink
+    keeps two (`McapSink.add_channel(bulk=...)`), so bulk payloads (camera frames) sit in
+    chunks of their own and a reader that wants the telemetry skips them unread."""
+
+    __slots__ = (
+        "end_ns",
+        "file_bytes",
+        "index_offsets",
+        "index_times",
+        "msgs",
+        "opened_ns",
+        "raw_bytes",
+        "records",
+        "start_ns",
+    )
+
+    def __init__(self) -> None:
+        self.records = bytearray()
+        self.msgs = 0
+        self.start_ns = 0
+        self.end_ns = 0
+        self.opened_ns: int | None = None  # on the caller's clock (`McapSink.tick`)
+        self.index_times: dict[int, array[int]] = {}
+        self.index_offsets: dict[int, array[int]] = {}
+        # what its closed chunks took in the file (record, message indexes) and before
+        # compression: the ratio that tells what the chunk in progress will add
+        self.file_bytes = 0
+        self.raw_bytes = 0
+
+    def ratio(self, default: float) -> float:
+        return self.file_bytes / self.raw_bytes if self.raw_bytes else default
+
+
 def _compressor(name: str) -> Callable[[bytes], bytes]:
     if name == "zstd":
         import zstandard
@@ -88,6 +122,12 @@ class McapSink:
 
     Times are integer ns. Schemas and channels are written into the chunk in
     progress (as the reference writer does) and repeated in the summary.
+
+    A channel added with `bulk=True` (camera frames, IMAGE fragments) has its messages
+    in chunks of their own, built beside the others and each closed by the same size and
+    age policy: a chunk of telemetry then holds no frame, and a reader that wants no
+    frames skips the bulk chunks by their index without decompressing them. The two
+    kinds of chunk overlap in time; each channel's messages stay in time order.
     """
 
     def __init__(
@@ -108,20 +148,13 @@ class McapSink:
         self.policy = policy or ChunkPolicy()
         self._offset = 0
         self._good_offset = 0  # end of the last complete record group on disk
-        self._chunk = bytearray()
-        self._chunk_msgs = 0
-        self._chunk_start_ns = 0
-        self._chunk_end_ns = 0
-        self._chunk_opened_ns: int | None = None
-        self._index_times: dict[int, array[int]] = {}
-        self._index_offsets: dict[int, array[int]] = {}
+        self._main = _ChunkBuilder()
+        self._bulk = _ChunkBuilder()  # the bulk channels' chunks
+        self._builders = (self._main, self._bulk)
+        self._bulk_ids: set[int] = set()
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk_indexes: list[ChunkIndex] = []
-        # what the chunks written took in the file (record, message indexes) and before
-        # compression: the ratio that tells what the chunk in progress will add
-        self._chunks_file_bytes = 0
-        self._chunks_raw_bytes = 0
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}  # sequence numbers, chunk in progress included
@@ -146,20 +179,27 @@ class McapSink:
 
     @property
     def pending_bytes(self) -> int:
-        """Bytes of the chunk in progress, before compression."""
-        return len(self._chunk)
+        """Bytes of the chunks in progress, before compression."""
+        return len(self._main.records) + len(self._bulk.records)
 
     def file_bytes_per_raw_byte(self) -> float:
         """What a chunk byte before compression has cost in the file so far (compressed, plus
         its message indexes); 1.0 before the first chunk."""
-        if self._chunks_raw_bytes == 0:
+        raw = self._main.raw_bytes + self._bulk.raw_bytes
+        if raw == 0:
             return 1.0
-        return self._chunks_file_bytes / self._chunks_raw_bytes
+        return (self._main.file_bytes + self._bulk.file_bytes) / raw
+
+    def pending_file_bytes(self) -> float:
+        """About what closing the chunks in progress would add to the file: each at the
+        ratio its kind of chunk has had (frames hardly compress, telemetry does)."""
+        whole = self.file_bytes_per_raw_byte()
+        return sum(b.ratio(whole) * len(b.records) for b in self._builders)
 
     @property
     def messages_added(self) -> int:
-        """Messages added so far: in closed chunks and in the chunk in progress."""
-        return self.message_count + self._chunk_msgs
+        """Messages added so far: in closed chunks and in the chunks in progress."""
+        return self.message_count + self._main.msgs + self._bulk.msgs
 
     def summary_size(self) -> int:
         """Bytes that closing now would add after the data (summary, footer; schemas
@@ -211,8 +251,9 @@ class McapSink:
         except (OSError, ValueError):
             return False
         self._offset = self._good_offset
-        self._chunk.clear()
-        self._chunk_msgs = 0
+        for b in self._builders:
+            b.records.clear()
+            b.msgs = 0
         try:
             tail = self._summary_bytes()
             self._stream.write(tail)
@@ -236,7 +277,7 @@ class McapSink:
         self._schemas[schema.id] = schema
         rb = RecordBuilder()
         schema.write(rb)
-        self._chunk += rb.end()
+        self._main.records += rb.end()
         return schema.id
 
     def add_channel(
@@ -245,8 +286,10 @@ class McapSink:
         schema_id: int,
         encoding: str = "protobuf",
         metadata: dict[str, str] | None = None,
+        bulk: bool = False,
     ) -> int:
-        """Register a channel on `topic`; returns its id."""
+        """Register a channel on `topic`; returns its id. `bulk`: its messages go in chunks
+        of their own (large payloads: camera frames, IMAGE fragments)."""
         channel = Channel(
             id=len(self._channels) + 1,
             topic=topic,
@@ -257,11 +300,18 @@ class McapSink:
         self._channels[channel.id] = channel
         self._counts[channel.id] = 0
         self._disk_counts[channel.id] = 0
-        self._index_times[channel.id] = array("Q")
-        self._index_offsets[channel.id] = array("Q")
+        builder = self._bulk if bulk else self._main
+        builder.index_times[channel.id] = array("Q")
+        builder.index_offsets[channel.id] = array("Q")
         rb = RecordBuilder()
+        if bulk:
+            # its schema again in its own chunks, so that a linear reader (recover) meets
+            # both before its messages, whichever kind of chunk lands first
+            self._bulk_ids.add(channel.id)
+            if schema_id in self._schemas:
+                self._schemas[schema_id].write(rb)
         channel.write(rb)
-        self._chunk += rb.end()
+        builder.records += rb.end()
         return channel.id
 
     # -- data ------------------------------------------------------------------------
@@ -272,15 +322,16 @@ class McapSink:
         """Append one message (times in ns) to the chunk in progress."""
         if self.failed is not None:
             raise self.failed
-        if self._chunk_msgs == 0:
-            self._chunk_start_ns = self._chunk_end_ns = log_time_ns
-        elif log_time_ns < self._chunk_start_ns:
-            self._chunk_start_ns = log_time_ns
-        elif log_time_ns > self._chunk_end_ns:
-            self._chunk_end_ns = log_time_ns
-        chunk = self._chunk
-        self._index_times[channel_id].append(log_time_ns)
-        self._index_offsets[channel_id].append(len(chunk))
+        b = self._bulk if channel_id in self._bulk_ids else self._main
+        if b.msgs == 0:
+            b.start_ns = b.end_ns = log_time_ns
+        elif log_time_ns < b.start_ns:
+            b.start_ns = log_time_ns
+        elif log_time_ns > b.end_ns:
+            b.end_ns = log_time_ns
+        chunk = b.records
+        b.index_times[channel_id].append(log_time_ns)
+        b.index_offsets[channel_id].append(len(chunk))
         seq = self._counts[channel_id]
         self._counts[channel_id] = seq + 1
         chunk += _MESSAGE_HEAD.pack(
@@ -292,26 +343,36 @@ class McapSink:
             log_time_ns if publish_time_ns < 0 else publish_time_ns,
         )
         chunk += data
-        self._chunk_msgs += 1
-        if len(chunk) >= self.policy.max_bytes or (
-            self._chunk_end_ns - self._chunk_start_ns >= self.policy.max_age_ns
-        ):
-            self.flush()
+        b.msgs += 1
+        if len(chunk) >= self.policy.max_bytes or (b.end_ns - b.start_ns >= self.policy.max_age_ns):
+            self._close_chunk(b)
 
     def add_messages(self, messages: list[tuple[int, int, bytes]]) -> None:
         """Append many (channel id, log time ns, data) messages; the same as
         `add_message` for each, in one loop (the recorder's hot path)."""
         if self.failed is not None:
             raise self.failed
+        bulk_ids = self._bulk_ids
+        if bulk_ids and messages:
+            bulk = [m for m in messages if m[0] in bulk_ids]
+            if bulk:
+                if len(bulk) < len(messages):
+                    self._add_to(self._main, [m for m in messages if m[0] not in bulk_ids])
+                self._add_to(self._bulk, bulk)
+                return
+        self._add_to(self._main, messages)
+
+    def _add_to(self, b: _ChunkBuilder, messages: list[tuple[int, int, bytes]]) -> None:
+        """`add_messages` into one kind of chunk."""
         pack = _MESSAGE_HEAD.pack
-        index_times = self._index_times
-        index_offsets = self._index_offsets
+        index_times = b.index_times
+        index_offsets = b.index_offsets
         counts = self._counts
         max_bytes = self.policy.max_bytes
         max_age = self.policy.max_age_ns
-        chunk = self._chunk
-        n = self._chunk_msgs
-        start, end = self._chunk_start_ns, self._chunk_end_ns
+        chunk = b.records
+        n = b.msgs
+        start, end = b.start_ns, b.end_ns
         for cid, t, data in messages:
             if n == 0:
                 start = end = t
@@ -327,28 +388,34 @@ class McapSink:
             chunk += data
             n += 1
             if len(chunk) >= max_bytes or end - start >= max_age:
-                self._chunk_msgs, self._chunk_start_ns, self._chunk_end_ns = n, start, end
-                self.flush()
-                chunk = self._chunk
+                b.msgs, b.start_ns, b.end_ns = n, start, end
+                self._close_chunk(b)
+                chunk = b.records
                 n = 0
-        self._chunk_msgs, self._chunk_start_ns, self._chunk_end_ns = n, start, end
+        b.msgs, b.start_ns, b.end_ns = n, start, end
 
     def tick(self, now_ns: int) -> None:
-        """Close the chunk in progress if it has been open `max_age_ns` on the caller's clock."""
-        if self._chunk_msgs == 0:
-            self._chunk_opened_ns = None
-            return
-        if self._chunk_opened_ns is None:
-            self._chunk_opened_ns = now_ns
-        elif now_ns - self._chunk_opened_ns >= self.policy.max_age_ns:
-            self.flush()
+        """Close a chunk in progress that has been open `max_age_ns` on the caller's clock."""
+        for b in self._builders:
+            if b.msgs == 0:
+                b.opened_ns = None
+            elif b.opened_ns is None:
+                b.opened_ns = now_ns
+            elif now_ns - b.opened_ns >= self.policy.max_age_ns:
+                self._close_chunk(b)
 
     def flush(self) -> None:
-        """Write the chunk in progress and its message indexes, then flush and fsync."""
-        self._chunk_opened_ns = None
-        if self._chunk_msgs == 0:
+        """Write the chunks in progress and their message indexes (the earlier first), then
+        flush and fsync."""
+        for b in sorted(self._builders, key=lambda b: b.start_ns):
+            self._close_chunk(b)
+
+    def _close_chunk(self, b: _ChunkBuilder) -> None:
+        """Write one chunk in progress and its message indexes, then flush and fsync."""
+        b.opened_ns = None
+        if b.msgs == 0:
             return
-        raw = bytes(self._chunk)
+        raw = bytes(b.records)
         data = self._compress(raw)
         if self._compression and len(data) >= len(raw):
             data, compression = raw, ""  # incompressible (image payloads)
@@ -357,8 +424,8 @@ class McapSink:
         chunk = Chunk(
             compression=compression,
             data=data,
-            message_start_time=self._chunk_start_ns,
-            message_end_time=self._chunk_end_ns,
+            message_start_time=b.start_ns,
+            message_end_time=b.end_ns,
             uncompressed_crc=crc32(raw),
             uncompressed_size=len(raw),
         )
@@ -370,27 +437,27 @@ class McapSink:
         offsets: dict[int, int] = {}
         chunk_counts: dict[int, int] = {}
         index_start = chunk_start + len(chunk_bytes)
-        for cid, times in self._index_times.items():
+        for cid, times in b.index_times.items():
             if not times:
                 continue
             offsets[cid] = index_start + len(index)
             chunk_counts[cid] = len(times)
             pairs = array("Q", bytes(16 * len(times)))
             pairs[0::2] = times
-            pairs[1::2] = self._index_offsets[cid]
+            pairs[1::2] = b.index_offsets[cid]
             body = pairs.tobytes()
             index += struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid, len(body))
             index += body
         self._write(chunk_bytes)
         self._write(index)
-        self._chunks_file_bytes += len(chunk_bytes) + len(index)
-        self._chunks_raw_bytes += len(raw)
+        b.file_bytes += len(chunk_bytes) + len(index)
+        b.raw_bytes += len(raw)
         for cid, n in chunk_counts.items():
             self._disk_counts[cid] += n
         self._chunk_indexes.append(
             ChunkIndex(
-                message_start_time=self._chunk_start_ns,
-                message_end_time=self._chunk_end_ns,
+                message_start_time=b.start_ns,
+                message_end_time=b.end_ns,
                 chunk_start_offset=chunk_start,
                 chunk_length=len(chunk_bytes),
                 message_index_offsets=offsets,
@@ -400,15 +467,15 @@ class McapSink:
                 uncompressed_size=len(raw),
             )
         )
-        if self.message_count == 0 or self._chunk_start_ns < self.start_ns:
-            self.start_ns = self._chunk_start_ns
-        self.end_ns = max(self.end_ns, self._chunk_end_ns)
-        self.message_count += self._chunk_msgs
-        self._chunk = bytearray()
-        self._chunk_msgs = 0
-        for cid in self._index_times:
-            self._index_times[cid] = array("Q")
-            self._index_offsets[cid] = array("Q")
+        if self.message_count == 0 or b.start_ns < self.start_ns:
+            self.start_ns = b.start_ns
+        self.end_ns = max(self.end_ns, b.end_ns)
+        self.message_count += b.msgs
+        b.records = bytearray()
+        b.msgs = 0
+        for cid in b.index_times:
+            b.index_times[cid] = array("Q")
+            b.index_offsets[cid] = array("Q")
         self._commit()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:

@@ -20,6 +20,7 @@ from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, M
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from airobots.errors import LogError
+from airobots.log import layout
 from airobots.log.mcap_out import MAGIC, ChunkPolicy, McapSink
 
 
@@ -154,6 +155,7 @@ def recover(
                         schema_ids.get(rec.schema_id, 0),
                         rec.message_encoding,
                         rec.metadata,
+                        bulk=layout.is_bulk_topic(rec.topic),  # frames in chunks of their own
                     )
                     topics[rec.id] = rec.topic
                 return

@@ -405,7 +405,7 @@ class FlightRecorder:
         if cfg.split_bytes is not None:
             sink = self._sink
             ratio = sink.file_bytes_per_raw_byte()  # compression and message indexes
-            now = sink.bytes_written + ratio * sink.pending_bytes
+            now = sink.bytes_written + sink.pending_file_bytes()
             after = now + ratio * batch_raw_bytes
             # the summary (schemas repeated, chunk indexes) counts too: near the end only
             if after >= cfg.split_bytes * 0.7:
@@ -449,7 +449,7 @@ class FlightRecorder:
             blob = schemas.schema_blob(schema_name)
             sid = self._sink.add_schema(blob.name, blob.encoding, blob.data)
             self._schema_ids[schema_name] = sid
-        cid = self._sink.add_channel(topic, sid, "protobuf")
+        cid = self._sink.add_channel(topic, sid, "protobuf", bulk=layout.is_bulk_topic(topic))
         self._channels[topic] = cid
         self._channel_names[cid] = (topic, schema_name)
         return cid

@@ -150,6 +150,7 @@ class _Piece:
         s = self.summary
         self.topic_ids = {topic: cid for cid, (topic, _) in s.channels.items()}
         self.topic_of = {cid: topic for cid, (topic, _) in s.channels.items()}
+        self.bulk_sets = _bulk_sets(s, self.topic_of)
 
     def ids(self, topics: Iterable[str] | None) -> set[int]:
         if topics is None:
@@ -314,7 +315,8 @@ class FlightLog:
         start_ns: int | None = None,
         end_ns: int | None = None,
     ) -> Iterator[RawMessage]:
-        """Stored messages in log-time order (ties in file order, as the `mcap` library),
+        """Stored messages in log-time order (ties in file order, as the `mcap` library, but
+        telemetry ahead of camera data where the file keeps it in chunks of its own),
         one chunk (or one run of chunks whose times overlap) in memory at a time; the
         pieces of a split flight one after the other."""
         for piece in self._pieces:
@@ -342,8 +344,11 @@ class FlightLog:
         pending: list[tuple[int, int, int, int, memoryview]] = []
         chunks = scan_chunks(piece.mm, piece.summary, ids, start_ns, end_ns, piece.name)
         n = len(rows)
+        bulk = piece.bulk_sets
         for i, chunk in enumerate(chunks):
             offset = int(table.offset[rows[i]])
+            if bulk is not None:
+                offset += bulk[int(table.set_id[rows[i]])]
             for cid, part in chunk.items():
                 for t, p, o in zip(part.times, part.payloads, part.offsets, strict=True):
                     pending.append((t, offset, o, cid, p))
@@ -544,6 +549,25 @@ class FlightLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# where a bulk chunk's messages sort among others of the same log time (`_bulk_sets`)
+_BULK_RANK = 1 << 62
+
+
+def _bulk_sets(summary: Summary, topic_of: dict[int, str]) -> list[int] | None:
+    """Per channel set of the chunk table, what `raw_messages` adds to a chunk's offset to
+    rank its messages among others of the same log time: `_BULK_RANK` for a set of bulk
+    channels alone (camera frames, IMAGE fragments, `layout.is_bulk_topic`), else 0. None
+    (file order at ties, as before) unless the file keeps them in chunks of their own: there
+    a tie between the two kinds of chunk would otherwise go by which closed first, which a
+    split recording's smaller chunks change; this way telemetry comes first, whatever the
+    chunking."""
+    bulk = {cid for cid, topic in topic_of.items() if layout.is_bulk_topic(topic)}
+    sets = summary.chunks.sets
+    if not bulk or any(s & bulk and s - bulk for s in sets):
+        return None
+    return [_BULK_RANK if s and s <= bulk else 0 for s in sets]
 
 
 def _one_recording(pieces: Sequence[_Piece]) -> str | None:

@@ -519,9 +519,13 @@ def log_info(log: FlightLog) -> LogInfo:
     pose_log: IntArray = np.zeros(0, np.int64)  # this chunk's POSE, for the offset
     pose_sim: IntArray = np.zeros(0, np.int64)
     twins = _Twins()
+    # a chunk of frames alone (the recorder's bulk chunks) holds no datagram a decoded
+    # message is written beside: the telemetry chunks on either side of it are neighbours
+    bulk = {t for t in log.channels if layout.is_bulk_topic(t)}
     for window, batches in _read_windows(log, chans, parser, pose_topic):
         for read in window:
-            twins.next_chunk()
+            if not bulk or any(topic not in bulk for topic, _, _ in read):
+                twins.next_chunk()
             for topic, times, parsed in read:
                 ch = chans[topic]
                 log_ns = _sorted(times)

@@ -18,8 +18,10 @@ from mcap.records import Message
 from mcap.stream_reader import StreamReader
 from rec_helpers import T0_NS, flight
 
+from airobots.codecs import Wrench
 from airobots.log import layout
 from airobots.log.flight import load_flight, load_overview
+from airobots.log.info import log_info
 from airobots.log.mcap_out import ChunkPolicy, McapSink
 from airobots.log.mcap_scan import select_chunks
 from airobots.log.reader import open_log
@@ -205,3 +207,26 @@ def test_a_log_of_the_layout_before_reads_as_the_new_one(tmp_path: Path) -> None
     for key, ch in oa.channels.items():
         assert np.array_equal(ch.sim_ns, ob.channels[key].sim_ns)
     assert a.start_ns == b.start_ns == T0_NS
+
+
+def test_info_of_either_layout_is_the_same(tmp_path: Path) -> None:
+    """A decoded message takes the sim time of its datagram in the telemetry chunk before
+    it, whatever chunks of frames lie between the two."""
+    # WRENCH stamped 0.25 s ahead of POSE: a decoded WRENCH that missed its datagram would
+    # take the POSE's clock, a quarter of a second off, and the rates per second would show
+    items, k = [], 0
+    for item in _frames(3000):
+        if item[0] == "in" and len(item[1]) == 44:
+            item = (item[0], Wrench(0.1, -0.2, -9.81, 0, 0, 0, 0, k * 100 + 2500).pack(), *item[2:])
+            k += 1
+        items.append(item)
+    _record(tmp_path / "mixed.mcap", items, mixed=True)
+    _record(tmp_path / "bulk.mcap", items)
+    figures = []
+    for name in ("mixed", "bulk"):
+        with open_log(tmp_path / f"{name}.mcap") as log:
+            d = log_info(log).as_dict()
+        d.pop("path")
+        d["metadata"]["airobots"].pop("start_time_ns")
+        figures.append(d)
+    assert figures[0] == figures[1]

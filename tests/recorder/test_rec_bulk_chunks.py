@@ -113,10 +113,10 @@ def test_both_kinds_of_chunk_close_by_age_and_by_the_callers_clock(tmp_path: Pat
     sink.tick(0)
     sink.tick(600_000_000)
     messages = 0
-    with open(path, "rb") as f:  # the file as a SIGKILL now would leave it: no summary
-        with contextlib.suppress(EndOfFile):
-            for r in StreamReader(f, emit_chunks=False).records:
-                messages += isinstance(r, Message)
+    # the file as a SIGKILL now would leave it: no summary
+    with open(path, "rb") as f, contextlib.suppress(EndOfFile):
+        for r in StreamReader(f, emit_chunks=False).records:
+            messages += isinstance(r, Message)
     assert messages == 300 + 30 + 2
     sink.close()
     with open(path, "rb") as f:

@@ -25,6 +25,7 @@ clock of `airobots.log.timebase`.
 
 from __future__ import annotations
 
+import bisect
 import ctypes
 import os
 import sys
@@ -80,6 +81,13 @@ IMAGE_BATCH = 16
 # written without bound, and on a loaded machine its writer falls behind the reader
 BATCHES_IN_FLIGHT = 8
 WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight's length
+# ... and at most this many POSE samples (a window's edges found by the first pass): a
+# lockstep flight runs 5-8x faster than real time, so 60 s of its log held up to 58,000
+# periods (9.7 minutes) of a 30-minute flight, twice the whole of a 5-minute one
+WINDOW_POSES = 16384
+# the first pass's windows: what it reads of each (POSE, MSTATE, REFERENCE, whole) is
+# dropped once gathered; shorter ones cost no time (chunks read once either way)
+FIRST_PASS_WINDOW_S = 15.0
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
@@ -99,6 +107,7 @@ PALETTE = (
 MEASURED, COMMANDED, TARGET = (228, 26, 28), (55, 126, 184), (40, 40, 40)
 CONTACT_PHASES = ("touch", "press", "slide")  # the phases in which the tool holds a force
 PHASE_MARKERS = "/plots/phases"  # a marker at each mission phase change, shown on every plot
+SETPOINT = "/world/plan/setpoint"
 
 
 @dataclass
@@ -525,9 +534,12 @@ def _timed(s: _Sender, entity: str, time_ns: IntArray, columns: Callable[[Any], 
         s.columns(entity, s.clock.log_of(time_ns[keep]), columns(keep), time_ns[keep])
 
 
-def _log_plan(s: _Sender, flight: Flight, plan: Plan, errors: bool = True) -> None:
+def _log_plan(
+    s: _Sender, flight: Flight, plan: Plan, errors: bool = True, setpoint: bool = True
+) -> None:
     """The plan: its attitude, path, waypoints and setpoint, and with `errors` the position
-    errors of the flight's POSE samples (a streamed replay sends them window by window)."""
+    errors of the flight's POSE samples; a streamed replay sends both window by window
+    (`_TimedPlan`), so `setpoint` false leaves out the setpoint's rows (not its style)."""
     rec = s.rec
     if plan.attitude_time_ns is not None and plan.attitude_rad is not None:
         keep = s.clock.inside(plan.attitude_time_ns)
@@ -564,8 +576,9 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan, errors: bool = True) -> No
     else:
         times, points = None, None
     if times is not None and points is not None:
-        pts = ned_to_zup(points)
-        _timed(s, "/world/plan/setpoint", times, lambda k: rr.Points3D.columns(positions=pts[k]))
+        if setpoint:
+            pts = ned_to_zup(points)
+            _timed(s, SETPOINT, times, lambda k: rr.Points3D.columns(positions=pts[k]))
         rec.log(
             "/world/plan/setpoint",
             rr.Points3D.from_fields(radii=[0.03], colors=[[255, 140, 0]]),
@@ -575,13 +588,23 @@ def _log_plan(s: _Sender, flight: Flight, plan: Plan, errors: bool = True) -> No
         _log_errors(s, flight, plan)
 
 
-def _log_errors(s: _Sender, flight: Flight, plan: Plan, clock: _Clock | None = None) -> None:
+def _log_errors(
+    s: _Sender,
+    flight: Flight,
+    plan: Plan,
+    clock: _Clock | None = None,
+    timed: _TimedPlan | None = None,
+) -> None:
     """The position errors of `flight`'s POSE samples (the whole flight, or a streamed
     replay's window), each sample's own; `clock` (default `s`'s) is the whole flight's,
-    which keeps the plan's times inside the flight."""
+    which keeps the plan's times inside the flight; `timed` narrows the plan's timed
+    series to the window's stretch (the same numbers, `_TimedPlan.around`)."""
     if not plan.has_path:
         return
     clock = clock or s.clock
+    pose = flight.channel(PacketType.POSE)
+    if timed is not None and pose is not None and len(pose):
+        plan = timed.around(plan, int(pose.sim_ns.min()), int(pose.sim_ns.max()))
     # block by block: a long flight's errors never sit in memory whole
     for series in error_series(flight, plan):
         s.scalars(
@@ -602,6 +625,80 @@ def _log_errors(s: _Sender, flight: Flight, plan: Plan, clock: _Clock | None = N
                 ["time-aligned (m)"],
                 [PALETTE[5]],
             )
+
+
+class _TimedPlan:
+    """The plan's timed series (its own times, else the ground station's reference), in
+    sim-time order, as a streamed replay uses it window by window: the setpoint's rows up
+    to each window's last POSE (`send`), and each window's time-aligned errors against
+    the stretch of the reference around its POSE samples (`around`), where they took
+    the whole flight's (a sort and copies of it each block of errors: 10 MB for a
+    30-minute REFERENCE at 100 Hz). The same rows and numbers as the whole flight's."""
+
+    def __init__(self, time_ns: IntArray, pos_ned_m: FloatArray, reference: bool) -> None:
+        if len(time_ns) > 1 and not bool(np.all(time_ns[1:] >= time_ns[:-1])):
+            order = np.argsort(time_ns, kind="stable")  # interpolate_positions' own order
+            time_ns, pos_ned_m = time_ns[order], pos_ned_m[order]
+        self.time_ns, self.pos_ned_m = time_ns, pos_ned_m
+        self._reference = reference  # errors taken against the reference: an untimed plan
+        self._sent = 0  # setpoint rows sent
+
+    @classmethod
+    def of(cls, plan: Plan | None) -> _TimedPlan | None:
+        """The timed series `_log_plan` draws as the setpoint and `sample_errors` holds
+        the flight against; None without one."""
+        if plan is None or not plan.has_path:
+            return None
+        if plan.time_ns is not None:
+            return cls(plan.time_ns, plan.pos_ned_m, reference=False)
+        if plan.reference_time_ns is not None and plan.reference_ned_m is not None:
+            return cls(plan.reference_time_ns, plan.reference_ned_m, reference=True)
+        return None
+
+    def around(self, plan: Plan, lo_ns: int, hi_ns: int) -> Plan:
+        """`plan` with its reference cut to what interpolating it at sim times in
+        [`lo_ns`, `hi_ns`] reads: the samples within, the last before and the first
+        after (with every sample of equal time), and the first and last of all, which
+        set the span and the interpolation's origin: np.interp gives every time in that
+        range the same bracket, so the same value. A plan with its own times keeps
+        them whole (they are its cross-track path too)."""
+        t, p = self.time_ns, self.pos_ned_m
+        n = len(t)
+        if not self._reference or n < 3:
+            return plan
+        a = max(int(np.searchsorted(t, lo_ns, "left")) - 1, 0)
+        b = min(int(np.searchsorted(t, hi_ns, "right")) + 1, n)
+        k = np.arange(a, b)
+        if a > 0:
+            k = np.r_[0, k]
+        if b < n:
+            k = np.r_[k, n - 1]
+        return replace(plan, reference_time_ns=t[k], reference_ned_m=p[k])
+
+    def send(self, s: _Sender, upto_ns: int | None = None) -> None:
+        """The setpoint rows up to sim time `upto_ns` (None: all) not sent yet, on `s`'s
+        clock (the whole flight's, which leaves out those outside the flight)."""
+        end = len(self.time_ns)
+        if upto_ns is not None:
+            end = int(np.searchsorted(self.time_ns, upto_ns, "right"))
+        if end <= self._sent:
+            return
+        sl = slice(self._sent, end)
+        self._sent = end
+        pts = ned_to_zup(self.pos_ned_m[sl])
+        _timed(s, SETPOINT, self.time_ns[sl], lambda k: rr.Points3D.columns(positions=pts[k]))
+
+
+def _phase_changes_only(flight: Flight) -> Flight:
+    """`flight` with its REFERENCE samples cut to those where the phase changes: all that
+    `phases` reads of them, once the plan holds the reference (48 B a period less)."""
+    channels = dict(flight.channels)
+    for key, ch in flight.channels.items():
+        if key[0] == PacketType.REFERENCE and len(ch):
+            codes = ch.records["phase"]
+            k = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+            channels[key] = Channel(ch.ptype, ch.time_ns[k], ch.sim_ns[k], ch.records[k])
+    return replace(flight, channels=channels)
 
 
 def _log_force_review(
@@ -805,12 +902,13 @@ class _ImageStream:
         self._started.add(camera)
         self._sent += 1
         if self._sent % BATCHES_IN_FLIGHT == 0:
-            self._drain()
+            self.drain()
 
-    def _drain(self) -> None:
-        """Wait for the writer to take the batches sent before the last drain, and let it
-        take these on a thread meanwhile: the writer never idles while frames are read,
-        and at most 2 * BATCHES_IN_FLIGHT batches wait for it."""
+    def drain(self) -> None:
+        """Wait for the writer to take what was sent before the last drain (frames and
+        all else), and let it take the rest on a thread meanwhile: the writer never
+        idles while frames are read, and at most 2 * BATCHES_IN_FLIGHT batches (or two
+        windows of a streamed replay) wait for it."""
         self._join()
         self._flushing = threading.Thread(target=self._flush_writer, daemon=True)
         self._flushing.start()
@@ -836,10 +934,13 @@ class _ImageStream:
         self._join()
 
 
-def _log_events(s: _Sender, flight: Flight) -> None:
+def _log_events(
+    s: _Sender, flight: Flight, found: tuple[IntArray, list[str]] | None = None
+) -> None:
     """The events as a text log; a mission phase at the sim time the ground station gave it,
-    in seconds from the first POSE, and as a marker on the plots."""
-    times, names = phases(flight)
+    in seconds from the first POSE, and as a marker on the plots; `found`: the flight's
+    phase changes (`phases`), when already known."""
+    times, names = phases(flight) if found is None else found
     log_ns = np.array([e.time_ns for e in flight.events], dtype=np.int64)
     sim_ns = s.clock.sim_of(log_ns)
     origin = flight.first_pose_sim_ns
@@ -1217,13 +1318,37 @@ class _PoseClock:
         )
 
 
+class _WindowEdges:
+    """The log times at which a streamed replay's windows end early, WINDOW_POSES POSE
+    samples after the last edge (found as the first pass goes past): a few a flight."""
+
+    def __init__(self) -> None:
+        self.edges_ns: list[int] = []
+        self._seen = 0  # POSE samples since the last edge
+
+    def add(self, pose: Channel) -> None:
+        """The next POSE samples (log-time order)."""
+        t = pose.time_ns
+        k = WINDOW_POSES - self._seen  # the first sample of the next window
+        while k < len(t):
+            self.edges_ns.append(int(t[k]))
+            k += WINDOW_POSES
+        self._seen = (self._seen + len(t)) % WINDOW_POSES
+
+    def end(self, t0_ns: int, t1_ns: int) -> int:
+        """Where the window from `t0_ns` ends: `t1_ns`, or the first edge past `t0_ns`."""
+        k = bisect.bisect_right(self.edges_ns, t0_ns)
+        return min(t1_ns, self.edges_ns[k]) if k < len(self.edges_ns) else t1_ns
+
+
 def _first_pass(
     whole: FlightLog, start_s: float | None, end_s: float | None
-) -> tuple[Flight, _Look]:
+) -> tuple[Flight, _Look, _WindowEdges]:
     """The overview a streamed replay needs before its windows (the framing, the plan, the
-    clock, the phases) and the framing: POSE as its clock (`_PoseClock`; whole, as
-    timestamps alone, when they step back or when the log has REFERENCE packets, which
-    are anchored to it), the REFERENCE channel, events and waypoint lists."""
+    clock, the phases), the framing and the windows' edges: POSE as its clock
+    (`_PoseClock`; whole, as timestamps alone, when they step back or when the log has
+    REFERENCE packets, which are anchored to it), the REFERENCE channel, events and
+    waypoint lists."""
     pose_key = (PacketType.POSE, layout.NOMINAL_DIRECTION[PacketType.POSE])
     has_reference = any(
         (raw := layout.parse_raw_topic(topic)) is not None
@@ -1234,11 +1359,19 @@ def _first_pass(
     for runs in (False,) if has_reference else (True, False):
         look = _Look()
         clock = _PoseClock() if runs else None
+        edges = _WindowEdges()
 
-        def each(part: Flight, look: _Look = look, clock: _PoseClock | None = clock) -> None:
+        def each(
+            part: Flight,
+            look: _Look = look,
+            clock: _PoseClock | None = clock,
+            edges: _WindowEdges = edges,
+        ) -> None:
             look.add(part)
-            if clock is not None and (pose := part.channels.get(pose_key)) is not None:
-                clock.add(pose)
+            if (pose := part.channels.get(pose_key)) is not None:
+                edges.add(pose)
+                if clock is not None:
+                    clock.add(pose)
 
         fields: dict[PacketType, tuple[str, ...] | None] = {PacketType.REFERENCE: None}
         if not runs:
@@ -1248,7 +1381,7 @@ def _first_pass(
                 whole,
                 start_s,
                 end_s,
-                WINDOW_S,
+                FIRST_PASS_WINDOW_S,
                 check_crc=False,  # the second pass checks every chunk's CRC: the first need not
                 fields=fields,
                 on_window=each,
@@ -1258,7 +1391,7 @@ def _first_pass(
         look.finish()
         if clock is not None and (pose := clock.channel()) is not None:
             overview = replace(overview, channels={**overview.channels, pose_key: pose})
-        return overview, look
+        return overview, look, edges
     raise AssertionError("unreachable: the whole clock is always kept")
 
 
@@ -1286,7 +1419,7 @@ def stream_log(
     with open_log(log) as whole:  # its one warning line, for a file without summary
         # the first pass keeps POSE's clock and the plan's REFERENCE; the framing is
         # gathered as it reads (_Look), the rest waits for the windows
-        overview, look = _first_pass(whole, start_s, end_s)
+        overview, look, edges = _first_pass(whole, start_s, end_s)
         # the plan needs the first POSE's position (home)
         first = look.first_pose
         if first is not None and (clock_pose := overview.channels.get(pose_key)) is not None:
@@ -1302,6 +1435,10 @@ def stream_log(
         base_flu = _log_body(rec, vehicle)
         clock = _Clock.of(overview)  # the whole flight's: plan times kept inside it
         phase_ns, phase_names = phases(overview)
+        # the reference lives on in the plan: the overview keeps its phase changes alone
+        overview = _phase_changes_only(overview)
+        timed = _TimedPlan.of(plan)  # the setpoint and the errors, window by window
+        flight_s = _Sender(rec, clock, stats)  # on the whole flight's clock
         poses = whole.channels.get(layout.raw_topic(pose_key[1], PacketType.POSE.name))
         flown = _FlownPath(poses.message_count if poses is not None else 0)
         # images carry their own sim times, so they need no clock from the whole flight
@@ -1314,7 +1451,7 @@ def stream_log(
         window_ns = round(WINDOW_S * 1e9)
         t0 = overview.start_ns
         while t0 < limit_ns:
-            t1 = min(t0 + window_ns, limit_ns)
+            t1 = edges.end(t0, min(t0 + window_ns, limit_ns))
             start, end = (t0 - origin_ns) / 1e9, (t1 - origin_ns) / 1e9
             part = load_flight(whole, start, end, progress, stream, warn_incomplete=False)
             s = _Sender(rec, _Clock.of(part), stats)
@@ -1322,7 +1459,9 @@ def stream_log(
                 _log_pose(s, pose, flown_path=False)
                 flown.add(pose)
                 if plan is not None:
-                    _log_errors(s, part, plan, clock)
+                    _log_errors(s, part, plan, clock, timed)
+                if timed is not None:
+                    timed.send(flight_s, int(pose.sim_ns.max()))
             if (ms := _nonempty(part, PacketType.MSTATE)) is not None:
                 _log_mstate(s, ms, base_flu)
             _log_commands(s, part, vehicle.gyro.omega_fs_rad_s)
@@ -1333,14 +1472,19 @@ def stream_log(
             for name, images in part.images.items():
                 frames.setdefault(name, []).append(images)
             del part
+            # the writer takes this window while the next is read, and has taken the one
+            # before: Rerun queues what it has not written without bound (24 MB of a
+            # 30-minute two-process flight's rows when its writer fell behind)
+            stream.drain()
             t0 = t1
     stream.flush()
-    s = _Sender(rec, clock, stats)
+    if timed is not None:
+        timed.send(flight_s)  # those past the last POSE (left out: outside the flight)
     if flown.n:
-        flown.log(s.rec)
+        flown.log(rec)
     if plan is not None:
-        _log_plan(s, overview, plan, errors=False)
-    _log_events(s, overview)
+        _log_plan(flight_s, overview, plan, errors=False, setpoint=False)
+    _log_events(flight_s, overview, (phase_ns, phase_names))
     flush_writer(rec)
     return replace(overview, images=_joined(frames)), plan, stats
 

@@ -51,7 +51,7 @@ def test_overview_by_windows_is_the_whole_flight(
     # replay's first pass: the framing gathered window by window, POSE as its clock
     monkeypatch.setattr(replay, "WINDOW_S", 0.7)
     with open_log(log) as opened:
-        first, look_b = _first_pass(opened, None, None)
+        first, look_b, _ = _first_pass(opened, None, None)
     framing_a, framing_b = look_a.framing(plan), look_b.framing(plan)
     assert framing_a is not None and framing_b is not None
     assert np.array_equal(framing_a[0], framing_b[0]) and framing_a[1] == framing_b[1]

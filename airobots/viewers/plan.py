@@ -216,7 +216,7 @@ def _log_plan(other: Flight, flight: Flight, source: str) -> Plan:
         raise ViewerError(f"{source} has no POSE samples to use as a plan")
     r = pose.records
     times = pose.sim_ns - pose.sim_ns[0] + flight.first_pose_sim_ns
-    pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
+    pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64, copy=False)
     own = log_plan(other)
     wps = own.waypoints_ned_m if own is not None else np.empty((0, 3))
     labels = own.waypoint_labels if own is not None else ()
@@ -306,7 +306,7 @@ def _reference_packets(flight: Flight) -> Plan | None:
     if ch is None or not len(ch):
         return None
     r = ch.records
-    pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64)
+    pos = np.stack([r["x_m"], r["y_m"], r["z_m"]], axis=-1).astype(np.float64, copy=False)
     yaw = np.asarray(r["yaw_rad"], np.float64)
     return Plan("REFERENCE packets", pos, ch.sim_ns, yaw, np.empty((0, 3)), ())
 

@@ -85,9 +85,10 @@ WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight
 # lockstep flight runs 5-8x faster than real time, so 60 s of its log held up to 58,000
 # periods (9.7 minutes) of a 30-minute flight, twice the whole of a 5-minute one
 WINDOW_POSES = 16384
-# the first pass's windows: what it reads of each (POSE, MSTATE, REFERENCE, whole) is
-# dropped once gathered; shorter ones cost no time (chunks read once either way)
-FIRST_PASS_WINDOW_S = 15.0
+# the first pass reads WINDOW_S in this many windows: what it reads of each (POSE, MSTATE,
+# REFERENCE, all fields) is dropped once gathered; shorter ones cost no time (15 s against
+# 60 s: 4.7 against 5.7-6.7 s on the 30-minute flown flight, load 4.7)
+FIRST_PASS_SPLIT = 4
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
@@ -1381,7 +1382,7 @@ def _first_pass(
                 whole,
                 start_s,
                 end_s,
-                FIRST_PASS_WINDOW_S,
+                WINDOW_S / FIRST_PASS_SPLIT,
                 check_crc=False,  # the second pass checks every chunk's CRC: the first need not
                 fields=fields,
                 on_window=each,
@@ -1426,6 +1427,7 @@ def stream_log(
             first = replace(first, sim_ns=clock_pose.sim_ns[:1])
         with_home = {**overview.channels, **({pose_key: first} if first is not None else {})}
         plan = load_plan(replace(overview, channels=with_home), planned)
+        del with_home  # it holds the first pass's REFERENCE, whole
         # the layout first: a viewer reading a long .rrd (or a stream) lays it out as it
         # comes, not with its own default until the last byte
         rec.send_blueprint(review_blueprint(overview, plan, camera_names(whole), look))

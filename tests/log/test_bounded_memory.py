@@ -368,7 +368,7 @@ def flown_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]
 # period measured, still to be streamed. The cross-track distance's temporaries grew with
 # the plan up to 1M point-segment pairs (100 MB, models.trajectory._PAIRS, the peak of a
 # 30-minute patrol): 1099 B a period here (the long flight's plan past 256 segments)
-MAX_FLOWN_REPLAY_BYTES_PER_PERIOD = 400
+MAX_FLOWN_REPLAY_BYTES_PER_PERIOD = 1
 
 
 def test_replay_of_a_flown_flight_holds_its_reference(

@@ -17,8 +17,11 @@ Goals on the 2-core machine: a 60-minute flight with stereo at 10 Hz replays in
 under 60 s, ahead of `rerun mcap convert` in both time and memory.
 
 `--patrol MINUTES` adds a flown flight: a patrol mission of many laps (a square at
-1.2 m, flown by the ground station and the simulator in lockstep, as `airobots demo`
-flies), cached too, its commands run the same way (its `check` flies it closed loop).
+1.2 m), flown as users fly it, by `airobots sim --lockstep --record` and `airobots gs
+--lockstep --autopilot` in two processes over UDP (the log holds the ground station's
+WAYPOINTS and its REFERENCE every period), cached too (`airobots_bench_patrol2_*`; the
+`airobots_bench_patrol_*` of one process, without REFERENCE, are not reused), its
+commands run the same way (its `check` flies it closed loop).
 
 Run: python bench/replay.py [--minutes 5 30 60] [--patrol 10] [--repeats 1] [--no-images]
      [--split-duration S] [--commands replay,compare,info,dump,check,diff,export,rerun]
@@ -216,19 +219,53 @@ def patrol_mission(laps: int) -> str:
 
 
 def fly_patrol(path: Path, minutes: float) -> None:
-    """Fly the patrol in lockstep (ground station and simulator), recorded to `path`."""
-    from airobots.flows.lockstep_flight import fly_lockstep, mission_pilot
+    """Fly the patrol as two processes in lockstep over UDP, as users do: the simulator
+    recording to `path` (`sim --lockstep --record`), the ground station flying the
+    mission for `minutes` of telemetry (`gs --lockstep --autopilot`) and publishing its
+    plan (WAYPOINTS) and every period's REFERENCE, which the simulator records; then
+    the simulator is stopped (SIGINT) and its log finished."""
+    import signal
 
+    airobots = str(Path(sys.executable).with_name("airobots"))
+    # ports of their own: other runs (tests, benches) use PROTOCOL.md's and small offsets
+    offset = str(2000 + 100 * (os.getpid() % 400))
     t_start = time.perf_counter()
     laps = max(1, math.ceil(minutes * 60 / LAP_S))
     with tempfile.TemporaryDirectory() as tmp:
         mission = Path(tmp) / "patrol.toml"
         mission.write_text(patrol_mission(laps))
         partial = path.with_name(path.stem + ".flying.mcap")
-        fly_lockstep(partial, mission_pilot(land=False), minutes * 60, files={"mission": mission})
+        partial.unlink(missing_ok=True)  # an earlier run's, cut short
+        sim_log = Path(tmp) / "sim.txt"
+        with sim_log.open("w") as out:
+            sim = subprocess.Popen(
+                [airobots, "sim", "--lockstep", "--record", str(partial), "--port-offset", offset],
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+            try:
+                time.sleep(3.0)  # its sockets open before the first command
+                gs = subprocess.run(
+                    [
+                        *(airobots, "gs", "--lockstep", "--autopilot", "--mission", str(mission)),
+                        *("--duration", f"{minutes * 60:g}", "--mission-timeout", "1e9"),
+                        *("--port-offset", offset),
+                    ],
+                    capture_output=True,
+                    text=True,
+                )
+            finally:
+                sim.send_signal(signal.SIGINT)
+                sim_rc = sim.wait(timeout=120)
+        if gs.returncode != 0 or sim_rc != 0 or not partial.is_file():
+            sys.exit(
+                f"the patrol's flight failed (gs exit {gs.returncode}, sim exit {sim_rc}): "
+                f"{(gs.stderr or gs.stdout).strip().splitlines()[-1:]} "
+                f"{sim_log.read_text().strip().splitlines()[-1:]}"
+            )
         os.replace(partial, path)
     print(
-        f"flew a {minutes:g} min patrol ({laps} laps) in lockstep in "
+        f"flew a {minutes:g} min patrol ({laps} laps) in two processes in lockstep in "
         f"{time.perf_counter() - t_start:.1f} s: {path} ({path.stat().st_size / 1e6:.0f} MB)",
         flush=True,
     )
@@ -340,7 +377,9 @@ def main() -> None:
             synthesise(cache, minutes, not args.no_images, args.split_duration)
         flights.append(("synthetic", minutes, cache))
     for minutes in args.patrol:
-        cache = args.cache_dir / f"airobots_bench_patrol_{minutes:g}min.mcap"
+        # patrol2: flown in two processes (REFERENCE in the log); the one-process
+        # patrols cached as airobots_bench_patrol_* before it are not reused
+        cache = args.cache_dir / f"airobots_bench_patrol2_{minutes:g}min.mcap"
         if not cache.is_file():
             fly_patrol(cache, minutes)
         flights.append(("patrol", minutes, cache))

@@ -85,10 +85,10 @@ WINDOW_S = 60.0  # log time replayed at once: memory bounded whatever the flight
 # lockstep flight runs 5-8x faster than real time, so 60 s of its log held up to 58,000
 # periods (9.7 minutes) of a 30-minute flight, twice the whole of a 5-minute one
 WINDOW_POSES = 16384
-# the first pass reads WINDOW_S in this many windows: what it reads of each (POSE, MSTATE,
-# REFERENCE, all fields) is dropped once gathered; shorter ones cost no time (15 s against
-# 60 s: 4.7 against 5.7-6.7 s on the 30-minute flown flight, load 4.7)
-FIRST_PASS_SPLIT = 4
+# the first pass's windows of log time: what it reads of each (POSE, MSTATE, REFERENCE,
+# all fields) is dropped once gathered; shorter ones cost no time (15 s against 60 s:
+# 4.7 against 5.7-6.7 s on the 30-minute flown flight, load 4.7)
+FIRST_PASS_WINDOW_S = 15.0
 WALL_CLOCK_NS = 10**17  # log times past 1973 are wall time, earlier ones time since boot
 _BLOB_TYPE = rr.components.ImageBufferBatch._ARROW_DATATYPE
 _LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
@@ -1382,7 +1382,7 @@ def _first_pass(
                 whole,
                 start_s,
                 end_s,
-                WINDOW_S / FIRST_PASS_SPLIT,
+                FIRST_PASS_WINDOW_S,
                 check_crc=False,  # the second pass checks every chunk's CRC: the first need not
                 fields=fields,
                 on_window=each,

@@ -13,6 +13,7 @@ import math
 import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -235,6 +236,7 @@ def small_replay_windows(monkeypatch: pytest.MonkeyPatch) -> None:
     from airobots.viewers import compare, replay
 
     monkeypatch.setattr(replay, "WINDOW_S", 0.5)
+    monkeypatch.setattr(replay, "FIRST_PASS_WINDOW_S", 0.5)
     monkeypatch.setattr(replay, "ERROR_BLOCK", 64)
     monkeypatch.setattr(compare, "ERROR_BLOCK", 64)
 
@@ -394,3 +396,60 @@ def test_replay_of_a_flown_flight_holds_its_reference(
         (LONG_S - SHORT_S) * 100,
         MAX_FLOWN_REPLAY_BYTES_PER_PERIOD,
     )
+
+
+# ... and what it holds of a window, whatever the log time it spans (a lockstep flight's
+# 60 s of log held 58,000 periods, 9.7 minutes, of a 30-minute one: a peak twice the
+# whole 5-minute flight's): at most WINDOW_POSES POSE samples, the setpoint's rows sent
+# with them and each window's time-aligned errors taken against the stretch of REFERENCE
+# around it (the whole reference's sort and copies, a block: 10 MB at 30 minutes). Their
+# Python heap hides behind the first pass's peak (the REFERENCE whole as the plan is
+# built, 190-205 B a period on these flights, 380 with the whole flight in one window;
+# Rerun's copies are not traced), so the windows are counted: a structural bound, ~1 s
+FLOWN_WINDOW_S = 5.0
+FLOWN_WINDOW_POSES = 128
+
+
+def test_replay_of_a_flown_flight_sends_a_window_at_a_time(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from airobots.viewers import replay
+
+    log = _write_flown(tmp_path / "flown.mcap", FLOWN_WINDOW_S)
+    monkeypatch.setattr(replay, "WINDOW_S", 600.0)  # the whole log at once, by log time
+    monkeypatch.setattr(replay, "WINDOW_POSES", FLOWN_WINDOW_POSES)
+    monkeypatch.setattr(replay, "FIRST_PASS_WINDOW_S", 1.0)
+    # POSE rows of each window, rows of each setpoint batch, reference samples of each
+    # window's errors
+    poses: list[int] = []
+    setpoints: list[int] = []
+    stretches: list[int] = []
+    log_pose, columns, around = replay._log_pose, replay._Sender.columns, replay._TimedPlan.around
+
+    def spy_pose(s: Any, pose: Any, flown_path: bool = True) -> Any:
+        poses.append(len(pose))
+        return log_pose(s, pose, flown_path)
+
+    def spy_columns(self: Any, entity: str, log_ns: Any, *args: Any, **kw: Any) -> None:
+        if entity == replay.SETPOINT:
+            setpoints.append(len(log_ns))
+        columns(self, entity, log_ns, *args, **kw)
+
+    def spy_around(self: Any, plan: Any, lo_ns: int, hi_ns: int) -> Any:
+        narrowed = around(self, plan, lo_ns, hi_ns)
+        stretches.append(len(narrowed.reference_time_ns))
+        return narrowed
+
+    monkeypatch.setattr(replay, "_log_pose", spy_pose)
+    monkeypatch.setattr(replay._Sender, "columns", spy_columns)
+    monkeypatch.setattr(replay._TimedPlan, "around", spy_around)
+    _, plan, stats = replay.replay_file(log, tmp_path / "flown.rrd")
+    periods = round(FLOWN_WINDOW_S * 100)
+    assert plan is not None and plan.reference_time_ns is not None
+    assert stats.rows["/world/plan/setpoint"] == stats.rows["/world/vehicle"] == periods
+    assert stats.rows["/plots/error/time_aligned"] == periods
+    assert sum(poses) == periods and max(poses) == FLOWN_WINDOW_POSES
+    # a window's REFERENCE (one a period here) and, for the errors, the flight's first and
+    # last and one each side
+    assert sum(setpoints) == periods and max(setpoints) <= FLOWN_WINDOW_POSES + 1
+    assert len(stretches) == len(poses) and max(stretches) <= FLOWN_WINDOW_POSES + 4

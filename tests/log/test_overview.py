@@ -50,6 +50,7 @@ def test_overview_by_windows_is_the_whole_flight(
     look_a = _Look.of(whole)
     # replay's first pass: the framing gathered window by window, POSE as its clock
     monkeypatch.setattr(replay, "WINDOW_S", 0.7)
+    monkeypatch.setattr(replay, "FIRST_PASS_WINDOW_S", 0.7)
     with open_log(log) as opened:
         first, look_b, _ = _first_pass(opened, None, None)
     framing_a, framing_b = look_a.framing(plan), look_b.framing(plan)

@@ -364,13 +364,15 @@ def flown_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]
     return _write_flown(root / "short.mcap", SHORT_S), _write_flown(root / "long.mcap", LONG_S)
 
 
-# replay of a flown flight keeps what the synthetic one does (55 B a period) and the
-# ground station's REFERENCE (its channel in the first pass, the plan's copy of its
-# positions) with POSE's clock whole (REFERENCE's times are mapped through it): 202-230 B a
-# period measured, still to be streamed. The cross-track distance's temporaries grew with
-# the plan up to 1M point-segment pairs (100 MB, models.trajectory._PAIRS, the peak of a
-# 30-minute patrol): 1099 B a period here (the long flight's plan past 256 segments)
-MAX_FLOWN_REPLAY_BYTES_PER_PERIOD = 1
+# replay of a flown flight keeps what the synthetic one does (55 B a period), the plan's
+# copy of the ground station's REFERENCE positions (24 B) and its times (8), with POSE's
+# clock whole (REFERENCE's times are mapped through it); the setpoint and the errors go
+# window by window, the overview keeps REFERENCE's phase changes alone. The peak is the
+# first pass's, REFERENCE whole as the plan is built: 190-209 B a period measured (202-230
+# before the eighth pass). The cross-track distance's temporaries grew with the plan up to
+# 1M point-segment pairs (100 MB, models.trajectory._PAIRS, the peak of a 30-minute
+# patrol): 1099 B a period here (the long flight's plan past 256 segments)
+MAX_FLOWN_REPLAY_BYTES_PER_PERIOD = 300
 
 
 def test_replay_of_a_flown_flight_holds_its_reference(

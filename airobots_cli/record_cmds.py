@@ -503,6 +503,11 @@ def _print_info(result: Any, as_json: bool) -> None:
     )
     if result.files:
         click.echo(f"files: {len(result.files)} pieces, {result.files[0]} .. {result.files[-1]}")
+    for start, step in result.sim_restarts:
+        click.echo(
+            f"sim clock restarted at {start:.3f} s of log time (stepped back {-step:.3f} s): "
+            "segments added up in the sim duration and rates"
+        )
     # min, mean and max Hz on the channel's clock (sim where it has one), the mean in log
     # time beside; gaps "-" where none are computed (no packet type: nothing to miss)
     click.echo(

@@ -43,7 +43,7 @@ from airobots.log import layout, schemas
 from airobots.log.raw_datagrams import PARSES_PER_MESSAGE
 from airobots.log.reader import FlightLog
 from airobots.log.resent import fresh_mask
-from airobots.log.timebase import TickClock
+from airobots.log.timebase import TickClock, segment_starts
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
 GAP_MIN_NS = 50_000_000  # and at least this long
@@ -111,9 +111,24 @@ class LogInfo:
     attachments: dict[str, int] = field(default_factory=dict)  # name -> bytes
     sim_duration_s: float | None = None  # first to last POSE, sim time; None without POSE
     files: list[str] = field(default_factory=list)  # the pieces of a split flight
+    # where the POSE clock stepped back (a simulator restarted under one recording, a
+    # clock set back): (start s from log start in log time, step s in sim time, < 0); the
+    # sim duration and every rate add the segments up
+    sim_restarts: list[tuple[float, float]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
+        """JSON-ready form (`sim_restarts` only where the clock restarted: a log without
+        restarts prints as it did)."""
+        out = self._as_dict()
+        if self.sim_restarts:
+            out["sim_restarts"] = [
+                {"start_s": s, "start_clock": LOG, "step_s": d, "step_clock": SIM}
+                for s, d in self.sim_restarts
+            ]
+            out["sim_segments"] = len(self.sim_restarts) + 1
+        return out
+
+    def _as_dict(self) -> dict[str, Any]:
         return {
             "path": self.path,
             "files": list(self.files),
@@ -163,7 +178,14 @@ class RateCounter:
         self._keep_long = gaps  # False: gaps() is never asked (bursts, untyped datagrams)
         self.count = 0
         self.first: int | None = None
-        self.last: int | None = None
+        self.last: int | None = None  # on the joined clock (below)
+        # a clock that steps back (a sender restarted, `timebase.RESTART_BACK_NS`) is
+        # joined: each segment goes on one median interval after the last, so rates and
+        # spans add the segments up instead of counting them on top of each other
+        self.raw_last: int | None = None  # the last time as given
+        self._shift = 0  # added to the times of the current segment
+        self._joined_ns = 0  # the intervals laid between segments (not in the span)
+        self.restarts: list[tuple[int, int]] = []  # (log ns of a segment's first, step ns)
         self._per_second = np.zeros(0, np.int64)  # seconds _base.. from the first, counts
         self._base = 0
         self._folded: tuple[int, int] | None = None  # (min, max) count of seconds < _base
@@ -195,9 +217,17 @@ class RateCounter:
         """A batch of times (ns) and, for gaps, the same messages' log times."""
         if not len(t):
             return
+        at = log_ns if log_ns is not None else t
+        raw_last, self.raw_last = self.raw_last, int(t[-1])
+        head = t if raw_last is None else np.concatenate([np.asarray([raw_last], np.int64), t])
+        edges = segment_starts(head) - (raw_last is not None)
+        if len(edges):
+            t = self._join(t, edges, at, raw_last)
+        elif self._shift:
+            t = t + self._shift
         if self.first is None:
             self.first = int(t[0])
-        self._queued.append((t, log_ns if log_ns is not None else t))
+        self._queued.append((t, at))
         self._queued_n += len(t)
         self.count += len(t)
         self.last = int(t[-1])
@@ -205,6 +235,33 @@ class RateCounter:
         # 65,536 alone held 11 minutes of small arrays
         if self._queued_n >= PENDING_INTERVALS or len(self._queued) >= PENDING_BATCHES:
             self._count_queued()
+
+    def _join(self, t: IntArray, edges: IntArray, at: IntArray, raw_last: int | None) -> IntArray:
+        """`t` on the joined clock, a new segment at each of `edges` (indices into `t`) laid
+        one median interval after the one before; each restart noted."""
+        # the batch's own intervals are exact (the histogram's median is a bin's centre)
+        dt = np.diff(t if raw_last is None else np.concatenate([[raw_last], t]))
+        if np.any(dt > 0):
+            step = int(np.median(dt[dt > 0]))
+        else:
+            self._count_queued()
+            step = int(round(self.median_interval_ns()))
+        out = t + self._shift
+        for k in edges.tolist():
+            before = int(out[k - 1]) if k > 0 else self.last
+            raw_before = int(t[k - 1]) if k > 0 else raw_last
+            assert before is not None and raw_before is not None
+            self._shift = before + step - int(t[k])
+            out[k:] = t[k:] + self._shift
+            self._joined_ns += step
+            self.restarts.append((int(at[k]), int(t[k]) - raw_before))
+        return out
+
+    def span_ns(self) -> int:
+        """First to last time (ns), each segment's span added up (restarts joined)."""
+        if self.first is None or self.last is None:
+            return 0
+        return self.last - self.first - self._joined_ns
 
     def _count_queued(self) -> None:
         """Count the queued batches as one (their times and log times concatenated)."""
@@ -556,7 +613,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 if ch.ptype != PacketType.IMAGE and len(order):
                     # a re-send: counted apart, so rates and gaps are the sender's (an IMAGE
                     # frame's fragments share their Timestamp)
-                    fresh = fresh_mask(sim_ns[order], ch.sim.last)
+                    fresh = fresh_mask(sim_ns[order], ch.sim.raw_last)
                     ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
                     twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
                     order = order[fresh]
@@ -589,8 +646,11 @@ def log_info(log: FlightLog) -> LogInfo:
     rejections, assembler, datagrams = parser.rejections, parser.assembler, parser.datagrams
     pose = chans.get(pose_topic)
     sim_span = None
+    restarts: list[tuple[float, float]] = []
     if pose is not None and pose.sim.count and pose.sim.first is not None:
-        sim_span = ((pose.sim.last or pose.sim.first) - pose.sim.first) / 1e9
+        pose.sim.rates()  # what is queued, counted
+        sim_span = pose.sim.span_ns() / 1e9
+        restarts = [((a - log.start_ns) / 1e9, step / 1e9) for a, step in pose.sim.restarts]
     # log time is when datagrams were received (what `record` and `import` report): an
     # importer's events at the source's first and last timestamp are not the flight's
     span_s = log.duration_s if first_dg is None or last_dg is None else (last_dg - first_dg) / 1e9
@@ -607,6 +667,7 @@ def log_info(log: FlightLog) -> LogInfo:
         metadata=log.metadata,
         attachments={name: len(a.data) for name, a in log.attachments.items()},
         sim_duration_s=sim_span,
+        sim_restarts=restarts,
         files=[str(p) for p in log.paths] if len(log.paths) > 1 else [],
     )
     for topic in sorted(chans):

@@ -40,6 +40,10 @@ from airobots.log.resent import fresh_mask
 IntArray = npt.NDArray[np.int64]
 K = TypeVar("K", bound=Hashable)
 FOREIGN_CLOCK_NS = 1_000_000_000  # a channel further than 1 s from POSE runs its own clock
+# a sender's clock that steps back further than this (arrival order) restarted or was set
+# back (a simulator restarted under one recording, a clock stepped back): a new segment of
+# the flight, not an overlap; a re-ordered datagram or a jitter of milliseconds is not one
+RESTART_BACK_NS = 1_000_000_000
 IMAGE_TYPE = 606  # PROTOCOL.md: IMAGE fragments
 _IMAGE_HEADER = 44  # Length .. Timestamp, the bytes read from a fragment
 _IMAGE_WORDS = struct.Struct("<11I")  # one C call a fragment (numpy took ~5 us)
@@ -60,6 +64,24 @@ def unwrap_ticks(ticks: npt.ArrayLike, bits: int) -> IntArray:
     steps = np.diff(t)
     wraps = np.concatenate([[0], np.cumsum(steps < -(span // 2))])
     return (t + wraps * span) * TICK_NS
+
+
+def segment_starts(sim_ns: npt.ArrayLike) -> IntArray:
+    """Indices (arrival order) where a sender's clock steps back by more than
+    RESTART_BACK_NS: each starts a new segment of the flight (empty: one segment)."""
+    t = np.asarray(sim_ns, dtype=np.int64)
+    return np.flatnonzero(np.diff(t) < -RESTART_BACK_NS) + 1
+
+
+def segments_span_ns(sim_ns: npt.ArrayLike) -> int:
+    """The flight's duration on a sender's clock (ns, arrival order): the sum of each
+    segment's span (`segment_starts`), so a clock that restarts adds its runs up rather
+    than laying them on top of each other; a clock without restarts: last minus first."""
+    t = np.asarray(sim_ns, dtype=np.int64)
+    if not len(t):
+        return 0
+    edges = [0, *segment_starts(t).tolist(), len(t)]
+    return sum(int(t[b - 1]) - int(t[a]) for a, b in itertools.pairwise(edges))
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ import numpy.typing as npt
 from airobots.codecs import PacketType, phase_name
 from airobots.errors import ViewerError
 from airobots.log.flight import Channel, Flight
+from airobots.log.timebase import segment_starts, segments_span_ns
 from airobots.models import trajectory as tr
 from airobots.models.block_stats import BlockStats
 from airobots.viewers.plan import Plan
@@ -85,6 +86,9 @@ class Comparison:
     contact_segments: tuple[ContactSegment, ...]
     slide_force: tr.ForceStats | None  # over the mission's 'slide' phase, when the log says
     error_kind: str  # 'time-aligned' or 'cross-track'
+    # runs of the POSE clock (more than 1: it restarted or stepped back, each a segment;
+    # `duration_s` adds their spans up)
+    sim_segments: int = 1
 
     @property
     def error_m(self) -> float:
@@ -98,6 +102,8 @@ class Comparison:
         out = asdict(self)
         out["error_m"] = self.error_m
         out["duration_clock"] = "sim"  # durations and times: the POSE timestamps' clock
+        if self.sim_segments == 1:  # a clock without restarts: the report as it was
+            del out["sim_segments"]
         return _clean(out)
 
 
@@ -244,7 +250,8 @@ def compare_flight(flight: Flight, plan: Plan | None) -> tuple[Comparison, Error
         log=str(flight.path),
         plan=plan.source,
         samples=len(t),
-        duration_s=(int(t[-1]) - origin) / 1e9,
+        duration_s=segments_span_ns(t) / 1e9,
+        sim_segments=len(segment_starts(t)) + 1,
         flight_time_s=tr.flight_time_s(t, pos[:, 2], float(pos[0, 2])),
         path_length_m=path_length_m(_blocks(np.linalg.norm(np.diff(pos, axis=0), axis=1))),
         planned_length_m=tr.path_length_m(plan.pos_ned_m),
@@ -417,6 +424,8 @@ def format_table(c: Comparison) -> str:
             f"{_f(c.cross_track_max_m)} / {_f(c.cross_track_mean_m)} / {_f(c.cross_track_rms_m)}",
         ),
     ]
+    if c.sim_segments > 1:
+        rows.insert(4, ("sim clock restarts", f"{c.sim_segments - 1} (durations add the runs up)"))
     if c.timed_samples:
         rows.append(
             (

@@ -72,15 +72,18 @@ def record_pose(
     time_ns: int,
     pos_ned_m: tuple[float, float, float],
     euler_zyx_rad: tuple[float, float, float],
+    ticks: int | None = None,
 ) -> None:
     """One POSE (NED position in m; roll, pitch, yaw in rad) received at `time_ns` into
-    `recorder`; one the packet cannot hold is skipped as out_of_range, one at a time
+    `recorder`, its Timestamp `ticks` (1e-4 s; None: `time_ns`'s, the source has no clock
+    of its own); one the packet cannot hold is skipped as out_of_range, one at a time
     a log cannot hold as time_out_of_range."""
     if not log_time_ok(time_ns):
         report.skip("time_out_of_range")
         return
+    stamp = ticks_from_ns(time_ns, 32) if ticks is None else ticks
     try:
-        data = Pose(*pos_ned_m, *euler_zyx_rad, ticks_from_ns(time_ns, 32)).pack()
+        data = Pose(*pos_ned_m, *euler_zyx_rad, stamp).pack()
     except PacketError:
         report.skip("out_of_range")
         return

@@ -18,7 +18,9 @@ the error names the candidates. Every `sensor_msgs/msg/Image` topic
 (rgba8, rgb8, bgra8, bgr8, mono8) becomes a camera of IMAGE fragments:
 a topic naming left, right or operator takes that camera, the others the
 free ones in topic order. Times: a message's header stamp when it has one
-(else the bag's receive time), in ns.
+(else the bag's receive time), in ns; a bag `airobots export` wrote keeps the
+simulator's clock in `/airobots/packets/POSE`, whose Timestamps the POSE take
+(the header stamps, the receive times, stay their log time).
 """
 
 from __future__ import annotations
@@ -44,6 +46,11 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 IMAGE = "sensor_msgs/msg/Image"
 POSE_TYPES = (POSE_STAMPED, POSE_COV, ODOMETRY, VEHICLE_ODOMETRY)
+# a bag `airobots export` wrote: its pose topic, and beside it every POSE decoded with the
+# wire Timestamp (the simulator's clock), which header stamps (receive time) do not keep
+EXPORTED_POSE = "/airobots/pose"
+EXPORTED_PACKETS = "/airobots/packets/POSE"
+AIROBOTS_POSE = "airobots_msgs/msg/Pose"
 WORLD_FRAMES = ("map", "odom", "world", "map_ned", "odom_ned", "world_ned", "")
 # bytes a pixel and the order of R, G, B (None: grey) of the encodings read
 ENCODINGS: dict[str, tuple[int, tuple[int, int, int] | None, int | None]] = {
@@ -181,6 +188,25 @@ def choose_pose(
                 f"with --frame ({', '.join(children)})"
             )
     return None
+
+
+def exported_ticks(reader: Any, source: PoseSource | None) -> dict[int, list[int]] | None:
+    """For a pose read from an exported bag's `/airobots/pose`: per header stamp (ns), the
+    POSE Timestamps (ticks) of the `/airobots/packets/POSE` messages stamped alike, last
+    first (popped in order); None for any other bag (its header stamps are its clock)."""
+    if source is None or source.topic != EXPORTED_POSE or source.msgtype != POSE_STAMPED:
+        return None
+    conns = [
+        c for c in reader.connections if c.topic == EXPORTED_PACKETS and c.msgtype == AIROBOTS_POSE
+    ]
+    if not conns:
+        return None
+    out: dict[int, list[int]] = {}
+    for _, bag_ns, msg in _messages(reader, conns):
+        out.setdefault(_stamp_ns(msg, bag_ns), []).append(int(msg.timestamp))
+    for ticks in out.values():
+        ticks.reverse()
+    return out
 
 
 @dataclass
@@ -334,6 +360,8 @@ def import_ros2(
             if bar is not None:
                 bar.update()
         pos_ned, euler = poses.in_ned()
+        # the sim clock of an exported flight: receive times stay the log's time
+        wire = exported_ticks(reader, source)
         finite = np.isfinite(pos_ned).all(axis=1) & np.isfinite(euler).all(axis=1)
         next_pose = 0
 
@@ -349,7 +377,10 @@ def import_ros2(
                     continue
                 x, y, z = pos_ned[k].tolist()
                 roll, pitch, yaw = euler[k].tolist()
-                record_pose(recorder, report, poses.time_ns[k], (x, y, z), (roll, pitch, yaw))
+                t = poses.time_ns[k]
+                same = wire.get(t) if wire is not None else None
+                ticks = same.pop() if same else None
+                record_pose(recorder, report, t, (x, y, z), (roll, pitch, yaw), ticks)
 
         seq = dict.fromkeys(cameras.values(), 0)
         image_conns = [c for c in wanted if c.topic in cameras]

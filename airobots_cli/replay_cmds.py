@@ -144,11 +144,33 @@ def command(
         raise
     plan_text = plan.source if plan is not None else "no plan"
     rows = sum(stats.rows.values())
+    sim_s = _warn_restarts(flight)
     click.echo(
-        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {flight.sim_duration_s:.2f} s "
+        f"wrote {out}: {len(stats.rows)} entities, {rows} rows, {sim_s:.2f} s "
         f"of flight on its own clock, {flight.duration_s:.2f} s of log ({plan_text}) "
         f"in {time.perf_counter() - t0:.2f} s"
     )
+
+
+def _warn_restarts(flight: Flight) -> float:
+    """On stderr, each restart of the flight's POSE clock (a simulator started again under
+    one recording, a clock set back): the `sim_time` timeline draws the segments over each
+    other, `log_time` keeps them apart. The flight's sim duration (s), the segments added
+    up."""
+    from airobots.log.timebase import clock_restarts, segments_span_ns
+
+    anchor = flight.anchor
+    restarts = [] if anchor is None else clock_restarts(anchor.log_ns, anchor.sim_ns)
+    for at_ns, step_ns in restarts:
+        click.echo(
+            f"warning: the sim clock restarted at {(at_ns - flight.start_ns) / 1e9:.3f} s of "
+            f"log time (stepped back {-step_ns / 1e9:.3f} s): on the sim_time timeline its "
+            "segments lie over each other; the log_time timeline keeps them apart",
+            err=True,
+        )
+    if anchor is None or not restarts:
+        return float(flight.sim_duration_s)
+    return segments_span_ns(anchor.sim_ns) / 1e9
 
 
 @click.command("compare")

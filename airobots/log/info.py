@@ -245,7 +245,7 @@ class RateCounter:
             step = int(np.median(dt[dt > 0]))
         else:
             self._count_queued()
-            step = int(round(self.median_interval_ns()))
+            step = round(self.median_interval_ns())
         out = t + self._shift
         for k in edges.tolist():
             before = int(out[k - 1]) if k > 0 else self.last

@@ -84,6 +84,14 @@ def segments_span_ns(sim_ns: npt.ArrayLike) -> int:
     return sum(int(t[b - 1]) - int(t[a]) for a, b in itertools.pairwise(edges))
 
 
+def clock_restarts(log_ns: npt.ArrayLike, sim_ns: npt.ArrayLike) -> list[tuple[int, int]]:
+    """(log time ns of a segment's first sample, how far the clock stepped back there, ns,
+    < 0) at each of `segment_starts`, for samples in arrival order."""
+    log = np.asarray(log_ns, dtype=np.int64)
+    sim = np.asarray(sim_ns, dtype=np.int64)
+    return [(int(log[k]), int(sim[k] - sim[k - 1])) for k in segment_starts(sim).tolist()]
+
+
 @dataclass(frozen=True)
 class Anchor:
     """The flight's clock: the POSE samples' log (receive) and sim times, ns, log order."""

@@ -97,3 +97,11 @@ def test_the_rate_counter_joins_a_restart_at_a_batch_edge() -> None:
         assert c.rates() == pytest.approx((100.0, 100.0, 100.0))
         assert c.span_ns() == 2 * (RUN - 1) * PERIOD_NS
         assert [step for _, step in c.restarts] == [-(RUN - 1) * PERIOD_NS]
+
+
+def test_replay_warns_of_the_restart_and_adds_the_segments_up(tmp_path: Path) -> None:
+    path = _runs(tmp_path / "two.mcap", (0, 0))
+    result = CliRunner().invoke(cli, ["replay", str(path), "--save", str(tmp_path / "two.rrd")])
+    assert result.exit_code == 0, result.output
+    assert "warning: the sim clock restarted at 4.500 s of log time" in result.stderr
+    assert "5.98 s of flight on its own clock" in result.stdout

@@ -43,7 +43,7 @@ from airobots.log import layout, schemas
 from airobots.log.raw_datagrams import PARSES_PER_MESSAGE
 from airobots.log.reader import FlightLog
 from airobots.log.resent import fresh_mask
-from airobots.log.timebase import TickClock, segment_starts
+from airobots.log.timebase import RESTART_BACK_NS, TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
 GAP_MIN_NS = 50_000_000  # and at least this long
@@ -178,7 +178,7 @@ class RateCounter:
         self._keep_long = gaps  # False: gaps() is never asked (bursts, untyped datagrams)
         self.count = 0
         self.first: int | None = None
-        self.last: int | None = None  # on the joined clock (below)
+        self.last: int | None = None  # on the joined clock (below), once counted
         # a clock that steps back (a sender restarted, `timebase.RESTART_BACK_NS`) is
         # joined: each segment goes on one median interval after the last, so rates and
         # spans add the segments up instead of counting them on top of each other
@@ -195,6 +195,7 @@ class RateCounter:
         self._long_n = 0
         self._long_max = LONG_MAX
         self._counted_last: int | None = None  # the last time counted (queue aside)
+        self._counted_raw: int | None = None  # and as it was given
         self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
         self._pending_dt: list[IntArray] = []
         self._pending_n = 0
@@ -217,48 +218,43 @@ class RateCounter:
         """A batch of times (ns) and, for gaps, the same messages' log times."""
         if not len(t):
             return
-        at = log_ns if log_ns is not None else t
-        raw_last, self.raw_last = self.raw_last, int(t[-1])
-        head = t if raw_last is None else np.concatenate([np.asarray([raw_last], np.int64), t])
-        edges = segment_starts(head) - (raw_last is not None)
-        if len(edges):
-            t = self._join(t, edges, at, raw_last)
-        elif self._shift:
-            t = t + self._shift
         if self.first is None:
             self.first = int(t[0])
-        self._queued.append((t, at))
+        self.raw_last = int(t[-1])
+        self._queued.append((t, log_ns if log_ns is not None else t))
         self._queued_n += len(t)
         self.count += len(t)
-        self.last = int(t[-1])
         # a bound on what waits: a 100 Hz channel brings ~50 times a chunk, so a count of
         # 65,536 alone held 11 minutes of small arrays
         if self._queued_n >= PENDING_INTERVALS or len(self._queued) >= PENDING_BATCHES:
             self._count_queued()
 
-    def _join(self, t: IntArray, edges: IntArray, at: IntArray, raw_last: int | None) -> IntArray:
-        """`t` on the joined clock, a new segment at each of `edges` (indices into `t`) laid
-        one median interval after the one before; each restart noted."""
-        # the batch's own intervals are exact (the histogram's median is a bin's centre)
-        dt = np.diff(t if raw_last is None else np.concatenate([[raw_last], t]))
-        if np.any(dt > 0):
-            step = int(np.median(dt[dt > 0]))
-        else:
-            self._count_queued()
-            step = round(self.median_interval_ns())
+    def _joined(self, t: IntArray, at: IntArray) -> IntArray:
+        """Queued times (as given) on the joined clock: a new segment wherever they step
+        back by more than RESTART_BACK_NS, laid one median interval after the one before,
+        each restart noted (a few numpy calls for many batches: the queue at once)."""
+        raw_prev = self._counted_raw
+        self._counted_raw = int(t[-1])
+        raw_dt = np.diff(t, prepend=t[:1] if raw_prev is None else raw_prev)
+        back = np.flatnonzero(raw_dt < -RESTART_BACK_NS)
+        if not len(back):
+            return t + self._shift if self._shift else t
+        # the queue's own intervals are exact (the histogram's median is a bin's centre)
+        forward = raw_dt[raw_dt > 0]
+        step = int(np.median(forward)) if len(forward) else round(self.median_interval_ns())
         out = t + self._shift
-        for k in edges.tolist():
-            before = int(out[k - 1]) if k > 0 else self.last
-            raw_before = int(t[k - 1]) if k > 0 else raw_last
-            assert before is not None and raw_before is not None
+        for k in back.tolist():
+            before = int(out[k - 1]) if k > 0 else self._counted_last
+            assert before is not None
             self._shift = before + step - int(t[k])
             out[k:] = t[k:] + self._shift
             self._joined_ns += step
-            self.restarts.append((int(at[k]), int(t[k]) - raw_before))
+            self.restarts.append((int(at[k]), int(raw_dt[k])))
         return out
 
     def span_ns(self) -> int:
         """First to last time (ns), each segment's span added up (restarts joined)."""
+        self._count_queued()
         if self.first is None or self.last is None:
             return 0
         return self.last - self.first - self._joined_ns
@@ -274,6 +270,7 @@ class RateCounter:
             at = np.concatenate([q[1] for q in self._queued])
         self._queued, self._queued_n = [], 0
         assert self.first is not None
+        t = self._joined(t, at)
         sec = np.maximum((t - self.first) // 1_000_000_000, 0) - self._base
         counts = np.bincount(sec[sec >= 0])  # a second folded already: no window
         if len(counts) > len(self._per_second):
@@ -301,7 +298,7 @@ class RateCounter:
             self._long_n += len(long)
             if self._long_n > self._long_max:
                 self._prune_long()
-        self._counted_last = int(t[-1])
+        self._counted_last = self.last = int(t[-1])
         self._prev_log = int(at[-1])
 
     def _fold(self, n: int) -> None:
@@ -648,7 +645,6 @@ def log_info(log: FlightLog) -> LogInfo:
     sim_span = None
     restarts: list[tuple[float, float]] = []
     if pose is not None and pose.sim.count and pose.sim.first is not None:
-        pose.sim.rates()  # what is queued, counted
         sim_span = pose.sim.span_ns() / 1e9
         restarts = [((a - log.start_ns) / 1e9, step / 1e9) for a, step in pose.sim.restarts]
     # log time is when datagrams were received (what `record` and `import` report): an

@@ -58,7 +58,8 @@ PENDING_BATCHES = 64
 AWAITING_MAX = 16384
 # seconds whose message counts a rate counter keeps; older ones are folded into the min
 # and max (a sender's clock jitters by milliseconds: a message this far behind its
-# channel's newest, a clock set back, counts in the mean but in no 1 s window). Every
+# channel's newest counts in the mean but in no 1 s window; a clock set back by more than
+# RESTART_BACK_NS is joined on, below). Every
 # second of the flight kept cost 8 B a counter: 1.3 MB of a 30-minute flight's info
 RATE_WINDOW_S = 64
 # long intervals (> GAP_MIN_NS) a rate counter holds before it drops those under half the

@@ -21,6 +21,11 @@ Samples with no Timestamp (events) take the same mapping, clipped to the
 span of the POSE samples. Camera frames take their IMAGE Timestamp, unwrapped
 per camera (`ImageClock`), with the POSE mapping only where a log lacks the
 IMAGE fragments.
+
+A sender's clock that steps back by more than RESTART_BACK_NS (restarted, set back) is
+left as it is here (a replay's `sim_time` lays its segments over each other);
+`segment_starts` finds the segments and `segments_span_ns` adds their spans up, for the
+durations `info` and `compare` report.
 """
 
 from __future__ import annotations

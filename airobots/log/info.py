@@ -43,7 +43,7 @@ from airobots.log import layout, schemas
 from airobots.log.raw_datagrams import PARSES_PER_MESSAGE
 from airobots.log.reader import FlightLog
 from airobots.log.resent import fresh_mask
-from airobots.log.timebase import TickClock
+from airobots.log.timebase import RESTART_BACK_NS, TickClock
 
 GAP_FACTOR = 5.0  # an interval this many times the median period is a gap
 GAP_MIN_NS = 50_000_000  # and at least this long
@@ -58,7 +58,8 @@ PENDING_BATCHES = 64
 AWAITING_MAX = 16384
 # seconds whose message counts a rate counter keeps; older ones are folded into the min
 # and max (a sender's clock jitters by milliseconds: a message this far behind its
-# channel's newest, a clock set back, counts in the mean but in no 1 s window). Every
+# channel's newest counts in the mean but in no 1 s window; a clock set back by more than
+# RESTART_BACK_NS is joined on, below). Every
 # second of the flight kept cost 8 B a counter: 1.3 MB of a 30-minute flight's info
 RATE_WINDOW_S = 64
 # long intervals (> GAP_MIN_NS) a rate counter holds before it drops those under half the
@@ -111,9 +112,24 @@ class LogInfo:
     attachments: dict[str, int] = field(default_factory=dict)  # name -> bytes
     sim_duration_s: float | None = None  # first to last POSE, sim time; None without POSE
     files: list[str] = field(default_factory=list)  # the pieces of a split flight
+    # where the POSE clock stepped back (a simulator restarted under one recording, a
+    # clock set back): (start s from log start in log time, step s in sim time, < 0); the
+    # sim duration and every rate add the segments up
+    sim_restarts: list[tuple[float, float]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
+        """JSON-ready form (`sim_restarts` only where the clock restarted: a log without
+        restarts prints as it did)."""
+        out = self._as_dict()
+        if self.sim_restarts:
+            out["sim_restarts"] = [
+                {"start_s": s, "start_clock": LOG, "step_s": d, "step_clock": SIM}
+                for s, d in self.sim_restarts
+            ]
+            out["sim_segments"] = len(self.sim_restarts) + 1
+        return out
+
+    def _as_dict(self) -> dict[str, Any]:
         return {
             "path": self.path,
             "files": list(self.files),
@@ -163,7 +179,14 @@ class RateCounter:
         self._keep_long = gaps  # False: gaps() is never asked (bursts, untyped datagrams)
         self.count = 0
         self.first: int | None = None
-        self.last: int | None = None
+        self.last: int | None = None  # on the joined clock (below), once counted
+        # a clock that steps back (a sender restarted, `timebase.RESTART_BACK_NS`) is
+        # joined: each segment goes on one median interval after the last, so rates and
+        # spans add the segments up instead of counting them on top of each other
+        self.raw_last: int | None = None  # the last time as given
+        self._shift = 0  # added to the times of the current segment
+        self._joined_ns = 0  # the intervals laid between segments (not in the span)
+        self.restarts: list[tuple[int, int]] = []  # (log ns of a segment's first, step ns)
         self._per_second = np.zeros(0, np.int64)  # seconds _base.. from the first, counts
         self._base = 0
         self._folded: tuple[int, int] | None = None  # (min, max) count of seconds < _base
@@ -173,6 +196,7 @@ class RateCounter:
         self._long_n = 0
         self._long_max = LONG_MAX
         self._counted_last: int | None = None  # the last time counted (queue aside)
+        self._counted_raw: int | None = None  # and as it was given
         self._prev_log = 0  # log time of the last message, for a long interval at a batch edge
         self._pending_dt: list[IntArray] = []
         self._pending_n = 0
@@ -197,14 +221,44 @@ class RateCounter:
             return
         if self.first is None:
             self.first = int(t[0])
+        self.raw_last = int(t[-1])
         self._queued.append((t, log_ns if log_ns is not None else t))
         self._queued_n += len(t)
         self.count += len(t)
-        self.last = int(t[-1])
         # a bound on what waits: a 100 Hz channel brings ~50 times a chunk, so a count of
         # 65,536 alone held 11 minutes of small arrays
         if self._queued_n >= PENDING_INTERVALS or len(self._queued) >= PENDING_BATCHES:
             self._count_queued()
+
+    def _joined(self, t: IntArray, at: IntArray) -> IntArray:
+        """Queued times (as given) on the joined clock: a new segment wherever they step
+        back by more than RESTART_BACK_NS, laid one median interval after the one before,
+        each restart noted (a few numpy calls for many batches: the queue at once)."""
+        raw_prev = self._counted_raw
+        self._counted_raw = int(t[-1])
+        raw_dt = np.diff(t, prepend=t[:1] if raw_prev is None else raw_prev)
+        back = np.flatnonzero(raw_dt < -RESTART_BACK_NS)
+        if not len(back):
+            return t + self._shift if self._shift else t
+        # the queue's own intervals are exact (the histogram's median is a bin's centre)
+        forward = raw_dt[raw_dt > 0]
+        step = int(np.median(forward)) if len(forward) else round(self.median_interval_ns())
+        out = t + self._shift
+        for k in back.tolist():
+            before = int(out[k - 1]) if k > 0 else self._counted_last
+            assert before is not None
+            self._shift = before + step - int(t[k])
+            out[k:] = t[k:] + self._shift
+            self._joined_ns += step
+            self.restarts.append((int(at[k]), int(raw_dt[k])))
+        return out
+
+    def span_ns(self) -> int:
+        """First to last time (ns), each segment's span added up (restarts joined)."""
+        self._count_queued()
+        if self.first is None or self.last is None:
+            return 0
+        return self.last - self.first - self._joined_ns
 
     def _count_queued(self) -> None:
         """Count the queued batches as one (their times and log times concatenated)."""
@@ -217,6 +271,7 @@ class RateCounter:
             at = np.concatenate([q[1] for q in self._queued])
         self._queued, self._queued_n = [], 0
         assert self.first is not None
+        t = self._joined(t, at)
         sec = np.maximum((t - self.first) // 1_000_000_000, 0) - self._base
         counts = np.bincount(sec[sec >= 0])  # a second folded already: no window
         if len(counts) > len(self._per_second):
@@ -244,7 +299,7 @@ class RateCounter:
             self._long_n += len(long)
             if self._long_n > self._long_max:
                 self._prune_long()
-        self._counted_last = int(t[-1])
+        self._counted_last = self.last = int(t[-1])
         self._prev_log = int(at[-1])
 
     def _fold(self, n: int) -> None:
@@ -560,7 +615,7 @@ def log_info(log: FlightLog) -> LogInfo:
                 if ch.ptype != PacketType.IMAGE and len(order):
                     # a re-send: counted apart, so rates and gaps are the sender's (an IMAGE
                     # frame's fragments share their Timestamp)
-                    fresh = fresh_mask(sim_ns[order], ch.sim.last)
+                    fresh = fresh_mask(sim_ns[order], ch.sim.raw_last)
                     ch.repeated += int(len(fresh) - np.count_nonzero(fresh))
                     twins.note(ch.ptype, t_valid[order], sim_ns[order], fresh)
                     order = order[fresh]
@@ -593,8 +648,10 @@ def log_info(log: FlightLog) -> LogInfo:
     rejections, assembler, datagrams = parser.rejections, parser.assembler, parser.datagrams
     pose = chans.get(pose_topic)
     sim_span = None
+    restarts: list[tuple[float, float]] = []
     if pose is not None and pose.sim.count and pose.sim.first is not None:
-        sim_span = ((pose.sim.last or pose.sim.first) - pose.sim.first) / 1e9
+        sim_span = pose.sim.span_ns() / 1e9
+        restarts = [((a - log.start_ns) / 1e9, step / 1e9) for a, step in pose.sim.restarts]
     # log time is when datagrams were received (what `record` and `import` report): an
     # importer's events at the source's first and last timestamp are not the flight's
     span_s = log.duration_s if first_dg is None or last_dg is None else (last_dg - first_dg) / 1e9
@@ -611,6 +668,7 @@ def log_info(log: FlightLog) -> LogInfo:
         metadata=log.metadata,
         attachments={name: len(a.data) for name, a in log.attachments.items()},
         sim_duration_s=sim_span,
+        sim_restarts=restarts,
         files=[str(p) for p in log.paths] if len(log.paths) > 1 else [],
     )
     for topic in sorted(chans):

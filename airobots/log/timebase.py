@@ -21,6 +21,11 @@ Samples with no Timestamp (events) take the same mapping, clipped to the
 span of the POSE samples. Camera frames take their IMAGE Timestamp, unwrapped
 per camera (`ImageClock`), with the POSE mapping only where a log lacks the
 IMAGE fragments.
+
+A sender's clock that steps back by more than RESTART_BACK_NS (restarted, set back) is
+left as it is here (a replay's `sim_time` lays its segments over each other);
+`segment_starts` finds the segments and `segments_span_ns` adds their spans up, for the
+durations `info` and `compare` report.
 """
 
 from __future__ import annotations
@@ -40,6 +45,10 @@ from airobots.log.resent import fresh_mask
 IntArray = npt.NDArray[np.int64]
 K = TypeVar("K", bound=Hashable)
 FOREIGN_CLOCK_NS = 1_000_000_000  # a channel further than 1 s from POSE runs its own clock
+# a sender's clock that steps back further than this (arrival order) restarted or was set
+# back (a simulator restarted under one recording, a clock stepped back): a new segment of
+# the flight, not an overlap; a re-ordered datagram or a jitter of milliseconds is not one
+RESTART_BACK_NS = 1_000_000_000
 IMAGE_TYPE = 606  # PROTOCOL.md: IMAGE fragments
 _IMAGE_HEADER = 44  # Length .. Timestamp, the bytes read from a fragment
 _IMAGE_WORDS = struct.Struct("<11I")  # one C call a fragment (numpy took ~5 us)
@@ -60,6 +69,32 @@ def unwrap_ticks(ticks: npt.ArrayLike, bits: int) -> IntArray:
     steps = np.diff(t)
     wraps = np.concatenate([[0], np.cumsum(steps < -(span // 2))])
     return (t + wraps * span) * TICK_NS
+
+
+def segment_starts(sim_ns: npt.ArrayLike) -> IntArray:
+    """Indices (arrival order) where a sender's clock steps back by more than
+    RESTART_BACK_NS: each starts a new segment of the flight (empty: one segment)."""
+    t = np.asarray(sim_ns, dtype=np.int64)
+    return np.flatnonzero(np.diff(t) < -RESTART_BACK_NS) + 1
+
+
+def segments_span_ns(sim_ns: npt.ArrayLike) -> int:
+    """The flight's duration on a sender's clock (ns, arrival order): the sum of each
+    segment's span (`segment_starts`), so a clock that restarts adds its runs up rather
+    than laying them on top of each other; a clock without restarts: last minus first."""
+    t = np.asarray(sim_ns, dtype=np.int64)
+    if not len(t):
+        return 0
+    edges = [0, *segment_starts(t).tolist(), len(t)]
+    return sum(int(t[b - 1]) - int(t[a]) for a, b in itertools.pairwise(edges))
+
+
+def clock_restarts(log_ns: npt.ArrayLike, sim_ns: npt.ArrayLike) -> list[tuple[int, int]]:
+    """(log time ns of a segment's first sample, how far the clock stepped back there, ns,
+    < 0) at each of `segment_starts`, for samples in arrival order."""
+    log = np.asarray(log_ns, dtype=np.int64)
+    sim = np.asarray(sim_ns, dtype=np.int64)
+    return [(int(log[k]), int(sim[k] - sim[k - 1])) for k in segment_starts(sim).tolist()]
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -68,12 +69,16 @@ def test_decode_file_json_and_rejections(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_send_and_listen_over_loopback() -> None:
+    """send paces and stamps, listen decodes, rejects by reason and sums up; listen is
+    ended by SIGTERM once it has printed all 22 datagrams (its --duration an upper bound),
+    so the summary is the one a user's Ctrl-C prints."""
     port = free_udp_port()
     listener = subprocess.Popen(
         [*AIROBOTS, "listen", str(port), "--json", "--duration", "8"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},  # each row as it is printed
     )
     try:
         # its first stderr line comes once the socket is bound (start-up can take seconds
@@ -97,10 +102,15 @@ def test_send_and_listen_over_loopback() -> None:
             bad_crc = bytearray(Wrench(0, 0, 0, 0, 0, 0, 0, 0).pack())
             bad_crc[-4] ^= 1
             raw.sendto(bytes(bad_crc), ("127.0.0.1", port))
+        assert listener.stdout is not None
+        printed = []
+        while len(printed) < 22 and (line := listener.stdout.readline()):
+            printed.append(line)
+        listener.terminate()
         stdout, _stderr = listener.communicate(timeout=20)
     finally:
         listener.kill()
-    rows = [json.loads(line) for line in stdout.splitlines()]
+    rows = [json.loads(line) for line in [*printed, *stdout.splitlines(keepends=True)]]
     packets = [r for r in rows if r.get("ok")]
     assert len(packets) == 20
     assert all(r["type"] == "WRENCH" and r["fields"]["fz_n"] == -17.6 for r in packets)
@@ -116,7 +126,6 @@ def test_send_and_listen_over_loopback() -> None:
 def test_listen_counts_what_the_kernel_dropped() -> None:
     """A listener that cannot keep up (stopped here) says how many datagrams the kernel
     dropped, as `record` does: received + dropped = sent."""
-    import os
     import signal
 
     port = free_udp_port()

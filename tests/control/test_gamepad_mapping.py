@@ -69,6 +69,7 @@ def test_mapping_file_is_configurable_and_checked(tmp_path: Path) -> None:
         load_mapping(tmp_path / "missing.toml")
 
 
+@pytest.mark.alone
 def test_stream_sends_joystick_packets_at_100_hz_over_udp() -> None:
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))

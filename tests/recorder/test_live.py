@@ -213,6 +213,7 @@ def _wait_line(proc: subprocess.Popen[str], needle: str) -> str:
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
     """`sim --record --live foxglove` flown by `gs --autopilot` in real time."""
     offset = free_port_offset()

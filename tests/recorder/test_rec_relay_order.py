@@ -67,6 +67,7 @@ def _relay_pairs(tmp_path: Path, flood: int) -> tuple[list[bytes], list[tuple[by
     return [d for d in got if not d.startswith(b"\x00garbage")], pairs
 
 
+@pytest.mark.alone
 def test_a_steps_datagrams_keep_their_order_across_relay_ports(tmp_path: Path) -> None:
     got, pairs = _relay_pairs(tmp_path, flood=0)
     assert got == [d for pair in pairs for d in pair]
@@ -75,6 +76,7 @@ def test_a_steps_datagrams_keep_their_order_across_relay_ports(tmp_path: Path) -
     assert recorded == got  # recorded in the order forwarded
 
 
+@pytest.mark.alone
 def test_order_holds_when_a_flood_exceeds_the_read_bound(tmp_path: Path) -> None:
     got, pairs = _relay_pairs(tmp_path, flood=3 * READS_PER_SOCKET)
     assert got == [d for pair in pairs for d in pair]

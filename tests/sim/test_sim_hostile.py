@@ -66,6 +66,7 @@ def test_a_huge_step_in_real_time_is_a_background_count(ends_it: SimCommand) -> 
     assert any(f"STEP {UINT32_MAX} ended after" in line for line in lines)
 
 
+@pytest.mark.alone
 def test_resume_ends_a_count_and_goes_back_to_real_time() -> None:
     options = {"lockstep": False, "realtime_priority": False}
     with lockstep(server_options=options) as (sim, server, client):

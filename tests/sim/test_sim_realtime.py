@@ -27,6 +27,7 @@ def _poses_for(client, seconds: float) -> list[Pose]:  # type: ignore[no-untyped
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_real_time_paces_100_hz_and_the_watchdog_stops_the_engine() -> None:
     lines: list[str] = []
     realtime = {"lockstep": False, "watchdog_ns": 200_000_000}
@@ -47,6 +48,7 @@ def test_real_time_paces_100_hz_and_the_watchdog_stops_the_engine() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_real_time_factor_and_pause() -> None:
     with lockstep(server_options={"lockstep": False, "realtime_factor": 2.0}) as (_, _, client):
         fast = _poses_for(client, 0.5)

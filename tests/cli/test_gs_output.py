@@ -25,8 +25,14 @@ def test_stdout_has_a_summary_and_the_file_the_json(tmp_path: Path) -> None:
     sim = subprocess.Popen(
         [AIROBOTS, "sim", "--lockstep", "--port-offset", offset],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
+    # the station's 30 s for a first telemetry starts once the simulator listens (its
+    # start-up, pybullet's import, takes seconds on a loaded machine)
+    assert sim.stderr is not None
+    while "simulator lockstep on" not in (line := sim.stderr.readline()):
+        assert line, "the simulator ended before it listened"
     try:
         gs = subprocess.run(
             [AIROBOTS, "gs", "--lockstep", "--port-offset", offset, "--duration", "0.5",

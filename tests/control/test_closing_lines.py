@@ -29,6 +29,11 @@ def test_sim_and_gs_count_the_same_periods(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
+    # the station's 30 s for a first telemetry starts once the simulator listens (its
+    # start-up, pybullet's import, takes seconds on a loaded machine)
+    assert sim.stderr is not None
+    while "simulator lockstep on" not in (line := sim.stderr.readline()):
+        assert line, "the simulator ended before it listened"
     try:
         gs = subprocess.run(
             [

@@ -25,6 +25,11 @@ def test_gs_autopilot_flies_the_mission_against_the_sim_process(tmp_path: Path) 
         stderr=subprocess.PIPE,
         text=True,
     )
+    # the station's 30 s for a first telemetry starts once the simulator listens (its
+    # start-up, pybullet's import, takes seconds on a loaded machine)
+    assert sim.stderr is not None
+    while "simulator lockstep on" not in (line := sim.stderr.readline()):
+        assert line, "the simulator ended before it listened"
     try:
         gs = subprocess.run(
             [

@@ -83,6 +83,11 @@ def test_gs_haptic_udp_sends_one_haptic_a_period(tmp_path: Path) -> None:
         [AIROBOTS, "sim", "--lockstep", "--port-offset", offset],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    # the station's 30 s for a first telemetry starts once the simulator listens (its
+    # start-up, pybullet's import, takes seconds on a loaded machine)
+    assert sim.stderr is not None
+    while "simulator lockstep on" not in (line := sim.stderr.readline()):
+        assert line, "the simulator ended before it listened"
     received: list[Haptic] = []
 
     def driver() -> None:

@@ -263,6 +263,9 @@ def _assert_per_period_growth(
     )
 
 
+# alone: replay's peak includes what Rerun's writer thread has not written yet; one xdist
+# run beside another worker measured 217 B a period here
+@pytest.mark.alone
 def test_replay_holds_a_window_and_the_overview(
     flights: tuple[Path, Path], tmp_path: Path, small_replay_windows: None
 ) -> None:
@@ -371,6 +374,9 @@ def flown_flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]
 MAX_FLOWN_REPLAY_BYTES_PER_PERIOD = 400
 
 
+# alone: replay's peak includes what Rerun's writer thread has not written yet; one xdist
+# run beside another worker measured 217 B a period here
+@pytest.mark.alone
 def test_replay_of_a_flown_flight_holds_its_reference(
     flown_flights: tuple[Path, Path], tmp_path: Path, small_replay_windows: None
 ) -> None:

@@ -221,8 +221,6 @@ def _allocate_loop(force, torque, params):
     st.tuples(*(st.floats(-0.6, 0.6),) * 3),
 )
 def test_the_written_out_allocation_is_the_loop_bit_for_bit(force, torque) -> None:
-    params = load_vehicle()
+    # P, the default vehicle loaded once (frozen): a load per example was most of the time
     # repr: every bit that shows (-0.0 against 0.0 too), and a nan equals a nan
-    assert repr(allocate_floats(force, torque, params)) == repr(
-        _allocate_loop(force, torque, params)
-    )
+    assert repr(allocate_floats(force, torque, P)) == repr(_allocate_loop(force, torque, P))

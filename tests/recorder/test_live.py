@@ -375,6 +375,7 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
     """`sim --live foxglove` alone: the viewer gets the poses, no file is left anywhere."""
     port = _free_tcp_port()

@@ -213,6 +213,7 @@ def _wait_line(proc: subprocess.Popen[str], needle: str) -> str:
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_sim_live_foxglove_pose_at_100_hz_within_20_ms(tmp_path: Path) -> None:
     """`sim --record --live foxglove` flown by `gs --autopilot` in real time."""
     offset = free_port_offset()
@@ -374,6 +375,7 @@ def test_demo_live_rerun_counts_what_the_viewer_could_not_take(tmp_path: Path) -
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_sim_live_without_record_writes_no_log(tmp_path: Path) -> None:
     """`sim --live foxglove` alone: the viewer gets the poses, no file is left anywhere."""
     port = _free_tcp_port()

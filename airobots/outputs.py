@@ -202,6 +202,7 @@ class OutputPolicy:
         out = Path(path)
         if out.is_dir():
             raise OutputError(f"{what} {out} is a folder; give a file name")
+        _refuse_special(out, what)
         parent = out.parent
         if not parent.is_dir():
             raise OutputError(f"{what} {out}: folder {parent} does not exist")
@@ -243,6 +244,15 @@ class OutputPolicy:
         return PendingOutput(out, temp, self.force)
 
 
+def _refuse_special(out: Path, what: str) -> None:
+    """A device, FIFO or socket is never an output, even with --force: the new file is
+    renamed over it (`/dev/null` would become a regular file for every process)."""
+    if out.exists() and not out.is_file() and not out.is_dir():
+        raise OutputError(
+            f"{what} {out} is not a regular file (a device, pipe or socket); give a file path"
+        )
+
+
 def _inside(path: Path, folder: Path) -> bool:
     return path == folder or folder in path.parents
 
@@ -272,6 +282,7 @@ def check_output_tree(
                 raise OutputError(
                     f"{out} lies inside {parent} (it holds {marker}); choose another output"
                 )
+    _refuse_special(out, "output")
     if out.exists() and not force:
         raise OutputError(f"output {out} exists; give --force to replace it")
     if out.exists() and marker is not None:

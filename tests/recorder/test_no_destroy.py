@@ -355,3 +355,19 @@ def test_recover_a_side_file_into_its_own_name(tmp_path: Path) -> None:
         assert len(list(log.datagrams())) > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.mcap", "flight.partial.mcap"]
     rec.discard()
+
+
+@pytest.mark.parametrize("command", ["dump", "replay"])
+def test_a_device_or_pipe_is_never_renamed_over_even_with_force(
+    tmp_path: Path, log: Path, command: str
+) -> None:
+    """`--save /dev/null --force` once replaced the machine's /dev/null with a regular file
+    (the new file is renamed over the output): a FIFO stands in for the device here."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    args = ["dump", log, "-o", fifo] if command == "dump" else ["replay", log, "--save", fifo]
+    one_error_line(run([*args, "--force"]), "not a regular file", code=2)
+    assert fifo.exists() and not fifo.is_file()
+    assert not list(tmp_path.glob("pipe.partial*"))
+    with pytest.raises(Exception, match="not a regular file"):
+        OutputPolicy.of([], force=True).check(fifo)

@@ -15,6 +15,7 @@ found, deduplicated by file identity and named.
 
 from __future__ import annotations
 
+import fnmatch
 import glob
 import os
 import re
@@ -41,26 +42,44 @@ def pieces_of(path: Spec) -> list[Path]:
 def unclosed_pieces(files: Sequence[Path]) -> list[Path]:
     """The side files `STEM_NNN.partial.EXT` (`STEM_NNN.partial-PID.EXT`, forced beside one)
     a killed split recording left beside its pieces (`files`), not among them and not
-    recovered under their closed name: the flight's end is there, unread."""
+    recovered under their closed name: the flight's end is there, unread. Each folder is
+    listed once, however many pieces it holds."""
     given = {_resolved(f) for f in files}
-    out: set[Path] = set()
+    # folder -> the patterns of its series' side files -> the series' stem
+    wanted: dict[Path, dict[str, str]] = {}
     for f in files:
         m = _PIECE.match(f.stem)
-        if m is None:
-            continue
-        stem = glob.escape(m.group("stem"))
-        for side in f.parent.glob(f"{stem}_[0-9][0-9][0-9]*{SIDE_TAG}*{f.suffix}"):
-            closed = written_name(side)
-            piece = None if closed is None else _PIECE.match(closed.stem)
-            if (
-                closed is not None
-                and piece is not None
-                and piece.group("stem") == m.group("stem")
-                and _resolved(side) not in given
-                and not closed.is_file()
-            ):
-                out.add(side)
+        if m is not None:
+            stem = m.group("stem")
+            pattern = f"{glob.escape(stem)}_[0-9][0-9][0-9]*{SIDE_TAG}*{f.suffix}"
+            wanted.setdefault(f.parent, {})[pattern] = stem
+    out: set[Path] = set()
+    for folder, patterns in wanted.items():
+        for name in listed(folder):
+            for pattern, stem in patterns.items():
+                if not fnmatch.fnmatchcase(name, pattern):
+                    continue
+                side = folder / name
+                closed = written_name(side)
+                piece = None if closed is None else _PIECE.match(closed.stem)
+                if (
+                    closed is not None
+                    and piece is not None
+                    and piece.group("stem") == stem
+                    and _resolved(side) not in given
+                    and not closed.is_file()
+                ):
+                    out.add(side)
     return sorted(out)
+
+
+def listed(folder: Path) -> list[str]:
+    """The names in `folder` but hidden ones (as a glob sees them); none if it cannot be
+    listed."""
+    try:
+        return [n for n in os.listdir(folder) if not n.startswith(".")]
+    except OSError:
+        return []
 
 
 def closed_name(side: Path) -> Path:

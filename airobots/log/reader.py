@@ -120,11 +120,11 @@ def _empty_packets(ptype: PacketType) -> PacketArrays:
     )
 
 
-class _Piece:
-    """One MCAP file of a flight: mapped, its summary read (or rebuilt from its chunks)."""
+class _Opened:
+    """One MCAP file of a flight while a pass reads it: mapped, its summary read (or rebuilt
+    from its chunks)."""
 
     def __init__(self, path: Path, warn: Warn | None) -> None:
-        self.path = path
         self.name = str(path)
         self.mm = open_mapped(path)
         self.complete = True
@@ -157,10 +157,62 @@ class _Piece:
         return {self.topic_ids[t] for t in topics if t in self.topic_ids}
 
     def close(self) -> None:
-        # a damaged chunk's traceback may still hold views into the map: it closes when
-        # they go; that error, not a BufferError, is what the user must see
+        # a damaged chunk's traceback (or a caller) may still hold views into the map: it
+        # closes when they go; that error, not a BufferError, is what the user must see
         with contextlib.suppress(BufferError):
             self.mm.close()
+
+
+class _Piece:
+    """One file of a flight as the flight keeps it between passes: what finds and orders it
+    (a few numbers), so that a set of thousands of pieces costs no summary each; a pass
+    opens its file and summary when it reaches it (`opened`) and releases them after. A
+    flight of one file keeps that file open (`keep`): its passes re-read nothing."""
+
+    __slots__ = (
+        "_kept",
+        "chunk_count",
+        "complete",
+        "end_ns",
+        "file_index",
+        "message_count",
+        "name",
+        "path",
+        "recording_start",
+        "start_ns",
+        "warning",
+    )
+
+    def __init__(self, path: Path, first: _Opened, keep: bool) -> None:
+        s = first.summary
+        meta = s.metadata.get(layout.METADATA_NAME, {})
+        self.path = path
+        self.name = first.name
+        self.complete = first.complete
+        self.warning = first.warning
+        self.message_count = s.message_count
+        self.start_ns = s.start_ns
+        self.end_ns = s.end_ns
+        self.chunk_count = len(s.chunks)
+        self.recording_start: str | None = meta.get("start_time_ns")
+        self.file_index: str | None = meta.get("file_index")
+        self._kept: _Opened | None = first if keep else None
+
+    @contextlib.contextmanager
+    def opened(self) -> Iterator[_Opened]:
+        """The file mapped and its summary, for one pass; released after unless kept."""
+        if self._kept is not None:
+            yield self._kept
+            return
+        piece = _Opened(self.path, None)  # its warning was given when the flight opened
+        try:
+            yield piece
+        finally:
+            piece.close()
+
+    def close(self) -> None:
+        if self._kept is not None:
+            self._kept.close()
 
 
 class FlightLog:
@@ -180,20 +232,24 @@ class FlightLog:
         files = flight_files(path)
         self.paths: list[Path] = files
         self.name = describe(files) if len(files) > 1 else str(files[0])
-        pieces: list[_Piece] = []
+        self._pieces: list[_Piece] = []
+        merged = _Merged()
         try:
-            for f in files:
-                pieces.append(_Piece(f, warn))
+            for i, f in enumerate(files):
+                opened = _Opened(f, warn)
+                try:
+                    piece = _Piece(f, opened, keep=len(files) == 1)
+                    merged.add(piece, opened.summary, i)
+                finally:
+                    if len(files) > 1:  # only a few numbers a piece stay (`_Piece`)
+                        opened.close()
+                self._pieces.append(piece)
         except Exception:
-            for p in pieces:
-                p.close()
+            self.close()
             raise
         # the order of the flight, whatever the order given; empty pieces last
-        order = sorted(
-            range(len(pieces)),
-            key=lambda i: (pieces[i].summary.message_count == 0, pieces[i].summary.start_ns, i),
-        )
-        self._pieces = [pieces[i] for i in order]
+        order = sorted(range(len(self._pieces)), key=lambda i: _order(self._pieces[i], i))
+        self._pieces = [self._pieces[i] for i in order]
         self.paths = [p.path for p in self._pieces]  # the flight's order, not the arguments'
         self.path = self._pieces[0].path if len(files) == 1 else series_path(files)
         self.complete = all(p.complete for p in self._pieces)
@@ -233,40 +289,22 @@ class FlightLog:
         if gap is not None and self.incomplete is None:
             self.incomplete = "a piece of the recording is missing (see the warning)"
         self.warning: str | None = "; ".join(warnings) if warnings else None
-        full = [p.summary for p in self._pieces if p.summary.message_count]
-        self.start_ns: int = min(
-            (s.start_ns for s in full), default=self._pieces[0].summary.start_ns
-        )
-        self.end_ns: int = max((s.end_ns for s in full), default=self._pieces[0].summary.end_ns)
-        self.message_count: int = sum(p.summary.message_count for p in self._pieces)
-        self.channels: dict[str, ChannelInfo] = {}
-        for piece in self._pieces:
-            s = piece.summary
-            for cid, (topic, schema) in s.channels.items():
-                count = s.channel_counts.get(cid, 0)
-                known = self.channels.get(topic)
-                if known is None:
-                    self.channels[topic] = ChannelInfo(cid, topic, schema, count)
-                    continue
-                if known.schema_name != schema:
-                    self.close()
-                    raise LogError(
-                        f"{piece.name}: {topic} is {schema} here but {known.schema_name} in an "
-                        "earlier piece: not one flight"
-                    )
-                self.channels[topic] = ChannelInfo(
-                    known.channel_id, topic, schema, known.message_count + count
-                )
-        self.metadata: dict[str, dict[str, str]] = dict(self._pieces[0].summary.metadata)
-        self.attachments: dict[str, Attachment] = {}
-        for piece in self._pieces:
-            for name, att in piece.summary.attachments.items():
-                self.attachments.setdefault(name, att)
+        full = [p for p in self._pieces if p.message_count]
+        self.start_ns: int = min((p.start_ns for p in full), default=self._pieces[0].start_ns)
+        self.end_ns: int = max((p.end_ns for p in full), default=self._pieces[0].end_ns)
+        self.message_count: int = sum(p.message_count for p in self._pieces)
+        try:
+            self.channels: dict[str, ChannelInfo] = merged.channels()
+        except LogError:
+            self.close()
+            raise
+        self.metadata: dict[str, dict[str, str]] = merged.metadata
+        self.attachments: dict[str, Attachment] = merged.attachments()
 
     @property
     def chunk_count(self) -> int:
         """How many MCAP chunks the flight's files hold (the unit of progress)."""
-        return sum(len(p.summary.chunks) for p in self._pieces)
+        return sum(p.chunk_count for p in self._pieces)
 
     def _corrupt(self, err: Exception, what: str) -> LogError:
         detail = str(err) or type(err).__name__
@@ -297,16 +335,17 @@ class FlightLog:
         payloads, offsets) of the messages of `topics` (all when None) with
         start_ns <= log time < end_ns. Payloads are views into the chunk. `check_crc`
         false: only for a first pass whose chunks a second one reads (and checks)."""
-        for piece in self._pieces:
-            ids = piece.ids(topics)
-            if not ids:
-                continue
-            topic_of = piece.topic_of
-            chunks = scan_chunks(
-                piece.mm, piece.summary, ids, start_ns, end_ns, piece.name, check_crc
-            )
-            for chunk in chunks:
-                yield {topic_of[cid]: part for cid, part in chunk.items()}
+        for each in self._pieces:
+            with each.opened() as piece:
+                ids = piece.ids(topics)
+                if not ids:
+                    continue
+                topic_of = piece.topic_of
+                chunks = scan_chunks(
+                    piece.mm, piece.summary, ids, start_ns, end_ns, piece.name, check_crc
+                )
+                for chunk in chunks:
+                    yield {topic_of[cid]: part for cid, part in chunk.items()}
 
     def raw_messages(
         self,
@@ -323,12 +362,22 @@ class FlightLog:
 
     def _piece_messages(
         self,
-        piece: _Piece,
+        each: _Piece,
         topics: Iterable[str] | None,
         start_ns: int | None,
         end_ns: int | None,
     ) -> Iterator[tuple[str, int, memoryview]]:
         """raw_messages as (topic, log time, payload): no object a message on the fast path."""
+        with each.opened() as piece:
+            yield from self._opened_messages(piece, topics, start_ns, end_ns)
+
+    def _opened_messages(
+        self,
+        piece: _Opened,
+        topics: Iterable[str] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[tuple[str, int, memoryview]]:
         ids = piece.ids(topics)
         if not ids:
             return
@@ -535,7 +584,7 @@ class FlightLog:
     # -- lifetime --------------------------------------------------------------------
 
     def close(self) -> None:
-        """Unmap the files."""
+        """Unmap the file of a one-file flight (a set's are unmapped after each pass)."""
         for piece in self._pieces:
             piece.close()
 
@@ -546,16 +595,77 @@ class FlightLog:
         self.close()
 
 
+def _order(piece: _Piece, i: int) -> tuple[bool, int, int]:
+    """A piece's place in the flight: by its first message, empty pieces last, ties in the
+    order given (`i`)."""
+    return piece.message_count == 0, piece.start_ns, i
+
+
+class _Merged:
+    """The channels, metadata and attachments of a flight's pieces, merged one piece at a
+    time as they are opened (in the order given) into what reading them in the flight's
+    order gives: channels merged by topic (the id and schema of the topic's first piece,
+    counts summed), metadata of the first piece, attachments of all (the first of a name)."""
+
+    def __init__(self) -> None:
+        # topic -> schema -> (place of its first piece, channel's rank there, id, that
+        # piece's name); topic -> message count
+        self._topics: dict[str, dict[str, tuple[tuple[bool, int, int], int, int, str]]] = {}
+        self._counts: dict[str, int] = {}
+        self._first: tuple[bool, int, int] | None = None
+        self.metadata: dict[str, dict[str, str]] = {}
+        self._attachments: dict[str, tuple[tuple[tuple[bool, int, int], int], Attachment]] = {}
+
+    def add(self, piece: _Piece, s: Summary, i: int) -> None:
+        place = _order(piece, i)
+        if self._first is None or place < self._first:
+            self._first, self.metadata = place, dict(s.metadata)
+        for rank, (cid, (topic, schema)) in enumerate(s.channels.items()):
+            self._counts[topic] = self._counts.get(topic, 0) + s.channel_counts.get(cid, 0)
+            kinds = self._topics.setdefault(topic, {})
+            known = kinds.get(schema)
+            if known is None or (place, rank) < known[:2]:
+                kinds[schema] = (place, rank, cid, piece.name)
+        for rank, (name, att) in enumerate(s.attachments.items()):
+            had = self._attachments.get(name)
+            if had is None or (place, rank) < had[0]:
+                self._attachments[name] = ((place, rank), att)
+
+    def channels(self) -> dict[str, ChannelInfo]:
+        """Topic -> ChannelInfo, in the order of the topics' first appearance in the flight;
+        LogError for a topic of two schemas (its first piece of another schema named)."""
+        clashes = []
+        for topic, kinds in self._topics.items():
+            if len(kinds) > 1:
+                known, *others = sorted(kinds.items(), key=lambda kv: kv[1][:2])
+                for schema, (place, rank, _, name) in others:
+                    clashes.append((place, rank, name, topic, schema, known[0]))
+        if clashes:
+            _, _, name, topic, schema, first = min(clashes)
+            raise LogError(
+                f"{name}: {topic} is {schema} here but {first} in an earlier piece: not one flight"
+            )
+        firsts = {topic: next(iter(kinds.items())) for topic, kinds in self._topics.items()}
+        out = {}
+        for topic, (schema, (_, _, cid, _)) in sorted(firsts.items(), key=lambda kv: kv[1][1][:2]):
+            out[topic] = ChannelInfo(cid, topic, schema, self._counts[topic])
+        return out
+
+    def attachments(self) -> dict[str, Attachment]:
+        """Name -> the first attachment of that name in the flight's order."""
+        ordered = sorted(self._attachments.items(), key=lambda kv: kv[1][0])
+        return {name: att for name, (_, att) in ordered}
+
+
 def _one_recording(pieces: Sequence[_Piece]) -> str | None:
     """Several files are one flight only as the pieces of one recording (the same recorder
     start, numbered by file_index): LogError for files of different flights; the warning
     for pieces missing from the series, None when it is whole."""
-    full = [p for p in pieces if p.summary.message_count]
+    full = [p for p in pieces if p.message_count]
     if len(full) < 2:
         return None
-    metas = [p.summary.metadata.get(layout.METADATA_NAME, {}) for p in full]
-    starts = {m.get("start_time_ns") for m in metas}
-    if None in starts or len(starts) > 1 or any("file_index" not in m for m in metas):
+    starts = {p.recording_start for p in full}
+    if None in starts or len(starts) > 1 or any(p.file_index is None for p in full):
         names = ", ".join(Path(p.name).name for p in full[:3]) + (" ..." if len(full) > 3 else "")
         raise LogError(
             f"{names}: not the pieces of one recording (each was started on its own); "
@@ -563,19 +673,13 @@ def _one_recording(pieces: Sequence[_Piece]) -> str | None:
         )
     # an empty piece of the same recording (a rotation before its first batch) is there too
     for p in pieces:
-        meta = p.summary.metadata.get(layout.METADATA_NAME, {})
-        same = meta.get("start_time_ns") in starts and meta.get("file_index", "").isdigit()
-        if not p.summary.message_count and same:
+        same = p.recording_start in starts and (p.file_index or "").isdigit()
+        if not p.message_count and same:
             full.append(p)
-            metas.append(meta)
-    index = sorted(int(m["file_index"]) for m in metas)
+    index = sorted(int(p.file_index or "") for p in full)
     if len(set(index)) < len(index):  # a copy of a piece beside it: read once, not twice
         twice = next(i for i, j in itertools.pairwise(index) if i == j)
-        names = ", ".join(
-            Path(p.name).name
-            for p, m in zip(full, metas, strict=True)
-            if int(m["file_index"]) == twice
-        )
+        names = ", ".join(Path(p.name).name for p in full if int(p.file_index or "") == twice)
         raise LogError(f"{names}: the same piece {twice:03d} of one recording twice; give it once")
     missing = sorted(set(range(0, index[-1] + 1)) - set(index))
     if not missing:

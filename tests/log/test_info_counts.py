@@ -170,9 +170,9 @@ def test_zeros_after_the_magic_are_damage_at_byte_8_at_once(tmp_path: Path) -> N
 
 def test_recover_keeps_what_comes_before_the_zeros(tmp_path: Path) -> None:
     good = _hole_flight(tmp_path / "good.mcap")
-    with open_log(good) as log:
+    with open_log(good) as log, log._pieces[0].opened() as piece:
         messages = log.message_count
-        last = max(c.offset + c.length for c in log._pieces[0].summary.chunks)
+        last = max(c.offset + c.length for c in piece.summary.chunks)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(good.read_bytes()[:last])
     with open(cut, "r+b") as f:

@@ -222,7 +222,9 @@ class FlightLog:
     folder, a glob: `airobots.log.pieces`), read as one log: pieces in the order of
     their first message, channels merged by topic, counts summed, metadata of the first
     piece, attachments of all. `warn` takes the one warning line of each file without
-    summary (default: stderr)."""
+    summary (default: stderr). Opening a set reads each piece's summary once and keeps a
+    few numbers a piece (`_Piece`); a pass opens one piece at a time, so neither time nor
+    memory grows faster than the number of pieces."""
 
     def __init__(
         self,

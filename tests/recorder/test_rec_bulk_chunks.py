@@ -81,8 +81,7 @@ def test_frames_and_fragments_sit_in_chunks_of_their_own(tmp_path: Path) -> None
     kinds = [{layout.is_bulk_topic(t) for t in topics} for topics in _chunk_topics(path)]
     assert {True} in kinds and {False} in kinds
     assert all(len(k) == 1 for k in kinds), kinds
-    with open_log(path) as log:
-        piece = log._pieces[0]
+    with open_log(path) as log, log._pieces[0].opened() as piece:
         assert any(layout.is_bulk_topic(t) for t in piece.topic_ids)
         telemetry = {c for t, c in piece.topic_ids.items() if not layout.is_bulk_topic(t)}
         rows = select_chunks(piece.summary, telemetry, None, None)

@@ -620,6 +620,7 @@ def _bulk_sets(summary: Summary, topic_of: dict[int, str]) -> list[int] | None:
         return None
     return [_BULK_RANK if s and s <= bulk else 0 for s in sets]
 
+
 def _order(piece: _Piece, i: int) -> tuple[bool, int, int]:
     """A piece's place in the flight: by its first message, empty pieces last, ties in the
     order given (`i`)."""

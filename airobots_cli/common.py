@@ -164,7 +164,18 @@ FLIGHT = FlightArg()
 PLAN = PlanArg()
 FINITE = Finite()
 NON_NEGATIVE = Finite(min=0.0)  # durations, times into a log, tolerances
-POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates, split sizes
+POSITIVE = Finite(min=0.0, min_open=True)  # intervals, rates
+# --split-size MB: a piece repeats its header, metadata, attachments and summary (tens of
+# kB), so below 0.1 MB it would be mostly those; 1e9 MB (a petabyte) is no split at all
+SPLIT_SIZE = Finite(min=0.1, max=1e9)
+# --split-duration S: a piece holds at least one batch (~0.1 s), so a shorter one gives
+# ~0.1 s pieces; up to 1e9 s (31 years): its ns must fit a log time
+SPLIT_DURATION = Finite(min=0.0, min_open=True, max=1e9)
+SPLIT_SIZE_HELP = "after this many MB (at least 0.1: a piece's header and summary take tens of kB)"
+SPLIT_DURATION_HELP = (
+    "after this many seconds of log time (up to 1e9; a piece holds at least one batch, "
+    "~0.1 s, so shorter gives ~0.1 s pieces)"
+)
 PORT = click.IntRange(1, 65535)
 
 # airobots.outputs: an existing output is replaced only with this flag

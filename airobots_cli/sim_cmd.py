@@ -22,6 +22,10 @@ from airobots_cli.common import (
     NON_NEGATIVE,
     PORT,
     POSITIVE,
+    SPLIT_DURATION,
+    SPLIT_DURATION_HELP,
+    SPLIT_SIZE,
+    SPLIT_SIZE_HELP,
     FileArg,
     format_counts,
     handle_errors,
@@ -152,16 +156,16 @@ def _start_cameras(
 @click.option(
     "--split-size",
     "split_size_mb",
-    type=POSITIVE,
+    type=SPLIT_SIZE,
     metavar="MB",
-    help="--record: start a new numbered file (NAME_000.mcap, ...) after this many MB.",
+    help=f"--record: start a new numbered file (NAME_000.mcap, ...) {SPLIT_SIZE_HELP}.",
 )
 @click.option(
     "--split-duration",
     "split_duration_s",
-    type=POSITIVE,
+    type=SPLIT_DURATION,
     metavar="S",
-    help="--record: start a new numbered file after this many seconds of log time.",
+    help=f"--record: start a new numbered file {SPLIT_DURATION_HELP}.",
 )
 @click.option(
     "--cameras",

@@ -10,6 +10,7 @@ second.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fnmatch
 import os
@@ -38,11 +39,12 @@ from airobots.codecs import (
     record_dtype,
 )
 from airobots.codecs.images import HARD_MAX_FRAME_BYTES
-from airobots.errors import LogError, PacketError
+from airobots.errors import AirobotsError, LogError, PacketError
 from airobots.fingerprint import FINGERPRINT_METADATA, platform_fingerprint
 from airobots.log import layout, schemas, wire_pb
 from airobots.log.live import LiveBatch, LiveHub
 from airobots.log.mcap_out import ChunkPolicy, McapSink
+from airobots.log.pieces import pieces_of
 from airobots.outputs import OutputPolicy, PendingOutput
 from airobots.recorder.derived import (
     Message,
@@ -53,6 +55,7 @@ from airobots.recorder.derived import (
 )
 from airobots.recorder.events import FlightEvents
 from airobots.recorder.images import IMAGE_FORMATS, CameraFrames
+from airobots.recorder.piece_closer import PieceCloser
 
 Address = tuple[str, int]
 NO_ADDRESS: Address = ("", 0)
@@ -331,6 +334,13 @@ class FlightRecorder:
         self.closed = False
         # the simulator's loop and a controller thread may both feed one recorder
         self._lock = threading.RLock()
+        # the file in progress is fsync'd, and a split recording's pieces closed (summary,
+        # fsync, rename), in this thread, never on the caller's (the simulator's lockstep
+        # loop, which the ground station re-sends to after 30 ms)
+        self._closer = PieceCloser(syncs=self._chunk_policy.fsync)
+        self._synced_ns = self._clock.now_ns()
+        self._summary_key: tuple[int, int] | None = None  # (sink, its bytes) of the size below
+        self._summary_bytes = 0
         self._sink: McapSink = self._open_sink()
         if live is not None:
             live.start()
@@ -357,8 +367,9 @@ class FlightRecorder:
         self._outputs.check(self._file_name())
         if self.config.split_bytes is None and self.config.split_duration_ns is None:
             return
-        stem, suffix = self.path.stem, self.path.suffix or ".mcap"
-        for piece in sorted(self.path.parent.glob(f"{stem}_[0-9][0-9][0-9]{suffix}")):
+        # every piece the readers take for one (`log.pieces`: 3 digits or more), so that
+        # with force no `_1000` of an earlier, longer series is left behind
+        for piece in pieces_of(self.path):
             self._outputs.check(piece)
             self._stale.append(piece)
         if self.path.is_file():
@@ -368,8 +379,14 @@ class FlightRecorder:
             self._stale.append(self.path)
 
     def _open_sink(self) -> McapSink:
+        """The next file's sink, its metadata and attachments written."""
         name = self._file_name()
         pending = self._outputs.begin(name)
+        policy = self._chunk_policy
+        if self._closer.syncs:
+            # the file is fsync'd by the closer's thread (`_maybe_sync`): the caller's thread
+            # only flushes each chunk to the OS (all a SIGKILL needs)
+            self._chunk_policy = dataclasses.replace(policy, fsync=False)
         try:
             sink = self._sink_factory(str(pending.temp))
         except OSError as err:
@@ -378,6 +395,8 @@ class FlightRecorder:
         except BaseException:
             pending.discard()
             raise
+        finally:
+            self._chunk_policy = policy
         self._out = pending
         if isinstance(sink, McapSink) and sink.path is not None:
             sink.path = name  # its errors name the log, where close() puts what it holds
@@ -409,7 +428,12 @@ class FlightRecorder:
             after = now + ratio * batch_raw_bytes
             # the summary (schemas repeated, chunk indexes) counts too: near the end only
             if after >= cfg.split_bytes * 0.7:
-                summary = sink.summary_size()
+                # what the summary holds changes with the chunks written (and a new channel,
+                # a few bytes): built again only then, not at every batch
+                key = (id(sink), sink.bytes_written)
+                if self._summary_key != key:
+                    self._summary_key, self._summary_bytes = key, sink.summary_size()
+                summary = self._summary_bytes
                 now, after = now + summary, after + summary
                 too_big = now + after >= 2 * cfg.split_bytes  # `now` is the nearer one
         too_old = (
@@ -418,12 +442,37 @@ class FlightRecorder:
         )
         # a piece holds at least one batch: a size below its own header makes no empty pieces
         if (too_big or too_old) and self._sink.messages_added:
-            self._count_topics()
-            self._sink.close()
-            self._commit_file()
-            self._file_index += 1
-            self._sink = self._open_sink()
+            self._rotate()
             self._file_start_ns = time_ns
+        self._maybe_sync()
+
+    def _maybe_sync(self) -> None:
+        """Have the closer fsync the file in progress once a chunk age (0.5 s) has passed on
+        the recorder's clock: what the sink's own fsync of each chunk would have kept."""
+        if not self._closer.syncs or self._out is None:
+            return
+        now = self._clock.now_ns()
+        if now - self._synced_ns >= self._chunk_policy.max_age_ns and self._closer.sync(
+            self._out.temp, self._file_name()
+        ):
+            self._synced_ns = now
+
+    def _rotate(self) -> None:
+        """Start the next piece; the one written so far is closed in the closer's thread,
+        so the caller (the simulator's lockstep loop) never waits on its summary and fsyncs."""
+        self._count_topics()
+        old_sink, old_out = self._sink, self._out
+        self._file_index += 1
+        try:
+            self._sink = self._open_sink()
+        except BaseException:
+            # no next piece: the last one is closed here, complete, as without a closer
+            self._file_index -= 1
+            self._closer.wait()
+            old_sink.close()
+            self._commit_file()
+            raise
+        self._closer.submit(old_sink, old_out)
 
     def _count_topics(self) -> None:
         for topic, n in self._sink.topic_counts().items():
@@ -554,6 +603,7 @@ class FlightRecorder:
             if watchdog is not None:
                 self._guarded(lambda: self._write_event(time_ns, watchdog))
         self._guarded(lambda: self._sink.tick(now))
+        self._maybe_sync()
 
     def _guarded(self, action: Callable[[], None]) -> None:
         try:
@@ -691,6 +741,7 @@ class FlightRecorder:
         if stats.first_ns is None:
             stats.first_ns = items[0].time_ns
         split = self.config.split_bytes is not None
+        self._closer.check()  # a piece that failed to close (a full disk) stops the recording
         self._maybe_split(items[0].time_ns, self._raw_size(batch) if split else 0)
         channels = self._channels
         out: list[tuple[int, int, bytes]] = []
@@ -805,8 +856,17 @@ class FlightRecorder:
     def _close(self, complete: bool = True) -> RecordStats:
         if self.closed:
             return self.stats
+        # every piece handed to the closer is closed (or failed) before the last one is
+        closer_error: AirobotsError | None = None
         try:
-            if self.error is None:
+            self._closer.wait()
+        except AirobotsError as err:
+            if err is not self.error:  # not yet raised to the caller: raised by this close
+                closer_error = err
+                if isinstance(err, LogError):
+                    self.error = err
+        try:
+            if self.error is None and closer_error is None:
                 self._guarded(self._process)
                 self._close_live()
                 self._count_topics()
@@ -814,7 +874,7 @@ class FlightRecorder:
             else:
                 self._close_live()
                 self._sink.abandon()
-            if complete and self.error is None:
+            if complete and self.error is None and closer_error is None:
                 self._commit_file()
                 # with force the new series replaces the old: no old piece past its end
                 for piece in self._stale:
@@ -833,6 +893,8 @@ class FlightRecorder:
         self.stats.frames_incomplete = a.incomplete
         self.stats.frames_dropped_by_reason = dict(sorted(a.frames_dropped_by_reason.items()))
         self.stats.fragments_rejected = dict(sorted(a.rejected_by_reason.items()))
+        if closer_error is not None:
+            raise closer_error
         return self.stats
 
     def _close_live(self) -> None:
@@ -869,6 +931,8 @@ class FlightRecorder:
             if self.live is not None:
                 self.live.close()
             try:
+                with contextlib.suppress(AirobotsError):  # the pieces closed stay as they are
+                    self._closer.wait()
                 self._sink.abandon()
             finally:
                 if self._out is not None:

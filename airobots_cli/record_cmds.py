@@ -378,6 +378,8 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
     BROKEN may name a recording killed mid-flight: its side file
     (BROKEN's stem + .partial + extension) is used; of several (a --force recording
     beside an earlier one's: stem + .partial-PID + extension) the newest, named.
+    A split recording's name (or its folder) recovers the piece it never closed
+    (STEM_NNN.partial.mcap); of several, each is named with its own command.
     """
     from airobots.errors import LogError
     from airobots.log.recover import recover as do_recover
@@ -395,7 +397,7 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
         )
     if sides:
         broken = str(sides[0])
-    elif not Path(broken).exists():
+    elif not Path(broken).exists() or Path(broken).is_dir():
         broken = _unclosed_piece(broken)
     else:
         _note_newer_side_files(broken)
@@ -430,23 +432,42 @@ def recover(broken: str, output: str, as_json: bool, force: bool) -> None:
 
 
 def _unclosed_piece(name: str) -> str:
-    """The side file of the piece a killed split recording of `name` never closed (as
-    `name` when there is none): `recover NAME.mcap` finds `NAME_NNN.partial.mcap`."""
+    """The side file of the piece a killed split recording never closed, the recording named
+    by the name it was asked for or by its folder: `recover NAME.mcap` (or `recover FOLDER`)
+    finds `NAME_NNN.partial.mcap`. `name` itself when it names no split recording; one error
+    line naming each piece's command when several were never closed, or none."""
     from airobots.errors import LogError
-    from airobots.log.pieces import closed_name, pieces_of, unclosed_pieces
+    from airobots.log.pieces import closed_name, is_piece_side, pieces_of, unclosed_pieces
 
     p = Path(name)
-    closed = pieces_of(p)
-    unclosed = unclosed_pieces(closed or [p.with_name(f"{p.stem}_000{p.suffix or '.mcap'}")])
+    if p.is_dir():
+        files = sorted(q for q in p.glob("*.mcap") if q.is_file())
+        closed = [q for q in files if not is_piece_side(q)]
+        unclosed = unclosed_pieces(closed) if closed else [q for q in files if is_piece_side(q)]
+        if not closed and not unclosed:
+            return name  # input_file: a folder, not a file
+    else:
+        closed = pieces_of(p)
+        unclosed = unclosed_pieces(closed or [p.with_name(f"{p.stem}_000{p.suffix or '.mcap'}")])
+        if not unclosed and not closed:
+            return name
     if not unclosed:
-        return name
+        raise LogError(
+            f"{name}: its {len(closed)} piece{'s' if len(closed) > 1 else ''} "
+            f"{'were all' if len(closed) > 1 else 'was'} closed: nothing to recover "
+            f"(`airobots info {name}` reads the set)"
+        )
     if len(unclosed) > 1:
-        listed = ", ".join(str(u) for u in unclosed)
-        raise LogError(f"{name}: several pieces were never closed ({listed}): recover each")
+        first = unclosed[0]
+        raise LogError(
+            f"{name}: {len(unclosed)} pieces were never closed "
+            f"({', '.join(u.name for u in unclosed)}): recover each into its closed name to "
+            f"add it to the set, `airobots recover {first} -o {closed_name(first)}`, ..."
+        )
     side = unclosed[0]
     click.echo(
         f"{name}: its piece {closed_name(side).name} was never closed: recovering its side "
-        f"file {side} (name the output {closed_name(side).name} to add it to the set)",
+        f"file {side} (name the output {closed_name(side)} to add it to the set)",
         err=True,
     )
     return str(side)

@@ -462,6 +462,9 @@ class FlightRecorder:
         so the caller (the simulator's lockstep loop) never waits on its summary and fsyncs."""
         self._count_topics()
         old_sink, old_out = self._sink, self._out
+        # its last chunk goes to the OS here (no fsync: cheap), so a SIGKILL while it waits
+        # for the closer loses no datagram of it, only its summary (`recover` rebuilds it)
+        old_sink.flush()
         self._file_index += 1
         try:
             self._sink = self._open_sink()

@@ -89,7 +89,7 @@ def test_a_failed_close_stops_the_recording_with_one_log_error(tmp_path: Path) -
         for item in items:
             rec.record(*item)
             time.sleep(0.001)  # the closer's turn
-    stats = rec.close()  # no second error: it was raised once
+    rec.close()  # no second error: it was raised once
     assert rec.error is not None
     got = _wire(sorted(tmp_path.glob("s_*.mcap"))[0])
     assert got == [i[1] for i in items[: len(got)]] and got
@@ -187,3 +187,72 @@ def test_recover_of_a_series_with_several_unclosed_pieces_names_each_command(
         result.output
     )
     assert not (tmp_path / "x.mcap").exists()
+
+
+FSYNC_S = 0.3  # a slow disk: every fsync takes this long
+RESEND_NS = 250_000_000  # the ground station knocks again after this (default 30 ms)
+
+
+def _udp_flight(path: Path, config: RecorderConfig) -> int:
+    """A 4 s lockstep flight over UDP on 127.0.0.1, the recorder on the simulator's tap;
+    returns the ground station's re-sends."""
+    from airobots.codecs import DEFAULT_PORTS
+    from airobots.control.gains import load_gains
+    from airobots.control.station import StationCore
+    from airobots.control.udp import GroundStation, GroundStationOptions
+    from airobots.models.scene import load_scene
+    from airobots.models.vehicle import load_vehicle
+    from airobots.net import free_port_offset
+    from airobots.sim.server import ServerOptions, SimServer
+    from airobots.sim.simulator import Simulator
+
+    vehicle = load_vehicle()
+    ports = DEFAULT_PORTS.with_offset(free_port_offset())
+    sim = Simulator(vehicle, load_scene())
+    rec = FlightRecorder(path, config)
+    server = SimServer(sim, ServerOptions(ports=ports, lockstep=True), packet_tap=rec)
+    options = GroundStationOptions(
+        ports=ports, duration_ns=4_000_000_000, resend_ns=RESEND_NS, publish_plan=False
+    )
+    gs = GroundStation(StationCore(vehicle, load_gains(), None), options)
+    thread = server.start()
+    try:
+        gs.kick()
+        stats = gs.run(lockstep=True)
+    finally:
+        server.stop()
+        thread.join(5.0)
+        server.close()
+        gs.close()
+        sim.close()
+        rec.close()
+    return stats.resends
+
+
+@pytest.mark.slow
+def test_a_split_lockstep_flight_on_a_slow_disk_equals_the_unsplit_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every fsync takes FSYNC_S, longer than the ground station waits before it re-sends:
+    only fsyncs on the simulator's loop (a chunk's, a rotation's close and rename) would
+    make it re-send, and a re-sent command lands in one log and not the other."""
+    from airobots.flows.diff import diff_logs
+
+    real_fsync = os.fsync
+
+    def slow_fsync(fd: int) -> None:
+        time.sleep(FSYNC_S)
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", slow_fsync)
+    whole = tmp_path / "whole.mcap"
+    (tmp_path / "split").mkdir()
+    split = tmp_path / "split" / "s.mcap"
+    assert _udp_flight(whole, RecorderConfig(watchdog_ns=None)) == 0
+    # ~230 kB: about four pieces however fast the flight goes (each close takes the closer
+    # three fsyncs), small chunks that the sink would each have fsync'd
+    assert _udp_flight(split, RecorderConfig(watchdog_ns=None, split_bytes=60_000)) == 0
+    assert len(flight_files(tmp_path / "split")) >= 3
+    # two flights: their receive times differ, every packet and field is the same
+    report = diff_logs(whole, tmp_path / "split", {"log_time_s": 60.0})
+    assert report.identical, [c for c in report.channels if c.differs]

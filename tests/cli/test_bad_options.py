@@ -31,7 +31,10 @@ USAGE_ERRORS = [
     (["replay", "-q", HOVER, "--start", "nan"], "not a finite number"),
     (["replay", "-q", HOVER, "--serve", "--port", "70000"], "1<=x<=65535"),
     (["compare", "-q", HOVER, "--max-error", "nan"], "not a finite number"),
-    (["record", "-o", "x.mcap", "--listen", "23410", "--split-size", "0"], "must be > 0"),
+    (
+        ["record", "-o", "x.mcap", "--listen", "23410", "--split-size", "0"],
+        "must be >= 0.1",
+    ),  # a piece is tens of kB of its own
     (["record", "-o", "x.mcap", "--listen", "23410", "--duration", "nan"], "not a finite number"),
     (["view", "--port", "0"], "1<=x<=65535"),
     (["view", "--interval", "-1"], "must be >= 0"),

@@ -89,8 +89,9 @@ def test_a_failed_close_stops_the_recording_with_one_log_error(tmp_path: Path) -
         for item in items:
             rec.record(*item)
             time.sleep(0.001)  # the closer's turn
+        rec.close()  # a closer not scheduled until now: close raises what it met
     rec.close()  # no second error: it was raised once
-    assert rec.error is not None
+    assert rec.error is not None and rec.closed
     got = _wire(sorted(tmp_path.glob("s_*.mcap"))[0])
     assert got == [i[1] for i in items[: len(got)]] and got
 
@@ -219,6 +220,7 @@ def _udp_flight(path: Path, config: RecorderConfig) -> int:
     try:
         gs.kick()
         stats = gs.run(lockstep=True)
+        time.sleep(0.5)  # the station's last command reaches the simulator (and its log)
     finally:
         server.stop()
         thread.join(5.0)

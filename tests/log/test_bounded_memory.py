@@ -265,13 +265,26 @@ def _assert_per_period_growth(
     )
 
 
-# alone: replay's peak includes what Rerun's writer thread has not written yet; one xdist
-# run beside another worker measured 217 B a period here
+# alone, and each window's drain waited for at once: replay's peak includes what Rerun's
+# writer has not written yet, which on a loaded machine (the drain on its thread, one window
+# behind) measured 107-217 B a period here; the test is of what replay keeps, not of how far
+# the writer lags
 @pytest.mark.alone
 def test_replay_holds_a_window_and_the_overview(
-    flights: tuple[Path, Path], tmp_path: Path, small_replay_windows: None
+    flights: tuple[Path, Path],
+    tmp_path: Path,
+    small_replay_windows: None,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    from airobots.viewers import replay
     from airobots.viewers.replay import replay_file
+
+    def drain_at_once(stream: replay._ImageStream) -> None:
+        stream._join()
+        stream._flush_writer()
+        stream._join()
+
+    monkeypatch.setattr(replay._ImageStream, "drain", drain_at_once)
 
     def make(path: Path) -> Callable[[], object]:
         def run() -> object:

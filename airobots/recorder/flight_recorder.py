@@ -309,7 +309,11 @@ class FlightRecorder:
             chunk = dataclasses.replace(
                 chunk, max_bytes=min(chunk.max_bytes, max(4096, split // SPLIT_STEPS))
             )
-        self._chunk_policy = chunk
+        # the files are fsync'd by the closer's thread (`_maybe_sync`, below) when the policy
+        # asks for it: the sinks, on the caller's thread, only flush each chunk to the OS
+        # (all a SIGKILL needs)
+        self._syncs = chunk.fsync
+        self._chunk_policy = dataclasses.replace(chunk, fsync=False)
         self._pending_bytes = 0  # datagram bytes waiting for their batch
         self._batch_bytes = split // SPLIT_BATCHES if split is not None else 1 << 62
         self._sink_factory = sink_factory or (
@@ -337,7 +341,7 @@ class FlightRecorder:
         # the file in progress is fsync'd, and a split recording's pieces closed (summary,
         # fsync, rename), in this thread, never on the caller's (the simulator's lockstep
         # loop, which the ground station re-sends to after 30 ms)
-        self._closer = PieceCloser(syncs=self._chunk_policy.fsync)
+        self._closer = PieceCloser(syncs=self._syncs)
         self._synced_ns = self._clock.now_ns()
         self._summary_key: tuple[int, int] | None = None  # (sink, its bytes) of the size below
         self._summary_bytes = 0
@@ -382,11 +386,6 @@ class FlightRecorder:
         """The next file's sink, its metadata and attachments written."""
         name = self._file_name()
         pending = self._outputs.begin(name)
-        policy = self._chunk_policy
-        if self._closer.syncs:
-            # the file is fsync'd by the closer's thread (`_maybe_sync`): the caller's thread
-            # only flushes each chunk to the OS (all a SIGKILL needs)
-            self._chunk_policy = dataclasses.replace(policy, fsync=False)
         try:
             sink = self._sink_factory(str(pending.temp))
         except OSError as err:
@@ -395,8 +394,6 @@ class FlightRecorder:
         except BaseException:
             pending.discard()
             raise
-        finally:
-            self._chunk_policy = policy
         self._out = pending
         if isinstance(sink, McapSink) and sink.path is not None:
             sink.path = name  # its errors name the log, where close() puts what it holds

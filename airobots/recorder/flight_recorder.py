@@ -857,17 +857,13 @@ class FlightRecorder:
         if self.closed:
             return self.stats
         # every piece handed to the closer is closed (or failed) before the last one is
-        closer_error: AirobotsError | None = None
-        try:
-            self._closer.wait()
-        except AirobotsError as err:
-            if err is not self.error:  # not yet raised to the caller: raised by this close
-                closer_error = err
-                if isinstance(err, LogError):
-                    self.error = err
+        closer_error = self._closer_failure()
         try:
             if self.error is None and closer_error is None:
                 self._guarded(self._process)
+                # the batches still waiting may have rotated: that piece too is closed
+                # before the last one (the process may exit right after this close)
+                closer_error = self._closer_failure()
                 self._close_live()
                 self._count_topics()
                 self._sink.close()
@@ -896,6 +892,18 @@ class FlightRecorder:
         if closer_error is not None:
             raise closer_error
         return self.stats
+
+    def _closer_failure(self) -> AirobotsError | None:
+        """Wait for every piece handed to the closer; its first failure, unless it was
+        raised to the caller already."""
+        try:
+            self._closer.wait()
+        except AirobotsError as err:
+            if err is not self.error:  # not yet raised to the caller: raised by this close
+                if isinstance(err, LogError):
+                    self.error = err
+                return err
+        return None
 
     def _close_live(self) -> None:
         """Stop the live views; their drop counts go into the stats and the log's metadata."""

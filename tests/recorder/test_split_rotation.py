@@ -8,6 +8,7 @@ from __future__ import annotations
 import errno
 import io
 import os
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -106,6 +107,45 @@ def test_close_waits_for_every_piece(tmp_path: Path) -> None:
     assert len(stats.files) >= 30 and all(Path(f).is_file() for f in stats.files)
     assert not list(tmp_path.glob("*.partial*"))
     assert _wire(out) == [i[1] for i in items]
+
+
+def test_a_rotation_by_the_batches_close_processes_is_closed_before_close_returns(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The batch still waiting at close may rotate: close waited for the closer before it
+    processed that batch, and a CLI exiting right after left that piece `.partial` (seen
+    once in CI: `sim --record --split-duration`). The closer's fsync is slowed so that a
+    close which does not wait for it always shows it."""
+    items = flight(200)
+
+    def rotations_in_close(n: int, root: Path) -> tuple[int, FlightRecorder]:
+        rec = FlightRecorder(
+            root / "s.mcap", RecorderConfig(split_duration_ns=300_000_000, batch_max=16)
+        )
+        for item in items[:n]:
+            rec.record(*item)
+        before = len(rec.stats.files)
+        return len(rec.close().files) - before, rec
+
+    # a flight length whose last batch rotates when close processes it
+    n = next(
+        k for k in range(80, 200) if rotations_in_close(k, Path(tempfile.mkdtemp(dir=tmp_path)))[0]
+    )
+    real_fsync = os.fsync
+
+    def slow_closer_fsync(fd: int) -> None:
+        if threading.current_thread().name == "piece-closer":
+            time.sleep(0.3)
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", slow_closer_fsync)
+    root = tmp_path / "slow"
+    root.mkdir()
+    rotated, rec = rotations_in_close(n, root)
+    assert rotated == 1
+    assert all(Path(f).is_file() for f in rec.stats.files) and rec.stats.partial is None
+    assert not list(root.glob("*.partial*"))
+    assert _wire(root / "s.mcap") == [i[1] for i in items[:n]]
 
 
 def test_force_over_a_series_of_more_than_1000_pieces_leaves_none_behind(tmp_path: Path) -> None:
